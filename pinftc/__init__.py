@@ -1,0 +1,108 @@
+"""pinftc: adaptive fault-tolerant sliding-mode control of robot arms on Pinocchio.
+
+Data flow: robot model (:func:`load_robot`) → scenario (:class:`Scenario`, reference,
+faults, disturbance) → controller (:class:`AFTSMC`, ...) → :func:`simulate` →
+:class:`Result` (arrays + :meth:`Result.metrics`). The viewer, plots and CLI are imported
+lazily from their own modules.
+"""
+
+from pinftc.controllers import (
+    AFTSMC,
+    CONTROLLERS,
+    AFTSMCGains,
+    ComputedTorque,
+    ComputedTorqueGains,
+    Controller,
+    Gains,
+    make_controller,
+)
+from pinftc.disturbance import (
+    CallableDisturbance,
+    Disturbance,
+    Friction,
+    NoDisturbance,
+    SinusoidalDisturbance,
+)
+from pinftc.errors import (
+    DivergenceError,
+    GainError,
+    InvalidInertiaError,
+    ModelError,
+    ModelStructureError,
+    OutputError,
+    ParameterError,
+    PinftcError,
+    PinftcWarning,
+    ScenarioError,
+    UnknownControllerError,
+    UnknownJointError,
+    UnknownNameError,
+    UnknownRobotError,
+    URDFParseError,
+)
+from pinftc.faults import Bias, CustomFault, Fault, FaultModel, LossOfEffectiveness, fault_evolution
+from pinftc.integrators import INTEGRATORS, ButcherTableau
+from pinftc.metrics import METRIC_DEFINITIONS, Metrics, MetricsConfig, compute_metrics
+from pinftc.reference import CallableReference, MinimumJerkReference, Reference, SinusoidalReference
+from pinftc.result import Result
+from pinftc.robot import RobotModel, load_robot, robot_names
+from pinftc.scenario import SampledMode, Scenario, paper_scenario
+from pinftc.simulator import simulate
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "AFTSMC",
+    "CONTROLLERS",
+    "INTEGRATORS",
+    "METRIC_DEFINITIONS",
+    "AFTSMCGains",
+    "Bias",
+    "ButcherTableau",
+    "CallableDisturbance",
+    "CallableReference",
+    "ComputedTorque",
+    "ComputedTorqueGains",
+    "Controller",
+    "CustomFault",
+    "Disturbance",
+    "DivergenceError",
+    "Fault",
+    "FaultModel",
+    "Friction",
+    "GainError",
+    "Gains",
+    "InvalidInertiaError",
+    "LossOfEffectiveness",
+    "Metrics",
+    "MetricsConfig",
+    "MinimumJerkReference",
+    "ModelError",
+    "ModelStructureError",
+    "NoDisturbance",
+    "OutputError",
+    "ParameterError",
+    "PinftcError",
+    "PinftcWarning",
+    "Reference",
+    "Result",
+    "RobotModel",
+    "SampledMode",
+    "Scenario",
+    "ScenarioError",
+    "SinusoidalDisturbance",
+    "SinusoidalReference",
+    "URDFParseError",
+    "UnknownControllerError",
+    "UnknownJointError",
+    "UnknownNameError",
+    "UnknownRobotError",
+    "__version__",
+    "compute_metrics",
+    "fault_evolution",
+    "load_robot",
+    "make_controller",
+    "paper_scenario",
+    "robot_names",
+    "simulate",
+]

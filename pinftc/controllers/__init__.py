@@ -1,0 +1,59 @@
+"""Controllers behind one small interface, and a registry by name."""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any
+
+from pinftc.controllers.aftsmc import AFTSMC, AFTSMCGains
+from pinftc.controllers.base import Controller, Gains
+from pinftc.controllers.ctc import ComputedTorque, ComputedTorqueGains
+from pinftc.errors import GainError, UnknownControllerError
+
+if TYPE_CHECKING:
+    from pinftc.robot import RobotModel
+
+__all__ = [
+    "AFTSMC",
+    "CONTROLLERS",
+    "AFTSMCGains",
+    "ComputedTorque",
+    "ComputedTorqueGains",
+    "Controller",
+    "Gains",
+    "make_controller",
+]
+
+CONTROLLERS: dict[str, type[Controller]] = {
+    AFTSMC.name: AFTSMC,
+    ComputedTorque.name: ComputedTorque,
+}
+"""Controller classes by registry name."""
+
+
+def make_controller(
+    name: str, nominal: RobotModel, gains: Gains | dict[str, Any] | None = None
+) -> Controller:
+    """Build a registered controller by name.
+
+    Args:
+        name: A key of :data:`CONTROLLERS`.
+        nominal: The controller's model.
+        gains: A gains object, a dict of gain values, or None for the defaults.
+
+    Raises:
+        UnknownControllerError: ``name`` is not registered (lists the names).
+        GainError: a gain is unknown or out of range.
+    """
+    try:
+        cls = CONTROLLERS[name]
+    except KeyError:
+        raise UnknownControllerError(name, CONTROLLERS) from None
+    if isinstance(gains, dict):
+        gains_cls = cls.gains_type
+        unknown = sorted(set(gains) - set(gains_cls.field_names()))
+        if unknown:
+            raise GainError(
+                f"{name} gains", unknown, f"names among {', '.join(gains_cls.field_names())}"
+            )
+        gains = gains_cls(**gains)
+    return cls(nominal, gains)  # type: ignore[call-arg]

@@ -1,0 +1,174 @@
+"""The proposed adaptive fault-tolerant sliding-mode controller (SPEC S5–S13; paper 10–18)."""
+
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any, ClassVar
+
+import numpy as np
+
+from pinftc import _kernels
+from pinftc._validation import as_joint_vector, check_range
+from pinftc.controllers.base import Controller, Gains
+from pinftc.errors import GainError, PinftcWarning
+
+if TYPE_CHECKING:
+    from pinftc.robot import RobotModel
+
+__all__ = ["AFTSMC", "AFTSMCGains"]
+
+Array = np.ndarray
+Vector = float | tuple[float, ...] | list[float] | Array
+
+
+@dataclass(frozen=True)
+class AFTSMCGains(Gains):
+    """Gains of the AFTSMC. Vectors are per joint; scalars broadcast.
+
+    Attributes:
+        alpha: α > 0, linear term of σ (S7).
+        beta: β > 0, weight of the practical term φ (S7).
+        lam: λ ∈ (0, 2), exponent in φ (S5); outside (1, 2) warns (SPEC 9, item 1).
+        k: k > 0, tanh gain in φ (S5).
+        c1: c1 > 0 (S9).
+        c2: c2 > 0 (S9).
+        eta: η ∈ (0, 1), fast-terminal exponent (S9; SPEC 9, item 2).
+        epsilon: ε > 0, switching gain floor (S11) [rad/s³].
+        iota_a: ι_a > 0, adaptation gain (S12).
+        rho0: ρ̂(0) >= 0 (S12).
+        leakage: l >= 0, optional ρ̂ leakage (SPEC 9, item 4).
+    """
+
+    alpha: Vector = 0.02
+    beta: Vector = 200.0
+    lam: Vector = 0.9
+    k: Vector = 10.0
+    c1: Vector = 0.1
+    c2: Vector = 0.01
+    eta: Vector = 0.5
+    epsilon: Vector = 1.0
+    iota_a: float = 1.0
+    rho0: float = 0.0
+    leakage: float = 0.0
+
+    def __post_init__(self) -> None:
+        for name in ("alpha", "beta", "k", "c1", "c2", "epsilon"):
+            check_range(name, _arr(name, getattr(self, name)), low=0.0, error=GainError)
+        lam = _arr("lam", self.lam)
+        check_range("lam", lam, low=0.0, high=2.0, error=GainError)
+        if np.any((lam <= 1.0) | (lam >= 2.0)):
+            warnings.warn(
+                f"AFTSMC lam = {lam.tolist()} is outside (1, 2), the range of the paper's "
+                "proof; the nonsingular form (S5-S6) is still well defined (SPEC 9, item 1)",
+                PinftcWarning,
+                stacklevel=3,
+            )
+        check_range("eta", _arr("eta", self.eta), low=0.0, high=1.0, error=GainError)
+        check_range("iota_a", _arr("iota_a", self.iota_a), low=0.0, error=GainError)
+        check_range("rho0", _arr("rho0", self.rho0), low=0.0, low_open=False, error=GainError)
+        check_range("leakage", _arr("leakage", self.leakage), low=0.0, low_open=False, error=GainError)
+        for name in ("iota_a", "rho0", "leakage"):
+            if np.ndim(getattr(self, name)) != 0:
+                raise GainError(name, getattr(self, name), "a scalar")
+
+    @classmethod
+    def paper(cls) -> AFTSMCGains:
+        """Section 4 of the paper, with SPEC defaults η = 0.5, ι_a = 1, ρ̂_0 = 0."""
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", PinftcWarning)  # λ = 0.9 is the paper's own value
+            return cls()
+
+    @classmethod
+    def tuned(cls) -> AFTSMCGains:
+        """A gain set found to track the paper scenario better (see the reproduce report).
+
+        Chosen by hand on the paper scenario, not fitted to the paper's Table 2.
+        """
+        return cls(alpha=2.0, beta=20.0, lam=1.5, k=10.0, c1=20.0, c2=5.0, eta=0.5, epsilon=5.0)
+
+    def matrix(self, n: int) -> Array:
+        """Rows α, β, λ, k, c1, c2, η broadcast to shape (7, n) for the kernel."""
+        return np.array(
+            [
+                as_joint_vector(name, getattr(self, name), n, GainError)
+                for name in ("alpha", "beta", "lam", "k", "c1", "c2", "eta")
+            ]
+        )
+
+
+def _arr(name: str, value: Any) -> Array:
+    arr = np.atleast_1d(np.asarray(value, dtype=float))
+    if not np.all(np.isfinite(arr)):
+        raise GainError(name, value, "finite")
+    return arr
+
+
+class AFTSMC(Controller):
+    """Adaptive fault-tolerant sliding-mode control of Wang & Wang (SPEC S5–S13).
+
+    Internal state z = [u_sw (n), ρ̂ (1)]. Per evaluation: one fused element-wise kernel
+    (S5–S10), one nominal RNEA (S13), and in :meth:`state_derivative` one kernel for
+    (S9), (S11), (S12). No CRBA and no matrix inverse.
+
+    Args:
+        nominal: The controller's model (M̂, Ĉ, Ĝ).
+        gains: Gains; default the paper's (:meth:`AFTSMCGains.paper`).
+
+    Raises:
+        GainError: a gain vector does not have one entry per joint.
+    """
+
+    name: ClassVar[str] = "aftsmc"
+    label: ClassVar[str] = "AFTSMC (proposed)"
+    gains_type: ClassVar[type[Gains]] = AFTSMCGains
+    internal_names: ClassVar[tuple[str, ...]] = ("sigma", "s")
+
+    def __init__(self, nominal: RobotModel, gains: AFTSMCGains | None = None) -> None:
+        gains = gains if gains is not None else AFTSMCGains.paper()
+        if not isinstance(gains, AFTSMCGains):
+            raise GainError("gains", gains, "an AFTSMCGains")
+        super().__init__(nominal, gains)
+        n = nominal.nv
+        self._gain_matrix = gains.matrix(n)
+        self._epsilon = as_joint_vector("epsilon", gains.epsilon, n, GainError)
+        self._inv_iota_a = 1.0 / float(gains.iota_a)
+        self._leakage = float(gains.leakage)
+        self._rho0 = float(gains.rho0)
+
+    @property
+    def n_states(self) -> int:
+        """n (u_sw) + 1 (ρ̂)."""
+        return self.n + 1
+
+    @property
+    def state_layout(self) -> dict[str, slice]:
+        """``u_sw`` then ``rho_hat``."""
+        return {"u_sw": slice(0, self.n), "rho_hat": slice(self.n, self.n + 1)}
+
+    def initial_state(self) -> Array:
+        """u_sw(0) = 0, ρ̂(0) = ρ̂_0 (S11, S12)."""
+        z = np.zeros(self.n + 1)
+        z[-1] = self._rho0
+        return z
+
+    def torque(
+        self, t: float, q: Array, v: Array, e1: Array, e2: Array, a_d: Array, z: Array
+    ) -> tuple[Array, Any]:
+        """τ = RNEA_nominal(q, q̇, q̈_d − w + u_sw) (S13); aux = (w, σ)."""
+        n = self.n
+        a_cmd, w, sigma = _kernels.aftsmc_command(e1, e2, a_d, z[..., :n], self._gain_matrix)
+        return self._rnea(q, v, a_cmd), (w, sigma)
+
+    def state_derivative(self, aux: Any, de2: Array, z: Array) -> Array:
+        """ż = [−(ε + ρ̂) sign(s), ‖s‖/ι_a − l ρ̂] (S11, S12)."""
+        n = self.n
+        _, du_sw, drho = _kernels.aftsmc_state_derivative(
+            de2, aux[0], z[..., n:], self._epsilon, self._inv_iota_a, self._leakage
+        )
+        return np.concatenate((du_sw, drho), axis=-1)
+
+    def internals(self, aux: Any, de2: Array, z: Array) -> dict[str, Array]:
+        """σ (S7) and s (S9)."""
+        w, sigma = aux
+        return {"sigma": sigma, "s": de2 + w}

@@ -1,0 +1,135 @@
+"""The controller interface every pinftc controller implements.
+
+A controller is a pure function of its inputs and of an explicit internal state ``z``
+(the AFTSMC's u_sw and ρ̂, the super-twisting integral w). It never mutates Python
+attributes while evaluating: the simulator integrates ``z`` with the plant (continuous
+mode) or advances it by forward Euler at each control period (sampled mode).
+
+One evaluation is two calls, because the sliding manifolds of SPEC S9 need the joint
+acceleration, which only exists once the torque has been applied:
+
+1. ``tau, aux = controller.torque(t, q, v, e1, e2, a_d, z)``: commanded torque, plus
+   intermediate terms ``aux`` (opaque, computed fresh each call);
+2. ``z_dot = controller.state_derivative(aux, de2, z)`` with ``de2 = q̈ − q̈_d``.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from dataclasses import asdict, dataclass, fields
+from typing import TYPE_CHECKING, Any, ClassVar
+
+import numpy as np
+import pinocchio as pin
+
+if TYPE_CHECKING:
+    from pinftc.robot import RobotModel
+
+__all__ = ["Controller", "Gains"]
+
+Array = np.ndarray
+
+
+@dataclass(frozen=True)
+class Gains:
+    """Base of every controller's gain set: validated at construction, JSON-describable."""
+
+    def to_dict(self) -> dict[str, Any]:
+        """Gains as plain lists/floats."""
+        out: dict[str, Any] = {}
+        for key, value in asdict(self).items():
+            out[key] = np.asarray(value).tolist() if not isinstance(value, (str, bool)) else value
+        return out
+
+    @classmethod
+    def field_names(cls) -> list[str]:
+        """Names of the gains."""
+        return [f.name for f in fields(cls)]
+
+
+class Controller(ABC):
+    """Abstract base of joint-space tracking controllers on a nominal model.
+
+    Subclasses set :attr:`name`, :attr:`label`, and implement :meth:`torque`; those with
+    internal states override :attr:`n_states`, :meth:`initial_state`,
+    :meth:`state_derivative` and :attr:`state_layout`.
+
+    Attributes:
+        nominal: The model the controller believes in (never the plant).
+        gains: The controller's validated gains.
+    """
+
+    name: ClassVar[str]
+    """Registry key (``"aftsmc"``)."""
+    label: ClassVar[str]
+    """Human-readable name for reports."""
+    gains_type: ClassVar[type[Gains]] = Gains
+    """The gains dataclass this controller takes."""
+    internal_names: ClassVar[tuple[str, ...]] = ()
+    """Names of the diagnostics :meth:`internals` returns (e.g. ``("sigma", "s")``)."""
+    reconstruction: ClassVar[bool] = False
+    """True for controllers reconstructed from an incomplete description (SPEC 9, item 8)."""
+
+    def __init__(self, nominal: RobotModel, gains: Gains) -> None:
+        self.nominal = nominal
+        self.gains = gains
+        self._data = nominal.model.createData()  # Pinocchio workspace, not controller state
+
+    @property
+    def n(self) -> int:
+        """Number of joints."""
+        return self.nominal.nv
+
+    @property
+    def n_states(self) -> int:
+        """Dimension of the internal state z (0 for static laws)."""
+        return 0
+
+    @property
+    def state_layout(self) -> dict[str, slice]:
+        """Named blocks of z, e.g. ``{"u_sw": slice(0, n), "rho_hat": slice(n, n + 1)}``."""
+        return {}
+
+    def initial_state(self) -> Array:
+        """z(0)."""
+        return np.zeros(self.n_states)
+
+    @abstractmethod
+    def torque(
+        self, t: float, q: Array, v: Array, e1: Array, e2: Array, a_d: Array, z: Array
+    ) -> tuple[Array, Any]:
+        """Commanded joint torque.
+
+        Args:
+            t: Time [s].
+            q: Measured configuration (length nq).
+            v: Measured velocity [rad/s] (length nv).
+            e1: Position error q ⊖ q_d [rad] (S4).
+            e2: Velocity error q̇ − q̇_d [rad/s] (S4).
+            a_d: Desired acceleration q̈_d [rad/s²].
+            z: Internal state (length :attr:`n_states`).
+
+        Returns:
+            (τ [N m], aux) where ``aux`` feeds :meth:`state_derivative` and :meth:`internals`.
+        """
+
+    def state_derivative(self, aux: Any, de2: Array, z: Array) -> Array:
+        """ż given the acceleration error ``de2 = q̈ − q̈_d`` [rad/s²]."""
+        return np.zeros(0)
+
+    def internals(self, aux: Any, de2: Array, z: Array) -> dict[str, Array]:
+        """Diagnostics named by :attr:`internal_names` (each length n)."""
+        return {}
+
+    def describe(self) -> dict[str, Any]:
+        """Name, label, gains and whether it is a reconstruction (for reports)."""
+        return {
+            "name": self.name,
+            "label": self.label,
+            "reconstruction": self.reconstruction,
+            "gains": self.gains.to_dict(),
+        }
+
+    def _rnea(self, q: Array, v: Array, a_cmd: Array) -> Array:
+        """Nominal inverse dynamics M̂ a + Ĉq̇ + Ĝ: one RNEA, no CRBA, no inverse."""
+        return pin.rnea(self.nominal.model, self._data, q, v, a_cmd)  # type: ignore[no-any-return]

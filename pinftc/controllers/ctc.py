@@ -1,0 +1,66 @@
+"""Computed-torque control (SPEC S21), the classical baseline and the simulator's check."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any, ClassVar
+
+import numpy as np
+
+from pinftc._validation import as_joint_vector, check_range
+from pinftc.controllers.base import Controller, Gains
+from pinftc.errors import GainError
+
+if TYPE_CHECKING:
+    from pinftc.robot import RobotModel
+
+__all__ = ["ComputedTorque", "ComputedTorqueGains"]
+
+Array = np.ndarray
+Vector = float | tuple[float, ...] | list[float] | Array
+
+
+@dataclass(frozen=True)
+class ComputedTorqueGains(Gains):
+    """PD gains of computed torque; scalars broadcast to every joint.
+
+    Attributes:
+        kp: K_p > 0 [1/s²].
+        kd: K_d > 0 [1/s]. The default pair is critically damped at ω_n = 10 rad/s.
+    """
+
+    kp: Vector = 100.0
+    kd: Vector = 20.0
+
+    def __post_init__(self) -> None:
+        for name in ("kp", "kd"):
+            value = np.atleast_1d(np.asarray(getattr(self, name), dtype=float))
+            if not np.all(np.isfinite(value)):
+                raise GainError(name, getattr(self, name), "finite")
+            check_range(name, value, low=0.0, error=GainError)
+
+
+class ComputedTorque(Controller):
+    """τ = RNEA_nominal(q, q̇, q̈_d − K_d e2 − K_p e1) (S21).
+
+    With the exact model and no fault or disturbance the error obeys
+    ë1 + K_d ė1 + K_p e1 = 0 exactly.
+    """
+
+    name: ClassVar[str] = "ctc"
+    label: ClassVar[str] = "Computed torque (S21)"
+    gains_type: ClassVar[type[Gains]] = ComputedTorqueGains
+
+    def __init__(self, nominal: RobotModel, gains: ComputedTorqueGains | None = None) -> None:
+        gains = gains if gains is not None else ComputedTorqueGains()
+        if not isinstance(gains, ComputedTorqueGains):
+            raise GainError("gains", gains, "a ComputedTorqueGains")
+        super().__init__(nominal, gains)
+        self._kp = as_joint_vector("kp", gains.kp, self.n, GainError)
+        self._kd = as_joint_vector("kd", gains.kd, self.n, GainError)
+
+    def torque(
+        self, t: float, q: Array, v: Array, e1: Array, e2: Array, a_d: Array, z: Array
+    ) -> tuple[Array, Any]:
+        """See :meth:`Controller.torque`."""
+        return self._rnea(q, v, a_d - self._kd * e2 - self._kp * e1), None

@@ -1,0 +1,168 @@
+"""External disturbance torques τ_d(t) and joint friction F(q̇) (SPEC S1)."""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from pinftc._validation import as_joint_vector
+from pinftc.errors import ParameterError
+
+if TYPE_CHECKING:
+    from pinftc.robot import RobotModel
+
+__all__ = [
+    "CallableDisturbance",
+    "Disturbance",
+    "Friction",
+    "NoDisturbance",
+    "SinusoidalDisturbance",
+]
+
+Array = np.ndarray
+
+
+class Disturbance(ABC):
+    """An external torque τ_d(t, q, q̇) [N m] added at the joints (S1)."""
+
+    @abstractmethod
+    def __call__(self, t: float, q: Array, v: Array) -> Array:
+        """τ_d at time ``t`` [s] and state (q, q̇); length nv."""
+
+    @abstractmethod
+    def to_dict(self) -> dict[str, Any]:
+        """A JSON-serialisable description."""
+
+    def check(self, nv: int) -> None:  # noqa: B027 (optional hook)
+        """Raise :class:`ParameterError` if this disturbance does not fit ``nv`` joints."""
+
+
+@dataclass(frozen=True)
+class NoDisturbance(Disturbance):
+    """τ_d = 0."""
+
+    def __call__(self, t: float, q: Array, v: Array) -> Array:
+        """Zero torque."""
+        return np.zeros_like(v)
+
+    def to_dict(self) -> dict[str, Any]:
+        """See :meth:`Disturbance.to_dict`."""
+        return {"kind": "none"}
+
+
+@dataclass(frozen=True)
+class SinusoidalDisturbance(Disturbance):
+    """τ_d,i = amplitude_i sin(frequency_i t + phase_i).
+
+    The paper's ``[2 sin(πt), 4 sin(πt)]`` is
+    ``SinusoidalDisturbance(amplitude=(2, 4), frequency=π)``.
+
+    Attributes:
+        amplitude: [N m], per joint.
+        frequency: Angular frequency [rad/s], scalar or per joint.
+        phase: [rad], scalar or per joint.
+    """
+
+    amplitude: Sequence[float] | Array
+    frequency: float | Sequence[float] | Array = np.pi
+    phase: float | Sequence[float] | Array = 0.0
+
+    def __post_init__(self) -> None:
+        amp = np.atleast_1d(np.asarray(self.amplitude, dtype=float))
+        object.__setattr__(self, "amplitude", as_joint_vector("amplitude", amp, amp.size))
+        object.__setattr__(self, "frequency", as_joint_vector("frequency", self.frequency, amp.size))
+        object.__setattr__(self, "phase", as_joint_vector("phase", self.phase, amp.size))
+
+    def __call__(self, t: float, q: Array, v: Array) -> Array:
+        """See :meth:`Disturbance.__call__`."""
+        return self.amplitude * np.sin(self.frequency * t + self.phase)
+
+    def check(self, nv: int) -> None:
+        """See :meth:`Disturbance.check`."""
+        if np.asarray(self.amplitude).size != nv:
+            raise ParameterError("disturbance amplitude", self.amplitude, f"length {nv}")
+
+    def to_dict(self) -> dict[str, Any]:
+        """See :meth:`Disturbance.to_dict`."""
+        return {
+            "kind": "sinusoid",
+            "amplitude": np.asarray(self.amplitude).tolist(),
+            "frequency": np.asarray(self.frequency).tolist(),
+            "phase": np.asarray(self.phase).tolist(),
+        }
+
+
+@dataclass(frozen=True)
+class CallableDisturbance(Disturbance):
+    """A user function ``f(t, q, q̇) -> τ_d``.
+
+    Attributes:
+        function: The user function.
+        label: Name shown in reports.
+    """
+
+    function: Callable[[float, Array, Array], Array]
+    label: str = "callable"
+
+    def __call__(self, t: float, q: Array, v: Array) -> Array:
+        """See :meth:`Disturbance.__call__`."""
+        return np.asarray(self.function(t, q, v), dtype=float)
+
+    def to_dict(self) -> dict[str, Any]:
+        """See :meth:`Disturbance.to_dict`."""
+        return {"kind": "callable", "function": self.label}
+
+
+@dataclass(frozen=True)
+class Friction:
+    """Joint friction F(q̇) = F_v ∘ q̇ + F_c ∘ tanh(q̇ / v_s) (SPEC S1).
+
+    Attributes:
+        viscous: F_v [N m s/rad], per joint.
+        coulomb: F_c [N m], per joint.
+        smoothing_velocity: v_s [rad/s] of the tanh Coulomb model (> 0).
+    """
+
+    viscous: Array
+    coulomb: Array
+    smoothing_velocity: float = 0.01
+
+    def __post_init__(self) -> None:
+        visc = np.atleast_1d(np.asarray(self.viscous, dtype=float))
+        object.__setattr__(self, "viscous", as_joint_vector("viscous", visc, visc.size))
+        object.__setattr__(self, "coulomb", as_joint_vector("coulomb", self.coulomb, visc.size))
+        if np.any(self.viscous < 0) or np.any(self.coulomb < 0):
+            raise ParameterError("friction coefficients", (self.viscous, self.coulomb), ">= 0")
+        if not (np.isfinite(self.smoothing_velocity) and self.smoothing_velocity > 0):
+            raise ParameterError("smoothing_velocity", self.smoothing_velocity, "> 0 [rad/s]")
+
+    @classmethod
+    def none(cls, nv: int) -> Friction:
+        """No friction (the paper scenario)."""
+        return cls(np.zeros(nv), np.zeros(nv))
+
+    @classmethod
+    def from_urdf(cls, robot: RobotModel, smoothing_velocity: float = 0.01) -> Friction:
+        """The URDF's ``<dynamics damping friction>`` values."""
+        return cls(robot.damping, robot.coulomb_friction, smoothing_velocity)
+
+    @property
+    def is_zero(self) -> bool:
+        """True when F ≡ 0 (lets the simulator skip it)."""
+        return not (np.any(self.viscous) or np.any(self.coulomb))
+
+    def __call__(self, v: Array) -> Array:
+        """F(q̇) [N m]."""
+        return self.viscous * v + self.coulomb * np.tanh(v / self.smoothing_velocity)
+
+    def to_dict(self) -> dict[str, Any]:
+        """A JSON-serialisable description."""
+        return {
+            "viscous": self.viscous.tolist(),
+            "coulomb": self.coulomb.tolist(),
+            "smoothing_velocity": self.smoothing_velocity,
+        }

@@ -1,0 +1,159 @@
+"""The pinftc exception tree.
+
+Every error pinftc raises on bad input derives from :class:`PinftcError`. Subclasses carry
+the offending value and, where there is a finite set of valid choices, list them, so a
+message alone tells a user what to change.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Sequence
+from typing import Any
+
+
+class PinftcError(Exception):
+    """Root of every error pinftc raises on purpose."""
+
+
+class ModelError(PinftcError):
+    """A robot model could not be loaded or is physically invalid."""
+
+
+class URDFParseError(ModelError):
+    """A URDF could not be parsed.
+
+    Attributes:
+        path: The URDF file.
+        reason: The parser's own message (captured from Pinocchio's C-level stderr).
+    """
+
+    def __init__(self, path: str, reason: str) -> None:
+        self.path = path
+        self.reason = reason.strip() or "the parser gave no reason"
+        super().__init__(f"cannot parse URDF {path!r}: {self.reason}")
+
+
+class InvalidInertiaError(ModelError):
+    """A link has a non-positive mass or a rotational inertia that is not PSD.
+
+    Attributes:
+        link: Name of the offending link (body).
+        reason: What is wrong with it.
+    """
+
+    def __init__(self, link: str, reason: str) -> None:
+        self.link = link
+        self.reason = reason
+        super().__init__(f"link {link!r}: {reason}")
+
+
+class ModelStructureError(ModelError):
+    """The model's kinematic structure is unsupported (floating base, branches...)."""
+
+
+class UnknownNameError(PinftcError, KeyError):
+    """A name (robot, joint, controller, experiment...) is not one of the valid choices.
+
+    Attributes:
+        kind: What was looked up ("robot", "joint", ...).
+        name: The unknown name.
+        choices: The valid names, sorted.
+    """
+
+    def __init__(self, kind: str, name: object, choices: Iterable[str]) -> None:
+        self.kind = kind
+        self.name = name
+        self.choices = sorted(choices)
+        super().__init__(kind, name)
+
+    def __str__(self) -> str:
+        valid = ", ".join(self.choices) if self.choices else "(none)"
+        return f"unknown {self.kind} {self.name!r}; valid choices: {valid}"
+
+
+class UnknownRobotError(UnknownNameError):
+    """A robot name is neither a shipped URDF nor an example-robot-data arm."""
+
+    def __init__(self, name: object, choices: Iterable[str]) -> None:
+        super().__init__("robot", name, choices)
+
+
+class UnknownJointError(UnknownNameError):
+    """A joint name is not in the model."""
+
+    def __init__(self, name: object, choices: Iterable[str]) -> None:
+        super().__init__("joint", name, choices)
+
+
+class UnknownControllerError(UnknownNameError):
+    """A controller name is not registered."""
+
+    def __init__(self, name: object, choices: Iterable[str]) -> None:
+        super().__init__("controller", name, choices)
+
+
+class ParameterError(PinftcError, ValueError):
+    """A parameter (gain, step, duration...) is out of its allowed range or badly shaped.
+
+    Attributes:
+        name: Parameter name.
+        value: The rejected value.
+        expected: Human-readable description of what is allowed.
+    """
+
+    def __init__(self, name: str, value: Any, expected: str) -> None:
+        self.name = name
+        self.value = value
+        self.expected = expected
+        super().__init__(f"{name} must be {expected}, got {_short(value)}")
+
+
+class GainError(ParameterError):
+    """A controller gain is out of range or has the wrong length."""
+
+
+class ScenarioError(PinftcError, ValueError):
+    """A scenario (object or file) is invalid; lists every problem found.
+
+    Attributes:
+        problems: One message per bad field, each prefixed with the field's path.
+        source: The scenario file, if any.
+    """
+
+    def __init__(self, problems: Sequence[str], source: str | None = None) -> None:
+        self.problems = list(problems)
+        self.source = source
+        where = f" in {source}" if source else ""
+        lines = "\n".join(f"  - {p}" for p in self.problems)
+        super().__init__(f"{len(self.problems)} problem(s){where}:\n{lines}")
+
+
+class DivergenceError(PinftcError):
+    """The simulation diverged (non-finite state or a user bound exceeded).
+
+    Attributes:
+        time: Simulation time of the first bad sample [s].
+        joint: Name of the first offending joint.
+        reason: What was exceeded.
+        result: The :class:`pinftc.Result` simulated up to (and excluding) the bad sample.
+    """
+
+    def __init__(self, time: float, joint: str, reason: str, result: Any) -> None:
+        self.time = time
+        self.joint = joint
+        self.reason = reason
+        self.result = result
+        super().__init__(f"simulation diverged at t = {time:.6g} s on joint {joint!r}: {reason}")
+
+
+class OutputError(PinftcError, OSError):
+    """An output folder exists and is not empty, or cannot be written."""
+
+
+def _short(value: Any, limit: int = 80) -> str:
+    text = repr(value)
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+class PinftcWarning(UserWarning):
+    """A value is accepted but outside the range the theory covers, or may surprise."""

@@ -1,0 +1,166 @@
+"""Reference trajectories q_d(t), q̇_d(t), q̈_d(t), given analytically (SPEC S4).
+
+References are expressed in joint angles/positions (length nv). For joints whose
+configuration is not an angle (continuous joints, nq = 2) the simulator maps q_d to a
+configuration with ``RobotModel.configuration`` and errors use ``pinocchio.difference``.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from pinftc._validation import as_joint_vector, check_finite
+from pinftc.errors import ParameterError
+
+__all__ = [
+    "CallableReference",
+    "MinimumJerkReference",
+    "Reference",
+    "SinusoidalReference",
+]
+
+Array = np.ndarray
+
+
+class Reference(ABC):
+    """A desired joint trajectory, analytic in t."""
+
+    n: int
+    """Number of joints."""
+
+    @abstractmethod
+    def __call__(self, t: float) -> tuple[Array, Array, Array]:
+        """Desired position [rad], velocity [rad/s] and acceleration [rad/s²] at ``t`` [s]."""
+
+    @abstractmethod
+    def to_dict(self) -> dict[str, Any]:
+        """A JSON-serialisable description."""
+
+
+@dataclass(frozen=True)
+class SinusoidalReference(Reference):
+    """q_d,i(t) = offset_i + amplitude_i sin(frequency_i t + phase_i).
+
+    The paper's reference ``q_d = [sin 2t, cos 3t]`` is
+    ``SinusoidalReference(amplitude=[1, 1], frequency=[2, 3], phase=[0, π/2])``.
+
+    Attributes:
+        amplitude: [rad], per joint.
+        frequency: Angular frequency [rad/s], per joint.
+        phase: [rad], per joint.
+        offset: Centre posture [rad], per joint.
+    """
+
+    amplitude: Array
+    frequency: Array
+    phase: Array = field(default_factory=lambda: np.zeros(1))
+    offset: Array = field(default_factory=lambda: np.zeros(1))
+
+    def __post_init__(self) -> None:
+        amp = np.atleast_1d(np.asarray(self.amplitude, dtype=float))
+        n = amp.size
+        object.__setattr__(self, "amplitude", as_joint_vector("amplitude", amp, n))
+        for name in ("frequency", "phase", "offset"):
+            object.__setattr__(self, name, as_joint_vector(name, getattr(self, name), n))
+        object.__setattr__(self, "n", n)
+
+    def __call__(self, t: float) -> tuple[Array, Array, Array]:
+        """See :meth:`Reference.__call__`."""
+        arg = self.frequency * t + self.phase
+        s = np.sin(arg)
+        c = np.cos(arg)
+        w = self.frequency
+        return self.offset + self.amplitude * s, self.amplitude * w * c, -self.amplitude * w * w * s
+
+    def to_dict(self) -> dict[str, Any]:
+        """See :meth:`Reference.to_dict`."""
+        return {
+            "kind": "sinusoid",
+            "amplitude": self.amplitude.tolist(),
+            "frequency": self.frequency.tolist(),
+            "phase": self.phase.tolist(),
+            "offset": self.offset.tolist(),
+        }
+
+
+@dataclass(frozen=True)
+class MinimumJerkReference(Reference):
+    """Minimum-jerk point-to-point motion from ``start`` to ``goal``.
+
+    q_d = start + (goal − start) p(τ), τ = (t − t_start)/duration clipped to [0, 1],
+    p(τ) = 10τ³ − 15τ⁴ + 6τ⁵: zero velocity and acceleration at both ends.
+
+    Attributes:
+        start: Initial posture [rad].
+        goal: Final posture [rad].
+        duration: Motion time [s] (> 0).
+        t_start: Start time [s].
+    """
+
+    start: Array
+    goal: Array
+    duration: float
+    t_start: float = 0.0
+
+    def __post_init__(self) -> None:
+        start = np.atleast_1d(np.asarray(self.start, dtype=float))
+        n = start.size
+        object.__setattr__(self, "start", as_joint_vector("start", start, n))
+        object.__setattr__(self, "goal", as_joint_vector("goal", self.goal, n))
+        if not (np.isfinite(self.duration) and self.duration > 0):
+            raise ParameterError("duration", self.duration, "a finite number > 0 [s]")
+        check_finite("t_start", self.t_start)
+        object.__setattr__(self, "n", n)
+
+    def __call__(self, t: float) -> tuple[Array, Array, Array]:
+        """See :meth:`Reference.__call__`."""
+        tau = min(max((t - self.t_start) / self.duration, 0.0), 1.0)
+        p = tau**3 * (10 - 15 * tau + 6 * tau**2)
+        inside = 0.0 < tau < 1.0
+        dp = 30 * tau**2 * (1 - tau) ** 2 / self.duration if inside else 0.0
+        ddp = 60 * tau * (1 - tau) * (1 - 2 * tau) / self.duration**2 if inside else 0.0
+        delta = self.goal - self.start
+        return self.start + delta * p, delta * dp, delta * ddp
+
+    def to_dict(self) -> dict[str, Any]:
+        """See :meth:`Reference.to_dict`."""
+        return {
+            "kind": "min_jerk",
+            "start": self.start.tolist(),
+            "goal": self.goal.tolist(),
+            "duration": self.duration,
+            "t_start": self.t_start,
+        }
+
+
+@dataclass(frozen=True)
+class CallableReference(Reference):
+    """A user function ``f(t) -> (q_d, q̇_d, q̈_d)``.
+
+    Attributes:
+        function: The user function.
+        n: Number of joints.
+        label: Name shown in reports (e.g. its import path).
+    """
+
+    function: Callable[[float], tuple[Array, Array, Array]]
+    n: int
+    label: str = "callable"
+
+    def __call__(self, t: float) -> tuple[Array, Array, Array]:
+        """See :meth:`Reference.__call__`."""
+        qd, vd, ad = self.function(t)
+        return (
+            np.asarray(qd, dtype=float),
+            np.asarray(vd, dtype=float),
+            np.asarray(ad, dtype=float),
+        )
+
+    def to_dict(self) -> dict[str, Any]:
+        """See :meth:`Reference.to_dict`."""
+        return {"kind": "callable", "function": self.label, "n": self.n}

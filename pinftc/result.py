@@ -1,0 +1,214 @@
+"""Simulation results: sampled arrays, metrics, and atomic save/load (.npz + .json)."""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import json
+import math
+import os
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from pinftc.errors import OutputError, UnknownNameError
+from pinftc.metrics import Metrics, MetricsConfig, compute_metrics
+
+__all__ = ["Result", "atomic_write_bytes", "atomic_write_text"]
+
+Array = np.ndarray
+
+_ARRAYS = (
+    "t",
+    "q",
+    "v",
+    "a",
+    "q_ref",
+    "v_ref",
+    "a_ref",
+    "tau",
+    "tau_applied",
+    "saturated",
+    "e1",
+    "e2",
+    "controller_state",
+)
+
+
+@dataclass
+class Result:
+    """One run, one row per stored sample (every integration step, plus t = 0).
+
+    Attributes:
+        t: Times [s], (N,).
+        q: Configurations, (N, nq).
+        v: Velocities [rad/s], (N, nv).
+        a: Accelerations q̈ from the plant [rad/s²], (N, nv).
+        q_ref, v_ref, a_ref: Reference (joint angles), (N, nv).
+        tau: Commanded torque τ [N m], (N, nv).
+        tau_applied: Torque reaching the joints, after saturation and fault (S2), (N, nv).
+        saturated: Whether each joint's command was clipped, (N, nv).
+        e1: Position error q ⊖ q_d [rad], (N, nv).
+        e2: Velocity error [rad/s], (N, nv).
+        controller_state: z, (N, n_states).
+        internals: Controller diagnostics by name (σ, s...), each (N, nv).
+        state_layout: Named blocks of ``controller_state`` as (start, stop).
+        joint_names: Joint names, in velocity order.
+        controller: Controller description (name, label, gains).
+        scenario: The resolved scenario (``Scenario.to_dict()``).
+        fault_onset: First fault onset [s] (inf if none).
+        status: ``"completed"`` or ``"diverged"``.
+        message: Why a run stopped early (empty otherwise).
+    """
+
+    t: Array
+    q: Array
+    v: Array
+    a: Array
+    q_ref: Array
+    v_ref: Array
+    a_ref: Array
+    tau: Array
+    tau_applied: Array
+    saturated: Array
+    e1: Array
+    e2: Array
+    controller_state: Array
+    internals: dict[str, Array] = field(default_factory=dict)
+    state_layout: dict[str, tuple[int, int]] = field(default_factory=dict)
+    joint_names: tuple[str, ...] = ()
+    controller: dict[str, Any] = field(default_factory=dict)
+    scenario: dict[str, Any] = field(default_factory=dict)
+    fault_onset: float = math.inf
+    status: str = "completed"
+    message: str = ""
+
+    def __len__(self) -> int:
+        return int(self.t.size)
+
+    def state(self, name: str) -> Array:
+        """A named block of the controller state, e.g. ``result.state("rho_hat")``.
+
+        Raises:
+            KeyError: unknown block (lists the valid ones).
+        """
+        if name not in self.state_layout:
+            raise UnknownNameError("controller state", name, self.state_layout)
+        start, stop = self.state_layout[name]
+        return self.controller_state[:, start:stop]
+
+    @property
+    def rho_hat(self) -> Array:
+        """ρ̂ (AFTSMC), shape (N,)."""
+        return self.state("rho_hat")[:, 0]
+
+    @property
+    def u_sw(self) -> Array:
+        """u_sw (AFTSMC), shape (N, nv)."""
+        return self.state("u_sw")
+
+    def metrics(self, config: MetricsConfig | None = None) -> Metrics:
+        """SPEC section 8 metrics; parameters default to the scenario's."""
+        if config is None:
+            params = self.scenario.get("metrics") or {}
+            config = MetricsConfig(**params) if params else MetricsConfig()
+        return compute_metrics(
+            self.t,
+            self.e1,
+            self.e2,
+            self.tau,
+            fault_onset=self.fault_onset,
+            saturated=self.saturated,
+            config=config,
+        )
+
+    # ------------------------------------------------------------------ persistence
+    def arrays(self) -> dict[str, Array]:
+        """Every array, internals prefixed ``internal_``."""
+        out = {name: getattr(self, name) for name in _ARRAYS}
+        out.update({f"internal_{k}": v for k, v in self.internals.items()})
+        return out
+
+    def metadata(self) -> dict[str, Any]:
+        """Everything but the arrays, JSON-serialisable, metrics included."""
+        return {
+            "joint_names": list(self.joint_names),
+            "controller": self.controller,
+            "scenario": self.scenario,
+            "fault_onset": None if math.isinf(self.fault_onset) else self.fault_onset,
+            "status": self.status,
+            "message": self.message,
+            "state_layout": {k: list(v) for k, v in self.state_layout.items()},
+            "metrics": self.metrics().to_dict(),
+        }
+
+    def save(self, path: str | os.PathLike[str]) -> tuple[Path, Path]:
+        """Write ``<path>.npz`` (arrays) and ``<path>.json`` (metrics, scenario) atomically.
+
+        Returns:
+            The two paths written.
+
+        Raises:
+            OutputError: the folder cannot be written.
+        """
+        base = Path(path)
+        if base.suffix in (".npz", ".json"):
+            base = base.with_suffix("")
+        npz, meta = base.with_suffix(".npz"), base.with_suffix(".json")
+        buf = io.BytesIO()
+        np.savez_compressed(buf, **self.arrays())
+        atomic_write_bytes(npz, buf.getvalue())
+        atomic_write_text(meta, json.dumps(self.metadata(), indent=2, allow_nan=False) + "\n")
+        return npz, meta
+
+    @classmethod
+    def load(cls, path: str | os.PathLike[str]) -> Result:
+        """Read a result written by :meth:`save` (give either file or the common stem)."""
+        base = Path(path)
+        if base.suffix in (".npz", ".json"):
+            base = base.with_suffix("")
+        with np.load(base.with_suffix(".npz")) as data:
+            arrays = {k: np.array(data[k]) for k in data.files}
+        meta: dict[str, Any] = {}
+        meta_path = base.with_suffix(".json")
+        if meta_path.is_file():
+            meta = json.loads(meta_path.read_text())
+        internals = {k[len("internal_") :]: v for k, v in arrays.items() if k.startswith("internal_")}
+        onset = meta.get("fault_onset")
+        return cls(
+            **{name: arrays[name] for name in _ARRAYS},
+            internals=internals,
+            state_layout={k: (int(v[0]), int(v[1])) for k, v in meta.get("state_layout", {}).items()},
+            joint_names=tuple(meta.get("joint_names", ())),
+            controller=meta.get("controller", {}),
+            scenario=meta.get("scenario", {}),
+            fault_onset=math.inf if onset is None else float(onset),
+            status=meta.get("status", "completed"),
+            message=meta.get("message", ""),
+        )
+
+
+def atomic_write_bytes(path: Path, payload: bytes) -> None:
+    """Write ``payload`` to ``path`` through a temporary file and an atomic rename."""
+    path = Path(path)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
+    except OSError as exc:
+        raise OutputError(f"cannot write {path}: {exc.strerror or exc}") from None
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(payload)
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise
+
+
+def atomic_write_text(path: Path, text: str) -> None:
+    """Text variant of :func:`atomic_write_bytes` (UTF-8)."""
+    atomic_write_bytes(path, text.encode("utf-8"))

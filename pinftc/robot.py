@@ -1,0 +1,558 @@
+"""Robot models: any URDF through Pinocchio, plus the plant-vs-nominal split (SPEC S1).
+
+A :class:`RobotModel` wraps a ``pinocchio.Model`` of a fixed-base serial arm together with
+where it came from (URDF path, package dirs, locked joints), so the same arm can be rebuilt
+with other inertias (the controller's *nominal* model) or with its visual geometry (the
+viewer). :func:`load_robot` accepts a URDF path, a shipped URDF name (``"two_link"``) or an
+example-robot-data arm name (``"panda"``, ``"ur5"``, ...).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import importlib.metadata
+import os
+import tempfile
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass, field
+from functools import cached_property
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+
+from pinftc.errors import (
+    InvalidInertiaError,
+    ModelError,
+    ModelStructureError,
+    ParameterError,
+    UnknownJointError,
+    UnknownRobotError,
+    URDFParseError,
+)
+
+__all__ = [
+    "EXAMPLE_ROBOTS",
+    "SHIPPED_ROBOTS",
+    "RobotModel",
+    "RobotSpec",
+    "example_robot_data_share",
+    "load_robot",
+    "package_dirs_for",
+    "robot_names",
+]
+
+STANDARD_GRAVITY = 9.81
+"""Gravity used for robots that declare none [m/s²]."""
+
+
+@dataclass(frozen=True)
+class RobotSpec:
+    """Where a named robot's URDF lives and how to make it an arm.
+
+    Attributes:
+        urdf: Path relative to its root (example-robot-data's ``robots`` folder, or the
+            shipped ``urdf`` folder).
+        locked_joints: Joints to lock (gripper fingers), at their neutral position.
+        gravity: Gravity magnitude [m/s²] this robot is meant to be simulated with.
+        shipped: True for URDFs shipped with pinftc, False for example-robot-data.
+    """
+
+    urdf: str
+    locked_joints: tuple[str, ...] = ()
+    gravity: float = STANDARD_GRAVITY
+    shipped: bool = False
+
+
+SHIPPED_ROBOTS: dict[str, RobotSpec] = {
+    # Paper Table 1: g = 9.8 m/s².
+    "two_link": RobotSpec("two_link.urdf", gravity=9.8, shipped=True),
+}
+
+EXAMPLE_ROBOTS: dict[str, RobotSpec] = {
+    "panda": RobotSpec(
+        "panda_description/urdf/panda.urdf", ("panda_finger_joint1", "panda_finger_joint2")
+    ),
+    "ur3": RobotSpec("ur_description/urdf/ur3_robot.urdf"),
+    "ur5": RobotSpec("ur_description/urdf/ur5_robot.urdf"),
+    "ur10": RobotSpec("ur_description/urdf/ur10_robot.urdf"),
+    "kinova": RobotSpec("kinova_description/robots/kinova.urdf"),
+    "z1": RobotSpec("z1_description/urdf/z1.urdf", ("jointGripper",)),
+    "so100": RobotSpec("so_arm_description/urdf/so100.urdf", ("gripper",)),
+    "so101": RobotSpec("so_arm_description/urdf/so101.urdf", ("gripper",)),
+    "xarm7": RobotSpec("xarm_description/urdf/xarm7.urdf"),
+    "double_pendulum": RobotSpec("double_pendulum_description/urdf/double_pendulum.urdf"),
+}
+
+# Joint types whose configuration space is R (integrate is q + v dt).
+_EUCLIDEAN_JOINTS = frozenset(
+    {
+        "JointModelRX",
+        "JointModelRY",
+        "JointModelRZ",
+        "JointModelRevoluteUnaligned",
+        "JointModelPX",
+        "JointModelPY",
+        "JointModelPZ",
+        "JointModelPrismaticUnaligned",
+    }
+)
+_SUPPORTED_JOINTS = _EUCLIDEAN_JOINTS | {
+    "JointModelRUBX",
+    "JointModelRUBY",
+    "JointModelRUBZ",
+    "JointModelRevoluteUnboundedUnaligned",
+}
+
+
+def robot_names() -> list[str]:
+    """All robot names :func:`load_robot` accepts, sorted."""
+    return sorted({*SHIPPED_ROBOTS, *EXAMPLE_ROBOTS})
+
+
+def example_robot_data_share() -> Path | None:
+    """The ``share`` folder of the example-robot-data wheel, or None if it is not installed.
+
+    example-robot-data 6.x ships data only (no Python module); its files live under
+    ``cmeel.prefix/share``. That folder is a valid Pinocchio ``package_dirs`` entry.
+    """
+    try:
+        dist = importlib.metadata.distribution("example-robot-data")
+    except importlib.metadata.PackageNotFoundError:
+        return None
+    share = Path(str(dist.locate_file("cmeel.prefix/share")))
+    return share if share.is_dir() else None
+
+
+def _shipped_urdf_dir() -> Path:
+    """The folder holding pinftc's own URDFs: package data, or the repository's ``urdf/``."""
+    packaged = Path(str(resources.files("pinftc"))) / "_urdf"
+    if packaged.is_dir():
+        return packaged
+    return Path(__file__).resolve().parent.parent / "urdf"
+
+
+def package_dirs_for(urdf_path: Path, extra: Sequence[str | os.PathLike[str]] = ()) -> list[str]:
+    """Package dirs to resolve ``package://`` URIs, in search order.
+
+    User-given dirs first, then ``ROS_PACKAGE_PATH``, then example-robot-data's share
+    folder and its ``robots`` folder, then the URDF's own grandparent folder (the usual
+    ``<pkg>/urdf/robot.urdf`` layout).
+    """
+    dirs: list[str] = [str(Path(d)) for d in extra]
+    dirs += [d for d in os.environ.get("ROS_PACKAGE_PATH", "").split(os.pathsep) if d]
+    share = example_robot_data_share()
+    if share is not None:
+        dirs += [str(share), str(share / "example-robot-data" / "robots")]
+    dirs.append(str(urdf_path.resolve().parent.parent))
+    seen: set[str] = set()
+    return [d for d in dirs if not (d in seen or seen.add(d))]
+
+
+@contextlib.contextmanager
+def _captured_stderr() -> Iterator[list[str]]:
+    """Capture C-level stderr (file descriptor 2), where urdfdom prints its reasons."""
+    out: list[str] = []
+    with tempfile.TemporaryFile(mode="w+b") as tmp:
+        try:
+            fd = 2
+            saved = os.dup(fd)
+        except OSError:  # no usable fd 2 (embedded interpreters): nothing to capture
+            yield out
+            return
+        try:
+            os.dup2(tmp.fileno(), fd)
+            yield out
+        finally:
+            os.dup2(saved, fd)
+            os.close(saved)
+            tmp.seek(0)
+            out.append(tmp.read().decode("utf-8", errors="replace"))
+
+
+def _parse_reason(stderr_text: str) -> str:
+    lines = [ln.strip() for ln in stderr_text.splitlines() if ln.strip()]
+    reasons = [ln.removeprefix("Error:").strip() for ln in lines if not ln.startswith("at line")]
+    return "; ".join(reasons)
+
+
+def _build_model(urdf_path: Path) -> pin.Model:
+    if not urdf_path.is_file():
+        raise URDFParseError(str(urdf_path), "file does not exist")
+    with _captured_stderr() as err:
+        try:
+            model = pin.buildModelFromUrdf(str(urdf_path))
+        except (ValueError, RuntimeError) as exc:
+            failure: Exception | None = exc
+        else:
+            failure = None
+    if failure is not None:
+        reason = _parse_reason(err[0] if err else "") or str(failure)
+        raise URDFParseError(str(urdf_path), reason) from None
+    return model
+
+
+def _resolve_source(source: str | os.PathLike[str]) -> tuple[Path, RobotSpec | None, str]:
+    text = os.fspath(source)
+    if text in SHIPPED_ROBOTS:
+        spec = SHIPPED_ROBOTS[text]
+        return _shipped_urdf_dir() / spec.urdf, spec, text
+    if text in EXAMPLE_ROBOTS:
+        spec = EXAMPLE_ROBOTS[text]
+        share = example_robot_data_share()
+        if share is None:
+            raise ModelError(
+                f"robot {text!r} comes from example-robot-data, which is not installed "
+                "(pip install example-robot-data)"
+            )
+        return share / "example-robot-data" / "robots" / spec.urdf, spec, text
+    path = Path(text).expanduser()
+    if path.suffix.lower() == ".urdf" or os.sep in text or "/" in text:
+        if not path.is_file():
+            raise URDFParseError(str(path), "file does not exist")
+        return path, None, path.stem
+    raise UnknownRobotError(text, robot_names())
+
+
+def _validate_structure(model: pin.Model, name: str) -> None:
+    for j in range(1, model.njoints):
+        kind = model.joints[j].shortname()
+        if kind == "JointModelFreeFlyer":
+            raise ModelStructureError(
+                f"{name}: joint {model.names[j]!r} is a floating base; pinftc needs a "
+                "fixed-base serial arm"
+            )
+        if kind not in _SUPPORTED_JOINTS:
+            raise ModelStructureError(
+                f"{name}: joint {model.names[j]!r} has unsupported type {kind}; "
+                "pinftc supports 1-dof revolute, continuous and prismatic joints"
+            )
+        if model.parents[j] != j - 1:
+            children = [model.names[c] for c in range(1, model.njoints) if model.parents[c] == j - 1]
+            raise ModelStructureError(
+                f"{name}: the model is branched: joint {model.names[j]!r} hangs from "
+                f"{model.names[model.parents[j]]!r}, not from the previous joint "
+                f"{model.names[j - 1]!r} (siblings: {children}); pinftc needs a serial arm: "
+                "lock the branch's joints (locked_joints=...)"
+            )
+    if model.nv == 0:
+        raise ModelStructureError(f"{name}: the model has no actuated joint")
+
+
+def _validate_inertias(model: pin.Model, name: str) -> None:
+    for j in range(1, model.njoints):
+        inertia = model.inertias[j]
+        link = _body_name(model, j)
+        mass = float(inertia.mass)
+        if not np.isfinite(mass) or mass <= 0.0:
+            raise InvalidInertiaError(link, f"mass must be > 0 kg, got {mass!r} (robot {name})")
+        rot = np.asarray(inertia.inertia)
+        if not np.all(np.isfinite(rot)):
+            raise InvalidInertiaError(link, f"rotational inertia is not finite (robot {name})")
+        eig = np.linalg.eigvalsh(0.5 * (rot + rot.T))
+        tol = 1e-12 * max(1.0, float(np.max(np.abs(eig))))
+        if eig[0] < -tol:
+            raise InvalidInertiaError(
+                link,
+                f"rotational inertia is not positive semi-definite (eigenvalues "
+                f"{np.array2string(eig, precision=4)} kg m²) (robot {name})",
+            )
+        # Physical consistency (triangle inequality of principal moments).
+        if eig[0] + eig[1] < eig[2] - tol or eig.sum() < 0:
+            raise InvalidInertiaError(
+                link,
+                f"principal moments {np.array2string(eig, precision=4)} kg m² violate the "
+                f"triangle inequality (robot {name})",
+            )
+
+
+def _body_name(model: pin.Model, joint_id: int) -> str:
+    """The URDF link moved by a joint (first body frame attached to it)."""
+    for frame in model.frames:
+        if frame.parentJoint == joint_id and frame.type == pin.FrameType.BODY:
+            return str(frame.name)
+    return str(model.names[joint_id])
+
+
+def _validate_dynamics(model: pin.Model, name: str) -> None:
+    data = model.createData()
+    q = pin.neutral(model)
+    v = np.zeros(model.nv)
+    try:
+        a = pin.aba(model, data, q, v, np.zeros(model.nv))
+        mass_matrix = pin.crba(model, data, q)
+    except (RuntimeError, ValueError) as exc:
+        raise ModelError(f"{name}: forward dynamics failed at the neutral configuration: {exc}")
+    bad = np.flatnonzero(~np.isfinite(a))
+    if bad.size:
+        joint = _joint_of_velocity_index(model, int(bad[0]))
+        raise InvalidInertiaError(
+            _body_name(model, joint),
+            f"forward dynamics are not finite at the neutral configuration (joint "
+            f"{model.names[joint]!r}; robot {name})",
+        )
+    mass_matrix = np.triu(mass_matrix) + np.triu(mass_matrix, 1).T
+    if np.linalg.eigvalsh(mass_matrix)[0] <= 0.0:
+        raise ModelError(f"{name}: the joint-space mass matrix is not positive definite")
+
+
+def _joint_of_velocity_index(model: pin.Model, index: int) -> int:
+    for j in range(1, model.njoints):
+        if model.idx_vs[j] <= index < model.idx_vs[j] + model.nvs[j]:
+            return j
+    return model.njoints - 1
+
+
+@dataclass(frozen=True, eq=False)
+class RobotModel:
+    """A fixed-base serial arm: a Pinocchio model plus where it came from.
+
+    Build one with :func:`load_robot`. Instances are immutable; :meth:`scaled` and
+    :meth:`with_inertias_from` return new models for the controller's nominal dynamics.
+
+    Attributes:
+        model: The Pinocchio model (gravity already set).
+        name: Short name (registry name or URDF stem).
+        urdf_path: The URDF the model was built from.
+        package_dirs: Where ``package://`` URIs are resolved.
+        locked_joints: Joints removed with ``buildReducedModel``.
+        inertia_scale: Factor applied to every link's mass and rotational inertia.
+    """
+
+    model: pin.Model
+    name: str
+    urdf_path: Path
+    package_dirs: tuple[str, ...] = ()
+    locked_joints: tuple[str, ...] = ()
+    inertia_scale: float = 1.0
+    _reference_q: np.ndarray | None = field(default=None, repr=False)
+
+    @property
+    def nq(self) -> int:
+        """Configuration dimension."""
+        return int(self.model.nq)
+
+    @property
+    def nv(self) -> int:
+        """Velocity (and torque) dimension: the number of actuated joints."""
+        return int(self.model.nv)
+
+    @property
+    def gravity(self) -> float:
+        """Gravity magnitude [m/s²]."""
+        return float(np.linalg.norm(self.model.gravity.linear))
+
+    @cached_property
+    def joint_names(self) -> tuple[str, ...]:
+        """Actuated joint names, in velocity order."""
+        return tuple(str(self.model.names[j]) for j in range(1, self.model.njoints))
+
+    @cached_property
+    def link_names(self) -> tuple[str, ...]:
+        """The link each joint moves, in velocity order."""
+        return tuple(_body_name(self.model, j) for j in range(1, self.model.njoints))
+
+    @cached_property
+    def is_euclidean(self) -> bool:
+        """True when every joint's configuration space is R (so q ⊕ v = q + v)."""
+        return all(
+            self.model.joints[j].shortname() in _EUCLIDEAN_JOINTS
+            for j in range(1, self.model.njoints)
+        )
+
+    @property
+    def effort_limit(self) -> np.ndarray:
+        """URDF effort limits [N m or N], one per joint (0 or inf means none)."""
+        return np.array(self.model.effortLimit, dtype=float)
+
+    @property
+    def velocity_limit(self) -> np.ndarray:
+        """URDF velocity limits [rad/s or m/s]."""
+        return np.array(self.model.velocityLimit, dtype=float)
+
+    @property
+    def lower_position_limit(self) -> np.ndarray:
+        """Lower configuration limits (length nq)."""
+        return np.array(self.model.lowerPositionLimit, dtype=float)
+
+    @property
+    def upper_position_limit(self) -> np.ndarray:
+        """Upper configuration limits (length nq)."""
+        return np.array(self.model.upperPositionLimit, dtype=float)
+
+    @property
+    def damping(self) -> np.ndarray:
+        """URDF ``<dynamics damping>`` viscous coefficients [N m s/rad]."""
+        return np.array(self.model.damping, dtype=float)
+
+    @property
+    def coulomb_friction(self) -> np.ndarray:
+        """URDF ``<dynamics friction>`` Coulomb coefficients [N m]."""
+        return np.array(self.model.friction, dtype=float)
+
+    def neutral(self) -> np.ndarray:
+        """The neutral configuration (length nq)."""
+        return np.array(pin.neutral(self.model))
+
+    def joint_index(self, joint: str | int) -> int:
+        """Velocity index of a joint given by name or index.
+
+        Raises:
+            UnknownJointError: the name is not an actuated joint; lists the joints.
+        """
+        if isinstance(joint, (int, np.integer)):
+            if not 0 <= int(joint) < self.nv:
+                raise UnknownJointError(joint, self.joint_names)
+            return int(joint)
+        try:
+            return self.joint_names.index(joint)
+        except ValueError:
+            raise UnknownJointError(joint, self.joint_names) from None
+
+    def configuration(self, angles: np.ndarray | Sequence[float]) -> np.ndarray:
+        """Configuration q (length nq) whose joint angles/positions are ``angles`` (length nv).
+
+        For continuous joints (nq = 2 per joint) the angle θ becomes (cos θ, sin θ); this is
+        ``integrate(neutral, angles)`` since every supported joint is 1-dof.
+        """
+        angles = np.asarray(angles, dtype=float)
+        if angles.shape != (self.nv,):
+            raise ParameterError("angles", angles, f"an array of shape ({self.nv},)")
+        if self.is_euclidean:
+            return angles.copy()
+        return np.array(pin.integrate(self.model, pin.neutral(self.model), angles))
+
+    def angles(self, q: np.ndarray) -> np.ndarray:
+        """Joint angles/positions (length nv) of configuration ``q``: ``difference(neutral, q)``."""
+        if self.is_euclidean:
+            return np.array(q, dtype=float)
+        return np.array(pin.difference(self.model, pin.neutral(self.model), q))
+
+    def scaled(self, factor: float) -> RobotModel:
+        """The same arm with every link's mass and rotational inertia times ``factor``.
+
+        This is the paper's nominal model (SPEC S1, "Model uncertainty": 0.98).
+
+        Raises:
+            ParameterError: ``factor`` is not a finite positive number.
+        """
+        if not (np.isfinite(factor) and factor > 0):
+            raise ParameterError("inertia scale", factor, "a finite number > 0")
+        model = self.model.copy()
+        for j in range(1, model.njoints):
+            inertia = model.inertias[j]
+            model.inertias[j] = pin.Inertia(
+                float(inertia.mass) * factor, np.array(inertia.lever), np.array(inertia.inertia) * factor
+            )
+        return RobotModel(
+            model=model,
+            name=self.name,
+            urdf_path=self.urdf_path,
+            package_dirs=self.package_dirs,
+            locked_joints=self.locked_joints,
+            inertia_scale=self.inertia_scale * factor,
+            _reference_q=self._reference_q,
+        )
+
+    def with_inertias_from(self, other: RobotModel) -> RobotModel:
+        """This arm's kinematics with ``other``'s link inertias (a second URDF as nominal).
+
+        Raises:
+            ModelStructureError: ``other`` has different joints.
+        """
+        if other.joint_names != self.joint_names or other.nq != self.nq:
+            raise ModelStructureError(
+                f"nominal model {other.name!r} has joints {list(other.joint_names)}, "
+                f"expected the plant's {list(self.joint_names)}"
+            )
+        return other
+
+    def load_geometry(self, kind: str = "visual") -> pin.GeometryModel:
+        """Load the visual or collision geometry (meshes resolved through package dirs).
+
+        Args:
+            kind: ``"visual"`` or ``"collision"``.
+        """
+        geom_type = {"visual": pin.GeometryType.VISUAL, "collision": pin.GeometryType.COLLISION}
+        if kind not in geom_type:
+            raise ParameterError("geometry kind", kind, "'visual' or 'collision'")
+        full = _build_model(self.urdf_path)
+        with _captured_stderr() as err:
+            try:
+                geom = pin.buildGeomFromUrdf(
+                    full, str(self.urdf_path), geom_type[kind], package_dirs=list(self.package_dirs)
+                )
+            except (ValueError, RuntimeError) as exc:
+                failure: Exception | None = exc
+            else:
+                failure = None
+        if failure is not None:
+            reason = _parse_reason(err[0] if err else "") or str(failure)
+            raise ModelError(f"cannot load {kind} geometry of {self.name}: {reason}") from None
+        if self.locked_joints:
+            ids = [full.getJointId(n) for n in self.locked_joints]
+            q_ref = self._reference_q if self._reference_q is not None else pin.neutral(full)
+            _, geom = pin.buildReducedModel(full, geom, ids, q_ref)
+        return geom
+
+
+def load_robot(
+    source: str | os.PathLike[str],
+    *,
+    package_dirs: Sequence[str | os.PathLike[str]] = (),
+    locked_joints: Sequence[str] | None = None,
+    gravity: float | None = None,
+    validate: bool = True,
+) -> RobotModel:
+    """Load a fixed-base serial arm.
+
+    Args:
+        source: A URDF path, a shipped URDF name (``"two_link"``) or an example-robot-data
+            arm (see :func:`robot_names`).
+        package_dirs: Extra folders for ``package://`` URIs (searched first).
+        locked_joints: Joints to lock at their neutral position. For named robots the
+            default locks the gripper (e.g. panda's fingers, giving 7 dof).
+        gravity: Gravity magnitude [m/s²], acting along −z. Default: the robot's own
+            (9.8 for ``two_link``, paper Table 1), else 9.81.
+        validate: Check masses, inertias, structure and forward dynamics.
+
+    Returns:
+        The robot model.
+
+    Raises:
+        UnknownRobotError: ``source`` is neither a path nor a known name.
+        URDFParseError: the URDF is missing or malformed (with the parser's reason).
+        UnknownJointError: a joint to lock does not exist (lists the joints).
+        InvalidInertiaError: a link has a non-positive mass or invalid inertia.
+        ModelStructureError: floating base, branches or unsupported joints.
+    """
+    urdf_path, spec, name = _resolve_source(source)
+    full = _build_model(urdf_path)
+    if locked_joints is None:
+        locked_joints = spec.locked_joints if spec is not None else ()
+    locked = tuple(locked_joints)
+    all_joints = [str(full.names[j]) for j in range(1, full.njoints)]
+    for joint in locked:
+        if joint not in all_joints:
+            raise UnknownJointError(joint, all_joints)
+    q_ref = pin.neutral(full)
+    model = (
+        pin.buildReducedModel(full, [full.getJointId(j) for j in locked], q_ref) if locked else full
+    )
+    g = gravity if gravity is not None else (spec.gravity if spec else STANDARD_GRAVITY)
+    if not (np.isfinite(g) and g >= 0):
+        raise ParameterError("gravity", g, "a finite number >= 0 [m/s²]")
+    model.gravity.linear = np.array([0.0, 0.0, -float(g)])
+    if validate:
+        _validate_structure(model, name)
+        _validate_inertias(model, name)
+        _validate_dynamics(model, name)
+    return RobotModel(
+        model=model,
+        name=name,
+        urdf_path=urdf_path.resolve(),
+        package_dirs=tuple(package_dirs_for(urdf_path, package_dirs)),
+        locked_joints=locked,
+        _reference_q=np.array(q_ref),
+    )

@@ -1,0 +1,261 @@
+"""A scenario: everything about a run except the controller (SPEC sections 1, 7, 8).
+
+Plant and nominal models, reference, initial state, faults, disturbance, friction,
+duration, integrator and step, continuous or sampled mode, saturation and metric
+parameters. :func:`paper_scenario` builds the paper's experiment.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any, Literal
+
+import numpy as np
+
+from pinftc.disturbance import Disturbance, Friction, NoDisturbance, SinusoidalDisturbance
+from pinftc.errors import PinftcError, ScenarioError
+from pinftc.faults import Fault, FaultModel, LossOfEffectiveness
+from pinftc.integrators import INTEGRATORS
+from pinftc.metrics import MetricsConfig
+from pinftc.reference import Reference, SinusoidalReference
+from pinftc.robot import RobotModel, load_robot
+
+__all__ = ["SampledMode", "Scenario", "paper_scenario"]
+
+Array = np.ndarray
+
+
+@dataclass(frozen=True)
+class SampledMode:
+    """A digital controller: period T_c, zero-order hold, q̈ by backward difference (SPEC 3).
+
+    Attributes:
+        period: T_c [s]; a whole multiple of the integration step.
+        acceleration_filter: Time constant of a first-order low-pass on the backward
+            difference [s] (0: unfiltered).
+        position_noise: Std of Gaussian noise on measured q [rad].
+        velocity_noise: Std of Gaussian noise on measured q̇ [rad/s].
+        seed: Seed of the noise generator (runs are reproducible).
+    """
+
+    period: float = 1e-3
+    acceleration_filter: float = 0.0
+    position_noise: float = 0.0
+    velocity_noise: float = 0.0
+    seed: int = 0
+
+    def problems(self, step: float) -> list[str]:
+        """Every invalid field, as messages."""
+        out = []
+        if not (math.isfinite(self.period) and self.period > 0):
+            out.append(f"mode.period must be > 0 [s], got {self.period!r}")
+        elif step > 0 and abs(self.period / step - round(self.period / step)) > 1e-9:
+            out.append(
+                f"mode.period must be a whole multiple of the step {step:g} s, got {self.period:g}"
+            )
+        for name in ("acceleration_filter", "position_noise", "velocity_noise"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0):
+                out.append(f"mode.{name} must be >= 0, got {value!r}")
+        return out
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """One closed-loop experiment, controller aside.
+
+    Attributes:
+        robot: The plant (true model).
+        nominal: The controller's model.
+        reference: Desired trajectory (joint angles).
+        q0: Initial joint angles [rad] (length nv; mapped to a configuration).
+        v0: Initial joint velocities [rad/s].
+        duration: T [s].
+        step: Integration step h [s].
+        integrator: ``euler``, ``bs3`` or ``rk4``.
+        faults: Actuator faults (S2, S3).
+        disturbance: τ_d (S1).
+        friction: F(q̇) (S1); None for none.
+        mode: ``"continuous"`` or a :class:`SampledMode`.
+        saturation: None, ``"urdf"`` (effort limits) or a per-joint limit [N m].
+        velocity_bound: Divergence bound on max |q̇_i| [rad/s].
+        metrics: Metric parameters (SPEC 8).
+        name: Label for reports.
+    """
+
+    robot: RobotModel
+    nominal: RobotModel
+    reference: Reference
+    q0: Array
+    v0: Array
+    duration: float = 10.0
+    step: float = 5e-4
+    integrator: str = "bs3"
+    faults: tuple[Fault, ...] = ()
+    disturbance: Disturbance = field(default_factory=NoDisturbance)
+    friction: Friction | None = None
+    mode: Literal["continuous"] | SampledMode = "continuous"
+    saturation: None | Literal["urdf"] | Sequence[float] | Array = None
+    velocity_bound: float = 1e4
+    metrics: MetricsConfig = field(default_factory=MetricsConfig)
+    name: str = "custom"
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "faults", tuple(self.faults))
+        object.__setattr__(self, "q0", np.asarray(self.q0, dtype=float).reshape(-1))
+        object.__setattr__(self, "v0", np.asarray(self.v0, dtype=float).reshape(-1))
+        problems = self.problems()
+        if problems:
+            raise ScenarioError(problems)
+
+    def problems(self) -> list[str]:
+        """Every invalid field, as ``field: message`` strings (empty when valid)."""
+        out: list[str] = []
+        nv = self.robot.nv
+        if self.nominal.joint_names != self.robot.joint_names:
+            out.append(
+                f"nominal: joints {list(self.nominal.joint_names)} differ from the plant's "
+                f"{list(self.robot.joint_names)}"
+            )
+        for name in ("q0", "v0"):
+            arr = getattr(self, name)
+            if arr.shape != (nv,):
+                out.append(f"{name} must have {nv} entries (one per joint), got {arr.size}")
+            elif not np.all(np.isfinite(arr)):
+                out.append(f"{name} must be finite, got {arr.tolist()}")
+        if getattr(self.reference, "n", nv) != nv:
+            out.append(f"reference must have {nv} joints, got {self.reference.n}")
+        for name in ("duration", "step", "velocity_bound"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+                out.append(f"{name} must be a finite number > 0, got {value!r}")
+        if (
+            isinstance(self.step, (int, float))
+            and isinstance(self.duration, (int, float))
+            and self.step > self.duration > 0
+        ):
+            out.append(f"step must be <= duration ({self.duration:g} s), got {self.step:g}")
+        if self.integrator not in INTEGRATORS:
+            out.append(
+                f"integrator must be one of {', '.join(sorted(INTEGRATORS))}, got {self.integrator!r}"
+            )
+        if isinstance(self.mode, SampledMode):
+            out += self.mode.problems(self.step)
+        elif self.mode != "continuous":
+            out.append(f"mode must be 'continuous' or a SampledMode, got {self.mode!r}")
+        for i, fault in enumerate(self.faults):
+            if not isinstance(fault, Fault):
+                out.append(f"faults[{i}] must be a Fault, got {type(fault).__name__}")
+                continue
+            try:
+                FaultModel.build(self.robot, [fault])
+            except PinftcError as exc:
+                out.append(f"faults[{i}]: {exc}")
+        try:
+            self.disturbance.check(nv)
+        except PinftcError as exc:
+            out.append(f"disturbance: {exc}")
+        if self.friction is not None and np.asarray(self.friction.viscous).shape != (nv,):
+            out.append(f"friction must have {nv} entries")
+        if self.saturation is not None and not (
+            isinstance(self.saturation, str) and self.saturation == "urdf"
+        ):
+            if isinstance(self.saturation, str):
+                out.append(f"saturation must be None, 'urdf' or {nv} limits, got {self.saturation!r}")
+            else:
+                limits = np.asarray(self.saturation, dtype=float).reshape(-1)
+                if limits.shape != (nv,) or not np.all(limits > 0):
+                    out.append(f"saturation must be {nv} limits > 0 [N m], got {limits.tolist()}")
+        return out
+
+    def torque_limits(self) -> Array | None:
+        """Saturation limits [N m] per joint, or None (URDF limits of 0 mean none)."""
+        if self.saturation is None:
+            return None
+        if isinstance(self.saturation, str):
+            limits = self.robot.effort_limit.copy()
+            limits[~(limits > 0)] = np.inf
+            return limits
+        return np.asarray(self.saturation, dtype=float).reshape(-1)
+
+    def fault_model(self) -> FaultModel:
+        """The faults resolved against the plant."""
+        return FaultModel.build(self.robot, self.faults)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The resolved scenario, JSON-serialisable (written beside every result)."""
+        mode: Any = (
+            {"kind": "continuous"}
+            if self.mode == "continuous"
+            else {"kind": "sampled", **self.mode.__dict__}
+        )
+        limits = self.torque_limits()
+        return {
+            "name": self.name,
+            "robot": {
+                "name": self.robot.name,
+                "urdf": str(self.robot.urdf_path),
+                "joints": list(self.robot.joint_names),
+                "nq": self.robot.nq,
+                "nv": self.robot.nv,
+                "gravity": self.robot.gravity,
+                "locked_joints": list(self.robot.locked_joints),
+            },
+            "nominal": {
+                "name": self.nominal.name,
+                "urdf": str(self.nominal.urdf_path),
+                "inertia_scale": self.nominal.inertia_scale,
+            },
+            "reference": self.reference.to_dict(),
+            "q0": self.q0.tolist(),
+            "v0": self.v0.tolist(),
+            "duration": self.duration,
+            "step": self.step,
+            "integrator": self.integrator,
+            "faults": [f.to_dict() for f in self.faults],
+            "disturbance": self.disturbance.to_dict(),
+            "friction": None if self.friction is None else self.friction.to_dict(),
+            "mode": mode,
+            "saturation": None if limits is None else [None if math.isinf(x) else x for x in limits],
+            "velocity_bound": self.velocity_bound,
+            "metrics": self.metrics.__dict__,
+        }
+
+
+def paper_scenario(
+    *,
+    fault_rate: float = 1.0,
+    duration: float = 10.0,
+    step: float = 5e-4,
+    nominal_scale: float = 0.98,
+) -> Scenario:
+    """The paper's experiment (SPEC section 7).
+
+    Two-link arm (true masses 10, 1 kg; nominal ×0.98), q(0) = [0.5, 0.5], q̇(0) = 0,
+    q_d = [sin 2t, cos 3t], τ_d = [2 sin πt, 4 sin πt], loss of effectiveness κ = 0.3 on both
+    joints from T_k = 5 s at rate ι, BS3 with h = 5e-4 s for 10 s.
+
+    Args:
+        fault_rate: ι [1/s]; 1 for the paper's first experiment, 10 for Figures 6–8.
+        duration: T [s] (shorter for quick tests).
+        step: h [s].
+        nominal_scale: Nominal-to-true inertia ratio.
+    """
+    robot = load_robot("two_link")
+    return Scenario(
+        robot=robot,
+        nominal=robot.scaled(nominal_scale),
+        reference=SinusoidalReference(
+            amplitude=[1.0, 1.0], frequency=[2.0, 3.0], phase=[0.0, math.pi / 2]
+        ),
+        q0=np.array([0.5, 0.5]),
+        v0=np.zeros(2),
+        duration=duration,
+        step=step,
+        integrator="bs3",
+        faults=(LossOfEffectiveness(kappa=0.3, onset=5.0, rate=fault_rate),),
+        disturbance=SinusoidalDisturbance(amplitude=[2.0, 4.0], frequency=math.pi),
+        name="paper-two-link" if fault_rate == 1.0 else f"paper-two-link (fault rate {fault_rate:g})",
+    )

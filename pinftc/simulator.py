@@ -1,0 +1,400 @@
+"""Closed-loop simulation of plant (S1–S3) and controller, fixed-step (SPEC sections 3, 7).
+
+State layout: the configuration ``q`` (length nq, on the joint manifold) and one flat
+vector ``y = [q̇ (nv), z (n_states)]``. Stage derivatives are stored as
+``D = [q̇, q̈, ż]`` so one combination ``h Σ a_ij D_j`` updates both: its first nv entries
+are the tangent increment of ``q`` (applied with ``pinocchio.integrate``), the rest the
+increment of ``y``. Every operation acts on the last axis, so a leading batch axis can be
+added without changing the layout.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+
+from pinftc.controllers import Controller, Gains, make_controller
+from pinftc.errors import DivergenceError, ParameterError
+from pinftc.integrators import get_integrator
+from pinftc.result import Result
+from pinftc.scenario import SampledMode, Scenario
+
+__all__ = ["ProgressCallback", "simulate"]
+
+Array = np.ndarray
+ProgressCallback = Callable[[float], None]
+"""Called with the completed fraction in [0, 1]."""
+
+
+@dataclass
+class _Log:
+    """Preallocated sample buffers (one row per step)."""
+
+    t: Array
+    q: Array
+    v: Array
+    a: Array
+    q_ref: Array
+    v_ref: Array
+    a_ref: Array
+    tau: Array
+    tau_applied: Array
+    saturated: Array
+    e1: Array
+    e2: Array
+    z: Array
+    internals: dict[str, Array]
+
+    @classmethod
+    def allocate(cls, n_samples: int, nq: int, nv: int, nz: int, names: tuple[str, ...]) -> _Log:
+        def mat(width: int) -> Array:
+            return np.full((n_samples, width), np.nan)
+
+        return cls(
+            t=np.full(n_samples, np.nan),
+            q=mat(nq),
+            v=mat(nv),
+            a=mat(nv),
+            q_ref=mat(nv),
+            v_ref=mat(nv),
+            a_ref=mat(nv),
+            tau=mat(nv),
+            tau_applied=mat(nv),
+            saturated=np.zeros((n_samples, nv), dtype=bool),
+            e1=mat(nv),
+            e2=mat(nv),
+            z=mat(nz),
+            internals={name: mat(nv) for name in names},
+        )
+
+    def truncated(self, count: int) -> dict[str, Any]:
+        fields = {
+            "t": self.t,
+            "q": self.q,
+            "v": self.v,
+            "a": self.a,
+            "q_ref": self.q_ref,
+            "v_ref": self.v_ref,
+            "a_ref": self.a_ref,
+            "tau": self.tau,
+            "tau_applied": self.tau_applied,
+            "saturated": self.saturated,
+            "e1": self.e1,
+            "e2": self.e2,
+            "controller_state": self.z,
+        }
+        out: dict[str, Any] = {k: v[:count].copy() for k, v in fields.items()}
+        out["internals"] = {k: v[:count].copy() for k, v in self.internals.items()}
+        return out
+
+
+class _ClosedLoop:
+    """The plant, its inputs and the controller, evaluated at one (t, q, q̇, z)."""
+
+    def __init__(self, scenario: Scenario, controller: Controller) -> None:
+        robot = scenario.robot
+        self.scenario = scenario
+        self.controller = controller
+        self.model = robot.model
+        self.data = robot.model.createData()
+        self.nv = robot.nv
+        self.euclidean = robot.is_euclidean
+        self.robot = robot
+        self.reference = scenario.reference
+        self.fault_model = scenario.fault_model()
+        self.has_faults = bool(self.fault_model.faults)
+        self.disturbance = scenario.disturbance
+        friction = scenario.friction
+        self.friction = None if friction is None or friction.is_zero else friction
+        self.limits = scenario.torque_limits()
+
+    def errors(self, t: float, q: Array, v: Array) -> tuple[Array, Array, Array, Array, Array]:
+        """(q_d, q̇_d, q̈_d, e1, e2) at time t (S4)."""
+        qd, vd, ad = self.reference(t)
+        if self.euclidean:
+            e1 = q - qd
+        else:
+            e1 = pin.difference(self.model, self.robot.configuration(qd), q)
+        return qd, vd, ad, e1, v - vd
+
+    def saturate(self, tau: Array) -> tuple[Array, Array | None]:
+        if self.limits is None:
+            return tau, None
+        clipped = np.clip(tau, -self.limits, self.limits)
+        return clipped, clipped != tau
+
+    def forward_dynamics(self, t: float, q: Array, v: Array, tau: Array) -> tuple[Array, Array]:
+        """(q̈, τ_a): q̈ = ABA(q, q̇, τ_a + τ_d − F(q̇)) with τ_a from the faults (S1, S2)."""
+        tau_a = self.fault_model.apply(t, q, v, tau) if self.has_faults else tau
+        total = tau_a + self.disturbance(t, q, v)
+        if self.friction is not None:
+            total = total - self.friction(v)
+        return pin.aba(self.model, self.data, q, v, total), tau_a
+
+    def integrate(self, q: Array, dq: Array) -> Array:
+        """q ⊕ dq."""
+        if self.euclidean:
+            return q + dq
+        return pin.integrate(self.model, q, dq)  # type: ignore[no-any-return]
+
+
+def _resolve_controller(
+    scenario: Scenario, controller: str | Controller, gains: Gains | dict[str, Any] | None
+) -> Controller:
+    if isinstance(controller, Controller):
+        if gains is not None:
+            raise ParameterError("gains", gains, "None when a Controller instance is given")
+        if controller.nominal.joint_names != scenario.robot.joint_names:
+            raise ParameterError(
+                "controller",
+                controller.nominal.name,
+                f"a controller built on a model with joints {list(scenario.robot.joint_names)}",
+            )
+        return controller
+    return make_controller(controller, scenario.nominal, gains)
+
+
+def simulate(
+    scenario: Scenario,
+    controller: str | Controller = "aftsmc",
+    *,
+    gains: Gains | dict[str, Any] | None = None,
+    progress: ProgressCallback | None = None,
+    raise_on_divergence: bool = True,
+) -> Result:
+    """Simulate a scenario in closed loop.
+
+    In continuous mode the controller is evaluated at every integrator stage and its
+    internal state z is integrated with the plant; the plant's q̈ enters the controller's
+    manifold (SPEC 3, "Where q̈ comes from"). In sampled mode the controller runs every
+    T_c with zero-order hold, q̈ is a backward difference of the measured velocity and z
+    advances by forward Euler.
+
+    Args:
+        scenario: The experiment.
+        controller: A registered name (``"aftsmc"``, ``"ctc"``, ...) or a controller
+            built on ``scenario.nominal``.
+        gains: Gains for a controller given by name.
+        progress: Optional callback, called with the completed fraction.
+        raise_on_divergence: Raise :class:`DivergenceError` (carrying the partial result)
+            when the state leaves its bounds; else return the partial result with
+            ``status == "diverged"``.
+
+    Returns:
+        The result, one sample per integration step plus the initial one.
+    """
+    ctrl = _resolve_controller(scenario, controller, gains)
+    loop = _ClosedLoop(scenario, ctrl)
+    tableau = get_integrator(scenario.integrator)
+    h = float(scenario.step)
+    n_steps = max(1, int(round(scenario.duration / h)))
+    nq, nv, nz = scenario.robot.nq, scenario.robot.nv, ctrl.n_states
+    log = _Log.allocate(n_steps + 1, nq, nv, nz, ctrl.internal_names)
+    q = scenario.robot.configuration(scenario.q0)
+    y = np.concatenate((scenario.v0, ctrl.initial_state()))
+    if isinstance(scenario.mode, SampledMode):
+        count, failure = _run_sampled(loop, scenario.mode, tableau, h, n_steps, q, y, log, progress)
+    else:
+        count, failure = _run_continuous(loop, tableau, h, n_steps, q, y, log, progress)
+    result = Result(
+        **log.truncated(count),
+        state_layout={k: (s.start, s.stop) for k, s in ctrl.state_layout.items()},
+        joint_names=scenario.robot.joint_names,
+        controller=ctrl.describe(),
+        scenario=scenario.to_dict(),
+        fault_onset=loop.fault_model.first_onset,
+    )
+    if failure is not None:
+        time, joint, reason = failure
+        result.status = "diverged"
+        result.message = f"diverged at t = {time:.6g} s on joint {scenario.robot.joint_names[joint]!r}: {reason}"
+        if raise_on_divergence:
+            raise DivergenceError(time, scenario.robot.joint_names[joint], reason, result)
+    if progress is not None:
+        progress(1.0)
+    return result
+
+
+def _check(v: Array, y: Array, bound: float) -> tuple[int, str] | None:
+    """None if the state is fine, else (joint index, reason)."""
+    if np.abs(v).max() <= bound and math.isfinite(y.sum()):
+        return None
+    bad_v = ~np.isfinite(v)
+    if bad_v.any():
+        return int(np.flatnonzero(bad_v)[0]), "non-finite velocity"
+    over = np.abs(v) > bound
+    if over.any():
+        j = int(np.flatnonzero(over)[0])
+        return j, f"|q̇| = {abs(v[j]):.4g} rad/s exceeds the bound {bound:g}"
+    return 0, "non-finite controller state"
+
+
+def _run_continuous(
+    loop: _ClosedLoop,
+    tableau: Any,
+    h: float,
+    n_steps: int,
+    q: Array,
+    y: Array,
+    log: _Log,
+    progress: ProgressCallback | None,
+) -> tuple[int, tuple[float, int, str] | None]:
+    nv = loop.nv
+    ctrl = loop.controller
+    a_tab, b_tab, c_tab = tableau.a, tableau.b, tableau.c
+    stages = tableau.stages
+    bound = loop.scenario.velocity_bound
+    report_every = max(1, n_steps // 100)
+
+    def evaluate(t: float, qs: Array, ys: Array, row: int) -> Array:
+        v = ys[:nv]
+        z = ys[nv:]
+        qd, vd, ad, e1, e2 = loop.errors(t, qs, v)
+        tau, aux = ctrl.torque(t, qs, v, e1, e2, ad, z)
+        tau_cmd, clipped = loop.saturate(tau)
+        acc, tau_a = loop.forward_dynamics(t, qs, v, tau_cmd)
+        de2 = acc - ad
+        zdot = ctrl.state_derivative(aux, de2, z)
+        if row >= 0:
+            log.t[row] = t
+            log.q[row] = qs
+            log.v[row] = v
+            log.a[row] = acc
+            log.q_ref[row] = qd
+            log.v_ref[row] = vd
+            log.a_ref[row] = ad
+            log.tau[row] = tau
+            log.tau_applied[row] = tau_a
+            if clipped is not None:
+                log.saturated[row] = clipped
+            log.e1[row] = e1
+            log.e2[row] = e2
+            log.z[row] = z
+            for name, value in ctrl.internals(aux, de2, z).items():
+                log.internals[name][row] = value
+        return np.concatenate((v, acc, zdot))
+
+    t = 0.0
+    derivs: list[Array] = [np.empty(0)] * stages
+    for k in range(n_steps):
+        t = k * h
+        for i in range(stages):
+            if i == 0:
+                derivs[0] = evaluate(t, q, y, k)
+                continue
+            inc = _combine(a_tab[i], derivs, i)
+            qs = loop.integrate(q, h * inc[:nv])
+            derivs[i] = evaluate(t + c_tab[i] * h, qs, y + h * inc[nv:], -1)
+        inc = _combine(b_tab, derivs, stages)
+        q = loop.integrate(q, h * inc[:nv])
+        y = y + h * inc[nv:]
+        bad = _check(y[:nv], y, bound)
+        if bad is not None:
+            return k + 1, ((k + 1) * h, bad[0], bad[1])
+        if progress is not None and k % report_every == 0:
+            progress(k / n_steps)
+    evaluate(n_steps * h, q, y, n_steps)
+    return n_steps + 1, None
+
+
+def _combine(weights: Array, derivs: list[Array], count: int) -> Array:
+    """Σ_j weights[j] D_j over the first ``count`` stages, skipping zero weights."""
+    out: Array | None = None
+    for j in range(count):
+        w = weights[j]
+        if w == 0.0:
+            continue
+        term = w * derivs[j]
+        out = term if out is None else out + term
+    return out if out is not None else np.zeros_like(derivs[0])
+
+
+def _run_sampled(
+    loop: _ClosedLoop,
+    mode: SampledMode,
+    tableau: Any,
+    h: float,
+    n_steps: int,
+    q: Array,
+    y: Array,
+    log: _Log,
+    progress: ProgressCallback | None,
+) -> tuple[int, tuple[float, int, str] | None]:
+    nv = loop.nv
+    ctrl = loop.controller
+    v = y[:nv].copy()
+    z = y[nv:].copy()
+    period = mode.period
+    ratio = max(1, int(round(period / h)))
+    rng = np.random.default_rng(mode.seed)
+    bound = loop.scenario.velocity_bound
+    a_tab, b_tab, c_tab = tableau.a, tableau.b, tableau.c
+    stages = tableau.stages
+    report_every = max(1, n_steps // 100)
+    v_meas_prev: Array | None = None
+    a_filtered = np.zeros(nv)
+    blend = period / (period + mode.acceleration_filter)
+    tau_hold = np.zeros(nv)
+    tau_raw = np.zeros(nv)
+    clipped: Array | None = None
+    internals: dict[str, Array] = {}
+
+    def plant(t: float, qs: Array, vs: Array) -> tuple[Array, Array]:
+        acc, tau_a = loop.forward_dynamics(t, qs, vs, tau_hold)
+        return np.concatenate((vs, acc)), tau_a
+
+    for k in range(n_steps + 1):
+        t = k * h
+        if k % ratio == 0 and k < n_steps:
+            q_meas = q if mode.position_noise == 0 else loop.integrate(q, rng.normal(0.0, mode.position_noise, nv))
+            v_meas = v if mode.velocity_noise == 0 else v + rng.normal(0.0, mode.velocity_noise, nv)
+            a_est = np.zeros(nv) if v_meas_prev is None else (v_meas - v_meas_prev) / period
+            a_filtered = a_filtered + blend * (a_est - a_filtered)
+            v_meas_prev = v_meas
+            _, _, ad_m, e1_m, e2_m = loop.errors(t, q_meas, v_meas)
+            tau_raw, aux = ctrl.torque(t, q_meas, v_meas, e1_m, e2_m, ad_m, z)
+            tau_hold, clipped = loop.saturate(tau_raw)
+            de2 = a_filtered - ad_m
+            internals = ctrl.internals(aux, de2, z)
+            z_next = z + period * ctrl.state_derivative(aux, de2, z)
+        else:
+            z_next = z
+        qd, vd, ad, e1, e2 = loop.errors(t, q, v)
+        d0, tau_a = plant(t, q, v)
+        log.t[k] = t
+        log.q[k] = q
+        log.v[k] = v
+        log.a[k] = d0[nv:]
+        log.q_ref[k] = qd
+        log.v_ref[k] = vd
+        log.a_ref[k] = ad
+        log.tau[k] = tau_raw
+        log.tau_applied[k] = tau_a
+        if clipped is not None:
+            log.saturated[k] = clipped
+        log.e1[k] = e1
+        log.e2[k] = e2
+        log.z[k] = z
+        for name, value in internals.items():
+            log.internals[name][k] = value
+        if k == n_steps:
+            break
+        derivs: list[Array] = [d0] + [np.empty(0)] * (stages - 1)
+        for i in range(1, stages):
+            inc = _combine(a_tab[i], derivs, i)
+            derivs[i] = plant(t + c_tab[i] * h, loop.integrate(q, h * inc[:nv]), v + h * inc[nv:])[0]
+        inc = _combine(b_tab, derivs, stages)
+        q = loop.integrate(q, h * inc[:nv])
+        v = v + h * inc[nv:]
+        z = z_next
+        bad = _check(v, np.concatenate((v, z)), bound)
+        if bad is not None:
+            return k + 1, ((k + 1) * h, bad[0], bad[1])
+        if progress is not None and k % report_every == 0:
+            progress(k / n_steps)
+    return n_steps + 1, None
