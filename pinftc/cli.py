@@ -1,0 +1,86 @@
+"""The ``pinftc`` command line: one module per subcommand under :mod:`pinftc.commands`.
+
+Each command module defines ``HELP`` (one line), ``add_arguments(parser)`` and
+``main(args) -> int``; modules are imported lazily so ``pinftc --help`` stays fast.
+Errors from the :class:`~pinftc.errors.PinftcError` tree print as one line and exit 2;
+never a raw traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+from collections.abc import Sequence
+
+from pinftc.errors import PinftcError
+
+__all__ = ["COMMANDS", "build_parser", "main"]
+
+COMMANDS: dict[str, str] = {
+    "reproduce": "pinftc.commands.reproduce",
+    "robots": "pinftc.commands.robots",
+    "run": "pinftc.commands.run",
+    "view": "pinftc.commands.view",
+}
+"""Subcommand name -> module implementing it."""
+
+EPILOG = """examples:
+  pinftc reproduce                       # the paper's experiment, report in ./pinftc-reproduce-*/
+  pinftc reproduce --out paper --gains tuned
+  pinftc robots                          # arms from example-robot-data that load cleanly
+  pinftc run scenarios/paper-two-link.toml --controller aftsmc --controller ref25
+  pinftc view RUN_DIR                    # replay a run in meshcat (loopback only)
+"""
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The top-level parser with every available subcommand."""
+    parser = argparse.ArgumentParser(
+        prog="pinftc",
+        description="Adaptive fault-tolerant sliding-mode control of robot arms (Pinocchio).",
+        epilog=EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    from pinftc import __version__
+
+    parser.add_argument("--version", action="version", version=f"pinftc {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for name, module_name in COMMANDS.items():
+        try:
+            module = importlib.import_module(module_name)
+        except ModuleNotFoundError as exc:
+            if exc.name != module_name:
+                raise
+            continue  # not built yet
+        cmd = sub.add_parser(
+            name,
+            help=module.HELP,
+            description=getattr(module, "DESCRIPTION", module.HELP),
+            epilog=getattr(module, "EPILOG", None),
+            formatter_class=argparse.RawDescriptionHelpFormatter,
+        )
+        module.add_arguments(cmd)
+        cmd.set_defaults(_main=module.main)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``pinftc`` console script."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not getattr(args, "_main", None):
+        parser.print_help()
+        return 2
+    try:
+        return int(args._main(args) or 0)
+    except PinftcError as exc:
+        print(f"pinftc {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"pinftc {args.command}: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

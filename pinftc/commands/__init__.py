@@ -1,0 +1,1 @@
+"""Subcommands of the ``pinftc`` command line (see :mod:`pinftc.cli`)."""
