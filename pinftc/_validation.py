@@ -9,7 +9,9 @@ import numpy as np
 from pinftc.errors import ParameterError
 
 
-def as_joint_vector(name: str, value: Any, n: int, error: type[ParameterError] = ParameterError) -> np.ndarray:
+def as_joint_vector(
+    name: str, value: Any, n: int, error: type[ParameterError] = ParameterError
+) -> np.ndarray:
     """Broadcast a scalar or length-``n`` sequence to a float array of shape ``(n,)``.
 
     Raises:
@@ -49,7 +51,9 @@ def check_range(
         lo = "-inf" if low is None else f"{low:g}"
         hi = "inf" if high is None else f"{high:g}"
         bad = arr[~ok]
-        raise error(name, bad.tolist() if bad.size > 1 else float(bad[0]), f"in {left}{lo}, {hi}{right}")
+        raise error(
+            name, bad.tolist() if bad.size > 1 else float(bad[0]), f"in {left}{lo}, {hi}{right}"
+        )
 
 
 def check_finite(name: str, value: Any) -> float:

@@ -74,7 +74,9 @@ class SinusoidalDisturbance(Disturbance):
     def __post_init__(self) -> None:
         amp = np.atleast_1d(np.asarray(self.amplitude, dtype=float))
         object.__setattr__(self, "amplitude", as_joint_vector("amplitude", amp, amp.size))
-        object.__setattr__(self, "frequency", as_joint_vector("frequency", self.frequency, amp.size))
+        object.__setattr__(
+            self, "frequency", as_joint_vector("frequency", self.frequency, amp.size)
+        )
         object.__setattr__(self, "phase", as_joint_vector("phase", self.phase, amp.size))
 
     def __call__(self, t: float, q: Array, v: Array) -> Array:

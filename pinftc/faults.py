@@ -227,14 +227,14 @@ class FaultModel:
     def omega(self, t: float) -> Array:
         """Per-joint ω(t) summed over faults (for plots), length nv."""
         out = np.zeros(self.masks[0].shape) if self.masks else np.zeros(0)
-        for f, m in zip(self.faults, self.masks):
+        for f, m in zip(self.faults, self.masks, strict=True):
             out = out + f.omega(t) * m
         return out
 
     def apply(self, t: float, q: Array, v: Array, tau: Array) -> Array:
         """τ_a = τ + Σ_k ω_k(t) mask_k ∘ ψ_k(t, q, q̇, τ)  (S2)."""
         tau_a = tau
-        for f, m in zip(self.faults, self.masks):
+        for f, m in zip(self.faults, self.masks, strict=True):
             w = f.omega(t)
             if w != 0.0:
                 tau_a = tau_a + (w * m) * f.signature(t, q, v, tau)

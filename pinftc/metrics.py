@@ -154,8 +154,12 @@ def compute_metrics(
     values: dict[str, float] = {
         "convergence_time_e1": convergence_time(t, e1, config.band_e1, conv_end),
         "convergence_time_e2": convergence_time(t, e2, config.band_e2, conv_end),
-        "steady_state_error_e1": _window_max(t, e1, t_end - config.window, t_end, inclusive=pre_inclusive),
-        "steady_state_error_e2": _window_max(t, e2, t_end - config.window, t_end, inclusive=pre_inclusive),
+        "steady_state_error_e1": _window_max(
+            t, e1, t_end - config.window, t_end, inclusive=pre_inclusive
+        ),
+        "steady_state_error_e2": _window_max(
+            t, e2, t_end - config.window, t_end, inclusive=pre_inclusive
+        ),
         "post_fault_steady_state_error_e1": _window_max(
             t, e1, t_final - config.window, t_final, inclusive=True
         ),
@@ -175,7 +179,9 @@ def compute_metrics(
     values["control_energy"] = float(np.trapezoid(np.sum(tau * tau, axis=1), t))
     values["chattering_index"] = float(np.max(chattering))
     values["saturation_duty"] = (
-        float(np.mean(np.any(saturated, axis=1))) if saturated is not None and saturated.size else 0.0
+        float(np.mean(np.any(saturated, axis=1)))
+        if saturated is not None and saturated.size
+        else 0.0
     )
     per_joint = {
         "peak_u": peak.tolist(),

@@ -38,7 +38,8 @@ def _check_target(target: Path, force: bool) -> None:
             raise OutputError(f"output path {target} exists and is not a folder")
         if any(target.iterdir()) and not force:
             raise OutputError(
-                f"output folder {target} exists and is not empty; choose another --out or pass --force"
+                f"output folder {target} exists and is not empty; "
+                "choose another --out or pass --force"
             )
     parent = target.parent
     probe = parent

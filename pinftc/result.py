@@ -176,12 +176,16 @@ class Result:
         meta_path = base.with_suffix(".json")
         if meta_path.is_file():
             meta = json.loads(meta_path.read_text())
-        internals = {k[len("internal_") :]: v for k, v in arrays.items() if k.startswith("internal_")}
+        internals = {
+            k[len("internal_") :]: v for k, v in arrays.items() if k.startswith("internal_")
+        }
         onset = meta.get("fault_onset")
         return cls(
             **{name: arrays[name] for name in _ARRAYS},
             internals=internals,
-            state_layout={k: (int(v[0]), int(v[1])) for k, v in meta.get("state_layout", {}).items()},
+            state_layout={
+                k: (int(v[0]), int(v[1])) for k, v in meta.get("state_layout", {}).items()
+            },
             joint_names=tuple(meta.get("joint_names", ())),
             controller=meta.get("controller", {}),
             scenario=meta.get("scenario", {}),

@@ -229,7 +229,9 @@ def _validate_structure(model: pin.Model, name: str) -> None:
                 "pinftc supports 1-dof revolute, continuous and prismatic joints"
             )
         if model.parents[j] != j - 1:
-            children = [model.names[c] for c in range(1, model.njoints) if model.parents[c] == j - 1]
+            children = [
+                model.names[c] for c in range(1, model.njoints) if model.parents[c] == j - 1
+            ]
             raise ModelStructureError(
                 f"{name}: the model is branched: joint {model.names[j]!r} hangs from "
                 f"{model.names[model.parents[j]]!r}, not from the previous joint "
@@ -283,7 +285,9 @@ def _validate_dynamics(model: pin.Model, name: str) -> None:
         a = pin.aba(model, data, q, v, np.zeros(model.nv))
         mass_matrix = pin.crba(model, data, q)
     except (RuntimeError, ValueError) as exc:
-        raise ModelError(f"{name}: forward dynamics failed at the neutral configuration: {exc}")
+        raise ModelError(
+            f"{name}: forward dynamics failed at the neutral configuration: {exc}"
+        ) from None
     bad = np.flatnonzero(~np.isfinite(a))
     if bad.size:
         joint = _joint_of_velocity_index(model, int(bad[0]))
@@ -443,7 +447,9 @@ class RobotModel:
         for j in range(1, model.njoints):
             inertia = model.inertias[j]
             model.inertias[j] = pin.Inertia(
-                float(inertia.mass) * factor, np.array(inertia.lever), np.array(inertia.inertia) * factor
+                float(inertia.mass) * factor,
+                np.array(inertia.lever),
+                np.array(inertia.inertia) * factor,
             )
         return RobotModel(
             model=model,

@@ -138,9 +138,8 @@ class Scenario:
         ):
             out.append(f"step must be <= duration ({self.duration:g} s), got {self.step:g}")
         if self.integrator not in INTEGRATORS:
-            out.append(
-                f"integrator must be one of {', '.join(sorted(INTEGRATORS))}, got {self.integrator!r}"
-            )
+            valid = ", ".join(sorted(INTEGRATORS))
+            out.append(f"integrator must be one of {valid}, got {self.integrator!r}")
         if isinstance(self.mode, SampledMode):
             out += self.mode.problems(self.step)
         elif self.mode != "continuous":
@@ -163,7 +162,9 @@ class Scenario:
             isinstance(self.saturation, str) and self.saturation == "urdf"
         ):
             if isinstance(self.saturation, str):
-                out.append(f"saturation must be None, 'urdf' or {nv} limits, got {self.saturation!r}")
+                out.append(
+                    f"saturation must be None, 'urdf' or {nv} limits, got {self.saturation!r}"
+                )
             else:
                 limits = np.asarray(self.saturation, dtype=float).reshape(-1)
                 if limits.shape != (nv,) or not np.all(limits > 0):
@@ -218,7 +219,9 @@ class Scenario:
             "disturbance": self.disturbance.to_dict(),
             "friction": None if self.friction is None else self.friction.to_dict(),
             "mode": mode,
-            "saturation": None if limits is None else [None if math.isinf(x) else x for x in limits],
+            "saturation": None
+            if limits is None
+            else [None if math.isinf(x) else x for x in limits],
             "velocity_bound": self.velocity_bound,
             "metrics": self.metrics.__dict__,
         }
@@ -257,5 +260,7 @@ def paper_scenario(
         integrator="bs3",
         faults=(LossOfEffectiveness(kappa=0.3, onset=5.0, rate=fault_rate),),
         disturbance=SinusoidalDisturbance(amplitude=[2.0, 4.0], frequency=math.pi),
-        name="paper-two-link" if fault_rate == 1.0 else f"paper-two-link (fault rate {fault_rate:g})",
+        name="paper-two-link"
+        if fault_rate == 1.0
+        else f"paper-two-link (fault rate {fault_rate:g})",
     )
