@@ -5,7 +5,7 @@ from __future__ import annotations
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 
@@ -81,7 +81,12 @@ class SinusoidalDisturbance(Disturbance):
 
     def __call__(self, t: float, q: Array, v: Array) -> Array:
         """See :meth:`Disturbance.__call__`."""
-        return self.amplitude * np.sin(self.frequency * t + self.phase)
+        amp, w, phase = (
+            cast(Array, self.amplitude),
+            cast(Array, self.frequency),
+            cast(Array, self.phase),
+        )
+        return amp * np.sin(w * t + phase)
 
     def check(self, nv: int) -> None:
         """See :meth:`Disturbance.check`."""

@@ -9,10 +9,11 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from collections.abc import Callable
-from dataclasses import dataclass, field
-from typing import Any
+from dataclasses import dataclass
+from typing import Any, cast
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from pinftc._validation import as_joint_vector, check_finite
 from pinftc.errors import ParameterError
@@ -56,10 +57,10 @@ class SinusoidalReference(Reference):
         offset: Centre posture [rad], per joint.
     """
 
-    amplitude: Array
-    frequency: Array
-    phase: Array = field(default_factory=lambda: np.zeros(1))
-    offset: Array = field(default_factory=lambda: np.zeros(1))
+    amplitude: ArrayLike
+    frequency: ArrayLike
+    phase: ArrayLike = 0.0
+    offset: ArrayLike = 0.0
 
     def __post_init__(self) -> None:
         amp = np.atleast_1d(np.asarray(self.amplitude, dtype=float))
@@ -71,20 +72,21 @@ class SinusoidalReference(Reference):
 
     def __call__(self, t: float) -> tuple[Array, Array, Array]:
         """See :meth:`Reference.__call__`."""
-        arg = self.frequency * t + self.phase
+        amp = cast(Array, self.amplitude)
+        w = cast(Array, self.frequency)
+        arg = w * t + cast(Array, self.phase)
         s = np.sin(arg)
         c = np.cos(arg)
-        w = self.frequency
-        return self.offset + self.amplitude * s, self.amplitude * w * c, -self.amplitude * w * w * s
+        return cast(Array, self.offset) + amp * s, amp * w * c, -amp * w * w * s
 
     def to_dict(self) -> dict[str, Any]:
         """See :meth:`Reference.to_dict`."""
         return {
             "kind": "sinusoid",
-            "amplitude": self.amplitude.tolist(),
-            "frequency": self.frequency.tolist(),
-            "phase": self.phase.tolist(),
-            "offset": self.offset.tolist(),
+            "amplitude": np.asarray(self.amplitude).tolist(),
+            "frequency": np.asarray(self.frequency).tolist(),
+            "phase": np.asarray(self.phase).tolist(),
+            "offset": np.asarray(self.offset).tolist(),
         }
 
 
@@ -102,8 +104,8 @@ class MinimumJerkReference(Reference):
         t_start: Start time [s].
     """
 
-    start: Array
-    goal: Array
+    start: ArrayLike
+    goal: ArrayLike
     duration: float
     t_start: float = 0.0
 
@@ -124,15 +126,16 @@ class MinimumJerkReference(Reference):
         inside = 0.0 < tau < 1.0
         dp = 30 * tau**2 * (1 - tau) ** 2 / self.duration if inside else 0.0
         ddp = 60 * tau * (1 - tau) * (1 - 2 * tau) / self.duration**2 if inside else 0.0
-        delta = self.goal - self.start
-        return self.start + delta * p, delta * dp, delta * ddp
+        start = cast(Array, self.start)
+        delta = cast(Array, self.goal) - start
+        return start + delta * p, delta * dp, delta * ddp
 
     def to_dict(self) -> dict[str, Any]:
         """See :meth:`Reference.to_dict`."""
         return {
             "kind": "min_jerk",
-            "start": self.start.tolist(),
-            "goal": self.goal.tolist(),
+            "start": np.asarray(self.start).tolist(),
+            "goal": np.asarray(self.goal).tolist(),
             "duration": self.duration,
             "t_start": self.t_start,
         }

@@ -159,7 +159,7 @@ class Result:
             base = base.with_suffix("")
         npz, meta = base.with_suffix(".npz"), base.with_suffix(".json")
         buf = io.BytesIO()
-        np.savez_compressed(buf, **self.arrays())
+        np.savez_compressed(buf, **self.arrays())  # type: ignore[arg-type]
         atomic_write_bytes(npz, buf.getvalue())
         atomic_write_text(meta, json.dumps(self.metadata(), indent=2, allow_nan=False) + "\n")
         return npz, meta

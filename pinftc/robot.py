@@ -146,8 +146,7 @@ def package_dirs_for(urdf_path: Path, extra: Sequence[str | os.PathLike[str]] = 
     if share is not None:
         dirs += [str(share), str(share / "example-robot-data" / "robots")]
     dirs.append(str(urdf_path.resolve().parent.parent))
-    seen: set[str] = set()
-    return [d for d in dirs if not (d in seen or seen.add(d))]
+    return list(dict.fromkeys(dirs))  # de-duplicate, keep order
 
 
 @contextlib.contextmanager
