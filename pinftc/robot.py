@@ -214,6 +214,25 @@ def _resolve_source(source: str | os.PathLike[str]) -> tuple[Path, RobotSpec | N
     raise UnknownRobotError(text, robot_names())
 
 
+def _rename_clashing_joints(model: pin.Model, joint_ids: Sequence[int]) -> None:
+    """Rename, in place, each joint to be locked whose name is also another frame's name.
+
+    ``buildReducedModel`` looks a locked joint's frame up by name and fails when a link has
+    the same name (example-robot-data so100: joint and link both called ``gripper``). The
+    locked joint disappears from the reduced model, so its new name only labels a frame.
+    """
+    for jid in joint_ids:
+        name = str(model.names[jid])
+        if sum(1 for f in model.frames if f.name == name) < 2:
+            continue
+        new_name = f"{name}_locked_joint"
+        model.names[jid] = new_name
+        for fid, frame in enumerate(model.frames):
+            if frame.name == name and frame.type == pin.FrameType.JOINT:
+                frame.name = new_name
+                model.frames[fid] = frame
+
+
 def _validate_structure(model: pin.Model, name: str) -> None:
     for j in range(1, model.njoints):
         kind = model.joints[j].shortname()
@@ -229,7 +248,9 @@ def _validate_structure(model: pin.Model, name: str) -> None:
             )
         if model.parents[j] != j - 1:
             children = [
-                model.names[c] for c in range(1, model.njoints) if model.parents[c] == j - 1
+                model.names[c]
+                for c in range(1, model.njoints)
+                if model.parents[c] == model.parents[j] and c != j
             ]
             raise ModelStructureError(
                 f"{name}: the model is branched: joint {model.names[j]!r} hangs from "
@@ -498,6 +519,7 @@ class RobotModel:
         if self.locked_joints:
             ids = [full.getJointId(n) for n in self.locked_joints]
             q_ref = self._reference_q if self._reference_q is not None else pin.neutral(full)
+            _rename_clashing_joints(full, ids)
             _, geom = pin.buildReducedModel(full, geom, ids, q_ref)
         return geom
 
@@ -542,9 +564,9 @@ def load_robot(
         if joint not in all_joints:
             raise UnknownJointError(joint, all_joints)
     q_ref = pin.neutral(full)
-    model = (
-        pin.buildReducedModel(full, [full.getJointId(j) for j in locked], q_ref) if locked else full
-    )
+    locked_ids = [full.getJointId(j) for j in locked]
+    _rename_clashing_joints(full, locked_ids)
+    model = pin.buildReducedModel(full, locked_ids, q_ref) if locked else full
     g = gravity if gravity is not None else (spec.gravity if spec else STANDARD_GRAVITY)
     if not (np.isfinite(g) and g >= 0):
         raise ParameterError("gravity", g, "a finite number >= 0 [m/s²]")

@@ -1,0 +1,121 @@
+"""The shipped two-link URDF against the closed form of SPEC section 7 (paper eq. 30).
+
+Independent truth: the closed-form M, C, G of the planar arm with point masses at the link
+tips, written out here from the SPEC, compared with Pinocchio's CRBA, nonLinearEffects and
+computeGeneralizedGravity on the URDF (S1) at many random states.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+R1 = R2 = 1.0
+G0 = 9.8
+
+
+def closed_form(
+    q: np.ndarray, v: np.ndarray, m1: float, m2: float, g: float = G0
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """M(q), C(q, q̇) q̇ and G(q) of SPEC section 7 (signs restored)."""
+    a22 = R2**2 * m2
+    a12 = a22 + R1 * R2 * m2 * np.cos(q[1])
+    a11 = R1**2 * (m1 + m2) + 2 * a12 - a22
+    b = R1 * R2 * m2 * np.sin(q[1])
+    mass = np.array([[a11, a12], [a12, a22]])
+    coriolis = np.array([[-2 * b * v[1], -b * v[1]], [b * v[0], 0.0]])
+    g2 = R2 * m2 * g * np.cos(q[0] + q[1])
+    gravity = np.array([R1 * (m1 + m2) * g * np.cos(q[0]) + g2, g2])
+    return mass, coriolis @ v, gravity
+
+
+def pinocchio_terms(robot, q, v):
+    model = robot.model
+    data = model.createData()
+    mass = pin.crba(model, data, q).copy()
+    mass = np.triu(mass) + np.triu(mass, 1).T  # crba fills the upper triangle
+    nle = pin.nonLinearEffects(model, data, q, v).copy()
+    grav = pin.computeGeneralizedGravity(model, data, q).copy()
+    return mass, nle - grav, grav
+
+
+def random_states(rng, count=200, speed=5.0):
+    qs = rng.uniform(-np.pi, np.pi, size=(count, 2))
+    vs = rng.uniform(-speed, speed, size=(count, 2))
+    return zip(qs, vs, strict=True)
+
+
+def test_two_link_shape_and_gravity(two_link):
+    assert two_link.nq == two_link.nv == 2
+    assert two_link.joint_names == ("joint1", "joint2")
+    assert two_link.gravity == pytest.approx(9.8, abs=0)  # paper Table 1
+    assert two_link.is_euclidean
+
+
+def test_mass_coriolis_gravity_match_closed_form(two_link, rng):
+    """M = crba, C q̇ = nle − G, G = computeGeneralizedGravity (S1; SPEC section 7)."""
+    for q, v in random_states(rng):
+        m_ref, cv_ref, g_ref = closed_form(q, v, 10.0, 1.0)
+        m_pin, cv_pin, g_pin = pinocchio_terms(two_link, q, v)
+        np.testing.assert_allclose(m_pin, m_ref, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(cv_pin, cv_ref, rtol=0, atol=1e-11)
+        np.testing.assert_allclose(g_pin, g_ref, rtol=0, atol=1e-11)
+
+
+def test_forward_dynamics_matches_closed_form(two_link, rng):
+    """aba(q, q̇, τ) = M⁻¹(τ − C q̇ − G), with M, C, G from the closed form."""
+    model = two_link.model
+    data = model.createData()
+    for q, v in random_states(rng, count=50):
+        tau = rng.uniform(-100, 100, size=2)
+        m_ref, cv_ref, g_ref = closed_form(q, v, 10.0, 1.0)
+        expected = np.linalg.solve(m_ref, tau - cv_ref - g_ref)
+        np.testing.assert_allclose(pin.aba(model, data, q, v, tau), expected, rtol=1e-10, atol=1e-9)
+
+
+def test_gravity_is_measured_from_horizontal(two_link):
+    """At q = 0 both links are horizontal: full gravity torque; at q1 = π/2 joint 1 has none."""
+    _, _, g_pin = pinocchio_terms(two_link, np.zeros(2), np.zeros(2))
+    np.testing.assert_allclose(g_pin, [(10 + 1) * G0 + G0, G0], atol=1e-12)
+    _, _, g_up = pinocchio_terms(two_link, np.array([np.pi / 2, 0.0]), np.zeros(2))
+    np.testing.assert_allclose(g_up, [0.0, 0.0], atol=1e-12)
+
+
+def test_nominal_scaled_model_matches_closed_form(two_link, rng):
+    """SPEC S1 'Model uncertainty': nominal = 0.98 × inertias, i.e. m1 = 9.8, m2 = 0.98."""
+    nominal = two_link.scaled(0.98)
+    assert nominal.inertia_scale == pytest.approx(0.98)
+    masses = [nominal.model.inertias[j].mass for j in (1, 2)]
+    np.testing.assert_allclose(masses, [9.8, 0.98], rtol=1e-15)
+    for q, v in random_states(rng, count=100):
+        m_ref, cv_ref, g_ref = closed_form(q, v, 9.8, 0.98)
+        m_pin, cv_pin, g_pin = pinocchio_terms(nominal, q, v)
+        np.testing.assert_allclose(m_pin, m_ref, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(cv_pin, cv_ref, rtol=0, atol=1e-11)
+        np.testing.assert_allclose(g_pin, g_ref, rtol=0, atol=1e-11)
+    # scaling never touches the plant
+    np.testing.assert_allclose([two_link.model.inertias[j].mass for j in (1, 2)], [10.0, 1.0])
+
+
+def test_scaled_twice_composes(two_link):
+    twice = two_link.scaled(0.5).scaled(0.5)
+    assert twice.inertia_scale == pytest.approx(0.25)
+    np.testing.assert_allclose(twice.model.inertias[1].mass, 2.5)
+
+
+def test_panda_mass_matrix_symmetric_positive_definite(panda, rng):
+    model = panda.model
+    data = model.createData()
+    lo, hi = panda.lower_position_limit, panda.upper_position_limit
+    for _ in range(50):
+        q = rng.uniform(lo, hi)
+        upper = pin.crba(model, data, q).copy()
+        full = np.triu(upper) + np.triu(upper, 1).T
+        # Symmetry check on an independent build: M = J-weighted sum is symmetric, so
+        # the columns of M equal RNEA(q, 0, e_i) − G.
+        grav = pin.computeGeneralizedGravity(model, data, q).copy()
+        cols = np.column_stack([pin.rnea(model, data, q, np.zeros(7), e) - grav for e in np.eye(7)])
+        np.testing.assert_allclose(cols, cols.T, atol=1e-10)
+        np.testing.assert_allclose(full, cols, atol=1e-10)
+        assert np.linalg.eigvalsh(full)[0] > 0
