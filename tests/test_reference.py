@@ -1,0 +1,98 @@
+"""Reference trajectories (SPEC S4): analytic q_d, q̇_d, q̈_d checked by finite differences."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+import pinftc
+from pinftc.errors import ParameterError
+from pinftc.reference import CallableReference, MinimumJerkReference, SinusoidalReference
+
+
+def central_difference(ref, t, which, h=1e-5):
+    return (ref(t + h)[which] - ref(t - h)[which]) / (2 * h)
+
+
+def check_derivatives(ref, times):
+    for t in times:
+        _, vd, ad = ref(t)
+        np.testing.assert_allclose(central_difference(ref, t, 0), vd, rtol=1e-7, atol=1e-8)
+        np.testing.assert_allclose(central_difference(ref, t, 1), ad, rtol=1e-7, atol=1e-7)
+
+
+def test_paper_reference_is_sin2t_cos3t():
+    """SPEC 7: q_d = [sin 2t, cos 3t]."""
+    ref = pinftc.paper_scenario(duration=1.0).reference
+    for t in np.linspace(0, 10, 23):
+        qd, vd, ad = ref(t)
+        np.testing.assert_allclose(qd, [math.sin(2 * t), math.cos(3 * t)], atol=1e-14)
+        np.testing.assert_allclose(vd, [2 * math.cos(2 * t), -3 * math.sin(3 * t)], atol=1e-13)
+        np.testing.assert_allclose(ad, [-4 * math.sin(2 * t), -9 * math.cos(3 * t)], atol=1e-13)
+
+
+def test_sinusoid_derivatives_by_finite_differences():
+    ref = SinusoidalReference(
+        amplitude=[0.5, 1.2, 0.1], frequency=[1.0, 3.0, 7.0], phase=[0.1, 0.0, 2.0], offset=1.0
+    )
+    assert ref.n == 3
+    check_derivatives(ref, np.linspace(0.0, 3.0, 13))
+    np.testing.assert_allclose(ref(0.0)[0], 1.0 + np.array([0.5, 1.2, 0.1]) * np.sin([0.1, 0, 2]))
+
+
+def test_minimum_jerk_boundaries_and_derivatives():
+    start, goal = np.array([0.0, 1.0]), np.array([1.0, -1.0])
+    ref = MinimumJerkReference(start=start, goal=goal, duration=2.0, t_start=0.5)
+    for t in (0.0, 0.5):
+        qd, vd, ad = ref(t)
+        np.testing.assert_allclose(qd, start)
+        np.testing.assert_allclose(vd, 0.0)
+        np.testing.assert_allclose(ad, 0.0)
+    for t in (2.5, 4.0):
+        qd, vd, ad = ref(t)
+        np.testing.assert_allclose(qd, goal)
+        np.testing.assert_allclose(vd, 0.0)
+        np.testing.assert_allclose(ad, 0.0)
+    # half way: p(1/2) = 1/2, peak speed 15/8 · Δ / duration, zero acceleration
+    qd, vd, ad = ref(1.5)
+    np.testing.assert_allclose(qd, (start + goal) / 2)
+    np.testing.assert_allclose(vd, 15 / 8 * (goal - start) / 2.0)
+    np.testing.assert_allclose(ad, 0.0, atol=1e-15)
+    check_derivatives(ref, np.linspace(0.6, 2.4, 10))
+
+
+def test_callable_reference():
+    ref = CallableReference(lambda t: ([t, 2 * t], [1.0, 2.0], [0.0, 0.0]), n=2, label="ramp")
+    qd, vd, ad = ref(3.0)
+    np.testing.assert_allclose(qd, [3.0, 6.0])
+    assert qd.dtype == float
+    assert ref.to_dict() == {"kind": "callable", "function": "ramp", "n": 2}
+
+
+@pytest.mark.parametrize("duration", [0.0, -1.0, float("nan"), float("inf")])
+def test_minimum_jerk_rejects_bad_duration(duration):
+    with pytest.raises(ParameterError, match="duration"):
+        MinimumJerkReference(start=[0.0], goal=[1.0], duration=duration)
+
+
+def test_reference_shapes_are_validated():
+    with pytest.raises(ParameterError, match="frequency"):
+        SinusoidalReference(amplitude=[1.0, 1.0], frequency=[1.0, 2.0, 3.0])
+    with pytest.raises(ParameterError, match="goal"):
+        MinimumJerkReference(start=[0.0, 0.0], goal=[1.0, 2.0, 3.0], duration=1.0)
+    with pytest.raises(ParameterError, match="t_start"):
+        MinimumJerkReference(start=[0.0], goal=[1.0], duration=1.0, t_start=float("nan"))
+
+
+def test_reference_joint_count_must_match_the_robot(two_link):
+    scenario = pinftc.paper_scenario(duration=1.0)
+    with pytest.raises(pinftc.ScenarioError, match="reference must have 2 joints"):
+        pinftc.Scenario(
+            robot=two_link,
+            nominal=two_link,
+            reference=SinusoidalReference(amplitude=[1.0] * 3, frequency=[1.0] * 3),
+            q0=scenario.q0,
+            v0=scenario.v0,
+        )
