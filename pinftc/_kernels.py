@@ -1,33 +1,172 @@
-"""Element-wise control-law kernels, fused and compiled with numba.
+"""Element-wise kernels of the control law and the closed loop, compiled with numba.
 
-Each kernel is written once as plain NumPy array code over the last (joint) axis, so it
-accepts a leading batch axis ``(..., n)`` unchanged. numba compiles it (array expressions
-are fused into one loop, no temporaries per operation), which matters because a law of ~25
-small-vector NumPy calls is otherwise dominated by per-call overhead (~0.5 µs each).
-Set ``PINFTC_DISABLE_NUMBA=1`` to run the same code as plain NumPy.
+Why compiled: a law of ~25 element-wise operations on 2..7-vectors costs ~0.3-0.6 µs per
+NumPy call, so NumPy code is dominated by call overhead. Each kernel here is a plain loop
+over joints (no temporaries), and one call does what would be tens of NumPy calls.
+
+Two families, sharing the same scalar cores so both give the same numbers:
+
+* array kernels behind the :class:`~pinftc.controllers.base.Controller` interface
+  (:func:`aftsmc_command`, :func:`aftsmc_state_derivative`), accepting any leading batch
+  shape ``(..., n)``;
+* closed-loop stage kernels used by the simulator's compiled path
+  (:func:`stage_command`, :func:`plant_input`, :func:`stage_derivative`). They work on a
+  leading batch axis ``B`` (arrays ``(B, width)``; the simulator uses ``B = 1``) so runs
+  can later be vectorised over scenarios, with Pinocchio's RNEA and ABA called between them.
+
+The closed-loop state is ``x = [q (n) | q̇ (n), z (nz)]`` (Euclidean joints, nq = nv = n)
+and a stage derivative is ``D = [q̇, q̈, ż]``, so an explicit Runge–Kutta stage is
+``x + h Σ a_ij D_j`` over the whole row. ``ws`` holds the stage: its first ``nx = 2n + nz``
+columns are the stage state, then the blocks of :data:`WS_BLOCKS`, ``n`` columns each.
+
+Set ``PINFTC_DISABLE_NUMBA=1`` to run everything as plain Python/NumPy (the simulator then
+uses its generic path; the kernels stay correct, only slow).
 """
 
 from __future__ import annotations
 
+import math
 import os
 from collections.abc import Callable
 from typing import Any, TypeVar
 
 import numpy as np
 
+__all__ = [
+    "LAW_AFTSMC",
+    "LAW_CTC",
+    "LOG_BLOCKS",
+    "NUMBA_ENABLED",
+    "REF_MINIMUM_JERK",
+    "REF_SINUSOID",
+    "WS_BLOCKS",
+    "aftsmc_command",
+    "aftsmc_law_rows",
+    "aftsmc_state_derivative",
+    "plant_input",
+    "practical_sliding_function",
+    "sig",
+    "stage_command",
+    "stage_derivative",
+    "step_update",
+]
+
 F = TypeVar("F", bound=Callable[..., Any])
 
 _TINY = 1e-8  # below this, tanhc(x) uses its series 1 − x²/3 (error < 1e-17)
 
 
-def _jit(func: F) -> F:
+def _numba_available() -> bool:
     if os.environ.get("PINFTC_DISABLE_NUMBA"):
-        return func
+        return False
     try:
-        import numba
+        import numba  # noqa: F401
     except ImportError:  # numba is a dependency; degrade gracefully all the same
+        return False
+    return True
+
+
+NUMBA_ENABLED: bool = _numba_available()
+"""False when ``PINFTC_DISABLE_NUMBA`` is set or numba is missing."""
+
+
+def _jit(func: F) -> F:
+    if not NUMBA_ENABLED:
         return func
-    return numba.njit(cache=True, fastmath=False, nogil=True)(func)  # type: ignore[no-any-return]
+    import numba
+
+    # cache=True: compiled once per machine (~seconds), then loaded from __pycache__.
+    return numba.njit(cache=True, fastmath=False, nogil=True)(func)  # type: ignore[return-value]
+
+
+# Law codes of the stage kernels.
+LAW_CTC = 0
+"""Computed torque (S21): law parameter rows K_p, K_d."""
+LAW_AFTSMC = 1
+"""AFTSMC (S5–S13): rows α, β, λ, k, c1, c2, η, ε, 1/ι_a, l (see :func:`aftsmc_law_rows`)."""
+
+# Reference codes of the stage kernels.
+REF_SINUSOID = 0
+"""Rows amplitude, frequency, phase, offset."""
+REF_MINIMUM_JERK = 1
+"""Rows start, goal, duration, t_start (the two scalars broadcast)."""
+
+WS_BLOCKS = ("qd", "vd", "ad", "e1", "e2", "a_cmd", "w", "sigma", "tau", "tau_a", "sat", "total")
+"""Per-joint blocks of the stage workspace, after the stage state (n columns each)."""
+_QD, _VD, _AD, _E1, _E2, _ACMD, _W, _SIGMA, _TAU, _TAUA, _SAT, _TOTAL = range(12)
+
+LOG_BLOCKS = (
+    "q",
+    "v",
+    "a",
+    "q_ref",
+    "v_ref",
+    "a_ref",
+    "tau",
+    "tau_applied",
+    "saturated",
+    "e1",
+    "e2",
+)
+"""Per-joint blocks of a log row after the time column; then z (nz), then the internals."""
+
+
+# --------------------------------------------------------------------------- scalar cores
+
+
+@_jit
+def _sign(x: float) -> float:
+    """np.sign for a scalar: −1, 0, 1, NaN for NaN."""
+    if x > 0.0:
+        return 1.0
+    if x < 0.0:
+        return -1.0
+    return x  # 0.0 (or −0.0) and NaN pass through
+
+
+@_jit
+def _aftsmc_joint(
+    e1: float,
+    e2: float,
+    a_d: float,
+    u_sw: float,
+    alpha: float,
+    beta: float,
+    lam: float,
+    k: float,
+    c1: float,
+    c2: float,
+    eta: float,
+) -> tuple[float, float, float]:
+    """One joint of the AFTSMC command: (a_cmd, w, σ), see :func:`aftsmc_command`."""
+    # φ and φ' in nonsingular form (S5, S6): tanhc(x) = tanh(x)/x, tanhc(0) = 1.
+    x = k * abs(e1) ** lam
+    th = math.tanh(x)
+    tanhc = th / x if x > _TINY else 1.0 - x * x / 3.0
+    phi = k * e1 * tanhc
+    dphi = k * ((1.0 - lam) * tanhc + lam * (1.0 - th * th))
+    sigma = e2 + alpha * e1 + beta * phi  # (S7)
+    at = math.atan(sigma)
+    # (S9) without ė2: w = (α + βφ') e2 + c1 atan σ + c2 ν sig^η(atan σ), ν = 1 + σ².
+    w = (
+        (alpha + beta * dphi) * e2
+        + c1 * at
+        + c2 * (1.0 + sigma * sigma) * (_sign(at) * abs(at) ** eta)
+    )
+    return a_d - w + u_sw, w, sigma
+
+
+@_jit
+def _fault_evolution(t: float, onset: float, rate: float) -> float:
+    """ω(t) of SPEC S3 (same as :func:`pinftc.faults.fault_evolution`)."""
+    if t < onset:
+        return 0.0
+    if math.isinf(rate):
+        return 1.0
+    return -math.expm1(-rate * (t - onset))
+
+
+# ------------------------------------------------------- array kernels (Controller API)
 
 
 @_jit
@@ -37,7 +176,9 @@ def sig(x: np.ndarray, p: np.ndarray | float) -> np.ndarray:
 
 
 @_jit
-def practical_sliding_function(e: np.ndarray, lam: np.ndarray, k: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def practical_sliding_function(
+    e: np.ndarray, lam: np.ndarray, k: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
     """φ(e) and φ'(e) in nonsingular form (SPEC S5, S6).
 
     φ(e) = k e tanhc(k|e|^λ), φ'(e) = k[(1−λ) tanhc(k|e|^λ) + λ sech²(k|e|^λ)],
@@ -57,61 +198,343 @@ def aftsmc_command(
     e1: np.ndarray,
     e2: np.ndarray,
     a_d: np.ndarray,
-    u_sw: np.ndarray,
+    z: np.ndarray,
     gains: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Acceleration command of the AFTSMC law and the terms its manifold reuses.
 
-    With w = (α + βφ'(e1)) ∘ e2 + c1 atan σ + c2 ν sig^η(atan σ):
+    With w = (α + βφ'(e1)) ∘ e2 + c1 atan σ + c2 ν sig^η(atan σ), ν = 1 + σ²:
     σ = e2 + α e1 + β φ(e1) (S7); u_eq = q̈_d − w − υ̂ (S10); and since
     τ = M̂(u_eq + u_sw) = RNEA(q, q̇, q̈_d − w + u_sw) (S13), the υ̂ terms cancel.
     The manifold (S9) is s = ė2 + w.
 
     Args:
-        e1, e2: Tracking errors (S4), shape ``(..., n)``.
+        e1: Position error (S4), shape ``(..., n)``.
+        e2: Velocity error (S4), shape ``(..., n)``.
         a_d: q̈_d, shape ``(..., n)``.
-        u_sw: Switching control state (S11), shape ``(..., n)``.
-        gains: Rows α, β, λ, k, c1, c2, η, shape ``(7, n)`` (one argument keeps the
-            compiled call's dispatch cheap).
+        z: Controller state ``[u_sw (n), ρ̂]``, shape ``(..., n + 1)``.
+        gains: Rows α, β, λ, k, c1, c2, η (at least 7 rows), shape ``(rows, n)``.
 
     Returns:
-        (a_cmd, w, σ), each shaped like ``e1``.
+        (a_cmd, w, σ), each of shape ``e1.shape``.
     """
-    alpha, beta, lam, k, c1, c2, eta = gains[0], gains[1], gains[2], gains[3], gains[4], gains[5], gains[6]
-    phi, dphi = practical_sliding_function(e1, lam, k)
-    sigma = e2 + alpha * e1 + beta * phi
-    at = np.arctan(sigma)
-    w = (alpha + beta * dphi) * e2 + c1 * at + c2 * (1.0 + sigma * sigma) * (np.sign(at) * np.abs(at) ** eta)
-    return a_d - w + u_sw, w, sigma
+    n = gains.shape[1]
+    f_e1 = np.ascontiguousarray(e1).reshape(-1)
+    f_e2 = np.ascontiguousarray(e2).reshape(-1)
+    f_ad = np.ascontiguousarray(a_d).reshape(-1)
+    f_z = np.ascontiguousarray(z).reshape(-1)
+    a_cmd = np.empty(e1.shape)
+    w = np.empty(e1.shape)
+    sigma = np.empty(e1.shape)
+    f_a, f_w, f_s = a_cmd.reshape(-1), w.reshape(-1), sigma.reshape(-1)
+    for i in range(f_e1.size):
+        j = i % n
+        u_sw = f_z[(i // n) * (n + 1) + j]
+        f_a[i], f_w[i], f_s[i] = _aftsmc_joint(
+            f_e1[i], f_e2[i], f_ad[i], u_sw,
+            gains[0, j], gains[1, j], gains[2, j], gains[3, j], gains[4, j], gains[5, j],
+            gains[6, j],
+        )  # fmt: skip
+    return a_cmd, w, sigma
 
 
 @_jit
 def aftsmc_state_derivative(
     de2: np.ndarray,
     w: np.ndarray,
-    rho_hat: np.ndarray,
+    z: np.ndarray,
     epsilon: np.ndarray,
     inv_iota_a: float,
     leakage: float,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(S9), (S11), (S12): s = ė2 + w; u̇_sw = −(ε + ρ̂) sign(s); ρ̂̇ = ‖s‖/ι_a − l ρ̂.
+) -> np.ndarray:
+    """ż from (S9), (S11), (S12): s = ė2 + w; u̇_sw = −(ε + ρ̂) sign(s); ρ̂̇ = ‖s‖/ι_a − l ρ̂.
 
     Args:
         de2: ė2 = q̈ − q̈_d, shape ``(..., n)``.
-        w: The manifold terms from :func:`aftsmc_command`.
-        rho_hat: ρ̂, shape ``(..., 1)``.
+        w: The manifold terms from :func:`aftsmc_command`, shape ``(..., n)``.
+        z: Controller state ``[u_sw (n), ρ̂]``, shape ``(..., n + 1)``.
         epsilon: ε, shape ``(n,)``.
         inv_iota_a: 1/ι_a.
         leakage: l >= 0 (SPEC section 9, item 4).
 
     Returns:
-        (s, u̇_sw, ρ̂̇).
+        ż = [u̇_sw, ρ̂̇], shape ``z.shape``.
     """
-    s = de2 + w
-    du_sw = -(epsilon + rho_hat) * np.sign(s)
-    rows = s.reshape((-1, s.shape[-1]))
-    norm_s = np.empty(rows.shape[0])
-    for b in range(rows.shape[0]):  # one norm per batch row
-        norm_s[b] = np.sqrt(np.sum(rows[b] * rows[b]))
-    drho = norm_s.reshape(rho_hat.shape) * inv_iota_a - leakage * rho_hat
-    return s, du_sw, drho
+    n = epsilon.shape[0]
+    f_de2 = np.ascontiguousarray(de2).reshape(-1)
+    f_w = np.ascontiguousarray(w).reshape(-1)
+    f_z = np.ascontiguousarray(z).reshape(-1)
+    zdot = np.empty(z.shape)
+    f_zdot = zdot.reshape(-1)
+    for row in range(f_de2.size // n):
+        rho = f_z[row * (n + 1) + n]
+        norm2 = 0.0
+        for j in range(n):
+            s = f_de2[row * n + j] + f_w[row * n + j]
+            norm2 += s * s
+            f_zdot[row * (n + 1) + j] = -(epsilon[j] + rho) * _sign(s)
+        f_zdot[row * (n + 1) + n] = math.sqrt(norm2) * inv_iota_a - leakage * rho
+    return zdot
+
+
+def aftsmc_law_rows(
+    gain_rows: np.ndarray, epsilon: np.ndarray, inv_iota_a: float, leakage: float
+) -> np.ndarray:
+    """Parameter matrix of :data:`LAW_AFTSMC`: rows α..η, ε, 1/ι_a, l, shape (10, n)."""
+    n = epsilon.shape[0]
+    return np.vstack((gain_rows[:7], epsilon, np.full(n, inv_iota_a), np.full(n, leakage)))
+
+
+# ---------------------------------------------------------- closed-loop stage kernels
+
+
+@_jit
+def stage_command(
+    stage: int,
+    t: float,
+    h: float,
+    x: np.ndarray,
+    derivs: np.ndarray,
+    a_row: np.ndarray,
+    ws: np.ndarray,
+    law: int,
+    law_rows: np.ndarray,
+    ref_kind: int,
+    ref_rows: np.ndarray,
+) -> None:
+    """Stage state, reference, errors and the law's acceleration command.
+
+    Writes into ``ws``: the stage state ``x + h Σ_{j<stage} a_j D_j`` (first nx columns),
+    q_d, q̇_d, q̈_d at ``t`` (S4 reference), e1 = q − q_d, e2 = q̇ − q̇_d (S4), and the
+    acceleration command whose nominal RNEA is the torque: q̈_d − K_d e2 − K_p e1 (S21) or
+    q̈_d − w + u_sw (S13) with w and σ (S7, S9) kept for :func:`stage_derivative`.
+
+    Args:
+        stage: Stage index i of the Runge–Kutta method.
+        t: Stage time [s].
+        h: Step [s].
+        x: State at the start of the step, (B, nx).
+        derivs: Stage derivatives, (stages, B, nx); rows < ``stage`` are used.
+        a_row: Row i of the Butcher matrix.
+        ws: Stage workspace, (B, nx + 12 n), written.
+        law: :data:`LAW_CTC` or :data:`LAW_AFTSMC`.
+        law_rows: The law's parameter rows, (rows, n).
+        ref_kind: :data:`REF_SINUSOID` or :data:`REF_MINIMUM_JERK`.
+        ref_rows: The reference's parameter rows, (4, n).
+    """
+    batch, nx = x.shape
+    n = law_rows.shape[1]
+    for b in range(batch):
+        for c in range(nx):
+            inc = 0.0
+            for j in range(stage):
+                if a_row[j] != 0.0:
+                    inc += a_row[j] * derivs[j, b, c]
+            ws[b, c] = x[b, c] + h * inc if stage > 0 else x[b, c]
+        for j in range(n):
+            if ref_kind == REF_SINUSOID:
+                amp, freq = ref_rows[0, j], ref_rows[1, j]
+                arg = freq * t + ref_rows[2, j]
+                s = math.sin(arg)
+                qd = ref_rows[3, j] + amp * s
+                vd = amp * freq * math.cos(arg)
+                ad = -amp * freq * freq * s
+            else:  # minimum jerk
+                start, duration = ref_rows[0, j], ref_rows[2, j]
+                tau = min(max((t - ref_rows[3, j]) / duration, 0.0), 1.0)
+                inside = 0.0 < tau < 1.0
+                p = tau**3 * (10 - 15 * tau + 6 * tau**2)
+                dp = 30 * tau**2 * (1 - tau) ** 2 / duration if inside else 0.0
+                ddp = 60 * tau * (1 - tau) * (1 - 2 * tau) / duration**2 if inside else 0.0
+                delta = ref_rows[1, j] - start
+                qd = start + delta * p
+                vd = delta * dp
+                ad = delta * ddp
+            e1 = ws[b, j] - qd
+            e2 = ws[b, n + j] - vd
+            ws[b, nx + _QD * n + j] = qd
+            ws[b, nx + _VD * n + j] = vd
+            ws[b, nx + _AD * n + j] = ad
+            ws[b, nx + _E1 * n + j] = e1
+            ws[b, nx + _E2 * n + j] = e2
+            if law == LAW_AFTSMC:
+                a_cmd, w, sigma = _aftsmc_joint(
+                    e1, e2, ad, ws[b, 2 * n + j],
+                    law_rows[0, j], law_rows[1, j], law_rows[2, j], law_rows[3, j],
+                    law_rows[4, j], law_rows[5, j], law_rows[6, j],
+                )  # fmt: skip
+                ws[b, nx + _W * n + j] = w
+                ws[b, nx + _SIGMA * n + j] = sigma
+            else:  # computed torque
+                a_cmd = ad - law_rows[1, j] * e2 - law_rows[0, j] * e1
+            ws[b, nx + _ACMD * n + j] = a_cmd
+
+
+@_jit
+def plant_input(
+    t: float,
+    tau: np.ndarray,
+    ws: np.ndarray,
+    limits: np.ndarray,
+    fault_times: np.ndarray,
+    fault_rows: np.ndarray,
+    disturbance_rows: np.ndarray,
+    friction_rows: np.ndarray,
+) -> None:
+    """Saturation, actuator faults (S2, S3), disturbance and friction (S1).
+
+    Writes into ``ws``: the command τ, the applied torque τ_a = sat(τ) + Σ_k ω_k(t) m_k ∘ ψ_k
+    (ψ = −κ ∘ sat(τ) for loss of effectiveness, ψ = b for a bias), the saturation flags,
+    and the total joint torque τ_a + τ_d(t) − F(q̇) that enters forward dynamics.
+
+    Args:
+        t: Stage time [s].
+        tau: Commanded torque from the nominal RNEA, (n,) or (B, n).
+        ws: Stage workspace (see :func:`stage_command`).
+        limits: Saturation limits (n,) [N m], or empty for none.
+        fault_times: Per fault [kind (0 loss of effectiveness, 1 bias), T_k, ι], (F, 3).
+        fault_rows: Per fault [mask, κ or b], (F, 2, n).
+        disturbance_rows: Sinusoid rows [amplitude, frequency, phase] (3, n), or (0, n).
+        friction_rows: [F_v, F_c, v_s (broadcast)] (3, n), or (0, n) for none.
+    """
+    n = tau.size // ws.shape[0]
+    tau2 = tau.reshape((ws.shape[0], n))
+    nx = ws.shape[1] - 12 * n
+    n_faults = fault_times.shape[0]
+    for b in range(ws.shape[0]):
+        for j in range(n):
+            command = tau2[b, j]
+            clipped = command
+            if limits.size > 0:
+                lim = limits[j]
+                if clipped > lim:
+                    clipped = lim
+                elif clipped < -lim:
+                    clipped = -lim
+                ws[b, nx + _SAT * n + j] = 1.0 if clipped != command else 0.0
+            else:
+                ws[b, nx + _SAT * n + j] = 0.0
+            applied = clipped
+            for f in range(n_faults):
+                omega = _fault_evolution(t, fault_times[f, 1], fault_times[f, 2])
+                if omega != 0.0:
+                    value = fault_rows[f, 1, j]
+                    psi = -value * clipped if fault_times[f, 0] == 0.0 else value
+                    applied = applied + (omega * fault_rows[f, 0, j]) * psi
+            total = applied
+            if disturbance_rows.shape[0] > 0:
+                total = total + disturbance_rows[0, j] * math.sin(
+                    disturbance_rows[1, j] * t + disturbance_rows[2, j]
+                )
+            if friction_rows.shape[0] > 0:
+                v = ws[b, n + j]
+                total = total - (
+                    friction_rows[0, j] * v
+                    + friction_rows[1, j] * math.tanh(v / friction_rows[2, j])
+                )
+            ws[b, nx + _TAU * n + j] = command
+            ws[b, nx + _TAUA * n + j] = applied
+            ws[b, nx + _TOTAL * n + j] = total
+
+
+@_jit
+def stage_derivative(
+    stage: int,
+    acc: np.ndarray,
+    ws: np.ndarray,
+    derivs: np.ndarray,
+    law: int,
+    law_rows: np.ndarray,
+    log: np.ndarray,
+    row: int,
+    t: float,
+) -> None:
+    """Stage derivative D_i = [q̇, q̈, ż] from the plant's q̈, and the optional log row.
+
+    For the AFTSMC, ż = [−(ε + ρ̂) sign(s), ‖s‖/ι_a − l ρ̂] with s = (q̈ − q̈_d) + w
+    (S9, S11, S12); static laws have no ż.
+
+    Args:
+        stage: Stage index i.
+        acc: q̈ from forward dynamics, (n,) or (B, n).
+        ws: Stage workspace (see :func:`stage_command`).
+        derivs: Stage derivatives, (stages, B, nx); row ``stage`` is written.
+        law: Law code.
+        law_rows: The law's parameter rows.
+        log: Sample log, (samples, B, 1 + 11 n + nz + n_internals n).
+        row: Log row to write, or −1.
+        t: Time of the sample [s].
+    """
+    _, batch, nx = derivs.shape
+    n = law_rows.shape[1]
+    nz = nx - 2 * n
+    acc2 = acc.reshape((batch, n))
+    for b in range(batch):
+        norm2 = 0.0
+        for j in range(n):
+            a = acc2[b, j]
+            derivs[stage, b, j] = ws[b, n + j]
+            derivs[stage, b, n + j] = a
+            if law == LAW_AFTSMC:
+                s = (a - ws[b, nx + _AD * n + j]) + ws[b, nx + _W * n + j]
+                norm2 += s * s
+                rho = ws[b, 3 * n]
+                derivs[stage, b, 2 * n + j] = -(law_rows[7, j] + rho) * _sign(s)
+                if row >= 0:
+                    log[row, b, 1 + 11 * n + nz + j] = ws[b, nx + _SIGMA * n + j]
+                    log[row, b, 1 + 11 * n + nz + n + j] = s
+        if law == LAW_AFTSMC:
+            rho = ws[b, 3 * n]
+            derivs[stage, b, 3 * n] = math.sqrt(norm2) * law_rows[8, 0] - law_rows[9, 0] * rho
+        if row >= 0:
+            out = log[row, b]
+            out[0] = t
+            for j in range(n):
+                out[1 + j] = ws[b, j]
+                out[1 + n + j] = ws[b, n + j]
+                out[1 + 2 * n + j] = acc2[b, j]
+                out[1 + 3 * n + j] = ws[b, nx + _QD * n + j]
+                out[1 + 4 * n + j] = ws[b, nx + _VD * n + j]
+                out[1 + 5 * n + j] = ws[b, nx + _AD * n + j]
+                out[1 + 6 * n + j] = ws[b, nx + _TAU * n + j]
+                out[1 + 7 * n + j] = ws[b, nx + _TAUA * n + j]
+                out[1 + 8 * n + j] = ws[b, nx + _SAT * n + j]
+                out[1 + 9 * n + j] = ws[b, nx + _E1 * n + j]
+                out[1 + 10 * n + j] = ws[b, nx + _E2 * n + j]
+            for c in range(nz):
+                out[1 + 11 * n + c] = ws[b, 2 * n + c]
+
+
+@_jit
+def step_update(
+    h: float, x: np.ndarray, derivs: np.ndarray, b_row: np.ndarray, n: int, bound: float
+) -> int:
+    """Advance x ← x + h Σ_j b_j D_j; return how many batch rows left their bounds.
+
+    A row is bad when some |q̇_i| > ``bound`` or q̇ or z is not finite (as the generic
+    path's check; q itself is not checked).
+
+    Args:
+        h: Step [s].
+        x: State, (B, nx), updated in place.
+        derivs: Stage derivatives, (stages, B, nx).
+        b_row: Butcher weights b.
+        n: Number of joints.
+        bound: Divergence bound on |q̇_i| [rad/s].
+    """
+    batch, nx = x.shape
+    bad = 0
+    for b in range(batch):
+        ok = True
+        for c in range(nx):
+            inc = 0.0
+            for j in range(b_row.shape[0]):
+                if b_row[j] != 0.0:
+                    inc += b_row[j] * derivs[j, b, c]
+            value = x[b, c] + h * inc
+            x[b, c] = value
+            if c >= n and not (math.isfinite(value) and (c >= 2 * n or abs(value) <= bound)):
+                ok = False
+        if not ok:
+            bad += 1
+    return bad

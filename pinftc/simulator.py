@@ -6,6 +6,17 @@ vector ``y = [q̇ (nv), z (n_states)]``. Stage derivatives are stored as
 are the tangent increment of ``q`` (applied with ``pinocchio.integrate``), the rest the
 increment of ``y``. Every operation acts on the last axis, so a leading batch axis can be
 added without changing the layout.
+
+Two implementations of continuous mode give the same numbers (to round-off):
+
+* the *compiled path*, used whenever every part of the run has a compiled form (Euclidean
+  joints; AFTSMC or computed torque; sinusoidal or minimum-jerk reference; loss of
+  effectiveness and constant bias faults; no or sinusoidal disturbance; friction;
+  saturation). Per integrator stage it makes two Pinocchio calls (nominal RNEA, plant ABA)
+  and three numba kernels (:mod:`pinftc._kernels`) that do everything else, including the
+  log, in preallocated arrays. Its state is ``x = [q | q̇, z]`` with a leading batch axis.
+* the *generic path* for everything else (user callables, other controllers, joints with
+  nq != nv, sampled mode), which calls the Python objects through their interfaces.
 """
 
 from __future__ import annotations
@@ -13,14 +24,26 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 import pinocchio as pin
 
-from pinftc.controllers import Controller, Gains, make_controller
+from pinftc import _kernels
+from pinftc._validation import as_joint_vector
+from pinftc.controllers import (
+    AFTSMC,
+    ComputedTorque,
+    ComputedTorqueGains,
+    Controller,
+    Gains,
+    make_controller,
+)
+from pinftc.disturbance import Friction, NoDisturbance, SinusoidalDisturbance
 from pinftc.errors import DivergenceError, ParameterError
-from pinftc.integrators import get_integrator
+from pinftc.faults import Bias, FaultModel, LossOfEffectiveness
+from pinftc.integrators import ButcherTableau, get_integrator
+from pinftc.reference import MinimumJerkReference, SinusoidalReference
 from pinftc.result import Result
 from pinftc.scenario import SampledMode, Scenario
 
@@ -137,10 +160,10 @@ class _ClosedLoop:
         return pin.aba(self.model, self.data, q, v, total), tau_a
 
     def integrate(self, q: Array, dq: Array) -> Array:
-        """q ⊕ dq."""
+        """Return q ⊕ dq."""
         if self.euclidean:
             return q + dq
-        return pin.integrate(self.model, q, dq)  # type: ignore[no-any-return]
+        return pin.integrate(self.model, q, dq)
 
 
 def _resolve_controller(
@@ -194,15 +217,22 @@ def simulate(
     h = float(scenario.step)
     n_steps = max(1, int(round(scenario.duration / h)))
     nq, nv, nz = scenario.robot.nq, scenario.robot.nv, ctrl.n_states
-    log = _Log.allocate(n_steps + 1, nq, nv, nz, ctrl.internal_names)
     q = scenario.robot.configuration(scenario.q0)
     y = np.concatenate((scenario.v0, ctrl.initial_state()))
-    if isinstance(scenario.mode, SampledMode):
-        count, failure = _run_sampled(loop, scenario.mode, tableau, h, n_steps, q, y, log, progress)
+    compiled = None if isinstance(scenario.mode, SampledMode) else _StageKernels.lower(loop)
+    if compiled is not None:
+        count, failure, fields = _run_compiled(compiled, loop, tableau, h, n_steps, q, y, progress)
     else:
-        count, failure = _run_continuous(loop, tableau, h, n_steps, q, y, log, progress)
+        log = _Log.allocate(n_steps + 1, nq, nv, nz, ctrl.internal_names)
+        if isinstance(scenario.mode, SampledMode):
+            count, failure = _run_sampled(
+                loop, scenario.mode, tableau, h, n_steps, q, y, log, progress
+            )
+        else:
+            count, failure = _run_continuous(loop, tableau, h, n_steps, q, y, log, progress)
+        fields = log.truncated(count)
     result = Result(
-        **log.truncated(count),
+        **fields,
         state_layout={k: (s.start, s.stop) for k, s in ctrl.state_layout.items()},
         joint_names=scenario.robot.joint_names,
         controller=ctrl.describe(),
@@ -212,7 +242,9 @@ def simulate(
     if failure is not None:
         time, joint, reason = failure
         result.status = "diverged"
-        result.message = f"diverged at t = {time:.6g} s on joint {scenario.robot.joint_names[joint]!r}: {reason}"
+        result.message = (
+            f"diverged at t = {time:.6g} s on joint {scenario.robot.joint_names[joint]!r}: {reason}"
+        )
         if raise_on_divergence:
             raise DivergenceError(time, scenario.robot.joint_names[joint], reason, result)
     if progress is not None:
@@ -351,7 +383,11 @@ def _run_sampled(
     for k in range(n_steps + 1):
         t = k * h
         if k % ratio == 0 and k < n_steps:
-            q_meas = q if mode.position_noise == 0 else loop.integrate(q, rng.normal(0.0, mode.position_noise, nv))
+            q_meas = (
+                q
+                if mode.position_noise == 0
+                else loop.integrate(q, rng.normal(0.0, mode.position_noise, nv))
+            )
             v_meas = v if mode.velocity_noise == 0 else v + rng.normal(0.0, mode.velocity_noise, nv)
             a_est = np.zeros(nv) if v_meas_prev is None else (v_meas - v_meas_prev) / period
             a_filtered = a_filtered + blend * (a_est - a_filtered)
@@ -387,7 +423,9 @@ def _run_sampled(
         derivs: list[Array] = [d0] + [np.empty(0)] * (stages - 1)
         for i in range(1, stages):
             inc = _combine(a_tab[i], derivs, i)
-            derivs[i] = plant(t + c_tab[i] * h, loop.integrate(q, h * inc[:nv]), v + h * inc[nv:])[0]
+            derivs[i] = plant(t + c_tab[i] * h, loop.integrate(q, h * inc[:nv]), v + h * inc[nv:])[
+                0
+            ]
         inc = _combine(b_tab, derivs, stages)
         q = loop.integrate(q, h * inc[:nv])
         v = v + h * inc[nv:]
@@ -398,3 +436,192 @@ def _run_sampled(
         if progress is not None and k % report_every == 0:
             progress(k / n_steps)
     return n_steps + 1, None
+
+
+@dataclass(frozen=True)
+class _StageKernels:
+    """A run lowered to the parameter arrays of the compiled stage kernels (_kernels)."""
+
+    law: int
+    law_rows: Array
+    ref_kind: int
+    ref_rows: Array
+    limits: Array
+    fault_times: Array
+    fault_rows: Array
+    disturbance_rows: Array
+    friction_rows: Array
+
+    @classmethod
+    def lower(cls, loop: _ClosedLoop) -> _StageKernels | None:
+        """The compiled form of ``loop``, or None when some part has none.
+
+        Only exact types are lowered: a subclass may override the behaviour the kernels
+        reimplement, so it goes through the generic path.
+        """
+        if not (_kernels.NUMBA_ENABLED and loop.euclidean):
+            return None
+        n = loop.nv
+        ctrl, ref, dist = loop.controller, loop.reference, loop.disturbance
+        if type(ctrl) is AFTSMC:
+            law, law_rows = _kernels.LAW_AFTSMC, ctrl.law_rows()
+        elif type(ctrl) is ComputedTorque:
+            gains = cast(ComputedTorqueGains, ctrl.gains)
+            law = _kernels.LAW_CTC
+            law_rows = np.array(
+                [as_joint_vector("kp", gains.kp, n), as_joint_vector("kd", gains.kd, n)]
+            )
+        else:
+            return None
+        if type(ref) is SinusoidalReference:
+            ref_kind = _kernels.REF_SINUSOID
+            ref_rows = np.array([ref.amplitude, ref.frequency, ref.phase, ref.offset])
+        elif type(ref) is MinimumJerkReference:
+            ref_kind = _kernels.REF_MINIMUM_JERK
+            ref_rows = np.array(
+                [ref.start, ref.goal, np.full(n, ref.duration), np.full(n, ref.t_start)]
+            )
+        else:
+            return None
+        faults = _lower_faults(loop.fault_model, n)
+        if faults is None:
+            return None
+        if type(dist) is NoDisturbance:
+            disturbance_rows = np.zeros((0, n))
+        elif type(dist) is SinusoidalDisturbance:
+            disturbance_rows = np.array([dist.amplitude, dist.frequency, dist.phase], dtype=float)
+        else:
+            return None
+        friction = loop.friction
+        if friction is None:
+            friction_rows = np.zeros((0, n))
+        elif type(friction) is Friction:
+            friction_rows = np.array(
+                [friction.viscous, friction.coulomb, np.full(n, friction.smoothing_velocity)]
+            )
+        else:
+            return None
+        limits = np.zeros(0) if loop.limits is None else np.asarray(loop.limits, dtype=float)
+        return cls(
+            law,
+            np.ascontiguousarray(law_rows, dtype=float),
+            ref_kind,
+            np.ascontiguousarray(ref_rows, dtype=float),
+            limits,
+            faults[0],
+            faults[1],
+            disturbance_rows,
+            friction_rows,
+        )
+
+
+def _lower_faults(fault_model: FaultModel, n: int) -> tuple[Array, Array] | None:
+    """([kind, T_k, ι] per fault, [mask, κ or b] per fault), or None if not lowerable."""
+    times = np.zeros((len(fault_model.faults), 3))
+    rows = np.zeros((len(fault_model.faults), 2, n))
+    for i, (fault, mask) in enumerate(zip(fault_model.faults, fault_model.masks, strict=True)):
+        if type(fault) is LossOfEffectiveness:
+            kind, value = 0.0, np.broadcast_to(np.asarray(fault.kappa, dtype=float), (n,))
+        elif type(fault) is Bias and not callable(fault.bias):
+            kind, value = 1.0, np.broadcast_to(np.asarray(fault.bias, dtype=float), (n,))
+        else:
+            return None
+        times[i] = (kind, fault.onset, fault.rate)
+        rows[i, 0] = mask
+        rows[i, 1] = value
+    return times, rows
+
+
+def _run_compiled(
+    kernels: _StageKernels,
+    loop: _ClosedLoop,
+    tableau: ButcherTableau,
+    h: float,
+    n_steps: int,
+    q: Array,
+    y: Array,
+    progress: ProgressCallback | None,
+) -> tuple[int, tuple[float, int, str] | None, dict[str, Any]]:
+    """Continuous mode on the compiled stage kernels (see the module docstring).
+
+    Returns:
+        (samples written, failure or None, the Result's array fields).
+    """
+    n = loop.nv
+    ctrl = loop.controller
+    nz = ctrl.n_states
+    nx = 2 * n + nz
+    stages = tableau.stages
+    x = np.empty((1, nx))
+    x[0, :n] = q
+    x[0, n:] = y
+    derivs = np.zeros((stages, 1, nx))
+    ws = np.zeros((1, nx + len(_kernels.WS_BLOCKS) * n))
+    n_internal = len(ctrl.internal_names)
+    log = np.full((n_steps + 1, 1, 1 + len(_kernels.LOG_BLOCKS) * n + nz + n_internal * n), np.nan)
+
+    def block(name: str) -> Array:
+        start = nx + _kernels.WS_BLOCKS.index(name) * n
+        return ws[0, start : start + n]
+
+    # Views Pinocchio reads; the kernels write into them in place.
+    q_stage, v_stage, a_cmd, total = ws[0, :n], ws[0, n : 2 * n], block("a_cmd"), block("total")
+    # Bind everything the hot loop touches to locals.
+    stage_command, plant_input = _kernels.stage_command, _kernels.plant_input
+    stage_derivative, step_update = _kernels.stage_derivative, _kernels.step_update
+    rnea, aba = pin.rnea, pin.aba
+    nominal = ctrl.nominal.model
+    nominal_data = nominal.createData()
+    plant, plant_data = loop.model, loop.data
+    law, law_rows, ref_kind, ref_rows = (
+        kernels.law,
+        kernels.law_rows,
+        kernels.ref_kind,
+        kernels.ref_rows,
+    )
+    limits, fault_times, fault_rows = kernels.limits, kernels.fault_times, kernels.fault_rows
+    disturbance_rows, friction_rows = kernels.disturbance_rows, kernels.friction_rows
+    a_tab = [np.ascontiguousarray(row, dtype=float) for row in tableau.a]
+    b_tab = np.ascontiguousarray(tableau.b, dtype=float)
+    c_tab = [float(c) for c in tableau.c]
+    bound = float(loop.scenario.velocity_bound)
+    report_every = max(1, n_steps // 100)
+
+    def evaluate(stage: int, t: float, row: int) -> None:
+        stage_command(stage, t, h, x, derivs, a_tab[stage], ws, law, law_rows, ref_kind, ref_rows)
+        tau = rnea(nominal, nominal_data, q_stage, v_stage, a_cmd)
+        plant_input(t, tau, ws, limits, fault_times, fault_rows, disturbance_rows, friction_rows)
+        acc = aba(plant, plant_data, q_stage, v_stage, total)
+        stage_derivative(stage, acc, ws, derivs, law, law_rows, log, row, t)
+
+    count, failure = n_steps + 1, None
+    for k in range(n_steps):
+        t = k * h
+        evaluate(0, t, k)
+        for i in range(1, stages):
+            evaluate(i, t + c_tab[i] * h, -1)
+        if step_update(h, x, derivs, b_tab, n, bound):
+            bad = _check(x[0, n : 2 * n], x[0, n:], bound)
+            joint, reason = bad if bad is not None else (0, "non-finite state")
+            count, failure = k + 1, ((k + 1) * h, joint, reason)
+            break
+        if progress is not None and k % report_every == 0:
+            progress(k / n_steps)
+    else:
+        evaluate(0, n_steps * h, n_steps)
+    return count, failure, _log_fields(log[:count, 0], n, nz, ctrl.internal_names)
+
+
+def _log_fields(log: Array, n: int, nz: int, internal_names: tuple[str, ...]) -> dict[str, Any]:
+    """Split the compiled path's log matrix into the Result's arrays (copies)."""
+    names = ("t", *_kernels.LOG_BLOCKS, "controller_state", *internal_names)
+    widths = (1, *(n,) * len(_kernels.LOG_BLOCKS), nz, *(n,) * len(internal_names))
+    fields: dict[str, Any] = {}
+    start = 0
+    for name, width in zip(names, widths, strict=True):
+        fields[name] = log[:, start : start + width].copy()
+        start += width
+    fields["t"] = fields["t"][:, 0]
+    fields["saturated"] = fields["saturated"] != 0.0
+    fields["internals"] = {name: fields.pop(name) for name in internal_names}
+    return fields

@@ -67,7 +67,9 @@ class AFTSMCGains(Gains):
         check_range("eta", _arr("eta", self.eta), low=0.0, high=1.0, error=GainError)
         check_range("iota_a", _arr("iota_a", self.iota_a), low=0.0, error=GainError)
         check_range("rho0", _arr("rho0", self.rho0), low=0.0, low_open=False, error=GainError)
-        check_range("leakage", _arr("leakage", self.leakage), low=0.0, low_open=False, error=GainError)
+        check_range(
+            "leakage", _arr("leakage", self.leakage), low=0.0, low_open=False, error=GainError
+        )
         for name in ("iota_a", "rho0", "leakage"):
             if np.ndim(getattr(self, name)) != 0:
                 raise GainError(name, getattr(self, name), "a scalar")
@@ -138,7 +140,7 @@ class AFTSMC(Controller):
 
     @property
     def n_states(self) -> int:
-        """n (u_sw) + 1 (ρ̂)."""
+        """Dimension of z: n (u_sw) + 1 (ρ̂)."""
         return self.n + 1
 
     @property
@@ -156,19 +158,26 @@ class AFTSMC(Controller):
         self, t: float, q: Array, v: Array, e1: Array, e2: Array, a_d: Array, z: Array
     ) -> tuple[Array, Any]:
         """τ = RNEA_nominal(q, q̇, q̈_d − w + u_sw) (S13); aux = (w, σ)."""
-        n = self.n
-        a_cmd, w, sigma = _kernels.aftsmc_command(e1, e2, a_d, z[..., :n], self._gain_matrix)
+        a_cmd, w, sigma = _kernels.aftsmc_command(e1, e2, a_d, z, self._gain_matrix)
         return self._rnea(q, v, a_cmd), (w, sigma)
 
     def state_derivative(self, aux: Any, de2: Array, z: Array) -> Array:
-        """ż = [−(ε + ρ̂) sign(s), ‖s‖/ι_a − l ρ̂] (S11, S12)."""
-        n = self.n
-        _, du_sw, drho = _kernels.aftsmc_state_derivative(
-            de2, aux[0], z[..., n:], self._epsilon, self._inv_iota_a, self._leakage
+        """ż = [−(ε + ρ̂) sign(s), ‖s‖/ι_a − l ρ̂] with s = ė2 + w (S9, S11, S12)."""
+        return _kernels.aftsmc_state_derivative(
+            de2, aux[0], z, self._epsilon, self._inv_iota_a, self._leakage
         )
-        return np.concatenate((du_sw, drho), axis=-1)
 
     def internals(self, aux: Any, de2: Array, z: Array) -> dict[str, Array]:
         """σ (S7) and s (S9)."""
         w, sigma = aux
         return {"sigma": sigma, "s": de2 + w}
+
+    def law_rows(self) -> Array:
+        """The gains as the parameter rows of the simulator's compiled stage kernels.
+
+        Rows α, β, λ, k, c1, c2, η, ε, 1/ι_a, l, shape (10, n)
+        (:data:`pinftc._kernels.LAW_AFTSMC`).
+        """
+        return _kernels.aftsmc_law_rows(
+            self._gain_matrix, self._epsilon, self._inv_iota_a, self._leakage
+        )
