@@ -14,13 +14,13 @@ from typing import Any, Literal
 
 import numpy as np
 
-from pinftc.disturbance import Disturbance, Friction, NoDisturbance, SinusoidalDisturbance
+from pinftc.disturbance import Disturbance, Friction, NoDisturbance
 from pinftc.errors import PinftcError, ScenarioError
-from pinftc.faults import Fault, FaultModel, LossOfEffectiveness
+from pinftc.faults import Fault, FaultModel
 from pinftc.integrators import INTEGRATORS
 from pinftc.metrics import MetricsConfig
-from pinftc.reference import Reference, SinusoidalReference
-from pinftc.robot import RobotModel, load_robot
+from pinftc.reference import Reference
+from pinftc.robot import RobotModel
 
 __all__ = ["SampledMode", "Scenario", "paper_scenario"]
 
@@ -234,7 +234,7 @@ def paper_scenario(
     step: float = 5e-4,
     nominal_scale: float = 0.98,
 ) -> Scenario:
-    """The paper's experiment (SPEC section 7).
+    """The paper's experiment (SPEC section 7), read from ``scenarios/paper-two-link.toml``.
 
     Two-link arm (true masses 10, 1 kg; nominal ×0.98), q(0) = [0.5, 0.5], q̇(0) = 0,
     q_d = [sin 2t, cos 3t], τ_d = [2 sin πt, 4 sin πt], loss of effectiveness κ = 0.3 on both
@@ -246,20 +246,17 @@ def paper_scenario(
         step: h [s].
         nominal_scale: Nominal-to-true inertia ratio.
     """
-    robot = load_robot("two_link")
-    return Scenario(
-        robot=robot,
-        nominal=robot.scaled(nominal_scale),
-        reference=SinusoidalReference(
-            amplitude=[1.0, 1.0], frequency=[2.0, 3.0], phase=[0.0, math.pi / 2]
-        ),
-        q0=np.array([0.5, 0.5]),
-        v0=np.zeros(2),
+    import dataclasses
+
+    from pinftc.scenario_file import load_scenario_file  # lazy: it imports this module
+
+    base = load_scenario_file("paper-two-link").scenario
+    return dataclasses.replace(
+        base,
+        nominal=base.robot.scaled(nominal_scale),
+        faults=tuple(dataclasses.replace(f, rate=fault_rate) for f in base.faults),
         duration=duration,
         step=step,
-        integrator="bs3",
-        faults=(LossOfEffectiveness(kappa=0.3, onset=5.0, rate=fault_rate),),
-        disturbance=SinusoidalDisturbance(amplitude=[2.0, 4.0], frequency=math.pi),
         name="paper-two-link"
         if fault_rate == 1.0
         else f"paper-two-link (fault rate {fault_rate:g})",

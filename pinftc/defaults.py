@@ -1,0 +1,417 @@
+"""Defaults that work on any listed arm: home posture, reference, AFTSMC gains, scenario.
+
+The paper tunes its gains for one planar two-link arm (SPEC section 3). For another arm
+pinftc derives them from the arm itself:
+
+* **Home posture.** A known "ready" posture for the common arms (:data:`HOME_POSTURES`),
+  else the middle of each joint's limits (0 for continuous joints or ranges over 2π).
+* **Reference.** Per-joint sinusoids about home (``amplitude`` 0.15 rad, shrunk to stay
+  inside the limits with a margin and under half the velocity limit), at incommensurate
+  frequencies so the joints do not move in lockstep.
+* **Gains** (:func:`heuristic_gains`). The AFTSMC law is in acceleration form
+  (S13: τ = M̂ a_cmd + Ĉq̇ + Ĝ), so its gains are rates [1/s] and accelerations [rad/s²].
+  Per joint, the acceleration the actuator can still produce at home is
+  ``a_avail_i = (τ_max,i − |Ĝ_i|) / Σ_j |M̂_ij|`` (effort left after holding gravity,
+  divided by the torque one unit acceleration of every joint costs, a conservative bound
+  for coupled motion). The closed-loop bandwidth is ``ω_i = sqrt(f · a_avail_i / e_design)``
+  clipped to [``omega_min``, ``omega_max``]: a ``e_design`` tracking error must not ask for
+  more than the fraction ``f`` of what is available. Then on σ = 0 (S7) the position error
+  decays at rate α + βk = ω (near e1 = 0, where φ'(0) = k by S6), and σ itself at rate
+  c1 = ω (S9), like a critically damped PD with K_p = ω², K_d = 2ω. The switching floor ε
+  (S11) is sized to the rate at which a 30 % loss of the gravity-holding torque can build
+  up, ``ε_i = max(1, 0.3 · |M̂⁻¹Ĝ|_i)`` [rad/s³] (ι = 1 s⁻¹), and ρ̂ (S12) adapts on top.
+  A small leakage (SPEC section 9, item 4) keeps ρ̂ from drifting up on chattering.
+
+:func:`default_scenario` puts these together with a nominal model 5 % lighter than the
+plant and a 30 % loss-of-effectiveness fault.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from pinftc.controllers.aftsmc import AFTSMCGains
+from pinftc.errors import ParameterError, PinftcWarning
+from pinftc.faults import LossOfEffectiveness
+from pinftc.reference import Reference, SinusoidalReference
+from pinftc.robot import RobotModel, load_robot
+from pinftc.scenario import Scenario
+
+__all__ = [
+    "HOME_POSTURES",
+    "GainHeuristic",
+    "acceleration_demand",
+    "angle_limits",
+    "bandwidth",
+    "available_acceleration",
+    "default_reference",
+    "default_scenario",
+    "heuristic_gains",
+    "home_posture",
+    "reference_limit_violations",
+    "warn_reference_limits",
+]
+
+Array = np.ndarray
+
+HOME_POSTURES: dict[str, tuple[float, ...]] = {
+    # Franka's "ready" posture.
+    "panda": (0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785),
+    # Universal Robots: upper arm up, forearm horizontal, wrist down (away from singularities).
+    "ur3": (0.0, -1.571, 1.571, -1.571, -1.571, 0.0),
+    "ur5": (0.0, -1.571, 1.571, -1.571, -1.571, 0.0),
+    "ur10": (0.0, -1.571, 1.571, -1.571, -1.571, 0.0),
+}
+"""Home postures [rad] of named arms (joint angles in velocity order)."""
+
+_ANGLE_MARGIN = 0.05  # [rad] kept between the reference and a joint limit
+
+
+def angle_limits(robot: RobotModel) -> tuple[Array, Array]:
+    """Lower and upper joint-angle limits (length nv) [rad or m].
+
+    Continuous joints (nq = 2) and joints whose URDF limits are absent (both 0) or not
+    finite get ±inf.
+    """
+    model = robot.model
+    lower = np.full(robot.nv, -np.inf)
+    upper = np.full(robot.nv, np.inf)
+    lo_q, hi_q = robot.lower_position_limit, robot.upper_position_limit
+    for j in range(1, model.njoints):
+        if model.nqs[j] != 1:
+            continue
+        iq, iv = model.idx_qs[j], model.idx_vs[j]
+        lo, hi = float(lo_q[iq]), float(hi_q[iq])
+        if math.isfinite(lo) and math.isfinite(hi) and hi > lo:
+            lower[iv], upper[iv] = lo, hi
+    return lower, upper
+
+
+def home_posture(robot: RobotModel) -> Array:
+    """The home posture [rad]: :data:`HOME_POSTURES` for known arms, else mid-limits.
+
+    Joints with no limits or a range wider than 2π (UR-style ±2π) sit at 0.
+    """
+    known = HOME_POSTURES.get(robot.name)
+    if known is not None and len(known) == robot.nv:
+        return np.array(known, dtype=float)
+    lower, upper = angle_limits(robot)
+    home = np.zeros(robot.nv)
+    bounded = np.isfinite(lower) & np.isfinite(upper) & (upper - lower <= 2 * math.pi)
+    home[bounded] = 0.5 * (lower[bounded] + upper[bounded])
+    return home
+
+
+def default_reference(
+    robot: RobotModel,
+    *,
+    home: Sequence[float] | Array | None = None,
+    amplitude: float = 0.15,
+    base_frequency: float = 1.0,
+) -> SinusoidalReference:
+    """Per-joint sinusoids about ``home`` that stay inside the joint limits.
+
+    ``q_d,i = home_i + A_i sin(ω_i t)``, ``ω_i = base_frequency · (1 + 0.17 i)`` [rad/s], and
+    ``A_i = min(amplitude, room_i − margin, 0.5 v_max,i / ω_i)`` where ``room_i`` is the
+    distance from home to the nearer joint limit and the margin is 0.05 rad.
+
+    Args:
+        robot: The arm.
+        home: Centre posture [rad]; default :func:`home_posture`.
+        amplitude: Largest amplitude [rad].
+        base_frequency: ω of the first joint [rad/s].
+
+    Raises:
+        ParameterError: home is outside the limits, or amplitude/frequency not > 0.
+    """
+    n = robot.nv
+    centre = home_posture(robot) if home is None else np.asarray(home, dtype=float)
+    if centre.shape != (n,) or not np.all(np.isfinite(centre)):
+        raise ParameterError("home", centre.tolist(), f"{n} finite joint angles [rad]")
+    for name, value in (("amplitude", amplitude), ("base_frequency", base_frequency)):
+        if not (math.isfinite(value) and value > 0):
+            raise ParameterError(name, value, "a finite number > 0")
+    lower, upper = angle_limits(robot)
+    room = np.minimum(centre - lower, upper - centre) - _ANGLE_MARGIN
+    if np.any(room < 0):
+        bad = int(np.flatnonzero(room < 0)[0])
+        raise ParameterError(
+            f"home[{bad}] ({robot.joint_names[bad]})",
+            float(centre[bad]),
+            f"inside the joint limits [{lower[bad]:.4g}, {upper[bad]:.4g}] with a "
+            f"{_ANGLE_MARGIN} rad margin",
+        )
+    frequency = base_frequency * (1.0 + 0.17 * np.arange(n))
+    vmax = robot.velocity_limit
+    vmax = np.where(np.isfinite(vmax) & (vmax > 0), vmax, np.inf)
+    amp = np.minimum.reduce([np.full(n, amplitude), room, 0.5 * vmax / frequency])
+    return SinusoidalReference(amplitude=amp, frequency=frequency, phase=np.zeros(n), offset=centre)
+
+
+def available_acceleration(
+    robot: RobotModel, posture: Sequence[float] | Array | None = None
+) -> tuple[Array, Array, Array]:
+    """Per-joint acceleration headroom at ``posture`` (default home).
+
+    Returns:
+        ``(a_avail, a_gravity, torque_limit)``: ``a_avail_i = (τ_max,i − |G_i|) / Σ_j |M_ij|``
+        [rad/s²], ``a_gravity = |M⁻¹ G|`` [rad/s²] and the effort limit used [N m]. Joints
+        without a URDF effort limit get ``10 (|G_i| + Σ_j |M_ij|)``: room for 10 rad/s² on
+        top of gravity.
+    """
+    angles = home_posture(robot) if posture is None else np.asarray(posture, dtype=float)
+    q = robot.configuration(angles)
+    data = robot.model.createData()
+    mass = pin.crba(robot.model, data, q)
+    mass = np.triu(mass) + np.triu(mass, 1).T
+    gravity = np.array(pin.computeGeneralizedGravity(robot.model, data, q))
+    row = np.sum(np.abs(mass), axis=1)
+    limit = robot.effort_limit.copy()
+    missing = ~(np.isfinite(limit) & (limit > 0))
+    limit[missing] = 10.0 * (np.abs(gravity[missing]) + row[missing])
+    headroom = limit - np.abs(gravity)
+    a_gravity = np.abs(np.linalg.solve(mass, gravity))
+    return headroom / row, a_gravity, limit
+
+
+@dataclass(frozen=True)
+class GainHeuristic:
+    """Parameters of :func:`heuristic_gains`.
+
+    Attributes:
+        design_error: Position error e_design [rad] that may use the fraction ``fraction``
+            of the available acceleration.
+        fraction: Fraction f of the available acceleration (0, 1].
+        omega_min: Lowest bandwidth [rad/s].
+        omega_max: Highest bandwidth [rad/s] (keep well below 1/(10 T_c) in sampled mode).
+        k: Gain k of φ (S5): |e1| < k^(−1/λ) is its linear region.
+        lam: λ of φ, in (1, 2) (S5).
+        eta: η of the terminal term (S9).
+        fault_fraction: Loss of effectiveness κ_f the switching floor ε is sized for.
+        fault_rate: Fault evolution rate ι_f [1/s] ε is sized for (S3).
+        iota_a: Adaptation gain ι_a (S12).
+        leakage: ρ̂ leakage l (SPEC section 9, item 4).
+    """
+
+    design_error: float = 0.05
+    fraction: float = 0.5
+    omega_min: float = 5.0
+    omega_max: float = 30.0
+    k: float = 10.0
+    lam: float = 1.5
+    eta: float = 0.5
+    fault_fraction: float = 0.3
+    fault_rate: float = 1.0
+    iota_a: float = 1.0
+    leakage: float = 0.1
+
+    def __post_init__(self) -> None:
+        for name in (
+            "design_error",
+            "fraction",
+            "omega_min",
+            "omega_max",
+            "k",
+            "iota_a",
+            "fault_rate",
+        ):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0):
+                raise ParameterError(name, value, "a finite number > 0")
+        if self.omega_max < self.omega_min:
+            raise ParameterError("omega_max", self.omega_max, f">= omega_min = {self.omega_min}")
+        if not 0 < self.fraction <= 1:
+            raise ParameterError("fraction", self.fraction, "in (0, 1]")
+        if not (math.isfinite(self.leakage) and self.leakage >= 0):
+            raise ParameterError("leakage", self.leakage, "a finite number >= 0")
+        if not 0 <= self.fault_fraction <= 1:
+            raise ParameterError("fault_fraction", self.fault_fraction, "in [0, 1]")
+
+
+def bandwidth(robot: RobotModel, heuristic: GainHeuristic | None = None) -> Array:
+    """Per-joint closed-loop bandwidth ω_i [rad/s] of :func:`heuristic_gains`."""
+    h = heuristic or GainHeuristic()
+    a_avail, _, _ = available_acceleration(robot)
+    if np.any(a_avail <= 0):
+        bad = int(np.flatnonzero(a_avail <= 0)[0])
+        warnings.warn(
+            f"{robot.name}: joint {robot.joint_names[bad]!r} cannot hold its own weight at "
+            "home within its effort limit; using the lowest bandwidth",
+            PinftcWarning,
+            stacklevel=3,
+        )
+    a_avail = np.maximum(a_avail, 0.0)
+    omega = np.sqrt(h.fraction * a_avail / h.design_error)
+    return np.clip(omega, h.omega_min, h.omega_max)
+
+
+def acceleration_demand(
+    robot: RobotModel, reference: Reference, horizon: float = 20.0, samples: int = 801
+) -> tuple[Array, Array]:
+    """How much acceleration a loss of actuator effectiveness takes away along a reference.
+
+    Under ψ = −κ τ on a set J of joints (S2) the plant loses ``κ Σ_{j∈J} (M⁻¹)_ij τ_j`` of
+    acceleration on joint i, with τ ≈ the inverse dynamics of the reference,
+    ``τ(t) = RNEA(q_d, q̇_d, q̈_d)``. ``D_i(t) = Σ_j |(M⁻¹)_ij τ_j|`` bounds it for every J.
+    The switching control (S11) can follow a disturbance changing no faster than ε + ρ̂, so
+    :func:`heuristic_gains` sizes ε from ``max|D|`` and the matching bound on its rate.
+
+    Args:
+        robot: The arm (the nominal model).
+        reference: The desired trajectory.
+        horizon: Time span sampled [s].
+        samples: Number of samples.
+
+    Returns:
+        ``(max_t D_i, max_t Σ_j |d/dt (M⁻¹)_ij τ_j|)`` per joint [rad/s², rad/s³].
+    """
+    data = robot.model.createData()
+    times = np.linspace(0.0, horizon, samples)
+    # parts[k, i, j] = (M⁻¹)_ij τ_j: what losing joint j's torque takes from joint i.
+    parts = np.empty((samples, robot.nv, robot.nv))
+    for k, t in enumerate(times):
+        qd, vd, ad = reference(float(t))
+        q = robot.configuration(qd)
+        tau = pin.rnea(robot.model, data, q, vd, ad)
+        mass = pin.crba(robot.model, data, q)
+        mass = np.triu(mass) + np.triu(mass, 1).T
+        parts[k] = np.linalg.inv(mass) * tau[None, :]
+    # Summing |parts| over j bounds the loss from any subset of faulty joints.
+    peak = np.max(np.sum(np.abs(parts), axis=2), axis=0)
+    rate = np.max(np.sum(np.abs(np.diff(parts, axis=0)), axis=2), axis=0) / (times[1] - times[0])
+    return peak, rate
+
+
+def heuristic_gains(
+    robot: RobotModel,
+    reference: Reference | None = None,
+    heuristic: GainHeuristic | None = None,
+) -> AFTSMCGains:
+    """AFTSMC gains for ``robot`` from its inertia and effort limits (see module docstring).
+
+    Args:
+        robot: The arm (use the controller's nominal model: it is what the controller knows).
+        reference: The trajectory to track; default :func:`default_reference`.
+        heuristic: Parameters; default :class:`GainHeuristic`.
+
+    Returns:
+        Per-joint gains: α = 0.1 ω, β = 0.9 ω / k (so α + βk = ω), c1 = ω, c2 = 0.1 ω,
+        ε = max(1, κ_f (ι_f max|D| + max|Ḋ|)) [rad/s³] with D from
+        :func:`acceleration_demand`, κ_f = ``fault_fraction``, ι_f = ``fault_rate``.
+    """
+    h = heuristic or GainHeuristic()
+    omega = bandwidth(robot, h)
+    ref = reference if reference is not None else default_reference(robot)
+    peak, rate = acceleration_demand(robot, ref)
+    epsilon = np.maximum(1.0, h.fault_fraction * (h.fault_rate * peak + rate))
+    return AFTSMCGains(
+        alpha=0.1 * omega,
+        beta=0.9 * omega / h.k,
+        lam=h.lam,
+        k=h.k,
+        c1=omega,
+        c2=0.1 * omega,
+        eta=h.eta,
+        epsilon=epsilon,
+        iota_a=h.iota_a,
+        rho0=0.0,
+        leakage=h.leakage,
+    )
+
+
+def reference_limit_violations(
+    robot: RobotModel, reference: Reference, duration: float, step: float = 0.01
+) -> list[tuple[str, float, float, float, float]]:
+    """Joints whose reference leaves the joint limits, with the first time it does.
+
+    Args:
+        robot: The arm.
+        reference: The desired trajectory (joint angles).
+        duration: Checked horizon [s].
+        step: Sampling step of the check [s].
+
+    Returns:
+        One ``(joint, time [s], value, lower, upper)`` per offending joint.
+    """
+    lower, upper = angle_limits(robot)
+    if not (np.any(np.isfinite(lower)) or np.any(np.isfinite(upper))):
+        return []
+    times = np.linspace(0.0, duration, max(2, int(math.ceil(duration / step)) + 1))
+    qd = np.array([reference(float(t))[0] for t in times])
+    out = []
+    for i, name in enumerate(robot.joint_names):
+        bad = np.flatnonzero((qd[:, i] < lower[i]) | (qd[:, i] > upper[i]))
+        if bad.size:
+            k = int(bad[0])
+            out.append((name, float(times[k]), float(qd[k, i]), float(lower[i]), float(upper[i])))
+    return out
+
+
+def warn_reference_limits(robot: RobotModel, reference: Reference, duration: float) -> None:
+    """Emit a :class:`PinftcWarning` per joint whose reference leaves its limits (says when)."""
+    for joint, t, value, lo, hi in reference_limit_violations(robot, reference, duration):
+        warnings.warn(
+            f"reference leaves the limits of joint {joint!r} at t = {t:.3g} s "
+            f"(q_d = {value:.4g}, limits [{lo:.4g}, {hi:.4g}])",
+            PinftcWarning,
+            stacklevel=2,
+        )
+
+
+def default_scenario(
+    robot: str | RobotModel,
+    *,
+    duration: float = 10.0,
+    step: float = 1e-3,
+    fault_onset: float | None = None,
+    fault_joints: Sequence[int | str] | None = None,
+    fault_kappa: float = 0.3,
+    fault_rate: float = 1.0,
+    nominal_scale: float = 0.95,
+    saturation: bool = True,
+) -> Scenario:
+    """A scenario for any arm: sinusoids about home, a 30 % loss of effectiveness.
+
+    The arm starts on the reference (q(0) = q_d(0), q̇(0) = q̇_d(0)); the nominal model is
+    the plant with inertias × ``nominal_scale``; torques saturate at the URDF effort limits.
+    Pair it with :func:`heuristic_gains` of ``scenario.nominal``.
+
+    Args:
+        robot: A robot name (see ``pinftc robots``) or a loaded model.
+        duration: T [s].
+        step: h [s] (BS3).
+        fault_onset: T_k [s]; default half the duration.
+        fault_joints: Joints losing effectiveness; None for all (the paper's choice).
+        fault_kappa: κ, fraction of torque lost.
+        fault_rate: ι [1/s] (inf: abrupt).
+        nominal_scale: Nominal-to-true inertia ratio.
+        saturation: Clip torques at the URDF effort limits.
+    """
+    arm = load_robot(robot) if isinstance(robot, str) else robot
+    reference = default_reference(arm)
+    qd0, vd0, _ = reference(0.0)
+    onset = 0.5 * duration if fault_onset is None else fault_onset
+    faults = (
+        (LossOfEffectiveness(joints=fault_joints, onset=onset, rate=fault_rate, kappa=fault_kappa),)
+        if fault_kappa > 0
+        else ()
+    )
+    return Scenario(
+        robot=arm,
+        nominal=arm.scaled(nominal_scale),
+        reference=reference,
+        q0=qd0,
+        v0=vd0,
+        duration=duration,
+        step=step,
+        integrator="bs3",
+        faults=faults,
+        saturation="urdf" if saturation else None,
+        name=f"{arm.name}-default",
+    )

@@ -1,0 +1,1065 @@
+"""Scenario files: a whole run described in TOML, validated all at once.
+
+The format is documented in ``docs/scenario-format.md``; a minimal file is::
+
+    name = "panda-fault"
+    duration = 6.0
+    [robot]
+    name = "panda"
+    [[faults]]
+    kind = "loss_of_effectiveness"
+    joints = ["panda_joint4"]
+    onset = 3.0
+    kappa = 0.3
+
+Everything omitted takes a default that works on any listed arm (:mod:`pinftc.defaults`):
+the reference is sinusoids about the home posture, the arm starts on it, the nominal model
+is the plant with inertias × 0.95, the controller is the AFTSMC with heuristic gains.
+
+Validation reports every bad field with its path in the file, all at once
+(``faults[1].onset must be >= 0, got -2``); unknown keys are errors (typos), and so is NaN
+anywhere. :func:`load_scenario_file` raises :class:`~pinftc.errors.ScenarioError`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import importlib
+import importlib.util
+import math
+import os
+import sys
+import warnings
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from pinftc.controllers import CONTROLLERS, AFTSMCGains, Controller, Gains, make_controller
+from pinftc.defaults import (
+    GainHeuristic,
+    default_reference,
+    heuristic_gains,
+    home_posture,
+    warn_reference_limits,
+)
+from pinftc.disturbance import (
+    CallableDisturbance,
+    Disturbance,
+    Friction,
+    NoDisturbance,
+    SinusoidalDisturbance,
+)
+from pinftc.errors import PinftcError, PinftcWarning, ScenarioError
+from pinftc.faults import Bias, CustomFault, Fault, LossOfEffectiveness
+from pinftc.integrators import INTEGRATORS
+from pinftc.metrics import MetricsConfig
+from pinftc.reference import (
+    CallableReference,
+    MinimumJerkReference,
+    Reference,
+    SinusoidalReference,
+)
+from pinftc.robot import RobotModel, load_robot
+from pinftc.scenario import SampledMode, Scenario
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover - exercised on Python 3.10 only
+    import tomli as tomllib
+
+__all__ = [
+    "ControllerChoice",
+    "ScenarioFile",
+    "load_scenario_file",
+    "parse_scenario",
+    "resolve_scenario_path",
+    "shipped_scenario_dir",
+    "shipped_scenarios",
+]
+
+Array = np.ndarray
+
+TOP_LEVEL_KEYS = (
+    "name",
+    "description",
+    "duration",
+    "step",
+    "integrator",
+    "velocity_bound",
+    "saturation",
+    "robot",
+    "nominal",
+    "reference",
+    "initial",
+    "disturbance",
+    "friction",
+    "faults",
+    "mode",
+    "controllers",
+    "metrics",
+)
+"""Keys allowed at the top of a scenario file."""
+
+HEURISTIC_PRESET = "heuristic"
+"""Gain preset computed from the arm by :func:`pinftc.defaults.heuristic_gains` (AFTSMC)."""
+
+
+# --------------------------------------------------------------------------- results
+@dataclass(frozen=True)
+class ControllerChoice:
+    """A controller named in a scenario file, with its validated gains.
+
+    Attributes:
+        name: Registry name (``"aftsmc"``, ``"ctc"``...).
+        gains: The gains (preset plus overrides).
+        preset: Where the gains came from (``"paper"``, ``"heuristic"``, ``"default"``...).
+    """
+
+    name: str
+    gains: Gains
+    preset: str = "default"
+
+    def build(self, nominal: RobotModel) -> Controller:
+        """The controller on ``nominal``."""
+        return make_controller(self.name, nominal, self.gains)
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-serialisable description."""
+        return {"name": self.name, "preset": self.preset, "gains": self.gains.to_dict()}
+
+
+@dataclass(frozen=True)
+class ScenarioFile:
+    """A loaded scenario file.
+
+    Attributes:
+        scenario: The validated scenario.
+        controllers: The controllers to run, in file order (the first is the default).
+        source: The file, or None for a scenario built from a dict.
+        description: Free text from the file.
+    """
+
+    scenario: Scenario
+    controllers: tuple[ControllerChoice, ...]
+    source: Path | None = None
+    description: str = ""
+
+    def controller(self, name: str) -> ControllerChoice:
+        """The named controller: the file's settings, else the default gains for the arm."""
+        for choice in self.controllers:
+            if choice.name == name:
+                return choice
+        return default_controller_choice(name, self.scenario)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The resolved scenario plus controllers, JSON-serialisable."""
+        return {
+            **self.scenario.to_dict(),
+            "description": self.description,
+            "source": None if self.source is None else str(self.source),
+            "controllers": [c.to_dict() for c in self.controllers],
+        }
+
+
+def default_controller_choice(name: str, scenario: Scenario) -> ControllerChoice:
+    """A controller with no settings in the file: heuristic AFTSMC gains, else the defaults.
+
+    Raises:
+        UnknownControllerError: ``name`` is not registered (lists the names).
+    """
+    cls = _controller_class(name)
+    if cls.gains_type is AFTSMCGains:
+        gains: Gains = heuristic_gains(scenario.nominal, scenario.reference)
+        return ControllerChoice(name, gains, HEURISTIC_PRESET)
+    factory = getattr(cls.gains_type, "default", None)
+    gains = factory() if callable(factory) else cls.gains_type()
+    return ControllerChoice(name, gains, "default")
+
+
+def _controller_class(name: str) -> type[Controller]:
+    from pinftc.errors import UnknownControllerError
+
+    try:
+        return CONTROLLERS[name]
+    except KeyError:
+        raise UnknownControllerError(name, CONTROLLERS) from None
+
+
+def _replace_gains(base: Gains, overrides: dict[str, Any]) -> Gains:
+    """``base`` with some gains replaced; a preset's own λ does not warn again."""
+    with warnings.catch_warnings():
+        if "lam" not in overrides:
+            warnings.simplefilter("ignore", PinftcWarning)
+        return dataclasses.replace(base, **overrides)
+
+
+# --------------------------------------------------------------------------- locations
+def shipped_scenario_dir() -> Path:
+    """The folder of shipped scenario files: package data, or the repository's ``scenarios/``."""
+    packaged = Path(str(resources.files("pinftc"))) / "_scenarios"
+    if packaged.is_dir():
+        return packaged
+    return Path(__file__).resolve().parent.parent / "scenarios"
+
+
+def shipped_scenarios() -> dict[str, Path]:
+    """Shipped scenario files by name (file stem), sorted."""
+    folder = shipped_scenario_dir()
+    if not folder.is_dir():
+        return {}
+    return {p.stem: p for p in sorted(folder.glob("*.toml"))}
+
+
+def resolve_scenario_path(name_or_path: str | os.PathLike[str]) -> Path:
+    """A scenario file path, or the name of a shipped one (``"paper-two-link"``).
+
+    Raises:
+        ScenarioError: neither an existing file nor a shipped name (lists the shipped ones).
+    """
+    text = os.fspath(name_or_path)
+    path = Path(text).expanduser()
+    if path.is_file():
+        return path
+    shipped = shipped_scenarios()
+    if text in shipped:
+        return shipped[text]
+    names = ", ".join(shipped) or "(none)"
+    raise ScenarioError(
+        [f"scenario file {text!r} does not exist (shipped scenarios: {names})"], source=text
+    )
+
+
+# --------------------------------------------------------------------------- loading
+def load_scenario_file(
+    path: str | os.PathLike[str],
+    *,
+    robot: str | None = None,
+    duration: float | None = None,
+) -> ScenarioFile:
+    """Read, validate and build a scenario file.
+
+    Args:
+        path: A ``.toml`` file, or the name of a shipped scenario (``"paper-two-link"``).
+        robot: Replace the file's ``[robot]`` table by this robot name or URDF path.
+        duration: Replace the file's duration [s].
+
+    Raises:
+        ScenarioError: every problem found, each with its path in the file.
+    """
+    file = resolve_scenario_path(path)
+    try:
+        text = file.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ScenarioError([f"cannot read the file: {exc}"], source=str(file)) from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError([f"not valid TOML: {exc}"], source=str(file)) from None
+    if robot is not None:
+        data["robot"] = {"name": robot}
+    if duration is not None:
+        data["duration"] = duration
+    return parse_scenario(data, source=file)
+
+
+def parse_scenario(
+    data: Mapping[str, Any], *, source: str | os.PathLike[str] | None = None
+) -> ScenarioFile:
+    """Validate and build a scenario from a parsed TOML document (a dict).
+
+    Relative paths (URDFs, package dirs, ``file.py:function`` entry points) are resolved
+    against the folder of ``source`` (the current folder when None).
+
+    Raises:
+        ScenarioError: every problem found, each with its path.
+    """
+    src = None if source is None else Path(source)
+    parser = _Parser(base_dir=src.parent if src is not None else Path.cwd())
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        result = parser.parse(data)
+    for w in caught:  # re-emit (reference-limit and gain-range warnings) from here
+        warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
+    if parser.problems or result is None:
+        raise ScenarioError(parser.problems, source=None if src is None else str(src))
+    scenario, controllers, description = result
+    return ScenarioFile(scenario, controllers, src, description)
+
+
+# --------------------------------------------------------------------------- the parser
+_MISSING = object()
+
+
+def _fmt(value: Any) -> str:
+    text = repr(value)
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
+def _is_number(value: Any) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
+@dataclass
+class _Parser:
+    """Collects problems while building; every check returns None on failure."""
+
+    base_dir: Path
+    problems: list[str] = field(default_factory=list)
+
+    # -- primitive checks ---------------------------------------------------------
+    def error(self, path: str, message: str) -> None:
+        self.problems.append(f"{path} {message}")
+
+    def find_nan(self, value: Any, path: str) -> None:
+        if isinstance(value, float) and math.isnan(value):
+            self.error(path, "is NaN; give a number")
+        elif isinstance(value, Mapping):
+            for key, item in value.items():
+                self.find_nan(item, f"{path}.{key}" if path else str(key))
+        elif isinstance(value, list):
+            for i, item in enumerate(value):
+                self.find_nan(item, f"{path}[{i}]")
+
+    def table(
+        self, path: str, value: Any, allowed: Sequence[str], required: Sequence[str] = ()
+    ) -> dict[str, Any] | None:
+        if not isinstance(value, Mapping):
+            self.error(path, f"must be a table, got {_fmt(value)}")
+            return None
+        for key in value:
+            if key not in allowed:
+                self.error(
+                    f"{path}.{key}" if path else str(key),
+                    f"is not a known key (allowed here: {', '.join(allowed)})",
+                )
+        for key in required:
+            if key not in value:
+                self.error(f"{path}.{key}" if path else str(key), "is required")
+        return dict(value)
+
+    def number(
+        self,
+        path: str,
+        value: Any,
+        *,
+        low: float | None = None,
+        high: float | None = None,
+        low_open: bool = False,
+        allow_inf: bool = False,
+        unit: str = "",
+    ) -> float | None:
+        if isinstance(value, str) and allow_inf and value.lower() in ("inf", "infinity"):
+            return math.inf
+        if not _is_number(value):
+            self.error(path, f"must be a number{unit}, got {_fmt(value)}")
+            return None
+        x = float(value)
+        if math.isnan(x):
+            return None  # already reported by find_nan
+        if math.isinf(x) and not (allow_inf and x > 0):
+            self.error(path, f"must be finite{unit}, got {x}")
+            return None
+        if low is not None and (x <= low if low_open else x < low):
+            self.error(path, f"must be {'>' if low_open else '>='} {low:g}{unit}, got {value!r}")
+            return None
+        if high is not None and x > high:
+            self.error(path, f"must be <= {high:g}{unit}, got {value!r}")
+            return None
+        return x
+
+    def string(self, path: str, value: Any, choices: Sequence[str] | None = None) -> str | None:
+        if not isinstance(value, str):
+            self.error(path, f"must be a string, got {_fmt(value)}")
+            return None
+        if choices is not None and value not in choices:
+            self.error(path, f"must be one of {', '.join(choices)}, got {value!r}")
+            return None
+        return value
+
+    def vector(
+        self,
+        path: str,
+        value: Any,
+        n: int | None,
+        *,
+        low: float | None = None,
+        low_open: bool = False,
+        scalar: bool = True,
+        unit: str = "",
+    ) -> Array | None:
+        """A per-joint vector: a list of n numbers, or (``scalar``) one number broadcast."""
+        if _is_number(value):
+            if not scalar:
+                self.error(path, f"must be a list of {n or 'per-joint'} numbers, got {value!r}")
+                return None
+            x = self.number(path, value, low=low, low_open=low_open, unit=unit)
+            if x is None:
+                return None
+            return np.full(n, x) if n is not None else np.array([x])
+        if not isinstance(value, list) or not all(_is_number(v) for v in value):
+            self.error(path, f"must be a list of numbers{unit}, got {_fmt(value)}")
+            return None
+        arr = np.asarray(value, dtype=float)
+        if np.any(np.isnan(arr)):
+            return None
+        ok = True
+        if n is not None and arr.size != n:
+            self.error(path, f"must have {n} entries (one per joint), got {arr.size}")
+            ok = False
+        if not np.all(np.isfinite(arr)):
+            self.error(path, f"must be finite{unit}, got {value!r}")
+            ok = False
+        elif low is not None:
+            bad = arr <= low if low_open else arr < low
+            if np.any(bad):
+                i = int(np.flatnonzero(bad)[0])
+                op = ">" if low_open else ">="
+                self.error(f"{path}[{i}]", f"must be {op} {low:g}{unit}, got {arr[i]:g}")
+                ok = False
+        return arr if ok else None
+
+    def path_value(self, path: str, value: Any) -> Path | None:
+        if not isinstance(value, str) or not value:
+            self.error(path, f"must be a file path (string), got {_fmt(value)}")
+            return None
+        p = Path(value).expanduser()
+        return p if p.is_absolute() else self.base_dir / p
+
+    def entry_point(self, path: str, value: Any) -> tuple[Callable[..., Any], str] | None:
+        """``"package.module:function"`` or ``"file.py:function"`` (relative to the file)."""
+        if not isinstance(value, str) or value.count(":") != 1:
+            self.error(path, f"must be 'module:function' or 'file.py:function', got {_fmt(value)}")
+            return None
+        module_name, func_name = value.split(":")
+        try:
+            if module_name.endswith(".py"):
+                file = Path(module_name).expanduser()
+                file = file if file.is_absolute() else self.base_dir / file
+                if not file.is_file():
+                    self.error(path, f"file {str(file)!r} does not exist")
+                    return None
+                spec = importlib.util.spec_from_file_location(f"_pinftc_user_{file.stem}", file)
+                assert spec is not None and spec.loader is not None  # noqa: S101 (spec from a file)
+                module = importlib.util.module_from_spec(spec)
+                spec.loader.exec_module(module)
+            else:
+                module = importlib.import_module(module_name)
+        except Exception as exc:  # the user's module failed to import: report, don't crash
+            self.error(path, f"cannot import {module_name!r}: {type(exc).__name__}: {exc}")
+            return None
+        func = getattr(module, func_name, None)
+        if not callable(func):
+            self.error(path, f"{module_name!r} has no callable {func_name!r}")
+            return None
+        return func, value
+
+    def build(self, path: str, factory: Callable[[], Any]) -> Any:
+        """Call a constructor, turning its PinftcError into a problem at ``path``."""
+        try:
+            return factory()
+        except PinftcError as exc:
+            self.problems.append(f"{path}: {exc}")
+            return None
+
+    # -- sections -----------------------------------------------------------------
+    def parse(
+        self, data: Mapping[str, Any]
+    ) -> tuple[Scenario, tuple[ControllerChoice, ...], str] | None:
+        self.find_nan(data, "")
+        top = self.table("", data, TOP_LEVEL_KEYS)
+        if top is None:
+            return None
+        name = top.get("name", "custom")
+        if not isinstance(name, str):
+            self.error("name", f"must be a string, got {_fmt(name)}")
+            name = "custom"
+        description = top.get("description", "")
+        if not isinstance(description, str):
+            self.error("description", f"must be a string, got {_fmt(description)}")
+            description = ""
+        duration = self.number(
+            "duration", top.get("duration", 10.0), low=0, low_open=True, unit=" [s]"
+        )
+        step = self.number("step", top.get("step", 1e-3), low=0, low_open=True, unit=" [s]")
+        if duration is not None and step is not None and step > duration:
+            self.error("step", f"must be <= duration ({duration:g} s), got {step:g}")
+        integrator = self.string("integrator", top.get("integrator", "bs3"), sorted(INTEGRATORS))
+        velocity_bound = self.number(
+            "velocity_bound", top.get("velocity_bound", 1e4), low=0, low_open=True, unit=" [rad/s]"
+        )
+
+        robot = self.robot(top.get("robot", _MISSING))
+        n = robot.nv if robot is not None else None
+        nominal = self.nominal(top.get("nominal", {}), robot)
+        reference = self.reference(top.get("reference", {"kind": "default"}), robot, n)
+        q0, v0 = self.initial(top.get("initial", {}), robot, reference, n)
+        disturbance = self.disturbance(top.get("disturbance", {"kind": "none"}), n)
+        friction = self.friction(top.get("friction", _MISSING), robot, n)
+        faults = self.faults(top.get("faults", []), robot, n)
+        mode = self.mode(top.get("mode", "continuous"), step)
+        saturation = self.saturation(top.get("saturation", "none"), n)
+        metrics = self.metrics(top.get("metrics", {}))
+        if self.problems:
+            return None
+        assert robot is not None and nominal is not None and reference is not None  # noqa: S101
+        assert duration is not None and step is not None and integrator is not None  # noqa: S101
+        try:
+            scenario = Scenario(
+                robot=robot,
+                nominal=nominal,
+                reference=reference,
+                q0=q0,
+                v0=v0,
+                duration=duration,
+                step=step,
+                integrator=integrator,
+                faults=tuple(faults),
+                disturbance=disturbance,
+                friction=friction,
+                mode=mode,
+                saturation=saturation,
+                velocity_bound=velocity_bound if velocity_bound is not None else 1e4,
+                metrics=metrics,
+                name=name,
+            )
+        except ScenarioError as exc:
+            self.problems.extend(exc.problems)
+            return None
+        except PinftcError as exc:
+            self.problems.append(str(exc))
+            return None
+        warn_reference_limits(robot, reference, duration)
+        controllers = self.controllers(top.get("controllers", _MISSING), scenario)
+        if self.problems:
+            return None
+        return scenario, controllers, description
+
+    def robot(self, value: Any) -> RobotModel | None:
+        if value is _MISSING:
+            self.error("robot", "is required (a table with name = 'panda' or urdf = 'arm.urdf')")
+            return None
+        if isinstance(value, str):
+            value = {"name": value}
+        t = self.table("robot", value, ("name", "urdf", "package_dirs", "locked_joints", "gravity"))
+        if t is None:
+            return None
+        if ("name" in t) == ("urdf" in t):
+            self.error("robot", "needs exactly one of 'name' (a robot name) or 'urdf' (a path)")
+            return None
+        source: str | Path | None
+        if "name" in t:
+            source = self.string("robot.name", t["name"])
+        else:
+            source = self.path_value("robot.urdf", t["urdf"])
+            if source is not None and not source.is_file():
+                self.error("robot.urdf", f"file {str(source)!r} does not exist")
+                source = None
+        package_dirs = self.path_list("robot.package_dirs", t.get("package_dirs", []))
+        locked = t.get("locked_joints")
+        if locked is not None and not (
+            isinstance(locked, list) and all(isinstance(j, str) for j in locked)
+        ):
+            self.error("robot.locked_joints", f"must be a list of joint names, got {_fmt(locked)}")
+            return None
+        gravity = None
+        if "gravity" in t:
+            gravity = self.number("robot.gravity", t["gravity"], low=0, unit=" [m/s²]")
+            if gravity is None:
+                return None
+        if source is None or package_dirs is None:
+            return None
+        key = "robot.name" if "name" in t else "robot.urdf"
+        return self.build(  # type: ignore[no-any-return]
+            key,
+            lambda: load_robot(
+                source, package_dirs=package_dirs, locked_joints=locked, gravity=gravity
+            ),
+        )
+
+    def path_list(self, path: str, value: Any) -> list[Path] | None:
+        if isinstance(value, str):
+            value = [value]
+        if not isinstance(value, list):
+            self.error(path, f"must be a list of folders, got {_fmt(value)}")
+            return None
+        out = []
+        for i, item in enumerate(value):
+            p = self.path_value(f"{path}[{i}]", item)
+            if p is None:
+                return None
+            if not p.is_dir():
+                self.error(f"{path}[{i}]", f"folder {str(p)!r} does not exist")
+                return None
+            out.append(p)
+        return out
+
+    def nominal(self, value: Any, robot: RobotModel | None) -> RobotModel | None:
+        t = self.table("nominal", value, ("scale", "urdf", "package_dirs"))
+        if t is None:
+            return None
+        if "scale" in t and "urdf" in t:
+            self.error("nominal", "takes either 'scale' or 'urdf', not both")
+            return None
+        if "urdf" in t:
+            path = self.path_value("nominal.urdf", t["urdf"])
+            dirs = self.path_list("nominal.package_dirs", t.get("package_dirs", []))
+            if path is None or dirs is None or robot is None:
+                return None
+            if not path.is_file():
+                self.error("nominal.urdf", f"file {str(path)!r} does not exist")
+                return None
+            other = self.build(
+                "nominal.urdf",
+                lambda: load_robot(
+                    path,
+                    package_dirs=dirs,
+                    locked_joints=robot.locked_joints,
+                    gravity=robot.gravity,
+                ),
+            )
+            if other is None:
+                return None
+            return self.build("nominal.urdf", lambda: robot.with_inertias_from(other))  # type: ignore[no-any-return]
+        if "package_dirs" in t:
+            self.error("nominal.package_dirs", "is only used with nominal.urdf")
+        scale = self.number("nominal.scale", t.get("scale", 0.95), low=0, low_open=True)
+        if scale is None or robot is None:
+            return None
+        return robot.scaled(scale)
+
+    def home(self, path: str, value: Any, robot: RobotModel | None, n: int | None) -> Array | None:
+        if value == "home":
+            return home_posture(robot) if robot is not None else None
+        return self.vector(path, value, n, unit=" [rad]")
+
+    def reference(self, value: Any, robot: RobotModel | None, n: int | None) -> Reference | None:
+        if not isinstance(value, Mapping):
+            self.error("reference", f"must be a table, got {_fmt(value)}")
+            return None
+        kind = value.get("kind", "default")
+        kinds = ("default", "sinusoid", "min_jerk", "python")
+        if self.string("reference.kind", kind, kinds) is None:
+            return None
+        if kind == "default":
+            t = self.table("reference", value, ("kind", "amplitude", "base_frequency", "home"))
+            if t is None:
+                return None
+            amp = self.number(
+                "reference.amplitude", t.get("amplitude", 0.15), low=0, low_open=True, unit=" [rad]"
+            )
+            freq = self.number(
+                "reference.base_frequency",
+                t.get("base_frequency", 1.0),
+                low=0,
+                low_open=True,
+                unit=" [rad/s]",
+            )
+            home = self.home("reference.home", t.get("home", "home"), robot, n)
+            if robot is None or amp is None or freq is None or home is None:
+                return None
+            return self.build(  # type: ignore[no-any-return]
+                "reference",
+                lambda: default_reference(robot, home=home, amplitude=amp, base_frequency=freq),
+            )
+        if kind == "sinusoid":
+            t = self.table(
+                "reference",
+                value,
+                ("kind", "amplitude", "frequency", "phase", "offset"),
+                ("amplitude", "frequency"),
+            )
+            if t is None or "amplitude" not in t or "frequency" not in t:
+                return None
+            amp = self.vector("reference.amplitude", t["amplitude"], n, unit=" [rad]")
+            freq = self.vector("reference.frequency", t["frequency"], n, unit=" [rad/s]")
+            phase = self.vector("reference.phase", t.get("phase", 0.0), n, unit=" [rad]")
+            offset = self.home("reference.offset", t.get("offset", "home"), robot, n)
+            if any(x is None for x in (amp, freq, phase, offset)):
+                return None
+            return self.build(  # type: ignore[no-any-return]
+                "reference",
+                lambda: SinusoidalReference(
+                    amplitude=amp, frequency=freq, phase=phase, offset=offset
+                ),
+            )
+        if kind == "min_jerk":
+            t = self.table(
+                "reference",
+                value,
+                ("kind", "start", "goal", "duration", "t_start"),
+                ("goal", "duration"),
+            )
+            if t is None or "goal" not in t or "duration" not in t:
+                return None
+            start = self.home("reference.start", t.get("start", "home"), robot, n)
+            goal = self.home("reference.goal", t["goal"], robot, n)
+            move = self.number(
+                "reference.duration", t["duration"], low=0, low_open=True, unit=" [s]"
+            )
+            t0 = self.number("reference.t_start", t.get("t_start", 0.0), low=0, unit=" [s]")
+            if start is None or goal is None or move is None or t0 is None:
+                return None
+            return self.build(  # type: ignore[no-any-return]
+                "reference",
+                lambda: MinimumJerkReference(start=start, goal=goal, duration=move, t_start=t0),
+            )
+        t = self.table("reference", value, ("kind", "function"), ("function",))
+        if t is None or "function" not in t:
+            return None
+        entry = self.entry_point("reference.function", t["function"])
+        if entry is None or n is None:
+            return None
+        func, label = entry
+        reference = CallableReference(function=func, n=n, label=label)
+        try:
+            triple = reference(0.0)
+        except Exception as exc:  # the user's function: report, don't crash
+            self.error("reference.function", f"failed at t = 0: {type(exc).__name__}: {exc}")
+            return None
+        for what, arr in zip(("q_d", "q̇_d", "q̈_d"), triple, strict=True):
+            if arr.shape != (n,) or not np.all(np.isfinite(arr)):
+                self.error(
+                    "reference.function",
+                    f"must return (q_d, q̇_d, q̈_d), each {n} finite numbers; {what}(0) is "
+                    f"{_fmt(arr.tolist())}",
+                )
+                return None
+        return reference
+
+    def initial(
+        self, value: Any, robot: RobotModel | None, reference: Reference | None, n: int | None
+    ) -> tuple[Array, Array]:
+        t = self.table("initial", value, ("q", "v"))
+        empty = np.zeros(0)
+        if t is None:
+            return empty, empty
+        out = []
+        for key, index in (("q", 0), ("v", 1)):
+            item = t.get(key, "reference")
+            if item == "reference":
+                out.append(reference(0.0)[index] if reference is not None else empty)
+            elif item == "home" and key == "q":
+                out.append(home_posture(robot) if robot is not None else empty)
+            else:
+                arr = self.vector(f"initial.{key}", item, n)
+                out.append(arr if arr is not None else empty)
+        return out[0], out[1]
+
+    def disturbance(self, value: Any, n: int | None) -> Disturbance:
+        if not isinstance(value, Mapping):
+            self.error("disturbance", f"must be a table, got {_fmt(value)}")
+            return NoDisturbance()
+        kind = value.get("kind", "sinusoid")
+        if self.string("disturbance.kind", kind, ("none", "sinusoid", "python")) is None:
+            return NoDisturbance()
+        if kind == "none":
+            self.table("disturbance", value, ("kind",))
+            return NoDisturbance()
+        if kind == "sinusoid":
+            t = self.table(
+                "disturbance", value, ("kind", "amplitude", "frequency", "phase"), ("amplitude",)
+            )
+            if t is None or "amplitude" not in t:
+                return NoDisturbance()
+            amp = self.vector("disturbance.amplitude", t["amplitude"], n, unit=" [N m]")
+            freq = self.vector("disturbance.frequency", t.get("frequency", math.pi), n)
+            phase = self.vector("disturbance.phase", t.get("phase", 0.0), n)
+            if amp is None or freq is None or phase is None:
+                return NoDisturbance()
+            out = self.build(
+                "disturbance",
+                lambda: SinusoidalDisturbance(amplitude=amp, frequency=freq, phase=phase),
+            )
+            return out if out is not None else NoDisturbance()
+        t = self.table("disturbance", value, ("kind", "function"), ("function",))
+        if t is None or "function" not in t:
+            return NoDisturbance()
+        entry = self.entry_point("disturbance.function", t["function"])
+        if entry is None:
+            return NoDisturbance()
+        return CallableDisturbance(function=entry[0], label=entry[1])
+
+    def friction(self, value: Any, robot: RobotModel | None, n: int | None) -> Friction | None:
+        if value is _MISSING:
+            return None
+        t = self.table("friction", value, ("urdf", "viscous", "coulomb", "smoothing_velocity"))
+        if t is None:
+            return None
+        vs = self.number(
+            "friction.smoothing_velocity", t.get("smoothing_velocity", 0.01), low=0, low_open=True
+        )
+        if t.get("urdf", False) is True:
+            if "viscous" in t or "coulomb" in t:
+                self.error("friction", "takes either urdf = true or viscous/coulomb, not both")
+                return None
+            if robot is None or vs is None:
+                return None
+            return Friction.from_urdf(robot, vs)
+        if "urdf" in t and t["urdf"] is not False:
+            self.error("friction.urdf", f"must be true or false, got {_fmt(t['urdf'])}")
+        viscous = self.vector("friction.viscous", t.get("viscous", 0.0), n, low=0)
+        coulomb = self.vector("friction.coulomb", t.get("coulomb", 0.0), n, low=0)
+        if viscous is None or coulomb is None or vs is None:
+            return None
+        return self.build("friction", lambda: Friction(viscous, coulomb, vs))  # type: ignore[no-any-return]
+
+    def faults(self, value: Any, robot: RobotModel | None, n: int | None) -> list[Fault]:
+        if not isinstance(value, list):
+            self.error("faults", f"must be an array of tables ([[faults]]), got {_fmt(value)}")
+            return []
+        out: list[Fault] = []
+        kinds = ("loss_of_effectiveness", "bias", "python")
+        for i, item in enumerate(value):
+            path = f"faults[{i}]"
+            if not isinstance(item, Mapping):
+                self.error(path, f"must be a table, got {_fmt(item)}")
+                continue
+            kind = item.get("kind", _MISSING)
+            if kind is _MISSING:
+                self.error(f"{path}.kind", f"is required (one of {', '.join(kinds)})")
+                continue
+            if self.string(f"{path}.kind", kind, kinds) is None:
+                continue
+            extra = {"loss_of_effectiveness": "kappa", "bias": "bias", "python": "function"}[kind]
+            t = self.table(path, item, ("kind", "joints", "onset", "rate", extra))
+            if t is None:
+                continue
+            joints = self.joints(f"{path}.joints", t.get("joints", "all"), robot)
+            onset = self.number(f"{path}.onset", t.get("onset", 0.0), low=0, unit=" [s]")
+            rate = self.number(
+                f"{path}.rate",
+                t.get("rate", 1.0),
+                low=0,
+                low_open=True,
+                allow_inf=True,
+                unit=" [1/s]",
+            )
+            if onset is None or rate is None or joints is False:
+                continue
+            selection = None if joints is True else joints
+            fault: Fault | None
+            if kind == "loss_of_effectiveness":
+                kappa = t.get("kappa", 0.3)
+                if _is_number(kappa):
+                    k = self.number(f"{path}.kappa", kappa, low=0, high=1)
+                    if k is None:
+                        continue
+                    kappa_value: Any = k
+                else:
+                    arr = self.vector(f"{path}.kappa", kappa, n, low=0)
+                    if arr is None:
+                        continue
+                    if np.any(arr > 1):
+                        j = int(np.flatnonzero(arr > 1)[0])
+                        self.error(f"{path}.kappa[{j}]", f"must be <= 1, got {arr[j]:g}")
+                        continue
+                    kappa_value = arr.tolist()
+                fault = self.build(
+                    path,
+                    lambda kv=kappa_value, s=selection, o=onset, r=rate: LossOfEffectiveness(
+                        joints=s, onset=o, rate=r, kappa=kv
+                    ),
+                )
+            elif kind == "bias":
+                if "bias" not in t:
+                    self.error(f"{path}.bias", "is required [N m]")
+                    continue
+                b = self.vector(f"{path}.bias", t["bias"], n, unit=" [N m]")
+                if b is None:
+                    continue
+                fault = self.build(
+                    path,
+                    lambda b=b, s=selection, o=onset, r=rate: Bias(
+                        joints=s, onset=o, rate=r, bias=b.tolist()
+                    ),
+                )
+            else:
+                if "function" not in t:
+                    self.error(f"{path}.function", "is required ('module:function')")
+                    continue
+                entry = self.entry_point(f"{path}.function", t["function"])
+                if entry is None:
+                    continue
+                fault = self.build(
+                    path,
+                    lambda e=entry, s=selection, o=onset, r=rate: CustomFault(
+                        joints=s, onset=o, rate=r, function=e[0], label=e[1]
+                    ),
+                )
+            if fault is not None:
+                out.append(fault)
+        return out
+
+    def joints(self, path: str, value: Any, robot: RobotModel | None) -> list[Any] | bool:
+        """True for all joints, a list of names/indices, or False on error."""
+        if value == "all":
+            return True
+        if not isinstance(value, list) or not value:
+            self.error(path, f"must be 'all' or a non-empty list of joint names, got {_fmt(value)}")
+            return False
+        ok = True
+        for j, item in enumerate(value):
+            if isinstance(item, bool) or not isinstance(item, (str, int)):
+                self.error(f"{path}[{j}]", f"must be a joint name or index, got {_fmt(item)}")
+                ok = False
+            elif robot is not None:
+                try:
+                    robot.joint_index(item)
+                except PinftcError as exc:
+                    self.problems.append(f"{path}[{j}]: {exc}")
+                    ok = False
+        return list(value) if ok else False
+
+    def mode(self, value: Any, step: float | None) -> Any:
+        if value == "continuous":
+            return "continuous"
+        if isinstance(value, str):
+            self.error("mode", f"must be 'continuous' or a [mode] table, got {value!r}")
+            return "continuous"
+        if not isinstance(value, Mapping):
+            self.error("mode", f"must be 'continuous' or a table, got {_fmt(value)}")
+            return "continuous"
+        kind = value.get("kind", "sampled")
+        if self.string("mode.kind", kind, ("continuous", "sampled")) is None:
+            return "continuous"
+        if kind == "continuous":
+            self.table("mode", value, ("kind",))
+            return "continuous"
+        keys = ("kind", "period", "acceleration_filter", "position_noise", "velocity_noise", "seed")
+        t = self.table("mode", value, keys)
+        if t is None:
+            return "continuous"
+        period = self.number(
+            "mode.period", t.get("period", 1e-3), low=0, low_open=True, unit=" [s]"
+        )
+        filt = self.number("mode.acceleration_filter", t.get("acceleration_filter", 0.0), low=0)
+        pn = self.number("mode.position_noise", t.get("position_noise", 0.0), low=0, unit=" [rad]")
+        vn = self.number(
+            "mode.velocity_noise", t.get("velocity_noise", 0.0), low=0, unit=" [rad/s]"
+        )
+        seed = t.get("seed", 0)
+        if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
+            self.error("mode.seed", f"must be an integer >= 0, got {_fmt(seed)}")
+            seed = None
+        if None in (period, filt, pn, vn, seed):
+            return "continuous"
+        mode = SampledMode(
+            period=period, acceleration_filter=filt, position_noise=pn, velocity_noise=vn, seed=seed
+        )
+        for problem in mode.problems(step or 0.0):
+            self.problems.append(problem)
+        return mode
+
+    def saturation(self, value: Any, n: int | None) -> Any:
+        if value in ("none", False):
+            return None
+        if value == "urdf" or value is True:
+            return "urdf"
+        if isinstance(value, str):
+            self.error("saturation", f"must be 'urdf', 'none' or per-joint limits, got {value!r}")
+            return None
+        arr = self.vector("saturation", value, n, low=0, low_open=True, unit=" [N m]")
+        return None if arr is None else arr
+
+    def metrics(self, value: Any) -> MetricsConfig:
+        t = self.table("metrics", value, ("band_e1", "band_e2", "window"))
+        if t is None:
+            return MetricsConfig()
+        base = MetricsConfig()
+        kwargs = {}
+        for key in ("band_e1", "band_e2", "window"):
+            if key in t:
+                x = self.number(f"metrics.{key}", t[key], low=0, low_open=True)
+                if x is not None:
+                    kwargs[key] = x
+        return dataclasses.replace(base, **kwargs)
+
+    def controllers(self, value: Any, scenario: Scenario) -> tuple[ControllerChoice, ...]:
+        if value is _MISSING:
+            return (default_controller_choice("aftsmc", scenario),)
+        if not isinstance(value, Mapping) or not value:
+            self.error(
+                "controllers", f"must be a table of [controllers.<name>] tables, got {_fmt(value)}"
+            )
+            return ()
+        out = []
+        for name, spec in value.items():
+            path = f"controllers.{name}"
+            if name not in CONTROLLERS:
+                self.error(
+                    path, f"is not a known controller (valid: {', '.join(sorted(CONTROLLERS))})"
+                )
+                continue
+            t = self.table(path, spec, ("preset", "gains", "heuristic"))
+            if t is None:
+                continue
+            choice = self.controller(path, name, t, scenario)
+            if choice is not None:
+                out.append(choice)
+        return tuple(out)
+
+    def controller(
+        self, path: str, name: str, t: dict[str, Any], scenario: Scenario
+    ) -> ControllerChoice | None:
+        cls = CONTROLLERS[name]
+        gains_type = cls.gains_type
+        is_aftsmc = gains_type is AFTSMCGains
+        presets = [
+            p
+            for p in ("default", "paper", "tuned")
+            if p == "default" or callable(getattr(gains_type, p, None))
+        ]
+        if is_aftsmc:
+            presets.append(HEURISTIC_PRESET)
+        preset = t.get("preset", HEURISTIC_PRESET if is_aftsmc else "default")
+        if self.string(f"{path}.preset", preset, presets) is None:
+            return None
+        if "heuristic" in t and preset != HEURISTIC_PRESET:
+            self.error(f"{path}.heuristic", f"is only used with preset = {HEURISTIC_PRESET!r}")
+            return None
+        if preset == HEURISTIC_PRESET:
+            params = self.table(
+                f"{path}.heuristic",
+                t.get("heuristic", {}),
+                [f.name for f in dataclasses.fields(GainHeuristic)],
+            )
+            if params is None:
+                return None
+            heuristic = self.build(f"{path}.heuristic", lambda: GainHeuristic(**params))
+            if heuristic is None:
+                return None
+            base = self.build(
+                path, lambda: heuristic_gains(scenario.nominal, scenario.reference, heuristic)
+            )
+        elif preset == "default":
+            factory = getattr(gains_type, "default", None)
+            base = self.build(path, factory if callable(factory) else gains_type)
+        else:
+            base = self.build(path, getattr(gains_type, preset))
+        if base is None:
+            return None
+        overrides = t.get("gains", {})
+        names = gains_type.field_names()
+        o = self.table(f"{path}.gains", overrides, names)
+        if o is None or any(k not in names for k in o):
+            return None
+        for key, item in o.items():
+            ok = _is_number(item) or (isinstance(item, list) and all(_is_number(x) for x in item))
+            if not ok:
+                self.error(
+                    f"{path}.gains.{key}",
+                    f"must be a number or a list of numbers, got {_fmt(item)}",
+                )
+                return None
+        gains = base if not o else self.build(f"{path}.gains", lambda: _replace_gains(base, o))
+        if gains is None:
+            return None
+        # Lengths are only known against the arm: build the controller once to check them.
+        built = self.build(f"{path}.gains", lambda: make_controller(name, scenario.nominal, gains))
+        if built is None:
+            return None
+        return ControllerChoice(name, gains, preset if not o else f"{preset}+overrides")
