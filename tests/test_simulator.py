@@ -1,0 +1,348 @@
+"""Closed-loop simulation (issue 2, part 6): the paper scenario, modes, saturation, divergence."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+import pinftc
+from pinftc.controllers import AFTSMC, AFTSMCGains, ComputedTorque, Controller, Gains
+from pinftc.errors import DivergenceError, ParameterError, UnknownControllerError
+
+
+@pytest.fixture(scope="module")
+def paper_run():
+    """The full 10 s paper scenario with the paper's gains (SPEC 7), BS3, h = 5e-4."""
+    return pinftc.simulate(pinftc.paper_scenario(), "aftsmc")
+
+
+def window(result, start, stop):
+    return (result.t >= start) & (result.t < stop)
+
+
+def test_paper_scenario_is_finite_and_complete(paper_run):
+    r = paper_run
+    assert r.status == "completed"
+    assert len(r) == 20001  # one sample per step, plus t = 0
+    np.testing.assert_allclose(r.t[-1], 10.0)
+    for name, arr in r.arrays().items():
+        if arr.dtype != bool:
+            assert np.all(np.isfinite(arr)), name
+    np.testing.assert_allclose(r.q[0], [0.5, 0.5])
+    np.testing.assert_allclose(r.e1[0], [0.5 - 0.0, 0.5 - 1.0])  # q_d(0) = [sin 0, cos 0]
+    assert r.scenario["name"] == "paper-two-link"
+    assert r.fault_onset == 5.0
+
+
+def test_paper_scenario_tracks_before_the_fault(paper_run):
+    """Paper gains: |e1| < 0.01 rad over [4, 5) s (SPEC 8 steady-state window)."""
+    r = paper_run
+    pre = window(r, 4.0, 5.0)
+    assert np.abs(r.e1[pre]).max() < 0.01
+    assert np.abs(r.e2[pre]).max() < 0.05
+    assert np.abs(r.e1[window(r, 0.0, 0.1)]).max() >= 0.5  # it did start far away
+
+
+def test_paper_scenario_keeps_tracking_after_the_fault(paper_run):
+    r = paper_run
+    post = r.t >= 5.0
+    assert np.abs(r.e1[post]).max() < 0.02
+    assert np.abs(r.e1[window(r, 9.0, 10.01)]).max() < 0.01
+    m = r.metrics()
+    assert m["post_fault_steady_state_error_e1"] < 0.01
+    assert m["steady_state_error_e1"] < 0.01
+
+
+def test_paper_scenario_applies_the_fault_and_adapts(paper_run):
+    """τ_a = (1 − 0.3 ω(t)) τ (S2, S3); ρ̂ never decreases without leakage (S12)."""
+    r = paper_run
+    omega = np.where(r.t < 5.0, 0.0, 1.0 - np.exp(-(r.t - 5.0)))
+    np.testing.assert_allclose(r.tau_applied, (1 - 0.3 * omega)[:, None] * r.tau, rtol=1e-12)
+    assert np.all(np.diff(r.rho_hat) >= 0)
+    assert r.rho_hat[0] == 0.0 and r.rho_hat[-1] > 0
+    np.testing.assert_array_equal(r.u_sw[0], 0.0)
+
+
+def test_logged_internals_are_consistent_with_the_errors(paper_run):
+    """σ = e2 + α e1 + β φ(e1) (S7), checked with the direct form of φ at every sample."""
+    r = paper_run
+    e1 = r.e1
+    phi = np.sign(e1) * np.abs(e1) ** 0.1 * np.tanh(10 * np.abs(e1) ** 0.9)
+    np.testing.assert_allclose(r.internals["sigma"], r.e2 + 0.02 * e1 + 200 * phi, atol=1e-9)
+    # reference logged analytically (S4)
+    np.testing.assert_allclose(r.q_ref, np.column_stack((np.sin(2 * r.t), np.cos(3 * r.t))))
+    np.testing.assert_allclose(r.e1, r.q - r.q_ref, atol=1e-15)
+    np.testing.assert_allclose(r.e2, r.v - r.v_ref, atol=1e-15)
+
+
+def test_logged_acceleration_is_the_plants(paper_run):
+    """Continuous mode: q̈ = aba(q, q̇, τ_a + τ_d) of the true model (S1) at logged samples."""
+    r = paper_run
+    robot = pinftc.load_robot("two_link")
+    data = robot.model.createData()
+    for k in (0, 1234, 10000, 15000, 20000):
+        tau_d = np.array([2.0, 4.0]) * math.sin(math.pi * r.t[k])
+        expected = pin.aba(robot.model, data, r.q[k], r.v[k], r.tau_applied[k] + tau_d)
+        np.testing.assert_allclose(r.a[k], expected, rtol=1e-12)
+
+
+def test_faster_fault_with_tuned_gains_keeps_tracking():
+    """The paper's second experiment (ι = 10) with the tuned preset: tight tracking throughout."""
+    scenario = pinftc.paper_scenario(fault_rate=10.0, duration=7.0)
+    r = pinftc.simulate(scenario, "aftsmc", gains=AFTSMCGains.tuned())
+    assert r.status == "completed"
+    assert np.abs(r.e1[r.t >= 1.0]).max() < 5e-3
+    assert np.abs(r.e1[r.t >= 5.0]).max() < 5e-3
+
+
+def short_paper(duration=2.0, **changes):
+    return dataclasses.replace(pinftc.paper_scenario(duration=duration), **changes)
+
+
+def test_sampled_mode_tracks():
+    """Sampled mode (SPEC 3): T_c = 1e-3 s with ZOH and a backward-difference q̈."""
+    scenario = short_paper(duration=2.0, mode=pinftc.SampledMode(period=1e-3))
+    r = pinftc.simulate(scenario, "aftsmc", gains=AFTSMCGains.tuned())
+    assert r.status == "completed" and len(r) == 4001
+    assert np.abs(r.e1[r.t >= 1.0]).max() < 1e-3
+    # zero-order hold: the commanded torque changes only at control instants (every 2 steps)
+    changes = np.flatnonzero(np.any(np.diff(r.tau, axis=0) != 0, axis=1)) + 1
+    assert changes.size > 100
+    assert np.all(changes % 2 == 0)
+
+
+def test_sampled_noise_is_seeded():
+    def run(seed, noise=1e-3):
+        mode = pinftc.SampledMode(
+            period=1e-3, position_noise=noise, velocity_noise=noise, seed=seed
+        )
+        return pinftc.simulate(short_paper(duration=0.3, mode=mode), "aftsmc")
+
+    a, b, c = run(7), run(7), run(8)
+    np.testing.assert_array_equal(a.q, b.q)
+    np.testing.assert_array_equal(a.tau, b.tau)
+    assert np.abs(a.q - c.q).max() > 1e-9
+    clean = run(7, noise=0.0)
+    assert np.abs(a.tau - clean.tau).max() > 0
+
+
+def test_saturation_clips_to_user_limits_and_is_logged():
+    limits = np.array([300.0, 100.0])
+    r = pinftc.simulate(short_paper(duration=0.5, saturation=limits), "aftsmc")
+    assert np.all(np.abs(r.tau_applied) <= limits + 1e-12)  # no fault before 5 s
+    expected = np.abs(r.tau) > limits
+    np.testing.assert_array_equal(r.saturated, expected)
+    assert expected.any(axis=0).all()  # both joints saturate in this run
+    clipped = np.clip(r.tau, -limits, limits)
+    np.testing.assert_array_equal(r.tau_applied, clipped)
+    assert r.metrics()["saturation_duty"] == pytest.approx(np.mean(expected.any(axis=1)))
+
+
+def test_saturation_from_urdf_effort_limits():
+    r = pinftc.simulate(short_paper(duration=0.5, saturation="urdf"), "aftsmc")
+    limits = np.array([1500.0, 500.0])  # urdf/two_link.urdf
+    assert np.all(np.abs(r.tau_applied) <= limits)
+    np.testing.assert_array_equal(r.saturated, np.abs(r.tau) > limits)
+    assert r.saturated.any()
+
+
+def test_no_saturation_by_default(paper_run):
+    assert not paper_run.saturated.any()
+    np.testing.assert_array_equal(
+        paper_run.tau_applied[paper_run.t < 5.0], paper_run.tau[paper_run.t < 5.0]
+    )
+
+
+def test_velocity_bound_divergence_names_time_joint_and_keeps_the_partial_result():
+    """Start on the reference; q̇_d2 = −3 sin 3t crosses 2.5 rad/s at t = asin(5/6)/3."""
+    base = pinftc.paper_scenario(duration=1.0)
+    qd0, vd0, _ = base.reference(0.0)
+    scenario = dataclasses.replace(base, q0=qd0, v0=vd0, velocity_bound=2.5)
+    with pytest.raises(DivergenceError) as info:
+        pinftc.simulate(scenario, "aftsmc", gains=AFTSMCGains.tuned())
+    err = info.value
+    assert err.joint == "joint2"
+    assert err.time == pytest.approx(math.asin(2.5 / 3) / 3, abs=2e-3)
+    assert "exceeds the bound 2.5" in err.reason
+    assert f"{err.time:.6g}" in str(err) and "joint2" in str(err)
+    partial = err.result
+    assert partial.status == "diverged"
+    assert 0 < len(partial) < 2001
+    np.testing.assert_allclose(partial.t[-1], err.time - scenario.step)
+    assert np.abs(partial.v).max() <= 2.5
+    for name, arr in partial.arrays().items():
+        if arr.dtype != bool:
+            assert np.all(np.isfinite(arr)), name
+    # without raising, the same partial result comes back
+    same = pinftc.simulate(scenario, "aftsmc", gains=AFTSMCGains.tuned(), raise_on_divergence=False)
+    assert same.status == "diverged"
+    assert "joint2" in same.message
+    np.testing.assert_array_equal(same.t, partial.t)
+
+
+class _Gains(Gains):
+    pass
+
+
+class NaNAfter(Controller):
+    """A user controller that commands NaN on its second joint from t = 0.1 s."""
+
+    name = "nan_after"
+    label = "test"
+
+    def torque(self, t, q, v, e1, e2, a_d, z):
+        tau = self._rnea(q, v, a_d - 20 * e2 - 100 * e1)
+        if t >= 0.1:
+            tau = tau.copy()
+            tau[1] = np.nan
+        return tau, None
+
+
+def test_non_finite_state_is_divergence(two_link):
+    scenario = short_paper(duration=0.5)
+    ctrl = NaNAfter(scenario.nominal, _Gains())
+    with pytest.raises(DivergenceError) as info:
+        pinftc.simulate(scenario, ctrl)
+    err = info.value
+    assert "non-finite" in err.reason
+    assert 0.1 <= err.time <= 0.1 + 2 * scenario.step
+    assert err.joint in ("joint1", "joint2")  # NaN torque spreads through M⁻¹
+    assert np.all(np.isfinite(err.result.v))
+
+
+def test_absurd_gains_diverge_with_an_error():
+    """CTC with K_p = 1e8 and explicit Euler at h = 5e-4 is unstable (|1 + h λ| > 1)."""
+    scenario = short_paper(duration=0.5, integrator="euler")
+    with pytest.raises(DivergenceError) as info:
+        pinftc.simulate(scenario, "ctc", gains={"kp": 1e8, "kd": 1.0})
+    assert info.value.time < 0.5
+    assert info.value.joint in ("joint1", "joint2")
+
+
+@pytest.mark.parametrize("controller", ["ctc", "aftsmc"])
+def test_kinova_with_continuous_joints_simulates(kinova, controller):
+    """nq = 9 != nv = 6: configurations move with pinocchio.integrate (SPEC S1, S4)."""
+    n = kinova.nv
+    ref = pinftc.SinusoidalReference(
+        amplitude=np.full(n, 0.3), frequency=np.linspace(1.0, 2.0, n), offset=np.full(n, 0.5)
+    )
+    qd0, vd0, _ = ref(0.0)
+    scenario = pinftc.Scenario(
+        robot=kinova,
+        nominal=kinova.scaled(0.98),
+        reference=ref,
+        q0=qd0 + 0.05,
+        v0=vd0,
+        duration=1.0,
+        step=5e-4,
+        faults=[pinftc.LossOfEffectiveness(kappa=0.3, onset=0.5, rate=10.0)],
+    )
+    gains = AFTSMCGains.tuned() if controller == "aftsmc" else None
+    r = pinftc.simulate(scenario, controller, gains=gains)
+    assert r.status == "completed"
+    assert r.q.shape == (2001, 9) and r.v.shape == (2001, 6)
+    assert np.all(np.isfinite(r.q))
+    # configurations stay on the manifold: each continuous joint's (cos, sin) has norm 1
+    model = kinova.model
+    for j in range(1, model.njoints):
+        if model.nqs[j] == 2:
+            i = model.idx_qs[j]
+            np.testing.assert_allclose(np.linalg.norm(r.q[:, i : i + 2], axis=1), 1.0, atol=1e-9)
+    assert np.abs(r.e1[-1]).max() < 0.15
+    np.testing.assert_allclose(kinova.angles(r.q[-1]) - r.q_ref[-1], r.e1[-1], atol=1e-9)
+
+
+def test_unknown_controller_name_lists_valid_ones():
+    with pytest.raises(UnknownControllerError) as info:
+        pinftc.simulate(short_paper(duration=0.1), "pid")
+    assert "pid" in str(info.value)
+    assert {"aftsmc", "ctc"} <= set(info.value.choices)
+    assert info.value.choices == sorted(pinftc.CONTROLLERS)
+
+
+def test_controller_instance_checks(panda):
+    scenario = short_paper(duration=0.1)
+    ctrl = AFTSMC(scenario.nominal)
+    with pytest.raises(ParameterError, match="gains"):
+        pinftc.simulate(scenario, ctrl, gains=AFTSMCGains.tuned())
+    with pytest.raises(ParameterError, match="controller"):
+        pinftc.simulate(scenario, ComputedTorque(panda))
+
+
+def test_controller_instance_is_not_mutated_by_a_run():
+    """Internal states live in z, integrated by the simulator: two runs are identical."""
+    scenario = short_paper(duration=1.0)
+    ctrl = AFTSMC(scenario.nominal, AFTSMCGains(lam=1.5, rho0=0.2))
+    before = {k: v for k, v in vars(ctrl).items() if k != "_data"}
+    first = pinftc.simulate(scenario, ctrl)
+    second = pinftc.simulate(scenario, ctrl)
+    for name, arr in first.arrays().items():
+        np.testing.assert_array_equal(arr, second.arrays()[name], err_msg=name)
+    after = {k: v for k, v in vars(ctrl).items() if k != "_data"}
+    assert before.keys() == after.keys()
+    for key, value in before.items():
+        np.testing.assert_array_equal(
+            np.asarray(value, dtype=object), np.asarray(after[key], dtype=object)
+        )
+    assert first.rho_hat[0] == 0.2
+    # and the same as a fresh instance
+    fresh = pinftc.simulate(scenario, AFTSMC(scenario.nominal, AFTSMCGains(lam=1.5, rho0=0.2)))
+    np.testing.assert_array_equal(first.q, fresh.q)
+
+
+def test_progress_is_reported_monotonically_up_to_one():
+    seen = []
+    pinftc.simulate(short_paper(duration=0.2), "ctc", progress=seen.append)
+    assert seen[-1] == 1.0
+    assert seen == sorted(seen)
+    assert all(0.0 <= x <= 1.0 for x in seen)
+    assert len(seen) > 10
+
+
+def test_step_not_dividing_duration():
+    """n_steps = round(T / h); the stored times are exactly k h."""
+    r = pinftc.simulate(short_paper(duration=0.0107, step=1e-3), "ctc")
+    assert len(r) == 12
+    np.testing.assert_allclose(r.t, np.arange(12) * 1e-3, rtol=0, atol=1e-15)
+
+
+@pytest.mark.parametrize(
+    ("changes", "problem"),
+    [
+        ({"q0": np.zeros(3)}, "q0 must have 2 entries"),
+        ({"v0": [np.nan, 0.0]}, "v0 must be finite"),
+        ({"duration": -1.0}, "duration must be a finite number > 0"),
+        ({"step": 0.0}, "step must be a finite number > 0"),
+        ({"step": 0.5, "duration": 0.1}, "step must be <= duration"),
+        ({"velocity_bound": math.inf}, "velocity_bound"),
+        ({"mode": "discrete"}, "mode must be 'continuous' or a SampledMode"),
+        ({"mode": pinftc.SampledMode(period=7.5e-4)}, "whole multiple of the step"),
+        ({"mode": pinftc.SampledMode(period=1e-3, velocity_noise=-1.0)}, "velocity_noise"),
+        ({"saturation": [10.0, -1.0]}, "saturation must be 2 limits > 0"),
+        ({"saturation": "effort"}, "saturation must be None, 'urdf'"),
+        ({"disturbance": pinftc.SinusoidalDisturbance(amplitude=[1.0, 2.0, 3.0])}, "disturbance"),
+    ],
+)
+def test_scenario_validation_lists_the_problem(changes, problem):
+    base = pinftc.paper_scenario(duration=0.1)
+    with pytest.raises(pinftc.ScenarioError) as info:
+        dataclasses.replace(base, **changes)
+    assert any(problem in p for p in info.value.problems), info.value.problems
+
+
+def test_scenario_lists_every_problem_at_once():
+    base = pinftc.paper_scenario(duration=0.1)
+    with pytest.raises(pinftc.ScenarioError) as info:
+        dataclasses.replace(base, q0=[0.0], duration=-1.0, integrator="ode45")
+    assert len(info.value.problems) == 3
+    assert "3 problem(s)" in str(info.value)
+
+
+def test_nominal_must_have_the_plants_joints(panda):
+    base = pinftc.paper_scenario(duration=0.1)
+    with pytest.raises(pinftc.ScenarioError, match="nominal"):
+        dataclasses.replace(base, nominal=panda)
