@@ -7,6 +7,9 @@ from typing import TYPE_CHECKING, Any
 from pinftc.controllers.aftsmc import AFTSMC, AFTSMCGains
 from pinftc.controllers.base import Controller, Gains
 from pinftc.controllers.ctc import ComputedTorque, ComputedTorqueGains
+from pinftc.controllers.ref25 import NFTSMFixedTime, NFTSMFixedTimeGains
+from pinftc.controllers.ref27 import FixedTimeSuperTwisting, FixedTimeSuperTwistingGains
+from pinftc.controllers.smc import BoundaryLayerSMC, BoundaryLayerSMCGains
 from pinftc.errors import GainError, UnknownControllerError
 
 if TYPE_CHECKING:
@@ -16,16 +19,25 @@ __all__ = [
     "AFTSMC",
     "CONTROLLERS",
     "AFTSMCGains",
+    "BoundaryLayerSMC",
+    "BoundaryLayerSMCGains",
     "ComputedTorque",
     "ComputedTorqueGains",
     "Controller",
+    "FixedTimeSuperTwisting",
+    "FixedTimeSuperTwistingGains",
     "Gains",
+    "NFTSMFixedTime",
+    "NFTSMFixedTimeGains",
     "make_controller",
 ]
 
 CONTROLLERS: dict[str, type[Controller]] = {
     AFTSMC.name: AFTSMC,
     ComputedTorque.name: ComputedTorque,
+    NFTSMFixedTime.name: NFTSMFixedTime,
+    FixedTimeSuperTwisting.name: FixedTimeSuperTwisting,
+    BoundaryLayerSMC.name: BoundaryLayerSMC,
 }
 """Controller classes by registry name."""
 

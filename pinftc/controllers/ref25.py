@@ -1,0 +1,170 @@
+"""Comparison controller "Ref. [25]": nonsingular fast terminal SMC with a fixed-time reaching law.
+
+A **reconstruction** (SPEC section 9, item 8): the paper gives this controller's manifold
+and law (SPEC S14–S16) but neither its parameters nor its bibliography. The defaults
+below are the SPEC's: they satisfy the stated conditions and are stable on the paper
+scenario; they are not the original work's values.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any, ClassVar
+
+import numpy as np
+
+from pinftc._validation import as_joint_vector, check_range
+from pinftc.controllers.base import Controller, Gains
+from pinftc.errors import GainError
+
+if TYPE_CHECKING:
+    from pinftc.robot import RobotModel
+
+__all__ = ["NFTSMFixedTime", "NFTSMFixedTimeGains"]
+
+Array = np.ndarray
+Vector = float | tuple[float, ...] | list[float] | Array
+
+
+def _sig(x: Array, p: Array | float) -> Array:
+    """sig^p(x) = sign(x)|x|^p (element-wise; sign(0) = 0)."""
+    return np.sign(x) * np.abs(x) ** p
+
+
+def _finite(name: str, value: Any) -> Array:
+    arr = np.atleast_1d(np.asarray(value, dtype=float))
+    if not np.all(np.isfinite(arr)):
+        raise GainError(name, value, "finite")
+    return arr
+
+
+@dataclass(frozen=True)
+class NFTSMFixedTimeGains(Gains):
+    """Gains of the Ref. [25] reconstruction (S14–S16); vectors per joint, scalars broadcast.
+
+    Attributes:
+        k1: k1 > 0, weight of sig^α0(e1) in s (S14).
+        k2: k2 > 0, weight of sig^λ0(e2) in s (S14).
+        alpha0: α0 > λ0, position exponent (S14).
+        lambda0: λ0 ∈ (1, 2), velocity exponent (S14).
+        lambda1: λ1 > 0, weight of sig^m1(s) in the reaching law (S15).
+        lambda2: λ2 > 0, weight of sig^m2(s) (S15).
+        lambda3: λ3 > 0, weight of sig^m3(s) (S15).
+        m1: m1 > 1 (S15).
+        m2: m2 ∈ (0, 1) (S15).
+        m0: m0 ∈ (0, 1), the exponent m3 takes inside |s| < 1 (S15).
+        k5: k5 >= 0, torque-level switching gain (S16) [N m].
+        k6: k6 >= 0, torque-level switching gain (S16) [N m].
+    """
+
+    k1: Vector = 1.0
+    k2: Vector = 0.5
+    alpha0: Vector = 2.0
+    lambda0: Vector = 1.5
+    lambda1: Vector = 20.0
+    lambda2: Vector = 20.0
+    lambda3: Vector = 20.0
+    m1: Vector = 1.5
+    m2: Vector = 0.5
+    m0: Vector = 0.5
+    k5: Vector = 15.0
+    k6: Vector = 15.0
+
+    def __post_init__(self) -> None:
+        for name in ("k1", "k2", "lambda1", "lambda2", "lambda3"):
+            check_range(name, _finite(name, getattr(self, name)), low=0.0, error=GainError)
+        lambda0 = _finite("lambda0", self.lambda0)
+        check_range("lambda0", lambda0, low=1.0, high=2.0, error=GainError)
+        alpha0 = _finite("alpha0", self.alpha0)
+        try:
+            bad = alpha0 <= lambda0
+        except ValueError:
+            raise GainError(
+                "alpha0", self.alpha0, f"a scalar or as many values as lambda0 ({lambda0.size})"
+            ) from None
+        if np.any(bad):
+            raise GainError(
+                "alpha0", self.alpha0, f"> lambda0 = {lambda0.tolist()} element-wise (S14)"
+            )
+        check_range("m1", _finite("m1", self.m1), low=1.0, error=GainError)
+        for name in ("m2", "m0"):
+            check_range(
+                name, _finite(name, getattr(self, name)), low=0.0, high=1.0, error=GainError
+            )
+        for name in ("k5", "k6"):
+            check_range(
+                name, _finite(name, getattr(self, name)), low=0.0, low_open=False, error=GainError
+            )
+
+    @classmethod
+    def default(cls) -> NFTSMFixedTimeGains:
+        """The SPEC section 4 preset (not the original work's values, which are unknown)."""
+        return cls()
+
+
+class NFTSMFixedTime(Controller):
+    """Ref. [25] reconstruction: NFTSM manifold (S14), fixed-time reaching law (S15), law (S16).
+
+    No internal state. The law is written as one nominal RNEA plus a torque-level term::
+
+        a_cmd = q̈_d − (1/(k2 λ0)) (1 + k1 α0 |e1|^{α0−1}) ∘ sig^{2−λ0}(e2) − r
+        τ = RNEA_nominal(q, q̇, a_cmd) − (k5 + k6) sign(s)
+
+    which equals (S16): ``Ĉq̇ + Ĝ + M̂ q̈_d − (1/(k2 λ0)) M̂ [...] − M̂ r − (k5+k6) sign(s)``.
+
+    Args:
+        nominal: The controller's model (M̂, Ĉ, Ĝ).
+        gains: Gains; default the SPEC preset (:meth:`NFTSMFixedTimeGains.default`).
+
+    Raises:
+        GainError: a gain vector does not have one entry per joint.
+    """
+
+    name: ClassVar[str] = "ref25"
+    label: ClassVar[str] = "Ref. [25] NFTSM fixed-time (reconstruction)"
+    gains_type: ClassVar[type[Gains]] = NFTSMFixedTimeGains
+    internal_names: ClassVar[tuple[str, ...]] = ("s",)
+    reconstruction: ClassVar[bool] = True
+
+    def __init__(self, nominal: RobotModel, gains: NFTSMFixedTimeGains | None = None) -> None:
+        gains = gains if gains is not None else NFTSMFixedTimeGains.default()
+        if not isinstance(gains, NFTSMFixedTimeGains):
+            raise GainError("gains", gains, "an NFTSMFixedTimeGains")
+        super().__init__(nominal, gains)
+        n = self.n
+
+        def vec(name: str) -> Array:
+            return as_joint_vector(name, getattr(gains, name), n, GainError)
+
+        self._k1, self._k2 = vec("k1"), vec("k2")
+        self._alpha0, self._lambda0 = vec("alpha0"), vec("lambda0")
+        self._lambdas = (vec("lambda1"), vec("lambda2"), vec("lambda3"))
+        self._m1, self._m2, self._m0 = vec("m1"), vec("m2"), vec("m0")
+        self._k56 = vec("k5") + vec("k6")
+        self._inv_k2_lambda0 = 1.0 / (self._k2 * self._lambda0)
+        self._k1_alpha0 = self._k1 * self._alpha0
+
+    def sliding_variable(self, e1: Array, e2: Array) -> Array:
+        """Sliding variable s = e1 + k1 sig^α0(e1) + k2 sig^λ0(e2) (S14)."""
+        return e1 + self._k1 * _sig(e1, self._alpha0) + self._k2 * _sig(e2, self._lambda0)
+
+    def reaching_law(self, s: Array) -> Array:
+        """Reaching law r = Σ λ_j sig^{m_j}(s), with m3 = 1 if |s| >= 1 else m0 (S15)."""
+        l1, l2, l3 = self._lambdas
+        m3 = np.where(np.abs(s) >= 1.0, 1.0, self._m0)
+        return l1 * _sig(s, self._m1) + l2 * _sig(s, self._m2) + l3 * _sig(s, m3)
+
+    def torque(
+        self, t: float, q: Array, v: Array, e1: Array, e2: Array, a_d: Array, z: Array
+    ) -> tuple[Array, Any]:
+        """τ (S16) from one nominal RNEA; aux = s (S14)."""
+        s = self.sliding_variable(e1, e2)
+        gain = 1.0 + self._k1_alpha0 * np.abs(e1) ** (self._alpha0 - 1.0)
+        a_cmd = (
+            a_d - self._inv_k2_lambda0 * gain * _sig(e2, 2.0 - self._lambda0) - self.reaching_law(s)
+        )
+        return self._rnea(q, v, a_cmd) - self._k56 * np.sign(s), s
+
+    def internals(self, aux: Any, de2: Array, z: Array) -> dict[str, Array]:
+        """The sliding variable s (S14)."""
+        return {"s": aux}

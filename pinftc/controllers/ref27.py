@@ -1,0 +1,173 @@
+"""Comparison controller "Ref. [27]": fixed-time sliding manifold with super-twisting.
+
+A **reconstruction** (SPEC section 9, item 8): the paper gives this controller's manifold
+and law (SPEC S17–S20) but neither its parameters nor its bibliography. The defaults
+below are the SPEC's, not the original work's values.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any, ClassVar
+
+import numpy as np
+
+from pinftc._validation import as_joint_vector, check_range
+from pinftc.controllers.base import Controller, Gains
+from pinftc.errors import GainError
+
+if TYPE_CHECKING:
+    from pinftc.robot import RobotModel
+
+__all__ = ["FixedTimeSuperTwisting", "FixedTimeSuperTwistingGains"]
+
+Array = np.ndarray
+Vector = float | tuple[float, ...] | list[float] | Array
+
+
+def _sig(x: Array, p: Array | float) -> Array:
+    """sig^p(x) = sign(x)|x|^p (element-wise; sign(0) = 0)."""
+    return np.sign(x) * np.abs(x) ** p
+
+
+def _finite(name: str, value: Any) -> Array:
+    arr = np.atleast_1d(np.asarray(value, dtype=float))
+    if not np.all(np.isfinite(arr)):
+        raise GainError(name, value, "finite")
+    return arr
+
+
+@dataclass(frozen=True)
+class FixedTimeSuperTwistingGains(Gains):
+    """Gains of the Ref. [27] reconstruction (S17–S20); vectors per joint, scalars broadcast.
+
+    Attributes:
+        k1: k1 > 0, weight of sig^α0(e1) in T (S17).
+        k2: k2 > 0, manifold gain (S17).
+        alpha0: α0 > 1 (S17).
+        gamma0: γ0 ∈ (1/2, 1) (S17).
+        k_p: k_p > 0, proportional super-twisting gain (S18) [rad^{1/2}/s^2].
+        k_i: k_i > 0, integral super-twisting gain (S18) [rad/s^3].
+        k_r: k_r >= 0, switching gain (S19) [rad/s^2].
+        lambda1: λ1 > 0 (S19).
+        lambda2: λ2 > 0 (S19).
+        m1: m1 > 1 (S19).
+        m2: m2 ∈ (0, 1) (S19).
+        t_min: T_min > 0, floor on |T| in the singular term |T|^{1−1/γ0} (S19) [rad/s].
+    """
+
+    k1: Vector = 1.0
+    k2: Vector = 5.0
+    alpha0: Vector = 1.5
+    gamma0: Vector = 0.75
+    k_p: Vector = 10.0
+    k_i: Vector = 100.0
+    k_r: Vector = 10.0
+    lambda1: Vector = 20.0
+    lambda2: Vector = 20.0
+    m1: Vector = 1.5
+    m2: Vector = 0.5
+    t_min: Vector = 1e-3
+
+    def __post_init__(self) -> None:
+        for name in ("k1", "k2", "k_p", "k_i", "lambda1", "lambda2", "t_min"):
+            check_range(name, _finite(name, getattr(self, name)), low=0.0, error=GainError)
+        check_range("alpha0", _finite("alpha0", self.alpha0), low=1.0, error=GainError)
+        check_range("gamma0", _finite("gamma0", self.gamma0), low=0.5, high=1.0, error=GainError)
+        check_range("k_r", _finite("k_r", self.k_r), low=0.0, low_open=False, error=GainError)
+        check_range("m1", _finite("m1", self.m1), low=1.0, error=GainError)
+        check_range("m2", _finite("m2", self.m2), low=0.0, high=1.0, error=GainError)
+
+    @classmethod
+    def default(cls) -> FixedTimeSuperTwistingGains:
+        """The SPEC section 5 preset (not the original work's values, which are unknown)."""
+        return cls()
+
+
+class FixedTimeSuperTwisting(Controller):
+    """Ref. [27] reconstruction: manifold (S17), super-twisting (S18), law (S19–S20).
+
+    Internal state z = w (n), the super-twisting integral ẇ = k_i sign(s), w(0) = 0,
+    integrated by the simulator. The factor |T|^{1−1/γ0} of (S19) is singular at T = 0
+    (negative exponent); it is evaluated as max(|T|, T_min)^{1−1/γ0}, which is bounded by
+    T_min^{1−1/γ0}.
+
+    Args:
+        nominal: The controller's model (M̂, Ĉ, Ĝ).
+        gains: Gains; default the SPEC preset (:meth:`FixedTimeSuperTwistingGains.default`).
+
+    Raises:
+        GainError: a gain vector does not have one entry per joint.
+    """
+
+    name: ClassVar[str] = "ref27"
+    label: ClassVar[str] = "Ref. [27] fixed-time super-twisting (reconstruction)"
+    gains_type: ClassVar[type[Gains]] = FixedTimeSuperTwistingGains
+    internal_names: ClassVar[tuple[str, ...]] = ("T", "s")
+    reconstruction: ClassVar[bool] = True
+
+    def __init__(
+        self, nominal: RobotModel, gains: FixedTimeSuperTwistingGains | None = None
+    ) -> None:
+        gains = gains if gains is not None else FixedTimeSuperTwistingGains.default()
+        if not isinstance(gains, FixedTimeSuperTwistingGains):
+            raise GainError("gains", gains, "a FixedTimeSuperTwistingGains")
+        super().__init__(nominal, gains)
+        n = self.n
+
+        def vec(name: str) -> Array:
+            return as_joint_vector(name, getattr(gains, name), n, GainError)
+
+        self._k1, self._k2 = vec("k1"), vec("k2")
+        self._alpha0, self._gamma0 = vec("alpha0"), vec("gamma0")
+        self._k_p, self._k_i, self._k_r = vec("k_p"), vec("k_i"), vec("k_r")
+        self._lambda1, self._lambda2 = vec("lambda1"), vec("lambda2")
+        self._m1, self._m2 = vec("m1"), vec("m2")
+        self._t_min = vec("t_min")
+        self._k1_alpha0 = self._k1 * self._alpha0
+        self._k2_neg_gamma0 = self._k2**-self._gamma0
+        self._gamma0_k2_gamma0 = self._gamma0 * self._k2**self._gamma0
+        self._inv_gamma0 = 1.0 / self._gamma0
+        self._t_exponent = 1.0 - self._inv_gamma0
+
+    @property
+    def n_states(self) -> int:
+        """Dimension n (the super-twisting integral w)."""
+        return self.n
+
+    @property
+    def state_layout(self) -> dict[str, slice]:
+        """``w``."""
+        return {"w": slice(0, self.n)}
+
+    def manifold(self, e1: Array, e2: Array) -> tuple[Array, Array]:
+        """(T, s): T = e2 + k1 sig^α0(e1), s = e1 + k2^{−γ0} sig^{1/γ0}(T) (S17)."""
+        big_t = e2 + self._k1 * _sig(e1, self._alpha0)
+        s = e1 + self._k2_neg_gamma0 * _sig(big_t, self._inv_gamma0)
+        return big_t, s
+
+    def torque(
+        self, t: float, q: Array, v: Array, e1: Array, e2: Array, a_d: Array, z: Array
+    ) -> tuple[Array, Any]:
+        """τ = RNEA_nominal(q, q̇, a_cmd) (S19, S20); aux = (T, s)."""
+        big_t, s = self.manifold(e1, e2)
+        u_stw = self._k_p * _sig(s, 0.5) + z  # (S18)
+        regularised = np.maximum(np.abs(big_t), self._t_min) ** self._t_exponent
+        a_cmd = (
+            a_d
+            - self._k1_alpha0 * np.abs(e1) ** (self._alpha0 - 1.0) * e2
+            - self._gamma0_k2_gamma0 * regularised * e2
+            - u_stw
+            - self._k_r * np.sign(s)
+            - self._lambda1 * _sig(s, self._m1)
+            - self._lambda2 * _sig(s, self._m2)
+        )
+        return self._rnea(q, v, a_cmd), (big_t, s)
+
+    def state_derivative(self, aux: Any, de2: Array, z: Array) -> Array:
+        """ẇ = k_i sign(s) (S18)."""
+        return self._k_i * np.sign(aux[1])
+
+    def internals(self, aux: Any, de2: Array, z: Array) -> dict[str, Array]:
+        """T and s (S17)."""
+        return {"T": aux[0], "s": aux[1]}

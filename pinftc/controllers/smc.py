@@ -1,0 +1,81 @@
+"""Boundary-layer sliding-mode control (SPEC S22), a classical baseline."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any, ClassVar
+
+import numpy as np
+
+from pinftc._validation import as_joint_vector, check_range
+from pinftc.controllers.base import Controller, Gains
+from pinftc.errors import GainError
+
+if TYPE_CHECKING:
+    from pinftc.robot import RobotModel
+
+__all__ = ["BoundaryLayerSMC", "BoundaryLayerSMCGains"]
+
+Array = np.ndarray
+Vector = float | tuple[float, ...] | list[float] | Array
+
+
+@dataclass(frozen=True)
+class BoundaryLayerSMCGains(Gains):
+    """Gains of boundary-layer SMC (S22); vectors per joint, scalars broadcast.
+
+    The SPEC gives no values; the defaults put the sliding-surface pole at 10 rad/s and a
+    switching gain large enough to dominate the paper scenario's disturbance seen through
+    the nominal model (|M̂⁻¹ τ_d| of a few rad/s²), with a thin boundary layer.
+
+    Attributes:
+        lam: Λ > 0, surface slope s = e2 + Λ e1 [1/s].
+        k: K > 0, switching gain [rad/s²].
+        phi: Φ > 0, boundary-layer width [rad/s].
+    """
+
+    lam: Vector = 10.0
+    k: Vector = 50.0
+    phi: Vector = 0.05
+
+    def __post_init__(self) -> None:
+        for name in ("lam", "k", "phi"):
+            value = np.atleast_1d(np.asarray(getattr(self, name), dtype=float))
+            if not np.all(np.isfinite(value)):
+                raise GainError(name, getattr(self, name), "finite")
+            check_range(name, value, low=0.0, error=GainError)
+
+
+class BoundaryLayerSMC(Controller):
+    """τ = RNEA_nominal(q, q̇, q̈_d − Λ e2 − K sat(s/Φ)), s = e2 + Λ e1 (S22).
+
+    Outside the boundary layer ``|s| > Φ`` this is classical SMC; inside it the switch is
+    replaced by the linear ramp s/Φ, which removes chattering at the cost of a residual
+    error of order Φ.
+    """
+
+    name: ClassVar[str] = "smc"
+    label: ClassVar[str] = "Boundary-layer SMC (S22)"
+    gains_type: ClassVar[type[Gains]] = BoundaryLayerSMCGains
+    internal_names: ClassVar[tuple[str, ...]] = ("s",)
+
+    def __init__(self, nominal: RobotModel, gains: BoundaryLayerSMCGains | None = None) -> None:
+        gains = gains if gains is not None else BoundaryLayerSMCGains()
+        if not isinstance(gains, BoundaryLayerSMCGains):
+            raise GainError("gains", gains, "a BoundaryLayerSMCGains")
+        super().__init__(nominal, gains)
+        self._lam = as_joint_vector("lam", gains.lam, self.n, GainError)
+        self._k = as_joint_vector("k", gains.k, self.n, GainError)
+        self._inv_phi = 1.0 / as_joint_vector("phi", gains.phi, self.n, GainError)
+
+    def torque(
+        self, t: float, q: Array, v: Array, e1: Array, e2: Array, a_d: Array, z: Array
+    ) -> tuple[Array, Any]:
+        """See :meth:`Controller.torque`; aux = s."""
+        s = e2 + self._lam * e1
+        a_cmd = a_d - self._lam * e2 - self._k * np.clip(s * self._inv_phi, -1.0, 1.0)
+        return self._rnea(q, v, a_cmd), s
+
+    def internals(self, aux: Any, de2: Array, z: Array) -> dict[str, Array]:
+        """The sliding variable s (S22)."""
+        return {"s": aux}
