@@ -1,0 +1,206 @@
+"""Self-contained HTML recordings of a run, made in-process with meshcat's own machinery.
+
+meshcat's ``Visualizer.static_html()`` asks its ZMQ server for the scene tree and inlines
+the bundled ``main.min.js``. :class:`SceneRecorder` is a drop-in "window" for
+``meshcat.Visualizer`` that keeps that same scene tree (``meshcat.servers.tree``) in this
+process instead, so a recording needs no server, no subprocess and no socket. The HTML it
+writes decodes the msgpack commands synchronously (in order) and opens from disk with no
+network.
+"""
+
+from __future__ import annotations
+
+import base64
+import json
+import os
+from pathlib import Path
+from typing import Any
+
+import meshcat
+import umsgpack
+from meshcat.servers.tree import SceneTree, find_node, walk
+
+from pinftc.errors import OutputError
+from pinftc.result import Result, atomic_write_text
+from pinftc.robot import RobotModel
+from pinftc.viewer.scene import RunScene
+
+__all__ = ["MESHCAT_JS", "SceneRecorder", "record_html", "render_html"]
+
+MESHCAT_JS = Path(meshcat.__file__).resolve().parent / "viewer" / "dist" / "main.min.js"
+"""meshcat's bundled viewer (three.js + player), inlined into every recording."""
+
+
+class SceneRecorder:
+    """A meshcat window that records commands into a scene tree instead of sending them.
+
+    Use it as ``meshcat.Visualizer(window=SceneRecorder())``; the tree update rules are
+    those of meshcat's server (``meshcat/servers/zmqserver.py``, ``handle_zmq``).
+    """
+
+    def __init__(self) -> None:
+        self.tree = SceneTree()
+        self.commands = 0
+
+    def send(self, command: Any) -> None:
+        """Record one meshcat command (SetObject, SetTransform, SetProperty, ...)."""
+        data = command.lower()
+        packed = umsgpack.packb(data)
+        kind = data["type"]
+        path = [p for p in data["path"].split("/") if p]
+        self.commands += 1
+        if kind == "set_transform":
+            find_node(self.tree, path).transform = packed
+        elif kind == "set_object":
+            node = find_node(self.tree, path)
+            node.object = packed
+            node.properties = []
+        elif kind == "set_property":
+            find_node(self.tree, path).properties.append(packed)
+        elif kind == "set_animation":
+            find_node(self.tree, path).animation = packed
+        elif kind == "delete":
+            if path:
+                parent = find_node(self.tree, path[:-1])
+                parent.pop(path[-1], None)
+            else:
+                self.tree = SceneTree()
+        else:  # capture_image and friends need a browser
+            raise OutputError(f"a recording cannot execute meshcat command {kind!r}")
+
+    def blobs(self) -> list[bytes]:
+        """The scene as msgpack blobs: meshcat's server order, animations last.
+
+        meshcat's animation player binds each track to the object at its path when the
+        animation arrives; the animation sits on the root node, so replaying it first (as
+        the server's tree walk does) would bind tracks of ``<object>`` nodes to placeholder
+        groups that ``set_object`` then replaces.
+        """
+        out: list[bytes] = []
+        animations: list[bytes] = []
+        for node in walk(self.tree):
+            if node.object is not None:
+                out.append(node.object)
+            out.extend(node.properties)
+            if node.transform is not None:
+                out.append(node.transform)
+            if node.animation is not None:
+                animations.append(node.animation)
+        return out + animations
+
+    def get_scene(self, title: str = "MeshCat") -> str:
+        """The static HTML (what ``Visualizer.static_html()`` returns)."""
+        return render_html(self.blobs(), title=title)
+
+
+_TEMPLATE = """<!DOCTYPE html>
+<html>
+<head>
+<meta charset="utf-8">
+<title>{title}</title>
+<style>
+body {{ margin: 0; }}
+#meshcat-pane {{ width: 100vw; height: 100vh; overflow: hidden; }}
+#pinftc-caption {{ position: absolute; left: 8px; bottom: 8px; font: 13px sans-serif;
+  color: #222; background: rgba(255,255,255,0.75); padding: 4px 8px; border-radius: 4px; }}
+</style>
+</head>
+<body>
+<div id="meshcat-pane"></div>
+<div id="pinftc-caption">{caption}</div>
+<script>
+{meshcat_js}
+</script>
+<script>
+var viewer = new MeshCat.Viewer(document.getElementById("meshcat-pane"));
+var pinftc_commands = {commands};
+for (var i = 0; i < pinftc_commands.length; i++) {{
+  var raw = atob(pinftc_commands[i]);
+  var bytes = new Uint8Array(raw.length);
+  for (var j = 0; j < raw.length; j++) {{ bytes[j] = raw.charCodeAt(j); }}
+  viewer.handle_command_bytearray(bytes);
+}}
+</script>
+</body>
+</html>
+"""
+
+
+def _escape(text: str) -> str:
+    return text.replace("&", "&amp;").replace("<", "&lt;").replace(">", "&gt;")
+
+
+def render_html(blobs: list[bytes], *, title: str = "MeshCat", caption: str = "") -> str:
+    """A self-contained page replaying ``blobs`` (msgpack meshcat commands) in order."""
+    js = MESHCAT_JS.read_text(encoding="utf-8")
+    encoded = json.dumps([base64.b64encode(b).decode("ascii") for b in blobs])
+    return _TEMPLATE.format(
+        title=_escape(title),
+        caption=_escape(caption),
+        meshcat_js=js.replace("</script", "<\\/script"),
+        commands=encoded,
+    )
+
+
+def _caption(scene: RunScene) -> str:
+    res = scene.result
+    label = res.controller.get("label") or res.controller.get("name") or "run"
+    parts = [
+        f"{label} on {scene.robot.name}",
+        f"{scene.schedule.times[-1] - scene.schedule.times[0]:.2f} s at real time",
+        f"green ghost: reference q_d; {scene.geometry_kind} meshes",
+    ]
+    if scene.faulty_joints:
+        names = ", ".join(scene.robot.joint_names[j] for j in scene.faulty_joints)
+        onset = min(scene.onsets[j] for j in scene.faulty_joints)
+        parts.append(f"fault on {names} from t = {onset:g} s: link turns red, orange marker")
+    if res.status != "completed":
+        parts.append(f"status: {res.status}")
+    return " · ".join(parts)
+
+
+def record_html(
+    result: Result,
+    path: str | os.PathLike[str],
+    *,
+    robot: RobotModel | None = None,
+    fps: float = 30.0,
+    geometry: str = "visual",
+) -> Path:
+    """Write one self-contained HTML file that plays ``result`` in meshcat at real time.
+
+    The page shows the robot (visual or collision meshes; the two-link arm's cylinders and
+    spheres), a translucent green ghost at the reference posture q_d(t), and the fault
+    onset: each faulty joint's link turns red and an orange sphere appears on the joint
+    from its fault's onset on (SPEC S2-S3). It opens from disk with no network and no
+    server; meshcat's player (play/pause/scrub) is in the top-right panel.
+
+    Args:
+        result: The run.
+        path: The ``.html`` file to write (atomically; parent folders are created).
+        robot: The run's robot; rebuilt from ``result.scenario["robot"]`` when None.
+        fps: Display rate [frames/s]: frames are subsampled to it (30-60 recommended).
+        geometry: ``"visual"``, ``"collision"`` or ``"auto"`` (collision meshes when the
+            visual mesh files exceed :data:`pinftc.viewer.scene.AUTO_VISUAL_LIMIT`).
+
+    Returns:
+        The path written.
+
+    Raises:
+        ParameterError: bad ``fps`` or ``geometry``, or arrays that do not fit the robot.
+        ModelError: the robot cannot be rebuilt or has no displayable geometry.
+        OutputError: the file cannot be written.
+    """
+    scene = RunScene(result, robot, geometry=geometry, fps=fps)
+    recorder = SceneRecorder()
+    vis = meshcat.Visualizer(window=recorder)
+    scene.load(vis)
+    vis.set_animation(scene.animation(vis), play=True, repetitions=1)
+    html = render_html(
+        recorder.blobs(),
+        title=f"pinftc: {result.controller.get('name', 'run')} on {scene.robot.name}",
+        caption=_caption(scene),
+    )
+    out = Path(path)
+    atomic_write_text(out, html)
+    return out

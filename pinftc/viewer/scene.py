@@ -1,0 +1,527 @@
+"""The 3-D scene of a run: robot meshes, reference ghost, fault marker, camera, frames.
+
+One :class:`RunScene` is built from a :class:`~pinftc.result.Result` and its robot. It
+knows, for every displayed frame, where each node goes (forward kinematics with
+``pinocchio.forwardKinematics`` + ``updateGeometryPlacements``) and when each joint's
+fault starts, and emits the same scene two ways:
+
+* :meth:`RunScene.load` + :meth:`RunScene.animation`: meshcat ``set_object`` commands and a
+  ``meshcat.animation.Animation`` (recorded HTML, :mod:`pinftc.viewer.recording`);
+* :meth:`RunScene.load` + :meth:`RunScene.show_frame`: ``set_transform``/``set_property``
+  commands, one frame at a time (live viewer, :mod:`pinftc.viewer.live`).
+
+Node layout under ``/meshcat/pinftc`` (three.js convention: meshcat puts an object set at
+``P`` on ``P/<object>``)::
+
+    robot/<geom>                   rigid placement oMg of geometry <geom> (animated)
+    robot/<geom>/scaled            static mesh scale (URDF ``<mesh scale>``)
+    robot/<geom>/scaled/<object>   the mesh; its material colour turns red at fault onset
+    reference/<geom>/...           translucent ghost at the reference posture q_ref(t)
+    fault/<joint>                  marker sphere at a faulty joint, visible from its onset
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import warnings
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import meshcat
+import meshcat.geometry as mg
+import numpy as np
+import pinocchio as pin
+from meshcat.animation import Animation
+
+from pinftc.errors import ModelError, ParameterError, PinftcWarning, UnknownJointError
+from pinftc.result import Result
+from pinftc.robot import RobotModel, load_robot
+
+__all__ = [
+    "AUTO_VISUAL_LIMIT",
+    "FAULT_COLOR",
+    "GEOMETRY_CHOICES",
+    "GHOST_COLOR",
+    "MARKER_COLOR",
+    "ROOT",
+    "FrameSchedule",
+    "RunScene",
+    "fault_onsets",
+    "frame_schedule",
+    "robot_for",
+]
+
+ROOT = "pinftc"
+"""Top node of every pinftc scene, under meshcat's ``/meshcat``."""
+
+GEOMETRY_CHOICES = ("auto", "collision", "visual")
+"""Values of the ``geometry`` switch."""
+
+AUTO_VISUAL_LIMIT = 4_000_000
+"""``geometry="auto"`` shows visual meshes up to this many bytes of mesh files [bytes],
+collision meshes above (panda's visual .dae files are 10.6 MB, its collision .stl 0.12 MB)."""
+
+FAULT_COLOR = (0.9, 0.1, 0.1)
+"""RGB [0, 1] of a faulty joint's link from its fault onset on."""
+
+GHOST_COLOR = (0.1, 0.8, 0.35)
+"""RGB [0, 1] of the reference-posture ghost."""
+
+GHOST_OPACITY = 0.35
+"""Opacity of the ghost [0, 1]."""
+
+MARKER_COLOR = (1.0, 0.55, 0.0)
+"""RGB [0, 1] of the fault-onset marker spheres."""
+
+_STEP_GAP = 1e-3
+"""Width [s] of the colour ramp at a fault onset (a step, to the eye)."""
+
+
+def _hex(rgb: Sequence[float]) -> int:
+    r, g, b = (int(round(255 * min(max(float(c), 0.0), 1.0))) for c in rgb[:3])
+    return (r << 16) | (g << 8) | b
+
+
+@dataclass(frozen=True)
+class FrameSchedule:
+    """Which stored samples are shown, at the display rate.
+
+    Attributes:
+        times: Display times k / fps [s], (K,), starting at the first sample's time.
+        indices: Index of the stored sample nearest to each display time, (K,).
+        fps: Display rate [frames/s].
+    """
+
+    times: np.ndarray
+    indices: np.ndarray
+    fps: float
+
+    def __len__(self) -> int:
+        return int(self.times.size)
+
+
+def frame_schedule(t: np.ndarray, fps: float) -> FrameSchedule:
+    """Subsample sample times ``t`` to ``fps`` frames per second of simulated time.
+
+    Frame k is shown at t[0] + k / fps and uses the sample nearest to that time (the
+    simulator's samples are far denser than the display rate), so playback is real time.
+
+    Raises:
+        ParameterError: ``fps`` is not in [1, 240], or ``t`` is empty or not increasing.
+    """
+    if not (isinstance(fps, (int, float)) and math.isfinite(fps) and 1.0 <= fps <= 240.0):
+        raise ParameterError("fps", fps, "a number of frames per second in [1, 240]")
+    t = np.asarray(t, dtype=float)
+    if t.ndim != 1 or t.size == 0:
+        raise ParameterError("result.t", t.shape, "a non-empty 1-D array of times [s]")
+    if t.size > 1 and not np.all(np.diff(t) > 0):
+        raise ParameterError("result.t", "non-increasing", "strictly increasing times [s]")
+    n = int(math.floor((t[-1] - t[0]) * fps + 1e-9)) + 1
+    times = t[0] + np.arange(n) / fps
+    right = np.clip(np.searchsorted(t, times), 1, max(t.size - 1, 1))
+    left = right - 1
+    if t.size == 1:
+        indices = np.zeros(n, dtype=int)
+    else:
+        indices = np.where(np.abs(t[left] - times) <= np.abs(t[right] - times), left, right)
+    return FrameSchedule(times=times, indices=indices.astype(int), fps=float(fps))
+
+
+def fault_onsets(result: Result, robot: RobotModel) -> np.ndarray:
+    """Per-joint fault onset [s] (inf for healthy joints), length nv.
+
+    A joint is faulty from the earliest onset among the faults that act on it
+    (``result.scenario["faults"][i]["joints"]``, None meaning all joints; SPEC S2-S3).
+
+    Raises:
+        UnknownJointError: a fault names a joint the robot does not have.
+    """
+    onsets = np.full(robot.nv, math.inf)
+    for fault in result.scenario.get("faults") or []:
+        onset = float(fault.get("onset", 0.0))
+        joints = fault.get("joints")
+        idx = range(robot.nv) if joints is None else [robot.joint_index(j) for j in joints]
+        for i in idx:
+            onsets[i] = min(onsets[i], onset)
+    if not result.scenario.get("faults") and math.isfinite(result.fault_onset):
+        onsets[:] = result.fault_onset  # a result without its fault list: mark every joint
+    return onsets
+
+
+def robot_for(result: Result) -> RobotModel:
+    """Rebuild the robot of a result from ``result.scenario["robot"]``.
+
+    Uses the registry name when it is a known robot whose URDF matches, else the URDF path,
+    with the stored locked joints and package dirs.
+
+    Raises:
+        ModelError: the scenario names no robot, or it cannot be loaded.
+    """
+    spec = result.scenario.get("robot")
+    if not isinstance(spec, dict) or not (spec.get("name") or spec.get("urdf")):
+        raise ModelError(
+            "the result's scenario names no robot (scenario['robot'] with 'name' or 'urdf'); "
+            "pass robot=load_robot(...)"
+        )
+    from pinftc.robot import robot_names
+
+    name = spec.get("name")
+    urdf = spec.get("urdf")
+    locked = spec.get("locked_joints")
+    package_dirs = spec.get("package_dirs") or ()
+    if urdf and Path(urdf).is_file() and (name not in robot_names()):
+        source: str = urdf
+    elif name in robot_names():
+        source = name
+    elif urdf:
+        source = urdf
+    else:
+        source = str(name)
+    try:
+        return load_robot(
+            source,
+            package_dirs=package_dirs,
+            locked_joints=None if locked is None else tuple(locked),
+            validate=False,
+        )
+    except UnknownJointError:
+        raise
+    except ModelError as exc:
+        raise ModelError(f"cannot rebuild the run's robot {source!r}: {exc}") from None
+
+
+# ---------------------------------------------------------------------------- geometry
+def _mesh_bytes(geom: pin.GeometryModel) -> int:
+    total = 0
+    for obj in geom.geometryObjects:
+        path = obj.meshPath
+        if path and os.path.isfile(path):
+            total += os.path.getsize(path)
+    return total
+
+
+def _has_coal_shape(obj: pin.GeometryObject, *names: str) -> bool:
+    return type(obj.geometry).__name__ in names
+
+
+class _Cylinder(mg.Cylinder):
+    """A three.js cylinder (axis y) turned to coal's convention (axis z)."""
+
+    def intrinsic_transform(self) -> np.ndarray:
+        # meshcat flattens this row-major into three.js's column-major ``matrix``: pass
+        # the transpose so the object gets exactly this rotation (y -> z).
+        rot = np.array(
+            [[1.0, 0.0, 0.0, 0.0], [0.0, 0.0, -1.0, 0.0], [0.0, 1.0, 0.0, 0.0], [0, 0, 0, 1.0]]
+        )
+        return rot.T
+
+
+def _meshcat_geometry(obj: pin.GeometryObject) -> Any | None:
+    """The meshcat geometry of a Pinocchio geometry object, or None if unsupported."""
+    geom = obj.geometry
+    kind = type(geom).__name__
+    path = obj.meshPath
+    suffix = Path(path).suffix.lower() if path else ""
+    if suffix in (".dae", ".stl", ".obj") and os.path.isfile(path):
+        if suffix == ".stl":
+            return mg.StlMeshGeometry.from_file(path)
+        if suffix == ".dae":
+            return mg.DaeMeshGeometry.from_file(path)
+        return mg.ObjMeshGeometry.from_file(path)
+    if kind == "Cylinder":
+        return _Cylinder(2.0 * float(geom.halfLength), float(geom.radius))
+    if kind == "Sphere":
+        return mg.Sphere(float(geom.radius))
+    if kind == "Box":
+        return mg.Box([float(x) for x in 2.0 * np.asarray(geom.halfSide)])
+    if kind == "Capsule":
+        from pinocchio.visualize.meshcat_visualizer import createCapsule
+
+        return createCapsule(2.0 * float(geom.halfLength), float(geom.radius))
+    if kind == "Ellipsoid":
+        return mg.Ellipsoid(np.asarray(geom.radii, dtype=float))
+    return None
+
+
+@dataclass(frozen=True)
+class _Part:
+    """One displayed geometry object.
+
+    Attributes:
+        node: Animated node path (relative to ``/meshcat``).
+        geom_id: Index in its geometry model.
+        joint: Velocity index of the joint moving it (-1: fixed to the base).
+        color: RGB [0, 1] before any fault.
+    """
+
+    node: str
+    geom_id: int
+    joint: int
+    color: tuple[float, float, float]
+
+
+def _safe(name: str) -> str:
+    return name.replace("/", "_") or "unnamed"
+
+
+class RunScene:
+    """Everything needed to show one run, independent of how it is sent.
+
+    Args:
+        result: The run.
+        robot: Its robot; rebuilt from ``result.scenario["robot"]`` when None.
+        geometry: ``"visual"``, ``"collision"`` or ``"auto"`` (visual meshes unless their
+            files exceed :data:`AUTO_VISUAL_LIMIT`, then collision meshes).
+        fps: Display rate [frames/s] (frames are subsampled to it; playback is real time).
+
+    Raises:
+        ParameterError: bad ``geometry``/``fps``, or result arrays that do not match the
+            robot.
+        ModelError: the robot has no displayable geometry of the requested kind.
+    """
+
+    def __init__(
+        self,
+        result: Result,
+        robot: RobotModel | None = None,
+        *,
+        geometry: str = "visual",
+        fps: float = 30.0,
+    ) -> None:
+        if geometry not in GEOMETRY_CHOICES:
+            raise ParameterError("geometry", geometry, f"one of {', '.join(GEOMETRY_CHOICES)}")
+        self.result = result
+        self.robot = robot if robot is not None else robot_for(result)
+        self._check_arrays()
+        self.schedule = frame_schedule(result.t, fps)
+        self.onsets = fault_onsets(result, self.robot)
+        visual = self.robot.load_geometry("visual")
+        collision = self.robot.load_geometry("collision")
+        self.geometry_kind = self._choose(geometry, visual, collision)
+        main = visual if self.geometry_kind == "visual" else collision
+        # The ghost is translucent: the lightest available meshes are enough.
+        ghost_kind = (
+            "collision"
+            if collision.ngeoms and _mesh_bytes(visual) > AUTO_VISUAL_LIMIT
+            else (self.geometry_kind)
+        )
+        ghost = main if ghost_kind == self.geometry_kind else collision
+        self.ghost_kind = ghost_kind
+        self._model = self.robot.model
+        self._data = self._model.createData()
+        self._geom = {"robot": main, "reference": ghost}
+        self._geom_data = {k: pin.GeometryData(g) for k, g in self._geom.items()}
+        self._objects: dict[str, dict[str, Any]] = {}
+        self.parts: dict[str, list[_Part]] = {
+            key: self._parts(key, gm) for key, gm in self._geom.items()
+        }
+        if not self.parts["robot"]:
+            raise ModelError(
+                f"robot {self.robot.name!r} has no {self.geometry_kind} geometry meshcat can show"
+            )
+        self.faulty_joints = [int(i) for i in np.flatnonzero(np.isfinite(self.onsets))]
+        self.marker_radius = 0.12 * self._reach()
+        self._q_ref = np.array(
+            [self.robot.configuration(a) for a in np.asarray(result.q_ref)[self.schedule.indices]]
+        )
+        self._q = np.asarray(result.q, dtype=float)[self.schedule.indices]
+
+    # ------------------------------------------------------------------ construction
+    def _check_arrays(self) -> None:
+        q = np.asarray(self.result.q)
+        q_ref = np.asarray(self.result.q_ref)
+        n = len(self.result.t)
+        if q.shape != (n, self.robot.nq):
+            raise ParameterError("result.q", q.shape, f"shape ({n}, {self.robot.nq})")
+        if q_ref.shape != (n, self.robot.nv):
+            raise ParameterError("result.q_ref", q_ref.shape, f"shape ({n}, {self.robot.nv})")
+        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(q_ref))):
+            raise ParameterError("result.q", "non-finite values", "finite joint positions")
+
+    def _choose(
+        self, geometry: str, visual: pin.GeometryModel, collision: pin.GeometryModel
+    ) -> str:
+        if geometry == "collision" and not collision.ngeoms:
+            raise ModelError(
+                f"robot {self.robot.name!r} has no collision geometry; use geometry='visual'"
+            )
+        if geometry != "auto":
+            return geometry
+        if collision.ngeoms and (not visual.ngeoms or _mesh_bytes(visual) > AUTO_VISUAL_LIMIT):
+            return "collision"
+        return "visual"
+
+    def _parts(self, key: str, geom: pin.GeometryModel) -> list[_Part]:
+        parts = []
+        objects: dict[str, Any] = {}
+        for gid, obj in enumerate(geom.geometryObjects):
+            if key == "reference" and obj.parentJoint == 0:
+                continue  # the base does not move: its ghost would only hide it
+            shape = _meshcat_geometry(obj)
+            if shape is None:
+                warnings.warn(
+                    f"geometry {obj.name!r} ({type(obj.geometry).__name__}) cannot be shown "
+                    "in meshcat; skipped",
+                    PinftcWarning,
+                    stacklevel=3,
+                )
+                continue
+            node = f"{ROOT}/{key}/{_safe(obj.name)}"
+            joint = int(obj.parentJoint) - 1
+            color = tuple(float(c) for c in np.asarray(obj.meshColor)[:3])
+            parts.append(_Part(node=node, geom_id=gid, joint=joint, color=color))  # type: ignore[arg-type]
+            objects[node] = {"shape": shape, "scale": np.asarray(obj.meshScale, dtype=float)}
+        self._objects.update(objects)
+        return parts
+
+    def _reach(self) -> float:
+        pin.forwardKinematics(self._model, self._data, pin.neutral(self._model))
+        pts = [np.array(self._data.oMi[j].translation) for j in range(self._model.njoints)]
+        span = max(float(np.linalg.norm(p)) for p in pts)
+        return max(span, 0.3)
+
+    # ------------------------------------------------------------------ kinematics
+    def placements(self, key: str, q: np.ndarray) -> dict[str, np.ndarray]:
+        """Homogeneous placement [m] of every part of ``key`` ("robot"/"reference") at q."""
+        geom, gdata = self._geom[key], self._geom_data[key]
+        pin.forwardKinematics(self._model, self._data, q)
+        pin.updateGeometryPlacements(self._model, self._data, geom, gdata)
+        return {p.node: np.array(gdata.oMg[p.geom_id].homogeneous) for p in self.parts[key]}
+
+    def joint_placements(self, q: np.ndarray) -> list[np.ndarray]:
+        """Homogeneous placement [m] of every actuated joint frame at q (length nv)."""
+        pin.forwardKinematics(self._model, self._data, q)
+        return [np.array(self._data.oMi[j + 1].homogeneous) for j in range(self.robot.nv)]
+
+    def frame_poses(self, k: int) -> dict[str, np.ndarray]:
+        """Every animated node's placement at display frame ``k``."""
+        poses = self.placements("robot", self._q[k])
+        poses.update(self.placements("reference", self._q_ref[k]))
+        joints = self.joint_placements(self._q[k])
+        for j in self.faulty_joints:
+            poses[self._marker_node(j)] = joints[j]
+        return poses
+
+    def _marker_node(self, joint: int) -> str:
+        return f"{ROOT}/fault/{_safe(self.robot.joint_names[joint])}"
+
+    # ------------------------------------------------------------------ camera
+    def _camera(self) -> tuple[np.ndarray, np.ndarray]:
+        """Centre of the motion and camera offset from it [m] (world frame)."""
+        pts = []
+        stride = max(1, len(self.schedule) // 60)
+        for k in range(0, len(self.schedule), stride):
+            for key, q in (("robot", self._q[k]), ("reference", self._q_ref[k])):
+                # np.array copies: Pinocchio returns views into its data.
+                pts += [pose[:3, 3].copy() for pose in self.placements(key, q).values()]
+                pts += [np.array(d.translation) for d in self._data.oMi]
+        cloud = np.array(pts)
+        lo, hi = cloud.min(axis=0), cloud.max(axis=0)
+        centre = 0.5 * (lo + hi)
+        radius = max(0.5 * float(np.linalg.norm(hi - lo)), 0.3)
+        # Look along the direction of least motion (the normal of a planar arm's plane).
+        _, vecs = np.linalg.eigh(np.cov((cloud - centre).T) + 1e-12 * np.eye(3))
+        view = vecs[:, 0]
+        if view @ np.array([0.3, -1.0, 0.2]) < 0:
+            view = -view
+        view = view + np.array([0.0, 0.0, 0.25])
+        view /= np.linalg.norm(view)
+        return centre, view * 1.9 * radius
+
+    # ------------------------------------------------------------------ meshcat commands
+    def load(self, vis: meshcat.Visualizer) -> None:
+        """Send the scene's objects (and the camera) to ``vis``, at frame 0."""
+        for key, parts in self.parts.items():
+            for part in parts:
+                info = self._objects[part.node]
+                if key == "robot":
+                    material = mg.MeshPhongMaterial(color=_hex(part.color))
+                else:
+                    material = mg.MeshPhongMaterial(
+                        color=_hex(GHOST_COLOR),
+                        opacity=GHOST_OPACITY,
+                        transparent=True,
+                        depthWrite=False,
+                    )
+                scaled = vis[part.node]["scaled"]
+                scaled.set_object(info["shape"], material)
+                scaled.set_transform(np.diag(np.append(info["scale"], 1.0)))
+        for j in self.faulty_joints:
+            node = vis[self._marker_node(j)]
+            node.set_object(
+                mg.Sphere(self.marker_radius),
+                mg.MeshPhongMaterial(color=_hex(MARKER_COLOR), opacity=0.6, transparent=True),
+            )
+            node["<object>"].set_property("visible", bool(self.onsets[j] <= self.schedule.times[0]))
+        centre, offset = self._camera()
+        # meshcat's orbit controls always look at the world origin: shift the run (and the
+        # floor grid and axes with it) so the centre of the motion sits there.
+        shift = pin.SE3(np.eye(3), -centre).homogeneous
+        for node in (ROOT, "/Grid", "/Axes"):
+            vis[node].set_transform(shift)
+        # The camera lives in meshcat's y-up "rotated" frame: (x, y, z) -> (x, z, -y).
+        vis["/Cameras/default/rotated/<object>"].set_property(
+            "position", [float(offset[0]), float(offset[2]), float(-offset[1])]
+        )
+        self.show_frame(vis, 0)
+
+    def show_frame(self, vis: meshcat.Visualizer, k: int) -> None:
+        """Place every node at display frame ``k`` and update the fault colours (live)."""
+        for node, pose in self.frame_poses(k).items():
+            vis[node].set_transform(pose)
+        t = float(self.schedule.times[k])
+        for part in self.parts["robot"]:
+            if part.joint in self.faulty_joints:
+                faulty = t >= self.onsets[part.joint]
+                rgb = FAULT_COLOR if faulty else part.color
+                vis[part.node]["scaled"]["<object>"].set_property("color", [*rgb, 1.0])
+        for j in self.faulty_joints:
+            vis[self._marker_node(j)]["<object>"].set_property("visible", bool(t >= self.onsets[j]))
+
+    def animation(self, vis: meshcat.Visualizer) -> Animation:
+        """The whole run as a meshcat animation (frame k at time k / fps: real time)."""
+        fps = self.schedule.fps
+        anim = Animation(default_framerate=fps)
+        for k in range(len(self.schedule)):
+            with anim.at_frame(vis, k) as frame:
+                for node, pose in self.frame_poses(k).items():
+                    frame[node].set_transform(pose)
+        t0 = float(self.schedule.times[0])
+        last = len(self.schedule) - 1
+        for part in self.parts["robot"]:
+            if part.joint not in self.faulty_joints:
+                continue
+            onset_frame = (self.onsets[part.joint] - t0) * fps
+            keys = self._step_keys(onset_frame, last, list(part.color), list(FAULT_COLOR))
+            for frame_no, value in keys:
+                anim.at_frame(vis, frame_no)[part.node]["scaled"]["<object>"].set_property(
+                    "material.color", "color", value
+                )
+        for j in self.faulty_joints:
+            onset_frame = (self.onsets[j] - t0) * fps
+            for frame_no, value in self._step_keys(onset_frame, last, False, True):
+                anim.at_frame(vis, frame_no)[self._marker_node(j)]["<object>"].set_property(
+                    "visible", "boolean", value
+                )
+        return anim
+
+    @staticmethod
+    def _step_keys(
+        onset_frame: float, last: int, before: Any, after: Any
+    ) -> list[tuple[float, Any]]:
+        """Keyframes of a value that switches from ``before`` to ``after`` at ``onset_frame``."""
+        if onset_frame <= 0:
+            return [(0.0, after), (float(last), after)]
+        if onset_frame > last:
+            return [(0.0, before), (float(last), before)]
+        gap = _STEP_GAP * 60.0  # in frames; < 1 frame at any display rate up to 60 fps
+        gap = min(gap, 0.5)
+        return [
+            (0.0, before),
+            (onset_frame - gap, before),
+            (onset_frame, after),
+            (float(last), after),
+        ]
