@@ -1,0 +1,330 @@
+"""Speed of pinftc's AFTSMC and simulator against a minimal hand-written loop (issue 2).
+
+Prints one table, everything measured side by side in this run, for the two-link arm
+(paper scenario, SPEC section 7) and the 7-dof panda (an equivalent scenario: sinusoidal
+reference about the neutral posture, same h = 5e-4 s, 10 s, BS3, loss of effectiveness
+from 5 s):
+
+* AFTSMC evaluation [µs]: median over many calls of ``torque()`` + ``state_derivative()``
+  (the Controller interface: one fused kernel, one nominal RNEA, one kernel), and of the
+  same law inside the simulator's compiled loop (stage kernel + RNEA + stage kernel);
+* wall time [s] of the whole 10 s run through ``pinftc.simulate`` (60,000 controller and
+  plant evaluations, results, faults, disturbance and metrics bookkeeping), for AFTSMC and
+  computed torque;
+* the yardstick: :func:`minimal_loop`, a plain Pinocchio + NumPy BS3 loop running computed
+  torque (S21) on the same arm, nominal RNEA + plant ABA per stage, no bookkeeping;
+* numba first-call latency (fresh interpreter, empty and warm compile cache).
+
+Targets (issue 2): AFTSMC evaluation <= 10 µs on the panda; pinftc's simulation of the
+scenario within 1.2x of the minimal loop. Usage::
+
+    python benchmarks/bench_simulation.py [--quick]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Callable
+
+import numpy as np
+import pinocchio as pin
+
+import pinftc
+from pinftc import _kernels
+
+STEP = 5e-4
+DURATION = 10.0
+EVAL_TARGET_US = 10.0
+RATIO_TARGET = 1.2
+
+
+# ------------------------------------------------------------------- scenarios
+
+
+def panda_scenario() -> pinftc.Scenario:
+    """The paper scenario's equivalent on the panda (7 dof, fingers locked)."""
+    robot = pinftc.load_robot("panda")
+    n = robot.nv
+    centre = robot.angles(robot.neutral())
+    reference = pinftc.SinusoidalReference(
+        amplitude=np.full(n, 0.3),
+        frequency=np.linspace(1.0, 2.0, n),
+        phase=np.zeros(n),
+        offset=centre,
+    )
+    return pinftc.Scenario(
+        robot=robot,
+        nominal=robot.scaled(0.98),
+        reference=reference,
+        q0=centre + 0.1,
+        v0=np.zeros(n),
+        duration=DURATION,
+        step=STEP,
+        integrator="bs3",
+        faults=(pinftc.LossOfEffectiveness(kappa=0.3, onset=5.0, rate=1.0),),
+        disturbance=pinftc.SinusoidalDisturbance(amplitude=np.full(n, 1.0), frequency=math.pi),
+        name="panda-sinusoid",
+    )
+
+
+def scenarios() -> dict[str, pinftc.Scenario]:
+    return {
+        "two_link": pinftc.paper_scenario(duration=DURATION, step=STEP),
+        "panda": panda_scenario(),
+    }
+
+
+# ------------------------------------------------------------------- the yardstick
+
+
+def minimal_loop(scenario: pinftc.Scenario, kp: float = 100.0, kd: float = 20.0) -> np.ndarray:
+    """Computed torque (S21) with BS3, written plainly: RNEA (nominal) + ABA (plant) per stage.
+
+    Same reference, initial state, step and duration as ``scenario``; no fault, no
+    disturbance, no logging beyond the configuration at every step.
+    """
+    plant, nominal = scenario.robot.model, scenario.nominal.model
+    plant_data, nominal_data = plant.createData(), nominal.createData()
+    ref = scenario.reference
+    amp, freq, phase, offset = ref.amplitude, ref.frequency, ref.phase, ref.offset
+    h = scenario.step
+    n_steps = int(round(scenario.duration / h))
+
+    def acceleration(t: float, q: np.ndarray, v: np.ndarray) -> np.ndarray:
+        arg = freq * t + phase
+        s = np.sin(arg)
+        qd = offset + amp * s
+        vd = amp * freq * np.cos(arg)
+        ad = -amp * freq * freq * s
+        tau = pin.rnea(nominal, nominal_data, q, v, ad - kd * (v - vd) - kp * (q - qd))
+        return pin.aba(plant, plant_data, q, v, tau)
+
+    q = scenario.q0.copy()
+    v = scenario.v0.copy()
+    qs = np.empty((n_steps + 1, q.size))
+    qs[0] = q
+    for k in range(n_steps):
+        t = k * h
+        a1 = acceleration(t, q, v)
+        q2, v2 = q + 0.5 * h * v, v + 0.5 * h * a1
+        a2 = acceleration(t + 0.5 * h, q2, v2)
+        q3, v3 = q + 0.75 * h * v2, v + 0.75 * h * a2
+        a3 = acceleration(t + 0.75 * h, q3, v3)
+        q = q + h * (2 / 9 * v + 1 / 3 * v2 + 4 / 9 * v3)
+        v = v + h * (2 / 9 * a1 + 1 / 3 * a2 + 4 / 9 * a3)
+        qs[k + 1] = q
+    return qs
+
+
+# ------------------------------------------------------------------- measurements
+
+
+def per_call_us(func: Callable[[], object], calls: int, blocks: int) -> float:
+    """Median over ``blocks`` of the mean time of ``calls`` calls [µs]."""
+    func()
+    times = []
+    for _ in range(blocks):
+        start = time.perf_counter()
+        for _ in range(calls):
+            func()
+        times.append((time.perf_counter() - start) / calls)
+    return statistics.median(times) * 1e6
+
+
+def aftsmc_api_eval_us(scenario: pinftc.Scenario, calls: int, blocks: int) -> float:
+    """torque() + state_derivative() through the Controller interface [µs]."""
+    ctrl = pinftc.AFTSMC(scenario.nominal)
+    rng = np.random.default_rng(0)
+    n = ctrl.n
+    q = scenario.robot.configuration(rng.uniform(-1, 1, n))
+    v, e1, e2, a_d, de2 = (rng.uniform(-1, 1, n) for _ in range(5))
+    z = np.concatenate((rng.uniform(-1, 1, n), [0.5]))
+
+    def evaluate() -> object:
+        _, aux = ctrl.torque(0.1, q, v, e1, e2, a_d, z)
+        return ctrl.state_derivative(aux, de2, z)
+
+    return per_call_us(evaluate, calls, blocks)
+
+
+def aftsmc_loop_eval_us(scenario: pinftc.Scenario, calls: int, blocks: int) -> float:
+    """The law as the compiled loop runs it: stage_command + nominal RNEA + stage_derivative [µs].
+
+    (Reference, errors, law, RNEA, ż and the log row; not the fault, ABA or the step update.)
+    """
+    ctrl = pinftc.AFTSMC(scenario.nominal)
+    ref = scenario.reference
+    n, nz = ctrl.n, ctrl.n_states
+    nx = 2 * n + nz
+    rng = np.random.default_rng(0)
+    x = rng.uniform(-1, 1, (1, nx))
+    derivs = np.zeros((3, 1, nx))
+    a_row = np.zeros(3)
+    ws = np.zeros((1, nx + len(_kernels.WS_BLOCKS) * n))
+    log = np.zeros((1, 1, 1 + len(_kernels.LOG_BLOCKS) * n + nz + 2 * n))
+    law_rows = ctrl.law_rows()
+    ref_rows = np.array([ref.amplitude, ref.frequency, ref.phase, ref.offset])
+    start = nx + _kernels.WS_BLOCKS.index("a_cmd") * n
+    q_stage, v_stage, a_cmd = ws[0, :n], ws[0, n : 2 * n], ws[0, start : start + n]
+    acc = rng.uniform(-1, 1, n)
+    model, data = scenario.nominal.model, scenario.nominal.model.createData()
+    stage_command, stage_derivative, rnea = (
+        _kernels.stage_command,
+        _kernels.stage_derivative,
+        pin.rnea,
+    )
+    law, kind = _kernels.LAW_AFTSMC, _kernels.REF_SINUSOID
+
+    def evaluate() -> object:
+        stage_command(0, 0.1, STEP, x, derivs, a_row, ws, law, law_rows, kind, ref_rows)
+        tau = rnea(model, data, q_stage, v_stage, a_cmd)
+        stage_derivative(0, acc, ws, derivs, law, law_rows, log, 0, 0.1)
+        return tau
+
+    return per_call_us(evaluate, calls, blocks)
+
+
+def wall_times(scenario: pinftc.Scenario, repeats: int) -> dict[str, float]:
+    """Median wall time [s] of the minimal loop and of pinftc (CTC, AFTSMC), interleaved."""
+    runs: dict[str, list[float]] = {"minimal": [], "ctc": [], "aftsmc": []}
+    pinftc.simulate(pinftc.paper_scenario(duration=0.01), "aftsmc")  # compile / load kernels
+    for _ in range(repeats):
+        start = time.perf_counter()
+        minimal_loop(scenario)
+        runs["minimal"].append(time.perf_counter() - start)
+        for controller in ("ctc", "aftsmc"):
+            start = time.perf_counter()
+            result = pinftc.simulate(scenario, controller)
+            result.metrics()
+            runs[controller].append(time.perf_counter() - start)
+    return {key: statistics.median(values) for key, values in runs.items()}
+
+
+def yardstick_agreement(scenario: pinftc.Scenario) -> float:
+    """max |q_pinftc − q_minimal| for CTC without fault or disturbance (same work check)."""
+    clean = pinftc.Scenario(
+        robot=scenario.robot,
+        nominal=scenario.nominal,
+        reference=scenario.reference,
+        q0=scenario.q0,
+        v0=scenario.v0,
+        duration=1.0,
+        step=scenario.step,
+    )
+    q_minimal = minimal_loop(clean)
+    return float(np.abs(pinftc.simulate(clean, "ctc").q - q_minimal).max())
+
+
+_LATENCY_PROBE = """
+import json, time
+t0 = time.perf_counter()
+import pinftc
+t1 = time.perf_counter()
+scenario = pinftc.paper_scenario(duration=0.01)
+t2 = time.perf_counter()
+pinftc.simulate(scenario, "aftsmc")
+t3 = time.perf_counter()
+pinftc.simulate(scenario, "aftsmc")
+t4 = time.perf_counter()
+print(json.dumps({"import": t1 - t0, "first": t3 - t2, "second": t4 - t3}))
+"""
+
+
+def first_call_latency() -> dict[str, float]:
+    """Fresh interpreters: empty numba cache (compile), then warm cache (load) [s]."""
+    out: dict[str, float] = {}
+    with tempfile.TemporaryDirectory() as cache:
+        env = {**os.environ, "NUMBA_CACHE_DIR": cache}
+        for label in ("cold", "warm"):
+            text = subprocess.run(
+                [sys.executable, "-c", _LATENCY_PROBE],
+                env=env,
+                check=True,
+                capture_output=True,
+                text=True,
+            ).stdout
+            probe = json.loads(text.strip().splitlines()[-1])
+            out[f"{label}_first"] = probe["first"]
+            out[f"{label}_import"] = probe["import"]
+            out["second"] = probe["second"]
+    return out
+
+
+# ------------------------------------------------------------------- report
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="fewer repetitions (~15 s)")
+    args = parser.parse_args(argv)
+    repeats, calls, blocks = (1, 500, 11) if args.quick else (3, 2000, 31)
+
+    latency = first_call_latency()
+    rows: dict[str, dict[str, float]] = {}
+    for name, scenario in scenarios().items():
+        walls = wall_times(scenario, repeats)
+        rows[name] = {
+            "api": aftsmc_api_eval_us(scenario, calls, blocks),
+            "loop": aftsmc_loop_eval_us(scenario, calls, blocks),
+            **walls,
+            "agree": yardstick_agreement(scenario),
+        }
+
+    names = list(rows)
+    label_width = 58
+
+    def line(label: str, cells: list[str], target: str = "") -> None:
+        print(f"{label:<{label_width}}" + "".join(f"{c:>12}" for c in cells) + f"  {target}")
+
+    print(
+        f"pinftc {pinftc.__version__}, pinocchio {pin.__version__}, numpy {np.__version__}, "
+        f"numba {'on' if _kernels.NUMBA_ENABLED else 'OFF'}, {os.cpu_count()} cores; "
+        f"BS3, h = {STEP:g} s, {DURATION:g} s ({3 * round(DURATION / STEP):,} evaluations); "
+        f"{'quick' if args.quick else 'full'}: median of {repeats} run(s)"
+    )
+    line("", names, "target")
+    line("-" * label_width, ["-" * 10] * len(names))
+    line(
+        "AFTSMC eval, torque()+state_derivative() [µs, median]",
+        [f"{rows[n]['api']:.2f}" for n in names],
+        f"<= {EVAL_TARGET_US:g} (panda)",
+    )
+    line(
+        "AFTSMC eval, in the compiled loop (kernels + RNEA) [µs]",
+        [f"{rows[n]['loop']:.2f}" for n in names],
+    )
+    line("minimal Pinocchio+NumPy BS3 loop, CTC [s]", [f"{rows[n]['minimal']:.3f}" for n in names])
+    line("pinftc.simulate, CTC, whole scenario [s]", [f"{rows[n]['ctc']:.3f}" for n in names])
+    line("pinftc.simulate, AFTSMC, whole scenario [s]", [f"{rows[n]['aftsmc']:.3f}" for n in names])
+    line(
+        "  AFTSMC / minimal loop",
+        [f"{rows[n]['aftsmc'] / rows[n]['minimal']:.2f}x" for n in names],
+        f"<= {RATIO_TARGET:g}x",
+    )
+    line(
+        "  per stage evaluation, AFTSMC run [µs]",
+        [f"{rows[n]['aftsmc'] / (3 * DURATION / STEP) * 1e6:.2f}" for n in names],
+    )
+    line(
+        "check: max |q_pinftc - q_minimal|, CTC, 1 s, no fault [rad]",
+        [f"{rows[n]['agree']:.1e}" for n in names],
+    )
+    print(
+        f"numba first call (fresh interpreter, paper scenario 0.01 s): empty cache "
+        f"{latency['cold_first']:.2f} s (compiling), warm cache {latency['warm_first']:.2f} s; "
+        f"second call {latency['second'] * 1e3:.1f} ms; import pinftc "
+        f"{latency['warm_import']:.2f} s"
+    )
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
