@@ -83,11 +83,29 @@ class AFTSMCGains(Gains):
 
     @classmethod
     def tuned(cls) -> AFTSMCGains:
-        """A gain set found to track the paper scenario better (see the reproduce report).
+        """Gains found by a small grid search to track the paper scenario better.
 
-        Chosen by hand on the paper scenario, not fitted to the paper's Table 2.
+        Search (``benchmarks/aftsmc_gain_search.py``, run on ``paper_scenario(fault_rate=1)``):
+        α ∈ {0.02, 1, 5}, β ∈ {5, 20, 200}, c1 ∈ {1, 5, 20}, c2 ∈ {0.01, 0.1, 1},
+        ε ∈ {1, 10}, everything else as :meth:`paper` (λ = 0.9, k = 10, η = 0.5, ι_a = 1):
+        162 runs. Admissible: completes, peak torque per joint no larger than with the
+        paper's gains, chattering index at most twice theirs (84 were). Chosen: the lowest
+        geometric mean of the ratios to the paper's gains of convergence_time_e1,
+        convergence_time_e2, steady_state_error_e1 and post_fault_steady_state_error_e1.
+        The paper's Table 2 played no part.
+
+        Result: only β (200 → 20), c1 (0.1 → 20), c2 (0.01 → 0.1) and ε (1 → 10) change.
+        On the paper scenario (ι = 1), paper gains → these: convergence time e1
+        3.74 → 0.40 s, e2 0.615 → 0.484 s; pre-fault steady-state error e1
+        0.0093 → 0.00025 rad, e2 0.0031 → 0.0016 rad/s; post-fault e1
+        0.0045 → 0.00035 rad; peak torques 3856 → 1630 and 223 → 185 N m; chattering
+        index 1001 → 498 N m/s; IAE 0.312 → 0.102 rad s. Worse: RMS of e1 over the run
+        0.037 → 0.043 rad (a gentler first 0.1 s) and post-fault e2 0.0016 → 0.0040 rad/s.
+        With ι = 10 the figures are nearly the same (post-fault e1 0.00028 rad).
         """
-        return cls(alpha=2.0, beta=20.0, lam=1.5, k=10.0, c1=20.0, c2=5.0, eta=0.5, epsilon=5.0)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", PinftcWarning)  # λ = 0.9 as in the paper
+            return cls(beta=20.0, c1=20.0, c2=0.1, epsilon=10.0)
 
     def matrix(self, n: int) -> Array:
         """Rows α, β, λ, k, c1, c2, η broadcast to shape (7, n) for the kernel."""
