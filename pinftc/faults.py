@@ -107,7 +107,8 @@ class Fault(ABC):
         return {
             "joints": None if self.joints is None else list(self.joints),
             "onset": self.onset,
-            "rate": self.rate,
+            # JSON has no infinity: an abrupt fault is written "inf", as scenario files accept
+            "rate": "inf" if math.isinf(self.rate) else self.rate,
         }
 
 

@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from pinftc.errors import OutputError, UnknownNameError
+from pinftc.errors import OutputError, ParameterError, UnknownNameError
 from pinftc.metrics import Metrics, MetricsConfig, compute_metrics
 
 __all__ = ["Result", "atomic_write_bytes", "atomic_write_text"]
@@ -166,12 +166,27 @@ class Result:
 
     @classmethod
     def load(cls, path: str | os.PathLike[str]) -> Result:
-        """Read a result written by :meth:`save` (give either file or the common stem)."""
+        """Read a result written by :meth:`save` (give either file or the common stem).
+
+        Raises:
+            ParameterError: the .npz is missing, unreadable or not a result.
+        """
         base = Path(path)
         if base.suffix in (".npz", ".json"):
             base = base.with_suffix("")
-        with np.load(base.with_suffix(".npz")) as data:
-            arrays = {k: np.array(data[k]) for k in data.files}
+        npz_path = base.with_suffix(".npz")
+        try:
+            with np.load(npz_path) as data:
+                arrays = {k: np.array(data[k]) for k in data.files}
+        except (OSError, ValueError) as exc:  # missing, unreadable or not an .npz
+            raise ParameterError(
+                "result path", str(npz_path), f"an .npz written by Result.save ({exc})"
+            ) from None
+        missing = [name for name in _ARRAYS if name not in arrays]
+        if missing:
+            raise ParameterError(
+                "result path", str(npz_path), f"a result .npz (arrays {missing} are missing)"
+            )
         meta: dict[str, Any] = {}
         meta_path = base.with_suffix(".json")
         if meta_path.is_file():
