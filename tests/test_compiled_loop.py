@@ -1,0 +1,132 @@
+"""The simulator's compiled continuous-mode path against its generic path.
+
+Two independent implementations of the same closed loop: the generic path calls the
+reference, fault, disturbance, friction and controller objects through their Python
+interfaces; the compiled path reimplements them in numba stage kernels. Wrapping the
+reference in a :class:`CallableReference` (which has no compiled form) forces the generic
+path on an otherwise identical run, so every logged array must agree to round-off.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+import pinftc
+from pinftc import (
+    Bias,
+    CallableReference,
+    Friction,
+    LossOfEffectiveness,
+    MinimumJerkReference,
+    Scenario,
+    SinusoidalDisturbance,
+    SinusoidalReference,
+    simulate,
+)
+from pinftc.controllers import make_controller
+from pinftc.simulator import _ClosedLoop, _StageKernels
+
+ARRAYS = ("t", "q", "v", "a", "q_ref", "v_ref", "a_ref", "tau", "tau_applied", "e1", "e2")
+
+
+def generic(scenario: Scenario) -> Scenario:
+    ref = scenario.reference
+    return dataclasses.replace(scenario, reference=CallableReference(ref.__call__, ref.n))
+
+
+def assert_same_run(fast, slow):
+    assert len(fast) == len(slow)
+    assert (fast.status, fast.message) == (slow.status, slow.message)
+    for name in ARRAYS + ("controller_state",):
+        np.testing.assert_allclose(
+            getattr(fast, name), getattr(slow, name), rtol=1e-12, atol=1e-12, err_msg=name
+        )
+    np.testing.assert_array_equal(fast.saturated, slow.saturated)
+    assert fast.internals.keys() == slow.internals.keys()
+    for name in fast.internals:
+        np.testing.assert_allclose(
+            fast.internals[name], slow.internals[name], rtol=1e-12, atol=1e-12, err_msg=name
+        )
+
+
+def paper(duration: float = 0.3, **changes) -> Scenario:
+    scenario = pinftc.paper_scenario(duration=duration)
+    faults = (LossOfEffectiveness(kappa=0.3, onset=0.1, rate=10.0),)  # active within the run
+    return dataclasses.replace(scenario, faults=faults, **changes)
+
+
+def mixed() -> Scenario:
+    return dataclasses.replace(
+        paper(),
+        saturation=[30.0, 8.0],
+        friction=Friction([0.5, 0.2], [0.3, 0.1]),
+        faults=(
+            LossOfEffectiveness(kappa=[0.3, 0.5], onset=0.05, rate=math.inf, joints=["joint2"]),
+            Bias(bias=[1.0, -0.5], onset=0.1, rate=3.0),
+        ),
+        reference=MinimumJerkReference(
+            start=[0.5, 0.5], goal=[1.0, -0.3], duration=0.2, t_start=0.05
+        ),
+    )
+
+
+def panda_run(robot) -> Scenario:
+    n = robot.nv
+    centre = robot.angles(robot.neutral())
+    return Scenario(
+        robot=robot,
+        nominal=robot.scaled(0.98),
+        reference=SinusoidalReference(
+            amplitude=np.full(n, 0.3),
+            frequency=np.linspace(1, 2, n),
+            phase=np.zeros(n),
+            offset=centre,
+        ),
+        q0=centre + 0.1,
+        v0=np.zeros(n),
+        duration=0.15,
+        faults=(LossOfEffectiveness(kappa=0.3, onset=0.05, rate=5.0),),
+        disturbance=SinusoidalDisturbance(amplitude=np.full(n, 1.0)),
+        saturation="urdf",
+    )
+
+
+@pytest.mark.parametrize("controller", ["aftsmc", "ctc"])
+@pytest.mark.parametrize("build", [paper, mixed], ids=["paper", "mixed"])
+def test_two_link_runs_agree(build, controller):
+    scenario = build()
+    assert_same_run(simulate(scenario, controller), simulate(generic(scenario), controller))
+
+
+@pytest.mark.parametrize("integrator", ["euler", "rk4"])
+def test_other_integrators_agree(integrator):
+    scenario = paper(duration=0.1, integrator=integrator)
+    assert_same_run(simulate(scenario), simulate(generic(scenario)))
+
+
+def test_panda_run_agrees(panda):
+    scenario = panda_run(panda)
+    assert_same_run(simulate(scenario), simulate(generic(scenario)))
+
+
+def test_divergence_is_reported_alike():
+    scenario = paper(velocity_bound=2.0)
+    fast = simulate(scenario, raise_on_divergence=False)
+    assert fast.status == "diverged" and "joint" in fast.message
+    assert_same_run(fast, simulate(generic(scenario), raise_on_divergence=False))
+
+
+def test_compiled_path_is_taken_for_supported_runs_only(two_link):
+    def lowered(scenario, controller="aftsmc"):
+        loop = _ClosedLoop(scenario, make_controller(controller, scenario.nominal))
+        return _StageKernels.lower(loop)
+
+    assert lowered(paper()) is not None
+    assert lowered(mixed(), "ctc") is not None
+    assert lowered(generic(paper())) is None
+    custom = dataclasses.replace(paper(), faults=(Bias(bias=lambda t: np.ones(2)),))
+    assert lowered(custom) is None
