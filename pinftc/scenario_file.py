@@ -53,7 +53,7 @@ from pinftc.disturbance import (
     NoDisturbance,
     SinusoidalDisturbance,
 )
-from pinftc.errors import PinftcError, PinftcWarning, ScenarioError
+from pinftc.errors import PinftcError, PinftcWarning, ScenarioError, UnknownJointError
 from pinftc.faults import Bias, CustomFault, Fault, LossOfEffectiveness
 from pinftc.integrators import INTEGRATORS
 from pinftc.metrics import MetricsConfig
@@ -504,6 +504,7 @@ class _Parser:
         saturation = self.saturation(top.get("saturation", "none"), n)
         metrics = self.metrics(top.get("metrics", {}))
         if self.problems:
+            self.controllers(top.get("controllers", _MISSING), None)  # structure only
             return None
         assert robot is not None and nominal is not None and reference is not None  # noqa: S101
         assert duration is not None and step is not None and integrator is not None  # noqa: S101
@@ -528,9 +529,12 @@ class _Parser:
             )
         except ScenarioError as exc:
             self.problems.extend(exc.problems)
-            return None
+            scenario = None
         except PinftcError as exc:
             self.problems.append(str(exc))
+            scenario = None
+        if scenario is None:
+            self.controllers(top.get("controllers", _MISSING), None)
             return None
         warn_reference_limits(robot, reference, duration)
         controllers = self.controllers(top.get("controllers", _MISSING), scenario)
@@ -573,12 +577,15 @@ class _Parser:
         if source is None or package_dirs is None:
             return None
         key = "robot.name" if "name" in t else "robot.urdf"
-        return self.build(  # type: ignore[no-any-return]
-            key,
-            lambda: load_robot(
+        try:
+            return load_robot(
                 source, package_dirs=package_dirs, locked_joints=locked, gravity=gravity
-            ),
-        )
+            )
+        except UnknownJointError as exc:  # only locked joints are looked up while loading
+            self.problems.append(f"robot.locked_joints: {exc}")
+        except PinftcError as exc:
+            self.problems.append(f"{key}: {exc}")
+        return None
 
     def path_list(self, path: str, value: Any) -> list[Path] | None:
         if isinstance(value, str):
@@ -812,87 +819,75 @@ class _Parser:
             self.error("faults", f"must be an array of tables ([[faults]]), got {_fmt(value)}")
             return []
         out: list[Fault] = []
-        kinds = ("loss_of_effectiveness", "bias", "python")
         for i, item in enumerate(value):
-            path = f"faults[{i}]"
-            if not isinstance(item, Mapping):
-                self.error(path, f"must be a table, got {_fmt(item)}")
-                continue
-            kind = item.get("kind", _MISSING)
-            if kind is _MISSING:
-                self.error(f"{path}.kind", f"is required (one of {', '.join(kinds)})")
-                continue
-            if self.string(f"{path}.kind", kind, kinds) is None:
-                continue
-            extra = {"loss_of_effectiveness": "kappa", "bias": "bias", "python": "function"}[kind]
-            t = self.table(path, item, ("kind", "joints", "onset", "rate", extra))
-            if t is None:
-                continue
-            joints = self.joints(f"{path}.joints", t.get("joints", "all"), robot)
-            onset = self.number(f"{path}.onset", t.get("onset", 0.0), low=0, unit=" [s]")
-            rate = self.number(
-                f"{path}.rate",
-                t.get("rate", 1.0),
-                low=0,
-                low_open=True,
-                allow_inf=True,
-                unit=" [1/s]",
-            )
-            if onset is None or rate is None or joints is False:
-                continue
-            selection = None if joints is True else joints
-            fault: Fault | None
-            if kind == "loss_of_effectiveness":
-                kappa = t.get("kappa", 0.3)
-                if _is_number(kappa):
-                    k = self.number(f"{path}.kappa", kappa, low=0, high=1)
-                    if k is None:
-                        continue
-                    kappa_value: Any = k
-                else:
-                    arr = self.vector(f"{path}.kappa", kappa, n, low=0)
-                    if arr is None:
-                        continue
-                    if np.any(arr > 1):
-                        j = int(np.flatnonzero(arr > 1)[0])
-                        self.error(f"{path}.kappa[{j}]", f"must be <= 1, got {arr[j]:g}")
-                        continue
-                    kappa_value = arr.tolist()
-                fault = self.build(
-                    path,
-                    lambda kv=kappa_value, s=selection, o=onset, r=rate: LossOfEffectiveness(
-                        joints=s, onset=o, rate=r, kappa=kv
-                    ),
-                )
-            elif kind == "bias":
-                if "bias" not in t:
-                    self.error(f"{path}.bias", "is required [N m]")
-                    continue
-                b = self.vector(f"{path}.bias", t["bias"], n, unit=" [N m]")
-                if b is None:
-                    continue
-                fault = self.build(
-                    path,
-                    lambda b=b, s=selection, o=onset, r=rate: Bias(
-                        joints=s, onset=o, rate=r, bias=b.tolist()
-                    ),
-                )
-            else:
-                if "function" not in t:
-                    self.error(f"{path}.function", "is required ('module:function')")
-                    continue
-                entry = self.entry_point(f"{path}.function", t["function"])
-                if entry is None:
-                    continue
-                fault = self.build(
-                    path,
-                    lambda e=entry, s=selection, o=onset, r=rate: CustomFault(
-                        joints=s, onset=o, rate=r, function=e[0], label=e[1]
-                    ),
-                )
+            fault = self.fault(f"faults[{i}]", item, robot, n)
             if fault is not None:
                 out.append(fault)
         return out
+
+    def fault(self, path: str, item: Any, robot: RobotModel | None, n: int | None) -> Fault | None:
+        kinds = ("loss_of_effectiveness", "bias", "python")
+        if not isinstance(item, Mapping):
+            self.error(path, f"must be a table, got {_fmt(item)}")
+            return None
+        kind = item.get("kind", _MISSING)
+        if kind is _MISSING:
+            self.error(f"{path}.kind", f"is required (one of {', '.join(kinds)})")
+            return None
+        if self.string(f"{path}.kind", kind, kinds) is None:
+            return None
+        extra = {"loss_of_effectiveness": "kappa", "bias": "bias", "python": "function"}[kind]
+        t = self.table(path, item, ("kind", "joints", "onset", "rate", extra))
+        if t is None:
+            return None
+        # Check every field before giving up, so all problems are reported together.
+        joints = self.joints(f"{path}.joints", t.get("joints", "all"), robot)
+        onset = self.number(f"{path}.onset", t.get("onset", 0.0), low=0, unit=" [s]")
+        rate = self.number(
+            f"{path}.rate", t.get("rate", 1.0), low=0, low_open=True, allow_inf=True, unit=" [1/s]"
+        )
+        payload: Any = None
+        if kind == "loss_of_effectiveness":
+            kappa = t.get("kappa", 0.3)
+            if _is_number(kappa):
+                payload = self.number(f"{path}.kappa", kappa, low=0, high=1)
+            else:
+                arr = self.vector(f"{path}.kappa", kappa, n, low=0)
+                if arr is not None and np.any(arr > 1):
+                    j = int(np.flatnonzero(arr > 1)[0])
+                    self.error(f"{path}.kappa[{j}]", f"must be <= 1, got {arr[j]:g}")
+                    arr = None
+                payload = None if arr is None else arr.tolist()
+        elif kind == "bias":
+            if "bias" not in t:
+                self.error(f"{path}.bias", "is required [N m]")
+            else:
+                arr = self.vector(f"{path}.bias", t["bias"], n, unit=" [N m]")
+                payload = None if arr is None else arr.tolist()
+        elif "function" not in t:
+            self.error(f"{path}.function", "is required ('module:function')")
+        else:
+            payload = self.entry_point(f"{path}.function", t["function"])
+        if onset is None or rate is None or joints is False or payload is None:
+            return None
+        selection = None if joints is True else joints
+        if kind == "loss_of_effectiveness":
+            return self.build(  # type: ignore[no-any-return]
+                path,
+                lambda: LossOfEffectiveness(
+                    joints=selection, onset=onset, rate=rate, kappa=payload
+                ),
+            )
+        if kind == "bias":
+            return self.build(  # type: ignore[no-any-return]
+                path, lambda: Bias(joints=selection, onset=onset, rate=rate, bias=payload)
+            )
+        return self.build(  # type: ignore[no-any-return]
+            path,
+            lambda: CustomFault(
+                joints=selection, onset=onset, rate=rate, function=payload[0], label=payload[1]
+            ),
+        )
 
     def joints(self, path: str, value: Any, robot: RobotModel | None) -> list[Any] | bool:
         """True for all joints, a list of names/indices, or False on error."""
@@ -978,9 +973,10 @@ class _Parser:
                     kwargs[key] = x
         return dataclasses.replace(base, **kwargs)
 
-    def controllers(self, value: Any, scenario: Scenario) -> tuple[ControllerChoice, ...]:
+    def controllers(self, value: Any, scenario: Scenario | None) -> tuple[ControllerChoice, ...]:
+        """The [controllers] tables; with no scenario (it failed) only their structure."""
         if value is _MISSING:
-            return (default_controller_choice("aftsmc", scenario),)
+            return () if scenario is None else (default_controller_choice("aftsmc", scenario),)
         if not isinstance(value, Mapping) or not value:
             self.error(
                 "controllers", f"must be a table of [controllers.<name>] tables, got {_fmt(value)}"
@@ -1003,7 +999,7 @@ class _Parser:
         return tuple(out)
 
     def controller(
-        self, path: str, name: str, t: dict[str, Any], scenario: Scenario
+        self, path: str, name: str, t: dict[str, Any], scenario: Scenario | None
     ) -> ControllerChoice | None:
         cls = CONTROLLERS[name]
         gains_type = cls.gains_type
@@ -1021,6 +1017,7 @@ class _Parser:
         if "heuristic" in t and preset != HEURISTIC_PRESET:
             self.error(f"{path}.heuristic", f"is only used with preset = {HEURISTIC_PRESET!r}")
             return None
+        heuristic = None
         if preset == HEURISTIC_PRESET:
             params = self.table(
                 f"{path}.heuristic",
@@ -1032,16 +1029,6 @@ class _Parser:
             heuristic = self.build(f"{path}.heuristic", lambda: GainHeuristic(**params))
             if heuristic is None:
                 return None
-            base = self.build(
-                path, lambda: heuristic_gains(scenario.nominal, scenario.reference, heuristic)
-            )
-        elif preset == "default":
-            factory = getattr(gains_type, "default", None)
-            base = self.build(path, factory if callable(factory) else gains_type)
-        else:
-            base = self.build(path, getattr(gains_type, preset))
-        if base is None:
-            return None
         overrides = t.get("gains", {})
         names = gains_type.field_names()
         o = self.table(f"{path}.gains", overrides, names)
@@ -1055,8 +1042,21 @@ class _Parser:
                     f"must be a number or a list of numbers, got {_fmt(item)}",
                 )
                 return None
+        if preset == HEURISTIC_PRESET:
+            if scenario is None:  # the heuristic needs the arm
+                return None
+            base = self.build(
+                path, lambda: heuristic_gains(scenario.nominal, scenario.reference, heuristic)
+            )
+        elif preset == "default":
+            factory = getattr(gains_type, "default", None)
+            base = self.build(path, factory if callable(factory) else gains_type)
+        else:
+            base = self.build(path, getattr(gains_type, preset))
+        if base is None:
+            return None
         gains = base if not o else self.build(f"{path}.gains", lambda: _replace_gains(base, o))
-        if gains is None:
+        if gains is None or scenario is None:
             return None
         # Lengths are only known against the arm: build the controller once to check them.
         built = self.build(f"{path}.gains", lambda: make_controller(name, scenario.nominal, gains))

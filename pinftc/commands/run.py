@@ -1,0 +1,278 @@
+"""``pinftc run``: one scenario under one or several controllers, into a run folder.
+
+The folder has the layout of ``pinftc reproduce``, written all-or-nothing
+(:func:`pinftc.output.staged_output`)::
+
+    DIR/metrics.json            {controller: {metric: value}}
+    DIR/scenario.json           the resolved scenario and every controller's gains
+    DIR/versions.json           package versions
+    DIR/runs/<ctrl>.npz         arrays (t, q, v, tau, tau_applied, e1, e2, ...)
+    DIR/runs/<ctrl>.json        metrics with their definitions, scenario, gains
+    DIR/figures/*.png           tracking, errors, torques (with --plot)
+    DIR/viewer/<ctrl>.html      recorded 3-D playback (default; --no-html to skip)
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import json
+import math
+import re
+import sys
+import time
+import warnings
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Any, TextIO
+
+from pinftc.errors import DivergenceError, ParameterError, PinftcError, PinftcWarning
+
+HELP = "run a scenario file (or a robot's default scenario) under one or more controllers"
+DESCRIPTION = (
+    "Simulate a scenario (a TOML file, see docs/scenario-format.md, or the name of a shipped "
+    "one) under the controllers it lists or those given with --controller, print a comparison "
+    "table, and write a run folder: runs/<controller>.npz/.json, metrics.json, scenario.json, "
+    "versions.json, figures/ (--plot) and viewer/<controller>.html (3-D playback). With "
+    "--robot and no file, runs the default scenario for that arm: sinusoids about its home "
+    "posture, a 30 %% loss of effectiveness on every joint at half time, URDF torque limits, "
+    "AFTSMC with gains from the arm's inertia and effort limits."
+)
+EPILOG = """examples:
+  pinftc run scenarios/paper-two-link.toml
+  pinftc run paper-two-link --controller aftsmc --controller ctc --plot
+  pinftc run scenarios/panda-fault.toml --out panda-run --force
+  pinftc run --robot panda                       # default scenario for the Panda
+  pinftc run --robot ur5 --duration 4 --no-html
+  pinftc run scenarios/panda-fault.toml --robot xarm7   # same file, another arm
+
+exit codes: 0 done, 1 a run diverged (its partial result is saved), 2 bad input
+"""
+
+_TABLE_METRICS = (
+    ("convergence_time_e1", "conv e1 [s]"),
+    ("steady_state_error_e1", "pre-fault e1 [rad]"),
+    ("post_fault_steady_state_error_e1", "post-fault e1 [rad]"),
+    ("rms_e1", "rms e1 [rad]"),
+    ("chattering_index", "chatter [N m/s]"),
+    ("saturation_duty", "saturated"),
+)
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Options of ``pinftc run``."""
+    parser.add_argument(
+        "scenario",
+        nargs="?",
+        metavar="SCENARIO",
+        help="scenario file (.toml) or shipped scenario name; omit with --robot",
+    )
+    parser.add_argument(
+        "--controller",
+        "-c",
+        action="append",
+        metavar="NAME",
+        help="controller to run (repeat to compare); default: those in the file, else aftsmc",
+    )
+    parser.add_argument(
+        "--robot", metavar="NAME", help="robot name or URDF path (replaces the file's [robot])"
+    )
+    parser.add_argument("--out", "-o", metavar="DIR", help="run folder (default ./pinftc-run-*)")
+    parser.add_argument("--force", action="store_true", help="replace a non-empty run folder")
+    parser.add_argument("--duration", type=float, metavar="S", help="override the duration [s]")
+    parser.add_argument("--plot", action="store_true", help="also write figures/*.png")
+    parser.add_argument(
+        "--html",
+        action=argparse.BooleanOptionalAction,
+        default=True,
+        help="write viewer/<controller>.html 3-D playback (default: on)",
+    )
+    parser.add_argument("--quiet", "-q", action="store_true", help="no progress on stderr")
+
+
+# --------------------------------------------------------------------------- helpers
+@dataclass
+class RunOutcome:
+    """One controller's run.
+
+    Attributes:
+        controller: Registry name.
+        result: The (possibly partial) result.
+        metrics: Scalar metrics (NaN for undefined).
+        wall_time: Simulation time on the wall clock [s].
+    """
+
+    controller: str
+    result: Any
+    metrics: dict[str, float]
+    wall_time: float
+
+
+def _progress_printer(label: str, stream: TextIO) -> Callable[[float], None]:
+    """A progress callback printing ``label  NN%`` on ``stream`` (one line on a terminal)."""
+    tty = stream.isatty()
+    state = {"last": -1}
+
+    def report(fraction: float) -> None:
+        pct = int(100 * min(max(fraction, 0.0), 1.0))
+        if tty:
+            if pct != state["last"]:
+                stream.write(f"\r  {label}: {pct:3d}%")
+                if pct == 100:
+                    stream.write("\n")
+                stream.flush()
+        elif pct // 25 != state["last"] // 25 or (pct == 100 and state["last"] != 100):
+            stream.write(f"  {label}: {pct}%\n")
+            stream.flush()
+        state["last"] = pct
+
+    return report
+
+
+def _slug(text: str) -> str:
+    return re.sub(r"[^A-Za-z0-9_.-]+", "-", text).strip("-") or "run"
+
+
+def _json_value(x: float) -> float | None:
+    return float(x) if math.isfinite(x) else None
+
+
+def format_table(outcomes: Sequence[RunOutcome]) -> str:
+    """The comparison table printed after the runs."""
+    head = ["controller", "status", *(label for _, label in _TABLE_METRICS), "peak |tau| [N m]"]
+    rows = [head]
+    for o in outcomes:
+        peak = max((v for k, v in o.metrics.items() if k.startswith("peak_u")), default=math.nan)
+        cells = [o.controller, o.result.status]
+        for key, _ in _TABLE_METRICS:
+            x = o.metrics.get(key, math.nan)
+            cells.append("-" if not math.isfinite(x) else f"{x:.4g}")
+        cells.append(f"{peak:.4g}")
+        rows.append(cells)
+    widths = [max(len(r[i]) for r in rows) for i in range(len(head))]
+    lines = ["  ".join(c.ljust(w) for c, w in zip(r, widths, strict=True)) for r in rows]
+    lines.insert(1, "  ".join("-" * w for w in widths))
+    return "\n".join(lines)
+
+
+def _record_html(result: Any, path: Path, robot: Any) -> str:
+    """Write the playback page; return a note ("" on success) when the viewer is absent."""
+    try:
+        viewer = importlib.import_module("pinftc.viewer")  # lazy: meshcat is heavy
+    except ModuleNotFoundError as exc:
+        if exc.name is not None and exc.name.startswith("pinftc"):
+            return "pinftc.viewer is not available; no 3-D playback written"
+        raise
+    viewer.record_html(result, path, robot=robot)
+    return ""
+
+
+def _write_figures(results: dict[str, Any], folder: Path, name: str, title: str) -> list[Path]:
+    from pinftc.plotting import comparison_figures  # lazy: matplotlib
+
+    return comparison_figures(results, folder, prefix=_slug(name), title=title)
+
+
+# --------------------------------------------------------------------------- the run
+def _load(args: argparse.Namespace) -> Any:
+    """The ScenarioFile to run, from the file or the robot's default scenario."""
+    from pinftc.scenario_file import ScenarioFile, default_controller_choice, load_scenario_file
+
+    if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
+        raise ParameterError("--duration", args.duration, "a finite number > 0 [s]")
+    if args.scenario is not None:
+        return load_scenario_file(args.scenario, robot=args.robot, duration=args.duration)
+    if args.robot is None:
+        raise ParameterError(
+            "SCENARIO", None, "a scenario file, or --robot NAME for the default scenario"
+        )
+    from pinftc.defaults import default_scenario
+
+    kwargs = {} if args.duration is None else {"duration": args.duration}
+    scenario = default_scenario(args.robot, **kwargs)
+    return ScenarioFile(
+        scenario,
+        (default_controller_choice("aftsmc", scenario),),
+        None,
+        f"default scenario for {scenario.robot.name}: sinusoids about home, 30 % loss of "
+        "effectiveness on every joint at half time",
+    )
+
+
+def run(args: argparse.Namespace, *, stream: TextIO | None = None) -> tuple[Path, list[RunOutcome]]:
+    """Do the work of ``pinftc run``; return the run folder and the outcomes."""
+    from pinftc.output import default_output_dir, package_versions, staged_output
+    from pinftc.result import atomic_write_text
+    from pinftc.simulator import simulate
+
+    err = stream if stream is not None else sys.stderr
+    sf = _load(args)
+    scenario = sf.scenario
+    names = list(dict.fromkeys(args.controller or [c.name for c in sf.controllers]))
+    choices = [sf.controller(n) for n in names]  # unknown names raise, listing valid ones
+    sf = replace(sf, controllers=tuple(choices))
+    target = (
+        Path(args.out) if args.out else default_output_dir(f"pinftc-run-{_slug(scenario.name)}")
+    )
+    outcomes: list[RunOutcome] = []
+    notes: list[str] = []
+    with staged_output(target, force=args.force) as stage:
+        for choice in choices:
+            controller = choice.build(scenario.nominal)
+            progress = None if args.quiet else _progress_printer(choice.name, err)
+            start = time.perf_counter()
+            try:
+                result = simulate(scenario, controller, progress=progress)
+            except DivergenceError as exc:
+                result = exc.result
+                if err.isatty() and not args.quiet:
+                    err.write("\n")
+                err.write(f"pinftc run: {choice.name}: {exc}\n")
+            except PinftcError:
+                raise
+            except Exception as exc:  # e.g. a user entry point failing mid-run
+                raise PinftcError(
+                    f"{choice.name}: the simulation failed: {type(exc).__name__}: {exc}"
+                ) from exc
+            wall = time.perf_counter() - start
+            values = result.metrics().values
+            outcomes.append(RunOutcome(choice.name, result, dict(values), wall))
+            result.save(stage / "runs" / choice.name)
+        metrics = {
+            o.controller: {k: _json_value(v) for k, v in o.metrics.items()} for o in outcomes
+        }
+        atomic_write_text(stage / "metrics.json", json.dumps(metrics, indent=2) + "\n")
+        atomic_write_text(
+            stage / "scenario.json", json.dumps(sf.to_dict(), indent=2, allow_nan=False) + "\n"
+        )
+        atomic_write_text(stage / "versions.json", json.dumps(package_versions(), indent=2) + "\n")
+        if args.plot:
+            results = {o.controller: o.result for o in outcomes}
+            _write_figures(results, stage / "figures", scenario.name, sf.description)
+        if args.html:
+            for o in outcomes:
+                note = _record_html(
+                    o.result, stage / "viewer" / f"{o.controller}.html", scenario.robot
+                )
+                if note:
+                    notes.append(note)
+                    break
+    for note in notes:
+        warnings.warn(note, PinftcWarning, stacklevel=2)
+    return target.resolve(), outcomes
+
+
+def main(args: argparse.Namespace) -> int:
+    """Run, print the table and where the folder is; 1 if a run diverged."""
+
+    def show(message: Any, category: Any, filename: str, lineno: int, *rest: Any) -> None:
+        sys.stderr.write(f"pinftc run: warning: {message}\n")
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("always", PinftcWarning)
+        warnings.showwarning = show
+        folder, outcomes = run(args)
+    print(format_table(outcomes))
+    print(f"\nrun folder: {folder}")
+    return 1 if any(o.result.status != "completed" for o in outcomes) else 0

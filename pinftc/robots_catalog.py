@@ -1,0 +1,135 @@
+"""The arms pinftc can load by name, each checked by actually loading it.
+
+:func:`robot_catalog` loads every registered robot (shipped URDFs and the fixed-base arms
+of example-robot-data, :data:`pinftc.robot.EXAMPLE_ROBOTS`) and reports its joints,
+dimensions (nq, nv: they differ for continuous joints) and effort limits. A robot whose
+files are missing or broken in the installed data package is reported with the reason,
+never raised.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from pinftc.errors import PinftcError
+from pinftc.robot import EXAMPLE_ROBOTS, SHIPPED_ROBOTS, load_robot, robot_names
+
+__all__ = ["RobotEntry", "format_catalog", "robot_catalog"]
+
+
+@dataclass(frozen=True)
+class RobotEntry:
+    """One registered robot, as it loaded (or failed to).
+
+    Attributes:
+        name: Registry name.
+        source: ``"pinftc"`` (shipped URDF) or ``"example-robot-data"``.
+        ok: True when the robot loaded and passed validation.
+        nq: Configuration dimension (0 if broken).
+        nv: Number of actuated joints, the dof (0 if broken).
+        joint_names: Actuated joints, in velocity order.
+        effort_limit: URDF effort limits [N m] (inf where the URDF gives none).
+        locked_joints: Joints locked at load (grippers).
+        error: Why it failed to load (empty when ``ok``).
+    """
+
+    name: str
+    source: str
+    ok: bool
+    nq: int = 0
+    nv: int = 0
+    joint_names: tuple[str, ...] = ()
+    effort_limit: tuple[float, ...] = ()
+    locked_joints: tuple[str, ...] = ()
+    error: str = ""
+    urdf: str = field(default="", repr=False)
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-serialisable form (inf limits become None)."""
+        return {
+            "name": self.name,
+            "source": self.source,
+            "ok": self.ok,
+            "dof": self.nv,
+            "nq": self.nq,
+            "nv": self.nv,
+            "joint_names": list(self.joint_names),
+            "effort_limit": [None if math.isinf(x) else x for x in self.effort_limit],
+            "locked_joints": list(self.locked_joints),
+            "urdf": self.urdf,
+            "error": self.error,
+        }
+
+
+def _entry(name: str) -> RobotEntry:
+    source = "pinftc" if name in SHIPPED_ROBOTS else "example-robot-data"
+    try:
+        robot = load_robot(name)
+    except PinftcError as exc:
+        return RobotEntry(name, source, ok=False, error=str(exc))
+    except Exception as exc:  # a broken data package must not crash the listing
+        return RobotEntry(name, source, ok=False, error=f"{type(exc).__name__}: {exc}")
+    limits = robot.effort_limit
+    limits = np.where(np.isfinite(limits) & (limits > 0), limits, np.inf)
+    return RobotEntry(
+        name=name,
+        source=source,
+        ok=True,
+        nq=robot.nq,
+        nv=robot.nv,
+        joint_names=robot.joint_names,
+        effort_limit=tuple(float(x) for x in limits),
+        locked_joints=robot.locked_joints,
+        urdf=str(robot.urdf_path),
+    )
+
+
+def robot_catalog(names: list[str] | None = None) -> list[RobotEntry]:
+    """Load each robot and report it.
+
+    Args:
+        names: Robots to check; default every registered name (:func:`robot_names`),
+            shipped ones first, then example-robot-data's.
+    """
+    if names is None:
+        names = [n for n in robot_names() if n in SHIPPED_ROBOTS]
+        names += [n for n in robot_names() if n in EXAMPLE_ROBOTS and n not in SHIPPED_ROBOTS]
+    return [_entry(n) for n in names]
+
+
+def _limits_text(limits: tuple[float, ...]) -> str:
+    if not limits or all(math.isinf(x) for x in limits):
+        return "none in URDF"
+    return " ".join("-" if math.isinf(x) else f"{x:g}" for x in limits)
+
+
+def format_catalog(entries: list[RobotEntry], *, joints: bool = False) -> str:
+    """A plain-text table of the catalog (broken robots listed after, with reasons)."""
+    good = [e for e in entries if e.ok]
+    bad = [e for e in entries if not e.ok]
+    rows = [("name", "dof", "nq", "nv", "source", "effort limits [N m]")]
+    rows += [
+        (e.name, str(e.nv), str(e.nq), str(e.nv), e.source, _limits_text(e.effort_limit))
+        for e in good
+    ]
+    widths = [max(len(r[i]) for r in rows) for i in range(5)]
+    lines = []
+    for k, r in enumerate(rows):
+        lines.append("  ".join(r[i].ljust(widths[i]) for i in range(5)) + "  " + r[5])
+        if k == 0:
+            lines.append("  ".join("-" * w for w in widths) + "  " + "-" * len(r[5]))
+        elif joints:
+            e = good[k - 1]
+            lines.append("    joints: " + ", ".join(e.joint_names))
+            if e.locked_joints:
+                lines.append("    locked: " + ", ".join(e.locked_joints))
+    if bad:
+        lines.append("")
+        lines.append("not loadable from the installed data:")
+        for e in bad:
+            lines.append(f"  {e.name}: {e.error}")
+    return "\n".join(lines)
