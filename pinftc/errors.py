@@ -10,6 +10,24 @@ from __future__ import annotations
 from collections.abc import Iterable, Sequence
 from typing import Any
 
+__all__ = [
+    "DivergenceError",
+    "GainError",
+    "InvalidInertiaError",
+    "ModelError",
+    "ModelStructureError",
+    "OutputError",
+    "ParameterError",
+    "PinftcError",
+    "PinftcWarning",
+    "ScenarioError",
+    "URDFParseError",
+    "UnknownControllerError",
+    "UnknownJointError",
+    "UnknownNameError",
+    "UnknownRobotError",
+]
+
 
 class PinftcError(Exception):
     """Root of every error pinftc raises on purpose."""

@@ -1,0 +1,158 @@
+"""Packaging (issue 2, part 1): light import, sorted exports, shipped data in the wheel."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import os
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+
+import pytest
+
+import pinftc
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def test_import_does_not_pull_in_optional_heavy_modules():
+    code = (
+        "import sys, json, pinftc; "
+        "print(json.dumps(sorted(m for m in sys.modules "
+        "if m.split('.')[0] in ('matplotlib', 'meshcat', 'yourdfpy', 'trimesh'))))"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, check=True, cwd=REPO
+    ).stdout
+    assert json.loads(out) == []
+
+
+def _isort_key(name: str) -> tuple[int, str]:
+    """ruff RUF022 order: SCREAMING_CASE constants, then CamelCase classes, then the rest."""
+    if name.isupper() or (name.upper() == name and not name.startswith("_")):
+        return (0, name)
+    if name[0].isupper():
+        return (1, name)
+    return (2, name)
+
+
+@pytest.mark.parametrize(
+    "module",
+    [
+        "pinftc",
+        "pinftc.errors",
+        "pinftc.faults",
+        "pinftc.disturbance",
+        "pinftc.reference",
+        "pinftc.robot",
+        "pinftc.scenario",
+        "pinftc.simulator",
+        "pinftc.result",
+        "pinftc.metrics",
+        "pinftc.integrators",
+        "pinftc.controllers",
+    ],
+)
+def test_all_is_sorted_and_complete(module):
+    mod = importlib.import_module(module)
+    names = list(mod.__all__)
+    assert names == sorted(names, key=_isort_key), module
+    assert len(set(names)) == len(names)
+    for name in names:
+        assert hasattr(mod, name), f"{module}.{name}"
+
+
+def test_version():
+    from importlib.metadata import version
+
+    assert pinftc.__version__ == version("pinftc")
+
+
+def test_public_errors_derive_from_pinftc_error():
+    from pinftc import errors
+
+    exported = [getattr(pinftc, n) for n in pinftc.__all__]
+    classes = [obj for obj in exported if isinstance(obj, type) and issubclass(obj, BaseException)]
+    module_classes = [
+        obj
+        for obj in vars(errors).values()
+        if isinstance(obj, type)
+        and issubclass(obj, BaseException)
+        and obj.__module__ == errors.__name__
+    ]
+    assert set(module_classes) <= set(classes)  # every error class is exported
+    for cls in classes:
+        if issubclass(cls, Warning):
+            assert cls is pinftc.PinftcWarning
+            assert issubclass(cls, UserWarning)
+        else:
+            assert issubclass(cls, pinftc.PinftcError), cls
+
+
+def _build_wheel(dest: Path) -> Path:
+    cmd = [sys.executable, "-m", "pip", "wheel", "--no-deps", "-q", "-w", str(dest), str(REPO)]
+    if importlib.util.find_spec("hatchling") is not None:
+        cmd.insert(4, "--no-build-isolation")
+    subprocess.run(cmd, check=True, capture_output=True, timeout=120)
+    (wheel,) = dest.glob("pinftc-*.whl")
+    return wheel
+
+
+@pytest.fixture(scope="module")
+def wheel(tmp_path_factory):
+    return _build_wheel(tmp_path_factory.mktemp("wheel"))
+
+
+def test_wheel_ships_the_urdf_and_py_typed(wheel):
+    with zipfile.ZipFile(wheel) as zf:
+        names = set(zf.namelist())
+        assert "pinftc/_urdf/two_link.urdf" in names
+        assert "pinftc/py.typed" in names
+        assert "pinftc/__init__.py" in names
+        shipped = zf.read("pinftc/_urdf/two_link.urdf")
+    assert shipped == (REPO / "urdf" / "two_link.urdf").read_bytes()
+
+
+def test_installed_wheel_finds_the_shipped_urdf_by_name(wheel, tmp_path):
+    """A plain (non-editable) install: pinftc and its URDF come from the install, not the repo."""
+    site = tmp_path / "site"
+    subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "pip",
+            "install",
+            "-q",
+            "--no-deps",
+            "--no-index",
+            "--target",
+            str(site),
+            str(wheel),
+        ],
+        check=True,
+        capture_output=True,
+        timeout=120,
+    )
+    code = (
+        "import json, pinftc; r = pinftc.load_robot('two_link'); "
+        "print(json.dumps([pinftc.__file__, str(r.urdf_path), r.nv, r.gravity]))"
+    )
+    elsewhere = tmp_path / "cwd"
+    elsewhere.mkdir()
+    env = {**os.environ, "PYTHONPATH": str(site)}
+    out = subprocess.run(
+        [sys.executable, "-c", code],
+        capture_output=True,
+        text=True,
+        check=True,
+        cwd=elsewhere,
+        env=env,
+        timeout=60,
+    ).stdout
+    module_file, urdf, nv, gravity = json.loads(out)
+    assert Path(module_file).is_relative_to(site)
+    assert Path(urdf).is_relative_to(site)
+    assert Path(urdf).name == "two_link.urdf"
+    assert (nv, gravity) == (2, 9.8)
