@@ -45,8 +45,10 @@ class SceneRecorder:
     def send(self, command: Any) -> None:
         """Record one meshcat command (SetObject, SetTransform, SetProperty, ...)."""
         data = command.lower()
-        packed = umsgpack.packb(data)
         kind = data["type"]
+        if kind not in ("set_transform", "set_object", "set_property", "set_animation", "delete"):
+            raise OutputError(f"a recording cannot execute meshcat command {kind!r}")
+        packed = umsgpack.packb(data)
         path = [p for p in data["path"].split("/") if p]
         self.commands += 1
         if kind == "set_transform":
@@ -59,14 +61,10 @@ class SceneRecorder:
             find_node(self.tree, path).properties.append(packed)
         elif kind == "set_animation":
             find_node(self.tree, path).animation = packed
-        elif kind == "delete":
-            if path:
-                parent = find_node(self.tree, path[:-1])
-                parent.pop(path[-1], None)
-            else:
-                self.tree = SceneTree()
-        else:  # capture_image and friends need a browser
-            raise OutputError(f"a recording cannot execute meshcat command {kind!r}")
+        elif path:  # delete
+            find_node(self.tree, path[:-1]).pop(path[-1], None)
+        else:
+            self.tree = SceneTree()
 
     def blobs(self) -> list[bytes]:
         """The scene as msgpack blobs: meshcat's server order, animations last.

@@ -42,6 +42,8 @@ from pinftc.robot import RobotModel, load_robot
 
 __all__ = [
     "AUTO_VISUAL_LIMIT",
+    "BACKGROUND_BOTTOM",
+    "BACKGROUND_TOP",
     "FAULT_COLOR",
     "GEOMETRY_CHOICES",
     "GHOST_COLOR",
@@ -75,6 +77,12 @@ GHOST_OPACITY = 0.35
 
 MARKER_COLOR = (1.0, 0.55, 0.0)
 """RGB [0, 1] of the fault-onset marker spheres."""
+
+BACKGROUND_TOP = (0.97, 0.97, 0.98)
+"""RGB [0, 1] at the top of the background gradient."""
+
+BACKGROUND_BOTTOM = (0.86, 0.87, 0.9)
+"""RGB [0, 1] at the bottom of the background gradient."""
 
 _STEP_GAP = 1e-3
 """Width [s] of the colour ramp at a fault onset (a step, to the eye)."""
@@ -455,7 +463,9 @@ class RunScene:
                 mg.Sphere(self.marker_radius),
                 mg.MeshPhongMaterial(color=_hex(MARKER_COLOR), opacity=0.6, transparent=True),
             )
-            node["<object>"].set_property("visible", bool(self.onsets[j] <= self.schedule.times[0]))
+        # A light, nearly uniform background (meshcat's default is a blue gradient).
+        vis["/Background"].set_property("top_color", list(BACKGROUND_TOP))
+        vis["/Background"].set_property("bottom_color", list(BACKGROUND_BOTTOM))
         centre, offset = self._camera()
         # meshcat's orbit controls always look at the world origin: shift the run (and the
         # floor grid and axes with it) so the centre of the motion sits there.
