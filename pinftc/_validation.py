@@ -2,11 +2,29 @@
 
 from __future__ import annotations
 
+import numbers
 from typing import Any
 
 import numpy as np
 
 from pinftc.errors import ParameterError
+
+
+def as_float_array(
+    name: str, value: Any, error: type[ParameterError] = ParameterError
+) -> np.ndarray:
+    """``value`` as a float array; raises ``error`` (not a bare ValueError) if it is not numeric."""
+    if isinstance(value, str):
+        raise error(name, value, "a number or a sequence of numbers")
+    try:
+        return np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise error(name, value, "a number or a sequence of numbers") from None
+
+
+def is_real(value: Any) -> bool:
+    """True for a real number (int, float, NumPy scalar), False for bool, str, None..."""
+    return isinstance(value, numbers.Real) and not isinstance(value, bool)
 
 
 def as_joint_vector(
@@ -17,7 +35,7 @@ def as_joint_vector(
     Raises:
         ParameterError (or ``error``): wrong length, or not finite.
     """
-    arr = np.asarray(value, dtype=float)
+    arr = as_float_array(name, value, error)
     if arr.ndim == 0:
         arr = np.full(n, float(arr))
     elif arr.shape == (1,) and n != 1:

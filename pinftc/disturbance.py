@@ -9,7 +9,7 @@ from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 
-from pinftc._validation import as_joint_vector
+from pinftc._validation import as_float_array, as_joint_vector, is_real
 from pinftc.errors import ParameterError
 
 if TYPE_CHECKING:
@@ -72,7 +72,7 @@ class SinusoidalDisturbance(Disturbance):
     phase: float | Sequence[float] | Array = 0.0
 
     def __post_init__(self) -> None:
-        amp = np.atleast_1d(np.asarray(self.amplitude, dtype=float))
+        amp = np.atleast_1d(as_float_array("amplitude", self.amplitude))
         object.__setattr__(self, "amplitude", as_joint_vector("amplitude", amp, amp.size))
         object.__setattr__(
             self, "frequency", as_joint_vector("frequency", self.frequency, amp.size)
@@ -139,12 +139,13 @@ class Friction:
     smoothing_velocity: float = 0.01
 
     def __post_init__(self) -> None:
-        visc = np.atleast_1d(np.asarray(self.viscous, dtype=float))
+        visc = np.atleast_1d(as_float_array("viscous", self.viscous))
         object.__setattr__(self, "viscous", as_joint_vector("viscous", visc, visc.size))
         object.__setattr__(self, "coulomb", as_joint_vector("coulomb", self.coulomb, visc.size))
         if np.any(self.viscous < 0) or np.any(self.coulomb < 0):
             raise ParameterError("friction coefficients", (self.viscous, self.coulomb), ">= 0")
-        if not (np.isfinite(self.smoothing_velocity) and self.smoothing_velocity > 0):
+        v_s = self.smoothing_velocity
+        if not (is_real(v_s) and np.isfinite(v_s) and v_s > 0):
             raise ParameterError("smoothing_velocity", self.smoothing_velocity, "> 0 [rad/s]")
 
     @classmethod

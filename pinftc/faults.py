@@ -16,7 +16,7 @@ from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 
-from pinftc._validation import as_joint_vector, check_finite, check_range
+from pinftc._validation import as_float_array, as_joint_vector, check_finite, check_range, is_real
 from pinftc.errors import ParameterError
 
 if TYPE_CHECKING:
@@ -74,7 +74,7 @@ class Fault(ABC):
         onset = check_finite("onset", self.onset)
         if onset < 0:
             raise ParameterError("onset", self.onset, ">= 0 [s]")
-        if not (self.rate > 0) or math.isnan(self.rate):
+        if not (is_real(self.rate) and self.rate > 0):  # NaN fails the comparison
             raise ParameterError("rate", self.rate, "> 0 [1/s] (inf for an abrupt fault)")
 
     def mask(self, robot: RobotModel) -> Array:
@@ -124,7 +124,7 @@ class LossOfEffectiveness(Fault):
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        kappa = np.atleast_1d(np.asarray(self.kappa, dtype=float))
+        kappa = np.atleast_1d(as_float_array("kappa", self.kappa))
         check_range("kappa", kappa, low=0.0, high=1.0, low_open=False, high_open=False)
 
     def signature(self, t: float, q: Array, v: Array, tau: Array) -> Array:
@@ -150,7 +150,7 @@ class Bias(Fault):
     def __post_init__(self) -> None:
         super().__post_init__()
         if not callable(self.bias):
-            arr = np.atleast_1d(np.asarray(self.bias, dtype=float))
+            arr = np.atleast_1d(as_float_array("bias", self.bias))
             if not np.all(np.isfinite(arr)):
                 raise ParameterError("bias", self.bias, "finite [N m]")
 
@@ -189,7 +189,12 @@ class CustomFault(Fault):
     def signature(self, t: float, q: Array, v: Array, tau: Array) -> Array:
         """ψ = function(t, q, q̇, τ)."""
         function = cast(Callable[[float, Array, Array, Array], Array], self.function)
-        return np.asarray(function(t, q, v, tau), dtype=float)
+        psi = as_float_array(f"custom fault {self.label!r} output", function(t, q, v, tau))
+        if psi.shape != tau.shape and psi.ndim != 0:
+            raise ParameterError(
+                f"custom fault {self.label!r} output", psi, f"an array of shape {tau.shape}"
+            )
+        return psi
 
     def to_dict(self) -> dict[str, Any]:
         """See :meth:`Fault.to_dict`."""

@@ -15,7 +15,7 @@ from typing import Any, cast
 import numpy as np
 from numpy.typing import ArrayLike
 
-from pinftc._validation import as_joint_vector, check_finite
+from pinftc._validation import as_float_array, as_joint_vector, check_finite, is_real
 from pinftc.errors import ParameterError
 
 __all__ = [
@@ -63,7 +63,7 @@ class SinusoidalReference(Reference):
     offset: ArrayLike = 0.0
 
     def __post_init__(self) -> None:
-        amp = np.atleast_1d(np.asarray(self.amplitude, dtype=float))
+        amp = np.atleast_1d(as_float_array("amplitude", self.amplitude))
         n = amp.size
         object.__setattr__(self, "amplitude", as_joint_vector("amplitude", amp, n))
         for name in ("frequency", "phase", "offset"):
@@ -110,11 +110,11 @@ class MinimumJerkReference(Reference):
     t_start: float = 0.0
 
     def __post_init__(self) -> None:
-        start = np.atleast_1d(np.asarray(self.start, dtype=float))
+        start = np.atleast_1d(as_float_array("start", self.start))
         n = start.size
         object.__setattr__(self, "start", as_joint_vector("start", start, n))
         object.__setattr__(self, "goal", as_joint_vector("goal", self.goal, n))
-        if not (np.isfinite(self.duration) and self.duration > 0):
+        if not (is_real(self.duration) and np.isfinite(self.duration) and self.duration > 0):
             raise ParameterError("duration", self.duration, "a finite number > 0 [s]")
         check_finite("t_start", self.t_start)
         object.__setattr__(self, "n", n)

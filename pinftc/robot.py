@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
+from pinftc._validation import is_real
 from pinftc.errors import (
     InvalidInertiaError,
     ModelError,
@@ -193,6 +194,10 @@ def _build_model(urdf_path: Path) -> pin.Model:
 
 
 def _resolve_source(source: str | os.PathLike[str]) -> tuple[Path, RobotSpec | None, str]:
+    if not isinstance(source, (str, os.PathLike)):
+        raise ParameterError(
+            "robot", source, f"a URDF path or one of the names {', '.join(robot_names())}"
+        )
     text = os.fspath(source)
     if text in SHIPPED_ROBOTS:
         spec = SHIPPED_ROBOTS[text]
@@ -461,7 +466,7 @@ class RobotModel:
         Raises:
             ParameterError: ``factor`` is not a finite positive number.
         """
-        if not (np.isfinite(factor) and factor > 0):
+        if not (is_real(factor) and np.isfinite(factor) and factor > 0):
             raise ParameterError("inertia scale", factor, "a finite number > 0")
         model = self.model.copy()
         for j in range(1, model.njoints):
@@ -558,6 +563,10 @@ def load_robot(
     full = _build_model(urdf_path)
     if locked_joints is None:
         locked_joints = spec.locked_joints if spec is not None else ()
+    elif isinstance(locked_joints, str):
+        raise ParameterError(
+            "locked_joints", locked_joints, "a list of joint names (not a single string)"
+        )
     locked = tuple(locked_joints)
     all_joints = [str(full.names[j]) for j in range(1, full.njoints)]
     for joint in locked:
@@ -568,7 +577,7 @@ def load_robot(
     _rename_clashing_joints(full, locked_ids)
     model = pin.buildReducedModel(full, locked_ids, q_ref) if locked else full
     g = gravity if gravity is not None else (spec.gravity if spec else STANDARD_GRAVITY)
-    if not (np.isfinite(g) and g >= 0):
+    if not (is_real(g) and np.isfinite(g) and g >= 0):
         raise ParameterError("gravity", g, "a finite number >= 0 [m/s²]")
     model.gravity.linear = np.array([0.0, 0.0, -float(g)])
     if validate:

@@ -8,12 +8,14 @@ parameters. :func:`paper_scenario` builds the paper's experiment.
 from __future__ import annotations
 
 import math
+import numbers
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
 import numpy as np
 
+from pinftc._validation import is_real
 from pinftc.disturbance import Disturbance, Friction, NoDisturbance
 from pinftc.errors import PinftcError, ScenarioError
 from pinftc.faults import Fault, FaultModel
@@ -49,7 +51,7 @@ class SampledMode:
     def problems(self, step: float) -> list[str]:
         """Every invalid field, as messages."""
         out = []
-        if not (math.isfinite(self.period) and self.period > 0):
+        if not (is_real(self.period) and math.isfinite(self.period) and self.period > 0):
             out.append(f"mode.period must be > 0 [s], got {self.period!r}")
         elif step > 0 and abs(self.period / step - round(self.period / step)) > 1e-9:
             out.append(
@@ -57,8 +59,10 @@ class SampledMode:
             )
         for name in ("acceleration_filter", "position_noise", "velocity_noise"):
             value = getattr(self, name)
-            if not (math.isfinite(value) and value >= 0):
+            if not (is_real(value) and math.isfinite(value) and value >= 0):
                 out.append(f"mode.{name} must be >= 0, got {value!r}")
+        if not (isinstance(self.seed, numbers.Integral) and self.seed >= 0):
+            out.append(f"mode.seed must be an integer >= 0, got {self.seed!r}")
         return out
 
 
@@ -104,8 +108,10 @@ class Scenario:
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "faults", tuple(self.faults))
-        object.__setattr__(self, "q0", np.asarray(self.q0, dtype=float).reshape(-1))
-        object.__setattr__(self, "v0", np.asarray(self.v0, dtype=float).reshape(-1))
+        for name in ("q0", "v0"):
+            arr = _float_vector(getattr(self, name))
+            if arr is not None:  # else problems() reports it
+                object.__setattr__(self, name, arr)
         problems = self.problems()
         if problems:
             raise ScenarioError(problems)
@@ -120,16 +126,20 @@ class Scenario:
                 f"{list(self.robot.joint_names)}"
             )
         for name in ("q0", "v0"):
-            arr = getattr(self, name)
-            if arr.shape != (nv,):
+            arr = _float_vector(getattr(self, name))
+            if arr is None:
+                out.append(f"{name} must be {nv} numbers, got {getattr(self, name)!r}")
+            elif arr.shape != (nv,):
                 out.append(f"{name} must have {nv} entries (one per joint), got {arr.size}")
             elif not np.all(np.isfinite(arr)):
                 out.append(f"{name} must be finite, got {arr.tolist()}")
         if getattr(self.reference, "n", nv) != nv:
             out.append(f"reference must have {nv} joints, got {self.reference.n}")
+        else:
+            out += _reference_problems(self.reference, nv)
         for name in ("duration", "step", "velocity_bound"):
             value = getattr(self, name)
-            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+            if not (is_real(value) and math.isfinite(value) and value > 0):
                 out.append(f"{name} must be a finite number > 0, got {value!r}")
         if (
             isinstance(self.step, (int, float))
@@ -166,8 +176,10 @@ class Scenario:
                     f"saturation must be None, 'urdf' or {nv} limits, got {self.saturation!r}"
                 )
             else:
-                limits = np.asarray(self.saturation, dtype=float).reshape(-1)
-                if limits.shape != (nv,) or not np.all(limits > 0):
+                limits = _float_vector(self.saturation)
+                if limits is None:
+                    out.append(f"saturation must be {nv} limits > 0 [N m], got {self.saturation!r}")
+                elif limits.shape != (nv,) or not np.all(limits > 0):
                     out.append(f"saturation must be {nv} limits > 0 [N m], got {limits.tolist()}")
         return out
 
@@ -225,6 +237,30 @@ class Scenario:
             "velocity_bound": self.velocity_bound,
             "metrics": self.metrics.__dict__,
         }
+
+
+def _float_vector(value: Any) -> Array | None:
+    """``value`` as a flat float array, or None if it is not numeric."""
+    if isinstance(value, str):
+        return None
+    try:
+        return np.asarray(value, dtype=float).reshape(-1)
+    except (TypeError, ValueError):
+        return None
+
+
+def _reference_problems(reference: Reference, nv: int) -> list[str]:
+    """Evaluate the reference once at t = 0: three finite vectors of length nv (S4)."""
+    try:
+        values = reference(0.0)
+    except Exception as exc:  # a user callable: report whatever it raised
+        return [f"reference: evaluating it at t = 0 failed: {exc!r}"]
+    out = []
+    for label, value in zip(("q_d", "q̇_d", "q̈_d"), values, strict=False):
+        arr = _float_vector(value)
+        if arr is None or arr.shape != (nv,) or not np.all(np.isfinite(arr)):
+            out.append(f"reference: {label}(0) must be {nv} finite numbers, got {value!r}")
+    return out
 
 
 def paper_scenario(
