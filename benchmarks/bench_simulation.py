@@ -10,7 +10,7 @@ from 5 s):
   same law inside the simulator's compiled loop (stage kernel + RNEA + stage kernel);
 * wall time [s] of the whole 10 s run through ``pinftc.simulate`` (60,000 controller and
   plant evaluations, results, faults, disturbance and metrics bookkeeping), for AFTSMC and
-  computed torque;
+  computed torque on the compiled path, and for AFTSMC forced onto the generic path;
 * the yardstick: :func:`minimal_loop`, a plain Pinocchio + NumPy BS3 loop running computed
   torque (S21) on the same arm, nominal RNEA + plant ABA per stage, no bookkeeping;
 * numba first-call latency (fresh interpreter, empty and warm compile cache).
@@ -24,6 +24,7 @@ scenario within 1.2x of the minimal loop. Usage::
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import os
@@ -192,20 +193,41 @@ def aftsmc_loop_eval_us(scenario: pinftc.Scenario, calls: int, blocks: int) -> f
     return per_call_us(evaluate, calls, blocks)
 
 
+def through_generic_path(scenario: pinftc.Scenario) -> pinftc.Scenario:
+    """The same run with the reference behind a callable, which has no compiled form.
+
+    ``simulate`` then takes its generic path (every object called through its Python
+    interface), as it does for user callables, other controllers and nq != nv.
+    """
+    ref = scenario.reference
+    wrapped = pinftc.CallableReference(ref.__call__, ref.n)
+    return dataclasses.replace(scenario, reference=wrapped)
+
+
 def wall_times(scenario: pinftc.Scenario, repeats: int) -> dict[str, float]:
-    """Median wall time [s] of the minimal loop and of pinftc (CTC, AFTSMC), interleaved."""
-    runs: dict[str, list[float]] = {"minimal": [], "ctc": [], "aftsmc": []}
-    pinftc.simulate(pinftc.paper_scenario(duration=0.01), "aftsmc")  # compile / load kernels
+    """Wall time [s] of the minimal loop and of pinftc runs, interleaved: best of ``repeats``.
+
+    The best of several runs estimates the cost of the work itself; on a machine shared
+    with other jobs the median mostly measures the neighbours.
+    """
+    generic = through_generic_path(scenario)
+    runs: dict[str, list[float]] = {"minimal": [], "ctc": [], "aftsmc": [], "generic": []}
+    for warm_up in (scenario, generic):  # compile / load kernels outside the timing
+        pinftc.simulate(dataclasses.replace(warm_up, duration=0.01), "aftsmc")
     for _ in range(repeats):
         start = time.perf_counter()
         minimal_loop(scenario)
         runs["minimal"].append(time.perf_counter() - start)
-        for controller in ("ctc", "aftsmc"):
+        for key, run, controller in (
+            ("ctc", scenario, "ctc"),
+            ("aftsmc", scenario, "aftsmc"),
+            ("generic", generic, "aftsmc"),
+        ):
             start = time.perf_counter()
-            result = pinftc.simulate(scenario, controller)
+            result = pinftc.simulate(run, controller)
             result.metrics()
-            runs[controller].append(time.perf_counter() - start)
-    return {key: statistics.median(values) for key, values in runs.items()}
+            runs[key].append(time.perf_counter() - start)
+    return {key: min(values) for key, values in runs.items()}
 
 
 def yardstick_agreement(scenario: pinftc.Scenario) -> float:
@@ -265,8 +287,9 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="fewer repetitions (~15 s)")
     args = parser.parse_args(argv)
-    repeats, calls, blocks = (1, 500, 11) if args.quick else (3, 2000, 31)
+    repeats, calls, blocks = (2, 500, 11) if args.quick else (5, 2000, 31)
 
+    load_before = os.getloadavg()[0]
     latency = first_call_latency()
     rows: dict[str, dict[str, float]] = {}
     for name, scenario in scenarios().items():
@@ -288,7 +311,8 @@ def main(argv: list[str] | None = None) -> int:
         f"pinftc {pinftc.__version__}, pinocchio {pin.__version__}, numpy {np.__version__}, "
         f"numba {'on' if _kernels.NUMBA_ENABLED else 'OFF'}, {os.cpu_count()} cores; "
         f"BS3, h = {STEP:g} s, {DURATION:g} s ({3 * round(DURATION / STEP):,} evaluations); "
-        f"{'quick' if args.quick else 'full'}: median of {repeats} run(s)"
+        f"{'quick' if args.quick else 'full'}: wall times best of {repeats} run(s); "
+        f"load average {load_before:.2f} before, {os.getloadavg()[0]:.2f} after"
     )
     line("", names, "target")
     line("-" * label_width, ["-" * 10] * len(names))
@@ -312,6 +336,10 @@ def main(argv: list[str] | None = None) -> int:
     line(
         "  per stage evaluation, AFTSMC run [µs]",
         [f"{rows[n]['aftsmc'] / (3 * DURATION / STEP) * 1e6:.2f}" for n in names],
+    )
+    line(
+        "pinftc.simulate, AFTSMC, generic path (Python objects) [s]",
+        [f"{rows[n]['generic']:.3f}" for n in names],
     )
     line(
         "check: max |q_pinftc - q_minimal|, CTC, 1 s, no fault [rad]",
