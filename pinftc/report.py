@@ -1,0 +1,519 @@
+"""The Markdown report of ``pinftc reproduce``: the paper's Table 2 beside ours, read honestly.
+
+:func:`render_report` turns a :class:`pinftc.reproduce.ReproduceSummary` into
+``report.md``: what was run (scenario, every parameter), the interpretations of SPEC
+section 9 that apply, Table 2 side by side, every metric, a plain reading of where and
+why the numbers differ, the figures, and the metric definitions. The text is a function
+of the results only (no dates, no paths of the output folder), so it is deterministic.
+"""
+
+from __future__ import annotations
+
+import inspect
+import json
+import math
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from pinftc.controllers import AFTSMCGains
+from pinftc.metrics import METRIC_DEFINITIONS, convergence_time
+
+if TYPE_CHECKING:
+    from pinftc.reproduce import ReproduceSummary
+    from pinftc.result import Result
+
+__all__ = ["render_report"]
+
+_PAPER_NAMES = {"aftsmc": "proposed", "ref25": "Ref. [25]", "ref27": "Ref. [27]"}
+_METRIC_TITLES = {
+    "convergence_time_e1": "convergence time e1 [s]",
+    "convergence_time_e2": "convergence time e2 [s]",
+    "steady_state_error_e1": "steady-state error e1 [rad]",
+    "steady_state_error_e2": "steady-state error e2 [rad/s]",
+    "peak_u1": "peak u1 [N m]",
+    "peak_u2": "peak u2 [N m]",
+}
+_FIGURE_CAPTIONS = {
+    "tracking": "joint angles against the reference",
+    "errors": "tracking errors e1 and e2",
+    "control": "commanded torques (control inputs)",
+}
+
+
+def _fmt(x: float | None) -> str:
+    if x is None or not math.isfinite(x):
+        return "n/a"
+    if x == 0:
+        return "0"
+    return f"{x:.4g}"
+
+
+def _ratio(ours: float, paper: float) -> str:
+    if not (math.isfinite(ours) and math.isfinite(paper)) or paper == 0:
+        return "n/a"
+    return f"{ours / paper:.3g}×"
+
+
+def _label(summary: ReproduceSummary, key: str) -> str:
+    exp = summary.experiments[0]
+    result = summary.runs[exp][key].result
+    label = str(result.controller.get("label", key))
+    return f"{label}, tuned gains" if key.endswith("-tuned") else label
+
+
+def _table(header: list[str], rows: list[list[str]]) -> list[str]:
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    lines += ["| " + " | ".join(row) + " |" for row in rows]
+    return lines
+
+
+def _value(value: Any) -> str:
+    if isinstance(value, float):
+        return _fmt(value)
+    if isinstance(value, list) and value and all(isinstance(v, float) for v in value):
+        return "[" + ", ".join(_fmt(v) for v in value) + "]"
+    return json.dumps(value)
+
+
+def _intro(summary: ReproduceSummary) -> list[str]:
+    from pinftc import __version__
+
+    reconstructions = [k for k in summary.controllers if k in ("ref25", "ref27")]
+    lines = [
+        "# Reproduction of Wang & Wang, Symmetry 2025, 17(9), 1547",
+        "",
+        f"Written by `pinftc reproduce` (pinftc {__version__}). Experiments: "
+        + ", ".join(f"`{e}`" for e in summary.experiments)
+        + "; controllers: "
+        + ", ".join(f"`{k}`" for k in summary.controllers)
+        + f"; gains: `{summary.gains}`. The same inputs give byte-identical report, metrics, "
+        "runs and figures.",
+        "",
+    ]
+    if reconstructions:
+        lines += [
+            "> **Reconstructions.** "
+            + " and ".join(f"`{k}`" for k in reconstructions)
+            + " are reconstructions of the paper's comparison controllers Refs. [25] and "
+            "[27] (SPEC section 9, item 8): the paper gives their manifolds and laws but "
+            "neither their parameters nor a bibliography, so their gains here are pinftc's "
+            "(SPEC sections 4–5), not the original works'. Their numbers are not the "
+            "original methods' numbers.",
+            "",
+        ]
+    return lines
+
+
+def _scenario_section(summary: ReproduceSummary) -> list[str]:
+    exp0 = summary.experiments[0]
+    doc = summary.scenarios[exp0].to_dict()
+    fault = doc["faults"][0] if doc["faults"] else None
+    lines = ["## Scenario (SPEC section 7)", ""]
+    rows = [
+        ["robot", f"`{doc['robot']['name']}` (joints {', '.join(doc['robot']['joints'])})"],
+        ["plant", "planar two-link arm, point masses 10 kg and 1 kg at the tips of 1 m links"],
+        ["nominal model (controller)", f"every link inertia × {doc['nominal']['inertia_scale']}"],
+        ["gravity [m/s²]", _fmt(doc["robot"]["gravity"])],
+        ["q(0) [rad], q̇(0) [rad/s]", f"{_value(doc['q0'])}, {_value(doc['v0'])}"],
+        ["reference q_d", "[sin 2t, cos 3t] rad"],
+        ["disturbance τ_d [N m]", "[2 sin πt, 4 sin πt]"],
+    ]
+    if fault is not None:
+        rows.append(
+            [
+                "fault (S2–S3)",
+                f"loss of effectiveness κ = {fault['kappa']} on "
+                f"{'all joints' if fault['joints'] is None else fault['joints']} "
+                f"from T_k = {_fmt(fault['onset'])} s, ω = 1 − exp(−ι (t − T_k))",
+            ]
+        )
+    rows += [
+        ["friction", "none" if doc["friction"] is None else json.dumps(doc["friction"])],
+        ["integrator", f"{doc['integrator']} (Bogacki–Shampine), fixed step h = {doc['step']:g} s"],
+        ["duration [s]", _fmt(doc["duration"])],
+        ["mode", doc["mode"]["kind"]],
+        ["saturation", "none" if doc["saturation"] is None else _value(doc["saturation"])],
+    ]
+    lines += _table(["", "value"], rows)
+    lines += ["", "Experiments:", ""]
+    from pinftc.reproduce import EXPERIMENTS
+
+    for exp in summary.experiments:
+        e = EXPERIMENTS[exp]
+        figs = ", ".join(str(n) for n in e.paper_figures)
+        lines.append(f"* `{exp}`: {e.title}; the paper's Figures {figs}.")
+    lines.append("")
+    return lines
+
+
+def _controllers_section(summary: ReproduceSummary) -> list[str]:
+    exp0 = summary.experiments[0]
+    lines = ["## Controllers and every parameter used", ""]
+    for key in summary.controllers:
+        ctrl = summary.runs[exp0][key].result.controller
+        flag = " — **reconstruction**" if ctrl.get("reconstruction") else ""
+        lines += [f"### `{key}`: {_label(summary, key)}{flag}", ""]
+        gains = ctrl.get("gains", {})
+        lines += _table(["gain", "value"], [[f"`{k}`", _value(v)] for k, v in gains.items()])
+        lines.append("")
+    if "aftsmc" in summary.controllers:
+        lines += [
+            "AFTSMC with the paper's gains (Section 4): α = 0.02, β = 200, λ = 0.9, k = 10, "
+            "c1 = 0.1, c2 = 0.01, ε = 1. Not given by the paper, pinftc's defaults: η = 0.5, "
+            "ι_a = 1, ρ̂(0) = 0, no leakage.",
+            "",
+        ]
+    return lines
+
+
+def _interpretations(summary: ReproduceSummary) -> list[str]:
+    keys = set(summary.controllers)
+    aftsmc = bool(keys & {"aftsmc", "aftsmc-tuned"})
+    items: list[str] = []
+    if "aftsmc" in keys:
+        items.append(
+            "1. λ: the paper requires 1 < λ < 2 but simulates λ = 0.9. The nonsingular "
+            "forms (S5–S6) are well defined for λ ∈ (0, 2); the paper's 0.9 is used."
+        )
+    if aftsmc:
+        items += [
+            "2. η: called 'a positive integer' by the paper, but the finite-time proof needs "
+            "0 < η < 1 and no value is given; sig^η with η = 0.5.",
+            "3. The paper's eq. 16 switches on sign(σ) while its proof uses sign(s); the "
+            "proof is followed (S11).",
+            "4. Remark 2 says 0 ≤ ρ̂(t) ≤ ρ̂(0), but the adaptive law only grows; the law "
+            "(S12) is implemented (leakage 0).",
+            "7. The signs of eq. 15 were lost in the paper's text; the equivalent control "
+            "(S10) is derived from s = 0 with (S5)–(S9).",
+        ]
+    items.append(
+        "5. The paper's C matrix is not the Christoffel one but gives the same C q̇; "
+        "Pinocchio's dynamics are used (checked against the closed form to round-off)."
+    )
+    if "fault-rate-x10" in summary.experiments:
+        items.append(
+            "6. 'Failure rate increased 10 times' is read as ι × 10 (ι = 10 1/s); scaling "
+            "the fault signature ten-fold would reverse the actuators."
+        )
+    if keys & {"ref25", "ref27"}:
+        items.append(
+            "8. Refs. [25] and [27]: manifolds and laws as given by the paper, parameters "
+            "pinftc's (S14–S20); these are reconstructions."
+        )
+    items.append(
+        "Also not given by the paper: the fault evolution rate of the first experiment "
+        "(ι = 1 1/s here) and how Table 2's metrics are defined (ours: SPEC section 8, "
+        "below)."
+    )
+    items.sort(key=lambda s: (not s[0].isdigit(), s))
+    bullets = [
+        f"* **Item {s.split('.', 1)[0]}.**{s.split('.', 1)[1]}" if s[0].isdigit() else f"* {s}"
+        for s in items
+    ]
+    return ["## Interpretations that apply (SPEC section 9)", "", *bullets, ""]
+
+
+def _table2(summary: ReproduceSummary) -> list[str]:
+    from pinftc.reproduce import PAPER_TABLE2, TABLE2_METRICS
+
+    lines = ["## The paper's Table 2 next to ours", ""]
+    exp = "paper" if "paper" in summary.experiments else summary.experiments[0]
+    metrics = summary.metrics[exp]
+    compared = [k for k in ("aftsmc", "ref25", "ref27") if k in metrics]
+    extra = [k for k in summary.controllers if k not in compared]
+    header = ["metric"]
+    for key in compared:
+        header += [f"paper: {_PAPER_NAMES[key]}", f"ours: `{key}`", "ours / paper"]
+    header += [f"ours: `{k}`" for k in extra]
+    rows = []
+    for metric in TABLE2_METRICS:
+        row = [_METRIC_TITLES[metric]]
+        for key in compared:
+            paper, ours = PAPER_TABLE2[metric][key], metrics[key].get(metric, math.nan)
+            row += [_fmt(paper), _fmt(ours), _ratio(ours, paper)]
+        row += [_fmt(metrics[k].get(metric, math.nan)) for k in extra]
+        rows.append(row)
+    lines += [
+        f"Our values are from experiment `{exp}`. The paper's Table 2 is printed with the "
+        "unit '(s)' on every row; the units here are ours. Steady-state errors are over the "
+        "last second before the fault (SPEC section 8).",
+        "",
+        *_table(header, rows),
+        "",
+    ]
+    return lines
+
+
+def _all_metrics(summary: ReproduceSummary) -> list[str]:
+    lines = ["## Every metric, every run", ""]
+    for exp in summary.experiments:
+        metrics = summary.metrics[exp]
+        keys = list(metrics)
+        names = list(next(iter(metrics.values())))
+        lines += [f"### `{exp}`", ""]
+        rows = [[f"`{m}`", *[_fmt(metrics[k][m]) for k in keys]] for m in names]
+        lines += _table(["metric", *[f"`{k}`" for k in keys]], rows)
+        status = [
+            f"`{k}`: {summary.runs[exp][k].result.message}"
+            for k in keys
+            if summary.runs[exp][k].result.status != "completed"
+        ]
+        if status:
+            lines += ["", "Runs that stopped early: " + "; ".join(status)]
+        lines.append("")
+    return lines
+
+
+def _peak_time(result: Result, joint: int) -> float:
+    return float(result.t[int(np.argmax(np.abs(result.tau[:, joint])))])
+
+
+def _scalar(value: Any) -> float:
+    return float(np.max(np.asarray(value, dtype=float)))
+
+
+def _sigma_reading(result: Result, t_end: float) -> list[str]:
+    """Why AFTSMC's e1 settles as it does: the decay of σ on the manifold s = 0 (S7, S9)."""
+    sigma = result.internals.get("sigma")
+    gains = result.controller.get("gains", {})
+    if sigma is None or not {"alpha", "beta", "k", "c1", "c2", "eta"} <= set(gains):
+        return []
+    marks = [t for t in (0.0, 1.0, t_end - 1e-9) if 0.0 <= t <= float(result.t[-1])]
+    at = []
+    for t in marks:
+        row = min(int(np.searchsorted(result.t, t)), len(sigma) - 1)
+        at.append(f"{_fmt(float(np.max(np.abs(sigma[row]))))} at t = {_fmt(round(t, 3))} s")
+    c2, eta = _scalar(gains["c2"]), _scalar(gains["eta"])
+    slope = _scalar(gains["alpha"]) + _scalar(gains["beta"]) * _scalar(gains["k"])
+    rate = c2 * (math.pi / 2) ** eta
+    coeff = 1.0 / (rate * slope)
+    return [
+        "* **What sets AFTSMC's settling.** max_i |σ_i| (S7) is " + ", ".join(at) + ". On "
+        "s = 0 (S9), σ̇ = −c1 atan σ − c2 (1 + σ²) sig^η(atan σ); while |σ| is large the "
+        "c2 term dominates, σ̇ ≈ −c2 (π/2)^η σ², and σ decays only like "
+        f"1/(c2 (π/2)^η t) = {_fmt(1.0 / rate)}/t, not exponentially. Near e1 = 0, "
+        f"σ ≈ (α + β k) e1 = {_fmt(slope)} e1, so e1 ≈ {_fmt(coeff)}/t rad: it needs about "
+        f"{_fmt(coeff / 0.01)} s to fall to 0.01 rad with these gains (c1 = "
+        f"{_value(gains['c1'])}, c2 = {_value(gains['c2'])}, β = {_value(gains['beta'])}). "
+        "A larger c1 (the linear term) or c2, or a smaller β, shortens this; that is what "
+        "the tuned gains do.",
+    ]
+
+
+def _reading(summary: ReproduceSummary) -> list[str]:
+    from pinftc.reproduce import PAPER_TABLE2, TABLE2_METRICS
+
+    exp = "paper" if "paper" in summary.experiments else summary.experiments[0]
+    metrics = summary.metrics[exp]
+    runs = summary.runs[exp]
+    compared = [k for k in ("aftsmc", "ref25", "ref27") if k in metrics]
+    lines = ["## Honest reading", ""]
+    first = runs[next(iter(runs))].result
+    duration = float(first.t[-1])
+    if duration < 9.99 or abs(float(first.fault_onset) - 5.0) > 1e-12:
+        lines += [
+            f"*This run is not the paper's setting* (duration {duration:g} s, fault onset "
+            f"{_fmt(first.fault_onset)} s; the paper: 10 s and 5 s), so its numbers are not "
+            "comparable with Table 2.",
+            "",
+        ]
+    if compared:
+        within, total = 0, 0
+        for metric in TABLE2_METRICS:
+            for key in compared:
+                ours, paper = metrics[key].get(metric, math.nan), PAPER_TABLE2[metric][key]
+                total += 1
+                if math.isfinite(ours) and paper > 0 and 0.5 <= ours / paper <= 2.0:
+                    within += 1
+        lines += [
+            f"* **Agreement.** {within} of the {total} Table 2 entries we can compare are "
+            "within a factor of two of the paper's. The others differ, some by much more; "
+            "nothing was tuned to approach the paper's values.",
+        ]
+        for metric in TABLE2_METRICS:
+            ours_values = {k: metrics[k].get(metric, math.nan) for k in compared}
+            finite = {k: v for k, v in ours_values.items() if math.isfinite(v)}
+            if len(finite) < 2 or len(compared) < 2:
+                continue
+            paper_values = PAPER_TABLE2[metric]
+            if metric.startswith("peak"):
+                paper_best = max(compared, key=paper_values.__getitem__)
+                our_best = max(finite, key=finite.__getitem__)
+            else:
+                paper_best = min(compared, key=paper_values.__getitem__)
+                our_best = min(finite, key=finite.__getitem__)
+            word = "largest" if metric.startswith("peak") else "smallest"
+            verdict = "agrees" if paper_best == our_best else "**differs**"
+            lines.append(
+                f"* {_METRIC_TITLES[metric]}: the paper has the {word} value for "
+                f"{_PAPER_NAMES[paper_best]}; we have it for `{our_best}` ({verdict})."
+            )
+        lines.append("")
+    if "aftsmc" in runs:
+        result = runs["aftsmc"].result
+        m = metrics["aftsmc"]
+        t_end = min(float(result.fault_onset), float(result.t[-1]))
+        bands = (0.005, 0.01, 0.02, 0.05)
+        times = [convergence_time(result.t, result.e1, b, t_end) for b in bands]
+        lines += [
+            "* **Convergence time depends on an unstated definition.** The paper does not say "
+            "which band 'converged' means. Our AFTSMC (paper gains) convergence time of e1 for "
+            "bands "
+            + ", ".join(
+                f"{b:g} rad → " + (f"{_fmt(x)} s" if math.isfinite(x) else "never")
+                for b, x in zip(bands, times, strict=True)
+            )
+            + f"; its pre-fault steady-state error is {_fmt(m['steady_state_error_e1'])} rad, "
+            "so a band close to it makes the time jump.",
+        ]
+        lines += _sigma_reading(result, t_end)
+        peaks = [
+            f"u{j + 1} = {_fmt(float(np.max(np.abs(result.tau[:, j]))))} N m at "
+            f"t = {_fmt(_peak_time(result, j))} s"
+            for j in range(result.tau.shape[1])
+        ]
+        lines += [
+            "* **Peak torques come from the initial transient.** AFTSMC peaks: "
+            + "; ".join(peaks)
+            + ". The initial error is large (e1(0) = q(0) − q_d(0) = [0.5, −0.5] rad, "
+            "e2(0) = −q̇_d(0) = [−2, 0] rad/s) and the law reacts at once; whether the "
+            "paper's peaks include t = 0, or come from a smoothed or clipped signal, is not "
+            "said.",
+        ]
+        if "post_fault_steady_state_error_e1" in m and math.isfinite(
+            m["post_fault_steady_state_error_e1"]
+        ):
+            lines.append(
+                "* **After the fault** (last second of the run), steady-state e1: "
+                + ", ".join(
+                    f"`{k}` {_fmt(metrics[k]['post_fault_steady_state_error_e1'])} rad "
+                    f"(before: {_fmt(metrics[k]['steady_state_error_e1'])})"
+                    for k in metrics
+                )
+                + "."
+            )
+    if "chattering_index" in next(iter(metrics.values())):
+        lines.append(
+            "* **Chattering** (total variation of τ per second): "
+            + ", ".join(f"`{k}` {_fmt(metrics[k]['chattering_index'])} N m/s" for k in metrics)
+            + ". Discontinuous sign(s) terms at the torque or acceleration level switch at "
+            "every integration step once s is near zero."
+        )
+    lines += [
+        "",
+        "Likely reasons for the differences:",
+        "",
+        "1. Refs. [25] and [27] are reconstructions with parameters the paper does not give "
+        "(it says they were 'set according to the original works'); different gains give "
+        "different convergence times, errors and peaks.",
+        "2. Table 2's metrics are not defined in the paper: the convergence band, the "
+        "steady-state window and statistic (max or RMS), and whether peaks include the "
+        "t = 0 transient. Ours are stated below (SPEC section 8).",
+        "3. AFTSMC values the paper does not give (η, ι_a, ρ̂(0)) and the fault rate of the "
+        "first experiment are pinftc's defaults; the paper's text lost the signs of its "
+        "control law (eq. 15), which SPEC re-derives.",
+        "4. The paper's gains violate its own condition 1 < λ < 2 (λ = 0.9), so its "
+        "convergence guarantees do not cover the simulated case.",
+        "",
+    ]
+    return lines
+
+
+def _tuned_section(summary: ReproduceSummary) -> list[str]:
+    from pinftc.reproduce import TABLE2_METRICS, TUNED_KEY
+
+    if TUNED_KEY not in summary.controllers:
+        return []
+    doc = inspect.getdoc(AFTSMCGains.tuned) or ""
+    lines = ["## Tuned AFTSMC gains next to the paper's", "", doc, ""]
+    keys = [k for k in ("aftsmc", TUNED_KEY) if k in summary.controllers]
+    for exp in summary.experiments:
+        metrics = summary.metrics[exp]
+        names = [
+            *TABLE2_METRICS,
+            "post_fault_steady_state_error_e1",
+            "iae_e1",
+            "control_energy",
+            "chattering_index",
+        ]
+        rows = [[f"`{m}`", *[_fmt(metrics[k].get(m, math.nan)) for k in keys]] for m in names]
+        lines += [f"Experiment `{exp}`:", "", *_table(["metric", *keys], rows), ""]
+    return lines
+
+
+def _figures(summary: ReproduceSummary) -> list[str]:
+    from pinftc.reproduce import EXPERIMENTS
+
+    lines = ["## Figures", ""]
+    if not summary.figures:
+        return [*lines, "No figures were drawn.", ""]
+    for path in summary.figures:
+        name = path.rsplit("/", 1)[-1].removesuffix(".png")
+        exp, kind = name.rsplit("-", 1)
+        figs = EXPERIMENTS[exp].paper_figures if exp in EXPERIMENTS else None
+        number = ""
+        if figs is not None and kind in _FIGURE_CAPTIONS:
+            number = f" (the paper's Figure {figs[list(_FIGURE_CAPTIONS).index(kind)]})"
+        caption = f"`{exp}`: {_FIGURE_CAPTIONS.get(kind, kind)}{number}"
+        lines += [f"![{caption}]({path})", "", f"*{caption}.*", ""]
+    return lines
+
+
+def _viewer(summary: ReproduceSummary) -> list[str]:
+    lines = ["## 3-D playback", ""]
+    if summary.viewer_files:
+        lines += ["Self-contained pages (open from disk):", ""]
+        lines += [f"* [{p}]({p})" for p in summary.viewer_files]
+    else:
+        lines.append(f"Recorded playback: {summary.viewer_note or 'none'}.")
+    return [*lines, ""]
+
+
+def _definitions(summary: ReproduceSummary) -> list[str]:
+    exp0 = summary.experiments[0]
+    params = summary.scenarios[exp0].metrics
+    lines = [
+        "## Metric definitions (SPEC section 8)",
+        "",
+        f"Parameters: band_e1 = {params.band_e1:g} rad, band_e2 = {params.band_e2:g} rad/s, "
+        f"window = {params.window:g} s. NaN (n/a, `null` in metrics.json) means undefined: "
+        "never converged, or an empty window.",
+        "",
+    ]
+    lines += [f"* `{k}`: {v}" for k, v in METRIC_DEFINITIONS.items()]
+    return [*lines, ""]
+
+
+def _files(summary: ReproduceSummary) -> list[str]:
+    return [
+        "## Files",
+        "",
+        "* `metrics.json`: `{experiment: {controller: {metric: value}}}` (NaN as null)",
+        "* `scenario.json`: the resolved scenarios and every controller's gains",
+        "* `versions.json`: package versions",
+        "* `runs/<experiment>/<controller>.npz`: arrays t, q, v, a, q_ref, v_ref, a_ref, tau "
+        "(commanded), tau_applied, saturated, e1, e2, controller_state, internal_*",
+        "* `runs/<experiment>/<controller>.json`: metrics with definitions, scenario, gains",
+        "* `figures/*.png`, `viewer/*.html`",
+        "",
+    ]
+
+
+def render_report(summary: ReproduceSummary) -> str:
+    """The full ``report.md`` text for a reproduction (deterministic)."""
+    parts = [
+        _intro(summary),
+        _reading(summary),
+        _table2(summary),
+        _tuned_section(summary),
+        _scenario_section(summary),
+        _controllers_section(summary),
+        _interpretations(summary),
+        _all_metrics(summary),
+        _figures(summary),
+        _viewer(summary),
+        _definitions(summary),
+        _files(summary),
+    ]
+    return "\n".join(line for part in parts for line in part).rstrip() + "\n"

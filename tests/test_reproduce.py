@@ -1,0 +1,294 @@
+"""``pinftc reproduce`` (pinftc/reproduce.py, report.py, commands/reproduce.py) on short runs.
+
+The paper's fault is at 5 s; these runs last 0.4 s with the fault moved to 0.2 s
+(``--fault-onset``) so the post-fault metrics and the fault markers are exercised.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+import types
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import pinftc
+from pinftc import OutputError, PinftcError, Result, cli
+from pinftc.metrics import METRIC_DEFINITIONS
+from pinftc.reproduce import (
+    COMPARED_CONTROLLERS,
+    EXPERIMENTS,
+    PAPER_TABLE2,
+    TUNED_KEY,
+    UnknownExperimentError,
+    reproduce,
+)
+
+SHORT = ["--duration", "0.4", "--fault-onset", "0.2"]
+METRIC_KEYS = {
+    "convergence_time_e1",
+    "convergence_time_e2",
+    "steady_state_error_e1",
+    "steady_state_error_e2",
+    "peak_u1",
+    "peak_u2",
+    "post_fault_steady_state_error_e1",
+    "post_fault_steady_state_error_e2",
+    "iae_e1",
+    "control_energy",
+    "chattering_index",
+}
+
+
+def no_nan(text: str) -> object:
+    def reject(token: str) -> None:
+        raise AssertionError(f"non-JSON constant {token} in output")
+
+    return json.loads(text, parse_constant=reject)
+
+
+@pytest.fixture(scope="module")
+def full_run(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, int, str]:
+    """One CLI run with the tuned gains and the real viewer hook."""
+    out = tmp_path_factory.mktemp("repro") / "out"
+    code = cli.main(["reproduce", "--out", str(out), "--gains", "tuned", *SHORT])
+    return out, code, (out / "report.md").read_text() if out.exists() else ""
+
+
+def test_command_writes_every_file(full_run: tuple[Path, int, str]) -> None:
+    out, code, _ = full_run
+    assert code == 0
+    keys = [*COMPARED_CONTROLLERS, TUNED_KEY]
+    for name in ("report.md", "metrics.json", "scenario.json", "versions.json"):
+        assert (out / name).is_file(), name
+    for exp in EXPERIMENTS:
+        for key in keys:
+            with np.load(out / "runs" / exp / f"{key}.npz") as data:
+                n = data["t"].shape[0]
+                assert n == 801  # 0.4 s at h = 5e-4, plus t = 0
+                for name in ("q", "v", "tau", "tau_applied", "e1", "e2"):
+                    assert data[name].shape == (n, 2), name
+            meta = no_nan((out / "runs" / exp / f"{key}.json").read_text())
+            assert isinstance(meta, dict) and meta["status"] == "completed"
+            assert (out / "viewer" / f"{exp}-{key}.html").stat().st_size > 1000
+        for kind in ("tracking", "errors", "control"):
+            assert (out / "figures" / f"{exp}-{kind}.png").read_bytes()[:4] == b"\x89PNG"
+    versions = no_nan((out / "versions.json").read_text())
+    assert isinstance(versions, dict) and versions["pinftc"] == pinftc.__version__
+    assert not [p for p in out.parent.iterdir() if ".partial-" in p.name]
+
+
+def test_metrics_json_layout_and_values(full_run: tuple[Path, int, str]) -> None:
+    out, _, _ = full_run
+    metrics = no_nan((out / "metrics.json").read_text())
+    assert isinstance(metrics, dict)
+    assert sorted(metrics) == sorted(EXPERIMENTS)
+    for exp, runs in metrics.items():
+        assert sorted(runs) == sorted([*COMPARED_CONTROLLERS, TUNED_KEY])
+        for key, values in runs.items():
+            assert set(values) >= METRIC_KEYS
+            # the same numbers as recomputed from the saved arrays (NaN written as null)
+            recomputed = Result.load(out / "runs" / exp / key).metrics().values
+            for metric, value in recomputed.items():
+                if math.isnan(value):
+                    assert values[metric] is None, (exp, key, metric)
+                else:
+                    assert values[metric] == pytest.approx(value, rel=1e-12), (exp, key, metric)
+    # the fault at 0.2 s is inside the run: a post-fault window exists
+    assert metrics["paper"]["aftsmc"]["post_fault_steady_state_error_e1"] is not None
+
+
+def test_the_two_experiments_differ_only_in_fault_rate(full_run: tuple[Path, int, str]) -> None:
+    out, _, _ = full_run
+    doc = no_nan((out / "scenario.json").read_text())
+    assert isinstance(doc, dict)
+    exps = doc["experiments"]
+    assert exps["paper"]["scenario"]["faults"][0]["rate"] == 1.0
+    assert exps["fault-rate-x10"]["scenario"]["faults"][0]["rate"] == 10.0
+    assert exps["paper"]["scenario"]["faults"][0]["onset"] == 0.2
+    assert doc["controllers"][TUNED_KEY]["gains"] == pinftc.AFTSMCGains.tuned().to_dict()
+    assert doc["controllers"]["aftsmc"]["gains"] == pinftc.AFTSMCGains.paper().to_dict()
+    a = Result.load(out / "runs" / "paper" / "aftsmc")
+    b = Result.load(out / "runs" / "fault-rate-x10" / "aftsmc")
+    before = a.t < 0.2
+    np.testing.assert_array_equal(a.tau[before], b.tau[before])  # same run before the fault
+    assert not np.array_equal(a.tau_applied[~before], b.tau_applied[~before])
+
+
+def test_report_content(full_run: tuple[Path, int, str]) -> None:
+    _, _, report = full_run
+    assert "reconstruction" in report.lower()
+    assert "## Honest reading" in report and "not the paper's setting" in report
+    for metric, per_controller in PAPER_TABLE2.items():
+        for value in per_controller.values():
+            assert f"| {value:.4g} |" in report, (metric, value)
+    for exp in EXPERIMENTS:
+        for kind in ("tracking", "errors", "control"):
+            assert f"](figures/{exp}-{kind}.png)" in report
+        for key in [*COMPARED_CONTROLLERS, TUNED_KEY]:
+            assert f"(viewer/{exp}-{key}.html)" in report
+    for key in METRIC_DEFINITIONS:
+        assert f"`{key}`:" in report
+    assert "Item 6." in report and "Item 8." in report  # SPEC 9 interpretations that apply
+    assert "## Tuned AFTSMC gains next to the paper's" in report
+    for gain in ("k5", "gamma0", "t_min", "epsilon"):  # every controller's parameters
+        assert f"| `{gain}` |" in report
+
+
+def test_same_inputs_give_byte_identical_files(tmp_path: Path) -> None:
+    options = dict(duration=0.3, fault_onset=0.1, html=False)
+    first = reproduce(tmp_path / "a", **options)  # type: ignore[arg-type]
+    second = reproduce(tmp_path / "b", **options)  # type: ignore[arg-type]
+    assert first.files == second.files
+    assert len(first.files) == 4 + 2 * 3 * 2 + 2 * 3
+    for rel in first.files:
+        assert (tmp_path / "a" / rel).read_bytes() == (tmp_path / "b" / rel).read_bytes(), rel
+
+
+def run_cli(argv: list[str], capsys: pytest.CaptureFixture[str]) -> tuple[int, str]:
+    code = cli.main(["reproduce", *argv])
+    return code, capsys.readouterr().err
+
+
+def test_unknown_experiment_lists_the_valid_ones(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    code, err = run_cli(["--out", str(tmp_path / "x"), "--experiment", "paperr"], capsys)
+    assert code == 2
+    assert err.strip().splitlines() == [
+        "pinftc reproduce: error: unknown experiment 'paperr'; valid choices: fault-rate-x10, paper"
+    ]
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_unknown_controller_lists_the_valid_ones(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    code, err = run_cli(["--out", str(tmp_path / "x"), "--controller", "pid"], capsys)
+    assert code == 2
+    assert len(err.strip().splitlines()) == 1
+    assert "unknown controller 'pid'" in err
+    for name in ("aftsmc", "ref25", "ref27", "smc"):
+        assert name in err
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["--gains", "best"], "gains must be one of paper, tuned"),
+        (["--duration", "-1"], "duration must be a finite number of seconds > 0"),
+        (["--duration", "nan"], "duration must be a finite number of seconds > 0"),
+        (["--fault-onset", "-0.5"], "fault_onset must be a finite number of seconds >= 0"),
+    ],
+)
+def test_bad_values_are_one_line_errors(
+    argv: list[str], message: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    code, err = run_cli(["--out", str(tmp_path / "x"), *argv], capsys)
+    assert code == 2
+    assert len(err.strip().splitlines()) == 1 and message in err
+    assert list(tmp_path.iterdir()) == []
+
+
+QUICK = ["--experiment", "paper", "--controller", "ctc", "--duration", "0.05", "--no-html"]
+
+
+def test_non_empty_folder_is_refused_unless_forced(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "precious.txt").write_text("keep me")
+    code, err = run_cli(["--out", str(out), *QUICK], capsys)
+    assert code == 2
+    assert len(err.strip().splitlines()) == 1 and "not empty" in err and "--force" in err
+    assert sorted(p.name for p in out.iterdir()) == ["precious.txt"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]  # no staging left behind
+    code, _ = run_cli(["--out", str(out), "--force", *QUICK], capsys)
+    assert code == 0
+    assert not (out / "precious.txt").exists()
+    assert (out / "report.md").is_file() and (out / "runs" / "paper" / "ctc.npz").is_file()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]
+
+
+def test_unwritable_folder_is_a_one_line_error(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    blocker = tmp_path / "file"
+    blocker.write_text("a file, not a folder")
+    code, err = run_cli(["--out", str(blocker / "out"), *QUICK], capsys)
+    assert code == 2
+    assert len(err.strip().splitlines()) == 1 and str(blocker) in err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["file"]
+
+
+def test_a_failure_midway_leaves_nothing_behind(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from pinftc import plotting
+
+    def broken(*args: object, **kwargs: object) -> None:
+        raise OutputError("disk full (simulated)")
+
+    monkeypatch.setattr(plotting, "comparison_figures", broken)
+    with pytest.raises(PinftcError, match="disk full"):
+        reproduce(tmp_path / "out", experiments=["paper"], controllers=["ctc"], duration=0.05)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_viewer_hook_uses_the_viewer_when_present(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    calls: list[tuple[str, object]] = []
+
+    def record_html(result: Result, path: Path, *, robot: object = None) -> Path:
+        calls.append((Path(path).name, robot))
+        Path(path).parent.mkdir(parents=True, exist_ok=True)
+        Path(path).write_text(f"<html>{result.controller['name']}</html>")
+        return Path(path)
+
+    fake = types.ModuleType("pinftc.viewer")
+    fake.record_html = record_html  # type: ignore[attr-defined]
+    monkeypatch.setitem(sys.modules, "pinftc.viewer", fake)
+    summary = reproduce(
+        tmp_path / "out", experiments=["paper"], controllers=["ctc", "smc"], duration=0.05,
+        figures=False,
+    )  # fmt: skip
+    assert [name for name, _ in calls] == ["paper-ctc.html", "paper-smc.html"]
+    assert all(robot is summary.scenarios["paper"].robot for _, robot in calls)
+    assert (tmp_path / "out" / "viewer" / "paper-smc.html").read_text() == "<html>smc</html>"
+    assert summary.viewer_files == ["viewer/paper-ctc.html", "viewer/paper-smc.html"]
+
+
+def test_viewer_hook_is_skipped_with_a_note_when_absent(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setitem(sys.modules, "pinftc.viewer", None)  # import raises ModuleNotFoundError
+    summary = reproduce(
+        tmp_path / "out", experiments=["paper"], controllers=["ctc"], duration=0.05,
+        figures=False,
+    )  # fmt: skip
+    assert summary.viewer_files == []
+    assert not (tmp_path / "out" / "viewer").exists()
+    report = (tmp_path / "out" / "report.md").read_text()
+    assert "skipped: pinftc.viewer is not available" in report
+
+
+def test_progress_reaches_one_and_never_goes_back(tmp_path: Path) -> None:
+    seen: list[float] = []
+    reproduce(
+        tmp_path / "out", controllers=["ctc"], duration=0.05, html=False, figures=False,
+        progress=lambda message, fraction: seen.append(fraction),
+    )  # fmt: skip
+    assert seen[-1] == 1.0
+    assert all(b >= a for a, b in zip(seen, seen[1:], strict=False))
+
+
+def test_unknown_experiment_error_type() -> None:
+    with pytest.raises(UnknownExperimentError) as exc:
+        reproduce(experiments=["nope"])
+    assert exc.value.choices == sorted(EXPERIMENTS)
