@@ -140,6 +140,13 @@ def test_saturation_clips_to_user_limits_and_is_logged():
     clipped = np.clip(r.tau, -limits, limits)
     np.testing.assert_array_equal(r.tau_applied, clipped)
     assert r.metrics()["saturation_duty"] == pytest.approx(np.mean(expected.any(axis=1)))
+    # the plant receives the clipped torque (S1)
+    robot = pinftc.load_robot("two_link")
+    data = robot.model.createData()
+    for k in np.flatnonzero(expected.any(axis=1))[::50]:
+        tau_d = np.array([2.0, 4.0]) * math.sin(math.pi * r.t[k])
+        acc = pin.aba(robot.model, data, r.q[k], r.v[k], clipped[k] + tau_d)
+        np.testing.assert_allclose(r.a[k], acc, rtol=1e-12)
 
 
 def test_saturation_from_urdf_effort_limits():
@@ -346,3 +353,62 @@ def test_nominal_must_have_the_plants_joints(panda):
     base = pinftc.paper_scenario(duration=0.1)
     with pytest.raises(pinftc.ScenarioError, match="nominal"):
         dataclasses.replace(base, nominal=panda)
+
+
+def test_continuous_mode_feeds_the_plants_acceleration_into_s(paper_run):
+    """s (S9) at each logged sample equals the manifold evaluated with ė2 = q̈_plant − q̈_d."""
+    from test_aftsmc import Direct
+
+    r = paper_run
+    direct = Direct(r_nominal(), 0.02, 200.0, 0.9, 10.0, 0.1, 0.01, 0.5, 1.0, 1.0)
+    rows = np.arange(0, len(r), 997)
+    expected = direct.manifold(r.e1[rows], r.e2[rows], r.a[rows] - r.a_ref[rows])
+    np.testing.assert_allclose(r.internals["s"][rows], expected, rtol=1e-9, atol=1e-7)
+
+
+def r_nominal():
+    return pinftc.load_robot("two_link").scaled(0.98)
+
+
+def test_sampled_mode_states_advance_by_forward_euler_with_backward_difference_acceleration():
+    """Sampled mode (SPEC 3): q̈ ≈ (q̇_k − q̇_{k−1}) / T_c enters s; z += T_c ż (S11, S12)."""
+    from test_aftsmc import Direct
+
+    period, step = 1e-3, 5e-4
+    scenario = short_paper(duration=0.3, mode=pinftc.SampledMode(period=period))
+    gains = AFTSMCGains.tuned()
+    r = pinftc.simulate(scenario, "aftsmc", gains=gains)
+    g = gains
+    direct = Direct(
+        r_nominal(), g.alpha, g.beta, g.lam, g.k, g.c1, g.c2, g.eta, g.epsilon, g.iota_a
+    )
+    ratio = round(period / step)
+    for k in range(2 * ratio, len(r) - ratio, 37 * ratio):
+        de2 = (r.v[k] - r.v[k - ratio]) / period - r.a_ref[k]
+        s = direct.manifold(r.e1[k], r.e2[k], de2)
+        np.testing.assert_allclose(r.internals["s"][k], s, rtol=1e-9, atol=1e-6)
+        rho = r.rho_hat[k]
+        du, drho = direct.state_derivative(r.e1[k], r.e2[k], de2, rho)
+        np.testing.assert_allclose(r.u_sw[k + ratio] - r.u_sw[k], period * du, rtol=1e-12)
+        np.testing.assert_allclose(r.rho_hat[k + ratio] - rho, period * drho, rtol=1e-9)
+        # z only changes at control instants (logged from the step after the update)
+        np.testing.assert_array_equal(r.controller_state[k + 1], r.controller_state[k + ratio])
+
+
+@pytest.mark.parametrize("integrator", ["rk4"])
+def test_sampled_ctc_converges_to_the_analytic_error_at_first_order(two_link, integrator):
+    """Zero-order hold over T_c perturbs S21 by O(T_c): halving T_c halves the error."""
+    from test_ctc import DE0, E0, KD, KP, PAPER_REF, analytic_error, exact_scenario
+
+    errors = []
+    for period in (2e-3, 1e-3):
+        scenario = dataclasses.replace(
+            exact_scenario(two_link, PAPER_REF, E0, DE0, step=5e-4, integrator=integrator),
+            mode=pinftc.SampledMode(period=period),
+        )
+        r = pinftc.simulate(
+            scenario, ComputedTorque(two_link, pinftc.ComputedTorqueGains(kp=KP, kd=KD))
+        )
+        errors.append(np.abs(r.e1 - analytic_error(r.t, E0, DE0, KP, KD)).max())
+    assert errors[0] < 5e-3
+    assert math.log2(errors[0] / errors[1]) == pytest.approx(1.0, abs=0.15), errors
