@@ -256,3 +256,79 @@ def test_step_update_and_bounds_per_row(rng):
     bad = _kernels.step_update(f.h, f.x, f.derivs, b_row, n, bound)
     np.testing.assert_allclose(f.x, expected, rtol=1e-14, atol=1e-14)
     assert bad == 2
+
+
+def test_a_batch_of_states_reproduces_separate_runs(two_link):
+    """B initial states stepped together (stage kernels + rneaInParallel/abaInParallel).
+
+    This is the layout a vectorised simulator would use: states (B, nx) row-major for the
+    kernels, Pinocchio's batched calls on (nv, B) column-major copies. Each row must follow
+    its own ``simulate`` run.
+    """
+    import dataclasses
+
+    import pinocchio as pin
+
+    import pinftc
+    from pinftc.simulator import _ClosedLoop, _StageKernels
+
+    batch = 3
+    base = pinftc.paper_scenario(duration=0.2)
+    base = dataclasses.replace(
+        base, faults=(LossOfEffectiveness(kappa=0.3, onset=0.05, rate=20.0),)
+    )
+    q0s = np.array([[0.5, 0.5], [0.2, -0.4], [-1.0, 1.2]])
+    ctrl = pinftc.AFTSMC(base.nominal)
+    k = _StageKernels.lower(_ClosedLoop(base, ctrl))
+    n, nz = two_link.nv, ctrl.n_states
+    nx = 2 * n + nz
+    tab = INTEGRATORS["bs3"]
+    h, steps = base.step, int(round(base.duration / base.step))
+    x = np.zeros((batch, nx))
+    x[:, :n] = q0s
+    derivs = np.zeros((tab.stages, batch, nx))
+    ws = np.zeros((batch, nx + len(_kernels.WS_BLOCKS) * n))
+    log = np.full((steps + 1, batch, 1 + len(_kernels.LOG_BLOCKS) * n + nz + 2 * n), np.nan)
+    nominal_pool, plant_pool = (
+        pin.ModelPool(base.nominal.model, batch),
+        pin.ModelPool(two_link.model, batch),
+    )
+    q_f, v_f, a_f, tau_f, acc_f = (np.zeros((n, batch), order="F") for _ in range(5))
+    a_cmd = slice(
+        nx + _kernels.WS_BLOCKS.index("a_cmd") * n, nx + (_kernels.WS_BLOCKS.index("a_cmd") + 1) * n
+    )
+    total = slice(
+        nx + _kernels.WS_BLOCKS.index("total") * n, nx + (_kernels.WS_BLOCKS.index("total") + 1) * n
+    )
+
+    def stage(i, t, row):
+        a_row = np.ascontiguousarray(tab.a[i])
+        _kernels.stage_command(
+            i, t, h, x, derivs, a_row, ws, k.law, k.law_rows, k.ref_kind, k.ref_rows
+        )
+        q_f[:], v_f[:], a_f[:] = ws[:, :n].T, ws[:, n : 2 * n].T, ws[:, a_cmd].T
+        pin.rneaInParallel(1, nominal_pool, q_f, v_f, a_f, tau_f)
+        _kernels.plant_input(
+            t, np.ascontiguousarray(tau_f.T), ws, k.limits, k.fault_times, k.fault_rows,
+            k.disturbance_rows, k.friction_rows,
+        )  # fmt: skip
+        a_f[:] = ws[:, total].T
+        pin.abaInParallel(1, plant_pool, q_f, v_f, a_f, acc_f)
+        _kernels.stage_derivative(
+            i, np.ascontiguousarray(acc_f.T), ws, derivs, k.law, k.law_rows, log, row, t
+        )
+
+    for step in range(steps):
+        for i in range(tab.stages):
+            stage(i, step * h + tab.c[i] * h, step if i == 0 else -1)
+        assert _kernels.step_update(h, x, derivs, tab.b, n, 1e4) == 0
+    stage(0, steps * h, steps)
+    for b in range(batch):
+        single = pinftc.simulate(dataclasses.replace(base, q0=q0s[b]))
+        np.testing.assert_allclose(log[:, b, 1 : 1 + n], single.q, rtol=1e-10, atol=1e-12)
+        np.testing.assert_allclose(
+            log[:, b, 1 + 6 * n : 1 + 7 * n], single.tau, rtol=1e-10, atol=1e-10
+        )
+        np.testing.assert_allclose(
+            log[:, b, 1 + 11 * n : 1 + 11 * n + nz], single.controller_state, rtol=1e-10, atol=1e-12
+        )
