@@ -4,15 +4,19 @@ Why compiled: a law of ~25 element-wise operations on 2..7-vectors costs ~0.3-0.
 NumPy call, so NumPy code is dominated by call overhead. Each kernel here is a plain loop
 over joints (no temporaries), and one call does what would be tens of NumPy calls.
 
-Two families, sharing the same scalar cores so both give the same numbers:
+Two families, sharing the same scalar cores (e.g. the AFTSMC law of one joint) so both
+give the same numbers:
 
 * array kernels behind the :class:`~pinftc.controllers.base.Controller` interface
   (:func:`aftsmc_command`, :func:`aftsmc_state_derivative`), accepting any leading batch
   shape ``(..., n)``;
 * closed-loop stage kernels used by the simulator's compiled path
-  (:func:`stage_command`, :func:`plant_input`, :func:`stage_derivative`). They work on a
-  leading batch axis ``B`` (arrays ``(B, width)``; the simulator uses ``B = 1``) so runs
-  can later be vectorised over scenarios, with Pinocchio's RNEA and ABA called between them.
+  (:func:`stage_command`, :func:`plant_input`, :func:`stage_derivative`,
+  :func:`step_update`), with Pinocchio's RNEA and ABA called between them. They work on a
+  leading batch axis ``B`` of states (arrays ``(B, width)``; the simulator uses ``B = 1``),
+  so runs can later be vectorised with ``rneaInParallel``/``abaInParallel`` (which take
+  ``(nv, B)`` column-major arrays). Parameter rows are shared by the batch: batching over
+  scenarios with different gains or faults needs a batch axis on them too.
 
 The closed-loop state is ``x = [q (n) | q̇ (n), z (nz)]`` (Euclidean joints, nq = nv = n)
 and a stage derivative is ``D = [q̇, q̈, ż]``, so an explicit Runge–Kutta stage is
