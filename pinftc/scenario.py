@@ -107,7 +107,12 @@ class Scenario:
     name: str = "custom"
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "faults", tuple(self.faults))
+        faults = self.faults
+        if isinstance(faults, Fault):  # one fault given without a list
+            faults = (faults,)
+        elif not isinstance(faults, (list, tuple)):
+            raise ScenarioError([f"faults must be a list of Fault, got {faults!r}"])
+        object.__setattr__(self, "faults", tuple(faults))
         for name in ("q0", "v0"):
             arr = _float_vector(getattr(self, name))
             if arr is not None:  # else problems() reports it

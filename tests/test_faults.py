@@ -200,3 +200,14 @@ def test_fault_descriptions_are_json_ready():
         "rate": 2.0,
     }
     assert dicts[2]["function"] == "stuck"
+
+
+def test_scenario_accepts_one_fault_or_a_list():
+    base = pinftc.paper_scenario(duration=0.1)
+    (fault,) = base.faults
+    import dataclasses
+
+    assert dataclasses.replace(base, faults=fault).faults == (fault,)
+    assert dataclasses.replace(base, faults=[fault, fault]).faults == (fault, fault)
+    with pytest.raises(ScenarioError, match="faults must be a list of Fault"):
+        dataclasses.replace(base, faults=3)

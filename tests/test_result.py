@@ -155,3 +155,33 @@ def test_loading_something_else_is_a_typed_error(tmp_path):
     np.savez(tmp_path / "other.npz", x=np.zeros(3))
     with pytest.raises(PinftcError, match="missing"):
         Result.load(tmp_path / "other")
+
+
+def test_every_scenario_feature_describes_itself_as_valid_json(two_link):
+    """Scenario.to_dict (written beside every result) must stay JSON with every option set."""
+    scenario = pinftc.Scenario(
+        robot=two_link,
+        nominal=two_link.scaled(0.9),
+        reference=pinftc.MinimumJerkReference(start=[0.0, 0.0], goal=[1.0, -1.0], duration=0.5),
+        q0=[0.0, 0.0],
+        v0=[0.0, 0.0],
+        duration=0.01,
+        step=1e-3,
+        integrator="euler",
+        faults=(
+            pinftc.Bias(bias=lambda t: [t, t], onset=0.0, rate=math.inf),
+            pinftc.CustomFault(function=lambda t, q, v, tau: 0 * tau, label="none"),
+        ),
+        disturbance=pinftc.CallableDisturbance(lambda t, q, v: 0 * v, label="zero"),
+        friction=pinftc.Friction(viscous=[0.1, 0.1], coulomb=[0.0, 0.0]),
+        mode=pinftc.SampledMode(period=2e-3, velocity_noise=1e-4, seed=5),
+        saturation=[1e3, 1e3],
+        name="everything",
+    )
+    text = json.dumps(scenario.to_dict(), allow_nan=False)
+    data = strict_json(text)
+    assert data["mode"]["kind"] == "sampled" and data["mode"]["seed"] == 5
+    assert data["faults"][0]["rate"] == "inf"
+    assert data["reference"]["kind"] == "min_jerk"
+    r = pinftc.simulate(scenario, "ctc")
+    assert r.scenario == data
