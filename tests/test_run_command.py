@@ -1,0 +1,175 @@
+"""``pinftc run``: the run folder, comparisons, the default scenario, and bad input."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import pinftc
+from pinftc.cli import main
+
+
+def run_cli(*argv: str) -> int:
+    return main(["run", *argv])
+
+
+def test_paper_file_under_two_controllers(tmp_path: Path, capsys) -> None:
+    out = tmp_path / "paper"
+    rc = run_cli(
+        "paper-two-link", "-c", "aftsmc", "-c", "ctc", "--duration", "0.5",
+        "--out", str(out), "--no-html", "-q",
+    )  # fmt: skip
+    assert rc == 0
+    printed = capsys.readouterr().out
+    assert "aftsmc" in printed and "ctc" in printed and str(out) in printed
+    files = sorted(str(p.relative_to(out)) for p in out.rglob("*") if p.is_file())
+    assert files == [
+        "metrics.json",
+        "runs/aftsmc.json",
+        "runs/aftsmc.npz",
+        "runs/ctc.json",
+        "runs/ctc.npz",
+        "scenario.json",
+        "versions.json",
+    ]
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert set(metrics) == {"aftsmc", "ctc"}
+    for name in ("aftsmc", "ctc"):
+        saved = pinftc.Result.load(out / "runs" / name)
+        assert saved.t[-1] == pytest.approx(0.5)
+        assert saved.controller["name"] == name
+        recomputed = saved.metrics().values
+        for key, value in metrics[name].items():
+            if value is None:
+                assert np.isnan(recomputed[key])
+            else:
+                assert value == pytest.approx(recomputed[key])
+    scenario = json.loads((out / "scenario.json").read_text())
+    assert scenario["name"] == "paper-two-link" and scenario["duration"] == 0.5
+    assert [c["name"] for c in scenario["controllers"]] == ["aftsmc", "ctc"]
+    assert scenario["controllers"][0]["preset"] == "paper"
+    versions = json.loads((out / "versions.json").read_text())
+    assert {"pinftc", "pin", "numpy"} <= set(versions)
+
+
+def test_default_scenario_for_a_robot_with_figures_and_playback(tmp_path: Path) -> None:
+    out = tmp_path / "ur5"
+    rc = run_cli("--robot", "ur5", "--duration", "0.4", "--out", str(out), "--plot", "-q")
+    assert rc == 0
+    assert (out / "runs" / "aftsmc.npz").is_file()
+    assert sorted(p.name for p in (out / "figures").iterdir()) == [
+        "ur5-default-control.png",
+        "ur5-default-errors.png",
+        "ur5-default-tracking.png",
+    ]
+    page = (out / "viewer" / "aftsmc.html").read_text()
+    assert page.lstrip().lower().startswith("<!doctype html") or "<html" in page[:500].lower()
+    scenario = json.loads((out / "scenario.json").read_text())
+    assert scenario["robot"]["name"] == "ur5" and scenario["saturation"] == [150.0] * 3 + [28.0] * 3
+    assert scenario["controllers"][0]["preset"] == "heuristic"
+
+
+def test_progress_goes_to_stderr(tmp_path: Path, capsys) -> None:
+    assert run_cli("--robot", "two_link", "--duration", "0.2", "--out", str(tmp_path / "p"),
+                   "--no-html") == 0  # fmt: skip
+    captured = capsys.readouterr()
+    assert "aftsmc: 100%" in captured.err and "100%" not in captured.out
+
+
+def test_existing_folder_needs_force(tmp_path: Path, capsys) -> None:
+    out = tmp_path / "x"
+    args = ("--robot", "two_link", "--duration", "0.1", "--out", str(out), "--no-html", "-q")
+    assert run_cli(*args) == 0
+    first = (out / "runs" / "aftsmc.npz").stat().st_mtime_ns
+    assert run_cli(*args) == 2
+    assert "exists and is not empty" in capsys.readouterr().err
+    assert run_cli(*args, "--force") == 0
+    assert (out / "runs" / "aftsmc.npz").stat().st_mtime_ns >= first
+
+
+def test_a_diverging_run_is_saved_and_exits_1(tmp_path: Path, capsys) -> None:
+    scenario = tmp_path / "wild.toml"
+    scenario.write_text(
+        textwrap.dedent(
+            """
+            duration = 1.0
+            velocity_bound = 0.01
+            [robot]
+            name = "two_link"
+            [initial]
+            q = [0.5, 0.5]
+            v = [0.0, 0.0]
+            """
+        )
+    )
+    out = tmp_path / "wild"
+    assert run_cli(str(scenario), "--out", str(out), "--no-html", "-q") == 1
+    captured = capsys.readouterr()
+    assert "diverged" in captured.err and "diverged" in captured.out
+    saved = pinftc.Result.load(out / "runs" / "aftsmc")
+    assert saved.status == "diverged" and saved.t[-1] < 1.0
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (("--robot", "pandaa"), "unknown robot 'pandaa'; valid choices: "),
+        (("missing.toml",), "scenario file 'missing.toml' does not exist"),
+        ((), "a scenario file, or --robot NAME"),
+        (("paper-two-link", "-c", "pid"), "unknown controller 'pid'; valid choices: aftsmc"),
+        (("--robot", "two_link", "--duration", "-1"), "--duration must be a finite number > 0"),
+        (("--robot", "tests/data/branched.urdf"), "branched"),
+    ],
+)
+def test_bad_input_is_one_message_and_exit_2(tmp_path: Path, capsys, argv, message) -> None:
+    rc = run_cli(*argv, "--out", str(tmp_path / "o"), "--no-html", "-q")
+    assert rc == 2
+    err = capsys.readouterr().err
+    assert err.startswith("pinftc run: error: ") and message in err
+    assert "Traceback" not in err
+    assert not (tmp_path / "o").exists()  # nothing half-written
+
+
+def test_bad_scenario_file_lists_every_problem(tmp_path: Path, capsys) -> None:
+    bad = tmp_path / "bad.toml"
+    bad.write_text('step = -1\n[robot]\nname = "two_link"\n[[faults]]\nkind = "bias"\nonset = -2\n')
+    assert run_cli(str(bad), "--out", str(tmp_path / "o")) == 2
+    err = capsys.readouterr().err
+    assert "3 problem(s)" in err
+    for line in ("step must be > 0", "faults[0].onset must be >= 0", "faults[0].bias is required"):
+        assert line in err
+
+
+def test_reference_limit_warning_is_printed(tmp_path: Path, capsys) -> None:
+    f = tmp_path / "far.toml"
+    f.write_text(
+        'duration = 0.3\n[robot]\nname = "panda"\n[reference]\nkind = "sinusoid"\n'
+        "amplitude = [0, 0, 0, 3.0, 0, 0, 0]\nfrequency = 10.0\n"
+    )
+    assert run_cli(str(f), "--out", str(tmp_path / "o"), "--no-html", "-q") == 0
+    err = capsys.readouterr().err
+    assert "pinftc run: warning: reference leaves the limits of joint 'panda_joint4' at t = " in err
+
+
+def test_help_shows_examples(capsys) -> None:
+    with pytest.raises(SystemExit):
+        main(["run", "--help"])
+    text = capsys.readouterr().out
+    assert "examples:" in text and "pinftc run --robot panda" in text and "--no-html" in text
+
+
+def test_console_script_never_prints_a_traceback(tmp_path: Path) -> None:
+    proc = subprocess.run(
+        [sys.executable, "-m", "pinftc.cli", "run", "--robot", str(tmp_path / "nope.urdf")],
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+    assert proc.returncode == 2
+    assert "Traceback" not in proc.stderr and "does not exist" in proc.stderr
