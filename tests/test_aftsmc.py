@@ -313,3 +313,61 @@ def test_make_controller_by_name(two_link):
     description = ctrl.describe()
     assert description["name"] == "aftsmc"
     assert description["gains"]["alpha"] == 2.0
+
+
+def _rk4(f, y0, t_end, n_steps):
+    y = np.array(y0, dtype=float)
+    h = t_end / n_steps
+    out = [y.copy()]
+    for _ in range(n_steps):
+        k1 = f(y)
+        k2 = f(y + h / 2 * k1)
+        k3 = f(y + h / 2 * k2)
+        k4 = f(y + h * k3)
+        y = y + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        out.append(y.copy())
+    return np.array(out)
+
+
+def test_exact_model_closed_loop_reduces_to_the_sliding_odes(two_link):
+    """Nominal = plant, no fault/disturbance: q̈ = q̈_d − w + u_sw, so s = u_sw (S9, S13).
+
+    With a negligible ε the switching state stays ~0, and σ then obeys the scalar ODE
+    σ̇ = −c1 atan σ − c2 (1 + σ²) sig^η(atan σ) per joint (S9 with s = 0), while e1 follows
+    ė1 = σ − α e1 − β φ(e1) (S7). Both are integrated here independently.
+    """
+    gains = AFTSMCGains(alpha=1.0, beta=2.0, lam=1.5, k=3.0, c1=4.0, c2=1.0, eta=0.5, epsilon=1e-9)
+    ref = pinftc.SinusoidalReference(
+        amplitude=[1.0, 1.0], frequency=[2.0, 3.0], phase=[0, np.pi / 2]
+    )
+    qd0, vd0, _ = ref(0.0)
+    e1_0, e2_0 = np.array([0.3, -0.2]), np.array([0.5, 0.4])
+    scenario = pinftc.Scenario(
+        robot=two_link,
+        nominal=two_link,
+        reference=ref,
+        q0=qd0 + e1_0,
+        v0=vd0 + e2_0,
+        duration=1.0,
+        step=1e-3,
+        integrator="rk4",
+    )
+    r = pinftc.simulate(scenario, AFTSMC(two_link, gains))
+    np.testing.assert_allclose(r.internals["s"], r.u_sw, atol=1e-8)
+    assert np.abs(r.u_sw).max() < 1e-9
+    direct = Direct(two_link, 1.0, 2.0, 1.5, 3.0, 4.0, 1.0, 0.5, 1e-9, 1.0)
+
+    def rhs(y):
+        sigma, e1 = y[:2], y[2:]
+        phi, _ = direct.phi(e1)
+        return np.concatenate((-direct.terminal(sigma), sigma - 1.0 * e1 - 2.0 * phi))
+
+    y = _rk4(rhs, np.concatenate((direct.sigma(e1_0, e2_0), e1_0)), 1.0, 4000)[::4]
+    sigma_ref = y[:, :2]
+    # where σ is away from 0 the ODE is smooth and both RK4 solutions agree (measured 5e-11)
+    smooth = np.abs(sigma_ref) > 1e-2
+    np.testing.assert_allclose(r.internals["sigma"][smooth], sigma_ref[smooth], atol=1e-9)
+    # σ reaches 0 in finite time (t ≈ 0.8 s on joint 2): sig^η is not Lipschitz there, RK4
+    # drops to ~2nd order (measured 2.1e-6 at h = 1e-3, 5.2e-7 at h = 5e-4)
+    np.testing.assert_allclose(r.internals["sigma"], sigma_ref, atol=1e-5)
+    np.testing.assert_allclose(r.e1, y[:, 2:], atol=1e-6)  # measured 4.7e-8
