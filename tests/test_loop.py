@@ -1,0 +1,153 @@
+"""DigitalController (pinftc.loop): the sampled-mode controller of SPEC section 3, step by step."""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any, ClassVar
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+import pinftc
+from pinftc.controllers.base import Controller, Gains
+from pinftc.defaults import default_scenario, heuristic_gains
+from pinftc.errors import ParameterError
+from pinftc.loop import DigitalController
+
+
+class AccelerationIntegrator(Controller):
+    """Test double: τ = 0, ż = ė2 (so z integrates the loop's acceleration estimate)."""
+
+    name: ClassVar[str] = "acc_integrator"
+    label: ClassVar[str] = "test double"
+
+    def __init__(self, nominal: pinftc.RobotModel) -> None:
+        super().__init__(nominal, Gains())
+
+    @property
+    def n_states(self) -> int:
+        return self.n
+
+    def torque(self, t, q, v, e1, e2, a_d, z) -> tuple[np.ndarray, Any]:
+        return np.zeros(self.n), None
+
+    def state_derivative(self, aux, de2, z) -> np.ndarray:
+        return de2
+
+
+def constant_reference(n: int) -> pinftc.SinusoidalReference:
+    return pinftc.SinusoidalReference(amplitude=np.zeros(n), frequency=np.ones(n))
+
+
+@pytest.mark.parametrize("tau_f", [0.0, 4e-3])
+def test_backward_difference_and_filter_closed_form(two_link, tau_f: float) -> None:
+    """v_k = a k T: a_est = 0 at the first call, a after; the filter is a geometric lag."""
+    period, a, steps = 1e-3, np.array([2.0, -3.0]), 50
+    loop = DigitalController(
+        AccelerationIntegrator(two_link), constant_reference(2), period, acceleration_filter=tau_f
+    )
+    for k in range(steps):
+        loop.step(k * period, np.zeros(2), a * k * period)
+    b = period / (period + tau_f)
+    # a_f,0 = 0 and a_f,k = a (1 - (1 - b)^k); z = T Σ_{k<steps} a_f,k.
+    k = np.arange(steps)
+    expected = period * np.sum(1.0 - (1.0 - b) ** k) * a
+    assert loop.z == pytest.approx(expected, rel=1e-12)
+    assert loop.steps == steps
+
+
+def test_state_is_carried_between_calls_and_reset(panda) -> None:
+    scenario = default_scenario(panda, duration=1.0)
+    gains = heuristic_gains(scenario.nominal, scenario.reference)
+    loop = DigitalController(pinftc.AFTSMC(scenario.nominal, gains), scenario.reference, 1e-3)
+    q = panda.configuration(scenario.q0 + 0.01)
+    v = np.zeros(panda.nv)
+    first = loop.step(0.0, q, v)
+    z1 = loop.z.copy()
+    second = loop.step(0.0, q, v)  # same measurements, different internal state
+    assert not np.allclose(z1, loop.controller.initial_state())
+    assert not np.allclose(first, second)
+    loop.reset()
+    assert loop.steps == 0 and np.array_equal(loop.z, loop.controller.initial_state())
+    assert np.array_equal(loop.step(0.0, q, v), first)
+
+
+def test_matches_the_simulator_sampled_mode(kinova) -> None:
+    """A hand-written ZOH + Euler plant driven by DigitalController gives simulate()'s torques.
+
+    Two separate implementations of SPEC section 3's sampled mode, on an arm with nq != nv
+    and a fault acting (onset 0.1 s).
+    """
+    scenario = default_scenario(kinova, duration=0.3, fault_onset=0.1)
+    scenario = dataclasses.replace(
+        scenario, mode=pinftc.SampledMode(period=1e-3), integrator="euler", step=1e-3
+    )
+    gains = heuristic_gains(scenario.nominal, scenario.reference)
+    reference_run = pinftc.simulate(scenario, pinftc.AFTSMC(scenario.nominal, gains))
+    loop = DigitalController(
+        pinftc.AFTSMC(scenario.nominal, gains), scenario.reference, 1e-3,
+        torque_limit=scenario.torque_limits(),
+    )  # fmt: skip
+    faults = scenario.fault_model()
+    model, data = kinova.model, kinova.model.createData()
+    q, v, h = kinova.configuration(scenario.q0), scenario.v0.copy(), 1e-3
+    taus = []
+    for k in range(300):
+        t = k * h
+        tau = loop.step(t, q, v)
+        taus.append(tau)
+        acc = pin.aba(model, data, q, v, faults.apply(t, q, v, tau))
+        q, v = pin.integrate(model, q, v * h), v + h * acc
+    assert np.array(taus) == pytest.approx(reference_run.tau[:300], rel=1e-12, abs=1e-12)
+
+
+def test_tracks_at_1khz_through_a_fault(two_link) -> None:
+    """The paper arm with its tuned gains, a 1 kHz loop and a 30 % fault at 1 s."""
+    ref = pinftc.SinusoidalReference(amplitude=[0.5, 0.5], frequency=[2.0, 3.0], offset=[0, 0])
+    loop = DigitalController(
+        pinftc.AFTSMC(two_link.scaled(0.98), pinftc.AFTSMCGains.tuned()), ref, 1e-3
+    )
+    faults = pinftc.FaultModel.build(two_link, [pinftc.LossOfEffectiveness(onset=1.0, rate=10)])
+    data = two_link.model.createData()
+    q, v = ref(0.0)[0].copy(), ref(0.0)[1].copy()
+    worst = 0.0
+    for k in range(3000):
+        t = k * 1e-3
+        tau = loop.step(t, q, v)
+        for j in range(4):  # the plant at 4 kHz, torque held
+            s = t + j * 2.5e-4
+            acc = pin.aba(two_link.model, data, q, v, faults.apply(s, q, v, tau))
+            q, v = q + 2.5e-4 * v, v + 2.5e-4 * acc
+        if t > 2.0:
+            worst = max(worst, float(np.abs(q - ref(t + 1e-3)[0]).max()))
+    assert worst < 5e-4  # measured 3e-5
+
+
+def test_bad_input(two_link) -> None:
+    ctrl = pinftc.AFTSMC(two_link)
+    ref = constant_reference(2)
+    with pytest.raises(ParameterError, match="period must be a finite number > 0"):
+        DigitalController(ctrl, ref, 0.0)
+    with pytest.raises(ParameterError, match="acceleration_filter"):
+        DigitalController(ctrl, ref, 1e-3, acceleration_filter=-1.0)
+    with pytest.raises(ParameterError, match="reference"):
+        DigitalController(ctrl, constant_reference(3), 1e-3)
+    with pytest.raises(ParameterError, match="torque_limit"):
+        DigitalController(ctrl, ref, 1e-3, torque_limit=[1.0])
+    loop = DigitalController(ctrl, ref, 1e-3)
+    with pytest.raises(ParameterError, match="q must be 2 finite numbers"):
+        loop.step(0.0, [0.0, np.nan], [0.0, 0.0])
+    with pytest.raises(ParameterError, match="v must be 2 finite numbers"):
+        loop.step(0.0, [0.0, 0.0], [0.0])
+
+
+def test_torque_limit_clips(two_link) -> None:
+    loop = DigitalController(
+        pinftc.AFTSMC(two_link, pinftc.AFTSMCGains.tuned()),
+        constant_reference(2),
+        1e-3,
+        torque_limit=[5.0, 1.0],
+    )
+    tau = loop.step(0.0, np.array([0.5, 0.5]), np.zeros(2))  # far off: large command
+    assert np.abs(tau) == pytest.approx([5.0, 1.0])
