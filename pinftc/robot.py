@@ -497,7 +497,18 @@ class RobotModel:
                 f"nominal model {other.name!r} has joints {list(other.joint_names)}, "
                 f"expected the plant's {list(self.joint_names)}"
             )
-        return other
+        model = self.model.copy()
+        for j in range(1, model.njoints):
+            model.inertias[j] = other.model.inertias[j].copy()
+        return RobotModel(
+            model=model,
+            name=other.name,
+            urdf_path=other.urdf_path,
+            package_dirs=self.package_dirs,
+            locked_joints=self.locked_joints,
+            inertia_scale=other.inertia_scale,
+            _reference_q=self._reference_q,
+        )
 
     def load_geometry(self, kind: str = "visual") -> pin.GeometryModel:
         """Load the visual or collision geometry (meshes resolved through package dirs).

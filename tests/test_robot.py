@@ -226,8 +226,12 @@ def test_scaled_rejects_bad_factor(two_link):
 
 
 def test_second_urdf_as_nominal_must_share_joints(two_link, panda):
-    heavier = pinftc.load_robot("two_link")
-    assert two_link.with_inertias_from(heavier) is heavier
+    other = pinftc.load_robot(DATA / "two_link_heavy.urdf")
+    nominal = two_link.with_inertias_from(other)
+    assert nominal.name == "two_link_heavy"
+    assert [nominal.model.inertias[j].mass for j in (1, 2)] == [12.0, 1.5]
+    assert nominal.gravity == two_link.gravity  # the plant's gravity and kinematics
+    assert nominal.model.jointPlacements[2] == two_link.model.jointPlacements[2]
     with pytest.raises(ModelStructureError, match="joints"):
         two_link.with_inertias_from(panda)
 

@@ -11,6 +11,8 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
+import pinftc
+
 R1 = R2 = 1.0
 G0 = 9.8
 
@@ -119,3 +121,20 @@ def test_panda_mass_matrix_symmetric_positive_definite(panda, rng):
         np.testing.assert_allclose(cols, cols.T, atol=1e-10)
         np.testing.assert_allclose(full, cols, atol=1e-10)
         assert np.linalg.eigvalsh(full)[0] > 0
+
+
+def test_nominal_from_a_second_urdf_keeps_the_plants_kinematics(two_link, rng):
+    """SPEC S1: a second URDF's inertias (12 kg, 1.5 kg) on the plant's kinematics (r1 = 1 m;
+    the second file places joint 2 at 1.2 m, which must not leak into the nominal model)."""
+    from pathlib import Path
+
+    heavy = pinftc.load_robot(Path(__file__).parent / "data" / "two_link_heavy.urdf", gravity=9.8)
+    nominal = two_link.with_inertias_from(heavy)
+    assert nominal.joint_names == two_link.joint_names
+    for q, v in random_states(rng, count=50):
+        m_ref, cv_ref, g_ref = closed_form(q, v, 12.0, 1.5)
+        m_pin, cv_pin, g_pin = pinocchio_terms(nominal, q, v)
+        np.testing.assert_allclose(m_pin, m_ref, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(cv_pin, cv_ref, rtol=0, atol=1e-11)
+        np.testing.assert_allclose(g_pin, g_ref, rtol=0, atol=1e-11)
+    np.testing.assert_allclose([two_link.model.inertias[j].mass for j in (1, 2)], [10.0, 1.0])
