@@ -22,6 +22,7 @@ from pinftc.controllers import (
     NFTSMFixedTimeGains,
     make_controller,
 )
+from pinftc.defaults import default_scenario, heuristic_gains
 from pinftc.disturbance import (
     CallableDisturbance,
     Disturbance,
@@ -48,11 +49,13 @@ from pinftc.errors import (
 )
 from pinftc.faults import Bias, CustomFault, Fault, FaultModel, LossOfEffectiveness, fault_evolution
 from pinftc.integrators import INTEGRATORS, ButcherTableau
+from pinftc.loop import DigitalController
 from pinftc.metrics import METRIC_DEFINITIONS, Metrics, MetricsConfig, compute_metrics
 from pinftc.reference import CallableReference, MinimumJerkReference, Reference, SinusoidalReference
 from pinftc.result import Result
 from pinftc.robot import RobotModel, load_robot, robot_names
 from pinftc.scenario import SampledMode, Scenario, paper_scenario
+from pinftc.scenario_file import ScenarioFile, load_scenario_file
 from pinftc.simulator import simulate
 
 __version__ = "0.1.0"
@@ -73,6 +76,7 @@ __all__ = [
     "ComputedTorqueGains",
     "Controller",
     "CustomFault",
+    "DigitalController",
     "Disturbance",
     "DivergenceError",
     "Fault",
@@ -102,6 +106,7 @@ __all__ = [
     "SampledMode",
     "Scenario",
     "ScenarioError",
+    "ScenarioFile",
     "SinusoidalDisturbance",
     "SinusoidalReference",
     "URDFParseError",
@@ -111,8 +116,11 @@ __all__ = [
     "UnknownRobotError",
     "__version__",
     "compute_metrics",
+    "default_scenario",
     "fault_evolution",
+    "heuristic_gains",
     "load_robot",
+    "load_scenario_file",
     "make_controller",
     "paper_scenario",
     "robot_names",
