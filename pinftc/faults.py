@@ -156,8 +156,10 @@ class Bias(Fault):
 
     def signature(self, t: float, q: Array, v: Array, tau: Array) -> Array:
         """ψ = b(t)."""
-        b = self.bias(t) if callable(self.bias) else self.bias
-        return np.broadcast_to(np.asarray(b, dtype=float), tau.shape)
+        b = as_float_array("bias", self.bias(t) if callable(self.bias) else self.bias)
+        if b.ndim != 0 and b.shape != tau.shape:
+            raise ParameterError("bias", b, f"a scalar or an array of shape {tau.shape} [N m]")
+        return np.broadcast_to(b, tau.shape)
 
     def to_dict(self) -> dict[str, Any]:
         """See :meth:`Fault.to_dict`."""

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import pytest
 
@@ -115,6 +116,9 @@ BAD_INPUTS = {
         BASE, "aftsmc", gains=pinftc.ComputedTorqueGains()
     ),
     "gains as a list": lambda: pinftc.make_controller("ctc", BASE.nominal, [1, 2]),
+    "timed bias of the wrong size": lambda: pinftc.simulate(
+        _scenario(faults=(pinftc.Bias(bias=lambda t: [t, t, t], rate=math.inf),)), "ctc"
+    ),
     "custom fault of the wrong size": lambda: pinftc.simulate(
         _scenario(
             faults=(pinftc.CustomFault(function=lambda t, q, v, tau: [1, 2, 3], label="bad"),)
