@@ -231,7 +231,7 @@ def _table2(summary: ReproduceSummary) -> list[str]:
         row = [_METRIC_TITLES[metric]]
         for key in compared:
             paper, ours = PAPER_TABLE2[metric][key], metrics[key].get(metric, math.nan)
-            row += [_fmt(paper), _fmt(ours), _ratio(ours, paper)]
+            row += [f"{paper:g}", _fmt(ours), _ratio(ours, paper)]  # the paper's as printed
         row += [_fmt(metrics[k].get(metric, math.nan)) for k in extra]
         rows.append(row)
     lines += [
@@ -331,6 +331,8 @@ def _reading(summary: ReproduceSummary) -> list[str]:
             "within a factor of two of the paper's. The others differ, some by much more; "
             "nothing was tuned to approach the paper's values.",
         ]
+        ranking: list[str] = []
+        agreed = 0
         for metric in TABLE2_METRICS:
             ours_values = {k: metrics[k].get(metric, math.nan) for k in compared}
             finite = {k: v for k, v in ours_values.items() if math.isfinite(v)}
@@ -345,10 +347,17 @@ def _reading(summary: ReproduceSummary) -> list[str]:
                 our_best = min(finite, key=finite.__getitem__)
             word = "largest" if metric.startswith("peak") else "smallest"
             verdict = "agrees" if paper_best == our_best else "**differs**"
-            lines.append(
+            agreed += paper_best == our_best
+            ranking.append(
                 f"* {_METRIC_TITLES[metric]}: the paper has the {word} value for "
                 f"{_PAPER_NAMES[paper_best]}; we have it for `{our_best}` ({verdict})."
             )
+        if ranking:
+            lines.append(
+                f"* **Ranking.** Which controller is best on each Table 2 metric agrees with "
+                f"the paper on {agreed} of {len(ranking)} metrics:"
+            )
+            lines += ["  " + line for line in ranking]
         lines.append("")
     if "aftsmc" in runs:
         result = runs["aftsmc"].result
@@ -397,8 +406,10 @@ def _reading(summary: ReproduceSummary) -> list[str]:
         lines.append(
             "* **Chattering** (total variation of τ per second): "
             + ", ".join(f"`{k}` {_fmt(metrics[k]['chattering_index'])} N m/s" for k in metrics)
-            + ". Discontinuous sign(s) terms at the torque or acceleration level switch at "
-            "every integration step once s is near zero."
+            + ". Refs. [25] and [27] put sign(s) straight into the torque (S16) or the "
+            "acceleration command (S19), so their commands switch at the integration rate "
+            "once s is near zero; AFTSMC integrates sign(s) (S11), so its torque is "
+            "continuous."
         )
     lines += [
         "",
@@ -425,7 +436,8 @@ def _tuned_section(summary: ReproduceSummary) -> list[str]:
 
     if TUNED_KEY not in summary.controllers:
         return []
-    doc = inspect.getdoc(AFTSMCGains.tuned) or ""
+    doc = (inspect.getdoc(AFTSMCGains.tuned) or "").replace("``", "`")
+    doc = doc.replace(":meth:`paper`", "`AFTSMCGains.paper()`")
     lines = ["## Tuned AFTSMC gains next to the paper's", "", doc, ""]
     keys = [k for k in ("aftsmc", TUNED_KEY) if k in summary.controllers]
     for exp in summary.experiments:

@@ -310,8 +310,8 @@ def reproduce(
         raise ParameterError("gains", gains, f"one of {', '.join(GAIN_SETS)}")
     _check_positive("duration", duration)
     _check_positive("fault_onset", fault_onset, allow_zero=True)
-    if gains == "tuned":
-        keys.append(TUNED_KEY)
+    if gains == "tuned":  # right after the paper-gain run, so they are read side by side
+        keys.insert(keys.index("aftsmc") + 1 if "aftsmc" in keys else len(keys), TUNED_KEY)
     target = Path(out) if out is not None else default_output_dir("pinftc-reproduce")
     scenarios = {
         name: experiment_scenario(EXPERIMENTS[name], duration=duration, fault_onset=fault_onset)

@@ -124,7 +124,7 @@ def test_report_content(full_run: tuple[Path, int, str]) -> None:
     assert "## Honest reading" in report and "not the paper's setting" in report
     for metric, per_controller in PAPER_TABLE2.items():
         for value in per_controller.values():
-            assert f"| {value:.4g} |" in report, (metric, value)
+            assert f"| {value:g} |" in report, (metric, value)  # as printed in the paper
     for exp in EXPERIMENTS:
         for kind in ("tracking", "errors", "control"):
             assert f"](figures/{exp}-{kind}.png)" in report
