@@ -487,3 +487,20 @@ def test_parse_scenario_from_a_dict() -> None:
     assert info.value.problems == [
         "robot is required (a table with name = 'panda' or urdf = 'arm.urdf')"
     ]
+
+
+def test_the_documented_example_loads() -> None:
+    """The last TOML block of docs/scenario-format.md, placed beside examples/my_arm_description."""
+    import re
+    import sys
+
+    if sys.version_info >= (3, 11):
+        import tomllib
+    else:
+        import tomli as tomllib
+    doc = (REPO / "docs" / "scenario-format.md").read_text()
+    block = re.findall(r"```toml\n(.*?)```", doc, re.DOTALL)[-1]
+    sf = parse_scenario(tomllib.loads(block), source=REPO / "examples" / "doc-example.toml")
+    assert sf.scenario.robot.urdf_path == MY_ARM.resolve()
+    assert [c.name for c in sf.controllers] == ["aftsmc", "ctc"]
+    assert sf.scenario.reference(0.0)[0] == pytest.approx([0.0, 0.6, 0.9])
