@@ -412,3 +412,35 @@ def test_sampled_ctc_converges_to_the_analytic_error_at_first_order(two_link, in
         errors.append(np.abs(r.e1 - analytic_error(r.t, E0, DE0, KP, KD)).max())
     assert errors[0] < 5e-3
     assert math.log2(errors[0] / errors[1]) == pytest.approx(1.0, abs=0.15), errors
+
+
+def test_adaptive_gain_is_the_integral_of_the_manifold_norm(paper_run):
+    """(S12) ρ̂(t) = ρ̂_0 + ∫ ‖s‖ / ι_a dt, checked by the trapezoid rule on the logged s."""
+    r = paper_run
+    norm_s = np.linalg.norm(r.internals["s"], axis=1)
+    integral = np.concatenate(([0.0], np.cumsum(0.5 * (norm_s[1:] + norm_s[:-1]) * np.diff(r.t))))
+    # s chatters (sign(s1) flips at ~half the steps once sliding), so the sample trapezoid
+    # and the BS3 stage quadrature differ by O(h · jump): measured 1.6e-4 relative.
+    np.testing.assert_allclose(r.rho_hat, integral, rtol=1e-3, atol=1e-6)
+
+
+@pytest.mark.parametrize("time_constant", [0.0, 5e-3])
+def test_sampled_acceleration_filter(time_constant):
+    """q̈ estimate = first-order low-pass (blend T_c/(T_c + T_f)) of the backward difference."""
+    from test_aftsmc import Direct
+
+    period, step = 1e-3, 5e-4
+    mode = pinftc.SampledMode(period=period, acceleration_filter=time_constant)
+    g = AFTSMCGains.tuned()
+    r = pinftc.simulate(short_paper(duration=0.2, mode=mode), "aftsmc", gains=g)
+    direct = Direct(
+        r_nominal(), g.alpha, g.beta, g.lam, g.k, g.c1, g.c2, g.eta, g.epsilon, g.iota_a
+    )
+    ratio = round(period / step)
+    blend = period / (period + time_constant)
+    a_filtered = np.zeros(2)
+    for k in range(0, len(r) - 1, ratio):
+        a_est = np.zeros(2) if k == 0 else (r.v[k] - r.v[k - ratio]) / period
+        a_filtered = a_filtered + blend * (a_est - a_filtered)
+        s = direct.manifold(r.e1[k], r.e2[k], a_filtered - r.a_ref[k])
+        np.testing.assert_allclose(r.internals["s"][k], s, rtol=1e-9, atol=1e-6, err_msg=str(k))
