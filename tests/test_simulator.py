@@ -444,3 +444,23 @@ def test_sampled_acceleration_filter(time_constant):
         a_filtered = a_filtered + blend * (a_est - a_filtered)
         s = direct.manifold(r.e1[k], r.e2[k], a_filtered - r.a_ref[k])
         np.testing.assert_allclose(r.internals["s"][k], s, rtol=1e-9, atol=1e-6, err_msg=str(k))
+
+
+def test_paper_scenario_matches_spec_section_7():
+    s = pinftc.paper_scenario()
+    assert s.robot.name == "two_link" and s.robot.gravity == 9.8
+    assert s.nominal.inertia_scale == pytest.approx(0.98)
+    np.testing.assert_array_equal(s.q0, [0.5, 0.5])
+    np.testing.assert_array_equal(s.v0, [0.0, 0.0])
+    assert (s.duration, s.step, s.integrator) == (10.0, 5e-4, "bs3")
+    assert s.mode == "continuous" and s.saturation is None and s.friction is None
+    (fault,) = s.faults
+    assert isinstance(fault, pinftc.LossOfEffectiveness)
+    assert (fault.kappa, fault.onset, fault.rate, fault.joints) == (0.3, 5.0, 1.0, None)
+    t = 0.7
+    np.testing.assert_allclose(s.reference(t)[0], [math.sin(2 * t), math.cos(3 * t)])
+    np.testing.assert_allclose(
+        s.disturbance(t, s.q0, s.v0), [2 * math.sin(math.pi * t), 4 * math.sin(math.pi * t)]
+    )
+    fast = pinftc.paper_scenario(fault_rate=10.0)
+    assert fast.faults[0].rate == 10.0 and fast.name != s.name
