@@ -213,20 +213,26 @@ def experiment_scenario(
         duration: Run length [s]; default the paper's 10 s.
         fault_onset: Fault onset T_k [s]; default the paper's 5 s (moving it earlier keeps
             a fault inside a short test run).
+
+    Raises:
+        ParameterError: ``duration`` is shorter than one integration step.
     """
-    kwargs: dict[str, Any] = {"fault_rate": experiment.fault_rate}
+    scenario = paper_scenario(fault_rate=experiment.fault_rate)
+    changes: dict[str, Any] = {}
     if duration is not None:
-        kwargs["duration"] = float(duration)
-    scenario = paper_scenario(**kwargs)
+        if not float(duration) >= scenario.step:
+            raise ParameterError(
+                "duration", duration, f"at least one integration step ({scenario.step:g} s)"
+            )
+        changes["duration"] = float(duration)
     if fault_onset is not None:
-        faults = tuple(
+        changes["faults"] = tuple(
             dataclasses.replace(f, onset=float(fault_onset))
             if isinstance(f, LossOfEffectiveness)
             else f
             for f in scenario.faults
         )
-        scenario = dataclasses.replace(scenario, faults=faults)
-    return scenario
+    return dataclasses.replace(scenario, **changes) if changes else scenario
 
 
 def _run_gains(key: str) -> Gains | None:

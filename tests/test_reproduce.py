@@ -182,6 +182,7 @@ def test_unknown_controller_lists_the_valid_ones(
         (["--gains", "best"], "gains must be one of paper, tuned"),
         (["--duration", "-1"], "duration must be a finite number of seconds > 0"),
         (["--duration", "nan"], "duration must be a finite number of seconds > 0"),
+        (["--duration", "1e-4"], "duration must be at least one integration step (0.0005 s)"),
         (["--fault-onset", "-0.5"], "fault_onset must be a finite number of seconds >= 0"),
     ],
 )
