@@ -238,13 +238,16 @@ def load_scenario_file(
     path: str | os.PathLike[str],
     *,
     robot: str | None = None,
+    package_dirs: Sequence[str | os.PathLike[str]] | None = None,
     duration: float | None = None,
 ) -> ScenarioFile:
     """Read, validate and build a scenario file.
 
     Args:
         path: A ``.toml`` file, or the name of a shipped scenario (``"paper-two-link"``).
-        robot: Replace the file's ``[robot]`` table by this robot name or URDF path.
+        robot: Replace the file's ``[robot]`` table by this robot name or URDF path
+            (relative to the current folder).
+        package_dirs: With ``robot``: its package dirs.
         duration: Replace the file's duration [s].
 
     Raises:
@@ -260,7 +263,13 @@ def load_scenario_file(
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError([f"not valid TOML: {exc}"], source=str(file)) from None
     if robot is not None:
-        data["robot"] = {"name": robot}
+        # Paths given on the command line are relative to the current folder.
+        is_path = robot.lower().endswith(".urdf") or "/" in robot or os.sep in robot
+        data["robot"] = (
+            {"urdf": str(Path(robot).expanduser().resolve())} if is_path else {"name": robot}
+        )
+        if package_dirs:
+            data["robot"]["package_dirs"] = [str(Path(d).resolve()) for d in package_dirs]
     if duration is not None:
         data["duration"] = duration
     return parse_scenario(data, source=file)

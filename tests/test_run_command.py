@@ -173,3 +173,25 @@ def test_console_script_never_prints_a_traceback(tmp_path: Path) -> None:
     )
     assert proc.returncode == 2
     assert "Traceback" not in proc.stderr and "does not exist" in proc.stderr
+
+
+MY_ARM = Path(__file__).resolve().parent.parent / "examples" / "my_arm_description"
+
+
+def test_own_urdf_with_package_dirs_gets_its_playback(tmp_path: Path) -> None:
+    out = tmp_path / "mine"
+    urdf = str(MY_ARM / "urdf" / "my_arm.urdf")
+    argv = ("--robot", urdf, "--package-dir", str(MY_ARM.parent), "--duration", "0.2", "-q")
+    assert run_cli(*argv, "--out", str(out)) == 0
+    assert (out / "viewer" / "aftsmc.html").is_file()
+    scenario = json.loads((out / "scenario.json").read_text())
+    assert scenario["robot"]["nq"] == 4 and scenario["robot"]["nv"] == 3
+
+
+def test_playback_failure_is_a_warning_not_a_failed_run(tmp_path: Path, capsys) -> None:
+    """Without package dirs the meshes cannot be found: the run is still written."""
+    out = tmp_path / "nomesh"
+    urdf = str(MY_ARM / "urdf" / "my_arm.urdf")
+    assert run_cli("--robot", urdf, "--duration", "0.2", "-q", "--out", str(out)) == 0
+    assert "warning: no 3-D playback for aftsmc" in capsys.readouterr().err
+    assert (out / "runs" / "aftsmc.npz").is_file() and not (out / "viewer").exists()

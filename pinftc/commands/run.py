@@ -45,6 +45,7 @@ EPILOG = """examples:
   pinftc run scenarios/panda-fault.toml --out panda-run --force
   pinftc run --robot panda                       # default scenario for the Panda
   pinftc run --robot ur5 --duration 4 --no-html
+  pinftc run --robot my_arm/urdf/arm.urdf --package-dir .   # your own URDF
   pinftc run scenarios/panda-fault.toml --robot xarm7   # same file, another arm
 
 exit codes: 0 done, 1 a run diverged (its partial result is saved), 2 bad input
@@ -77,6 +78,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--robot", metavar="NAME", help="robot name or URDF path (replaces the file's [robot])"
+    )
+    parser.add_argument(
+        "--package-dir",
+        action="append",
+        default=[],
+        metavar="DIR",
+        help="folder for package:// URIs of a --robot URDF (repeatable)",
     )
     parser.add_argument("--out", "-o", metavar="DIR", help="run folder (default ./pinftc-run-*)")
     parser.add_argument("--force", action="store_true", help="replace a non-empty run folder")
@@ -164,7 +172,10 @@ def _record_html(result: Any, path: Path, robot: Any) -> str:
         if exc.name is not None and exc.name.startswith("pinftc"):
             return "pinftc.viewer is not available; no 3-D playback written"
         raise
-    viewer.record_html(result, path, robot=robot)
+    try:
+        viewer.record_html(result, path, robot=robot)
+    except PinftcError as exc:  # e.g. meshes not found: the run itself is still good
+        return f"no 3-D playback for {result.controller.get('name', 'run')}: {exc}"
     return ""
 
 
@@ -182,15 +193,21 @@ def _load(args: argparse.Namespace) -> Any:
     if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
         raise ParameterError("--duration", args.duration, "a finite number > 0 [s]")
     if args.scenario is not None:
-        return load_scenario_file(args.scenario, robot=args.robot, duration=args.duration)
+        return load_scenario_file(
+            args.scenario,
+            robot=args.robot,
+            package_dirs=args.package_dir or None,
+            duration=args.duration,
+        )
     if args.robot is None:
         raise ParameterError(
             "SCENARIO", None, "a scenario file, or --robot NAME for the default scenario"
         )
     from pinftc.defaults import default_scenario
+    from pinftc.robot import load_robot
 
     kwargs = {} if args.duration is None else {"duration": args.duration}
-    scenario = default_scenario(args.robot, **kwargs)
+    scenario = default_scenario(load_robot(args.robot, package_dirs=args.package_dir), **kwargs)
     return ScenarioFile(
         scenario,
         (default_controller_choice("aftsmc", scenario),),
@@ -257,7 +274,7 @@ def run(args: argparse.Namespace, *, stream: TextIO | None = None) -> tuple[Path
                 )
                 if note:
                     notes.append(note)
-                    break
+                    break  # the same reason holds for every controller
     for note in notes:
         warnings.warn(note, PinftcWarning, stacklevel=2)
     return target.resolve(), outcomes
