@@ -48,7 +48,9 @@ __all__ = [
     "aftsmc_law_rows",
     "aftsmc_state_derivative",
     "plant_input",
+    "plant_torques",
     "practical_sliding_function",
+    "reference_values",
     "sig",
     "stage_command",
     "stage_derivative",
@@ -170,6 +172,59 @@ def _fault_evolution(t: float, onset: float, rate: float) -> float:
     return -math.expm1(-rate * (t - onset))
 
 
+@_jit
+def _reference_joint(kind: int, rows: np.ndarray, j: int, t: float) -> tuple[float, float, float]:
+    """(q_d, q̇_d, q̈_d) of joint j at t (the S4 reference).
+
+    The same arithmetic as :class:`~pinftc.reference.SinusoidalReference` and
+    :class:`~pinftc.reference.MinimumJerkReference`.
+    """
+    if kind == REF_SINUSOID:
+        amp, freq = rows[0, j], rows[1, j]
+        arg = freq * t + rows[2, j]
+        s = math.sin(arg)
+        return rows[3, j] + amp * s, amp * freq * math.cos(arg), -amp * freq * freq * s
+    start, duration = rows[0, j], rows[2, j]
+    tau = min(max((t - rows[3, j]) / duration, 0.0), 1.0)
+    inside = 0.0 < tau < 1.0
+    p = tau**3 * (10 - 15 * tau + 6 * tau**2)
+    dp = 30 * tau**2 * (1 - tau) ** 2 / duration if inside else 0.0
+    ddp = 60 * tau * (1 - tau) * (1 - 2 * tau) / duration**2 if inside else 0.0
+    delta = rows[1, j] - start
+    return start + delta * p, delta * dp, delta * ddp
+
+
+@_jit
+def _plant_joint(
+    t: float,
+    j: int,
+    tau: float,
+    v: float,
+    fault_times: np.ndarray,
+    fault_rows: np.ndarray,
+    disturbance_rows: np.ndarray,
+    friction_rows: np.ndarray,
+) -> tuple[float, float]:
+    """(τ_a, τ_a + τ_d − F) of joint j: faults (S2, S3) on τ, disturbance and friction (S1)."""
+    applied = tau
+    for f in range(fault_times.shape[0]):
+        omega = _fault_evolution(t, fault_times[f, 1], fault_times[f, 2])
+        if omega != 0.0:
+            value = fault_rows[f, 1, j]
+            psi = -value * tau if fault_times[f, 0] == 0.0 else value
+            applied = applied + (omega * fault_rows[f, 0, j]) * psi
+    total = applied
+    if disturbance_rows.shape[0] > 0:
+        total = total + disturbance_rows[0, j] * math.sin(
+            disturbance_rows[1, j] * t + disturbance_rows[2, j]
+        )
+    if friction_rows.shape[0] > 0:
+        total = total - (
+            friction_rows[0, j] * v + friction_rows[1, j] * math.tanh(v / friction_rows[2, j])
+        )
+    return applied, total
+
+
 # ------------------------------------------------------- array kernels (Controller API)
 
 
@@ -204,7 +259,8 @@ def aftsmc_command(
     a_d: np.ndarray,
     z: np.ndarray,
     gains: np.ndarray,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    out: np.ndarray,
+) -> None:
     """Acceleration command of the AFTSMC law and the terms its manifold reuses.
 
     With w = (α + βφ'(e1)) ∘ e2 + c1 atan σ + c2 ν sig^η(atan σ), ν = 1 + σ²:
@@ -218,28 +274,23 @@ def aftsmc_command(
         a_d: q̈_d, shape ``(..., n)``.
         z: Controller state ``[u_sw (n), ρ̂]``, shape ``(..., n + 1)``.
         gains: Rows α, β, λ, k, c1, c2, η (at least 7 rows), shape ``(rows, n)``.
-
-    Returns:
-        (a_cmd, w, σ), each of shape ``e1.shape``.
+        out: Written: a_cmd, w, σ stacked, C-contiguous of shape ``(3, *e1.shape)``
+            (an output argument: returning new arrays from numba costs ~0.5 µs each).
     """
     n = gains.shape[1]
     f_e1 = np.ascontiguousarray(e1).reshape(-1)
     f_e2 = np.ascontiguousarray(e2).reshape(-1)
     f_ad = np.ascontiguousarray(a_d).reshape(-1)
     f_z = np.ascontiguousarray(z).reshape(-1)
-    a_cmd = np.empty(e1.shape)
-    w = np.empty(e1.shape)
-    sigma = np.empty(e1.shape)
-    f_a, f_w, f_s = a_cmd.reshape(-1), w.reshape(-1), sigma.reshape(-1)
+    f_out = out.reshape((3, f_e1.size))
     for i in range(f_e1.size):
         j = i % n
         u_sw = f_z[(i // n) * (n + 1) + j]
-        f_a[i], f_w[i], f_s[i] = _aftsmc_joint(
+        f_out[0, i], f_out[1, i], f_out[2, i] = _aftsmc_joint(
             f_e1[i], f_e2[i], f_ad[i], u_sw,
             gains[0, j], gains[1, j], gains[2, j], gains[3, j], gains[4, j], gains[5, j],
             gains[6, j],
         )  # fmt: skip
-    return a_cmd, w, sigma
 
 
 @_jit
@@ -250,7 +301,8 @@ def aftsmc_state_derivative(
     epsilon: np.ndarray,
     inv_iota_a: float,
     leakage: float,
-) -> np.ndarray:
+    out: np.ndarray,
+) -> None:
     """ż from (S9), (S11), (S12): s = ė2 + w; u̇_sw = −(ε + ρ̂) sign(s); ρ̂̇ = ‖s‖/ι_a − l ρ̂.
 
     Args:
@@ -260,16 +312,13 @@ def aftsmc_state_derivative(
         epsilon: ε, shape ``(n,)``.
         inv_iota_a: 1/ι_a.
         leakage: l >= 0 (SPEC section 9, item 4).
-
-    Returns:
-        ż = [u̇_sw, ρ̂̇], shape ``z.shape``.
+        out: Written: ż = [u̇_sw, ρ̂̇], C-contiguous of shape ``z.shape``.
     """
     n = epsilon.shape[0]
     f_de2 = np.ascontiguousarray(de2).reshape(-1)
     f_w = np.ascontiguousarray(w).reshape(-1)
     f_z = np.ascontiguousarray(z).reshape(-1)
-    zdot = np.empty(z.shape)
-    f_zdot = zdot.reshape(-1)
+    f_zdot = out.reshape(-1)
     for row in range(f_de2.size // n):
         rho = f_z[row * (n + 1) + n]
         norm2 = 0.0
@@ -278,7 +327,6 @@ def aftsmc_state_derivative(
             norm2 += s * s
             f_zdot[row * (n + 1) + j] = -(epsilon[j] + rho) * _sign(s)
         f_zdot[row * (n + 1) + n] = math.sqrt(norm2) * inv_iota_a - leakage * rho
-    return zdot
 
 
 def aftsmc_law_rows(
@@ -287,6 +335,40 @@ def aftsmc_law_rows(
     """Parameter matrix of :data:`LAW_AFTSMC`: rows α..η, ε, 1/ι_a, l, shape (10, n)."""
     n = epsilon.shape[0]
     return np.vstack((gain_rows[:7], epsilon, np.full(n, inv_iota_a), np.full(n, leakage)))
+
+
+# ------------------------------------------- array kernels for the simulator's generic path
+
+
+@_jit
+def reference_values(t: float, kind: int, rows: np.ndarray, out: np.ndarray) -> None:
+    """Write q_d, q̇_d, q̈_d at ``t`` of a lowered reference to ``out`` (3, n).
+
+    ``kind`` and ``rows`` as in :func:`stage_command`.
+    """
+    for j in range(rows.shape[1]):
+        out[0, j], out[1, j], out[2, j] = _reference_joint(kind, rows, j, t)
+
+
+@_jit
+def plant_torques(
+    t: float,
+    tau: np.ndarray,
+    v: np.ndarray,
+    fault_times: np.ndarray,
+    fault_rows: np.ndarray,
+    disturbance_rows: np.ndarray,
+    friction_rows: np.ndarray,
+    out: np.ndarray,
+) -> None:
+    """Write τ_a and τ_a + τ_d − F(q̇) for a (saturated) command τ to ``out`` (2, n).
+
+    The same arithmetic as :func:`plant_input` without saturation; arguments as there.
+    """
+    for j in range(tau.shape[0]):
+        out[0, j], out[1, j] = _plant_joint(
+            t, j, tau[j], v[j], fault_times, fault_rows, disturbance_rows, friction_rows
+        )
 
 
 # ---------------------------------------------------------- closed-loop stage kernels
@@ -336,24 +418,7 @@ def stage_command(
                     inc += a_row[j] * derivs[j, b, c]
             ws[b, c] = x[b, c] + h * inc if stage > 0 else x[b, c]
         for j in range(n):
-            if ref_kind == REF_SINUSOID:
-                amp, freq = ref_rows[0, j], ref_rows[1, j]
-                arg = freq * t + ref_rows[2, j]
-                s = math.sin(arg)
-                qd = ref_rows[3, j] + amp * s
-                vd = amp * freq * math.cos(arg)
-                ad = -amp * freq * freq * s
-            else:  # minimum jerk
-                start, duration = ref_rows[0, j], ref_rows[2, j]
-                tau = min(max((t - ref_rows[3, j]) / duration, 0.0), 1.0)
-                inside = 0.0 < tau < 1.0
-                p = tau**3 * (10 - 15 * tau + 6 * tau**2)
-                dp = 30 * tau**2 * (1 - tau) ** 2 / duration if inside else 0.0
-                ddp = 60 * tau * (1 - tau) * (1 - 2 * tau) / duration**2 if inside else 0.0
-                delta = ref_rows[1, j] - start
-                qd = start + delta * p
-                vd = delta * dp
-                ad = delta * ddp
+            qd, vd, ad = _reference_joint(ref_kind, ref_rows, j, t)
             e1 = ws[b, j] - qd
             e2 = ws[b, n + j] - vd
             ws[b, nx + _QD * n + j] = qd
@@ -404,7 +469,6 @@ def plant_input(
     n = tau.size // ws.shape[0]
     tau2 = tau.reshape((ws.shape[0], n))
     nx = ws.shape[1] - 12 * n
-    n_faults = fault_times.shape[0]
     for b in range(ws.shape[0]):
         for j in range(n):
             command = tau2[b, j]
@@ -418,24 +482,10 @@ def plant_input(
                 ws[b, nx + _SAT * n + j] = 1.0 if clipped != command else 0.0
             else:
                 ws[b, nx + _SAT * n + j] = 0.0
-            applied = clipped
-            for f in range(n_faults):
-                omega = _fault_evolution(t, fault_times[f, 1], fault_times[f, 2])
-                if omega != 0.0:
-                    value = fault_rows[f, 1, j]
-                    psi = -value * clipped if fault_times[f, 0] == 0.0 else value
-                    applied = applied + (omega * fault_rows[f, 0, j]) * psi
-            total = applied
-            if disturbance_rows.shape[0] > 0:
-                total = total + disturbance_rows[0, j] * math.sin(
-                    disturbance_rows[1, j] * t + disturbance_rows[2, j]
-                )
-            if friction_rows.shape[0] > 0:
-                v = ws[b, n + j]
-                total = total - (
-                    friction_rows[0, j] * v
-                    + friction_rows[1, j] * math.tanh(v / friction_rows[2, j])
-                )
+            applied, total = _plant_joint(
+                t, j, clipped, ws[b, n + j], fault_times, fault_rows, disturbance_rows,
+                friction_rows,
+            )  # fmt: skip
             ws[b, nx + _TAU * n + j] = command
             ws[b, nx + _TAUA * n + j] = applied
             ws[b, nx + _TOTAL * n + j] = total

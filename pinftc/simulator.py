@@ -135,10 +135,20 @@ class _ClosedLoop:
         friction = scenario.friction
         self.friction = None if friction is None or friction.is_zero else friction
         self.limits = scenario.torque_limits()
+        # Compiled forms of the reference and of the plant's inputs, where they exist: the
+        # generic path calls one kernel instead of the objects' many small NumPy calls.
+        enabled = _kernels.NUMBA_ENABLED
+        self.compiled_reference = _lower_reference(self.reference, self.nv) if enabled else None
+        self.compiled_plant = _lower_plant(self) if enabled else None
 
     def errors(self, t: float, q: Array, v: Array) -> tuple[Array, Array, Array, Array, Array]:
         """(q_d, q̇_d, q̈_d, e1, e2) at time t (S4)."""
-        qd, vd, ad = self.reference(t)
+        if self.compiled_reference is not None:
+            out = np.empty((3, self.nv))
+            _kernels.reference_values(t, *self.compiled_reference, out)
+            qd, vd, ad = out
+        else:
+            qd, vd, ad = self.reference(t)
         if self.euclidean:
             e1 = q - qd
         else:
@@ -153,6 +163,11 @@ class _ClosedLoop:
 
     def forward_dynamics(self, t: float, q: Array, v: Array, tau: Array) -> tuple[Array, Array]:
         """(q̈, τ_a): q̈ = ABA(q, q̇, τ_a + τ_d − F(q̇)) with τ_a from the faults (S1, S2)."""
+        if self.compiled_plant is not None:
+            out = np.empty((2, self.nv))
+            _kernels.plant_torques(t, tau, v, *self.compiled_plant, out)
+            tau_a, total = out
+            return pin.aba(self.model, self.data, q, v, total), tau_a
         tau_a = self.fault_model.apply(t, q, v, tau) if self.has_faults else tau
         total = tau_a + self.disturbance(t, q, v)
         if self.friction is not None:
@@ -456,63 +471,62 @@ class _StageKernels:
     def lower(cls, loop: _ClosedLoop) -> _StageKernels | None:
         """The compiled form of ``loop``, or None when some part has none.
 
-        Only exact types are lowered: a subclass may override the behaviour the kernels
-        reimplement, so it goes through the generic path.
+        Only exact types are lowered (here and in the ``_lower_*`` helpers): a subclass may
+        override the behaviour the kernels reimplement, so it goes through the generic path.
         """
-        if not (_kernels.NUMBA_ENABLED and loop.euclidean):
+        if not loop.euclidean or loop.compiled_reference is None or loop.compiled_plant is None:
             return None
-        n = loop.nv
-        ctrl, ref, dist = loop.controller, loop.reference, loop.disturbance
-        if type(ctrl) is AFTSMC:
-            law, law_rows = _kernels.LAW_AFTSMC, ctrl.law_rows()
-        elif type(ctrl) is ComputedTorque:
-            gains = cast(ComputedTorqueGains, ctrl.gains)
-            law = _kernels.LAW_CTC
-            law_rows = np.array(
-                [as_joint_vector("kp", gains.kp, n), as_joint_vector("kd", gains.kd, n)]
-            )
-        else:
-            return None
-        if type(ref) is SinusoidalReference:
-            ref_kind = _kernels.REF_SINUSOID
-            ref_rows = np.array([ref.amplitude, ref.frequency, ref.phase, ref.offset])
-        elif type(ref) is MinimumJerkReference:
-            ref_kind = _kernels.REF_MINIMUM_JERK
-            ref_rows = np.array(
-                [ref.start, ref.goal, np.full(n, ref.duration), np.full(n, ref.t_start)]
-            )
-        else:
-            return None
-        faults = _lower_faults(loop.fault_model, n)
-        if faults is None:
-            return None
-        if type(dist) is NoDisturbance:
-            disturbance_rows = np.zeros((0, n))
-        elif type(dist) is SinusoidalDisturbance:
-            disturbance_rows = np.array([dist.amplitude, dist.frequency, dist.phase], dtype=float)
-        else:
-            return None
-        friction = loop.friction
-        if friction is None:
-            friction_rows = np.zeros((0, n))
-        elif type(friction) is Friction:
-            friction_rows = np.array(
-                [friction.viscous, friction.coulomb, np.full(n, friction.smoothing_velocity)]
-            )
-        else:
+        law = _lower_law(loop.controller, loop.nv)
+        if law is None:
             return None
         limits = np.zeros(0) if loop.limits is None else np.asarray(loop.limits, dtype=float)
-        return cls(
-            law,
-            np.ascontiguousarray(law_rows, dtype=float),
-            ref_kind,
-            np.ascontiguousarray(ref_rows, dtype=float),
-            limits,
-            faults[0],
-            faults[1],
-            disturbance_rows,
-            friction_rows,
-        )
+        return cls(*law, *loop.compiled_reference, limits, *loop.compiled_plant)
+
+
+def _lower_law(ctrl: Controller, n: int) -> tuple[int, Array] | None:
+    """(law code, parameter rows) of the built-in laws, else None."""
+    if type(ctrl) is AFTSMC:
+        return _kernels.LAW_AFTSMC, np.ascontiguousarray(ctrl.law_rows(), dtype=float)
+    if type(ctrl) is ComputedTorque:
+        gains = cast(ComputedTorqueGains, ctrl.gains)
+        rows = np.array([as_joint_vector("kp", gains.kp, n), as_joint_vector("kd", gains.kd, n)])
+        return _kernels.LAW_CTC, rows
+    return None
+
+
+def _lower_reference(ref: Any, n: int) -> tuple[int, Array] | None:
+    """(reference code, parameter rows) for :func:`_kernels.reference_values`, else None."""
+    if type(ref) is SinusoidalReference:
+        rows = [ref.amplitude, ref.frequency, ref.phase, ref.offset]
+        return _kernels.REF_SINUSOID, np.array(rows, dtype=float)
+    if type(ref) is MinimumJerkReference:
+        rows = [ref.start, ref.goal, np.full(n, ref.duration), np.full(n, ref.t_start)]
+        return _kernels.REF_MINIMUM_JERK, np.array(rows, dtype=float)
+    return None
+
+
+def _lower_plant(loop: _ClosedLoop) -> tuple[Array, Array, Array, Array] | None:
+    """(fault times, fault rows, disturbance rows, friction rows) for the plant kernels."""
+    n = loop.nv
+    faults = _lower_faults(loop.fault_model, n)
+    if faults is None:
+        return None
+    dist = loop.disturbance
+    if type(dist) is NoDisturbance:
+        disturbance_rows = np.zeros((0, n))
+    elif type(dist) is SinusoidalDisturbance:
+        disturbance_rows = np.array([dist.amplitude, dist.frequency, dist.phase], dtype=float)
+    else:
+        return None
+    friction = loop.friction
+    if friction is None:
+        friction_rows = np.zeros((0, n))
+    elif type(friction) is Friction:
+        rows = [friction.viscous, friction.coulomb, np.full(n, friction.smoothing_velocity)]
+        friction_rows = np.array(rows, dtype=float)
+    else:
+        return None
+    return faults[0], faults[1], disturbance_rows, friction_rows
 
 
 def _lower_faults(fault_model: FaultModel, n: int) -> tuple[Array, Array] | None:

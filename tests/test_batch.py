@@ -72,15 +72,14 @@ def test_aftsmc_array_kernels_on_batch_axes(rng, n, batch):
     e1[..., 0] = 0.0  # the nonsingular point e1 = 0 inside a batch
     z = rng.uniform(-1, 1, (*batch, n + 1))
     z[..., -1] = np.abs(z[..., -1])
-    a_cmd, w, sigma = _kernels.aftsmc_command(e1, e2, a_d, z, gain_matrix(g))
+    out = np.full((3, *batch, n), np.nan)
+    _kernels.aftsmc_command(e1, e2, a_d, z, gain_matrix(g), out)
+    a_cmd, w, sigma = out
     expected = direct_command(g, e1, e2, a_d, z[..., :n])
     for got, want in zip((a_cmd, w, sigma), expected, strict=True):
-        assert got.shape == (*batch, n)
         np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-12)
-    zdot = _kernels.aftsmc_state_derivative(
-        de2, w, z, g["epsilon"], 1.0 / g["iota_a"], g["leakage"]
-    )
-    assert zdot.shape == z.shape
+    zdot = np.full(z.shape, np.nan)
+    _kernels.aftsmc_state_derivative(de2, w, z, g["epsilon"], 1.0 / g["iota_a"], g["leakage"], zdot)
     np.testing.assert_allclose(
         zdot, direct_zdot(g, de2, expected[1], z[..., n:])[0], rtol=1e-12, atol=1e-12
     )
@@ -92,8 +91,10 @@ def test_aftsmc_array_kernels_accept_strided_views(rng):
     big = rng.uniform(-1, 1, (4, 2 * n + 3))
     e1, e2, a_d = big[:, 0:n], big[:, 1 : n + 1], big[::-1, 2 : n + 2]
     z = np.ascontiguousarray(big[:, n : 2 * n + 1])
-    a_cmd, w, sigma = _kernels.aftsmc_command(e1, e2, a_d, z, gain_matrix(g))
+    out = np.full((3, 4, n), np.nan)
+    _kernels.aftsmc_command(e1, e2, a_d, z, gain_matrix(g), out)
     expected = direct_command(g, e1, e2, a_d, z[:, :n])
+    a_cmd, w, sigma = out
     for got, want in zip((a_cmd, w, sigma), expected, strict=True):
         np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-12)
 

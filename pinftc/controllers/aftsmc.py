@@ -118,7 +118,10 @@ class AFTSMCGains(Gains):
 
 
 def _arr(name: str, value: Any) -> Array:
-    arr = np.atleast_1d(np.asarray(value, dtype=float))
+    try:
+        arr = np.atleast_1d(np.asarray(value, dtype=float))
+    except (TypeError, ValueError):
+        raise GainError(name, value, "a number or a sequence of numbers") from None
     if not np.all(np.isfinite(arr)):
         raise GainError(name, value, "finite")
     return arr
@@ -176,14 +179,18 @@ class AFTSMC(Controller):
         self, t: float, q: Array, v: Array, e1: Array, e2: Array, a_d: Array, z: Array
     ) -> tuple[Array, Any]:
         """τ = RNEA_nominal(q, q̇, q̈_d − w + u_sw) (S13); aux = (w, σ)."""
-        a_cmd, w, sigma = _kernels.aftsmc_command(e1, e2, a_d, z, self._gain_matrix)
+        out = np.empty((3, *np.shape(e1)))
+        _kernels.aftsmc_command(e1, e2, a_d, z, self._gain_matrix, out)
+        a_cmd, w, sigma = out
         return self._rnea(q, v, a_cmd), (w, sigma)
 
     def state_derivative(self, aux: Any, de2: Array, z: Array) -> Array:
         """ż = [−(ε + ρ̂) sign(s), ‖s‖/ι_a − l ρ̂] with s = ė2 + w (S9, S11, S12)."""
-        return _kernels.aftsmc_state_derivative(
-            de2, aux[0], z, self._epsilon, self._inv_iota_a, self._leakage
+        zdot = np.empty(np.shape(z))
+        _kernels.aftsmc_state_derivative(
+            de2, aux[0], z, self._epsilon, self._inv_iota_a, self._leakage, zdot
         )
+        return zdot
 
     def internals(self, aux: Any, de2: Array, z: Array) -> dict[str, Array]:
         """σ (S7) and s (S9)."""
