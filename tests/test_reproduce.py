@@ -293,3 +293,33 @@ def test_unknown_experiment_error_type() -> None:
     with pytest.raises(UnknownExperimentError) as exc:
         reproduce(experiments=["nope"])
     assert exc.value.choices == sorted(EXPERIMENTS)
+
+
+def test_default_output_folder_is_new_and_under_the_current_directory(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    monkeypatch.chdir(tmp_path)
+    code = cli.main(["reproduce", *QUICK])
+    assert code == 0
+    (made,) = list(tmp_path.iterdir())
+    assert made.name.startswith("pinftc-reproduce-") and (made / "report.md").is_file()
+    assert f"wrote {made.resolve()}" in capsys.readouterr().out
+
+
+def test_progress_line_is_redrawn_in_place_on_a_terminal() -> None:
+    import io
+
+    from pinftc.commands.reproduce import _Progress
+
+    class Terminal(io.StringIO):
+        def isatty(self) -> bool:
+            return True
+
+    stream = Terminal()
+    progress = _Progress(stream)
+    progress("simulating paper / aftsmc", 0.0)
+    progress("done", 1.0)
+    progress.close()
+    text = stream.getvalue()
+    assert text.count("\r") == 2 and "100%" in text and text.endswith("\n")
+    assert "\n" not in text[:-1]  # one line, redrawn
