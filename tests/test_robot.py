@@ -39,6 +39,16 @@ def test_every_example_robot_loads_as_a_serial_arm(name):
     assert np.all(np.isfinite(a))
 
 
+@pytest.mark.parametrize("name", sorted(EXAMPLE_ROBOTS))
+def test_every_example_robot_visual_mesh_resolves(name):
+    """package:// URIs resolve through example-robot-data's share folder (issue 2, part 2)."""
+    geom = pinftc.load_robot(name).load_geometry("visual")
+    assert geom.ngeoms > 0
+    meshes = [Path(obj.meshPath) for obj in geom.geometryObjects if obj.meshPath]
+    missing = [str(p) for p in meshes if not p.is_file()]
+    assert not missing
+
+
 def test_robot_names_lists_shipped_and_example_robots():
     names = pinftc.robot_names()
     assert names == sorted(names)

@@ -512,3 +512,14 @@ def test_built_in_and_user_callable_inputs_give_the_same_run(config, controller)
         else:
             scale = max(1.0, float(np.max(np.abs(arr)))) if arr.size else 1.0
             np.testing.assert_allclose(arr, other[name], rtol=0, atol=1e-11 * scale, err_msg=name)
+
+
+def test_sampled_mode_fault_acts_on_the_held_torque():
+    """ZOH: τ is held between control instants while ω(t) keeps evolving (S2, S3)."""
+    fault = pinftc.LossOfEffectiveness(kappa=0.4, onset=0.1, rate=20.0)
+    scenario = short_paper(duration=0.3, faults=(fault,), mode=pinftc.SampledMode(period=2e-3))
+    r = pinftc.simulate(scenario, "aftsmc", gains=AFTSMCGains.tuned())
+    omega = np.where(r.t < 0.1, 0.0, 1.0 - np.exp(-20.0 * (r.t - 0.1)))
+    np.testing.assert_allclose(r.tau_applied, (1 - 0.4 * omega)[:, None] * r.tau, rtol=1e-12)
+    held = np.arange(len(r) - 1) % 4 != 3  # 4 steps per period: τ changes only at instants
+    np.testing.assert_array_equal(r.tau[1:][held], r.tau[:-1][held])
