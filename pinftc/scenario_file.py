@@ -639,7 +639,7 @@ class _Parser:
             )
             if other is None:
                 return None
-            return self.build("nominal.urdf", lambda: robot.with_inertias_from(other))  # type: ignore[no-any-return]
+            return self.build("nominal.urdf", lambda: robot.with_inertias_from(other))
         if "package_dirs" in t:
             self.error("nominal.package_dirs", "is only used with nominal.urdf")
         scale = self.number("nominal.scale", t.get("scale", 0.95), low=0, low_open=True)
@@ -677,7 +677,7 @@ class _Parser:
             home = self.home("reference.home", t.get("home", "home"), robot, n)
             if robot is None or amp is None or freq is None or home is None:
                 return None
-            return self.build(  # type: ignore[no-any-return]
+            return self.build(
                 "reference",
                 lambda: default_reference(robot, home=home, amplitude=amp, base_frequency=freq),
             )
@@ -690,16 +690,16 @@ class _Parser:
             )
             if t is None or "amplitude" not in t or "frequency" not in t:
                 return None
-            amp = self.vector("reference.amplitude", t["amplitude"], n, unit=" [rad]")
-            freq = self.vector("reference.frequency", t["frequency"], n, unit=" [rad/s]")
+            amps = self.vector("reference.amplitude", t["amplitude"], n, unit=" [rad]")
+            freqs = self.vector("reference.frequency", t["frequency"], n, unit=" [rad/s]")
             phase = self.vector("reference.phase", t.get("phase", 0.0), n, unit=" [rad]")
             offset = self.home("reference.offset", t.get("offset", "home"), robot, n)
-            if any(x is None for x in (amp, freq, phase, offset)):
+            if amps is None or freqs is None or phase is None or offset is None:
                 return None
-            return self.build(  # type: ignore[no-any-return]
+            return self.build(
                 "reference",
                 lambda: SinusoidalReference(
-                    amplitude=amp, frequency=freq, phase=phase, offset=offset
+                    amplitude=amps, frequency=freqs, phase=phase, offset=offset
                 ),
             )
         if kind == "min_jerk":
@@ -719,7 +719,7 @@ class _Parser:
             t0 = self.number("reference.t_start", t.get("t_start", 0.0), low=0, unit=" [s]")
             if start is None or goal is None or move is None or t0 is None:
                 return None
-            return self.build(  # type: ignore[no-any-return]
+            return self.build(
                 "reference",
                 lambda: MinimumJerkReference(start=start, goal=goal, duration=move, t_start=t0),
             )
@@ -821,7 +821,7 @@ class _Parser:
         coulomb = self.vector("friction.coulomb", t.get("coulomb", 0.0), n, low=0)
         if viscous is None or coulomb is None or vs is None:
             return None
-        return self.build("friction", lambda: Friction(viscous, coulomb, vs))  # type: ignore[no-any-return]
+        return self.build("friction", lambda: Friction(viscous, coulomb, vs))
 
     def faults(self, value: Any, robot: RobotModel | None, n: int | None) -> list[Fault]:
         if not isinstance(value, list):
@@ -881,17 +881,17 @@ class _Parser:
             return None
         selection = None if joints is True else joints
         if kind == "loss_of_effectiveness":
-            return self.build(  # type: ignore[no-any-return]
+            return self.build(
                 path,
                 lambda: LossOfEffectiveness(
                     joints=selection, onset=onset, rate=rate, kappa=payload
                 ),
             )
         if kind == "bias":
-            return self.build(  # type: ignore[no-any-return]
+            return self.build(
                 path, lambda: Bias(joints=selection, onset=onset, rate=rate, bias=payload)
             )
-        return self.build(  # type: ignore[no-any-return]
+        return self.build(
             path,
             lambda: CustomFault(
                 joints=selection, onset=onset, rate=rate, function=payload[0], label=payload[1]
@@ -949,7 +949,7 @@ class _Parser:
         if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
             self.error("mode.seed", f"must be an integer >= 0, got {_fmt(seed)}")
             seed = None
-        if None in (period, filt, pn, vn, seed):
+        if period is None or filt is None or pn is None or vn is None or seed is None:
             return "continuous"
         mode = SampledMode(
             period=period, acceleration_filter=filt, position_noise=pn, velocity_noise=vn, seed=seed

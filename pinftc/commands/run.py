@@ -283,7 +283,14 @@ def run(args: argparse.Namespace, *, stream: TextIO | None = None) -> tuple[Path
 def main(args: argparse.Namespace) -> int:
     """Run, print the table and where the folder is; 1 if a run diverged."""
 
-    def show(message: Any, category: Any, filename: str, lineno: int, *rest: Any) -> None:
+    def show(
+        message: Warning | str,
+        category: type[Warning],
+        filename: str,
+        lineno: int,
+        file: TextIO | None = None,
+        line: str | None = None,
+    ) -> None:
         sys.stderr.write(f"pinftc run: warning: {message}\n")
 
     with warnings.catch_warnings():
