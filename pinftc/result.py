@@ -157,7 +157,7 @@ class Result:
         base = Path(path)
         if base.suffix in (".npz", ".json"):
             base = base.with_suffix("")
-        npz, meta = base.with_suffix(".npz"), base.with_suffix(".json")
+        npz, meta = _with_extension(base, ".npz"), _with_extension(base, ".json")
         buf = io.BytesIO()
         np.savez_compressed(buf, **self.arrays())  # type: ignore[arg-type]
         atomic_write_bytes(npz, buf.getvalue())
@@ -174,7 +174,7 @@ class Result:
         base = Path(path)
         if base.suffix in (".npz", ".json"):
             base = base.with_suffix("")
-        npz_path = base.with_suffix(".npz")
+        npz_path = _with_extension(base, ".npz")
         try:
             with np.load(npz_path) as data:
                 arrays = {k: np.array(data[k]) for k in data.files}
@@ -188,7 +188,7 @@ class Result:
                 "result path", str(npz_path), f"a result .npz (arrays {missing} are missing)"
             )
         meta: dict[str, Any] = {}
-        meta_path = base.with_suffix(".json")
+        meta_path = _with_extension(base, ".json")
         if meta_path.is_file():
             meta = json.loads(meta_path.read_text())
         internals = {
@@ -208,6 +208,11 @@ class Result:
             status=meta.get("status", "completed"),
             message=meta.get("message", ""),
         )
+
+
+def _with_extension(stem: Path, extension: str) -> Path:
+    """``stem`` plus ``extension``, keeping any dots in the name ("kappa0.3" -> "kappa0.3.npz")."""
+    return stem.with_name(stem.name + extension)
 
 
 def atomic_write_bytes(path: Path, payload: bytes) -> None:

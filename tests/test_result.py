@@ -185,3 +185,10 @@ def test_every_scenario_feature_describes_itself_as_valid_json(two_link):
     assert data["reference"]["kind"] == "min_jerk"
     r = pinftc.simulate(scenario, "ctc")
     assert r.scenario == data
+
+
+def test_names_with_dots_are_kept(short_result, tmp_path):
+    npz, meta = short_result.save(tmp_path / "kappa0.3")
+    assert (npz.name, meta.name) == ("kappa0.3.npz", "kappa0.3.json")
+    for given in ("kappa0.3", "kappa0.3.npz", "kappa0.3.json"):
+        np.testing.assert_array_equal(Result.load(tmp_path / given).t, short_result.t)
