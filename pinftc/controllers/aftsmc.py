@@ -179,14 +179,14 @@ class AFTSMC(Controller):
         self, t: float, q: Array, v: Array, e1: Array, e2: Array, a_d: Array, z: Array
     ) -> tuple[Array, Any]:
         """τ = RNEA_nominal(q, q̇, q̈_d − w + u_sw) (S13); aux = (w, σ)."""
-        out = np.empty((3, *np.shape(e1)))
+        out = np.empty((3,) + e1.shape)
         _kernels.aftsmc_command(e1, e2, a_d, z, self._gain_matrix, out)
         a_cmd, w, sigma = out
         return self._rnea(q, v, a_cmd), (w, sigma)
 
     def state_derivative(self, aux: Any, de2: Array, z: Array) -> Array:
         """ż = [−(ε + ρ̂) sign(s), ‖s‖/ι_a − l ρ̂] with s = ė2 + w (S9, S11, S12)."""
-        zdot = np.empty(np.shape(z))
+        zdot = np.empty(z.shape)
         _kernels.aftsmc_state_derivative(
             de2, aux[0], z, self._epsilon, self._inv_iota_a, self._leakage, zdot
         )
