@@ -210,6 +210,15 @@ class Result:
         )
 
 
+def _current_umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+_UMASK = _current_umask()
+
+
 def _with_extension(stem: Path, extension: str) -> Path:
     """``stem`` plus ``extension``, keeping any dots in the name ("kappa0.3" -> "kappa0.3.npz")."""
     return stem.with_name(stem.name + extension)
@@ -226,10 +235,14 @@ def atomic_write_bytes(path: Path, payload: bytes) -> None:
     try:
         with os.fdopen(fd, "wb") as fh:
             fh.write(payload)
+            # mkstemp creates 0600 files; give the result the usual umask-based mode
+            os.fchmod(fh.fileno(), 0o666 & ~_UMASK)
         os.replace(tmp, path)
-    except BaseException:
+    except BaseException as exc:
         with contextlib.suppress(OSError):
             os.unlink(tmp)
+        if isinstance(exc, OSError):
+            raise OutputError(f"cannot write {path}: {exc.strerror or exc}") from None
         raise
 
 

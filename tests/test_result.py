@@ -192,3 +192,14 @@ def test_names_with_dots_are_kept(short_result, tmp_path):
     assert (npz.name, meta.name) == ("kappa0.3.npz", "kappa0.3.json")
     for given in ("kappa0.3", "kappa0.3.npz", "kappa0.3.json"):
         np.testing.assert_array_equal(Result.load(tmp_path / given).t, short_result.t)
+
+
+def test_saved_files_get_the_usual_permissions(short_result, tmp_path):
+    import os
+    import stat
+
+    mask = os.umask(0)
+    os.umask(mask)
+    npz, meta = short_result.save(tmp_path / "run")
+    for path in (npz, meta):
+        assert stat.S_IMODE(path.stat().st_mode) == 0o666 & ~mask  # not mkstemp's 0600
