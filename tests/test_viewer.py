@@ -24,6 +24,8 @@ from pinftc.viewer.recording import MESHCAT_JS
 from pinftc.viewer.scene import FAULT_COLOR, RunScene, fault_onsets
 
 ROBOT = "/meshcat/pinftc/robot"
+F32 = 1e-6
+"""Recordings store floats in single precision (what three.js keeps): 2^-24 x 2 m ~ 1e-7."""
 GHOST = "/meshcat/pinftc/reference"
 
 
@@ -120,7 +122,11 @@ def test_animation_follows_closed_form_kinematics(two_link_recording):
             times, positions = track(clips[f"{node}/{geom}"], ".position")
             nearest = [int(np.argmin(np.abs(res.t - t))) for t in times]
             np.testing.assert_allclose(
-                np.array(positions), truth(angles[nearest]), atol=1e-9, err_msg=f"{node}/{geom}"
+                np.array(positions),
+                truth(angles[nearest]),
+                rtol=0,
+                atol=F32,
+                err_msg=f"{node}/{geom}",
             )
     # Orientation of link 2: a rotation of q1 + q2 about -y (three.js order x, y, z, w).
     times, quats = track(clips[f"{ROBOT}/link2_1"], ".quaternion")
@@ -128,7 +134,9 @@ def test_animation_follows_closed_form_kinematics(two_link_recording):
     expected = np.stack(
         [np.zeros_like(theta), -np.sin(theta / 2), np.zeros_like(theta), np.cos(theta / 2)], 1
     )
-    np.testing.assert_allclose(np.abs(np.sum(np.array(quats) * expected, axis=1)), 1.0, atol=1e-9)
+    np.testing.assert_allclose(
+        np.abs(np.sum(np.array(quats) * expected, axis=1)), 1.0, rtol=0, atol=F32
+    )
 
 
 def test_animation_plays_at_real_time(two_link_recording):
@@ -157,8 +165,10 @@ def test_faulty_link_turns_red_at_onset(two_link_recording):
     times, values = track(colour[f"{ROBOT}/link2_0/scaled/<object>"], ".material.color")
     values = np.array(values)
     before, after = values[times < 1.0], values[times >= 1.0]
-    np.testing.assert_allclose(before, [[0.6, 0.6, 0.65]] * len(before), atol=1e-6)  # URDF grey
-    np.testing.assert_allclose(after, [FAULT_COLOR] * len(after))
+    np.testing.assert_allclose(
+        before, [[0.6, 0.6, 0.65]] * len(before), rtol=0, atol=F32
+    )  # URDF grey
+    np.testing.assert_allclose(after, [FAULT_COLOR] * len(after), rtol=0, atol=F32)
     assert times[times >= 1.0][0] == pytest.approx(1.0)
     assert times[times < 1.0].max() > 1.0 - 1.0 / 30  # a step, within one display frame
     # The marker sphere on joint2 appears at the onset, and is hidden at the start.
@@ -307,10 +317,52 @@ def test_recording_of_a_simulated_run(tmp_path):
     clips = animation_clips(html_commands(path))
     times, positions = track(clips[f"{ROBOT}/link2_1"], ".position")
     nearest = [int(np.argmin(np.abs(res.t - t))) for t in times]
-    np.testing.assert_allclose(np.array(positions), tip_position(res.q[nearest]), atol=1e-9)
+    np.testing.assert_allclose(np.array(positions), tip_position(res.q[nearest]), rtol=0, atol=F32)
     times, values = track(clips[f"{ROBOT}/link1_0/scaled/<object>"], ".material.color")
     assert np.allclose(values[-1], FAULT_COLOR) and times[
         np.argmax(np.all(np.isclose(values, FAULT_COLOR), axis=1))
     ] == pytest.approx(0.1)
     size = path.stat().st_size
     print(f"two_link 0.3 s recording: {size} bytes")
+
+
+# ---------------------------------------------------------------------------- ghosts, static parts
+def test_base_is_placed_once_not_animated(two_link_recording):
+    _, _, commands = two_link_recording
+    clips = animation_clips(commands)
+    assert f"{ROBOT}/base_link_0" not in clips
+    (base,) = [
+        c for c in commands if c["type"] == "set_transform" and c["path"] == f"{ROBOT}/base_link_0"
+    ]
+    # URDF: base cylinder at the origin, rpy = (pi/2, 0, 0).
+    matrix = np.array(base["matrix"]).reshape(4, 4).T
+    np.testing.assert_allclose(matrix[:3, 3], 0.0, atol=F32)
+    np.testing.assert_allclose(matrix[:3, :3], [[1, 0, 0], [0, 0, -1], [0, 1, 0]], atol=F32)
+
+
+def test_heavy_meshes_get_a_stick_figure_ghost(tmp_path, kinova):
+    """kinova's lightest meshes are 7 MB of .dae: the ghost is cylinders between joints."""
+    import pinocchio as pin
+
+    res = synthetic_result("kinova", nv=kinova.nv, duration=0.3, faults=[])
+    res.q = np.array([kinova.configuration(a) for a in res.q])  # continuous joints: nq = 9
+    scene = RunScene(res, kinova, geometry="auto")
+    assert scene.ghost_kind == "skeleton"
+    path = record_html(res, tmp_path / "kinova.html", robot=kinova, geometry="auto")
+    commands = html_commands(path)
+    ghost_types = {
+        c["object"]["geometries"][0]["type"]
+        for c in commands
+        if c["type"] == "set_object" and c["path"].startswith(GHOST)
+    }
+    assert ghost_types == {"CylinderGeometry", "SphereGeometry"}
+    # Each ghost joint sphere sits on that joint's origin at the reference posture.
+    clips = animation_clips(commands)
+    data = kinova.model.createData()
+    for j in range(1, kinova.model.njoints):
+        times, positions = track(clips[f"{GHOST}/joint{j}"], ".position")
+        for t, p in zip(times[::4], positions[::4], strict=True):
+            k = int(np.argmin(np.abs(res.t - t)))
+            pin.forwardKinematics(kinova.model, data, kinova.configuration(res.q_ref[k]))
+            np.testing.assert_allclose(p, data.oMi[j].translation, rtol=0, atol=F32)
+    print(f"kinova 0.3 s recording: {path.stat().st_size} bytes")

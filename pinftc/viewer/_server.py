@@ -30,7 +30,7 @@ __all__ = ["LOOPBACK", "LoopbackApplication", "LoopbackBridge", "main"]
 class LoopbackApplication(tornado.web.Application):
     """A tornado application whose ``listen`` always binds the loopback interface."""
 
-    def listen(self, port: int, address: str | None = None, **kwargs: Any) -> Any:  # type: ignore[override]
+    def listen(self, port: int, address: str | None = None, **kwargs: Any) -> Any:
         """Listen on 127.0.0.1:``port`` whatever address is asked for."""
         return super().listen(port, address=LOOPBACK, **kwargs)
 

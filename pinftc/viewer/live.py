@@ -23,6 +23,7 @@ import time
 from collections.abc import Callable, Iterable
 from pathlib import Path
 from types import TracebackType
+from typing import IO, Any
 
 from pinftc.errors import OutputError, ParameterError, PinftcError
 from pinftc.result import Result
@@ -160,8 +161,8 @@ class LiveViewer:
         self.process: subprocess.Popen[bytes] | None = None
         self.url = ""
         self.zmq_url = ""
-        self._stderr: io.BufferedRandom | None = None
-        self._vis: object | None = None
+        self._stderr: IO[bytes] | None = None
+        self._vis: Any = None
 
     # ------------------------------------------------------------------ lifecycle
     def start(self) -> str:
@@ -173,7 +174,7 @@ class LiveViewer:
         """
         if self.process is not None:
             return self.url
-        self._stderr = tempfile.TemporaryFile()  # type: ignore[assignment]  # noqa: SIM115 (closed in close())
+        self._stderr = tempfile.TemporaryFile()  # noqa: SIM115 (closed in close())
         cmd = [
             sys.executable,
             "-u",
@@ -256,8 +257,8 @@ class LiveViewer:
             self._vis = meshcat.Visualizer(zmq_url=self.zmq_url)
 
     @property
-    def visualizer(self):  # type: ignore[no-untyped-def]  # meshcat.Visualizer (lazy import)
-        """The connected ``meshcat.Visualizer`` (after :meth:`start`)."""
+    def visualizer(self) -> Any:
+        """The connected ``meshcat.Visualizer`` (after :meth:`start`; imported lazily)."""
         if self._vis is None:
             raise ViewerServerError("the viewer is not started; call start() first")
         return self._vis
@@ -272,7 +273,7 @@ class LiveViewer:
         vis, self._vis = self._vis, None
         if vis is not None:
             with contextlib.suppress(Exception):
-                vis.window.zmq_socket.close(linger=0)  # type: ignore[attr-defined]
+                vis.window.zmq_socket.close(linger=0)
         proc = self.process
         if proc is not None and proc.poll() is None:
             proc.terminate()

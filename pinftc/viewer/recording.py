@@ -48,7 +48,8 @@ class SceneRecorder:
         kind = data["type"]
         if kind not in ("set_transform", "set_object", "set_property", "set_animation", "delete"):
             raise OutputError(f"a recording cannot execute meshcat command {kind!r}")
-        packed = umsgpack.packb(data)
+        # Single-precision floats (what three.js keeps anyway) halve the keyframe data.
+        packed = umsgpack.packb(data, force_float_precision="single")
         path = [p for p in data["path"].split("/") if p]
         self.commands += 1
         if kind == "set_transform":

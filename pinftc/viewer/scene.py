@@ -47,6 +47,7 @@ __all__ = [
     "FAULT_COLOR",
     "GEOMETRY_CHOICES",
     "GHOST_COLOR",
+    "GHOST_MESH_LIMIT",
     "MARKER_COLOR",
     "ROOT",
     "FrameSchedule",
@@ -65,6 +66,10 @@ GEOMETRY_CHOICES = ("auto", "collision", "visual")
 AUTO_VISUAL_LIMIT = 4_000_000
 """``geometry="auto"`` shows visual meshes up to this many bytes of mesh files [bytes],
 collision meshes above (panda's visual .dae files are 10.6 MB, its collision .stl 0.12 MB)."""
+
+GHOST_MESH_LIMIT = 1_500_000
+"""The ghost uses the lightest mesh set up to this many bytes [bytes], else a stick figure
+(kinova: 7 MB of collision .dae, drawn as cylinders between its joints instead)."""
 
 FAULT_COLOR = (0.9, 0.1, 0.1)
 """RGB [0, 1] of a faulty joint's link from its fault onset on."""
@@ -211,10 +216,6 @@ def _mesh_bytes(geom: pin.GeometryModel) -> int:
     return total
 
 
-def _has_coal_shape(obj: pin.GeometryObject, *names: str) -> bool:
-    return type(obj.geometry).__name__ in names
-
-
 class _Cylinder(mg.Cylinder):
     """A three.js cylinder (axis y) turned to coal's convention (axis z)."""
 
@@ -227,6 +228,17 @@ class _Cylinder(mg.Cylinder):
         return rot.T
 
 
+class _MeshFile(mg.MeshGeometry):
+    """A mesh file as geometry, under the type name meshcat's viewer expects.
+
+    meshcat 0.3.2's Python side still emits the deprecated ``_meshfile`` (a console warning).
+    """
+
+    def lower(self, object_data: Any) -> dict[str, Any]:
+        """Three.js JSON of the geometry."""
+        return {**super().lower(object_data), "type": "_meshfile_geometry"}
+
+
 def _meshcat_geometry(obj: pin.GeometryObject) -> Any | None:
     """The meshcat geometry of a Pinocchio geometry object, or None if unsupported."""
     geom = obj.geometry
@@ -235,10 +247,12 @@ def _meshcat_geometry(obj: pin.GeometryObject) -> Any | None:
     suffix = Path(path).suffix.lower() if path else ""
     if suffix in (".dae", ".stl", ".obj") and os.path.isfile(path):
         if suffix == ".stl":
-            return mg.StlMeshGeometry.from_file(path)
-        if suffix == ".dae":
-            return mg.DaeMeshGeometry.from_file(path)
-        return mg.ObjMeshGeometry.from_file(path)
+            mesh = mg.StlMeshGeometry.from_file(path)
+        elif suffix == ".dae":
+            mesh = mg.DaeMeshGeometry.from_file(path)
+        else:
+            mesh = mg.ObjMeshGeometry.from_file(path)
+        return _MeshFile(mesh.contents, mesh.mesh_format)
     if kind == "Cylinder":
         return _Cylinder(2.0 * float(geom.halfLength), float(geom.radius))
     if kind == "Sphere":
@@ -310,16 +324,19 @@ class RunScene:
         collision = self.robot.load_geometry("collision")
         self.geometry_kind = self._choose(geometry, visual, collision)
         main = visual if self.geometry_kind == "visual" else collision
-        # The ghost is translucent: the lightest available meshes are enough.
-        ghost_kind = (
-            "collision"
-            if collision.ngeoms and _mesh_bytes(visual) > AUTO_VISUAL_LIMIT
-            else (self.geometry_kind)
-        )
-        ghost = main if ghost_kind == self.geometry_kind else collision
-        self.ghost_kind = ghost_kind
         self._model = self.robot.model
         self._data = self._model.createData()
+        # The ghost is translucent: the lightest meshes do, or a stick figure when even
+        # those would make the file heavy.
+        candidates = [
+            (_mesh_bytes(g), kind, g)
+            for kind, g in (("visual", visual), ("collision", collision))
+            if g.ngeoms
+        ]
+        size, ghost_kind, ghost = min(candidates, key=lambda c: (c[0], c[1] != self.geometry_kind))
+        if size > GHOST_MESH_LIMIT:
+            ghost_kind, ghost = "skeleton", self._skeleton()
+        self.ghost_kind = ghost_kind
         self._geom = {"robot": main, "reference": ghost}
         self._geom_data = {k: pin.GeometryData(g) for k, g in self._geom.items()}
         self._objects: dict[str, dict[str, Any]] = {}
@@ -330,6 +347,8 @@ class RunScene:
             raise ModelError(
                 f"robot {self.robot.name!r} has no {self.geometry_kind} geometry meshcat can show"
             )
+        # Parts fixed to the base get one transform, not a keyframe per frame.
+        self._static = {p.node for parts in self.parts.values() for p in parts if p.joint < 0}
         self.faulty_joints = [int(i) for i in np.flatnonzero(np.isfinite(self.onsets))]
         self.marker_radius = 0.12 * self._reach()
         self._q_ref = np.array(
@@ -385,6 +404,40 @@ class RunScene:
         self._objects.update(objects)
         return parts
 
+    def _skeleton(self) -> pin.GeometryModel:
+        """The arm's kinematic skeleton as geometry, rigid in each link.
+
+        Cylinders join successive joint origins (and the last one to the farthest frame of
+        the last link); a sphere sits on every joint.
+        """
+        import coal
+
+        model = self._model
+        radius = 0.02 * self._reach()
+        geom = pin.GeometryModel()
+
+        def add(name: str, joint: int, shape: Any, placement: pin.SE3) -> None:
+            obj = pin.GeometryObject(name, joint, placement, shape)
+            obj.meshColor = np.array([*GHOST_COLOR, GHOST_OPACITY])
+            geom.addGeometryObject(obj)
+
+        def segment(name: str, joint: int, tip: np.ndarray) -> None:
+            length = float(np.linalg.norm(tip))
+            if length < 1e-6:
+                return
+            rot = pin.Quaternion.FromTwoVectors(np.array([0.0, 0.0, 1.0]), tip / length)
+            add(name, joint, coal.Cylinder(radius, length), pin.SE3(rot.matrix(), tip / 2))
+
+        for j in range(1, model.njoints):
+            add(f"joint{j}", j, coal.Sphere(1.6 * radius), pin.SE3.Identity())
+            if j > 1:  # the segment from the base to joint 1 never moves
+                segment(f"link{j - 1}", j - 1, np.array(model.jointPlacements[j].translation))
+        last = model.njoints - 1
+        tips = [np.array(f.placement.translation) for f in model.frames if f.parentJoint == last]
+        if tips:
+            segment(f"link{last}", last, max(tips, key=lambda p: float(np.linalg.norm(p))))
+        return geom
+
     def _reach(self) -> float:
         pin.forwardKinematics(self._model, self._data, pin.neutral(self._model))
         pts = [np.array(self._data.oMi[j].translation) for j in range(self._model.njoints)]
@@ -406,8 +459,12 @@ class RunScene:
 
     def frame_poses(self, k: int) -> dict[str, np.ndarray]:
         """Every animated node's placement at display frame ``k``."""
-        poses = self.placements("robot", self._q[k])
-        poses.update(self.placements("reference", self._q_ref[k]))
+        poses = {
+            node: pose
+            for key, q in (("robot", self._q[k]), ("reference", self._q_ref[k]))
+            for node, pose in self.placements(key, q).items()
+            if node not in self._static
+        }
         joints = self.joint_placements(self._q[k])
         for j in self.faulty_joints:
             poses[self._marker_node(j)] = joints[j]
@@ -435,7 +492,7 @@ class RunScene:
         view = vecs[:, 0]
         if view @ np.array([0.3, -1.0, 0.2]) < 0:
             view = -view
-        view = view + np.array([0.0, 0.0, 0.25])
+        view[2] = max(float(view[2]), 0.0) + 0.35  # from slightly above, never from below
         view /= np.linalg.norm(view)
         return centre, view * 1.9 * radius
 
@@ -463,6 +520,9 @@ class RunScene:
                 mg.Sphere(self.marker_radius),
                 mg.MeshPhongMaterial(color=_hex(MARKER_COLOR), opacity=0.6, transparent=True),
             )
+        static = self.placements("robot", self._q[0]) | self.placements("reference", self._q[0])
+        for node in sorted(self._static):
+            vis[node].set_transform(static[node])
         # A light, nearly uniform background (meshcat's default is a blue gradient).
         vis["/Background"].set_property("top_color", list(BACKGROUND_TOP))
         vis["/Background"].set_property("bottom_color", list(BACKGROUND_BOTTOM))
