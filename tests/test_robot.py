@@ -258,3 +258,20 @@ def test_locked_joint_named_like_a_link_loads_with_geometry():
     geom = robot.load_geometry("visual")
     assert geom.ngeoms > 0
     assert all(Path(obj.meshPath).is_file() for obj in geom.geometryObjects if obj.meshPath)
+
+
+def test_parser_noise_is_captured_not_printed():
+    """urdfdom prints its reason on C-level stderr: pinftc moves it into the exception."""
+    import subprocess
+    import sys
+
+    code = (
+        "import pinftc, sys\n"
+        "try:\n"
+        f"    pinftc.load_robot({str(DATA / 'no_limits.urdf')!r})\n"
+        "except pinftc.URDFParseError as exc:\n"
+        "    print(exc.reason)\n"
+    )
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert "does not specify limits" in proc.stdout
+    assert "does not specify limits" not in proc.stderr
