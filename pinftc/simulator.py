@@ -135,15 +135,16 @@ class _ClosedLoop:
         friction = scenario.friction
         self.friction = None if friction is None or friction.is_zero else friction
         self.limits = scenario.torque_limits()
-        # Compiled forms of the reference and of the plant's inputs, where they exist: the
-        # generic path calls one kernel instead of the objects' many small NumPy calls.
-        enabled = _kernels.NUMBA_ENABLED
-        self.compiled_reference = _lower_reference(self.reference, self.nv) if enabled else None
-        self.compiled_plant = _lower_plant(self) if enabled else None
+        # Kernel parameters of the reference and of the plant's inputs, where they exist;
+        # with numba on, the generic path calls one kernel instead of the objects' many
+        # small NumPy calls (without numba the kernels would be slow Python loops).
+        self.compiled_reference = _lower_reference(self.reference, self.nv)
+        self.compiled_plant = _lower_plant(self)
+        self.use_kernels = _kernels.NUMBA_ENABLED
 
     def errors(self, t: float, q: Array, v: Array) -> tuple[Array, Array, Array, Array, Array]:
         """(q_d, q̇_d, q̈_d, e1, e2) at time t (S4)."""
-        if self.compiled_reference is not None:
+        if self.use_kernels and self.compiled_reference is not None:
             out = np.empty((3, self.nv))
             _kernels.reference_values(t, *self.compiled_reference, out)
             qd, vd, ad = out
@@ -163,7 +164,7 @@ class _ClosedLoop:
 
     def forward_dynamics(self, t: float, q: Array, v: Array, tau: Array) -> tuple[Array, Array]:
         """(q̈, τ_a): q̈ = ABA(q, q̇, τ_a + τ_d − F(q̇)) with τ_a from the faults (S1, S2)."""
-        if self.compiled_plant is not None:
+        if self.use_kernels and self.compiled_plant is not None:
             out = np.empty((2, self.nv))
             _kernels.plant_torques(t, tau, v, *self.compiled_plant, out)
             tau_a, total = out
@@ -234,7 +235,11 @@ def simulate(
     nq, nv, nz = scenario.robot.nq, scenario.robot.nv, ctrl.n_states
     q = scenario.robot.configuration(scenario.q0)
     y = np.concatenate((scenario.v0, ctrl.initial_state()))
-    compiled = None if isinstance(scenario.mode, SampledMode) else _StageKernels.lower(loop)
+    compiled = (
+        _StageKernels.lower(loop)
+        if _kernels.NUMBA_ENABLED and not isinstance(scenario.mode, SampledMode)
+        else None
+    )
     if compiled is not None:
         count, failure, fields = _run_compiled(compiled, loop, tableau, h, n_steps, q, y, progress)
     else:
