@@ -17,10 +17,16 @@ pinftc derives them from the arm itself:
   clipped to [``omega_min``, ``omega_max``]: a ``e_design`` tracking error must not ask for
   more than the fraction ``f`` of what is available. Then on σ = 0 (S7) the position error
   decays at rate α + βk = ω (near e1 = 0, where φ'(0) = k by S6), and σ itself at rate
-  c1 = ω (S9), like a critically damped PD with K_p = ω², K_d = 2ω. The switching floor ε
-  (S11) is sized to the rate at which a 30 % loss of the gravity-holding torque can build
-  up, ``ε_i = max(1, 0.3 · |M̂⁻¹Ĝ|_i)`` [rad/s³] (ι = 1 s⁻¹), and ρ̂ (S12) adapts on top.
+  c1 = ω (S9), like a critically damped PD with K_p = ω², K_d = 2ω. u_sw (S11) must
+  follow the acceleration a fault takes away, which changes at most at ε + ρ̂; so ε is
+  sized to how fast a 30 % loss of effectiveness on *any* set of joints can build up along
+  the reference (:func:`acceleration_demand`, fault rate ι = 1 s⁻¹):
+  ``ε_i = max(1, 0.3 (ι max_t D_i + max_t Ḋ_i))`` [rad/s³], and ρ̂ (S12) adapts on top.
   A small leakage (SPEC section 9, item 4) keeps ρ̂ from drifting up on chattering.
+
+Measured with these defaults (10 s, fault at 5 s, BS3, h = 1 ms, URDF torque limits): the
+largest post-fault |e1| is 1.3e-5 rad on panda (worst of all-joint and the 7 single-joint
+faults), 5e-7 rad on ur5, 1.6e-4 rad on kinova; no torque reaches its limit.
 
 :func:`default_scenario` puts these together with a nominal model 5 % lighter than the
 plant and a 30 % loss-of-effectiveness fault.
