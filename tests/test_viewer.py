@@ -18,7 +18,7 @@ import umsgpack
 from _viewer_support import animation_clips, html_commands, synthetic_result, track
 
 from pinftc import paper_scenario, simulate
-from pinftc.errors import ModelError, OutputError, ParameterError, UnknownJointError
+from pinftc.errors import ModelError, OutputError, ParameterError, PinftcWarning, UnknownJointError
 from pinftc.viewer import SceneRecorder, frame_schedule, record_html
 from pinftc.viewer.recording import MESHCAT_JS
 from pinftc.viewer.scene import FAULT_COLOR, RunScene, fault_onsets
@@ -366,3 +366,17 @@ def test_heavy_meshes_get_a_stick_figure_ghost(tmp_path, kinova):
             pin.forwardKinematics(kinova.model, data, kinova.configuration(res.q_ref[k]))
             np.testing.assert_allclose(p, data.oMi[j].translation, rtol=0, atol=F32)
     print(f"kinova 0.3 s recording: {path.stat().st_size} bytes")
+
+
+def test_diverged_run_is_shown_up_to_its_last_finite_sample(tmp_path):
+    res = synthetic_result(duration=1.0, faults=[])
+    res.q[700:] = np.nan  # t >= 0.7 s
+    res.status = "diverged"
+    with pytest.warns(PinftcWarning, match="t = 0.7 s"):
+        commands = html_commands(record_html(res, tmp_path / "diverged.html"))
+    times, positions = track(animation_clips(commands)[f"{ROBOT}/link2_1"], ".position")
+    assert times[-1] == pytest.approx(0.699, abs=1.0 / 30)
+    assert np.all(np.isfinite(positions))
+    res.q[:] = np.nan
+    with pytest.raises(ParameterError, match="non-finite first sample"):
+        record_html(res, tmp_path / "nan.html")

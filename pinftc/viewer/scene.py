@@ -317,8 +317,8 @@ class RunScene:
             raise ParameterError("geometry", geometry, f"one of {', '.join(GEOMETRY_CHOICES)}")
         self.result = result
         self.robot = robot if robot is not None else robot_for(result)
-        self._check_arrays()
-        self.schedule = frame_schedule(result.t, fps)
+        shown = self._check_arrays()
+        self.schedule = frame_schedule(np.asarray(result.t)[:shown], fps)
         self.onsets = fault_onsets(result, self.robot)
         visual = self.robot.load_geometry("visual")
         collision = self.robot.load_geometry("collision")
@@ -357,7 +357,8 @@ class RunScene:
         self._q = np.asarray(result.q, dtype=float)[self.schedule.indices]
 
     # ------------------------------------------------------------------ construction
-    def _check_arrays(self) -> None:
+    def _check_arrays(self) -> int:
+        """Validate shapes; the number of leading samples with finite positions."""
         q = np.asarray(self.result.q)
         q_ref = np.asarray(self.result.q_ref)
         n = len(self.result.t)
@@ -365,8 +366,18 @@ class RunScene:
             raise ParameterError("result.q", q.shape, f"shape ({n}, {self.robot.nq})")
         if q_ref.shape != (n, self.robot.nv):
             raise ParameterError("result.q_ref", q_ref.shape, f"shape ({n}, {self.robot.nv})")
-        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(q_ref))):
-            raise ParameterError("result.q", "non-finite values", "finite joint positions")
+        finite = np.all(np.isfinite(q), axis=1) & np.all(np.isfinite(q_ref), axis=1)
+        shown = int(np.argmin(finite)) if not np.all(finite) else n
+        if shown == 0:
+            raise ParameterError("result.q", "non-finite first sample", "finite joint positions")
+        if shown < n:  # a diverged run: show it up to its last finite sample
+            warnings.warn(
+                f"run has non-finite positions from t = {self.result.t[shown]:g} s; "
+                f"showing it up to t = {self.result.t[shown - 1]:g} s",
+                PinftcWarning,
+                stacklevel=4,
+            )
+        return shown
 
     def _choose(
         self, geometry: str, visual: pin.GeometryModel, collision: pin.GeometryModel
