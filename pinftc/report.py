@@ -302,7 +302,7 @@ def _sigma_reading(result: Result, t_end: float) -> list[str]:
 
 
 def _reading(summary: ReproduceSummary) -> list[str]:
-    from pinftc.reproduce import PAPER_TABLE2, TABLE2_METRICS
+    from pinftc.reproduce import PAPER_TABLE2, TABLE2_METRICS, TUNED_KEY
 
     exp = "paper" if "paper" in summary.experiments else summary.experiments[0]
     metrics = summary.metrics[exp]
@@ -382,13 +382,18 @@ def _reading(summary: ReproduceSummary) -> list[str]:
             f"t = {_fmt(_peak_time(result, j))} s"
             for j in range(result.tau.shape[1])
         ]
+        early = all(_peak_time(result, j) < 0.5 for j in range(result.tau.shape[1]))
         lines += [
-            "* **Peak torques come from the initial transient.** AFTSMC peaks: "
+            (
+                "* **Peak torques come from the initial transient.** "
+                if early
+                else "* **Peak torques.** "
+            )
+            + "AFTSMC peaks: "
             + "; ".join(peaks)
             + ". The initial error is large (e1(0) = q(0) − q_d(0) = [0.5, −0.5] rad, "
-            "e2(0) = −q̇_d(0) = [−2, 0] rad/s) and the law reacts at once; whether the "
-            "paper's peaks include t = 0, or come from a smoothed or clipped signal, is not "
-            "said.",
+            "e2(0) = −q̇_d(0) = [−2, 0] rad/s); whether the paper's peaks include t = 0, "
+            "or come from a smoothed or clipped signal, is not said.",
         ]
         if "post_fault_steady_state_error_e1" in m and math.isfinite(
             m["post_fault_steady_state_error_e1"]
@@ -402,6 +407,17 @@ def _reading(summary: ReproduceSummary) -> list[str]:
                 )
                 + "."
             )
+    if TUNED_KEY in metrics:
+        shown = ("convergence_time_e1", "steady_state_error_e1", "peak_u1")
+        lines.append(
+            "* **What the method can do** (AFTSMC with the tuned gains, same law): "
+            + "; ".join(
+                f"{_METRIC_TITLES[m]} "
+                + ", ".join(f"`{k}` {_fmt(metrics[k].get(m, math.nan))}" for k in metrics)
+                for m in shown
+            )
+            + "."
+        )
     if "chattering_index" in next(iter(metrics.values())):
         lines.append(
             "* **Chattering** (total variation of τ per second): "
