@@ -246,7 +246,7 @@ def yardstick_agreement(scenario: pinftc.Scenario) -> float:
 
 
 _LATENCY_PROBE = """
-import json, time
+import dataclasses, json, time
 t0 = time.perf_counter()
 import pinftc
 t1 = time.perf_counter()
@@ -256,7 +256,11 @@ pinftc.simulate(scenario, "aftsmc")
 t3 = time.perf_counter()
 pinftc.simulate(scenario, "aftsmc")
 t4 = time.perf_counter()
-print(json.dumps({"import": t1 - t0, "first": t3 - t2, "second": t4 - t3}))
+ref = scenario.reference
+generic = dataclasses.replace(scenario, reference=pinftc.CallableReference(ref.__call__, ref.n))
+pinftc.simulate(generic, "aftsmc")
+t5 = time.perf_counter()
+print(json.dumps({"import": t1 - t0, "first": t3 - t2, "second": t4 - t3, "generic": t5 - t4}))
 """
 
 
@@ -275,6 +279,7 @@ def first_call_latency() -> dict[str, float]:
             ).stdout
             probe = json.loads(text.strip().splitlines()[-1])
             out[f"{label}_first"] = probe["first"]
+            out[f"{label}_generic"] = probe["generic"]
             out[f"{label}_import"] = probe["import"]
             out["second"] = probe["second"]
     return out
@@ -348,8 +353,9 @@ def main(argv: list[str] | None = None) -> int:
     print(
         f"numba first call (fresh interpreter, paper scenario 0.01 s): empty cache "
         f"{latency['cold_first']:.2f} s (compiling), warm cache {latency['warm_first']:.2f} s; "
-        f"second call {latency['second'] * 1e3:.1f} ms; import pinftc "
-        f"{latency['warm_import']:.2f} s"
+        f"second call {latency['second'] * 1e3:.1f} ms; then a first generic-path run "
+        f"{latency['cold_generic']:.2f} s / {latency['warm_generic']:.2f} s (empty / warm "
+        f"cache: the Controller-API kernels); import pinftc {latency['warm_import']:.2f} s"
     )
     return 0
 
