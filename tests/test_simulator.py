@@ -523,3 +523,65 @@ def test_sampled_mode_fault_acts_on_the_held_torque():
     np.testing.assert_allclose(r.tau_applied, (1 - 0.4 * omega)[:, None] * r.tau, rtol=1e-12)
     held = np.arange(len(r) - 1) % 4 != 3  # 4 steps per period: τ changes only at instants
     np.testing.assert_array_equal(r.tau[1:][held], r.tau[:-1][held])
+
+
+class ZeroTorque(Controller):
+    """τ = 0: the plant alone."""
+
+    name = "zero"
+    label = "zero torque"
+
+    def torque(self, t, q, v, e1, e2, a_d, z):
+        return np.zeros(self.n), None
+
+
+def _energy(robot, q, v):
+    model = robot.model
+    data = model.createData()
+    kinetic = pin.computeKineticEnergy(model, data, q, v)
+    return kinetic + pin.computePotentialEnergy(model, data, q)
+
+
+def test_free_two_link_conserves_the_closed_form_energy(two_link):
+    """τ = 0, no friction: E = ½ q̇ᵀM q̇ + g(m1 r1 sin q1 + m2 (r1 sin q1 + r2 sin(q1+q2)))."""
+    from test_two_link_dynamics import closed_form
+
+    scenario = dataclasses.replace(
+        pinftc.paper_scenario(duration=2.0), faults=(), disturbance=pinftc.NoDisturbance()
+    )
+    scenario = dataclasses.replace(scenario, integrator="rk4", step=1e-3, v0=np.array([1.0, -2.0]))
+    r = pinftc.simulate(scenario, ZeroTorque(scenario.nominal, _Gains()))
+    energy = []
+    for q, v in zip(r.q, r.v, strict=True):
+        mass, _, _ = closed_form(q, v, 10.0, 1.0)
+        height = 10.0 * np.sin(q[0]) + 1.0 * (np.sin(q[0]) + np.sin(q[0] + q[1]))
+        energy.append(0.5 * v @ mass @ v + 9.8 * height)
+    energy = np.array(energy)
+    assert np.ptp(r.q[:, 1]) > 1.0  # it really swings
+    assert np.abs(energy - energy[0]).max() < 1e-8 * np.abs(energy).max()  # measured 6e-10
+
+
+def test_free_kinova_conserves_energy_and_friction_dissipates_it(kinova):
+    """nq != nv: the plant integration on the manifold (pinocchio.integrate) conserves E."""
+    n = kinova.nv
+    ref = pinftc.SinusoidalReference(amplitude=np.zeros(n), frequency=np.ones(n))
+    base = pinftc.Scenario(
+        robot=kinova,
+        nominal=kinova,
+        reference=ref,
+        q0=np.array([0.3, 2.5, 1.5, -2.8, 1.0, 0.4]),
+        v0=np.array([1.0, -0.5, 0.8, 2.0, -1.0, 3.0]),
+        duration=0.5,
+        step=5e-4,
+        integrator="rk4",
+    )
+    free = pinftc.simulate(base, ZeroTorque(kinova, _Gains()))
+    energy = np.array([_energy(kinova, q, v) for q, v in zip(free.q, free.v, strict=True)])
+    assert np.abs(energy - energy[0]).max() < 1e-7 * (1 + abs(energy[0]))  # measured 6e-7
+    damped = dataclasses.replace(
+        base, friction=pinftc.Friction(viscous=np.full(n, 0.05), coulomb=np.zeros(n))
+    )
+    r = pinftc.simulate(damped, ZeroTorque(kinova, _Gains()))
+    energy = np.array([_energy(kinova, q, v) for q, v in zip(r.q, r.v, strict=True)])
+    assert np.all(np.diff(energy) < 1e-9)
+    assert energy[-1] < energy[0] - 1e-3
