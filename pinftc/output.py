@@ -66,6 +66,7 @@ def staged_output(target: str | os.PathLike[str], *, force: bool = False) -> Ite
     try:
         target.parent.mkdir(parents=True, exist_ok=True)
         staging = Path(tempfile.mkdtemp(prefix=f".{target.name}.partial-", dir=target.parent))
+        staging.chmod(0o777 & ~_umask())  # mkdtemp makes it private; give it a normal folder's mode
     except OSError as exc:
         raise OutputError(f"cannot create output folder {target}: {exc.strerror or exc}") from None
     try:
@@ -84,6 +85,12 @@ def staged_output(target: str | os.PathLike[str], *, force: bool = False) -> Ite
     except OSError as exc:
         shutil.rmtree(staging, ignore_errors=True)
         raise OutputError(f"cannot move results into {target}: {exc.strerror or exc}") from None
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
 
 
 def package_versions() -> dict[str, str]:
