@@ -380,3 +380,18 @@ def test_diverged_run_is_shown_up_to_its_last_finite_sample(tmp_path):
     res.q[:] = np.nan
     with pytest.raises(ParameterError, match="non-finite first sample"):
         record_html(res, tmp_path / "nan.html")
+
+
+def test_same_run_gives_a_byte_identical_recording(tmp_path):
+    res = synthetic_result(duration=0.3, faults=[{"joints": ["joint2"], "onset": 0.1}])
+    first = record_html(res, tmp_path / "a.html").read_bytes()
+    second = record_html(res, tmp_path / "b.html").read_bytes()
+    assert first == second
+    commands = html_commands(tmp_path / "a.html")
+    ids = [c["object"]["object"]["uuid"] for c in commands if c["type"] == "set_object"]
+    assert len(ids) == len(set(ids)), "object ids must stay unique"
+    for c in commands:  # every reference resolves inside its own command
+        if c["type"] == "set_object":
+            obj = c["object"]
+            assert obj["object"]["geometry"] == obj["geometries"][0]["uuid"]
+            assert obj["object"]["material"] == obj["materials"][0]["uuid"]

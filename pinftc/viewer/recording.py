@@ -13,6 +13,7 @@ from __future__ import annotations
 import base64
 import json
 import os
+import uuid
 from pathlib import Path
 from typing import Any
 
@@ -41,6 +42,31 @@ class SceneRecorder:
     def __init__(self) -> None:
         self.tree = SceneTree()
         self.commands = 0
+        self._ids: dict[str, str] = {}
+
+    def _collect_ids(self, data: Any) -> None:
+        if isinstance(data, dict):
+            if isinstance(data.get("uuid"), str) and data["uuid"] not in self._ids:
+                self._ids[data["uuid"]] = str(uuid.UUID(int=len(self._ids) + 1))
+            for v in data.values():
+                self._collect_ids(v)
+        elif isinstance(data, list):
+            for v in data:
+                self._collect_ids(v)
+
+    def _stable_ids(self, data: Any) -> Any:
+        """Replace meshcat's time-based uuids by ids numbered in command order.
+
+        three.js only needs them unique within the page; numbering them makes a recording
+        of the same run byte-identical.
+        """
+        if isinstance(data, dict):
+            return {k: self._stable_ids(v) for k, v in data.items()}
+        if isinstance(data, list):
+            return [self._stable_ids(v) for v in data]
+        if isinstance(data, str):
+            return self._ids.get(data, data)
+        return data
 
     def send(self, command: Any) -> None:
         """Record one meshcat command (SetObject, SetTransform, SetProperty, ...)."""
@@ -48,6 +74,9 @@ class SceneRecorder:
         kind = data["type"]
         if kind not in ("set_transform", "set_object", "set_property", "set_animation", "delete"):
             raise OutputError(f"a recording cannot execute meshcat command {kind!r}")
+        if kind == "set_object":
+            self._collect_ids(data)
+            data = self._stable_ids(data)
         # Single-precision floats (what three.js keeps anyway) halve the keyframe data.
         packed = umsgpack.packb(data, force_float_precision="single")
         path = [p for p in data["path"].split("/") if p]
