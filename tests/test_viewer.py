@@ -395,3 +395,31 @@ def test_same_run_gives_a_byte_identical_recording(tmp_path):
             obj = c["object"]
             assert obj["object"]["geometry"] == obj["geometries"][0]["uuid"]
             assert obj["object"]["material"] == obj["materials"][0]["uuid"]
+
+
+def test_urdf_without_geometry_is_drawn_as_its_skeleton(tmp_path):
+    """The two-link URDF stripped of its <visual>s: joints as spheres, links as cylinders."""
+    from pinftc import load_robot
+
+    text = load_robot("two_link").urdf_path.read_text()
+    bare = re.sub(r"<visual>.*?</visual>", "", text, flags=re.S)
+    urdf = tmp_path / "bare" / "urdf" / "bare.urdf"
+    urdf.parent.mkdir(parents=True)
+    urdf.write_text(bare)
+    robot = load_robot(urdf)
+    res = synthetic_result(duration=0.5, faults=[{"joints": ["joint1"], "onset": 0.2}])
+    with pytest.raises(ModelError, match="no visual geometry"):
+        record_html(res, tmp_path / "x.html", robot=robot, geometry="visual")
+    commands = html_commands(record_html(res, tmp_path / "bare.html", robot=robot, geometry="auto"))
+    clips = animation_clips(commands)
+    # Skeleton of the arm: a sphere on joint 2 (the elbow), a 1 m cylinder joint2 -> tip.
+    times, elbow = track(clips[f"{ROBOT}/joint2"], ".position")
+    nearest = [int(np.argmin(np.abs(res.t - t))) for t in times]
+    np.testing.assert_allclose(elbow, elbow_position(res.q[nearest]), rtol=0, atol=F32)
+    times, mid = track(clips[f"{ROBOT}/link2"], ".position")
+    expected = 0.5 * (elbow_position(res.q[nearest]) + tip_position(res.q[nearest]))
+    np.testing.assert_allclose(mid, expected, rtol=0, atol=F32)
+    (cyl,) = [
+        c for c in commands if c["type"] == "set_object" and c["path"] == f"{ROBOT}/link2/scaled"
+    ]
+    assert cyl["object"]["geometries"][0]["height"] == pytest.approx(1.0)

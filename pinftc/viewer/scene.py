@@ -49,6 +49,7 @@ __all__ = [
     "GHOST_COLOR",
     "GHOST_MESH_LIMIT",
     "MARKER_COLOR",
+    "ROBOT_COLOR",
     "ROOT",
     "FrameSchedule",
     "RunScene",
@@ -70,6 +71,9 @@ collision meshes above (panda's visual .dae files are 10.6 MB, its collision .st
 GHOST_MESH_LIMIT = 1_500_000
 """The ghost uses the lightest mesh set up to this many bytes [bytes], else a stick figure
 (kinova: 7 MB of collision .dae, drawn as cylinders between its joints instead)."""
+
+ROBOT_COLOR = (0.6, 0.6, 0.65)
+"""RGB [0, 1] of a robot drawn as a skeleton (a URDF without geometry)."""
 
 FAULT_COLOR = (0.9, 0.1, 0.1)
 """RGB [0, 1] of a faulty joint's link from its fault onset on."""
@@ -167,8 +171,8 @@ def fault_onsets(result: Result, robot: RobotModel) -> np.ndarray:
 def robot_for(result: Result) -> RobotModel:
     """Rebuild the robot of a result from ``result.scenario["robot"]``.
 
-    Uses the registry name when it is a known robot whose URDF matches, else the URDF path,
-    with the stored locked joints and package dirs.
+    Loads the stored URDF path when that file exists (with the stored locked joints, so a
+    registry arm loaded from its path is the same arm), else the stored name.
 
     Raises:
         ModelError: the scenario names no robot, or it cannot be loaded.
@@ -179,20 +183,10 @@ def robot_for(result: Result) -> RobotModel:
             "the result's scenario names no robot (scenario['robot'] with 'name' or 'urdf'); "
             "pass robot=load_robot(...)"
         )
-    from pinftc.robot import robot_names
-
-    name = spec.get("name")
     urdf = spec.get("urdf")
+    source = str(urdf) if urdf and Path(urdf).is_file() else str(spec.get("name") or urdf)
     locked = spec.get("locked_joints")
     package_dirs = spec.get("package_dirs") or ()
-    if urdf and Path(urdf).is_file() and (name not in robot_names()):
-        source: str = urdf
-    elif name in robot_names():
-        source = name
-    elif urdf:
-        source = urdf
-    else:
-        source = str(name)
     try:
         return load_robot(
             source,
@@ -296,7 +290,8 @@ class RunScene:
         result: The run.
         robot: Its robot; rebuilt from ``result.scenario["robot"]`` when None.
         geometry: ``"visual"``, ``"collision"`` or ``"auto"`` (visual meshes unless their
-            files exceed :data:`AUTO_VISUAL_LIMIT`, then collision meshes).
+            files exceed :data:`AUTO_VISUAL_LIMIT`, then collision meshes; the kinematic
+            skeleton for a URDF without geometry).
         fps: Display rate [frames/s] (frames are subsampled to it; playback is real time).
 
     Raises:
@@ -322,10 +317,12 @@ class RunScene:
         self.onsets = fault_onsets(result, self.robot)
         visual = self.robot.load_geometry("visual")
         collision = self.robot.load_geometry("collision")
-        self.geometry_kind = self._choose(geometry, visual, collision)
-        main = visual if self.geometry_kind == "visual" else collision
         self._model = self.robot.model
         self._data = self._model.createData()
+        self.geometry_kind = self._choose(geometry, visual, collision)
+        main = {"visual": visual, "collision": collision}.get(self.geometry_kind)
+        if main is None:  # a URDF without any geometry: draw its skeleton
+            main = self._skeleton(ROBOT_COLOR, 1.0)
         # The ghost is translucent: the lightest meshes do, or a stick figure when even
         # those would make the file heavy.
         candidates = [
@@ -333,9 +330,13 @@ class RunScene:
             for kind, g in (("visual", visual), ("collision", collision))
             if g.ngeoms
         ]
-        size, ghost_kind, ghost = min(candidates, key=lambda c: (c[0], c[1] != self.geometry_kind))
-        if size > GHOST_MESH_LIMIT:
-            ghost_kind, ghost = "skeleton", self._skeleton()
+        size, ghost_kind, ghost = min(
+            candidates,
+            key=lambda c: (c[0], c[1] != self.geometry_kind),
+            default=(0, "skeleton", None),
+        )
+        if ghost is None or size > GHOST_MESH_LIMIT:
+            ghost_kind, ghost = "skeleton", self._skeleton(GHOST_COLOR, GHOST_OPACITY)
         self.ghost_kind = ghost_kind
         self._geom = {"robot": main, "reference": ghost}
         self._geom_data = {k: pin.GeometryData(g) for k, g in self._geom.items()}
@@ -386,8 +387,14 @@ class RunScene:
             raise ModelError(
                 f"robot {self.robot.name!r} has no collision geometry; use geometry='visual'"
             )
+        if geometry == "visual" and not visual.ngeoms:
+            raise ModelError(
+                f"robot {self.robot.name!r} has no visual geometry; use geometry='auto'"
+            )
         if geometry != "auto":
             return geometry
+        if not (visual.ngeoms or collision.ngeoms):
+            return "skeleton"
         if collision.ngeoms and (not visual.ngeoms or _mesh_bytes(visual) > AUTO_VISUAL_LIMIT):
             return "collision"
         return "visual"
@@ -415,11 +422,11 @@ class RunScene:
         self._objects.update(objects)
         return parts
 
-    def _skeleton(self) -> pin.GeometryModel:
+    def _skeleton(self, color: Sequence[float], opacity: float) -> pin.GeometryModel:
         """The arm's kinematic skeleton as geometry, rigid in each link.
 
-        Cylinders join successive joint origins (and the last one to the farthest frame of
-        the last link); a sphere sits on every joint.
+        Cylinders join successive joint origins (and the last one to the farthest frame or
+        the centre of mass of the last link); a sphere sits on every joint.
         """
         import coal
 
@@ -429,7 +436,7 @@ class RunScene:
 
         def add(name: str, joint: int, shape: Any, placement: pin.SE3) -> None:
             obj = pin.GeometryObject(name, joint, placement, shape)
-            obj.meshColor = np.array([*GHOST_COLOR, GHOST_OPACITY])
+            obj.meshColor = np.array([*color, opacity])
             geom.addGeometryObject(obj)
 
         def segment(name: str, joint: int, tip: np.ndarray) -> None:
@@ -445,6 +452,7 @@ class RunScene:
                 segment(f"link{j - 1}", j - 1, np.array(model.jointPlacements[j].translation))
         last = model.njoints - 1
         tips = [np.array(f.placement.translation) for f in model.frames if f.parentJoint == last]
+        tips.append(np.array(model.inertias[last].lever))  # no tool frame: its centre of mass
         if tips:
             segment(f"link{last}", last, max(tips, key=lambda p: float(np.linalg.norm(p))))
         return geom
