@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import base64
+import gzip
 import json
 import math
 import re
@@ -63,7 +64,13 @@ def html_commands(path: Path) -> list[dict[str, Any]]:
     text = path.read_text(encoding="utf-8")
     match = re.search(r"var pinftc_commands = (\[.*?\]);\n", text, flags=re.S)
     assert match is not None, "no command list in the recording"
-    return [umsgpack.unpackb(base64.b64decode(b)) for b in json.loads(match.group(1))]
+    out = []
+    for entry in json.loads(match.group(1)):
+        if isinstance(entry, dict):  # gzip-compressed
+            out.append(umsgpack.unpackb(gzip.decompress(base64.b64decode(entry["z"]))))
+        else:
+            out.append(umsgpack.unpackb(base64.b64decode(entry)))
+    return out
 
 
 def animation_clips(commands: list[dict[str, Any]]) -> dict[str, dict[str, Any]]:

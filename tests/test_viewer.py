@@ -246,7 +246,8 @@ def test_geometry_switch_on_panda(tmp_path):
     # panda's collision model: .stl meshes plus boxes for the fingers.
     assert formats["collision"] == formats["auto"] == {"stl", "BoxGeometry"}
     assert sizes["auto"] == pytest.approx(sizes["collision"], rel=0.01)
-    assert sizes["visual"] > 5 * sizes["auto"]
+    # Raw mesh files: 10.6 MB of visual .dae vs 0.12 MB of collision .stl (gzip in the page).
+    assert sizes["visual"] > 3 * sizes["auto"]
 
 
 def test_geometry_errors(tmp_path, two_link):

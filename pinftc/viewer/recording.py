@@ -4,13 +4,15 @@ meshcat's ``Visualizer.static_html()`` asks its ZMQ server for the scene tree an
 the bundled ``main.min.js``. :class:`SceneRecorder` is a drop-in "window" for
 ``meshcat.Visualizer`` that keeps that same scene tree (``meshcat.servers.tree``) in this
 process instead, so a recording needs no server, no subprocess and no socket. The HTML it
-writes decodes the msgpack commands synchronously (in order) and opens from disk with no
-network.
+writes replays the msgpack commands strictly in order and opens from disk with no
+network. Large commands (mesh files, the animation) are gzip-compressed and inflated by
+the browser (``DecompressionStream``).
 """
 
 from __future__ import annotations
 
 import base64
+import gzip
 import json
 import os
 import uuid
@@ -26,7 +28,7 @@ from pinftc.result import Result, atomic_write_text
 from pinftc.robot import RobotModel
 from pinftc.viewer.scene import RunScene
 
-__all__ = ["MESHCAT_JS", "SceneRecorder", "record_html", "render_html"]
+__all__ = ["COMPRESS_ABOVE", "MESHCAT_JS", "SceneRecorder", "record_html", "render_html"]
 
 MESHCAT_JS = Path(meshcat.__file__).resolve().parent / "viewer" / "dist" / "main.min.js"
 """meshcat's bundled viewer (three.js + player), inlined into every recording."""
@@ -142,12 +144,22 @@ body {{ margin: 0; }}
 <script>
 var viewer = new MeshCat.Viewer(document.getElementById("meshcat-pane"));
 var pinftc_commands = {commands};
-for (var i = 0; i < pinftc_commands.length; i++) {{
-  var raw = atob(pinftc_commands[i]);
-  var bytes = new Uint8Array(raw.length);
-  for (var j = 0; j < raw.length; j++) {{ bytes[j] = raw.charCodeAt(j); }}
-  viewer.handle_command_bytearray(bytes);
+// Each entry is one msgpack meshcat command, base64; {{"z": ...}} when gzip-compressed.
+// They are applied strictly in order (the animation, last, binds to the objects).
+async function pinftc_replay(commands) {{
+  for (const entry of commands) {{
+    const packed = typeof entry !== "string";
+    const raw = atob(packed ? entry.z : entry);
+    let bytes = new Uint8Array(raw.length);
+    for (let j = 0; j < raw.length; j++) {{ bytes[j] = raw.charCodeAt(j); }}
+    if (packed) {{
+      const stream = new Blob([bytes]).stream().pipeThrough(new DecompressionStream("gzip"));
+      bytes = new Uint8Array(await new Response(stream).arrayBuffer());
+    }}
+    viewer.handle_command_bytearray(bytes);
+  }}
 }}
+pinftc_replay(pinftc_commands);
 </script>
 </body>
 </html>
@@ -158,10 +170,23 @@ def _escape(text: str) -> str:
     return text.replace("&", "&amp;").replace("<", "&lt;").replace(">", "&gt;")
 
 
+COMPRESS_ABOVE = 16_384
+"""Commands larger than this [bytes] (meshes, the animation) are stored gzip-compressed."""
+
+
+def _encode(blob: bytes) -> str | dict[str, str]:
+    """base64 of a command; gzip first when it is large and compresses well (mesh text)."""
+    if len(blob) > COMPRESS_ABOVE:
+        packed = gzip.compress(blob, compresslevel=9, mtime=0)  # mtime=0: reproducible bytes
+        if len(packed) < 0.8 * len(blob):
+            return {"z": base64.b64encode(packed).decode("ascii")}
+    return base64.b64encode(blob).decode("ascii")
+
+
 def render_html(blobs: list[bytes], *, title: str = "MeshCat", caption: str = "") -> str:
     """A self-contained page replaying ``blobs`` (msgpack meshcat commands) in order."""
     js = MESHCAT_JS.read_text(encoding="utf-8")
-    encoded = json.dumps([base64.b64encode(b).decode("ascii") for b in blobs])
+    encoded = json.dumps([_encode(b) for b in blobs], separators=(",", ":"))
     return _TEMPLATE.format(
         title=_escape(title),
         caption=_escape(caption),

@@ -513,7 +513,7 @@ class RunScene:
             view = -view
         view[2] = max(float(view[2]), 0.0) + 0.35  # from slightly above, never from below
         view /= np.linalg.norm(view)
-        return centre, view * 1.9 * radius
+        return centre, view * 1.6 * radius
 
     # ------------------------------------------------------------------ meshcat commands
     def load(self, vis: meshcat.Visualizer) -> None:
