@@ -542,6 +542,8 @@ class RunScene:
         static = self.placements("robot", self._q[0]) | self.placements("reference", self._q[0])
         for node in sorted(self._static):
             vis[node].set_transform(static[node])
+        # Red means "faulty" here: hide meshcat's world axes (x is drawn red).
+        vis["/Axes"].set_property("visible", False)
         # A light, nearly uniform background (meshcat's default is a blue gradient).
         vis["/Background"].set_property("top_color", list(BACKGROUND_TOP))
         vis["/Background"].set_property("bottom_color", list(BACKGROUND_BOTTOM))
