@@ -363,3 +363,16 @@ def test_cli_errors_are_one_line(tmp_path, run_dir):
     assert proc.returncode == 2, err
     assert err.startswith("pinftc view: error: port must be") and "Traceback" not in err
     assert not server_processes(proc.pid)
+
+
+def test_cli_geometry_choices_match_the_viewer():
+    from pinftc.commands import view
+    from pinftc.viewer.scene import GEOMETRY_CHOICES
+
+    assert view.GEOMETRY_CHOICES == GEOMETRY_CHOICES
+
+
+def test_cli_parser_does_not_import_meshcat():
+    code = "import sys, pinftc.cli as c; c.build_parser(); print('meshcat' in sys.modules)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False"

@@ -27,10 +27,13 @@ EPILOG = """examples:
 """
 
 
+GEOMETRY_CHOICES = ("auto", "collision", "visual")
+"""``--geometry`` values (pinftc.viewer.scene.GEOMETRY_CHOICES, not imported: meshcat is heavy
+and every subcommand's options are built for ``pinftc --help``)."""
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Options of ``pinftc view``."""
-    from pinftc.viewer.scene import GEOMETRY_CHOICES
-
     parser.add_argument("run_dir", metavar="RUN_DIR", help="run folder or one .npz result")
     parser.add_argument("--loop", action="store_true", help="repeat until interrupted")
     parser.add_argument(
