@@ -16,7 +16,11 @@ Two implementations of continuous mode give the same numbers (to round-off):
   and three numba kernels (:mod:`pinftc._kernels`) that do everything else, including the
   log, in preallocated arrays. Its state is ``x = [q | q̇, z]`` with a leading batch axis.
 * the *generic path* for everything else (user callables, other controllers, joints with
-  nq != nv, sampled mode), which calls the Python objects through their interfaces.
+  nq != nv, sampled mode), which calls the controller through its interface, and the
+  reference and plant-input objects too unless they have a compiled form
+  (:func:`pinftc._kernels.reference_values`, :func:`pinftc._kernels.plant_torques`).
+
+With ``PINFTC_DISABLE_NUMBA=1`` every run takes the generic path with the Python objects.
 """
 
 from __future__ import annotations
