@@ -1,7 +1,8 @@
 """A recorded HTML opened in headless Chromium (Debian's package; no browser download).
 
-Chromium loads the file from disk with background networking off and a fresh profile, and
-we take screenshots at two virtual times. Checks: the page builds a WebGL canvas, the scene
+Chromium loads the file from disk with a fresh profile, background networking off and no
+way to reach any host (dead proxy, no name resolution), and we take screenshots at two
+virtual times. Checks: the page builds a WebGL canvas, the scene
 is drawn (pixels that are not background), the pose changes between the two times in the
 robot's region, and the faulty link is red only after the fault onset.
 """
@@ -42,6 +43,9 @@ FLAGS = [
     "--enable-unsafe-swiftshader",
     "--use-angle=swiftshader",
     "--hide-scrollbars",
+    # No network at all: every host resolves to nothing, every request goes to a dead proxy.
+    "--host-resolver-rules=MAP * ~NOTFOUND",
+    "--proxy-server=http://127.0.0.1:9",
 ]
 
 
