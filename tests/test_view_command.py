@@ -376,3 +376,19 @@ def test_cli_parser_does_not_import_meshcat():
     code = "import sys, pinftc.cli as c; c.build_parser(); print('meshcat' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"
+
+
+def test_reproduce_layout_runs_are_named_by_experiment(tmp_path):
+    res = synthetic_result(duration=0.2, faults=[])
+    for exp in ("fault_rate_1", "fault_rate_10"):
+        for ctrl in ("aftsmc", "ctc"):
+            res.save(tmp_path / "runs" / exp / ctrl)
+    lines: list[str] = []
+    played = serve(tmp_path, wait=False, select=["fault_rate_10/"], out=lines.append)
+    assert played == 2
+    assert [ln.split()[1] for ln in lines if ln.startswith("playing")] == [
+        "fault_rate_10/aftsmc",
+        "fault_rate_10/ctc",
+    ]
+    with pytest.raises(ParameterError, match="fault_rate_1/aftsmc"):
+        serve(tmp_path, wait=False, select=["nope"], out=lines.append)

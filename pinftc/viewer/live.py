@@ -377,6 +377,14 @@ class LiveViewer:
 
 
 # ---------------------------------------------------------------------------- command
+def _label(path: Path, run_dir: Path) -> str:
+    """A run's name: its path under ``runs/`` without suffix (``fault_rate_1/aftsmc``)."""
+    for base in (run_dir / "runs", run_dir):
+        with contextlib.suppress(ValueError):
+            return str(path.relative_to(base).with_suffix(""))
+    return path.stem
+
+
 def serve(
     run_dir: str | os.PathLike[str],
     *,
@@ -400,7 +408,8 @@ def serve(
         fps: Display rate [frames/s].
         wait: Wait for a browser tab before playing.
         wait_timeout: Give up waiting after this long [s] (None: forever).
-        select: Only runs whose file stem or relative path contains one of these.
+        select: Only runs whose name (path under ``runs/``, e.g. ``fault_rate_1/aftsmc``)
+            contains one of these.
         stop: Set it to end the replay (tests, GUIs).
         out: Where progress lines go.
 
@@ -408,11 +417,14 @@ def serve(
         The number of runs replayed.
     """
     paths = find_results(run_dir)
+    labels = {p: _label(p, Path(run_dir)) for p in paths}
     wanted = list(select)
     if wanted:
-        chosen = [p for p in paths if any(w in p.stem or w in str(p) for w in wanted)]
+        chosen = [p for p in paths if any(w in labels[p] for w in wanted)]
         if not chosen:
-            raise ParameterError("--run", wanted, f"names among {[p.stem for p in paths]}")
+            raise ParameterError(
+                "--run", wanted, f"parts of run names among {sorted(labels.values())}"
+            )
         paths = chosen
     scenes = []
     for path in paths:
@@ -434,7 +446,7 @@ def serve(
                 if stop is not None and stop.is_set():
                     return played
                 duration = scene.schedule.times[-1] - scene.schedule.times[0]
-                out(f"playing {path.stem} ({duration:.2f} s, {scene.geometry_kind} meshes)")
+                out(f"playing {labels[path]} ({duration:.2f} s, {scene.geometry_kind} meshes)")
                 viewer.play(scene, loop=loop and len(scenes) == 1, stop=stop)
                 played += 1
             if not loop or len(scenes) == 1:
