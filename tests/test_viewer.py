@@ -424,3 +424,24 @@ def test_urdf_without_geometry_is_drawn_as_its_skeleton(tmp_path):
         c for c in commands if c["type"] == "set_object" and c["path"] == f"{ROBOT}/link2/scaled"
     ]
     assert cyl["object"]["geometries"][0]["height"] == pytest.approx(1.0)
+
+
+def test_fault_ring_circles_the_joint_axis(two_link_recording):
+    """The marker is a torus (axis z in three.js) turned onto joint 2's axis, -y (SPEC 7)."""
+    res, _, commands = two_link_recording
+    (ring,) = [c for c in commands if c["type"] == "set_object" and "/fault/" in c["path"]]
+    assert ring["object"]["geometries"][0]["type"] == "TorusGeometry"
+    clips = animation_clips(commands)
+    times, positions = track(clips["/meshcat/pinftc/fault/joint2"], ".position")
+    nearest = [int(np.argmin(np.abs(res.t - t))) for t in times]
+    np.testing.assert_allclose(positions, elbow_position(res.q[nearest]), rtol=0, atol=F32)
+    _, quats = track(clips["/meshcat/pinftc/fault/joint2"], ".quaternion")
+    for x, y, z, w in quats:
+        rot = np.array(
+            [
+                [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+                [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+                [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+            ]
+        )
+        np.testing.assert_allclose(abs(rot[:, 2] @ [0.0, -1.0, 0.0]), 1.0, rtol=0, atol=F32)

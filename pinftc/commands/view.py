@@ -13,7 +13,7 @@ DESCRIPTION = (
     "Start meshcat's server bound to the loopback interface (127.0.0.1; a free port from "
     "--port on), print its URL and replay the runs saved under RUN_DIR at real time: the "
     "arm, a translucent green ghost of the reference posture and the fault onset (the "
-    "faulty joint's link turns red, an orange sphere marks the joint). RUN_DIR is a folder "
+    "faulty joint's link turns red, an orange ring marks the joint). RUN_DIR is a folder "
     "written by `pinftc run` (runs/<controller>.npz) or `pinftc reproduce` "
     "(runs/<experiment>/<controller>.npz), or a single .npz. The server process is stopped "
     "when the replay ends or on Ctrl-C. For an offline file, see the viewer/*.html "

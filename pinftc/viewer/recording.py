@@ -206,7 +206,9 @@ def _caption(scene: RunScene) -> str:
     if scene.faulty_joints:
         names = ", ".join(scene.robot.joint_names[j] for j in scene.faulty_joints)
         onset = min(scene.onsets[j] for j in scene.faulty_joints)
-        parts.append(f"fault on {names} from t = {onset:g} s: link turns red, orange marker")
+        parts.append(
+            f"fault on {names} from t = {onset:g} s: link turns red, orange ring on the joint"
+        )
     if res.status != "completed":
         parts.append(f"status: {res.status}")
     return " · ".join(parts)
@@ -224,7 +226,7 @@ def record_html(
 
     The page shows the robot (visual or collision meshes; the two-link arm's cylinders and
     spheres), a translucent green ghost at the reference posture q_d(t), and the fault
-    onset: each faulty joint's link turns red and an orange sphere appears on the joint
+    onset: each faulty joint's link turns red and an orange ring appears around the joint
     from its fault's onset on (SPEC S2-S3). It opens from disk with no network and no
     server; meshcat's player (play/pause/scrub) is in the top-right panel.
 

@@ -17,7 +17,7 @@ Node layout under ``/meshcat/pinftc`` (three.js convention: meshcat puts an obje
     robot/<geom>/scaled            static mesh scale (URDF ``<mesh scale>``)
     robot/<geom>/scaled/<object>   the mesh; its material colour turns red at fault onset
     reference/<geom>/...           translucent ghost at the reference posture q_ref(t)
-    fault/<joint>                  marker sphere at a faulty joint, visible from its onset
+    fault/<joint>                  orange ring around a faulty joint's axis, from its onset
 """
 
 from __future__ import annotations
@@ -85,7 +85,7 @@ GHOST_OPACITY = 0.35
 """Opacity of the ghost [0, 1]."""
 
 MARKER_COLOR = (1.0, 0.55, 0.0)
-"""RGB [0, 1] of the fault-onset marker spheres."""
+"""RGB [0, 1] of the fault-onset marker rings."""
 
 BACKGROUND_TOP = (0.97, 0.97, 0.98)
 """RGB [0, 1] at the top of the background gradient."""
@@ -279,6 +279,46 @@ class _Part:
     color: tuple[float, float, float]
 
 
+def _corners(obj: pin.GeometryObject) -> np.ndarray:
+    """The 8 corners of a geometry's local bounding box [m] (its origin if it has none)."""
+    try:
+        obj.geometry.computeLocalAABB()
+        box = obj.geometry.aabb_local
+        lo, hi = np.array(box.min_, dtype=float), np.array(box.max_, dtype=float)
+    except (AttributeError, RuntimeError):
+        return np.zeros((1, 3))
+    if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))):
+        return np.zeros((1, 3))
+    return np.array(
+        [
+            [(lo, hi)[i][0], (lo, hi)[j][1], (lo, hi)[k][2]]
+            for i in (0, 1)
+            for j in (0, 1)
+            for k in (0, 1)
+        ]
+    )
+
+
+class _Torus(mg.Geometry):
+    """A three.js torus (ring in its local x-y plane, axis z)."""
+
+    def __init__(self, radius: float, tube: float) -> None:
+        super().__init__()
+        self.radius = radius
+        self.tube = tube
+
+    def lower(self, object_data: Any) -> dict[str, Any]:
+        """Three.js JSON of the geometry."""
+        return {
+            "uuid": self.uuid,
+            "type": "TorusGeometry",
+            "radius": self.radius,
+            "tube": self.tube,
+            "radialSegments": 12,
+            "tubularSegments": 48,
+        }
+
+
 def _safe(name: str) -> str:
     return name.replace("/", "_") or "unnamed"
 
@@ -351,7 +391,8 @@ class RunScene:
         # Parts fixed to the base get one transform, not a keyframe per frame.
         self._static = {p.node for parts in self.parts.values() for p in parts if p.joint < 0}
         self.faulty_joints = [int(i) for i in np.flatnonzero(np.isfinite(self.onsets))]
-        self.marker_radius = 0.12 * self._reach()
+        self.marker_radius = 0.1 * self._reach()
+        self._marker_offset = self._joint_axes()
         self._q_ref = np.array(
             [self.robot.configuration(a) for a in np.asarray(result.q_ref)[self.schedule.indices]]
         )
@@ -418,7 +459,8 @@ class RunScene:
             joint = int(obj.parentJoint) - 1
             color = tuple(float(c) for c in np.asarray(obj.meshColor)[:3])
             parts.append(_Part(node=node, geom_id=gid, joint=joint, color=color))  # type: ignore[arg-type]
-            objects[node] = {"shape": shape, "scale": np.asarray(obj.meshScale, dtype=float)}
+            scale = np.asarray(obj.meshScale, dtype=float)
+            objects[node] = {"shape": shape, "scale": scale, "corners": _corners(obj) * scale}
         self._objects.update(objects)
         return parts
 
@@ -457,6 +499,18 @@ class RunScene:
             segment(f"link{last}", last, max(tips, key=lambda p: float(np.linalg.norm(p))))
         return geom
 
+    def _joint_axes(self) -> list[np.ndarray]:
+        """Per joint, a rotation taking z to the joint's axis (the marker ring's axis)."""
+        pin.forwardKinematics(self._model, self._data, pin.neutral(self._model))
+        out = []
+        for j in range(1, self._model.njoints):
+            motion = np.array(self._data.joints[j].S, dtype=float).reshape(-1)
+            linear, angular = motion[:3], motion[3:]
+            axis = angular if np.linalg.norm(angular) > 1e-9 else linear
+            rot = pin.Quaternion.FromTwoVectors(np.array([0.0, 0.0, 1.0]), axis).matrix()
+            out.append(pin.SE3(rot, np.zeros(3)).homogeneous)
+        return out
+
     def _reach(self) -> float:
         pin.forwardKinematics(self._model, self._data, pin.neutral(self._model))
         pts = [np.array(self._data.oMi[j].translation) for j in range(self._model.njoints)]
@@ -486,7 +540,7 @@ class RunScene:
         }
         joints = self.joint_placements(self._q[k])
         for j in self.faulty_joints:
-            poses[self._marker_node(j)] = joints[j]
+            poses[self._marker_node(j)] = joints[j] @ self._marker_offset[j]
         return poses
 
     def _marker_node(self, joint: int) -> str:
@@ -499,8 +553,10 @@ class RunScene:
         stride = max(1, len(self.schedule) // 60)
         for k in range(0, len(self.schedule), stride):
             for key, q in (("robot", self._q[k]), ("reference", self._q_ref[k])):
+                for node, pose in self.placements(key, q).items():
+                    corners = self._objects[node]["corners"]
+                    pts += list(corners @ pose[:3, :3].T + pose[:3, 3])
                 # np.array copies: Pinocchio returns views into its data.
-                pts += [pose[:3, 3].copy() for pose in self.placements(key, q).values()]
                 pts += [np.array(d.translation) for d in self._data.oMi]
         cloud = np.array(pts)
         lo, hi = cloud.min(axis=0), cloud.max(axis=0)
@@ -536,7 +592,7 @@ class RunScene:
         for j in self.faulty_joints:
             node = vis[self._marker_node(j)]
             node.set_object(
-                mg.Sphere(self.marker_radius),
+                _Torus(self.marker_radius, 0.1 * self.marker_radius),
                 mg.MeshPhongMaterial(color=_hex(MARKER_COLOR), opacity=0.6, transparent=True),
             )
         static = self.placements("robot", self._q[0]) | self.placements("reference", self._q[0])
