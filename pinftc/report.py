@@ -87,8 +87,8 @@ def _intro(summary: ReproduceSummary) -> list[str]:
         + ", ".join(f"`{e}`" for e in summary.experiments)
         + "; controllers: "
         + ", ".join(f"`{k}`" for k in summary.controllers)
-        + f"; gains: `{summary.gains}`. The same inputs give byte-identical report, metrics, "
-        "runs and figures.",
+        + f"; gains: `{summary.gains}`. The same inputs give byte-identical files "
+        "(report, metrics, runs, figures and playback pages).",
         "",
     ]
     if reconstructions:

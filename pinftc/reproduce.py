@@ -14,8 +14,7 @@ all-or-nothing (:func:`pinftc.output.staged_output`)::
     DIR/viewer/<experiment>-<ctrl>.html  recorded 3-D playback (when pinftc.viewer exists)
 
 Nothing in the files depends on the time of day or the output path, so the same inputs
-give byte-identical report, metrics, runs and figures (the viewer pages are
-:mod:`pinftc.viewer`'s; meshcat gives scene objects random ids).
+give byte-identical files, viewer pages included.
 """
 
 from __future__ import annotations
@@ -255,7 +254,8 @@ def _record_viewer(result: Result, path: Path, scenario: Scenario) -> bool:
         if exc.name != "pinftc.viewer":
             raise
         return False
-    viewer.record_html(result, path, robot=scenario.robot)
+    # "auto": collision meshes when the visual ones would make a huge page.
+    viewer.record_html(result, path, robot=scenario.robot, geometry="auto")
     return True
 
 

@@ -139,11 +139,11 @@ def test_report_content(full_run: tuple[Path, int, str]) -> None:
 
 
 def test_same_inputs_give_byte_identical_files(tmp_path: Path) -> None:
-    options = dict(duration=0.3, fault_onset=0.1, html=False)
+    options = dict(duration=0.3, fault_onset=0.1, html=True)
     first = reproduce(tmp_path / "a", **options)  # type: ignore[arg-type]
     second = reproduce(tmp_path / "b", **options)  # type: ignore[arg-type]
     assert first.files == second.files
-    assert len(first.files) == 4 + 2 * 3 * 2 + 2 * 3
+    assert len(first.files) == 4 + 2 * 3 * 2 + 2 * 3 + 2 * 3  # ... + one playback page per run
     for rel in first.files:
         assert (tmp_path / "a" / rel).read_bytes() == (tmp_path / "b" / rel).read_bytes(), rel
 
@@ -246,7 +246,10 @@ def test_viewer_hook_uses_the_viewer_when_present(
 ) -> None:
     calls: list[tuple[str, object]] = []
 
-    def record_html(result: Result, path: Path, *, robot: object = None) -> Path:
+    def record_html(
+        result: Result, path: Path, *, robot: object = None, geometry: str = "visual"
+    ) -> Path:
+        assert geometry == "auto"
         calls.append((Path(path).name, robot))
         Path(path).parent.mkdir(parents=True, exist_ok=True)
         Path(path).write_text(f"<html>{result.controller['name']}</html>")

@@ -15,7 +15,6 @@ The folder has the layout of ``pinftc reproduce``, written all-or-nothing
 from __future__ import annotations
 
 import argparse
-import importlib
 import json
 import math
 import re
@@ -165,15 +164,12 @@ def format_table(outcomes: Sequence[RunOutcome]) -> str:
 
 
 def _record_html(result: Any, path: Path, robot: Any) -> str:
-    """Write the playback page; return a note ("" on success) when the viewer is absent."""
+    """Write the playback page; return a note ("" on success) when it cannot be recorded."""
+    from pinftc.viewer import record_html  # lazy: meshcat is heavy
+
     try:
-        viewer = importlib.import_module("pinftc.viewer")  # lazy: meshcat is heavy
-    except ModuleNotFoundError as exc:
-        if exc.name is not None and exc.name.startswith("pinftc"):
-            return "pinftc.viewer is not available; no 3-D playback written"
-        raise
-    try:
-        viewer.record_html(result, path, robot=robot)
+        # "auto": collision meshes when the visual ones would make a huge page (panda).
+        record_html(result, path, robot=robot, geometry="auto")
     except PinftcError as exc:  # e.g. meshes not found: the run itself is still good
         return f"no 3-D playback for {result.controller.get('name', 'run')}: {exc}"
     return ""
