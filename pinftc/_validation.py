@@ -22,6 +22,16 @@ def as_float_array(
         raise error(name, value, "a number or a sequence of numbers") from None
 
 
+def as_finite_array(
+    name: str, value: Any, error: type[ParameterError] = ParameterError
+) -> np.ndarray:
+    """``value`` as an at-least-1-D float array; raises ``error`` if not numeric or not finite."""
+    arr = np.atleast_1d(as_float_array(name, value, error))
+    if not np.all(np.isfinite(arr)):
+        raise error(name, value, "finite")
+    return arr
+
+
 def is_real(value: Any) -> bool:
     """True for a real number (int, float, NumPy scalar), False for bool, str, None..."""
     return isinstance(value, numbers.Real) and not isinstance(value, bool)

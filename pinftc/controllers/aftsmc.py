@@ -10,7 +10,7 @@ import numpy as np
 
 from pinftc import _kernels
 from pinftc._validation import as_joint_vector, check_range
-from pinftc.controllers.base import Controller, Gains
+from pinftc.controllers.base import Controller, Gains, gain_array
 from pinftc.errors import GainError, PinftcWarning
 
 if TYPE_CHECKING:
@@ -54,8 +54,8 @@ class AFTSMCGains(Gains):
 
     def __post_init__(self) -> None:
         for name in ("alpha", "beta", "k", "c1", "c2", "epsilon"):
-            check_range(name, _arr(name, getattr(self, name)), low=0.0, error=GainError)
-        lam = _arr("lam", self.lam)
+            check_range(name, gain_array(name, getattr(self, name)), low=0.0, error=GainError)
+        lam = gain_array("lam", self.lam)
         check_range("lam", lam, low=0.0, high=2.0, error=GainError)
         if np.any((lam <= 1.0) | (lam >= 2.0)):
             warnings.warn(
@@ -64,11 +64,11 @@ class AFTSMCGains(Gains):
                 PinftcWarning,
                 stacklevel=3,
             )
-        check_range("eta", _arr("eta", self.eta), low=0.0, high=1.0, error=GainError)
-        check_range("iota_a", _arr("iota_a", self.iota_a), low=0.0, error=GainError)
-        check_range("rho0", _arr("rho0", self.rho0), low=0.0, low_open=False, error=GainError)
+        check_range("eta", gain_array("eta", self.eta), low=0.0, high=1.0, error=GainError)
+        check_range("iota_a", gain_array("iota_a", self.iota_a), low=0.0, error=GainError)
+        check_range("rho0", gain_array("rho0", self.rho0), low=0.0, low_open=False, error=GainError)
         check_range(
-            "leakage", _arr("leakage", self.leakage), low=0.0, low_open=False, error=GainError
+            "leakage", gain_array("leakage", self.leakage), low=0.0, low_open=False, error=GainError
         )
         for name in ("iota_a", "rho0", "leakage"):
             if np.ndim(getattr(self, name)) != 0:
@@ -115,16 +115,6 @@ class AFTSMCGains(Gains):
                 for name in ("alpha", "beta", "lam", "k", "c1", "c2", "eta")
             ]
         )
-
-
-def _arr(name: str, value: Any) -> Array:
-    try:
-        arr = np.atleast_1d(np.asarray(value, dtype=float))
-    except (TypeError, ValueError):
-        raise GainError(name, value, "a number or a sequence of numbers") from None
-    if not np.all(np.isfinite(arr)):
-        raise GainError(name, value, "finite")
-    return arr
 
 
 class AFTSMC(Controller):

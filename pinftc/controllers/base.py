@@ -22,12 +22,33 @@ from typing import TYPE_CHECKING, Any, ClassVar
 import numpy as np
 import pinocchio as pin
 
+from pinftc._validation import as_finite_array
+from pinftc.errors import GainError
+
 if TYPE_CHECKING:
     from pinftc.robot import RobotModel
 
-__all__ = ["Controller", "Gains"]
+__all__ = ["Controller", "Gains", "gain_array", "sig"]
 
 Array = np.ndarray
+
+
+def gain_array(name: str, value: Any) -> Array:
+    """A gain as an at-least-1-D float array, for range checks in ``__post_init__``.
+
+    Raises:
+        GainError: ``value`` is not a number or sequence of numbers, or not finite.
+    """
+    return as_finite_array(name, value, GainError)
+
+
+def sig(x: Array, p: Array | float) -> Array:
+    """sig^p(x) = sign(x)|x|^p (element-wise; sign(0) = 0), in NumPy.
+
+    The compiled :func:`pinftc._kernels.sig` computes the same but through numba's ``pow``,
+    which can differ from NumPy's by one ulp.
+    """
+    return np.sign(x) * np.abs(x) ** p
 
 
 @dataclass(frozen=True)

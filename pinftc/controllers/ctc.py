@@ -7,8 +7,8 @@ from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 
-from pinftc._validation import as_float_array, as_joint_vector, check_range
-from pinftc.controllers.base import Controller, Gains
+from pinftc._validation import as_joint_vector, check_range
+from pinftc.controllers.base import Controller, Gains, gain_array
 from pinftc.errors import GainError
 
 if TYPE_CHECKING:
@@ -34,10 +34,7 @@ class ComputedTorqueGains(Gains):
 
     def __post_init__(self) -> None:
         for name in ("kp", "kd"):
-            value = np.atleast_1d(as_float_array(name, getattr(self, name), GainError))
-            if not np.all(np.isfinite(value)):
-                raise GainError(name, getattr(self, name), "finite")
-            check_range(name, value, low=0.0, error=GainError)
+            check_range(name, gain_array(name, getattr(self, name)), low=0.0, error=GainError)
 
 
 class ComputedTorque(Controller):

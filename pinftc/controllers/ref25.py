@@ -14,7 +14,7 @@ from typing import TYPE_CHECKING, Any, ClassVar
 import numpy as np
 
 from pinftc._validation import as_joint_vector, check_range
-from pinftc.controllers.base import Controller, Gains
+from pinftc.controllers.base import Controller, Gains, gain_array, sig
 from pinftc.errors import GainError
 
 if TYPE_CHECKING:
@@ -24,18 +24,6 @@ __all__ = ["NFTSMFixedTime", "NFTSMFixedTimeGains"]
 
 Array = np.ndarray
 Vector = float | tuple[float, ...] | list[float] | Array
-
-
-def _sig(x: Array, p: Array | float) -> Array:
-    """sig^p(x) = sign(x)|x|^p (element-wise; sign(0) = 0)."""
-    return np.sign(x) * np.abs(x) ** p
-
-
-def _finite(name: str, value: Any) -> Array:
-    arr = np.atleast_1d(np.asarray(value, dtype=float))
-    if not np.all(np.isfinite(arr)):
-        raise GainError(name, value, "finite")
-    return arr
 
 
 @dataclass(frozen=True)
@@ -72,10 +60,10 @@ class NFTSMFixedTimeGains(Gains):
 
     def __post_init__(self) -> None:
         for name in ("k1", "k2", "lambda1", "lambda2", "lambda3"):
-            check_range(name, _finite(name, getattr(self, name)), low=0.0, error=GainError)
-        lambda0 = _finite("lambda0", self.lambda0)
+            check_range(name, gain_array(name, getattr(self, name)), low=0.0, error=GainError)
+        lambda0 = gain_array("lambda0", self.lambda0)
         check_range("lambda0", lambda0, low=1.0, high=2.0, error=GainError)
-        alpha0 = _finite("alpha0", self.alpha0)
+        alpha0 = gain_array("alpha0", self.alpha0)
         try:
             bad = alpha0 <= lambda0
         except ValueError:
@@ -86,14 +74,18 @@ class NFTSMFixedTimeGains(Gains):
             raise GainError(
                 "alpha0", self.alpha0, f"> lambda0 = {lambda0.tolist()} element-wise (S14)"
             )
-        check_range("m1", _finite("m1", self.m1), low=1.0, error=GainError)
+        check_range("m1", gain_array("m1", self.m1), low=1.0, error=GainError)
         for name in ("m2", "m0"):
             check_range(
-                name, _finite(name, getattr(self, name)), low=0.0, high=1.0, error=GainError
+                name, gain_array(name, getattr(self, name)), low=0.0, high=1.0, error=GainError
             )
         for name in ("k5", "k6"):
             check_range(
-                name, _finite(name, getattr(self, name)), low=0.0, low_open=False, error=GainError
+                name,
+                gain_array(name, getattr(self, name)),
+                low=0.0,
+                low_open=False,
+                error=GainError,
             )
 
     @classmethod
@@ -146,13 +138,13 @@ class NFTSMFixedTime(Controller):
 
     def sliding_variable(self, e1: Array, e2: Array) -> Array:
         """Sliding variable s = e1 + k1 sig^α0(e1) + k2 sig^λ0(e2) (S14)."""
-        return e1 + self._k1 * _sig(e1, self._alpha0) + self._k2 * _sig(e2, self._lambda0)
+        return e1 + self._k1 * sig(e1, self._alpha0) + self._k2 * sig(e2, self._lambda0)
 
     def reaching_law(self, s: Array) -> Array:
         """Reaching law r = Σ λ_j sig^{m_j}(s), with m3 = 1 if |s| >= 1 else m0 (S15)."""
         l1, l2, l3 = self._lambdas
         m3 = np.where(np.abs(s) >= 1.0, 1.0, self._m0)
-        return l1 * _sig(s, self._m1) + l2 * _sig(s, self._m2) + l3 * _sig(s, m3)
+        return l1 * sig(s, self._m1) + l2 * sig(s, self._m2) + l3 * sig(s, m3)
 
     def torque(
         self, t: float, q: Array, v: Array, e1: Array, e2: Array, a_d: Array, z: Array
@@ -161,7 +153,7 @@ class NFTSMFixedTime(Controller):
         s = self.sliding_variable(e1, e2)
         gain = 1.0 + self._k1_alpha0 * np.abs(e1) ** (self._alpha0 - 1.0)
         a_cmd = (
-            a_d - self._inv_k2_lambda0 * gain * _sig(e2, 2.0 - self._lambda0) - self.reaching_law(s)
+            a_d - self._inv_k2_lambda0 * gain * sig(e2, 2.0 - self._lambda0) - self.reaching_law(s)
         )
         return self._rnea(q, v, a_cmd) - self._k56 * np.sign(s), s
 

@@ -13,7 +13,7 @@ from typing import TYPE_CHECKING, Any, ClassVar
 import numpy as np
 
 from pinftc._validation import as_joint_vector, check_range
-from pinftc.controllers.base import Controller, Gains
+from pinftc.controllers.base import Controller, Gains, gain_array, sig
 from pinftc.errors import GainError
 
 if TYPE_CHECKING:
@@ -23,18 +23,6 @@ __all__ = ["FixedTimeSuperTwisting", "FixedTimeSuperTwistingGains"]
 
 Array = np.ndarray
 Vector = float | tuple[float, ...] | list[float] | Array
-
-
-def _sig(x: Array, p: Array | float) -> Array:
-    """sig^p(x) = sign(x)|x|^p (element-wise; sign(0) = 0)."""
-    return np.sign(x) * np.abs(x) ** p
-
-
-def _finite(name: str, value: Any) -> Array:
-    arr = np.atleast_1d(np.asarray(value, dtype=float))
-    if not np.all(np.isfinite(arr)):
-        raise GainError(name, value, "finite")
-    return arr
 
 
 @dataclass(frozen=True)
@@ -71,12 +59,12 @@ class FixedTimeSuperTwistingGains(Gains):
 
     def __post_init__(self) -> None:
         for name in ("k1", "k2", "k_p", "k_i", "lambda1", "lambda2", "t_min"):
-            check_range(name, _finite(name, getattr(self, name)), low=0.0, error=GainError)
-        check_range("alpha0", _finite("alpha0", self.alpha0), low=1.0, error=GainError)
-        check_range("gamma0", _finite("gamma0", self.gamma0), low=0.5, high=1.0, error=GainError)
-        check_range("k_r", _finite("k_r", self.k_r), low=0.0, low_open=False, error=GainError)
-        check_range("m1", _finite("m1", self.m1), low=1.0, error=GainError)
-        check_range("m2", _finite("m2", self.m2), low=0.0, high=1.0, error=GainError)
+            check_range(name, gain_array(name, getattr(self, name)), low=0.0, error=GainError)
+        check_range("alpha0", gain_array("alpha0", self.alpha0), low=1.0, error=GainError)
+        check_range("gamma0", gain_array("gamma0", self.gamma0), low=0.5, high=1.0, error=GainError)
+        check_range("k_r", gain_array("k_r", self.k_r), low=0.0, low_open=False, error=GainError)
+        check_range("m1", gain_array("m1", self.m1), low=1.0, error=GainError)
+        check_range("m2", gain_array("m2", self.m2), low=0.0, high=1.0, error=GainError)
 
     @classmethod
     def default(cls) -> FixedTimeSuperTwistingGains:
@@ -142,8 +130,8 @@ class FixedTimeSuperTwisting(Controller):
 
     def manifold(self, e1: Array, e2: Array) -> tuple[Array, Array]:
         """(T, s): T = e2 + k1 sig^α0(e1), s = e1 + k2^{−γ0} sig^{1/γ0}(T) (S17)."""
-        big_t = e2 + self._k1 * _sig(e1, self._alpha0)
-        s = e1 + self._k2_neg_gamma0 * _sig(big_t, self._inv_gamma0)
+        big_t = e2 + self._k1 * sig(e1, self._alpha0)
+        s = e1 + self._k2_neg_gamma0 * sig(big_t, self._inv_gamma0)
         return big_t, s
 
     def torque(
@@ -151,7 +139,7 @@ class FixedTimeSuperTwisting(Controller):
     ) -> tuple[Array, Any]:
         """τ = RNEA_nominal(q, q̇, a_cmd) (S19, S20); aux = (T, s)."""
         big_t, s = self.manifold(e1, e2)
-        u_stw = self._k_p * _sig(s, 0.5) + z  # (S18)
+        u_stw = self._k_p * sig(s, 0.5) + z  # (S18)
         regularised = np.maximum(np.abs(big_t), self._t_min) ** self._t_exponent
         a_cmd = (
             a_d
@@ -159,8 +147,8 @@ class FixedTimeSuperTwisting(Controller):
             - self._gamma0_k2_gamma0 * regularised * e2
             - u_stw
             - self._k_r * np.sign(s)
-            - self._lambda1 * _sig(s, self._m1)
-            - self._lambda2 * _sig(s, self._m2)
+            - self._lambda1 * sig(s, self._m1)
+            - self._lambda2 * sig(s, self._m2)
         )
         return self._rnea(q, v, a_cmd), (big_t, s)
 
