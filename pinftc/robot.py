@@ -13,11 +13,12 @@ import contextlib
 import importlib.metadata
 import os
 import tempfile
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
 from importlib import resources
 from pathlib import Path
+from typing import TypeVar
 
 import numpy as np
 import pinocchio as pin
@@ -177,19 +178,34 @@ def _parse_reason(stderr_text: str) -> str:
     return "; ".join(reasons)
 
 
-def _build_model(urdf_path: Path) -> pin.Model:
-    if not urdf_path.is_file():
-        raise URDFParseError(str(urdf_path), "file does not exist")
+_T = TypeVar("_T")
+
+
+def _call_urdfdom(build: Callable[[], _T]) -> tuple[_T | None, str]:
+    """Run a Pinocchio URDF builder with C stderr captured.
+
+    Returns:
+        ``(value, "")`` on success, ``(None, reason)`` when it raises ValueError or
+        RuntimeError: the reason urdfdom printed on stderr, else the exception's text.
+    """
     with _captured_stderr() as err:
         try:
-            model = pin.buildModelFromUrdf(str(urdf_path))
+            value = build()
         except (ValueError, RuntimeError) as exc:
             failure: Exception | None = exc
         else:
             failure = None
-    if failure is not None:
-        reason = _parse_reason(err[0] if err else "") or str(failure)
-        raise URDFParseError(str(urdf_path), reason) from None
+    if failure is None:
+        return value, ""
+    return None, _parse_reason(err[0] if err else "") or str(failure)
+
+
+def _build_model(urdf_path: Path) -> pin.Model:
+    if not urdf_path.is_file():
+        raise URDFParseError(str(urdf_path), "file does not exist")
+    model, reason = _call_urdfdom(lambda: pin.buildModelFromUrdf(str(urdf_path)))
+    if model is None:
+        raise URDFParseError(str(urdf_path), reason)
     return model
 
 
@@ -520,18 +536,13 @@ class RobotModel:
         if kind not in geom_type:
             raise ParameterError("geometry kind", kind, "'visual' or 'collision'")
         full = _build_model(self.urdf_path)
-        with _captured_stderr() as err:
-            try:
-                geom = pin.buildGeomFromUrdf(
-                    full, str(self.urdf_path), geom_type[kind], package_dirs=list(self.package_dirs)
-                )
-            except (ValueError, RuntimeError) as exc:
-                failure: Exception | None = exc
-            else:
-                failure = None
-        if failure is not None:
-            reason = _parse_reason(err[0] if err else "") or str(failure)
-            raise ModelError(f"cannot load {kind} geometry of {self.name}: {reason}") from None
+        geom, reason = _call_urdfdom(
+            lambda: pin.buildGeomFromUrdf(
+                full, str(self.urdf_path), geom_type[kind], package_dirs=list(self.package_dirs)
+            )
+        )
+        if geom is None:
+            raise ModelError(f"cannot load {kind} geometry of {self.name}: {reason}")
         if self.locked_joints:
             ids = [full.getJointId(n) for n in self.locked_joints]
             q_ref = self._reference_q if self._reference_q is not None else pin.neutral(full)
