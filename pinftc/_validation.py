@@ -93,3 +93,17 @@ def check_finite(name: str, value: Any) -> float:
     if not np.isfinite(x):
         raise ParameterError(name, value, "a finite number")
     return x
+
+
+def common_length(**values: Any) -> int:
+    """The joint count shared by several per-joint arguments (scalars broadcast).
+
+    Raises:
+        ParameterError: two non-scalar arguments have different lengths (names both).
+    """
+    sizes = {name: np.atleast_1d(as_float_array(name, v)).size for name, v in values.items()}
+    lengths = {size for size in sizes.values() if size != 1}
+    if len(lengths) > 1:
+        names = ", ".join(sizes)
+        raise ParameterError(names, sizes, "scalars or sequences of one common length")
+    return lengths.pop() if lengths else 1

@@ -9,7 +9,7 @@ from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 
-from pinftc._validation import as_float_array, as_joint_vector, is_real
+from pinftc._validation import as_float_array, as_joint_vector, common_length, is_real
 from pinftc.errors import ParameterError
 
 if TYPE_CHECKING:
@@ -72,12 +72,11 @@ class SinusoidalDisturbance(Disturbance):
     phase: float | Sequence[float] | Array = 0.0
 
     def __post_init__(self) -> None:
-        amp = np.atleast_1d(as_float_array("amplitude", self.amplitude))
-        object.__setattr__(self, "amplitude", as_joint_vector("amplitude", amp, amp.size))
-        object.__setattr__(
-            self, "frequency", as_joint_vector("frequency", self.frequency, amp.size)
-        )
-        object.__setattr__(self, "phase", as_joint_vector("phase", self.phase, amp.size))
+        # The joint count is the longest of the arguments; scalars broadcast.
+        fields = ("amplitude", "frequency", "phase")
+        n = common_length(**{f: getattr(self, f) for f in fields})
+        for name in fields:
+            object.__setattr__(self, name, as_joint_vector(name, getattr(self, name), n))
 
     def __call__(self, t: float, q: Array, v: Array) -> Array:
         """See :meth:`Disturbance.__call__`."""

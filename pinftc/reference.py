@@ -15,7 +15,7 @@ from typing import Any, cast
 import numpy as np
 from numpy.typing import ArrayLike
 
-from pinftc._validation import as_float_array, as_joint_vector, check_finite, is_real
+from pinftc._validation import as_float_array, as_joint_vector, check_finite, common_length, is_real
 from pinftc.errors import ParameterError
 
 __all__ = [
@@ -63,10 +63,10 @@ class SinusoidalReference(Reference):
     offset: ArrayLike = 0.0
 
     def __post_init__(self) -> None:
-        amp = np.atleast_1d(as_float_array("amplitude", self.amplitude))
-        n = amp.size
-        object.__setattr__(self, "amplitude", as_joint_vector("amplitude", amp, n))
-        for name in ("frequency", "phase", "offset"):
+        # The joint count is the longest of the arguments; scalars broadcast.
+        fields = ("amplitude", "frequency", "phase", "offset")
+        n = common_length(**{f: getattr(self, f) for f in fields})
+        for name in fields:
             object.__setattr__(self, name, as_joint_vector(name, getattr(self, name), n))
         object.__setattr__(self, "n", n)
 
