@@ -14,28 +14,16 @@ from typing import Any
 
 import numpy as np
 
+from pinftc._kernels import LOG_BLOCKS
 from pinftc.errors import OutputError, ParameterError, UnknownNameError
 from pinftc.metrics import Metrics, MetricsConfig, compute_metrics
 
-__all__ = ["Result", "atomic_write_bytes", "atomic_write_text"]
+__all__ = ["ARRAY_FIELDS", "Result", "atomic_write_bytes", "atomic_write_text"]
 
 Array = np.ndarray
 
-_ARRAYS = (
-    "t",
-    "q",
-    "v",
-    "a",
-    "q_ref",
-    "v_ref",
-    "a_ref",
-    "tau",
-    "tau_applied",
-    "saturated",
-    "e1",
-    "e2",
-    "controller_state",
-)
+ARRAY_FIELDS: tuple[str, ...] = ("t", *LOG_BLOCKS, "controller_state")
+"""The Result's sampled arrays, in the order of a log row of the compiled path."""
 
 
 @dataclass
@@ -128,7 +116,7 @@ class Result:
     # ------------------------------------------------------------------ persistence
     def arrays(self) -> dict[str, Array]:
         """Every array, internals prefixed ``internal_``."""
-        out = {name: getattr(self, name) for name in _ARRAYS}
+        out = {name: getattr(self, name) for name in ARRAY_FIELDS}
         out.update({f"internal_{k}": v for k, v in self.internals.items()})
         return out
 
@@ -182,7 +170,7 @@ class Result:
             raise ParameterError(
                 "result path", str(npz_path), f"an .npz written by Result.save ({exc})"
             ) from None
-        missing = [name for name in _ARRAYS if name not in arrays]
+        missing = [name for name in ARRAY_FIELDS if name not in arrays]
         if missing:
             raise ParameterError(
                 "result path", str(npz_path), f"a result .npz (arrays {missing} are missing)"
@@ -196,7 +184,7 @@ class Result:
         }
         onset = meta.get("fault_onset")
         return cls(
-            **{name: arrays[name] for name in _ARRAYS},
+            **{name: arrays[name] for name in ARRAY_FIELDS},
             internals=internals,
             state_layout={
                 k: (int(v[0]), int(v[1])) for k, v in meta.get("state_layout", {}).items()

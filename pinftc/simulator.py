@@ -48,7 +48,7 @@ from pinftc.errors import DivergenceError, ParameterError
 from pinftc.faults import Bias, FaultModel, LossOfEffectiveness
 from pinftc.integrators import ButcherTableau, get_integrator
 from pinftc.reference import MinimumJerkReference, SinusoidalReference
-from pinftc.result import Result
+from pinftc.result import ARRAY_FIELDS, Result
 from pinftc.scenario import SampledMode, Scenario
 
 __all__ = ["ProgressCallback", "simulate"]
@@ -60,62 +60,31 @@ ProgressCallback = Callable[[float], None]
 
 @dataclass
 class _Log:
-    """Preallocated sample buffers (one row per step)."""
+    """Preallocated sample buffers (one row per step), named as the Result's arrays."""
 
-    t: Array
-    q: Array
-    v: Array
-    a: Array
-    q_ref: Array
-    v_ref: Array
-    a_ref: Array
-    tau: Array
-    tau_applied: Array
-    saturated: Array
-    e1: Array
-    e2: Array
-    z: Array
+    arrays: dict[str, Array]
     internals: dict[str, Array]
 
     @classmethod
     def allocate(cls, n_samples: int, nq: int, nv: int, nz: int, names: tuple[str, ...]) -> _Log:
-        def mat(width: int) -> Array:
-            return np.full((n_samples, width), np.nan)
-
+        widths = {"q": nq, "controller_state": nz}
+        arrays = {name: np.full((n_samples, widths.get(name, nv)), np.nan) for name in ARRAY_FIELDS}
+        arrays["t"] = np.full(n_samples, np.nan)
+        arrays["saturated"] = np.zeros((n_samples, nv), dtype=bool)
         return cls(
-            t=np.full(n_samples, np.nan),
-            q=mat(nq),
-            v=mat(nv),
-            a=mat(nv),
-            q_ref=mat(nv),
-            v_ref=mat(nv),
-            a_ref=mat(nv),
-            tau=mat(nv),
-            tau_applied=mat(nv),
-            saturated=np.zeros((n_samples, nv), dtype=bool),
-            e1=mat(nv),
-            e2=mat(nv),
-            z=mat(nz),
-            internals={name: mat(nv) for name in names},
+            arrays=arrays, internals={name: np.full((n_samples, nv), np.nan) for name in names}
         )
 
+    def record(self, row: int, internals: dict[str, Array], **values: Array | float | None) -> None:
+        """Write one sample; a value of None (no saturation info) leaves its default."""
+        for name, value in values.items():
+            if value is not None:
+                self.arrays[name][row] = value
+        for name, value in internals.items():
+            self.internals[name][row] = value
+
     def truncated(self, count: int) -> dict[str, Any]:
-        fields = {
-            "t": self.t,
-            "q": self.q,
-            "v": self.v,
-            "a": self.a,
-            "q_ref": self.q_ref,
-            "v_ref": self.v_ref,
-            "a_ref": self.a_ref,
-            "tau": self.tau,
-            "tau_applied": self.tau_applied,
-            "saturated": self.saturated,
-            "e1": self.e1,
-            "e2": self.e2,
-            "controller_state": self.z,
-        }
-        out: dict[str, Any] = {k: v[:count].copy() for k, v in fields.items()}
+        out: dict[str, Any] = {k: v[:count].copy() for k, v in self.arrays.items()}
         out["internals"] = {k: v[:count].copy() for k, v in self.internals.items()}
         return out
 
@@ -317,22 +286,23 @@ def _run_continuous(
         de2 = acc - ad
         zdot = ctrl.state_derivative(aux, de2, z)
         if row >= 0:
-            log.t[row] = t
-            log.q[row] = qs
-            log.v[row] = v
-            log.a[row] = acc
-            log.q_ref[row] = qd
-            log.v_ref[row] = vd
-            log.a_ref[row] = ad
-            log.tau[row] = tau
-            log.tau_applied[row] = tau_a
-            if clipped is not None:
-                log.saturated[row] = clipped
-            log.e1[row] = e1
-            log.e2[row] = e2
-            log.z[row] = z
-            for name, value in ctrl.internals(aux, de2, z).items():
-                log.internals[name][row] = value
+            log.record(
+                row,
+                ctrl.internals(aux, de2, z),
+                t=t,
+                q=qs,
+                v=v,
+                a=acc,
+                q_ref=qd,
+                v_ref=vd,
+                a_ref=ad,
+                tau=tau,
+                tau_applied=tau_a,
+                saturated=clipped,
+                e1=e1,
+                e2=e2,
+                controller_state=z,
+            )
         return np.concatenate((v, acc, zdot))
 
     t = 0.0
@@ -426,22 +396,23 @@ def _run_sampled(
             z_next = z
         qd, vd, ad, e1, e2 = loop.errors(t, q, v)
         d0, tau_a = plant(t, q, v)
-        log.t[k] = t
-        log.q[k] = q
-        log.v[k] = v
-        log.a[k] = d0[nv:]
-        log.q_ref[k] = qd
-        log.v_ref[k] = vd
-        log.a_ref[k] = ad
-        log.tau[k] = tau_raw
-        log.tau_applied[k] = tau_a
-        if clipped is not None:
-            log.saturated[k] = clipped
-        log.e1[k] = e1
-        log.e2[k] = e2
-        log.z[k] = z
-        for name, value in internals.items():
-            log.internals[name][k] = value
+        log.record(
+            k,
+            internals,
+            t=t,
+            q=q,
+            v=v,
+            a=d0[nv:],
+            q_ref=qd,
+            v_ref=vd,
+            a_ref=ad,
+            tau=tau_raw,
+            tau_applied=tau_a,
+            saturated=clipped,
+            e1=e1,
+            e2=e2,
+            controller_state=z,
+        )
         if k == n_steps:
             break
         derivs: list[Array] = [d0] + [np.empty(0)] * (stages - 1)
@@ -637,7 +608,7 @@ def _run_compiled(
 
 def _log_fields(log: Array, n: int, nz: int, internal_names: tuple[str, ...]) -> dict[str, Any]:
     """Split the compiled path's log matrix into the Result's arrays (copies)."""
-    names = ("t", *_kernels.LOG_BLOCKS, "controller_state", *internal_names)
+    names = (*ARRAY_FIELDS, *internal_names)
     widths = (1, *(n,) * len(_kernels.LOG_BLOCKS), nz, *(n,) * len(internal_names))
     fields: dict[str, Any] = {}
     start = 0
