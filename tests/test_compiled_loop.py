@@ -27,10 +27,8 @@ from pinftc import (
     SinusoidalReference,
     simulate,
 )
-from pinftc.controllers import make_controller
+from pinftc.controllers import AFTSMCGains, make_controller
 from pinftc.simulator import _ClosedLoop, _StageKernels
-
-ARRAYS = ("t", "q", "v", "a", "q_ref", "v_ref", "a_ref", "tau", "tau_applied", "e1", "e2")
 
 
 def generic(scenario: Scenario) -> Scenario:
@@ -38,19 +36,23 @@ def generic(scenario: Scenario) -> Scenario:
     return dataclasses.replace(scenario, reference=CallableReference(ref.__call__, ref.n))
 
 
-def assert_same_run(fast, slow):
+def assert_same_run(fast, slow, scale_tolerance=None):
+    """Same length, status and arrays: each element to 1e-12 (absolute plus relative), or,
+    with ``scale_tolerance``, to ``scale_tolerance * max(1, max |array|)``."""
     assert len(fast) == len(slow)
     assert (fast.status, fast.message) == (slow.status, slow.message)
-    for name in ARRAYS + ("controller_state",):
-        np.testing.assert_allclose(
-            getattr(fast, name), getattr(slow, name), rtol=1e-12, atol=1e-12, err_msg=name
-        )
-    np.testing.assert_array_equal(fast.saturated, slow.saturated)
+    expected = slow.arrays()
+    for name, arr in fast.arrays().items():
+        if arr.dtype == bool:
+            np.testing.assert_array_equal(arr, expected[name], err_msg=name)
+        elif scale_tolerance is None:
+            np.testing.assert_allclose(arr, expected[name], rtol=1e-12, atol=1e-12, err_msg=name)
+        else:
+            scale = max(1.0, float(np.max(np.abs(arr)))) if arr.size else 1.0
+            np.testing.assert_allclose(
+                arr, expected[name], rtol=0, atol=scale_tolerance * scale, err_msg=name
+            )
     assert fast.internals.keys() == slow.internals.keys()
-    for name in fast.internals:
-        np.testing.assert_allclose(
-            fast.internals[name], slow.internals[name], rtol=1e-12, atol=1e-12, err_msg=name
-        )
 
 
 def paper(duration: float = 0.3, **changes) -> Scenario:
@@ -100,6 +102,45 @@ def panda_run(robot) -> Scenario:
 def test_two_link_runs_agree(build, controller):
     scenario = build()
     assert_same_run(simulate(scenario, controller), simulate(generic(scenario), controller))
+
+
+# Longer runs (0.8 s) with the tuned gains, one configuration per plant input. Over 0.8 s
+# the two paths' round-off (numba's pow need not round like NumPy's) grows through the
+# switching terms to ~1e-11 of each array's scale, so these runs compare at that scale.
+PATH_CONFIGS = {
+    "paper fault": {"faults": (LossOfEffectiveness(kappa=0.3, onset=0.4, rate=1.0),)},
+    "abrupt fault and bias": {
+        "faults": (
+            LossOfEffectiveness(kappa=[0.3, 0.5], joints=["joint2"], onset=0.2, rate=math.inf),
+            Bias(bias=[5.0, -3.0], onset=0.5, rate=4.0),
+        )
+    },
+    "friction and saturation": {
+        "friction": Friction(viscous=[2.0, 1.0], coulomb=[5.0, 2.0], smoothing_velocity=0.05),
+        "saturation": [400.0, 60.0],
+    },
+    "minimum jerk, rk4": {
+        "reference": MinimumJerkReference(
+            start=[0.5, 0.5], goal=[1.0, -0.5], duration=0.6, t_start=0.1
+        ),
+        "integrator": "rk4",
+    },
+    "euler": {"integrator": "euler"},
+}
+
+
+@pytest.mark.parametrize("config", sorted(PATH_CONFIGS))
+@pytest.mark.parametrize("controller", ["ctc", "aftsmc"])
+def test_built_in_and_user_callable_inputs_give_the_same_run(config, controller):
+    """Built-in inputs are evaluated by compiled kernels; a user callable wrapping the same
+    reference goes through the Python interfaces. Both must produce the same run."""
+    scenario = dataclasses.replace(pinftc.paper_scenario(duration=0.8), **PATH_CONFIGS[config])
+    gains = AFTSMCGains.tuned() if controller == "aftsmc" else None
+    assert_same_run(
+        simulate(scenario, controller, gains=gains),
+        simulate(generic(scenario), controller, gains=gains),
+        scale_tolerance=1e-11,
+    )
 
 
 @pytest.mark.parametrize("integrator", ["euler", "rk4"])

@@ -466,54 +466,6 @@ def test_paper_scenario_matches_spec_section_7():
     assert fast.faults[0].rate == 10.0 and fast.name != s.name
 
 
-PATH_CONFIGS = {
-    "paper fault": {"faults": (pinftc.LossOfEffectiveness(kappa=0.3, onset=0.4, rate=1.0),)},
-    "abrupt fault and bias": {
-        "faults": (
-            pinftc.LossOfEffectiveness(
-                kappa=[0.3, 0.5], joints=["joint2"], onset=0.2, rate=math.inf
-            ),
-            pinftc.Bias(bias=[5.0, -3.0], onset=0.5, rate=4.0),
-        )
-    },
-    "friction and saturation": {
-        "friction": pinftc.Friction(
-            viscous=[2.0, 1.0], coulomb=[5.0, 2.0], smoothing_velocity=0.05
-        ),
-        "saturation": [400.0, 60.0],
-    },
-    "minimum jerk, rk4": {
-        "reference": pinftc.MinimumJerkReference(
-            start=[0.5, 0.5], goal=[1.0, -0.5], duration=0.6, t_start=0.1
-        ),
-        "integrator": "rk4",
-    },
-    "euler": {"integrator": "euler"},
-}
-
-
-@pytest.mark.parametrize("config", sorted(PATH_CONFIGS))
-@pytest.mark.parametrize("controller", ["ctc", "aftsmc"])
-def test_built_in_and_user_callable_inputs_give_the_same_run(config, controller):
-    """Built-in references are evaluated by compiled kernels; a user callable wrapping the same
-    function goes through the Python interfaces. Both must produce the same run."""
-    scenario = dataclasses.replace(pinftc.paper_scenario(duration=0.8), **PATH_CONFIGS[config])
-    ref = scenario.reference
-    wrapped = dataclasses.replace(
-        scenario, reference=pinftc.CallableReference(lambda t: ref(t), n=2, label="wrapped")
-    )
-    gains = AFTSMCGains.tuned() if controller == "aftsmc" else None
-    built_in = pinftc.simulate(scenario, controller, gains=gains)
-    generic = pinftc.simulate(wrapped, controller, gains=gains)
-    other = generic.arrays()
-    for name, arr in built_in.arrays().items():
-        if arr.dtype == bool:
-            np.testing.assert_array_equal(arr, other[name], err_msg=name)
-        else:
-            scale = max(1.0, float(np.max(np.abs(arr)))) if arr.size else 1.0
-            np.testing.assert_allclose(arr, other[name], rtol=0, atol=1e-11 * scale, err_msg=name)
-
-
 def test_sampled_mode_fault_acts_on_the_held_torque():
     """ZOH: τ is held between control instants while ω(t) keeps evolving (S2, S3)."""
     fault = pinftc.LossOfEffectiveness(kappa=0.4, onset=0.1, rate=20.0)
