@@ -1,8 +1,9 @@
 """The proposed AFTSMC (SPEC S5–S13) against a direct, independent implementation.
 
-The reference path here uses the textbook forms: φ from sign(e)|e|^{1−λ} tanh(k|e|^λ), φ'
-by its closed form (S6), M̂ from CRBA, Ĉq̇ + Ĝ from nonLinearEffects, υ̂ = −M̂⁻¹(Ĉq̇ + Ĝ),
-and τ = M̂ (u_eq + u_sw) (S13) with u_eq of (S10). The controller instead uses one RNEA.
+The reference path (tests/_truths.py) uses the textbook forms: φ from
+sign(e)|e|^{1−λ} tanh(k|e|^λ), φ' by its closed form (S6), M̂ from CRBA, Ĉq̇ + Ĝ from
+nonLinearEffects, υ̂ = −M̂⁻¹(Ĉq̇ + Ĝ), and τ = M̂ (u_eq + u_sw) (S13) with u_eq of (S10).
+The controller instead uses one RNEA.
 """
 
 from __future__ import annotations
@@ -12,72 +13,11 @@ import warnings
 import numpy as np
 import pinocchio as pin
 import pytest
+from _truths import Direct, random_aftsmc_gains
 
 import pinftc
 from pinftc.controllers import AFTSMC, AFTSMCGains, make_controller
 from pinftc.errors import GainError, PinftcWarning, UnknownControllerError
-
-
-class Direct:
-    """S5–S12 written out term by term (no shared code with pinftc)."""
-
-    def __init__(self, nominal, alpha, beta, lam, k, c1, c2, eta, eps, iota_a, leakage=0.0):
-        self.model = nominal.model
-        self.data = self.model.createData()
-        self.alpha, self.beta, self.lam, self.k = alpha, beta, lam, k
-        self.c1, self.c2, self.eta, self.eps = c1, c2, eta, eps
-        self.iota_a, self.leakage = iota_a, leakage
-
-    def phi(self, e):
-        x = self.k * np.abs(e) ** self.lam
-        with np.errstate(invalid="ignore", divide="ignore"):
-            direct = np.sign(e) * np.abs(e) ** (1 - self.lam) * np.tanh(x)
-            dphi = self.k * ((1 - self.lam) * np.tanh(x) / x + self.lam / np.cosh(x) ** 2)
-        return np.where(e == 0, 0.0, direct), np.where(e == 0, self.k, dphi)
-
-    def sigma(self, e1, e2):  # (S7)
-        phi, _ = self.phi(e1)
-        return e2 + self.alpha * e1 + self.beta * phi
-
-    def terminal(self, sigma):  # c1 atan σ + c2 ν sig^η(atan σ), ν = 1 + σ² (S9, S10)
-        at = np.arctan(sigma)
-        return self.c1 * at + self.c2 * (1 + sigma**2) * np.sign(at) * np.abs(at) ** self.eta
-
-    def torque(self, q, v, e1, e2, a_d, u_sw):
-        _, dphi = self.phi(e1)
-        sigma = self.sigma(e1, e2)
-        mass = pin.crba(self.model, self.data, q).copy()
-        mass = np.triu(mass) + np.triu(mass, 1).T
-        nle = pin.nonLinearEffects(self.model, self.data, q, v).copy()
-        upsilon = -np.linalg.solve(mass, nle)  # υ̂ = −M̂⁻¹(Ĉq̇ + Ĝ)
-        u_eq = a_d - (self.alpha + self.beta * dphi) * e2 - self.terminal(sigma) - upsilon
-        return mass @ (u_eq + u_sw)  # (S13)
-
-    def manifold(self, e1, e2, de2):  # (S8), (S9)
-        _, dphi = self.phi(e1)
-        sigma_dot = de2 + (self.alpha + self.beta * dphi) * e2
-        return sigma_dot + self.terminal(self.sigma(e1, e2))
-
-    def state_derivative(self, e1, e2, de2, rho):  # (S11), (S12)
-        s = self.manifold(e1, e2, de2)
-        du = -(self.eps + rho) * np.sign(s)
-        drho = np.linalg.norm(s) / self.iota_a - self.leakage * rho
-        return du, drho
-
-
-def random_gains(rng, n):
-    return {
-        "alpha": rng.uniform(0.01, 3.0, n),
-        "beta": rng.uniform(0.5, 200.0, n),
-        "lam": rng.uniform(1.05, 1.95, n),
-        "k": rng.uniform(0.5, 10.0, n),
-        "c1": rng.uniform(0.05, 20.0, n),
-        "c2": rng.uniform(0.01, 5.0, n),
-        "eta": rng.uniform(0.1, 0.9, n),
-        "epsilon": rng.uniform(0.1, 5.0, n),
-        "iota_a": float(rng.uniform(0.2, 3.0)),
-        "leakage": float(rng.uniform(0.0, 0.5)),
-    }
 
 
 def build(robot, gains):
@@ -116,7 +56,7 @@ def test_torque_equals_mass_matrix_times_u_eq_plus_u_sw(robot_name, request, rng
     fixture = {"two_link": "two_link", "panda": "panda", "kinova": "kinova"}[robot_name]
     nominal = request.getfixturevalue(fixture).scaled(0.98)
     for _ in range(20):
-        ctrl, direct = build(nominal, random_gains(rng, nominal.nv))
+        ctrl, direct = build(nominal, random_aftsmc_gains(rng, nominal.nv))
         q, v, e1, e2, a_d, u_sw, rho = random_state(rng, nominal)
         z = np.concatenate((u_sw, [rho]))
         tau, _ = ctrl.torque(0.3, q, v, e1, e2, a_d, z)
@@ -141,7 +81,7 @@ def test_state_derivative_and_internals(robot_fixture, request, rng):
     """(S8), (S9): s; (S11): u̇_sw = −(ε + ρ̂) sign(s); (S12): ρ̂̇ = ‖s‖/ι_a − l ρ̂; σ (S7)."""
     nominal = request.getfixturevalue(robot_fixture).scaled(0.98)
     for _ in range(20):
-        gains = random_gains(rng, nominal.nv)
+        gains = random_aftsmc_gains(rng, nominal.nv)
         ctrl, direct = build(nominal, gains)
         q, v, e1, e2, a_d, u_sw, rho = random_state(rng, nominal)
         z = np.concatenate((u_sw, [rho]))

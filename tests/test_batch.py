@@ -1,7 +1,7 @@
 """The numba kernels on a leading batch axis (..., n), against direct NumPy formulas.
 
-Independent truth: S5–S12 written out here in array form (φ from its singular textbook
-form sign(e)|e|^{1−λ} tanh(k|e|^λ), φ' from (S6)), the reference, fault, disturbance and
+Independent truth: S5–S12 written out in array form in tests/_truths.py (φ from its
+singular textbook form sign(e)|e|^{1−λ} tanh(k|e|^λ), φ' from (S6)), the reference, fault, disturbance and
 friction objects of pinftc evaluated row by row, and the Runge–Kutta stage sum
 x + h Σ a_ij D_j computed with NumPy. Every batch row must match its own direct value, so
 rows cannot leak into each other.
@@ -13,6 +13,7 @@ import math
 
 import numpy as np
 import pytest
+from _truths import direct_command, direct_zdot, random_aftsmc_gains
 
 from pinftc import _kernels
 from pinftc.disturbance import Friction, SinusoidalDisturbance
@@ -23,43 +24,6 @@ from pinftc.reference import MinimumJerkReference, SinusoidalReference
 GAIN_ROWS = ("alpha", "beta", "lam", "k", "c1", "c2", "eta")
 
 
-def random_gains(rng, n):
-    return {
-        "alpha": rng.uniform(0.01, 3.0, n),
-        "beta": rng.uniform(0.5, 200.0, n),
-        "lam": rng.uniform(0.5, 1.95, n),
-        "k": rng.uniform(0.5, 10.0, n),
-        "c1": rng.uniform(0.05, 20.0, n),
-        "c2": rng.uniform(0.01, 5.0, n),
-        "eta": rng.uniform(0.1, 0.9, n),
-        "epsilon": rng.uniform(0.1, 5.0, n),
-        "iota_a": float(rng.uniform(0.2, 3.0)),
-        "leakage": float(rng.uniform(0.0, 0.5)),
-    }
-
-
-def direct_command(g, e1, e2, a_d, u_sw):
-    """(a_cmd, w, σ) of S7, S9, S10, S13 (acceleration form), straight from the formulas."""
-    lam, k = g["lam"], g["k"]
-    x = k * np.abs(e1) ** lam
-    phi = np.sign(e1) * np.abs(e1) ** (1 - lam) * np.tanh(x)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        dphi = np.where(e1 == 0, k, k * ((1 - lam) * np.tanh(x) / x + lam / np.cosh(x) ** 2))
-    sigma = e2 + g["alpha"] * e1 + g["beta"] * phi
-    at = np.arctan(sigma)
-    w = (g["alpha"] + g["beta"] * dphi) * e2 + g["c1"] * at
-    w = w + g["c2"] * (1 + sigma**2) * np.sign(at) * np.abs(at) ** g["eta"]
-    return a_d - w + u_sw, w, sigma
-
-
-def direct_zdot(g, de2, w, rho):
-    """(S9), (S11), (S12): s = ė2 + w, u̇_sw = −(ε + ρ̂) sign s, ρ̂̇ = ‖s‖/ι_a − l ρ̂."""
-    s = de2 + w
-    du = -(g["epsilon"] + rho) * np.sign(s)
-    drho = np.linalg.norm(s, axis=-1, keepdims=True) / g["iota_a"] - g["leakage"] * rho
-    return np.concatenate((du, drho), axis=-1), s
-
-
 def gain_matrix(g):
     return np.array([g[name] for name in GAIN_ROWS])
 
@@ -67,7 +31,7 @@ def gain_matrix(g):
 @pytest.mark.parametrize("n", [2, 7])
 @pytest.mark.parametrize("batch", [(), (5,), (2, 3)])
 def test_aftsmc_array_kernels_on_batch_axes(rng, n, batch):
-    g = random_gains(rng, n)
+    g = random_aftsmc_gains(rng, n, lam_low=0.5)
     e1, e2, a_d, de2 = (rng.uniform(-2, 2, (*batch, n)) for _ in range(4))
     e1[..., 0] = 0.0  # the nonsingular point e1 = 0 inside a batch
     z = rng.uniform(-1, 1, (*batch, n + 1))
@@ -87,7 +51,7 @@ def test_aftsmc_array_kernels_on_batch_axes(rng, n, batch):
 
 def test_aftsmc_array_kernels_accept_strided_views(rng):
     n = 3
-    g = random_gains(rng, n)
+    g = random_aftsmc_gains(rng, n, lam_low=0.5)
     big = rng.uniform(-1, 1, (4, 2 * n + 3))
     e1, e2, a_d = big[:, 0:n], big[:, 1 : n + 1], big[::-1, 2 : n + 2]
     z = np.ascontiguousarray(big[:, n : 2 * n + 1])
@@ -106,7 +70,7 @@ class StageFixture:
         self.n, self.batch, self.law = n, batch, law
         self.nz = n + 1 if law == _kernels.LAW_AFTSMC else 0
         self.nx = 2 * self.n + self.nz
-        self.g = random_gains(rng, n)
+        self.g = random_aftsmc_gains(rng, n, lam_low=0.5)
         if law == _kernels.LAW_AFTSMC:
             self.law_rows = _kernels.aftsmc_law_rows(
                 gain_matrix(self.g), self.g["epsilon"], 1 / self.g["iota_a"], self.g["leakage"]

@@ -2,8 +2,9 @@
 
 With nominal = plant, no fault, no disturbance and no friction, the closed-loop error obeys
 ë1 + K_d ė1 + K_p e1 = 0 exactly (S21), per joint. Its solution from e1(0), ė1(0) is
-written out here; the simulated e1(t) must match it to the integrator's accuracy, and the
-global error must shrink with the step at the integrator's order (SPEC section 7).
+written out in tests/_truths.py; the simulated e1(t) must match it to the integrator's
+accuracy, and the global error must shrink with the step at the integrator's order
+(SPEC section 7).
 """
 
 from __future__ import annotations
@@ -12,45 +13,11 @@ import math
 
 import numpy as np
 import pytest
+from _truths import DE0, E0, KD, KP, PAPER_REF, analytic_error, closed_form, exact_scenario
 
 import pinftc
 from pinftc.controllers import ComputedTorque, ComputedTorqueGains
 from pinftc.errors import GainError
-
-KP = np.array([100.0, 64.0])
-KD = np.array([8.0, 20.0])  # joint 1 under-damped, joint 2 over-damped
-
-
-def analytic_error(t: np.ndarray, e0: np.ndarray, de0: np.ndarray, kp, kd) -> np.ndarray:
-    """Solution of ë + K_d ė + K_p e = 0 per joint (distinct roots, complex arithmetic)."""
-    disc = np.sqrt((kd**2 - 4 * kp).astype(complex))
-    r1, r2 = (-kd + disc) / 2, (-kd - disc) / 2
-    b = (de0 - r1 * e0) / (r2 - r1)
-    a = e0 - b
-    out = a * np.exp(np.outer(t, r1)) + b * np.exp(np.outer(t, r2))
-    assert np.max(np.abs(out.imag)) < 1e-12
-    return out.real
-
-
-def exact_scenario(robot, reference, e0, de0, *, step, integrator, duration=1.0):
-    qd0, vd0, _ = reference(0.0)
-    return pinftc.Scenario(
-        robot=robot,
-        nominal=robot,
-        reference=reference,
-        q0=qd0 + e0,
-        v0=vd0 + de0,
-        duration=duration,
-        step=step,
-        integrator=integrator,
-    )
-
-
-PAPER_REF = pinftc.SinusoidalReference(
-    amplitude=[1.0, 1.0], frequency=[2.0, 3.0], phase=[0.0, math.pi / 2]
-)
-E0 = np.array([0.3, -0.2])
-DE0 = np.array([-1.0, 0.5])
 
 
 def max_error(
@@ -116,8 +83,6 @@ def test_kinova_continuous_joints_follow_the_analytic_error(kinova):
 
 def test_ctc_torque_is_rnea_of_the_pd_acceleration(two_link):
     """(S21) τ = M̂(q̈_d − K_d e2 − K_p e1) + Ĉq̇ + Ĝ, checked with the closed form of SPEC 7."""
-    from test_two_link_dynamics import closed_form
-
     nominal = two_link.scaled(0.98)
     ctrl = ComputedTorque(nominal, ComputedTorqueGains(kp=KP, kd=KD))
     q, v = np.array([0.2, 1.1]), np.array([-0.7, 0.4])

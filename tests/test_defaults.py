@@ -14,6 +14,7 @@ import xml.etree.ElementTree as ET
 
 import numpy as np
 import pytest
+from _truths import closed_form
 
 import pinftc
 from pinftc import _kernels
@@ -41,17 +42,8 @@ TRACKING_TOLERANCE = 1e-3
 
 def _two_link_closed_form(q: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """SPEC section 7 (paper eq. 30): M(q) and C(q, q̇) q̇ + G(q) of the two-link arm."""
-    r1 = r2 = 1.0
-    m1, m2, g = 10.0, 1.0, 9.8
-    a22 = r2**2 * m2
-    a12 = a22 + r1 * r2 * m2 * math.cos(q[1])
-    a11 = r1**2 * (m1 + m2) + 2 * a12 - a22
-    b = r1 * r2 * m2 * math.sin(q[1])
-    mass = np.array([[a11, a12], [a12, a22]])
-    coriolis = np.array([[-2 * b * v[1], -b * v[1]], [b * v[0], 0.0]])
-    g2 = r2 * m2 * g * math.cos(q[0] + q[1])
-    gravity = np.array([r1 * (m1 + m2) * g * math.cos(q[0]) + g2, g2])
-    return mass, coriolis @ v + gravity
+    mass, coriolis, gravity = closed_form(q, v, 10.0, 1.0)
+    return mass, coriolis + gravity
 
 
 # --------------------------------------------------------------------------- postures

@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 import pytest
+from _truths import closed_form
 
 import pinftc
 from pinftc.disturbance import CallableDisturbance, Friction, NoDisturbance, SinusoidalDisturbance
@@ -78,8 +79,6 @@ def test_bad_friction(kwargs, match):
 
 def test_friction_and_disturbance_enter_the_plant(two_link):
     """The plant obeys M q̈ + C q̇ + G + F(q̇) = τ_a + τ_d (S1) with the closed form of SPEC 7."""
-    from test_two_link_dynamics import closed_form
-
     q0, v0 = np.array([0.4, -0.3]), np.array([1.5, -2.0])
     friction = Friction(viscous=[0.7, 0.2], coulomb=[1.0, 0.5], smoothing_velocity=0.05)
     disturbance = CallableDisturbance(lambda t, q, v: np.array([3.0 + t, -2.0]) * (1 + q @ v))

@@ -7,14 +7,11 @@ import math
 import numpy as np
 import pinocchio as pin
 import pytest
+from _truths import PAPER_REF, exact_model_scenario, sig
 
 import pinftc
 from pinftc import GainError, NFTSMFixedTime, NFTSMFixedTimeGains
 from pinftc.robot import RobotModel
-
-
-def sig(x: np.ndarray, p: float | np.ndarray) -> np.ndarray:
-    return np.sign(x) * np.abs(x) ** p
 
 
 def test_preset_is_spec_section_4() -> None:
@@ -136,22 +133,11 @@ def test_vectorised_over_seven_joints(panda: RobotModel, rng: np.random.Generato
     np.testing.assert_allclose(tau, matrix_form_s16(ctrl, q, v, e1, e2, a_d), rtol=1e-10, atol=1e-9)
 
 
-def nominal_scenario(robot: RobotModel, duration: float) -> pinftc.Scenario:
-    """Exact model, no fault, no disturbance: the paper's reference and initial state."""
-    return pinftc.Scenario(
-        robot=robot,
-        nominal=robot,
-        reference=pinftc.SinusoidalReference(
-            amplitude=[1.0, 1.0], frequency=[2.0, 3.0], phase=[0.0, math.pi / 2]
-        ),
-        q0=np.array([0.5, 0.5]),
-        v0=np.zeros(2),
-        duration=duration,
-    )
-
-
 def test_tracks_on_the_nominal_scenario(two_link: RobotModel) -> None:
-    result = pinftc.simulate(nominal_scenario(two_link, 2.0), "ref25")
+    scenario = exact_model_scenario(
+        two_link, PAPER_REF, q0=np.array([0.5, 0.5]), v0=np.zeros(2), duration=2.0
+    )
+    result = pinftc.simulate(scenario, "ref25")
     assert result.status == "completed"
     assert np.all(np.isfinite(result.tau))
     late = result.t >= 1.5

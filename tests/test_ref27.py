@@ -7,14 +7,11 @@ import math
 import numpy as np
 import pinocchio as pin
 import pytest
+from _truths import PAPER_REF, exact_model_scenario, sig
 
 import pinftc
 from pinftc import FixedTimeSuperTwisting, FixedTimeSuperTwistingGains, GainError
 from pinftc.robot import RobotModel
-
-
-def sig(x: np.ndarray, p: float | np.ndarray) -> np.ndarray:
-    return np.sign(x) * np.abs(x) ** p
 
 
 def test_preset_is_spec_section_5() -> None:
@@ -150,15 +147,8 @@ def test_state_layout_and_initial_state(two_link: RobotModel) -> None:
 
 
 def test_tracks_on_the_nominal_scenario_with_w_integrated(two_link: RobotModel) -> None:
-    scenario = pinftc.Scenario(
-        robot=two_link,
-        nominal=two_link,
-        reference=pinftc.SinusoidalReference(
-            amplitude=[1.0, 1.0], frequency=[2.0, 3.0], phase=[0.0, math.pi / 2]
-        ),
-        q0=np.array([0.5, 0.5]),
-        v0=np.zeros(2),
-        duration=2.0,
+    scenario = exact_model_scenario(
+        two_link, PAPER_REF, q0=np.array([0.5, 0.5]), v0=np.zeros(2), duration=2.0
     )
     result = pinftc.simulate(scenario, "ref27")
     assert result.status == "completed"

@@ -8,6 +8,7 @@ import math
 import numpy as np
 import pinocchio as pin
 import pytest
+from _truths import DE0, E0, KD, KP, PAPER_REF, Direct, analytic_error, closed_form, exact_scenario
 
 import pinftc
 from pinftc.controllers import AFTSMC, AFTSMCGains, ComputedTorque, Controller, Gains
@@ -357,8 +358,6 @@ def test_nominal_must_have_the_plants_joints(panda):
 
 def test_continuous_mode_feeds_the_plants_acceleration_into_s(paper_run):
     """s (S9) at each logged sample equals the manifold evaluated with ė2 = q̈_plant − q̈_d."""
-    from test_aftsmc import Direct
-
     r = paper_run
     direct = Direct(r_nominal(), 0.02, 200.0, 0.9, 10.0, 0.1, 0.01, 0.5, 1.0, 1.0)
     rows = np.arange(0, len(r), 997)
@@ -372,8 +371,6 @@ def r_nominal():
 
 def test_sampled_mode_states_advance_by_forward_euler_with_backward_difference_acceleration():
     """Sampled mode (SPEC 3): q̈ ≈ (q̇_k − q̇_{k−1}) / T_c enters s; z += T_c ż (S11, S12)."""
-    from test_aftsmc import Direct
-
     period, step = 1e-3, 5e-4
     scenario = short_paper(duration=0.3, mode=pinftc.SampledMode(period=period))
     gains = AFTSMCGains.tuned()
@@ -398,8 +395,6 @@ def test_sampled_mode_states_advance_by_forward_euler_with_backward_difference_a
 @pytest.mark.parametrize("integrator", ["rk4"])
 def test_sampled_ctc_converges_to_the_analytic_error_at_first_order(two_link, integrator):
     """Zero-order hold over T_c perturbs S21 by O(T_c): halving T_c halves the error."""
-    from test_ctc import DE0, E0, KD, KP, PAPER_REF, analytic_error, exact_scenario
-
     errors = []
     for period in (2e-3, 1e-3):
         scenario = dataclasses.replace(
@@ -427,8 +422,6 @@ def test_adaptive_gain_is_the_integral_of_the_manifold_norm(paper_run):
 @pytest.mark.parametrize("time_constant", [0.0, 5e-3])
 def test_sampled_acceleration_filter(time_constant):
     """q̈ estimate = first-order low-pass (blend T_c/(T_c + T_f)) of the backward difference."""
-    from test_aftsmc import Direct
-
     period, step = 1e-3, 5e-4
     mode = pinftc.SampledMode(period=period, acceleration_filter=time_constant)
     g = AFTSMCGains.tuned()
@@ -496,8 +489,6 @@ def _energy(robot, q, v):
 
 def test_free_two_link_conserves_the_closed_form_energy(two_link):
     """τ = 0, no friction: E = ½ q̇ᵀM q̇ + g(m1 r1 sin q1 + m2 (r1 sin q1 + r2 sin(q1+q2)))."""
-    from test_two_link_dynamics import closed_form
-
     scenario = dataclasses.replace(
         pinftc.paper_scenario(duration=2.0), faults=(), disturbance=pinftc.NoDisturbance()
     )

@@ -7,6 +7,7 @@ import math
 import numpy as np
 import pinocchio as pin
 import pytest
+from _truths import PAPER_REF, exact_scenario
 
 import pinftc
 from pinftc import BoundaryLayerSMC, BoundaryLayerSMCGains, GainError
@@ -43,19 +44,8 @@ def test_sliding_variable_follows_the_closed_form(two_link: RobotModel) -> None:
     """Exact model, no fault/disturbance: ṡ = −K sat(s/Φ) (S22), so s falls linearly at rate
     K until |s| = Φ at t1 = (s0 − Φ)/K, then decays as Φ exp(−K (t − t1)/Φ)."""
     lam, k, phi = 10.0, 5.0, 0.5
-    reference = pinftc.SinusoidalReference(
-        amplitude=[1.0, 1.0], frequency=[2.0, 3.0], phase=[0.0, math.pi / 2]
-    )
-    qd0, vd0, _ = reference(0.0)
     e1_0 = np.array([0.3, 0.1])
-    scenario = pinftc.Scenario(
-        robot=two_link,
-        nominal=two_link,
-        reference=reference,
-        q0=qd0 + e1_0,
-        v0=vd0,
-        duration=1.0,
-    )
+    scenario = exact_scenario(two_link, PAPER_REF, e1_0, np.zeros(2), duration=1.0)
     result = pinftc.simulate(scenario, "smc", gains=BoundaryLayerSMCGains(lam=lam, k=k, phi=phi))
     s0 = lam * e1_0  # e2(0) = 0
     t = result.t[:, None]

@@ -1,8 +1,8 @@
 """The shipped two-link URDF against the closed form of SPEC section 7 (paper eq. 30).
 
 Independent truth: the closed-form M, C, G of the planar arm with point masses at the link
-tips, written out here from the SPEC, compared with Pinocchio's CRBA, nonLinearEffects and
-computeGeneralizedGravity on the URDF (S1) at many random states.
+tips, written out from the SPEC in tests/_truths.py, compared with Pinocchio's CRBA,
+nonLinearEffects and computeGeneralizedGravity on the URDF (S1) at many random states.
 """
 
 from __future__ import annotations
@@ -10,26 +10,9 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 import pytest
+from _truths import G0, closed_form
 
 import pinftc
-
-R1 = R2 = 1.0
-G0 = 9.8
-
-
-def closed_form(
-    q: np.ndarray, v: np.ndarray, m1: float, m2: float, g: float = G0
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """M(q), C(q, q̇) q̇ and G(q) of SPEC section 7 (signs restored)."""
-    a22 = R2**2 * m2
-    a12 = a22 + R1 * R2 * m2 * np.cos(q[1])
-    a11 = R1**2 * (m1 + m2) + 2 * a12 - a22
-    b = R1 * R2 * m2 * np.sin(q[1])
-    mass = np.array([[a11, a12], [a12, a22]])
-    coriolis = np.array([[-2 * b * v[1], -b * v[1]], [b * v[0], 0.0]])
-    g2 = R2 * m2 * g * np.cos(q[0] + q[1])
-    gravity = np.array([R1 * (m1 + m2) * g * np.cos(q[0]) + g2, g2])
-    return mass, coriolis @ v, gravity
 
 
 def pinocchio_terms(robot, q, v):

@@ -22,8 +22,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 import umsgpack
+from _truths import tip_position
 from _viewer_support import synthetic_result
-from test_viewer import tip_position
 
 from pinftc.errors import ParameterError
 from pinftc.viewer import LiveViewer, RunScene, find_results, serve

@@ -15,6 +15,7 @@ import meshcat
 import numpy as np
 import pytest
 import umsgpack
+from _truths import elbow_position, tip_position
 from _viewer_support import animation_clips, html_commands, synthetic_result, track
 
 from pinftc import paper_scenario, simulate
@@ -27,21 +28,6 @@ ROBOT = "/meshcat/pinftc/robot"
 F32 = 1e-6
 """Recordings store floats in single precision (what three.js keeps): 2^-24 x 2 m ~ 1e-7."""
 GHOST = "/meshcat/pinftc/reference"
-
-
-def tip_position(q: np.ndarray) -> np.ndarray:
-    """Closed-form position [m] of the two-link arm's second point mass (link2 tip)."""
-    q1, q2 = q[..., 0], q[..., 1]
-    return np.stack(
-        [np.cos(q1) + np.cos(q1 + q2), np.zeros_like(q1), np.sin(q1) + np.sin(q1 + q2)],
-        axis=-1,
-    )
-
-
-def elbow_position(q: np.ndarray) -> np.ndarray:
-    """Closed-form position [m] of the first point mass (joint 2)."""
-    q1 = q[..., 0]
-    return np.stack([np.cos(q1), np.zeros_like(q1), np.sin(q1)], axis=-1)
 
 
 # ---------------------------------------------------------------------------- frames
