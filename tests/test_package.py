@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import importlib.util
 import json
-import os
 import subprocess
 import sys
 import zipfile
@@ -91,22 +90,8 @@ def test_public_errors_derive_from_pinftc_error():
             assert issubclass(cls, pinftc.PinftcError), cls
 
 
-def _build_wheel(dest: Path) -> Path:
-    cmd = [sys.executable, "-m", "pip", "wheel", "--no-deps", "-q", "-w", str(dest), str(REPO)]
-    if importlib.util.find_spec("hatchling") is not None:
-        cmd.insert(4, "--no-build-isolation")
-    subprocess.run(cmd, check=True, capture_output=True, timeout=120)
-    (wheel,) = dest.glob("pinftc-*.whl")
-    return wheel
-
-
-@pytest.fixture(scope="module")
-def wheel(tmp_path_factory):
-    return _build_wheel(tmp_path_factory.mktemp("wheel"))
-
-
-def test_wheel_ships_the_urdf_and_py_typed(wheel):
-    with zipfile.ZipFile(wheel) as zf:
+def test_wheel_ships_the_urdf_and_py_typed(installed_wheel):
+    with zipfile.ZipFile(installed_wheel.wheel) as zf:
         names = set(zf.namelist())
         assert "pinftc/_urdf/two_link.urdf" in names
         assert "pinftc/py.typed" in names
@@ -115,43 +100,14 @@ def test_wheel_ships_the_urdf_and_py_typed(wheel):
     assert shipped == (REPO / "urdf" / "two_link.urdf").read_bytes()
 
 
-def test_installed_wheel_finds_the_shipped_urdf_by_name(wheel, tmp_path):
+def test_installed_wheel_finds_the_shipped_urdf_by_name(installed_wheel, tmp_path):
     """A plain (non-editable) install: pinftc and its URDF come from the install, not the repo."""
-    site = tmp_path / "site"
-    subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "pip",
-            "install",
-            "-q",
-            "--no-deps",
-            "--no-index",
-            "--target",
-            str(site),
-            str(wheel),
-        ],
-        check=True,
-        capture_output=True,
-        timeout=120,
-    )
+    site = installed_wheel.site
     code = (
         "import json, pinftc; r = pinftc.load_robot('two_link'); "
         "print(json.dumps([pinftc.__file__, str(r.urdf_path), r.nv, r.gravity]))"
     )
-    elsewhere = tmp_path / "cwd"
-    elsewhere.mkdir()
-    env = {**os.environ, "PYTHONPATH": str(site)}
-    out = subprocess.run(
-        [sys.executable, "-c", code],
-        capture_output=True,
-        text=True,
-        check=True,
-        cwd=elsewhere,
-        env=env,
-        timeout=60,
-    ).stdout
-    module_file, urdf, nv, gravity = json.loads(out)
+    module_file, urdf, nv, gravity = installed_wheel.run(code, cwd=tmp_path)
     assert Path(module_file).is_relative_to(site)
     assert Path(urdf).is_relative_to(site)
     assert Path(urdf).name == "two_link.urdf"

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pinocchio as pin
 import pytest
-from _truths import PAPER_REF, exact_model_scenario, sig
+from _truths import sig
 
 import pinftc
 from pinftc import GainError, NFTSMFixedTime, NFTSMFixedTimeGains
@@ -133,11 +133,8 @@ def test_vectorised_over_seven_joints(panda: RobotModel, rng: np.random.Generato
     np.testing.assert_allclose(tau, matrix_form_s16(ctrl, q, v, e1, e2, a_d), rtol=1e-10, atol=1e-9)
 
 
-def test_tracks_on_the_nominal_scenario(two_link: RobotModel) -> None:
-    scenario = exact_model_scenario(
-        two_link, PAPER_REF, q0=np.array([0.5, 0.5]), v0=np.zeros(2), duration=2.0
-    )
-    result = pinftc.simulate(scenario, "ref25")
+def test_tracks_on_the_nominal_scenario(exact_two_link_scenario: pinftc.Scenario) -> None:
+    result = pinftc.simulate(exact_two_link_scenario, "ref25")
     assert result.status == "completed"
     assert np.all(np.isfinite(result.tau))
     late = result.t >= 1.5

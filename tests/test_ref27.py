@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pinocchio as pin
 import pytest
-from _truths import PAPER_REF, exact_model_scenario, sig
+from _truths import sig
 
 import pinftc
 from pinftc import FixedTimeSuperTwisting, FixedTimeSuperTwistingGains, GainError
@@ -146,11 +146,10 @@ def test_state_layout_and_initial_state(two_link: RobotModel) -> None:
     np.testing.assert_array_equal(ctrl.initial_state(), np.zeros(2))  # w(0) = 0 (S18)
 
 
-def test_tracks_on_the_nominal_scenario_with_w_integrated(two_link: RobotModel) -> None:
-    scenario = exact_model_scenario(
-        two_link, PAPER_REF, q0=np.array([0.5, 0.5]), v0=np.zeros(2), duration=2.0
-    )
-    result = pinftc.simulate(scenario, "ref27")
+def test_tracks_on_the_nominal_scenario_with_w_integrated(
+    exact_two_link_scenario: pinftc.Scenario,
+) -> None:
+    result = pinftc.simulate(exact_two_link_scenario, "ref27")
     assert result.status == "completed"
     assert np.all(np.isfinite(result.tau))
     late = result.t >= 1.5

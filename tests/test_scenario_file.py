@@ -506,46 +506,16 @@ def test_the_documented_example_loads() -> None:
     assert sf.scenario.reference(0.0)[0] == pytest.approx([0.0, 0.6, 0.9])
 
 
-def test_installed_wheel_ships_the_scenarios(tmp_path: Path) -> None:
+def test_installed_wheel_ships_the_scenarios(installed_wheel, tmp_path: Path) -> None:
     """After a plain ``pip install``, paper_scenario() reads the packaged paper file."""
-    import json
-    import subprocess
-    import sys
-
-    wheels = tmp_path / "wheel"
-    subprocess.run(
-        [sys.executable, "-m", "pip", "wheel", "--no-deps", "-q", "-w", str(wheels), str(REPO)],
-        check=True,
-        capture_output=True,
-        timeout=300,
-    )
-    (wheel,) = wheels.glob("pinftc-*.whl")
-    site = tmp_path / "site"
-    subprocess.run(
-        [sys.executable, "-m", "pip", "install", "-q", "--no-deps", "--no-index",
-         "--target", str(site), str(wheel)],
-        check=True,
-        capture_output=True,
-        timeout=120,
-    )  # fmt: skip
+    site = installed_wheel.site
     code = (
         "import json, pinftc; from pinftc.scenario_file import shipped_scenarios; "
         "s = pinftc.paper_scenario(); "
         "print(json.dumps([pinftc.__file__, {k: str(v) for k, v in shipped_scenarios().items()},"
         " s.name, s.duration]))"
     )
-    elsewhere = tmp_path / "cwd"
-    elsewhere.mkdir()
-    out = subprocess.run(
-        [sys.executable, "-c", code],
-        capture_output=True,
-        text=True,
-        check=True,
-        cwd=elsewhere,
-        env={**os.environ, "PYTHONPATH": str(site)},
-        timeout=60,
-    ).stdout
-    module_file, shipped, name, duration = json.loads(out)
+    module_file, shipped, name, duration = installed_wheel.run(code, cwd=tmp_path)
     assert Path(module_file).is_relative_to(site)
     assert set(shipped) == {p.stem for p in (REPO / "scenarios").glob("*.toml")}
     assert all(Path(p).is_relative_to(site / "pinftc" / "_scenarios") for p in shipped.values())

@@ -25,6 +25,15 @@ def pinocchio_terms(robot, q, v):
     return mass, nle - grav, grav
 
 
+def assert_terms_match_closed_form(robot, q, v, m1, m2):
+    """Pinocchio's M, C q̇, G on ``robot`` equal the closed form with masses m1, m2 [kg]."""
+    m_ref, cv_ref, g_ref = closed_form(q, v, m1, m2)
+    m_pin, cv_pin, g_pin = pinocchio_terms(robot, q, v)
+    np.testing.assert_allclose(m_pin, m_ref, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(cv_pin, cv_ref, rtol=0, atol=1e-11)
+    np.testing.assert_allclose(g_pin, g_ref, rtol=0, atol=1e-11)
+
+
 def random_states(rng, count=200, speed=5.0):
     qs = rng.uniform(-np.pi, np.pi, size=(count, 2))
     vs = rng.uniform(-speed, speed, size=(count, 2))
@@ -41,11 +50,7 @@ def test_two_link_shape_and_gravity(two_link):
 def test_mass_coriolis_gravity_match_closed_form(two_link, rng):
     """M = crba, C q̇ = nle − G, G = computeGeneralizedGravity (S1; SPEC section 7)."""
     for q, v in random_states(rng):
-        m_ref, cv_ref, g_ref = closed_form(q, v, 10.0, 1.0)
-        m_pin, cv_pin, g_pin = pinocchio_terms(two_link, q, v)
-        np.testing.assert_allclose(m_pin, m_ref, rtol=0, atol=1e-12)
-        np.testing.assert_allclose(cv_pin, cv_ref, rtol=0, atol=1e-11)
-        np.testing.assert_allclose(g_pin, g_ref, rtol=0, atol=1e-11)
+        assert_terms_match_closed_form(two_link, q, v, 10.0, 1.0)
 
 
 def test_forward_dynamics_matches_closed_form(two_link, rng):
@@ -74,11 +79,7 @@ def test_nominal_scaled_model_matches_closed_form(two_link, rng):
     masses = [nominal.model.inertias[j].mass for j in (1, 2)]
     np.testing.assert_allclose(masses, [9.8, 0.98], rtol=1e-15)
     for q, v in random_states(rng, count=100):
-        m_ref, cv_ref, g_ref = closed_form(q, v, 9.8, 0.98)
-        m_pin, cv_pin, g_pin = pinocchio_terms(nominal, q, v)
-        np.testing.assert_allclose(m_pin, m_ref, rtol=0, atol=1e-12)
-        np.testing.assert_allclose(cv_pin, cv_ref, rtol=0, atol=1e-11)
-        np.testing.assert_allclose(g_pin, g_ref, rtol=0, atol=1e-11)
+        assert_terms_match_closed_form(nominal, q, v, 9.8, 0.98)
     # scaling never touches the plant
     np.testing.assert_allclose([two_link.model.inertias[j].mass for j in (1, 2)], [10.0, 1.0])
 
@@ -115,9 +116,5 @@ def test_nominal_from_a_second_urdf_keeps_the_plants_kinematics(two_link, rng):
     nominal = two_link.with_inertias_from(heavy)
     assert nominal.joint_names == two_link.joint_names
     for q, v in random_states(rng, count=50):
-        m_ref, cv_ref, g_ref = closed_form(q, v, 12.0, 1.5)
-        m_pin, cv_pin, g_pin = pinocchio_terms(nominal, q, v)
-        np.testing.assert_allclose(m_pin, m_ref, rtol=0, atol=1e-12)
-        np.testing.assert_allclose(cv_pin, cv_ref, rtol=0, atol=1e-11)
-        np.testing.assert_allclose(g_pin, g_ref, rtol=0, atol=1e-11)
+        assert_terms_match_closed_form(nominal, q, v, 12.0, 1.5)
     np.testing.assert_allclose([two_link.model.inertias[j].mass for j in (1, 2)], [10.0, 1.0])
