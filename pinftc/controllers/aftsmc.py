@@ -10,16 +10,13 @@ import numpy as np
 
 from pinftc import _kernels
 from pinftc._validation import as_joint_vector, check_range
-from pinftc.controllers.base import Controller, Gains, gain_array
+from pinftc.controllers.base import Array, Controller, Gains, Vector, gain_array
 from pinftc.errors import GainError, PinftcWarning
 
 if TYPE_CHECKING:
     from pinftc.robot import RobotModel
 
 __all__ = ["AFTSMC", "AFTSMCGains"]
-
-Array = np.ndarray
-Vector = float | tuple[float, ...] | list[float] | Array
 
 
 @dataclass(frozen=True)
@@ -144,7 +141,7 @@ class AFTSMC(Controller):
         super().__init__(nominal, gains)
         n = nominal.nv
         self._gain_matrix = gains.matrix(n)
-        self._epsilon = as_joint_vector("epsilon", gains.epsilon, n, GainError)
+        self._epsilon = self._gain_vector("epsilon")
         self._inv_iota_a = 1.0 / float(gains.iota_a)
         self._leakage = float(gains.leakage)
         self._rho0 = float(gains.rho0)

@@ -22,7 +22,7 @@ from typing import TYPE_CHECKING, Any, ClassVar
 import numpy as np
 import pinocchio as pin
 
-from pinftc._validation import as_finite_array
+from pinftc._validation import as_finite_array, as_joint_vector
 from pinftc.errors import GainError
 
 if TYPE_CHECKING:
@@ -31,6 +31,8 @@ if TYPE_CHECKING:
 __all__ = ["Controller", "Gains", "gain_array", "sig"]
 
 Array = np.ndarray
+Vector = float | tuple[float, ...] | list[float] | Array
+"""A gain given per joint, or one value for every joint."""
 
 
 def gain_array(name: str, value: Any) -> Array:
@@ -150,6 +152,14 @@ class Controller(ABC):
             "reconstruction": self.reconstruction,
             "gains": self.gains.to_dict(),
         }
+
+    def _gain_vector(self, name: str) -> Array:
+        """Gain ``name`` broadcast to one value per joint.
+
+        Raises:
+            GainError: it does not have one entry per joint (or a single one).
+        """
+        return as_joint_vector(name, getattr(self.gains, name), self.n, GainError)
 
     def _rnea(self, q: Array, v: Array, a_cmd: Array) -> Array:
         """Nominal inverse dynamics M̂ a + Ĉq̇ + Ĝ: one RNEA, no CRBA, no inverse."""

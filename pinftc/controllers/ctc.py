@@ -5,19 +5,14 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, ClassVar
 
-import numpy as np
-
-from pinftc._validation import as_joint_vector, check_range
-from pinftc.controllers.base import Controller, Gains, gain_array
+from pinftc._validation import check_range
+from pinftc.controllers.base import Array, Controller, Gains, Vector, gain_array
 from pinftc.errors import GainError
 
 if TYPE_CHECKING:
     from pinftc.robot import RobotModel
 
 __all__ = ["ComputedTorque", "ComputedTorqueGains"]
-
-Array = np.ndarray
-Vector = float | tuple[float, ...] | list[float] | Array
 
 
 @dataclass(frozen=True)
@@ -53,8 +48,8 @@ class ComputedTorque(Controller):
         if not isinstance(gains, ComputedTorqueGains):
             raise GainError("gains", gains, "a ComputedTorqueGains")
         super().__init__(nominal, gains)
-        self._kp = as_joint_vector("kp", gains.kp, self.n, GainError)
-        self._kd = as_joint_vector("kd", gains.kd, self.n, GainError)
+        self._kp = self._gain_vector("kp")
+        self._kd = self._gain_vector("kd")
 
     def torque(
         self, t: float, q: Array, v: Array, e1: Array, e2: Array, a_d: Array, z: Array

@@ -13,17 +13,14 @@ from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 
-from pinftc._validation import as_joint_vector, check_range
-from pinftc.controllers.base import Controller, Gains, gain_array, sig
+from pinftc._validation import check_range
+from pinftc.controllers.base import Array, Controller, Gains, Vector, gain_array, sig
 from pinftc.errors import GainError
 
 if TYPE_CHECKING:
     from pinftc.robot import RobotModel
 
 __all__ = ["NFTSMFixedTime", "NFTSMFixedTimeGains"]
-
-Array = np.ndarray
-Vector = float | tuple[float, ...] | list[float] | Array
 
 
 @dataclass(frozen=True)
@@ -123,11 +120,7 @@ class NFTSMFixedTime(Controller):
         if not isinstance(gains, NFTSMFixedTimeGains):
             raise GainError("gains", gains, "an NFTSMFixedTimeGains")
         super().__init__(nominal, gains)
-        n = self.n
-
-        def vec(name: str) -> Array:
-            return as_joint_vector(name, getattr(gains, name), n, GainError)
-
+        vec = self._gain_vector
         self._k1, self._k2 = vec("k1"), vec("k2")
         self._alpha0, self._lambda0 = vec("alpha0"), vec("lambda0")
         self._lambdas = (vec("lambda1"), vec("lambda2"), vec("lambda3"))

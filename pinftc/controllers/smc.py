@@ -7,17 +7,14 @@ from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 
-from pinftc._validation import as_joint_vector, check_range
-from pinftc.controllers.base import Controller, Gains, gain_array
+from pinftc._validation import check_range
+from pinftc.controllers.base import Array, Controller, Gains, Vector, gain_array
 from pinftc.errors import GainError
 
 if TYPE_CHECKING:
     from pinftc.robot import RobotModel
 
 __all__ = ["BoundaryLayerSMC", "BoundaryLayerSMCGains"]
-
-Array = np.ndarray
-Vector = float | tuple[float, ...] | list[float] | Array
 
 
 @dataclass(frozen=True)
@@ -61,9 +58,9 @@ class BoundaryLayerSMC(Controller):
         if not isinstance(gains, BoundaryLayerSMCGains):
             raise GainError("gains", gains, "a BoundaryLayerSMCGains")
         super().__init__(nominal, gains)
-        self._lam = as_joint_vector("lam", gains.lam, self.n, GainError)
-        self._k = as_joint_vector("k", gains.k, self.n, GainError)
-        self._inv_phi = 1.0 / as_joint_vector("phi", gains.phi, self.n, GainError)
+        self._lam = self._gain_vector("lam")
+        self._k = self._gain_vector("k")
+        self._inv_phi = 1.0 / self._gain_vector("phi")
 
     def torque(
         self, t: float, q: Array, v: Array, e1: Array, e2: Array, a_d: Array, z: Array
