@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -134,14 +135,7 @@ def test_unknown_joint_names_list_the_joints(two_link):
     assert "elbow" in str(info.value)
     scenario = pinftc.paper_scenario(duration=1.0)
     with pytest.raises(ScenarioError, match=r"faults\[0\].*elbow"):
-        pinftc.Scenario(
-            robot=scenario.robot,
-            nominal=scenario.nominal,
-            reference=scenario.reference,
-            q0=scenario.q0,
-            v0=scenario.v0,
-            faults=[LossOfEffectiveness(joints=["elbow"])],
-        )
+        dataclasses.replace(scenario, faults=[LossOfEffectiveness(joints=["elbow"])])
 
 
 @pytest.mark.parametrize("kappa", [-0.1, 1.5, float("nan"), [0.3, 2.0]])

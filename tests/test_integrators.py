@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -75,11 +77,4 @@ def test_unknown_integrator_lists_the_valid_ones():
     assert info.value.choices == ["bs3", "euler", "rk4"]
     scenario = pinftc.paper_scenario(duration=0.1)
     with pytest.raises(ScenarioError, match="integrator must be one of bs3, euler, rk4"):
-        pinftc.Scenario(
-            robot=scenario.robot,
-            nominal=scenario.nominal,
-            reference=scenario.reference,
-            q0=scenario.q0,
-            v0=scenario.v0,
-            integrator="ode45",
-        )
+        dataclasses.replace(scenario, integrator="ode45")
