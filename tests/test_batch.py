@@ -1,8 +1,8 @@
 """The numba kernels on a leading batch axis (..., n), against direct NumPy formulas.
 
 Independent truth: S5–S12 written out in array form in tests/_truths.py (φ from its
-singular textbook form sign(e)|e|^{1−λ} tanh(k|e|^λ), φ' from (S6)), the reference, fault, disturbance and
-friction objects of pinftc evaluated row by row, and the Runge–Kutta stage sum
+singular textbook form sign(e)|e|^{1−λ} tanh(k|e|^λ), φ' from (S6)), the reference, fault,
+disturbance and friction objects of pinftc evaluated row by row, and the Runge–Kutta stage sum
 x + h Σ a_ij D_j computed with NumPy. Every batch row must match its own direct value, so
 rows cannot leak into each other.
 """
