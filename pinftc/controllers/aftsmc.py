@@ -9,8 +9,8 @@ from typing import TYPE_CHECKING, Any, ClassVar
 import numpy as np
 
 from pinftc import _kernels
-from pinftc._validation import as_joint_vector, check_range
-from pinftc.controllers.base import Array, Controller, Gains, Vector, gain_array
+from pinftc._validation import as_joint_vector
+from pinftc.controllers.base import Array, Controller, Gains, Vector
 from pinftc.errors import GainError, PinftcWarning
 
 if TYPE_CHECKING:
@@ -50,10 +50,8 @@ class AFTSMCGains(Gains):
     leakage: float = 0.0
 
     def __post_init__(self) -> None:
-        for name in ("alpha", "beta", "k", "c1", "c2", "epsilon"):
-            check_range(name, gain_array(name, getattr(self, name)), low=0.0, error=GainError)
-        lam = gain_array("lam", self.lam)
-        check_range("lam", lam, low=0.0, high=2.0, error=GainError)
+        self._check_interval("alpha", "beta", "k", "c1", "c2", "epsilon", low=0.0)
+        (lam,) = self._check_interval("lam", low=0.0, high=2.0)
         if np.any((lam <= 1.0) | (lam >= 2.0)):
             warnings.warn(
                 f"AFTSMC lam = {lam.tolist()} is outside (1, 2), the range of the paper's "
@@ -61,12 +59,9 @@ class AFTSMCGains(Gains):
                 PinftcWarning,
                 stacklevel=3,
             )
-        check_range("eta", gain_array("eta", self.eta), low=0.0, high=1.0, error=GainError)
-        check_range("iota_a", gain_array("iota_a", self.iota_a), low=0.0, error=GainError)
-        check_range("rho0", gain_array("rho0", self.rho0), low=0.0, low_open=False, error=GainError)
-        check_range(
-            "leakage", gain_array("leakage", self.leakage), low=0.0, low_open=False, error=GainError
-        )
+        self._check_interval("eta", low=0.0, high=1.0)
+        self._check_interval("iota_a", low=0.0)
+        self._check_interval("rho0", "leakage", low=0.0, low_open=False)
         for name in ("iota_a", "rho0", "leakage"):
             if np.ndim(getattr(self, name)) != 0:
                 raise GainError(name, getattr(self, name), "a scalar")

@@ -22,7 +22,7 @@ from typing import TYPE_CHECKING, Any, ClassVar
 import numpy as np
 import pinocchio as pin
 
-from pinftc._validation import as_finite_array, as_joint_vector
+from pinftc._validation import as_finite_array, as_joint_vector, check_range
 from pinftc.errors import GainError
 
 if TYPE_CHECKING:
@@ -63,6 +63,37 @@ class Gains:
         for key, value in asdict(self).items():
             out[key] = np.asarray(value).tolist() if not isinstance(value, (str, bool)) else value
         return out
+
+    def _check_interval(
+        self,
+        *names: str,
+        low: float | None = None,
+        high: float | None = None,
+        low_open: bool = True,
+        high_open: bool = True,
+    ) -> list[Array]:
+        """Check every element of each named gain lies in the interval (for ``__post_init__``).
+
+        Returns:
+            The gains as arrays (:func:`gain_array`), in the order named.
+
+        Raises:
+            GainError: a gain is not numeric, not finite, or outside the interval (stated).
+        """
+        arrays = []
+        for name in names:
+            arr = gain_array(name, getattr(self, name))
+            check_range(
+                name,
+                arr,
+                low=low,
+                high=high,
+                low_open=low_open,
+                high_open=high_open,
+                error=GainError,
+            )
+            arrays.append(arr)
+        return arrays
 
     @classmethod
     def field_names(cls) -> list[str]:

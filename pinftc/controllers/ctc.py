@@ -5,8 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, ClassVar
 
-from pinftc._validation import check_range
-from pinftc.controllers.base import Array, Controller, Gains, Vector, gain_array
+from pinftc.controllers.base import Array, Controller, Gains, Vector
 from pinftc.errors import GainError
 
 if TYPE_CHECKING:
@@ -28,8 +27,7 @@ class ComputedTorqueGains(Gains):
     kd: Vector = 20.0
 
     def __post_init__(self) -> None:
-        for name in ("kp", "kd"):
-            check_range(name, gain_array(name, getattr(self, name)), low=0.0, error=GainError)
+        self._check_interval("kp", "kd", low=0.0)
 
 
 class ComputedTorque(Controller):

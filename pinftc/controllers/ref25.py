@@ -13,7 +13,6 @@ from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 
-from pinftc._validation import check_range
 from pinftc.controllers.base import Array, Controller, Gains, Vector, gain_array, sig
 from pinftc.errors import GainError
 
@@ -56,10 +55,8 @@ class NFTSMFixedTimeGains(Gains):
     k6: Vector = 15.0
 
     def __post_init__(self) -> None:
-        for name in ("k1", "k2", "lambda1", "lambda2", "lambda3"):
-            check_range(name, gain_array(name, getattr(self, name)), low=0.0, error=GainError)
-        lambda0 = gain_array("lambda0", self.lambda0)
-        check_range("lambda0", lambda0, low=1.0, high=2.0, error=GainError)
+        self._check_interval("k1", "k2", "lambda1", "lambda2", "lambda3", low=0.0)
+        (lambda0,) = self._check_interval("lambda0", low=1.0, high=2.0)
         alpha0 = gain_array("alpha0", self.alpha0)
         try:
             bad = alpha0 <= lambda0
@@ -71,19 +68,9 @@ class NFTSMFixedTimeGains(Gains):
             raise GainError(
                 "alpha0", self.alpha0, f"> lambda0 = {lambda0.tolist()} element-wise (S14)"
             )
-        check_range("m1", gain_array("m1", self.m1), low=1.0, error=GainError)
-        for name in ("m2", "m0"):
-            check_range(
-                name, gain_array(name, getattr(self, name)), low=0.0, high=1.0, error=GainError
-            )
-        for name in ("k5", "k6"):
-            check_range(
-                name,
-                gain_array(name, getattr(self, name)),
-                low=0.0,
-                low_open=False,
-                error=GainError,
-            )
+        self._check_interval("m1", low=1.0)
+        self._check_interval("m2", "m0", low=0.0, high=1.0)
+        self._check_interval("k5", "k6", low=0.0, low_open=False)
 
     @classmethod
     def default(cls) -> NFTSMFixedTimeGains:

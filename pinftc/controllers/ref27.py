@@ -12,8 +12,7 @@ from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 
-from pinftc._validation import check_range
-from pinftc.controllers.base import Array, Controller, Gains, Vector, gain_array, sig
+from pinftc.controllers.base import Array, Controller, Gains, Vector, sig
 from pinftc.errors import GainError
 
 if TYPE_CHECKING:
@@ -55,13 +54,12 @@ class FixedTimeSuperTwistingGains(Gains):
     t_min: Vector = 1e-3
 
     def __post_init__(self) -> None:
-        for name in ("k1", "k2", "k_p", "k_i", "lambda1", "lambda2", "t_min"):
-            check_range(name, gain_array(name, getattr(self, name)), low=0.0, error=GainError)
-        check_range("alpha0", gain_array("alpha0", self.alpha0), low=1.0, error=GainError)
-        check_range("gamma0", gain_array("gamma0", self.gamma0), low=0.5, high=1.0, error=GainError)
-        check_range("k_r", gain_array("k_r", self.k_r), low=0.0, low_open=False, error=GainError)
-        check_range("m1", gain_array("m1", self.m1), low=1.0, error=GainError)
-        check_range("m2", gain_array("m2", self.m2), low=0.0, high=1.0, error=GainError)
+        self._check_interval("k1", "k2", "k_p", "k_i", "lambda1", "lambda2", "t_min", low=0.0)
+        self._check_interval("alpha0", low=1.0)
+        self._check_interval("gamma0", low=0.5, high=1.0)
+        self._check_interval("k_r", low=0.0, low_open=False)
+        self._check_interval("m1", low=1.0)
+        self._check_interval("m2", low=0.0, high=1.0)
 
     @classmethod
     def default(cls) -> FixedTimeSuperTwistingGains:

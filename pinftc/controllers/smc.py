@@ -7,8 +7,7 @@ from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 
-from pinftc._validation import check_range
-from pinftc.controllers.base import Array, Controller, Gains, Vector, gain_array
+from pinftc.controllers.base import Array, Controller, Gains, Vector
 from pinftc.errors import GainError
 
 if TYPE_CHECKING:
@@ -36,8 +35,7 @@ class BoundaryLayerSMCGains(Gains):
     phi: Vector = 0.05
 
     def __post_init__(self) -> None:
-        for name in ("lam", "k", "phi"):
-            check_range(name, gain_array(name, getattr(self, name)), low=0.0, error=GainError)
+        self._check_interval("lam", "k", "phi", low=0.0)
 
 
 class BoundaryLayerSMC(Controller):
