@@ -68,7 +68,9 @@ class _Log:
     @classmethod
     def allocate(cls, n_samples: int, nq: int, nv: int, nz: int, names: tuple[str, ...]) -> _Log:
         widths = {"q": nq, "controller_state": nz}
-        arrays = {name: np.full((n_samples, widths.get(name, nv)), np.nan) for name in ARRAY_FIELDS}
+        arrays: dict[str, Array] = {
+            name: np.full((n_samples, widths.get(name, nv)), np.nan) for name in ARRAY_FIELDS
+        }
         arrays["t"] = np.full(n_samples, np.nan)
         arrays["saturated"] = np.zeros((n_samples, nv), dtype=bool)
         return cls(

@@ -68,4 +68,4 @@ def make_controller(
                 f"{name} gains", unknown, f"names among {', '.join(gains_cls.field_names())}"
             )
         gains = gains_cls(**gains)
-    return cls(nominal, gains)  # type: ignore[call-arg]
+    return cls(nominal, gains)  # type: ignore[arg-type]  # subclasses take their own gains or None

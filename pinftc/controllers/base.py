@@ -194,4 +194,4 @@ class Controller(ABC):
 
     def _rnea(self, q: Array, v: Array, a_cmd: Array) -> Array:
         """Nominal inverse dynamics M̂ a + Ĉq̇ + Ĝ: one RNEA, no CRBA, no inverse."""
-        return pin.rnea(self.nominal.model, self._data, q, v, a_cmd)  # type: ignore[no-any-return]
+        return pin.rnea(self.nominal.model, self._data, q, v, a_cmd)
