@@ -10,7 +10,9 @@ import pytest
 from pinftc import cli
 
 
-def test_help_lists_every_built_subcommand_with_examples(capsys: pytest.CaptureFixture[str]) -> None:
+def test_help_lists_every_built_subcommand_with_examples(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
     with pytest.raises(SystemExit) as exc:
         cli.main(["--help"])
     assert exc.value.code == 0
@@ -42,7 +44,10 @@ def test_unknown_command_is_an_argparse_error(capsys: pytest.CaptureFixture[str]
 
 def test_console_script_module_runs() -> None:
     proc = subprocess.run(
-        [sys.executable, "-m", "pinftc.cli", "--version"], capture_output=True, text=True, check=False
+        [sys.executable, "-m", "pinftc.cli", "--version"],
+        capture_output=True,
+        text=True,
+        check=False,
     )
     assert proc.returncode == 0
     assert proc.stdout.startswith("pinftc ")
