@@ -14,6 +14,7 @@ __all__ = [
     "DivergenceError",
     "GainError",
     "InvalidInertiaError",
+    "MeshNotFoundError",
     "ModelError",
     "ModelStructureError",
     "OutputError",
@@ -63,6 +64,26 @@ class InvalidInertiaError(ModelError):
         self.link = link
         self.reason = reason
         super().__init__(f"link {link!r}: {reason}")
+
+
+class MeshNotFoundError(ModelError):
+    """A mesh a URDF link refers to cannot be found through the package dirs.
+
+    Attributes:
+        link: The link whose geometry names the mesh.
+        uri: The mesh filename as written in the URDF (``package://...``).
+        searched: The package dirs that were searched.
+    """
+
+    def __init__(self, link: str, uri: str, searched: Sequence[str]) -> None:
+        self.link = link
+        self.uri = uri
+        self.searched = list(searched)
+        dirs = ", ".join(self.searched) or "(none)"
+        super().__init__(
+            f"link {link!r}: mesh {uri!r} not found; searched package dirs: {dirs}. "
+            "Pass package_dirs=[...] (CLI: --package-dir) or set ROS_PACKAGE_PATH"
+        )
 
 
 class ModelStructureError(ModelError):

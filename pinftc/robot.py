@@ -26,6 +26,7 @@ import pinocchio as pin
 from pinftc._validation import is_real
 from pinftc.errors import (
     InvalidInertiaError,
+    MeshNotFoundError,
     ModelError,
     ModelStructureError,
     ParameterError,
@@ -42,6 +43,7 @@ __all__ = [
     "example_robot_data_share",
     "load_robot",
     "package_dirs_for",
+    "resolve_mesh",
     "robot_names",
 ]
 
@@ -198,6 +200,26 @@ def _call_urdfdom(build: Callable[[], _T]) -> tuple[_T | None, str]:
     if failure is None:
         return value, ""
     return None, _parse_reason(err[0] if err else "") or str(failure)
+
+
+def resolve_mesh(uri: str, package_dirs: Sequence[str], urdf_dir: Path) -> Path | None:
+    """The file a URDF mesh filename refers to, or None if it does not exist.
+
+    ``package://pkg/rel`` is looked up as ``<dir>/pkg/rel`` in each package dir (the same
+    rule Pinocchio applies), ``file://`` and absolute paths as they are, anything else
+    relative to the URDF's folder.
+    """
+    if uri.startswith("package://"):
+        rel = uri[len("package://") :]
+        for d in package_dirs:
+            candidate = Path(d) / rel
+            if candidate.is_file():
+                return candidate
+        return None
+    path = Path(uri[len("file://") :] if uri.startswith("file://") else uri)
+    if not path.is_absolute():
+        path = urdf_dir / path
+    return path if path.is_file() else None
 
 
 def _build_model(urdf_path: Path) -> pin.Model:
@@ -526,6 +548,28 @@ class RobotModel:
             _reference_q=self._reference_q,
         )
 
+    def mesh_references(self, kind: str = "visual") -> list[tuple[str, str]]:
+        """(link, mesh filename as written) for every mesh of the visual or collision geometry.
+
+        Parsed with yourdfpy (XML only: no meshes are loaded).
+        """
+        import yourdfpy  # lazy: only needed for geometry diagnostics
+
+        urdf = yourdfpy.URDF.load(
+            str(self.urdf_path),
+            build_scene_graph=False,
+            load_meshes=False,
+            load_collision_meshes=False,
+        )
+        refs = []
+        for link in urdf.robot.links:
+            shapes = link.visuals if kind == "visual" else link.collisions
+            for shape in shapes:
+                mesh = shape.geometry.mesh if shape.geometry is not None else None
+                if mesh is not None:
+                    refs.append((str(link.name), str(mesh.filename)))
+        return refs
+
     def load_geometry(self, kind: str = "visual") -> pin.GeometryModel:
         """Load the visual or collision geometry (meshes resolved through package dirs).
 
@@ -542,6 +586,9 @@ class RobotModel:
             )
         )
         if geom is None:
+            for link, uri in self.mesh_references(kind):
+                if resolve_mesh(uri, self.package_dirs, self.urdf_path.parent) is None:
+                    raise MeshNotFoundError(link, uri, self.package_dirs)
             raise ModelError(f"cannot load {kind} geometry of {self.name}: {reason}")
         if self.locked_joints:
             ids = [full.getJointId(n) for n in self.locked_joints]

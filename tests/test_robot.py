@@ -111,6 +111,20 @@ def test_panda_visual_meshes_resolve_to_existing_files(panda):
     assert any("finger" in obj.name for obj in geom.geometryObjects)
 
 
+def test_mesh_references_resolve_where_pinocchio_finds_them(panda):
+    # yourdfpy's parse of the URDF and our package:// rule agree with Pinocchio's loader.
+    refs = panda.mesh_references("visual")
+    assert refs and all(uri.startswith("package://") for _, uri in refs)
+    ours = {
+        str(pinftc.robot.resolve_mesh(uri, panda.package_dirs, panda.urdf_path.parent).resolve())
+        for _, uri in refs
+    }
+    theirs = {
+        str(Path(obj.meshPath).resolve()) for obj in panda.load_geometry("visual").geometryObjects
+    }
+    assert ours == theirs
+
+
 def test_two_link_visual_geometry_does_not_change_dynamics(two_link):
     geom = two_link.load_geometry("visual")
     assert geom.ngeoms == 5  # base cylinder, 2 links, 2 point-mass spheres
@@ -122,8 +136,10 @@ def test_two_link_visual_geometry_does_not_change_dynamics(two_link):
 def test_ros_package_path_is_respected(monkeypatch):
     urdf = DATA / "mesh_arm.urdf"
     monkeypatch.delenv("ROS_PACKAGE_PATH", raising=False)
-    with pytest.raises(pinftc.ModelError, match="could not be found"):
+    with pytest.raises(pinftc.MeshNotFoundError) as info:
         pinftc.load_robot(urdf).load_geometry("visual")
+    assert info.value.uri == "package://pinftc_test_description/meshes/tetra.stl"
+    assert info.value.link in str(info.value) and "ROS_PACKAGE_PATH" in str(info.value)
     monkeypatch.setenv("ROS_PACKAGE_PATH", str(DATA / "ros_packages"))
     robot = pinftc.load_robot(urdf)
     assert robot.package_dirs[0] == str(DATA / "ros_packages")
