@@ -22,8 +22,15 @@ METRIC_DEFINITIONS: dict[str, str] = {
     "convergence_time_e2": "as convergence_time_e1 for e2 with band_e2 [s]",
     "steady_state_error_e1": "max_i max |e1_i| over [T_end - window, T_end) (pre-fault) [rad]",
     "steady_state_error_e2": "max_i max |e2_i| over [T_end - window, T_end) (pre-fault) [rad/s]",
-    "post_fault_steady_state_error_e1": "max_i max |e1_i| over the last window of the run [rad]",
-    "post_fault_steady_state_error_e2": "max_i max |e2_i| over the last window of the run [rad/s]",
+    "post_fault_steady_state_error_e1": (
+        "max_i max |e1_i| over the last window of the run, not before the first fault onset "
+        "[rad]; NaN if no fault starts before the end"
+    ),
+    "post_fault_steady_state_error_e2": "as post_fault_steady_state_error_e1 for e2 [rad/s]",
+    "post_fault_peak_e1": (
+        "max_i max |e1_i| from the first fault onset to the end: the fault transient [rad]; "
+        "NaN if no fault starts before the end"
+    ),
     "peak_u{i}": "max over the run of |tau_i|, commanded torque of joint i (1-based) [N m]",
     "iae_e1": "sum over joints of the integral of |e1_i| dt (trapezoid) [rad s]",
     "rms_e1": "max over joints of the RMS of e1_i over the run [rad]",
@@ -160,13 +167,18 @@ def compute_metrics(
         "steady_state_error_e2": _window_max(
             t, e2, t_end - config.window, t_end, inclusive=pre_inclusive
         ),
-        "post_fault_steady_state_error_e1": _window_max(
-            t, e1, t_final - config.window, t_final, inclusive=True
-        ),
-        "post_fault_steady_state_error_e2": _window_max(
-            t, e2, t_final - config.window, t_final, inclusive=True
-        ),
     }
+    # Post-fault metrics only exist when a fault starts before the last sample; their
+    # window never reaches back before the onset.
+    faulted = math.isfinite(fault_onset) and fault_onset < t_final
+    post_start = max(t_final - config.window, float(fault_onset)) if faulted else math.nan
+    for name, err in (("e1", e1), ("e2", e2)):
+        values[f"post_fault_steady_state_error_{name}"] = (
+            _window_max(t, err, post_start, t_final, inclusive=True) if faulted else math.nan
+        )
+    values["post_fault_peak_e1"] = (
+        _window_max(t, e1, float(fault_onset), t_final, inclusive=True) if faulted else math.nan
+    )
     peak = np.max(np.abs(tau), axis=0)
     for i, p in enumerate(peak, start=1):
         values[f"peak_u{i}"] = float(p)

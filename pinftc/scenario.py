@@ -11,7 +11,7 @@ import math
 import numbers
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Any, Literal
+from typing import Any, Literal, cast
 
 import numpy as np
 
@@ -98,7 +98,7 @@ class Scenario:
     step: float = 5e-4
     integrator: str = "bs3"
     faults: tuple[Fault, ...] = ()
-    disturbance: Disturbance = field(default_factory=NoDisturbance)
+    disturbance: Disturbance | None = field(default_factory=NoDisturbance)
     friction: Friction | None = None
     mode: Literal["continuous"] | SampledMode = "continuous"
     saturation: None | Literal["urdf"] | Sequence[float] | Array = None
@@ -113,6 +113,8 @@ class Scenario:
         elif not isinstance(faults, (list, tuple)):
             raise ScenarioError([f"faults must be a list of Fault, got {faults!r}"])
         object.__setattr__(self, "faults", tuple(faults))
+        if self.disturbance is None:  # like friction=None: none
+            object.__setattr__(self, "disturbance", NoDisturbance())
         for name in ("q0", "v0"):
             arr = _float_vector(getattr(self, name))
             if arr is not None:  # else problems() reports it
@@ -120,6 +122,9 @@ class Scenario:
         problems = self.problems()
         if problems:
             raise ScenarioError(problems)
+        from pinftc.defaults import warn_reference_limits  # defaults builds on this module
+
+        warn_reference_limits(self.robot, self.reference, self.duration)
 
     def problems(self) -> list[str]:
         """Every invalid field, as ``field: message`` strings (empty when valid)."""
@@ -167,10 +172,13 @@ class Scenario:
                 FaultModel.build(self.robot, [fault])
             except PinftcError as exc:
                 out.append(f"faults[{i}]: {exc}")
-        try:
-            self.disturbance.check(nv)
-        except PinftcError as exc:
-            out.append(f"disturbance: {exc}")
+        if not isinstance(self.disturbance, Disturbance):
+            out.append(f"disturbance must be a Disturbance or None, got {self.disturbance!r}")
+        else:
+            try:
+                self.disturbance.check(nv)
+            except PinftcError as exc:
+                out.append(f"disturbance: {exc}")
         if self.friction is not None and np.asarray(self.friction.viscous).shape != (nv,):
             out.append(f"friction must have {nv} entries")
         if self.saturation is not None and not (
@@ -233,7 +241,7 @@ class Scenario:
             "step": self.step,
             "integrator": self.integrator,
             "faults": [f.to_dict() for f in self.faults],
-            "disturbance": self.disturbance.to_dict(),
+            "disturbance": cast(Disturbance, self.disturbance).to_dict(),
             "friction": None if self.friction is None else self.friction.to_dict(),
             "mode": mode,
             "saturation": None

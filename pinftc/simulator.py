@@ -43,7 +43,7 @@ from pinftc.controllers import (
     Gains,
     make_controller,
 )
-from pinftc.disturbance import Friction, NoDisturbance, SinusoidalDisturbance
+from pinftc.disturbance import Disturbance, Friction, NoDisturbance, SinusoidalDisturbance
 from pinftc.errors import DivergenceError, ParameterError
 from pinftc.faults import Bias, FaultModel, LossOfEffectiveness
 from pinftc.integrators import ButcherTableau, get_integrator
@@ -106,7 +106,7 @@ class _ClosedLoop:
         self.reference = scenario.reference
         self.fault_model = scenario.fault_model()
         self.has_faults = bool(self.fault_model.faults)
-        self.disturbance = scenario.disturbance
+        self.disturbance = cast(Disturbance, scenario.disturbance)  # None became NoDisturbance
         friction = scenario.friction
         self.friction = None if friction is None or friction.is_zero else friction
         self.limits = scenario.torque_limits()

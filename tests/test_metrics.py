@@ -152,3 +152,32 @@ def test_every_metric_has_a_definition_and_parameters_travel_with_it():
 def test_metrics_config_validation(field, value):
     with pytest.raises(ParameterError, match=f"metrics.{field}"):
         MetricsConfig(**{field: value})
+
+
+def test_post_fault_metrics_need_a_fault_inside_the_run():
+    """e1 = t on [0, 10]: post-fault windows start at the onset, never before it."""
+    e1 = T.reshape(-1, 1).copy()
+    none = compute_metrics(T, *signals(e1))
+    late = compute_metrics(T, *signals(e1), fault_onset=10.0)  # onset at the last sample
+    for m in (none, late):
+        assert math.isnan(m["post_fault_steady_state_error_e1"])
+        assert math.isnan(m["post_fault_steady_state_error_e2"])
+        assert math.isnan(m["post_fault_peak_e1"])
+    mid = compute_metrics(T, *signals(e1), fault_onset=5.0)
+    assert mid["post_fault_steady_state_error_e1"] == pytest.approx(10.0)  # max over [9, 10]
+    assert mid["post_fault_peak_e1"] == pytest.approx(10.0)
+
+
+def test_post_fault_peak_sees_the_fault_transient():
+    """A bump of 0.3 rad right after a fault at 4 s, settled by the end of the run."""
+    e1 = np.zeros((T.size, 2))
+    bump = (T >= 4.0) & (T < 4.5)
+    e1[bump, 1] = -0.3 * np.sin(np.pi * (T[bump] - 4.0) / 0.5)
+    m = compute_metrics(T, *signals(e1), fault_onset=4.0)
+    assert m["post_fault_peak_e1"] == pytest.approx(0.3, rel=1e-6)
+    assert m["post_fault_steady_state_error_e1"] == 0.0
+    e1[T >= 9.0, 0] = 1.0  # before the onset: outside the shrunken window [9.8, 10]
+    e1[T >= 9.8, 0] = 0.25
+    near_end = compute_metrics(T, *signals(e1), fault_onset=9.8)
+    assert near_end["post_fault_steady_state_error_e1"] == pytest.approx(0.25)
+    assert "post_fault_peak_e1" in METRIC_DEFINITIONS

@@ -231,6 +231,9 @@ def test_absurd_gains_diverge_with_an_error():
     assert info.value.joint in ("joint1", "joint2")
 
 
+@pytest.mark.filterwarnings(
+    "ignore:reference leaves the limits"
+)  # dynamics test, posture arbitrary
 @pytest.mark.parametrize("controller", ["ctc", "aftsmc"])
 def test_kinova_with_continuous_joints_simulates(kinova, controller):
     """nq = 9 != nv = 6: configurations move with pinocchio.integrate (SPEC S1, S4)."""
@@ -504,6 +507,9 @@ def test_free_two_link_conserves_the_closed_form_energy(two_link):
     assert np.abs(energy - energy[0]).max() < 1e-8 * np.abs(energy).max()  # measured 6e-10
 
 
+@pytest.mark.filterwarnings(
+    "ignore:reference leaves the limits"
+)  # dynamics test, posture arbitrary
 def test_free_kinova_conserves_energy_and_friction_dissipates_it(kinova):
     """nq != nv: the plant integration on the manifold (pinocchio.integrate) conserves E."""
     n = kinova.nv
