@@ -11,8 +11,10 @@ from __future__ import annotations
 import argparse
 import importlib
 import os
+import signal
 import sys
 from collections.abc import Sequence
+from types import FrameType
 
 from pinftc.errors import PinftcError
 
@@ -30,7 +32,9 @@ EPILOG = """examples:
   pinftc reproduce                       # the paper's experiment, report in ./pinftc-reproduce-*/
   pinftc reproduce --out paper --gains tuned
   pinftc robots                          # arms from example-robot-data that load cleanly
-  pinftc run scenarios/paper-two-link.toml --controller aftsmc --controller ref25
+  pinftc run paper-two-link --controller aftsmc --controller ref25   # a shipped scenario
+  pinftc run my-scenario.toml --plot     # your own scenario file (docs/scenario-format.md)
+  pinftc run --robot panda               # the default scenario for any listed arm
   pinftc view RUN_DIR                    # replay a run in meshcat (loopback only)
 """
 
@@ -73,6 +77,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     if not getattr(args, "_main", None):
         parser.print_help()
         return 2
+    # SIGTERM unwinds like Ctrl-C, so staged output folders are cleaned up.
+    previous = signal.signal(signal.SIGTERM, _terminate)
     try:
         return int(args._main(args) or 0)
     except PinftcError as exc:
@@ -86,6 +92,19 @@ def main(argv: Sequence[str] | None = None) -> int:
         devnull = os.open(os.devnull, os.O_WRONLY)
         os.dup2(devnull, sys.stdout.fileno())
         return 141
+    except _Terminated:
+        print(f"pinftc {args.command}: terminated", file=sys.stderr)
+        return 143
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+class _Terminated(BaseException):
+    """Raised from the SIGTERM handler (a BaseException, like KeyboardInterrupt)."""
+
+
+def _terminate(signum: int, frame: FrameType | None) -> None:
+    raise _Terminated
 
 
 if __name__ == "__main__":

@@ -45,6 +45,8 @@ def _check_target(target: Path, force: bool) -> None:
     probe = parent
     while not probe.exists():
         probe = probe.parent
+    if not probe.is_dir():
+        raise OutputError(f"output folder {target} cannot be created: {probe} is a file")
     if not os.access(probe, os.W_OK | os.X_OK):
         raise OutputError(f"output folder {target} cannot be created: {probe} is not writable")
 

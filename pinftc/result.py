@@ -74,6 +74,16 @@ class Result:
     status: str = "completed"
     message: str = ""
 
+    def __repr__(self) -> str:
+        # The arrays are long: summarise them instead of printing every sample.
+        name = self.controller.get("name", "?")
+        span = f"t = {self.t[0]:.4g}..{self.t[-1]:.4g} s" if self.t.size else "no samples"
+        return (
+            f"Result(controller={name!r}, scenario={self.scenario.get('name', '?')!r}, "
+            f"{len(self)} samples, {span}, joints={list(self.joint_names)}, "
+            f"status={self.status!r})"
+        )
+
     def __len__(self) -> int:
         return int(self.t.size)
 

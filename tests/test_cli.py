@@ -51,3 +51,25 @@ def test_console_script_module_runs() -> None:
     )
     assert proc.returncode == 0
     assert proc.stdout.startswith("pinftc ")
+
+
+def test_sigterm_leaves_no_partial_output(tmp_path) -> None:
+    import signal
+    import time
+
+    out = tmp_path / "out"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "pinftc.cli", "reproduce", "--out", str(out), "--no-html"],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    deadline = time.monotonic() + 60
+    while not list(tmp_path.glob(".out.partial-*")) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert list(tmp_path.glob(".out.partial-*")), "the staging folder never appeared"
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 143
+    assert "terminated" in err and "Traceback" not in err
+    assert list(tmp_path.iterdir()) == []

@@ -203,3 +203,12 @@ def test_saved_files_get_the_usual_permissions(short_result, tmp_path):
     npz, meta = short_result.save(tmp_path / "run")
     for path in (npz, meta):
         assert stat.S_IMODE(path.stat().st_mode) == 0o666 & ~mask  # not mkstemp's 0600
+
+
+def test_repr_summarises_instead_of_dumping_arrays():
+    import pinftc
+
+    result = pinftc.simulate(pinftc.paper_scenario(duration=0.05), "ctc")
+    text = repr(result)
+    assert "'ctc'" in text and "101 samples" in text and "joint1" in text
+    assert len(text) < 300

@@ -22,7 +22,7 @@ DESCRIPTION = (
 EPILOG = """examples:
   pinftc view pinftc-run-20250101-120000          # wait for a browser, play every run once
   pinftc view out/runs/aftsmc.npz --loop          # one run, repeated until Ctrl-C
-  pinftc view out --run fault_rate_10 --geometry collision --port 7100
+  pinftc view out --run fault-rate-x10 --geometry collision --port 7100
   pinftc view out --no-wait                       # start playing at once
 """
 
