@@ -118,31 +118,39 @@ def default_reference(
     robot: RobotModel,
     *,
     home: Sequence[float] | Array | None = None,
-    amplitude: float = 0.15,
+    amplitude: float | Sequence[float] | Array = 0.15,
     base_frequency: float = 1.0,
 ) -> SinusoidalReference:
     """Per-joint sinusoids about ``home`` that stay inside the joint limits.
 
     ``q_d,i = home_i + A_i sin(ω_i t)``, ``ω_i = base_frequency · (1 + 0.17 i)`` [rad/s], and
-    ``A_i = min(amplitude, room_i − margin, 0.5 v_max,i / ω_i)`` where ``room_i`` is the
+    ``A_i = min(amplitude_i, room_i − margin, 0.5 v_max,i / ω_i)`` where ``room_i`` is the
     distance from home to the nearer joint limit and the margin is 0.05 rad.
 
     Args:
         robot: The arm.
         home: Centre posture [rad]; default :func:`home_posture`.
-        amplitude: Largest amplitude [rad].
+        amplitude: Largest amplitude [rad]: one number for every joint, or one per joint.
         base_frequency: ω of the first joint [rad/s].
 
     Raises:
-        ParameterError: home is outside the limits, or amplitude/frequency not > 0.
+        ParameterError: home is outside the limits, amplitude is not one number or nv
+            numbers, or amplitude/frequency not > 0.
     """
     n = robot.nv
     centre = home_posture(robot) if home is None else np.asarray(home, dtype=float)
     if centre.shape != (n,) or not np.all(np.isfinite(centre)):
         raise ParameterError("home", centre.tolist(), f"{n} finite joint angles [rad]")
-    for name, value in (("amplitude", amplitude), ("base_frequency", base_frequency)):
-        if not (math.isfinite(value) and value > 0):
-            raise ParameterError(name, value, "a finite number > 0")
+    try:
+        amp_max = np.broadcast_to(np.asarray(amplitude, dtype=float), (n,)).copy()
+    except (TypeError, ValueError):
+        raise ParameterError(
+            "amplitude", amplitude, f"a number or {n} numbers (one per joint) [rad]"
+        ) from None
+    if not np.all(np.isfinite(amp_max) & (amp_max > 0)):
+        raise ParameterError("amplitude", amplitude, "finite numbers > 0 [rad]")
+    if not (math.isfinite(base_frequency) and base_frequency > 0):
+        raise ParameterError("base_frequency", base_frequency, "a finite number > 0")
     lower, upper = angle_limits(robot)
     room = np.minimum(centre - lower, upper - centre) - _ANGLE_MARGIN
     if np.any(room < 0):
@@ -156,7 +164,7 @@ def default_reference(
     frequency = base_frequency * (1.0 + 0.17 * np.arange(n))
     vmax = robot.velocity_limit
     vmax = np.where(np.isfinite(vmax) & (vmax > 0), vmax, np.inf)
-    amp = np.minimum.reduce([np.full(n, amplitude), room, 0.5 * vmax / frequency])
+    amp = np.minimum.reduce([amp_max, room, 0.5 * vmax / frequency])
     return SinusoidalReference(amplitude=amp, frequency=frequency, phase=np.zeros(n), offset=centre)
 
 

@@ -27,6 +27,7 @@ __all__ = [
     "UnknownJointError",
     "UnknownNameError",
     "UnknownRobotError",
+    "UserFunctionError",
 ]
 
 
@@ -183,6 +184,24 @@ class DivergenceError(PinftcError):
         self.reason = reason
         self.result = result
         super().__init__(f"simulation diverged at t = {time:.6g} s on joint {joint!r}: {reason}")
+
+
+class UserFunctionError(PinftcError):
+    """A user function (a scenario file's ``python`` entry point) failed while called.
+
+    Attributes:
+        role: What the function is for ("reference", "disturbance", "fault").
+        label: The entry point (``"file.py:function"``).
+        time: Simulation time of the failing call [s].
+        reason: What went wrong (the exception, or the non-finite output).
+    """
+
+    def __init__(self, role: str, label: str, time: float, reason: str) -> None:
+        self.role = role
+        self.label = label
+        self.time = time
+        self.reason = reason
+        super().__init__(f"{role} function {label!r} at t = {time:.6g} s: {reason}")
 
 
 class OutputError(PinftcError, OSError):

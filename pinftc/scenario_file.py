@@ -44,7 +44,6 @@ from pinftc.defaults import (
     default_reference,
     heuristic_gains,
     home_posture,
-    warn_reference_limits,
 )
 from pinftc.disturbance import (
     CallableDisturbance,
@@ -53,7 +52,13 @@ from pinftc.disturbance import (
     NoDisturbance,
     SinusoidalDisturbance,
 )
-from pinftc.errors import PinftcError, PinftcWarning, ScenarioError, UnknownJointError
+from pinftc.errors import (
+    PinftcError,
+    PinftcWarning,
+    ScenarioError,
+    UnknownJointError,
+    UserFunctionError,
+)
 from pinftc.faults import Bias, CustomFault, Fault, LossOfEffectiveness
 from pinftc.integrators import INTEGRATORS
 from pinftc.metrics import MetricsConfig
@@ -197,6 +202,66 @@ def _replace_gains(base: Gains, overrides: dict[str, Any]) -> Gains:
         return dataclasses.replace(base, **overrides)
 
 
+# --------------------------------------------------------------------------- user functions
+@dataclass(frozen=True)
+class UserFunction:
+    """A user entry point that names itself when it fails.
+
+    Wraps the ``python`` functions of a scenario file (reference, disturbance, fault
+    signature): an exception it raises, or a NaN/inf it returns, becomes a
+    :class:`~pinftc.errors.UserFunctionError` naming the entry point and the time, instead
+    of a traceback from deep in the simulator or a "non-finite velocity" divergence.
+
+    Attributes:
+        function: The user function; its first argument is the time t [s].
+        label: The entry point (``"file.py:function"``).
+        role: What it computes (``"reference"``, ``"disturbance"``, ``"fault"``).
+        outputs: Names of the returned values, for messages (``("q_d", "q̇_d", "q̈_d")``).
+    """
+
+    function: Callable[..., Any]
+    label: str
+    role: str
+    outputs: tuple[str, ...] = ()
+
+    def __call__(self, t: float, *args: Any) -> Any:
+        """Call the function; check every returned array is finite."""
+        try:
+            out = self.function(t, *args)
+        except PinftcError:
+            raise
+        except Exception as exc:  # the user's code: say whose and when
+            raise UserFunctionError(
+                self.role, self.label, float(t), f"raised {type(exc).__name__}: {exc}"
+            ) from exc
+        parts = out if isinstance(out, tuple) else (out,)
+        for i, part in enumerate(parts):
+            try:
+                finite = bool(np.all(np.isfinite(np.asarray(part, dtype=float))))
+            except (TypeError, ValueError):
+                raise UserFunctionError(
+                    self.role, self.label, float(t), f"returned a non-numeric value {_fmt(part)}"
+                ) from None
+            if not finite:
+                which = f"output {i} " if len(parts) > 1 else ""
+                if i < len(self.outputs):
+                    which = f"{self.outputs[i]} = "
+                raise UserFunctionError(
+                    self.role,
+                    self.label,
+                    float(t),
+                    f"returned a non-finite value: {which}{_fmt(np.asarray(part).tolist())}",
+                )
+        return out
+
+
+def _placeholder_gains(gains_type: type[Gains]) -> Gains:
+    """Default-constructed gains, only to validate overrides when the arm is unknown."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", PinftcWarning)
+        return gains_type()
+
+
 # --------------------------------------------------------------------------- locations
 def shipped_scenario_dir() -> Path:
     """The folder of shipped scenario files: package data, or the repository's ``scenarios/``."""
@@ -247,7 +312,8 @@ def load_scenario_file(
         path: A ``.toml`` file, or the name of a shipped scenario (``"paper-two-link"``).
         robot: Replace the file's ``[robot]`` table by this robot name or URDF path
             (relative to the current folder).
-        package_dirs: With ``robot``: its package dirs.
+        package_dirs: Package dirs for ``robot``; without ``robot``, added to the file's
+            ``robot.package_dirs`` (searched first).
         duration: Replace the file's duration [s].
 
     Raises:
@@ -270,9 +336,15 @@ def load_scenario_file(
         )
         if package_dirs:
             data["robot"]["package_dirs"] = [str(Path(d).resolve()) for d in package_dirs]
+    elif package_dirs and isinstance(data.get("robot"), dict):
+        own = data["robot"].get("package_dirs", [])
+        own = [own] if isinstance(own, str) else own
+        if isinstance(own, list):  # else the parser reports the file's bad value
+            extra = [str(Path(d).expanduser().resolve()) for d in package_dirs]
+            data["robot"]["package_dirs"] = extra + own
     if duration is not None:
         data["duration"] = duration
-    return parse_scenario(data, source=file)
+    return _parse(data, source=file, replaced_robot=robot)
 
 
 def parse_scenario(
@@ -286,8 +358,19 @@ def parse_scenario(
     Raises:
         ScenarioError: every problem found, each with its path.
     """
+    return _parse(data, source=source)
+
+
+def _parse(
+    data: Mapping[str, Any],
+    *,
+    source: str | os.PathLike[str] | None = None,
+    replaced_robot: str | None = None,
+) -> ScenarioFile:
     src = None if source is None else Path(source)
-    parser = _Parser(base_dir=src.parent if src is not None else Path.cwd())
+    parser = _Parser(
+        base_dir=src.parent if src is not None else Path.cwd(), replaced_robot=replaced_robot
+    )
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         result = parser.parse(data)
@@ -317,6 +400,7 @@ class _Parser:
     """Collects problems while building; every check returns None on failure."""
 
     base_dir: Path
+    replaced_robot: str | None = None
     problems: list[str] = field(default_factory=list)
 
     # -- primitive checks ---------------------------------------------------------
@@ -513,7 +597,9 @@ class _Parser:
         saturation = self.saturation(top.get("saturation", "none"), n)
         metrics = self.metrics(top.get("metrics", {}))
         if self.problems:
-            self.controllers(top.get("controllers", _MISSING), None)  # structure only
+            # No scenario to run, but the controllers can still be checked (against the
+            # nominal arm if it loaded), so that every problem is reported in one go.
+            self.controllers(top.get("controllers", _MISSING), None, nominal, reference)
             return None
         assert robot is not None and nominal is not None and reference is not None  # noqa: S101
         assert duration is not None and step is not None and integrator is not None  # noqa: S101
@@ -543,10 +629,12 @@ class _Parser:
             self.problems.append(str(exc))
             scenario = None
         if scenario is None:
-            self.controllers(top.get("controllers", _MISSING), None)
+            self.controllers(top.get("controllers", _MISSING), None, nominal, reference)
             return None
-        warn_reference_limits(robot, reference, duration)
-        controllers = self.controllers(top.get("controllers", _MISSING), scenario)
+        # Scenario() itself warns when the reference leaves the joint limits.
+        controllers = self.controllers(
+            top.get("controllers", _MISSING), scenario, scenario.nominal, scenario.reference
+        )
         if self.problems:
             return None
         return scenario, controllers, description
@@ -580,9 +668,9 @@ class _Parser:
             return None
         gravity = None
         if "gravity" in t:
+            # A bad gravity is reported; the arm still loads (default gravity) so that the
+            # per-joint checks below know nv. Nothing runs while a problem is recorded.
             gravity = self.number("robot.gravity", t["gravity"], low=0, unit=" [m/s²]")
-            if gravity is None:
-                return None
         if source is None or package_dirs is None:
             return None
         key = "robot.name" if "name" in t else "robot.urdf"
@@ -650,6 +738,9 @@ class _Parser:
     def home(self, path: str, value: Any, robot: RobotModel | None, n: int | None) -> Array | None:
         if value == "home":
             return home_posture(robot) if robot is not None else None
+        if isinstance(value, str):
+            self.error(path, f"must be 'home' or a list of angles [rad], got {value!r}")
+            return None
         return self.vector(path, value, n, unit=" [rad]")
 
     def reference(self, value: Any, robot: RobotModel | None, n: int | None) -> Reference | None:
@@ -664,8 +755,13 @@ class _Parser:
             t = self.table("reference", value, ("kind", "amplitude", "base_frequency", "home"))
             if t is None:
                 return None
-            amp = self.number(
-                "reference.amplitude", t.get("amplitude", 0.15), low=0, low_open=True, unit=" [rad]"
+            amp = self.vector(  # one number for every joint, or one per joint
+                "reference.amplitude",
+                t.get("amplitude", 0.15),
+                n,
+                low=0,
+                low_open=True,
+                unit=" [rad]",
             )
             freq = self.number(
                 "reference.base_frequency",
@@ -730,10 +826,14 @@ class _Parser:
         if entry is None or n is None:
             return None
         func, label = entry
-        reference = CallableReference(function=func, n=n, label=label)
+        checked = UserFunction(func, label, "reference", ("q_d", "q̇_d", "q̈_d"))
+        reference = CallableReference(function=checked, n=n, label=label)
         try:
             triple = reference(0.0)
-        except Exception as exc:  # the user's function: report, don't crash
+        except PinftcError as exc:  # the user's function failed (UserFunction says how)
+            self.problems.append(f"reference.function: {exc}")
+            return None
+        except Exception as exc:  # e.g. returned something that is not three arrays
             self.error("reference.function", f"failed at t = 0: {type(exc).__name__}: {exc}")
             return None
         for what, arr in zip(("q_d", "q̇_d", "q̈_d"), triple, strict=True):
@@ -760,6 +860,11 @@ class _Parser:
                 out.append(reference(0.0)[index] if reference is not None else empty)
             elif item == "home" and key == "q":
                 out.append(home_posture(robot) if robot is not None else empty)
+            elif isinstance(item, str):
+                words = "'reference', 'home'" if key == "q" else "'reference'"
+                what = "a list of angles [rad]" if key == "q" else "a number or a list [rad/s]"
+                self.error(f"initial.{key}", f"must be {words} or {what}, got {item!r}")
+                out.append(empty)
             else:
                 arr = self.vector(f"initial.{key}", item, n)
                 out.append(arr if arr is not None else empty)
@@ -797,7 +902,9 @@ class _Parser:
         entry = self.entry_point("disturbance.function", t["function"])
         if entry is None:
             return NoDisturbance()
-        return CallableDisturbance(function=entry[0], label=entry[1])
+        return CallableDisturbance(
+            function=UserFunction(entry[0], entry[1], "disturbance", ("τ_d",)), label=entry[1]
+        )
 
     def friction(self, value: Any, robot: RobotModel | None, n: int | None) -> Friction | None:
         if value is _MISSING:
@@ -894,7 +1001,11 @@ class _Parser:
         return self.build(
             path,
             lambda: CustomFault(
-                joints=selection, onset=onset, rate=rate, function=payload[0], label=payload[1]
+                joints=selection,
+                onset=onset,
+                rate=rate,
+                function=UserFunction(payload[0], payload[1], "fault", ("ψ",)),
+                label=payload[1],
             ),
         )
 
@@ -914,7 +1025,14 @@ class _Parser:
                 try:
                     robot.joint_index(item)
                 except PinftcError as exc:
-                    self.problems.append(f"{path}[{j}]: {exc}")
+                    hint = ""
+                    if self.replaced_robot is not None and isinstance(item, str):
+                        # The file names joints of its own arm; --robot swapped the arm.
+                        hint = (
+                            f" (the file's [robot] was replaced by {self.replaced_robot!r}: "
+                            "name joints of that arm, or give 0-based indices)"
+                        )
+                    self.problems.append(f"{path}[{j}]: {exc}{hint}")
                     ok = False
         return list(value) if ok else False
 
@@ -982,10 +1100,25 @@ class _Parser:
                     kwargs[key] = x
         return dataclasses.replace(base, **kwargs)
 
-    def controllers(self, value: Any, scenario: Scenario | None) -> tuple[ControllerChoice, ...]:
-        """The [controllers] tables; with no scenario (it failed) only their structure."""
+    def controllers(
+        self,
+        value: Any,
+        scenario: Scenario | None,
+        nominal: RobotModel | None,
+        reference: Reference | None,
+    ) -> tuple[ControllerChoice, ...]:
+        """The [controllers] tables.
+
+        With no scenario (it failed) they are still checked as far as possible: gain types
+        and ranges always, gain lengths against ``nominal`` when the arm loaded.
+        """
         if value is _MISSING:
-            return () if scenario is None else (default_controller_choice("aftsmc", scenario),)
+            if scenario is None:
+                return ()
+            choice = self.build(
+                "controllers", lambda: default_controller_choice("aftsmc", scenario)
+            )
+            return () if choice is None else (choice,)
         if not isinstance(value, Mapping) or not value:
             self.error(
                 "controllers", f"must be a table of [controllers.<name>] tables, got {_fmt(value)}"
@@ -1002,13 +1135,19 @@ class _Parser:
             t = self.table(path, spec, ("preset", "gains", "heuristic"))
             if t is None:
                 continue
-            choice = self.controller(path, name, t, scenario)
+            choice = self.controller(path, name, t, scenario, nominal, reference)
             if choice is not None:
                 out.append(choice)
         return tuple(out)
 
     def controller(
-        self, path: str, name: str, t: dict[str, Any], scenario: Scenario | None
+        self,
+        path: str,
+        name: str,
+        t: dict[str, Any],
+        scenario: Scenario | None,
+        nominal: RobotModel | None,
+        reference: Reference | None,
     ) -> ControllerChoice | None:
         cls = CONTROLLERS[name]
         gains_type = cls.gains_type
@@ -1051,12 +1190,15 @@ class _Parser:
                     f"must be a number or a list of numbers, got {_fmt(item)}",
                 )
                 return None
+            if np.any(np.isnan(np.asarray(item, dtype=float))):
+                return None  # already reported by find_nan
         if preset == HEURISTIC_PRESET:
-            if scenario is None:  # the heuristic needs the arm
-                return None
-            base = self.build(
-                path, lambda: heuristic_gains(scenario.nominal, scenario.reference, heuristic)
-            )
+            if nominal is None:
+                # The heuristic needs the arm: check the overrides' ranges on placeholders.
+                base = _placeholder_gains(gains_type)
+            else:
+                arm = nominal
+                base = self.build(path, lambda: heuristic_gains(arm, reference, heuristic))
         elif preset == "default":
             factory = getattr(gains_type, "default", None)
             base = self.build(path, factory if callable(factory) else gains_type)
@@ -1065,10 +1207,11 @@ class _Parser:
         if base is None:
             return None
         gains = base if not o else self.build(f"{path}.gains", lambda: _replace_gains(base, o))
-        if gains is None or scenario is None:
+        if gains is None or nominal is None:
             return None
         # Lengths are only known against the arm: build the controller once to check them.
-        built = self.build(f"{path}.gains", lambda: make_controller(name, scenario.nominal, gains))
-        if built is None:
+        arm = nominal
+        built = self.build(f"{path}.gains", lambda: make_controller(name, arm, gains))
+        if built is None or scenario is None:
             return None
         return ControllerChoice(name, gains, preset if not o else f"{preset}+overrides")

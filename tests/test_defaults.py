@@ -94,6 +94,29 @@ def test_default_reference_rejects_a_home_outside_the_limits(panda) -> None:
         default_reference(panda, home=home)
 
 
+def test_default_reference_takes_a_per_joint_amplitude(panda) -> None:
+    """A_i = min(amplitude_i, room_i - 0.05, 0.5 v_max,i / ω_i), room from the URDF limits."""
+    tree = ET.parse(panda.urdf_path)
+    limit4 = tree.find(".//joint[@name='panda_joint4']/limit")
+    assert limit4 is not None
+    lower4, upper4 = float(limit4.get("lower")), float(limit4.get("upper"))
+    home = home_posture(panda)
+    room4 = min(home[3] - lower4, upper4 - home[3]) - 0.05  # 0.666 rad for the ready posture
+    vmax4 = float(limit4.get("velocity"))
+    assert room4 < 0.5 * vmax4 / 1.51  # ω_4 = 1 + 0.17 * 3: the room is what binds
+    wanted = [0.1, 0.05, 0.02, 1.0, 0.1, 0.1, 0.1]
+    ref = default_reference(panda, amplitude=wanted)
+    assert ref.amplitude == pytest.approx([0.1, 0.05, 0.02, room4, 0.1, 0.1, 0.1])
+    # One number is every joint's amplitude.
+    assert default_reference(panda, amplitude=0.1).amplitude == pytest.approx(
+        default_reference(panda, amplitude=[0.1] * 7).amplitude
+    )
+    with pytest.raises(ParameterError, match=r"amplitude must be a number or 7 numbers"):
+        default_reference(panda, amplitude=[0.1, 0.1])
+    with pytest.raises(ParameterError, match=r"amplitude must be finite numbers > 0"):
+        default_reference(panda, amplitude=[0.1, 0.1, 0.1, -0.1, 0.1, 0.1, 0.1])
+
+
 # --------------------------------------------------------------------------- heuristic
 def test_available_acceleration_matches_the_two_link_closed_form(two_link) -> None:
     home = np.zeros(2)

@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import math
 import os
+import re
 import textwrap
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -249,13 +251,19 @@ def test_overrides_robot_and_duration(tmp_path: Path) -> None:
     path = write(tmp_path, '[robot]\nname = "panda"\n[[faults]]\nkind = "bias"\nbias = 1.0\n')
     sf = load_scenario_file(path, robot="kinova", duration=2.0)
     assert sf.scenario.robot.name == "kinova" and sf.scenario.duration == 2.0
-    # panda-fault names panda_joint4, which xarm7 does not have: reported, with its joints.
+    # panda-fault names panda_joint4, which xarm7 does not have: reported, with its joints
+    # and the reason (the robot was replaced).
     with pytest.raises(ScenarioError) as info:
         load_scenario_file("panda-fault", robot="xarm7")
     assert info.value.problems == [
         "faults[0].joints[0]: unknown joint 'panda_joint4'; valid choices: "
         + ", ".join(f"joint{i}" for i in range(1, 8))
+        + " (the file's [robot] was replaced by 'xarm7': name joints of that arm, or give "
+        "0-based indices)"
     ]
+    # A file whose joints exist on the other arm runs on it (same UR joint names).
+    sf = load_scenario_file("ur5-sampled", robot="ur10")
+    assert sf.scenario.robot.name == "ur10" and sf.scenario.faults[0].joints == ["elbow_joint"]
 
 
 # --------------------------------------------------------------------------- bad input
@@ -472,7 +480,7 @@ def test_type_errors(tmp_path: Path) -> None:
     )
     assert problems == [
         "name must be a string, got 3",
-        "initial.q must be a list of numbers, got 'up'",
+        "initial.q must be 'reference', 'home' or a list of angles [rad], got 'up'",
         "disturbance.amplitude must be a list of numbers [N m], got 'big'",
         "faults[0].joints must be 'all' or a non-empty list of joint names, got 'elbow'",
         "saturation must be 'urdf', 'none' or per-joint limits, got 'max'",
@@ -520,3 +528,167 @@ def test_installed_wheel_ships_the_scenarios(installed_wheel, tmp_path: Path) ->
     assert set(shipped) == {p.stem for p in (REPO / "scenarios").glob("*.toml")}
     assert all(Path(p).is_relative_to(site / "pinftc" / "_scenarios") for p in shipped.values())
     assert (name, duration) == ("paper-two-link", 10.0)
+
+
+# --------------------------------------------------------------------------- found in review
+@pytest.mark.parametrize(
+    ("text", "expected"),
+    [
+        (  # a bad gravity: the arm still loads, so lengths are still checked against nv = 7
+            """
+            saturation = [10.0, 10.0, 10.0]
+            [robot]
+            name = "panda"
+            gravity = -9.8
+            [initial]
+            v = [0.0, 0.0, 0.0]
+            """,
+            [
+                "robot.gravity must be >= 0 [m/s²], got -9.8",
+                "initial.v must have 7 entries (one per joint), got 3",
+                "saturation must have 7 entries (one per joint), got 3",
+            ],
+        ),
+        (  # a bad fault joint: the gains are still checked against the arm
+            """
+            [robot]
+            name = "panda"
+            [[faults]]
+            kind = "bias"
+            bias = 1.0
+            joints = ["elbow"]
+            [controllers.aftsmc]
+            gains = { alpha = [1.0, 2.0, 3.0] }
+            """,
+            [
+                "faults[0].joints[0]: unknown joint 'elbow'; valid choices: "
+                + ", ".join(f"panda_joint{i}" for i in range(1, 8)),
+                "controllers.aftsmc.gains: alpha must be a scalar or a sequence of length 7, "
+                "got [1.0, 2.0, 3.0]",
+            ],
+        ),
+        (  # an unknown robot: ranges that do not need the arm are still checked
+            """
+            [robot]
+            name = "pandaa"
+            [controllers.aftsmc.gains]
+            alpha = -1
+            """,
+            ["robot.name: unknown robot 'pandaa'", "controllers.aftsmc.gains: alpha must be in"],
+        ),
+    ],
+)
+def test_robot_problems_do_not_hide_the_other_checks(
+    tmp_path: Path, text: str, expected: list[str]
+) -> None:
+    problems = problems_of(tmp_path, text)
+    assert len(problems) == len(expected), problems
+    for problem, start in zip(problems, expected, strict=True):
+        assert problem.startswith(start), (problem, start)
+
+
+def test_initial_and_posture_words_are_listed(tmp_path: Path) -> None:
+    problems = problems_of(
+        tmp_path,
+        """
+        [robot]
+        name = "two_link"
+        [reference]
+        kind = "min_jerk"
+        goal = "away"
+        duration = 1.0
+        [initial]
+        q = "nowhere"
+        v = "still"
+        """,
+    )
+    assert problems == [
+        "reference.goal must be 'home' or a list of angles [rad], got 'away'",
+        "initial.q must be 'reference', 'home' or a list of angles [rad], got 'nowhere'",
+        "initial.v must be 'reference' or a number or a list [rad/s], got 'still'",
+    ]
+
+
+def test_default_reference_takes_a_per_joint_amplitude(tmp_path: Path) -> None:
+    amplitude = [0.1, 0.05, 0.0, 0.2, 0.1, 0.1, 0.1]
+    text = f'[robot]\nname = "panda"\n[reference]\nkind = "default"\namplitude = {amplitude}\n'
+    problems = problems_of(tmp_path, text)  # 0 is not > 0: the entry is named
+    assert problems == ["reference.amplitude[2] must be > 0 [rad], got 0"]
+    amplitude[2] = 0.02
+    s = load_scenario_file(write(tmp_path, text.replace("0.0,", "0.02,"))).scenario
+    # Far inside panda's limits and under half its velocity limits: taken as given.
+    assert s.reference.amplitude == pytest.approx(amplitude)
+    problems = problems_of(tmp_path, text.replace("0.0, ", ""))
+    assert problems == ["reference.amplitude must have 7 entries (one per joint), got 6"]
+
+
+USER_FNS = """
+import numpy as np
+
+def ref_fails(t):
+    if t > 0.1:
+        raise ValueError("no data after 0.1 s")
+    return np.zeros(2), np.zeros(2), np.zeros(2)
+
+def ref_nan(t):
+    q = np.array([0.0, np.nan]) if t > 0.1 else np.zeros(2)
+    return q, np.zeros(2), np.zeros(2)
+
+def push_nan(t, q, v):
+    return np.array([0.0, np.nan if t > 0.2 else 0.0])
+"""
+
+
+def test_user_functions_that_fail_name_themselves_and_the_time(tmp_path: Path) -> None:
+    from pinftc.errors import UserFunctionError
+
+    (tmp_path / "fns.py").write_text(USER_FNS)
+    base = '[robot]\nname = "two_link"\n[reference]\nkind = "python"\nfunction = "fns.py:F"\n'
+    # The reference is sampled at load time (joint-limit check, gain heuristic): caught there.
+    (problem,) = problems_of(tmp_path, base.replace("F", "ref_fails"))
+    assert re.fullmatch(
+        r"reference function 'fns\.py:ref_fails' at t = 0\.1\d* s: "
+        r"raised ValueError: no data after 0\.1 s",
+        problem,
+    ), problem
+    (problem,) = problems_of(tmp_path, base.replace("F", "ref_nan"))
+    assert re.fullmatch(
+        r"reference function 'fns\.py:ref_nan' at t = 0\.1\d* s: "
+        r"returned a non-finite value: q_d = \[0\.0, nan\]",
+        problem,
+    ), problem
+    # A disturbance is only called during the run: the wrapper names it there.
+    text = (
+        '[robot]\nname = "two_link"\n[disturbance]\nkind = "python"\nfunction = "fns.py:push_nan"\n'
+    )
+    s = load_scenario_file(write(tmp_path, text)).scenario
+    assert s.disturbance(0.1, s.q0, s.v0) == pytest.approx([0.0, 0.0])
+    with pytest.raises(UserFunctionError) as info:
+        s.disturbance(0.25, s.q0, s.v0)
+    assert info.value.label == "fns.py:push_nan" and info.value.time == 0.25
+    assert str(info.value) == (
+        "disturbance function 'fns.py:push_nan' at t = 0.25 s: "
+        "returned a non-finite value: τ_d = [0.0, nan]"
+    )
+
+
+def test_the_limit_warning_is_given_once(tmp_path: Path) -> None:
+    path = write(
+        tmp_path,
+        'duration = 1.0\n[robot]\nname = "panda"\n[reference]\nkind = "sinusoid"\n'
+        "amplitude = [0, 0, 0, 3.0, 0, 0, 0]\nfrequency = 10.0\n",
+    )
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        load_scenario_file(path)
+    limit = [str(w.message) for w in caught if "leaves the limits" in str(w.message)]
+    assert len(limit) == 1 and "'panda_joint4'" in limit[0], limit
+
+
+def test_package_dirs_are_added_to_the_files_robot(tmp_path: Path) -> None:
+    urdf = MY_ARM
+    path = write(tmp_path, f'duration = 0.5\n[robot]\nurdf = "{urdf}"\n')
+    sf = load_scenario_file(path, package_dirs=[MY_ARM.parents[2]])
+    assert MY_ARM.parents[2].resolve() in [
+        Path(p).resolve() for p in sf.scenario.robot.package_dirs
+    ]
