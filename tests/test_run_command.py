@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import json
+import re
+import shlex
 import subprocess
 import sys
 import textwrap
@@ -125,6 +127,10 @@ def test_a_diverging_run_is_saved_and_exits_1(tmp_path: Path, capsys) -> None:
         (("paper-two-link", "-c", "pid"), "unknown controller 'pid'; valid choices: aftsmc"),
         (("--robot", "two_link", "--duration", "-1"), "--duration must be a finite number > 0"),
         (("--robot", "tests/data/branched.urdf"), "branched"),
+        (
+            ("--robot", "two_link", "--package-dir", "/nonexistent-pinftc-dir"),
+            "--package-dir must be an existing folder, got '/nonexistent-pinftc-dir'",
+        ),
     ],
 )
 def test_bad_input_is_one_message_and_exit_2(tmp_path: Path, capsys, argv, message) -> None:
@@ -162,6 +168,98 @@ def test_help_shows_examples(capsys) -> None:
         main(["run", "--help"])
     text = capsys.readouterr().out
     assert "examples:" in text and "pinftc run --robot panda" in text and "--no-html" in text
+    # The description is printed raw (no %-formatting): a single percent sign.
+    assert "a 30 % loss of effectiveness" in " ".join(text.split()) and "%%" not in text
+
+
+REPO = Path(__file__).resolve().parent.parent
+
+
+def _help_examples() -> list[str]:
+    from pinftc.commands import robots, run
+
+    lines = []
+    for module in (run, robots):
+        assert module.EPILOG is not None
+        for line in module.EPILOG.splitlines():
+            command = line.split("#")[0].strip()
+            if command.startswith("pinftc "):
+                lines.append(command)
+    return lines
+
+
+@pytest.mark.parametrize("example", _help_examples())
+def test_every_help_example_works(example: str, tmp_path: Path, monkeypatch, capsys) -> None:
+    """Each example of `pinftc run --help` / `pinftc robots --help`, as printed.
+
+    Run from the repository root (the own-URDF example uses its examples/ folder), with a
+    short duration and the run folder in tmp_path.
+    """
+    argv = shlex.split(example)[1:]
+    redirect = None
+    if ">" in argv:
+        at = argv.index(">")
+        argv, redirect = argv[:at], tmp_path / argv[at + 1]
+    if argv[0] == "run":
+        for option, value in (("--out", str(tmp_path / "run")), ("--duration", "0.2")):
+            if option in argv:
+                argv[argv.index(option) + 1] = value
+            else:
+                argv += [option, value]
+    monkeypatch.chdir(REPO)
+    rc = main(argv)
+    captured = capsys.readouterr()
+    assert rc == 0, captured.err
+    assert "Traceback" not in captured.err and "error" not in captured.err
+    if redirect is not None:
+        assert json.loads(captured.out)  # `> robots.json`: valid JSON
+    if argv[0] == "run":
+        assert (tmp_path / "run" / "metrics.json").is_file()
+
+
+def test_shipped_names_work_from_any_folder(tmp_path: Path, monkeypatch, capsys) -> None:
+    monkeypatch.chdir(tmp_path)
+    assert run_cli("paper-two-link", "--duration", "0.1", "--out", "here", "--no-html", "-q") == 0
+    assert (tmp_path / "here" / "runs" / "aftsmc.npz").is_file()
+
+
+USER_FNS = """
+import numpy as np
+
+def push_fails(t, q, v):
+    if t > 0.2:
+        raise RuntimeError("sensor unplugged")
+    return np.zeros(2)
+
+def push_nan(t, q, v):
+    return np.array([0.0, np.nan]) if t > 0.2 else np.zeros(2)
+"""
+
+
+@pytest.mark.parametrize(
+    ("function", "reason"),
+    [
+        ("push_fails", "raised RuntimeError: sensor unplugged"),
+        ("push_nan", r"returned a non-finite value: τ_d = \[0\.0, nan\]"),
+    ],
+)
+def test_a_user_function_failing_mid_run_is_one_line_and_exit_2(
+    tmp_path: Path, capsys, function: str, reason: str
+) -> None:
+    (tmp_path / "fns.py").write_text(USER_FNS)
+    scenario = tmp_path / "push.toml"
+    scenario.write_text(
+        'duration = 0.5\n[robot]\nname = "two_link"\n'
+        f'[disturbance]\nkind = "python"\nfunction = "fns.py:{function}"\n'
+    )
+    assert run_cli(str(scenario), "--out", str(tmp_path / "o"), "--no-html", "-q") == 2
+    err = capsys.readouterr().err
+    pattern = (
+        rf"pinftc run: error: disturbance function 'fns\.py:{function}' "
+        rf"at t = 0\.2\d* s: {reason}\n"
+    )
+    assert re.fullmatch(pattern, err), err
+    assert not (tmp_path / "o").exists()
 
 
 def test_console_script_never_prints_a_traceback(tmp_path: Path) -> None:

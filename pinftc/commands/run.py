@@ -35,19 +35,24 @@ DESCRIPTION = (
     "table, and write a run folder: runs/<controller>.npz/.json, metrics.json, scenario.json, "
     "versions.json, figures/ (--plot) and viewer/<controller>.html (3-D playback). With "
     "--robot and no file, runs the default scenario for that arm: sinusoids about its home "
-    "posture, a 30 %% loss of effectiveness on every joint at half time, URDF torque limits, "
+    "posture, a 30 % loss of effectiveness on every joint at half time, URDF torque limits, "
     "AFTSMC with gains from the arm's inertia and effort limits."
 )
 EPILOG = """examples:
-  pinftc run scenarios/paper-two-link.toml
+  pinftc run paper-two-link                      # a shipped scenario, by name (from anywhere)
   pinftc run paper-two-link --controller aftsmc --controller ctc --plot
-  pinftc run scenarios/panda-fault.toml --out panda-run --force
+  pinftc run panda-fault --out panda-run --force
   pinftc run --robot panda                       # default scenario for the Panda
   pinftc run --robot ur5 --duration 4 --no-html
-  pinftc run --robot my_arm/urdf/arm.urdf --package-dir .   # your own URDF
-  pinftc run scenarios/panda-fault.toml --robot xarm7   # same file, another arm
+  pinftc run ur5-sampled --robot ur10            # same file, another arm (same joint names)
+  pinftc run --robot examples/my_arm_description/urdf/my_arm.urdf --package-dir examples
+                                                 # your own URDF (from a source checkout)
+A scenario file of your own: pinftc run my-scenario.toml (format: docs/scenario-format.md).
+With --robot, a file's [robot] is replaced; joints the file names (faults) must exist on the
+new arm and per-joint lists must have its length, else the problems are listed (exit 2).
 
-exit codes: 0 done, 1 a run diverged (its partial result is saved), 2 bad input
+exit codes: 0 done, 1 a run diverged (its partial result is saved), 2 bad input (also a
+user Python function that fails or returns NaN/inf during the run)
 """
 
 _TABLE_METRICS = (
@@ -188,6 +193,9 @@ def _load(args: argparse.Namespace) -> Any:
 
     if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
         raise ParameterError("--duration", args.duration, "a finite number > 0 [s]")
+    for folder in args.package_dir:
+        if not Path(folder).expanduser().is_dir():
+            raise ParameterError("--package-dir", folder, "an existing folder")
     if args.scenario is not None:
         return load_scenario_file(
             args.scenario,
