@@ -6,11 +6,23 @@ For one experiment and several controllers, three PNG figures:
 * ``<prefix>-errors.png``: tracking errors e1, e2 (paper Figures 4, 7);
 * ``<prefix>-control.png``: commanded torques τ (paper Figures 5, 8).
 
-Every figure has the controllers overlaid, the fault onset marked, labelled axes with
-units, one legend, and a zoom column beside the full run (the start of the run for the
-tracking figure, the pre-/post-fault steady state for the others) where the curves
-overlap. Rendering uses matplotlib's Agg canvas directly (no pyplot, no display, the
-user's backend untouched), under matplotlib's default style, and writes PNGs without a
+Layout: one row per joint. The tracking and control figures have three columns: the
+whole run, an initial-transient zoom [0, min(1 s, 0.15 T)] and a post-fault zoom
+[T_k − min(0.5 s, 0.05 T), T_k + min(2 s, 0.2 T)] (the second half of the run when no
+fault is active; :func:`zoom_windows`). The errors figure has four: e1 and |e1| on a
+log scale, e2 and |e2| on a log scale, so errors of 1e-6 rad stay visible next to
+larger ones. The row height shrinks with the number of joints so a 7-dof figure stays
+about 1400 px tall.
+
+Every controller has a fixed colour from the Okabe–Ito colour-blind-safe palette
+(:data:`CONTROLLER_COLOURS`). A curve that switches at the integration rate (a
+chattering controller: its total variation is more than :data:`CHATTER_RATIO` times that
+of its 10 ms moving average) is drawn underneath the others as its moving average (thin
+line) over a shaded min–max band, so it does not hide the smooth curves. The log panels
+show the maximum of |e| over 10 ms bins (an envelope without the dips of zero crossings).
+
+Rendering uses matplotlib's Agg canvas directly (no pyplot, no display, the user's
+backend untouched), under matplotlib's default style, and writes PNGs without a
 ``Software`` stamp, so the same runs give byte-identical files.
 
 matplotlib is imported inside the functions: ``import pinftc`` does not load it.
@@ -22,6 +34,7 @@ import contextlib
 import io
 import math
 from collections.abc import Iterator, Mapping, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -35,11 +48,16 @@ if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
 __all__ = [
+    "CHATTER_RATIO",
+    "CONTROLLER_COLOURS",
     "FIGURE_KINDS",
     "comparison_figure",
     "comparison_figures",
     "figure_style",
+    "is_chattering",
     "run_label",
+    "run_labels",
+    "zoom_windows",
 ]
 
 Array = np.ndarray
@@ -47,16 +65,24 @@ Array = np.ndarray
 FIGURE_KINDS: tuple[str, ...] = ("tracking", "errors", "control")
 """The figures :func:`comparison_figures` draws, in order."""
 
-_COLOURS: dict[str, str] = {
-    "aftsmc": "#d62728",
-    "aftsmc-tuned": "#9467bd",
-    "ref25": "#1f77b4",
-    "ref27": "#2ca02c",
-    "smc": "#ff7f0e",
-    "ctc": "#8c564b",
+CONTROLLER_COLOURS: dict[str, str] = {
+    "aftsmc": "#D55E00",  # vermillion
+    "aftsmc-tuned": "#0072B2",  # blue
+    "ref25": "#E69F00",  # orange
+    "ref27": "#CC79A7",  # reddish purple
+    "smc": "#009E73",  # bluish green
+    "ctc": "#000000",  # black
 }
-_FALLBACK = ("#e377c2", "#7f7f7f", "#bcbd22", "#17becf")
+"""Fixed colour per controller key (Okabe & Ito's colour-blind-safe palette)."""
+
+_FALLBACK = ("#56B4E9", "#7f7f7f", "#bcbd22", "#17becf")
+_REFERENCE_COLOUR = "#7f7f7f"
+CHATTER_RATIO = 3.0
+"""A curve chatters when its total variation exceeds this multiple of its moving average's."""
+
+_BIN = 0.01  # [s] moving-average / envelope bin
 _DPI = 110
+_WIDTH = 13.0  # [in]
 _STYLE: dict[str, Any] = {
     "font.size": 9,
     "axes.titlesize": 9,
@@ -64,20 +90,36 @@ _STYLE: dict[str, Any] = {
     "legend.fontsize": 8,
     "axes.grid": True,
     "grid.alpha": 0.3,
-    "lines.linewidth": 1.0,
+    "lines.linewidth": 1.2,
     "path.simplify": True,
     "agg.path.chunksize": 10000,
 }
 
 
+def run_labels(results: Mapping[str, Result]) -> dict[str, str]:
+    """Legend labels of runs: the controllers' labels, with the gain set when AFTSMC runs twice.
+
+    With both ``aftsmc`` and ``aftsmc-tuned`` present they read "AFTSMC (paper gains)" and
+    "AFTSMC (tuned gains)".
+    """
+    both = "aftsmc" in results and "aftsmc-tuned" in results
+    labels: dict[str, str] = {}
+    for key, result in results.items():
+        label = str(result.controller.get("label", key))
+        if key == "aftsmc-tuned" or (both and key == "aftsmc"):
+            gains = "tuned" if key == "aftsmc-tuned" else "paper"
+            label = f"{label.split(' (', 1)[0]} ({gains} gains)"
+        labels[key] = label
+    return labels
+
+
 def run_label(key: str, result: Result) -> str:
-    """Legend label of a run: the controller's label, plus its gain set for tuned runs."""
-    label = str(result.controller.get("label", key))
-    return f"{label}, tuned gains" if key.endswith("-tuned") else label
+    """Legend label of one run (see :func:`run_labels`)."""
+    return run_labels({key: result})[key]
 
 
 def _colour(key: str, index: int) -> str:
-    return _COLOURS.get(key, _FALLBACK[index % len(_FALLBACK)])
+    return CONTROLLER_COLOURS.get(key, _FALLBACK[index % len(_FALLBACK)])
 
 
 def _angles(result: Result) -> Array:
@@ -85,78 +127,177 @@ def _angles(result: Result) -> Array:
     return result.q_ref + result.e1
 
 
+def zoom_windows(onset: float, t_end: float) -> tuple[tuple[float, float], tuple[float, float]]:
+    """The (initial-transient, post-fault) zoom windows [s] for a run of length ``t_end``.
+
+    Initial: [0, min(1, 0.15 T)]. Post-fault: [T_k − min(0.5, 0.05 T), T_k + min(2, 0.2 T)]
+    clipped to the run; the second half of the run when no fault starts before its end.
+    """
+    initial = (0.0, min(1.0, 0.15 * t_end))
+    if math.isfinite(onset) and onset < t_end:
+        start = max(0.0, onset - min(0.5, 0.05 * t_end))
+        return initial, (start, min(t_end, onset + min(2.0, 0.2 * t_end)))
+    return initial, (t_end / 2.0, t_end)
+
+
+def _bins(t: Array, width: float) -> Array:
+    """Start indices of consecutive bins of about ``width`` seconds (at least 4 samples)."""
+    dt = float(np.median(np.diff(t))) if t.size > 1 else width
+    size = max(4, round(width / dt)) if dt > 0 else 4
+    return np.arange(0, t.size, size)
+
+
+def _binned(t: Array, y: Array, width: float) -> tuple[Array, Array, Array, Array]:
+    """Per bin: centre time, mean, min and max of ``y``."""
+    starts = _bins(t, width)
+    counts = np.diff(np.append(starts, t.size))
+    centre = np.add.reduceat(t, starts) / counts
+    mean = np.add.reduceat(y, starts) / counts
+    return centre, mean, np.minimum.reduceat(y, starts), np.maximum.reduceat(y, starts)
+
+
+def is_chattering(t: Array, y: Array, width: float = _BIN) -> bool:
+    """Whether ``y`` switches much faster than ``width`` (see :data:`CHATTER_RATIO`).
+
+    Compares the total variation of ``y`` with that of its ``width``-second bin means:
+    a smooth signal has nearly equal ones, one that flips sign every step a far larger one.
+    """
+    if t.size < 16 or not np.all(np.isfinite(y)):
+        return False
+    _, mean, _, _ = _binned(t, y, width)
+    smooth = float(np.sum(np.abs(np.diff(mean))))
+    rough = float(np.sum(np.abs(np.diff(y))))
+    return rough > CHATTER_RATIO * max(smooth, 1e-12 * max(1.0, float(np.max(np.abs(y)))))
+
+
+@dataclass(frozen=True)
+class _Curve:
+    t: Array
+    y: Array
+    style: dict[str, Any]
+    chatter: bool = False
+
+
+def _draw(ax: Axes, curve: _Curve, window: tuple[float, float] | None, *, label: bool) -> None:
+    t, y = curve.t, curve.y
+    if window is not None:
+        mask = (t >= window[0]) & (t <= window[1])
+        t, y = t[mask], y[mask]
+    if t.size == 0:
+        return
+    style = dict(curve.style) if label else {**curve.style, "label": None}
+    if not curve.chatter:
+        ax.plot(t, y, **style)
+        return
+    span = (t[-1] - t[0]) if t.size > 1 else _BIN
+    centre, mean, low, high = _binned(t, y, min(_BIN, max(span / 300.0, 1e-9)))
+    ax.fill_between(centre, low, high, color=style["color"], alpha=0.15, linewidth=0, zorder=1)
+    ax.plot(centre, mean, **{**style, "linewidth": 0.8, "zorder": 2})
+
+
+def _draw_log(ax: Axes, curve: _Curve, floor: float) -> None:
+    centre, _, _, high = _binned(curve.t, np.abs(curve.y), _BIN)
+    ax.semilogy(centre, np.maximum(high, floor), **{**curve.style, "label": None})
+
+
 def _mark_fault(ax: Axes, onset: float, t_end: float, *, label: bool) -> None:
     if math.isfinite(onset) and onset <= t_end:
         ax.axvline(
             onset,
-            color="black",
+            color="#444444",
             linestyle=":",
-            linewidth=1.2,
+            linewidth=1.4,
             label="fault onset" if label else None,
+            zorder=0,
         )
 
 
 def _zoom_limits(
-    series: Sequence[tuple[Array, Array]], window: tuple[float, float]
+    curves: Sequence[_Curve], window: tuple[float, float]
 ) -> tuple[float, float] | None:
-    """y-limits covering every series inside the time window, with a small margin."""
+    """y-limits covering every curve inside the time window, with a small margin.
+
+    A chattering curve counts by its bin means: its band may leave the panel rather than
+    squash the smooth curves.
+    """
     lo, hi = math.inf, -math.inf
-    for t, y in series:
-        mask = (t >= window[0]) & (t <= window[1])
-        if np.any(mask):
-            values = y[mask]
-            values = values[np.isfinite(values)]
-            if values.size:
-                lo, hi = min(lo, float(values.min())), max(hi, float(values.max()))
+    for c in curves:
+        mask = (c.t >= window[0]) & (c.t <= window[1])
+        t, values = c.t[mask], c.y[mask]
+        if c.chatter and t.size:
+            span = (t[-1] - t[0]) if t.size > 1 else _BIN
+            _, values, _, _ = _binned(t, values, min(_BIN, max(span / 300.0, 1e-9)))
+        values = values[np.isfinite(values)]
+        if values.size:
+            lo, hi = min(lo, float(values.min())), max(hi, float(values.max()))
     if not math.isfinite(lo):
         return None
     pad = 0.06 * (hi - lo) if hi > lo else max(1e-6, 0.06 * abs(hi))
     return lo - pad, hi + pad
 
 
-def _steady_window(onset: float, t_end: float) -> tuple[float, float]:
-    """The steady-state zoom: one second before the fault to the end (or the second half)."""
-    if math.isfinite(onset) and onset < t_end:
-        return max(0.0, onset - 1.0), t_end
-    return t_end / 2.0, t_end
+def _log_floor(curves: Sequence[_Curve]) -> float:
+    """Lower edge of a log panel: nine decades below the largest |e| (and above 1e-12)."""
+    top = max((float(np.nanmax(np.abs(c.y))) for c in curves if c.y.size), default=1.0)
+    return max(top * 1e-9, 1e-12) if top > 0 else 1e-12
 
 
-def _new_figure(rows: int) -> tuple[Figure, Any]:
+def _new_figure(rows: int, cols: int, ratios: Sequence[float]) -> tuple[Figure, Any]:
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
-    fig = Figure(figsize=(11.0, 0.6 + 2.1 * rows), dpi=_DPI, layout="constrained")
+    row_height = min(2.1, max(1.55, 11.5 / rows))
+    fig = Figure(figsize=(_WIDTH, 0.9 + row_height * rows), dpi=_DPI, layout="constrained")
     FigureCanvasAgg(fig)
-    axes = fig.subplots(rows, 2, sharex="col", squeeze=False, width_ratios=(3.0, 2.0))
+    axes = fig.subplots(rows, cols, sharex="col", squeeze=False, width_ratios=tuple(ratios))
     return fig, axes
 
 
-def _draw_panel(
+def _window_title(name: str, window: tuple[float, float]) -> str:
+    return f"{name}: {window[0]:g}–{window[1]:g} s"
+
+
+def _linear_panels(
     axes_row: Any,
-    curves: list[tuple[Array, Array, dict[str, Any]]],
+    curves: Sequence[_Curve],
     *,
     onset: float,
     t_end: float,
-    window: tuple[float, float],
+    windows: Sequence[tuple[str, tuple[float, float]]],
     ylabel: str,
     title: str,
     legend_row: bool,
 ) -> None:
-    full, zoom = axes_row
-    for t, y, style in curves:
-        full.plot(t, y, **style)
-        mask = (t >= window[0]) & (t <= window[1])
-        zoom.plot(t[mask], y[mask], **{**style, "label": None})
+    """Full run in the first axes, one zoom per further axes."""
+    full = axes_row[0]
+    for c in curves:
+        _draw(full, c, None, label=legend_row)
     _mark_fault(full, onset, t_end, label=legend_row)
-    _mark_fault(zoom, onset, t_end, label=False)
     full.set_xlim(0.0, t_end)
-    zoom.set_xlim(*window)
-    limits = _zoom_limits([(t, y) for t, y, _ in curves], window)
-    if limits is not None:
-        zoom.set_ylim(*limits)
     full.set_ylabel(ylabel)
     full.set_title(title, loc="left")
-    zoom.set_title(f"zoom: {window[0]:g}–{window[1]:g} s", loc="left")
+    for ax, (name, window) in zip(axes_row[1:], windows, strict=True):
+        for c in curves:
+            _draw(ax, c, window, label=False)
+        _mark_fault(ax, onset, window[1], label=False)
+        ax.set_xlim(*window)
+        limits = _zoom_limits(curves, window)
+        if limits is not None:
+            ax.set_ylim(*limits)
+        ax.set_title(_window_title(name, window), loc="left")
+
+
+def _log_panel(
+    ax: Axes, curves: Sequence[_Curve], *, onset: float, t_end: float, ylabel: str, title: str
+) -> None:
+    floor = _log_floor(curves)
+    for c in curves:
+        _draw_log(ax, c, floor)
+    _mark_fault(ax, onset, t_end, label=False)
+    ax.set_xlim(0.0, t_end)
+    ax.set_ylim(bottom=floor)
+    ax.set_ylabel(ylabel)
+    ax.set_title(title, loc="left")
 
 
 def _save(fig: Figure, path: Path) -> Path:
@@ -180,10 +321,11 @@ def comparison_figure(
 
     Args:
         kind: One of :data:`FIGURE_KINDS`: ``"tracking"`` (q against q_d, paper Figures 3
-            and 6), ``"errors"`` (e1, e2; Figures 4 and 7) or ``"control"`` (τ; Figures 5
-            and 8).
+            and 6), ``"errors"`` (e1, e2 and their magnitudes on log scales; Figures 4
+            and 7) or ``"control"`` (τ; Figures 5 and 8).
         results: Runs by key (``"aftsmc"``, ``"ref25"``...), all of the same scenario;
-            the first is drawn on top.
+            the first is drawn on top of the other smooth curves, chattering curves go
+            underneath.
         title: Super-title suffix (e.g. the experiment's description).
         joint_names: Panel names; default the results' joint names.
 
@@ -199,55 +341,88 @@ def comparison_figure(
     names = list(joint_names or first.joint_names or [f"joint {i + 1}" for i in range(n)])
     onset = float(first.fault_onset)
     t_end = max(float(r.t[-1]) for r in results.values())
+    labels = run_labels(results)
     styles = {
-        # The first run (the proposed controller) is drawn on top of the others.
-        key: {"color": _colour(key, i), "label": run_label(key, r), "zorder": 3 + len(results) - i}
+        key: {"color": _colour(key, i), "label": labels[key], "zorder": 3 + len(results) - i}
         for i, (key, r) in enumerate(results.items())
     }
+    initial, post = zoom_windows(onset, t_end)
+    post_name = "after the fault" if math.isfinite(onset) and onset < t_end else "second half"
+    windows = [("start", initial), (post_name, post)]
     suffix = f" — {title}" if title else ""
-    panels: list[tuple[list[tuple[Array, Array, dict[str, Any]]], str, str]] = []
-    if kind == "tracking":
-        window = (0.0, min(1.5, t_end))
-        reference = {
-            "color": "black",
-            "linestyle": "--",
-            "linewidth": 1.4,
-            "label": "reference q_d",
-        }
+    any_chatter = False
+
+    def curves_of(signal: str, joint: int) -> list[_Curve]:
+        nonlocal any_chatter
+        out = []
+        for key, r in results.items():
+            y = _angles(r)[:, joint] if signal == "q" else getattr(r, signal)[:, joint]
+            chatter = signal != "q" and is_chattering(r.t, y)
+            any_chatter |= chatter
+            out.append(_Curve(r.t, y, styles[key], chatter))
+        return out
+
+    if kind == "errors":
+        fig, axes = _new_figure(n, 4, (3.0, 2.2, 3.0, 2.2))
         for i in range(n):
-            curves = [(first.t, first.q_ref[:, i], reference)]
-            curves += [(r.t, _angles(r)[:, i], styles[k]) for k, r in results.items()]
-            panels.append((curves, f"q{i + 1} [rad]", f"{names[i]}: joint angle"))
-        heading = "Joint tracking"
-    elif kind == "errors":
-        window = _steady_window(onset, t_end)
-        for attr, unit, what in (
-            ("e1", "rad", "position error"),
-            ("e2", "rad/s", "velocity error"),
-        ):
-            for i in range(n):
-                curves = [(r.t, getattr(r, attr)[:, i], styles[k]) for k, r in results.items()]
-                panels.append((curves, f"{attr} joint {i + 1} [{unit}]", f"{names[i]}: {what}"))
+            row = axes[i]
+            for col, (attr, unit, what) in enumerate(
+                (("e1", "rad", "position error"), ("e2", "rad/s", "velocity error"))
+            ):
+                curves = curves_of(attr, i)
+                _linear_panels(
+                    row[2 * col : 2 * col + 1],
+                    curves,
+                    onset=onset,
+                    t_end=t_end,
+                    windows=[],
+                    ylabel=f"{attr} joint {i + 1} [{unit}]",
+                    title=f"{names[i]}: {what}",
+                    legend_row=i == 0 and col == 0,
+                )
+                _log_panel(
+                    row[2 * col + 1],
+                    curves,
+                    onset=onset,
+                    t_end=t_end,
+                    ylabel=f"|{attr}| [{unit}]",
+                    title=f"|{attr}| (max over {_BIN * 1e3:g} ms), log scale",
+                )
         heading = "Tracking errors"
     else:
-        window = _steady_window(onset, t_end)
+        fig, axes = _new_figure(n, 3, (3.0, 1.6, 1.9))
+        reference = {
+            "color": _REFERENCE_COLOUR,
+            "linestyle": "--",
+            "linewidth": 1.5,
+            "label": "reference q_d",
+            "zorder": 50,  # dashed on top: the curves show between the dashes
+        }
         for i in range(n):
-            curves = [(r.t, r.tau[:, i], styles[k]) for k, r in results.items()]
-            panels.append((curves, f"τ{i + 1} [N m]", f"{names[i]}: commanded torque"))
-        heading = "Control inputs"
-    fig, axes = _new_figure(len(panels))
-    for row, (curves, ylabel, panel_title) in enumerate(panels):
-        _draw_panel(
-            axes[row],
-            curves,
-            onset=onset,
-            t_end=t_end,
-            window=window,
-            ylabel=ylabel,
-            title=panel_title,
-            legend_row=row == 0,
-        )
-    _finish(fig, axes, f"{heading}{suffix}")
+            if kind == "tracking":
+                curves = [_Curve(first.t, first.q_ref[:, i], reference), *curves_of("q", i)]
+                ylabel, what = f"q{i + 1} [rad]", "joint angle"
+            else:
+                curves = curves_of("tau", i)
+                ylabel, what = f"τ{i + 1} [N m]", "commanded torque"
+            _linear_panels(
+                axes[i],
+                curves,
+                onset=onset,
+                t_end=t_end,
+                windows=windows,
+                ylabel=ylabel,
+                title=f"{names[i]}: {what}",
+                legend_row=i == 0,
+            )
+        heading = "Joint tracking" if kind == "tracking" else "Control inputs"
+    note = (
+        f"shaded: min–max band of a chattering signal over {_BIN * 1e3:g} ms bins, "
+        "line: its bin mean"
+        if any_chatter
+        else ""
+    )
+    _finish(fig, axes, f"{heading}{suffix}", note)
     return fig
 
 
@@ -294,9 +469,13 @@ def comparison_figures(
     return written
 
 
-def _finish(fig: Figure, axes: Any, title: str) -> None:
+def _finish(fig: Figure, axes: Any, title: str, note: str) -> None:
     for ax in axes[-1]:
         ax.set_xlabel("time t [s]")
     handles, labels = axes[0][0].get_legend_handles_labels()
-    fig.legend(handles, labels, loc="outside lower center", ncols=min(len(labels), 4))
+    legend = fig.legend(handles, labels, loc="outside lower center", ncols=min(len(labels), 4))
+    if note:
+        from matplotlib.font_manager import FontProperties
+
+        legend.set_title(note, prop=FontProperties(size=8))
     fig.suptitle(title, fontsize=10)
