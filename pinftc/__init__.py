@@ -47,6 +47,7 @@ from pinftc.errors import (
     UnknownNameError,
     UnknownRobotError,
     URDFParseError,
+    UserFunctionError,
 )
 from pinftc.faults import Bias, CustomFault, Fault, FaultModel, LossOfEffectiveness, fault_evolution
 from pinftc.integrators import INTEGRATORS, ButcherTableau
@@ -116,6 +117,7 @@ __all__ = [
     "UnknownJointError",
     "UnknownNameError",
     "UnknownRobotError",
+    "UserFunctionError",
     "__version__",
     "compute_metrics",
     "default_scenario",
