@@ -12,6 +12,7 @@ from __future__ import annotations
 import inspect
 import json
 import math
+from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -56,10 +57,11 @@ def _ratio(ours: float, paper: float) -> str:
 
 
 def _label(summary: ReproduceSummary, key: str) -> str:
+    """The run's label as in the figures' legends ("AFTSMC (paper gains)" next to tuned)."""
+    from pinftc.plotting import run_labels  # no matplotlib at import
+
     exp = summary.experiments[0]
-    result = summary.runs[exp][key].result
-    label = str(result.controller.get("label", key))
-    return f"{label}, tuned gains" if key.endswith("-tuned") else label
+    return run_labels({k: r.result for k, r in summary.runs[exp].items()})[key]
 
 
 def _table(header: list[str], rows: list[list[str]]) -> list[str]:
@@ -354,8 +356,9 @@ def _reading(summary: ReproduceSummary) -> list[str]:
             )
         if ranking:
             lines.append(
-                f"* **Ranking.** Which controller is best on each Table 2 metric agrees with "
-                f"the paper on {agreed} of {len(ranking)} metrics:"
+                "* **Ranking.** Which controller has the extreme value of each Table 2 "
+                "metric (the smallest convergence time or steady-state error, the largest "
+                f"peak torque) agrees with the paper on {agreed} of {len(ranking)} metrics:"
             )
             lines += ["  " + line for line in ranking]
         lines.append("")
@@ -395,18 +398,8 @@ def _reading(summary: ReproduceSummary) -> list[str]:
             "e2(0) = −q̇_d(0) = [−2, 0] rad/s); whether the paper's peaks include t = 0, "
             "or come from a smoothed or clipped signal, is not said.",
         ]
-        if "post_fault_steady_state_error_e1" in m and math.isfinite(
-            m["post_fault_steady_state_error_e1"]
-        ):
-            lines.append(
-                "* **After the fault** (last second of the run), steady-state e1: "
-                + ", ".join(
-                    f"`{k}` {_fmt(metrics[k]['post_fault_steady_state_error_e1'])} rad "
-                    f"(before: {_fmt(metrics[k]['steady_state_error_e1'])})"
-                    for k in metrics
-                )
-                + "."
-            )
+    lines += _effort_limits(summary, exp)
+    lines += _after_fault(metrics, first)
     if TUNED_KEY in metrics:
         shown = ("convergence_time_e1", "steady_state_error_e1", "peak_u1")
         lines.append(
@@ -418,33 +411,179 @@ def _reading(summary: ReproduceSummary) -> list[str]:
             )
             + "."
         )
-    if "chattering_index" in next(iter(metrics.values())):
-        lines.append(
-            "* **Chattering** (total variation of τ per second): "
-            + ", ".join(f"`{k}` {_fmt(metrics[k]['chattering_index'])} N m/s" for k in metrics)
-            + ". Refs. [25] and [27] put sign(s) straight into the torque (S16) or the "
-            "acceleration command (S19), so their commands switch at the integration rate "
-            "once s is near zero; AFTSMC integrates sign(s) (S11), so its torque is "
-            "continuous."
+    lines += _chattering(metrics)
+    lines += _windup(summary)
+    lines += ["", *_likely_reasons(list(metrics), compared), ""]
+    return lines
+
+
+def _effort_limits(summary: ReproduceSummary, exp: str) -> list[str]:
+    """Which controllers' peak torques exceed the robot's URDF effort limits."""
+    scenario = summary.scenarios[exp]
+    limits = np.asarray(getattr(scenario.robot, "effort_limit", []), dtype=float)
+    metrics = summary.metrics[exp]
+    if limits.size == 0 or not np.any(np.isfinite(limits) & (limits > 0)):
+        return ["* **Effort limits.** The robot's model gives no effort limits to compare with."]
+    names = list(getattr(scenario.robot, "joint_names", ())) or [
+        f"joint {j + 1}" for j in range(limits.size)
+    ]
+    limited = [(j, float(x)) for j, x in enumerate(limits) if math.isfinite(x) and x > 0]
+    stated = ", ".join(f"{_fmt(x)} N m on `{names[j]}` (u{j + 1})" for j, x in limited)
+    over: list[str] = []
+    within: list[str] = []
+    for key, values in metrics.items():
+        excess = [
+            f"u{j + 1} {_fmt(values.get(f'peak_u{j + 1}', math.nan))} > {_fmt(x)}"
+            for j, x in limited
+            if values.get(f"peak_u{j + 1}", math.nan) > x
+        ]
+        (over if excess else within).append(
+            f"`{key}` ({', '.join(excess)} N m)" if excess else f"`{key}`"
         )
-    lines += [
-        "",
+    saturation = (
+        "Saturation is off in this scenario (as in the paper), so these torques were "
+        "applied as commanded; a real actuator would clip them."
+        if scenario.saturation is None
+        else "Saturation is on in this scenario: the applied torque was clipped; the peaks "
+        "are of the commanded torque, before clipping."
+    )
+    verdict = (
+        "Peak commanded torques above them: " + "; ".join(over) + "."
+        if over
+        else "No controller's peak commanded torque exceeds them."
+    )
+    if over and within:
+        verdict += " Within them: " + ", ".join(within) + "."
+    head = f"* **Effort limits.** The robot's URDF effort limits: {stated}."
+    return [f"{head} {verdict} {saturation}"]
+
+
+def _after_fault(metrics: dict[str, dict[str, float]], first: Result) -> list[str]:
+    """The post-fault reading, or why there is none."""
+    onset, t_final = float(first.fault_onset), float(first.t[-1])
+    if not (math.isfinite(onset) and onset < t_final):
+        return [
+            f"* **After the fault:** no fault in this run (onset {_fmt(onset)} s, run ends "
+            f"at {_fmt(t_final)} s), so the post-fault metrics are undefined (n/a)."
+        ]
+    parts = []
+    for key, m in metrics.items():
+        peak = m.get("post_fault_peak_e1", math.nan)
+        peak_text = f"peak {_fmt(peak)} rad after the onset, " if math.isfinite(peak) else ""
+        parts.append(
+            f"`{key}` {peak_text}last second "
+            f"{_fmt(m.get('post_fault_steady_state_error_e1', math.nan))} rad (before the "
+            f"fault: {_fmt(m.get('steady_state_error_e1', math.nan))})"
+        )
+    return [
+        f"* **After the fault** (from T_k = {_fmt(onset)} s; max over joints of |e1|): "
+        + "; ".join(parts)
+        + "."
+    ]
+
+
+_SWITCHING = {
+    "ref25": "Ref. [25] puts sign(s) straight into the torque (S16)",
+    "ref27": "Ref. [27] puts sign(s) into the acceleration command (S19)",
+}
+_CONTINUOUS = {
+    "aftsmc": "AFTSMC integrates sign(s) (S11), so its torque is continuous",
+    "aftsmc-tuned": "",  # covered by the aftsmc sentence
+    "smc": "the boundary-layer SMC replaces sign(s) by sat(s/Φ) (S22), a continuous torque",
+    "ctc": "computed torque (S21) has no switching term",
+}
+
+
+def _chattering(metrics: dict[str, dict[str, float]]) -> list[str]:
+    """The chattering bullet, naming the mechanisms of the controllers that ran."""
+    keys = list(metrics)
+    if "chattering_index" not in metrics[keys[0]]:
+        return []
+    values = ", ".join(f"`{k}` {_fmt(metrics[k]['chattering_index'])} N m/s" for k in keys)
+    switching = [_SWITCHING[k] for k in keys if k in _SWITCHING]
+    continuous_keys = list(dict.fromkeys("aftsmc" if k == "aftsmc-tuned" else k for k in keys))
+    continuous = [_CONTINUOUS[k] for k in continuous_keys if _CONTINUOUS.get(k)]
+    sentences = []
+    if switching:
+        which = "its command switches" if len(switching) == 1 else "their commands switch"
+        sentences.append(
+            " and ".join(switching) + f", so {which} at the integration rate once s is near zero"
+        )
+    sentences += continuous
+    reading = "; ".join(sentences)
+    return [
+        "* **Chattering** (total variation of τ per second): "
+        + values
+        + "."
+        + (f" {reading[0].upper()}{reading[1:]}." if reading else "")
+    ]
+
+
+def _windup(summary: ReproduceSummary) -> list[str]:
+    """With saturation on, the integral states keep integrating (no anti-windup)."""
+    keys = set(summary.controllers)
+    states = []
+    if keys & {"aftsmc", "aftsmc-tuned"}:
+        states.append("AFTSMC's u_sw (S11) and ρ̂ (S12)")
+    if "ref27" in keys:
+        states.append("Ref. [27]'s w (S18)")
+    if not states:
+        return []
+    return [
+        "* **Saturation and windup.** With torque saturation on (`Scenario.saturation`), "
+        + " and ".join(states)
+        + " keep integrating while the torque is clipped: the paper's law has no "
+        "anti-windup, so after a saturated stretch these states overshoot and the error "
+        "recovers late. The paper scenario runs without saturation."
+    ]
+
+
+def _likely_reasons(keys: Sequence[str], compared: Sequence[str]) -> list[str]:
+    """Why our numbers differ from Table 2, for the controllers that ran."""
+    if not compared:
+        return [
+            "None of the paper's three controllers (`aftsmc`, `ref25`, `ref27`) ran, so "
+            "nothing here compares with Table 2."
+        ]
+    reasons = []
+    refs = [k for k in ("ref25", "ref27") if k in keys]
+    if refs:
+        names = " and ".join(_PAPER_NAMES[k] for k in refs)
+        reasons.append(
+            f"{names} {'is a reconstruction' if len(refs) == 1 else 'are reconstructions'} "
+            "with parameters the paper does not give (it says they were 'set according to "
+            "the original works'); different gains give different convergence times, "
+            "errors and peaks."
+        )
+    reasons.append(
+        "Table 2's metrics are not defined in the paper: the convergence band, the "
+        "steady-state window and statistic (max or RMS), and whether peaks include the "
+        "t = 0 transient. Ours are stated below (SPEC section 8)."
+    )
+    if "aftsmc" in keys:
+        reasons += [
+            "AFTSMC values the paper does not give (η, ι_a, ρ̂(0)) and the fault rate of the "
+            "first experiment are pinftc's defaults; the paper's text lost the signs of its "
+            "control law (eq. 15), which SPEC re-derives.",
+            "The paper's gains violate its own condition 1 < λ < 2 (λ = 0.9), so its "
+            "convergence guarantees do not cover the simulated case.",
+        ]
+    return [
         "Likely reasons for the differences:",
         "",
-        "1. Refs. [25] and [27] are reconstructions with parameters the paper does not give "
-        "(it says they were 'set according to the original works'); different gains give "
-        "different convergence times, errors and peaks.",
-        "2. Table 2's metrics are not defined in the paper: the convergence band, the "
-        "steady-state window and statistic (max or RMS), and whether peaks include the "
-        "t = 0 transient. Ours are stated below (SPEC section 8).",
-        "3. AFTSMC values the paper does not give (η, ι_a, ρ̂(0)) and the fault rate of the "
-        "first experiment are pinftc's defaults; the paper's text lost the signs of its "
-        "control law (eq. 15), which SPEC re-derives.",
-        "4. The paper's gains violate its own condition 1 < λ < 2 (λ = 0.9), so its "
-        "convergence guarantees do not cover the simulated case.",
-        "",
+        *[f"{i}. {text}" for i, text in enumerate(reasons, start=1)],
     ]
-    return lines
+
+
+def _change(values: list[float]) -> str:
+    """'better'/'worse'/'same' of the tuned run (last) against the paper's gains (first)."""
+    if len(values) < 2 or not all(math.isfinite(v) for v in values):
+        return "n/a"
+    paper, tuned = values[0], values[-1]
+    if tuned == paper:
+        return "same"
+    ratio = f" ({_ratio(tuned, paper)})" if paper != 0 else ""
+    return ("better" if tuned < paper else "**worse**") + ratio
 
 
 def _tuned_section(summary: ReproduceSummary) -> list[str]:
@@ -458,15 +597,17 @@ def _tuned_section(summary: ReproduceSummary) -> list[str]:
     keys = [k for k in ("aftsmc", TUNED_KEY) if k in summary.controllers]
     for exp in summary.experiments:
         metrics = summary.metrics[exp]
-        names = [
-            *TABLE2_METRICS,
-            "post_fault_steady_state_error_e1",
-            "iae_e1",
-            "control_energy",
-            "chattering_index",
+        names = [*TABLE2_METRICS, *(m for m in metrics[keys[0]] if m not in TABLE2_METRICS)]
+        rows = []
+        for m in names:
+            values = [metrics[k].get(m, math.nan) for k in keys]
+            rows.append([f"`{m}`", *[_fmt(v) for v in values], _change(values)])
+        lines += [
+            f"Experiment `{exp}`, every metric (lower is better for all of them):",
+            "",
+            *_table(["metric", *[f"`{k}`" for k in keys], "tuned vs paper"], rows),
+            "",
         ]
-        rows = [[f"`{m}`", *[_fmt(metrics[k].get(m, math.nan)) for k in keys]] for m in names]
-        lines += [f"Experiment `{exp}`:", "", *_table(["metric", *keys], rows), ""]
     return lines
 
 
@@ -506,7 +647,7 @@ def _definitions(summary: ReproduceSummary) -> list[str]:
         "",
         f"Parameters: band_e1 = {params.band_e1:g} rad, band_e2 = {params.band_e2:g} rad/s, "
         f"window = {params.window:g} s. NaN (n/a, `null` in metrics.json) means undefined: "
-        "never converged, or an empty window.",
+        "never converged, an empty window, or (post-fault metrics) no fault in the run.",
         "",
     ]
     lines += [f"* `{k}`: {v}" for k, v in METRIC_DEFINITIONS.items()]

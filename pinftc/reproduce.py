@@ -90,7 +90,8 @@ COMPARED_CONTROLLERS: tuple[str, ...] = ("aftsmc", "ref25", "ref27")
 """The controllers of the paper's comparison, run by default."""
 
 GAIN_SETS: tuple[str, ...] = ("paper", "tuned")
-"""Values of ``gains``: ``tuned`` adds a run of AFTSMC with :meth:`AFTSMCGains.tuned`."""
+"""Values of ``gains``: ``tuned`` adds a run of AFTSMC with :meth:`AFTSMCGains.tuned`
+next to one with the paper's gains."""
 
 TUNED_KEY = "aftsmc-tuned"
 """Run key of AFTSMC with the tuned gains (``gains="tuned"``)."""
@@ -290,7 +291,8 @@ def reproduce(
             current directory. Must not exist or be empty, unless ``force``.
         force: Replace an existing non-empty folder.
         gains: ``"paper"`` (AFTSMC with the paper's gains) or ``"tuned"`` (also AFTSMC with
-            :meth:`AFTSMCGains.tuned`, as run :data:`TUNED_KEY`).
+            :meth:`AFTSMCGains.tuned`, as run :data:`TUNED_KEY`, right after AFTSMC with
+            the paper's gains, which then runs even if ``controllers`` leaves it out).
         duration: Run length [s]; default the paper's 10 s.
         fault_onset: Fault onset [s]; default the paper's 5 s.
         experiments: Names from :data:`EXPERIMENTS`; default all of them.
@@ -316,8 +318,12 @@ def reproduce(
         raise ParameterError("gains", gains, f"one of {', '.join(GAIN_SETS)}")
     _check_positive("duration", duration)
     _check_positive("fault_onset", fault_onset, allow_zero=True)
-    if gains == "tuned":  # right after the paper-gain run, so they are read side by side
-        keys.insert(keys.index("aftsmc") + 1 if "aftsmc" in keys else len(keys), TUNED_KEY)
+    if gains == "tuned":
+        # The tuned gains are always shown next to the paper's: AFTSMC with the paper's
+        # gains runs too (first, when --controller left it out), the tuned run right after.
+        if "aftsmc" not in keys:
+            keys.insert(0, "aftsmc")
+        keys.insert(keys.index("aftsmc") + 1, TUNED_KEY)
     target = Path(out) if out is not None else default_output_dir("pinftc-reproduce")
     scenarios = {
         name: experiment_scenario(EXPERIMENTS[name], duration=duration, fault_onset=fault_onset)

@@ -138,6 +138,143 @@ def test_report_content(full_run: tuple[Path, int, str]) -> None:
         assert f"| `{gain}` |" in report
 
 
+def section(report: str, heading: str) -> str:
+    """The text of one ``## heading`` section of the report."""
+    start = report.index(f"## {heading}")
+    end = report.find("\n## ", start + 3)
+    return report[start : end if end >= 0 else None]
+
+
+def bullet(text: str, title: str) -> str:
+    """The one bullet line starting with ``* **title``."""
+    (line,) = [ln for ln in text.splitlines() if ln.startswith(f"* **{title}")]
+    return line
+
+
+def test_tuned_table_has_every_metric_with_the_right_verdict(
+    full_run: tuple[Path, int, str],
+) -> None:
+    out, _, report = full_run
+    metrics = no_nan((out / "metrics.json").read_text())
+    assert isinstance(metrics, dict)
+    tuned = section(report, "Tuned AFTSMC gains next to the paper's")
+    for exp in EXPERIMENTS:
+        paper, ours = metrics[exp]["aftsmc"], metrics[exp][TUNED_KEY]
+        block = tuned[tuned.index(f"Experiment `{exp}`") :]
+        for metric in paper:  # every metric, the ones that got worse included
+            (row,) = [ln for ln in block.splitlines() if ln.startswith(f"| `{metric}` |")][:1]
+            verdict = row.rstrip(" |").rsplit("| ", 1)[1]
+            a, b = paper[metric], ours[metric]
+            if a is None or b is None:
+                assert verdict == "n/a", (exp, metric)
+            elif b < a:
+                assert verdict.startswith("better"), (exp, metric, row)
+            elif b > a:
+                assert verdict.startswith("**worse**"), (exp, metric, row)
+            else:
+                assert verdict == "same", (exp, metric, row)
+
+
+def test_report_names_the_gain_sets_and_words_the_ranking(full_run: tuple[Path, int, str]) -> None:
+    _, _, report = full_run
+    assert "`aftsmc`: AFTSMC (paper gains)" in report
+    assert "`aftsmc-tuned`: AFTSMC (tuned gains)" in report
+    ranking = bullet(report, "Ranking.")
+    assert "the largest peak torque" in ranking and "smallest convergence time" in ranking
+    assert "is best on" not in report
+
+
+def test_report_compares_peaks_with_the_effort_limits(full_run: tuple[Path, int, str]) -> None:
+    """The controllers named over the limits are those whose saved |tau| exceeds the URDF's."""
+    out, _, report = full_run
+    limits = pinftc.load_robot("two_link").effort_limit
+    assert limits.tolist() == [1500.0, 500.0]  # the shipped URDF
+    line = bullet(section(report, "Honest reading"), "Effort limits.")
+    assert "1500 N m on `joint1`" in line and "500 N m on `joint2`" in line
+    assert "Saturation is off" in line
+    above = line.split("above them:", 1)[1].split("Within them:", 1)[0]
+    for key in [*COMPARED_CONTROLLERS, TUNED_KEY]:
+        tau = Result.load(out / "runs" / "paper" / key).tau
+        over = np.max(np.abs(tau), axis=0) > limits
+        assert (f"`{key}`" in above) == bool(np.any(over)), key
+    # AFTSMC with the paper's gains peaks at t = 0 (3856 N m on joint 1)
+    assert "`aftsmc` (u1 3856 > 1500 N m)" in line
+
+
+def test_report_reads_after_the_fault_and_warns_of_windup(full_run: tuple[Path, int, str]) -> None:
+    out, _, report = full_run
+    metrics = no_nan((out / "metrics.json").read_text())
+    assert isinstance(metrics, dict)
+    line = bullet(section(report, "Honest reading"), "After the fault")
+    for key, values in metrics["paper"].items():
+        peak = values["post_fault_peak_e1"]
+        e1 = Result.load(out / "runs" / "paper" / key).e1
+        t = Result.load(out / "runs" / "paper" / key).t
+        assert peak == pytest.approx(np.max(np.abs(e1[t >= 0.2])), rel=1e-12)
+        assert f"`{key}` peak {peak:.4g} rad after the onset" in line
+    windup = bullet(report, "Saturation and windup.")
+    assert "u_sw (S11) and ρ̂ (S12)" in windup and "anti-windup" in windup
+    assert "Ref. [27]'s w (S18)" in windup
+
+
+def quick_report(tmp_path: Path, controllers: list[str], **options: object) -> str:
+    reproduce(
+        tmp_path / "out", experiments=["paper"], controllers=controllers, duration=0.05,
+        html=False, figures=False, **options,  # type: ignore[arg-type]
+    )  # fmt: skip
+    return (tmp_path / "out" / "report.md").read_text()
+
+
+def test_reading_follows_the_controllers_that_ran(tmp_path: Path) -> None:
+    """With ctc and smc only, nothing speaks of Refs. [25]/[27] or AFTSMC."""
+    report = quick_report(tmp_path / "a", ["ctc", "smc"])
+    reading = section(report, "Honest reading")
+    for name in ("Ref. [25]", "Ref. [27]", "Refs. [25]", "AFTSMC"):
+        assert name not in reading, name
+    chattering = bullet(reading, "Chattering")
+    assert "sat(s/Φ) (S22)" in chattering and "(S21) has no switching term" in chattering
+    assert "None of the paper's three controllers" in reading
+    assert "windup" not in reading  # no integral state in ctc or smc
+    # only Ref. [25]: its mechanism, one reconstruction, no AFTSMC reasons
+    reading = section(quick_report(tmp_path / "b", ["ref25"]), "Honest reading")
+    chattering = bullet(reading, "Chattering")
+    assert "Ref. [25] puts sign(s) straight into the torque (S16)" in chattering
+    assert "its command switches" in chattering and "Ref. [27]" not in chattering
+    assert "AFTSMC" not in chattering
+    assert "1. Ref. [25] is a reconstruction" in reading
+    assert "λ = 0.9" not in reading.split("Likely reasons", 1)[1]
+
+
+def test_a_run_without_fault_says_so(tmp_path: Path) -> None:
+    """0.05 s with the paper's fault at 5 s: post-fault metrics are undefined (null)."""
+    report = quick_report(tmp_path, ["aftsmc"])
+    metrics = no_nan((tmp_path / "out" / "metrics.json").read_text())
+    assert isinstance(metrics, dict)
+    values = metrics["paper"]["aftsmc"]
+    for key in ("post_fault_steady_state_error_e1", "post_fault_steady_state_error_e2",
+                "post_fault_peak_e1"):  # fmt: skip
+        assert values[key] is None, key
+    line = bullet(section(report, "Honest reading"), "After the fault")
+    assert "no fault in this run" in line
+
+
+def test_tuned_gains_always_run_beside_the_paper_gains(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    options = dict(experiments=["paper"], duration=0.05, html=False, figures=False)
+    only_ref = reproduce(tmp_path / "a", gains="tuned", controllers=["ref25"], **options)  # type: ignore[arg-type]
+    assert only_ref.controllers == ["aftsmc", TUNED_KEY, "ref25"]
+    assert only_ref.runs["paper"]["aftsmc"].result.controller["gains"] == (
+        pinftc.AFTSMCGains.paper().to_dict()
+    )
+    later = reproduce(tmp_path / "b", gains="tuned", controllers=["ref25", "aftsmc"], **options)  # type: ignore[arg-type]
+    assert later.controllers == ["ref25", "aftsmc", TUNED_KEY]
+    with pytest.raises(SystemExit):
+        cli.main(["reproduce", "--help"])
+    help_text = " ".join(capsys.readouterr().out.split())
+    assert "with the paper's gains, even if --controller leaves aftsmc out" in help_text
+
+
 def test_same_inputs_give_byte_identical_files(tmp_path: Path) -> None:
     options = dict(duration=0.3, fault_onset=0.1, html=True)
     first = reproduce(tmp_path / "a", **options)  # type: ignore[arg-type]

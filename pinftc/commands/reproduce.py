@@ -19,6 +19,7 @@ EPILOG = """\
 examples:
   pinftc reproduce                                  # everything, into ./pinftc-reproduce-*/
   pinftc reproduce --out paper --gains tuned        # also AFTSMC with tuned gains
+  pinftc reproduce --gains tuned --controller ref25 # aftsmc, aftsmc-tuned, ref25
   pinftc reproduce --experiment paper --controller aftsmc --controller ref27
   pinftc reproduce --out quick --duration 2 --fault-onset 1 --no-html --force
 """
@@ -38,8 +39,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--gains",
         default="paper",
         metavar="SET",
-        help=f"AFTSMC gains: {' or '.join(GAIN_SETS)} (tuned also runs the paper's gains, "
-        "side by side; default: paper)",
+        help=f"AFTSMC gains: {' or '.join(GAIN_SETS)} (tuned runs AFTSMC with the tuned "
+        "gains and, side by side, with the paper's gains, even if --controller leaves "
+        "aftsmc out; default: paper)",
     )
     parser.add_argument(
         "--duration", type=float, metavar="S", help="run length [s] (default: the paper's 10)"
