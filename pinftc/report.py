@@ -275,7 +275,7 @@ def _scalar(value: Any) -> float:
     return float(np.max(np.asarray(value, dtype=float)))
 
 
-def _sigma_reading(result: Result, t_end: float) -> list[str]:
+def _sigma_reading(result: Result, t_end: float, tuned: dict[str, Any] | None) -> list[str]:
     """Why AFTSMC's e1 settles as it does: the decay of σ on the manifold s = 0 (S7, S9)."""
     sigma = result.internals.get("sigma")
     gains = result.controller.get("gains", {})
@@ -298,9 +298,22 @@ def _sigma_reading(result: Result, t_end: float) -> list[str]:
         f"σ ≈ (α + β k) e1 = {_fmt(slope)} e1, so e1 ≈ {_fmt(coeff)}/t rad: it needs about "
         f"{_fmt(coeff / 0.01)} s to fall to 0.01 rad with these gains (c1 = "
         f"{_value(gains['c1'])}, c2 = {_value(gains['c2'])}, β = {_value(gains['beta'])}). "
-        "A larger c1 (the linear term) or c2, or a smaller β, shortens this; that is what "
-        "the tuned gains do.",
+        "A larger c1 (the linear term: once |σ| is small the decay is exponential at rate "
+        "c1), a larger c2 or a larger α + β k shortens this." + _tuned_changes(gains, tuned),
     ]
+
+
+def _tuned_changes(paper: dict[str, Any], tuned: dict[str, Any] | None) -> str:
+    """' The tuned gains change ...' listing the gains that differ, or ''."""
+    if not tuned:
+        return ""
+    names = {"alpha": "α", "beta": "β", "c1": "c1", "c2": "c2", "epsilon": "ε", "k": "k"}
+    changes = [
+        f"{symbol} {_value(paper[key])} → {_value(tuned[key])}"
+        for key, symbol in names.items()
+        if key in paper and key in tuned and paper[key] != tuned[key]
+    ]
+    return f" The tuned gains change {', '.join(changes)}." if changes else ""
 
 
 def _reading(summary: ReproduceSummary) -> list[str]:
@@ -379,7 +392,8 @@ def _reading(summary: ReproduceSummary) -> list[str]:
             + f"; its pre-fault steady-state error is {_fmt(m['steady_state_error_e1'])} rad, "
             "so a band close to it makes the time jump.",
         ]
-        lines += _sigma_reading(result, t_end)
+        tuned = runs[TUNED_KEY].result.controller.get("gains") if TUNED_KEY in runs else None
+        lines += _sigma_reading(result, t_end, tuned)
         peaks = [
             f"u{j + 1} = {_fmt(float(np.max(np.abs(result.tau[:, j]))))} N m at "
             f"t = {_fmt(_peak_time(result, j))} s"

@@ -182,6 +182,15 @@ def test_report_names_the_gain_sets_and_words_the_ranking(full_run: tuple[Path, 
     ranking = bullet(report, "Ranking.")
     assert "the largest peak torque" in ranking and "smallest convergence time" in ranking
     assert "is best on" not in report
+    # the settling reading lists exactly the gains the tuned set changes
+    settling = bullet(report, "What sets AFTSMC's settling.")
+    paper, tuned = pinftc.AFTSMCGains.paper().to_dict(), pinftc.AFTSMCGains.tuned().to_dict()
+    changes = settling.split("The tuned gains change ", 1)[1].rstrip(".").split(", ")
+    symbols = {"alpha": "α", "beta": "β", "c1": "c1", "c2": "c2", "epsilon": "ε", "k": "k"}
+    expected = [
+        f"{symbols[k]} {paper[k]:.4g} → {tuned[k]:.4g}" for k in symbols if paper[k] != tuned[k]
+    ]
+    assert changes == expected
 
 
 def test_report_compares_peaks_with_the_effort_limits(full_run: tuple[Path, int, str]) -> None:
