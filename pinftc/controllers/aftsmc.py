@@ -75,29 +75,51 @@ class AFTSMCGains(Gains):
 
     @classmethod
     def tuned(cls) -> AFTSMCGains:
-        """Gains found by a small grid search to track the paper scenario better.
+        """Gains found by a grid search and refinement to track the paper scenario better.
 
-        Search (``benchmarks/aftsmc_gain_search.py``, run on ``paper_scenario(fault_rate=1)``):
-        α ∈ {0.02, 1, 5}, β ∈ {5, 20, 200}, c1 ∈ {1, 5, 20}, c2 ∈ {0.01, 0.1, 1},
-        ε ∈ {1, 10}, everything else as :meth:`paper` (λ = 0.9, k = 10, η = 0.5, ι_a = 1):
-        162 runs. Admissible: completes, peak torque per joint no larger than with the
-        paper's gains, chattering index at most twice theirs (84 were). Chosen: the lowest
-        geometric mean of the ratios to the paper's gains of convergence_time_e1,
-        convergence_time_e2, steady_state_error_e1 and post_fault_steady_state_error_e1.
-        The paper's Table 2 played no part.
+        Search (``benchmarks/aftsmc_gain_search.py``, every run ``paper_scenario(fault_rate=1)``,
+        everything not searched as :meth:`paper`: λ = 0.9, k = 10, η = 0.5, ι_a = 1): the
+        coarse grid α ∈ {0.02, 1, 5}, β ∈ {5, 20, 200}, c1 ∈ {1, 5, 20}, c2 ∈ {0.01, 0.1, 1},
+        ε ∈ {1, 10} (162 runs), then rounds around the best point with every gain at
+        {g/r, g, g·r}, r = 2 until the best point is the centre of its neighbourhood
+        (6 rounds), then r = √2 the same way (2 rounds): 1756 runs, 814 admissible.
+        Admissible: completes, peak torque per joint no larger than with the paper's
+        gains, chattering index at most twice theirs. Chosen: the lowest geometric mean of
+        the ratios to the paper's gains of convergence_time_e1, convergence_time_e2,
+        steady_state_error_e1 and post_fault_steady_state_error_e1 (score 0.0016; the
+        coarse grid's best, β = 20, c1 = 20, c2 = 0.1, ε = 10, the previous preset, scored
+        0.115 and sat on the grid's edge in c1 and ε). The paper's Table 2 played no part.
 
-        Result: only β (200 → 20), c1 (0.1 → 20), c2 (0.01 → 0.1) and ε (1 → 10) change.
+        The optimum is interior now: on the final √2 lattice every gain was tried one step
+        below and above the winner with the others fixed. Lower score there: none. A step
+        of ε either way (40, 80) scores 9 % and 12 % worse, c1 down (113) 31 % worse, c2
+        down (0.0016) 2 % and up (0.0031) 0.6 % worse, β up (226) 14 % worse; β down (113),
+        c1 up (226) and c2 up two steps (0.0044) are inadmissible, all by the same rule:
+        peak u2 above the paper gains' 223 N m (272, 295, 234 N m). So the winner sits
+        against that peak-torque limit. The score is flat in α (α + βk is dominated by
+        βk = 1600: α from 0.01 to 0.028 changes it by under 0.03 %), and it is driven by
+        the steady-state errors, which fall to ~1e-8 rad.
+
+        Result: β 200 → 160, c1 0.1 → 160, c2 0.01 → 0.00221, ε 1 → 56.6, α 0.02 → 0.0141.
         On the paper scenario (ι = 1), paper gains → these: convergence time e1
-        3.74 → 0.40 s, e2 0.615 → 0.484 s; pre-fault steady-state error e1
-        0.0093 → 0.00025 rad, e2 0.0031 → 0.0016 rad/s; post-fault e1
-        0.0045 → 0.00035 rad; peak torques 3856 → 1630 and 223 → 185 N m; chattering
-        index 1001 → 498 N m/s; IAE 0.312 → 0.102 rad s. Worse: RMS of e1 over the run
-        0.037 → 0.043 rad (a gentler first 0.1 s) and post-fault e2 0.0016 → 0.0040 rad/s.
-        With ι = 10 the figures are nearly the same (post-fault e1 0.00028 rad).
+        3.74 → 0.49 s, e2 0.615 → 0.567 s; pre-fault steady-state error e1
+        0.0093 → 3.0e-8 rad, e2 0.0031 → 2.4e-5 rad/s; post-fault (last second) e1
+        0.0045 → 8.0e-8 rad, e2 0.0016 → 1.6e-5 rad/s; largest |e1| after the fault
+        0.0073 → 9.4e-8 rad; peak torques 3856 → 2718 and 223 → 181 N m; IAE
+        0.312 → 0.098 rad s; RMS e1 0.0372 → 0.0346 rad; control energy 3.91e5 → 3.32e5
+        N² m² s. Worse: the chattering index, 1001 → 1216 N m/s (the switching gain ε is
+        57 times the paper's). Against the previous preset (β = 20, c1 = 20, c2 = 0.1,
+        ε = 10) these are slower to converge (e1 0.40 → 0.49 s, e2 0.48 → 0.57 s), have
+        higher peaks (u1 1630 → 2718 N m) and chattering (498 → 1216 N m/s), and far
+        smaller steady-state errors (2.5e-4 → 3.0e-8 rad). The peak u1 exceeds the
+        shipped two_link URDF's effort limit (1500 N m), as the paper's gains' does; with
+        ``saturation="urdf"`` the run still tracks (e1 7.6e-8 rad in the last second) but the
+        commanded peak rises to 4356 N m (no anti-windup). With ι = 10 the figures are
+        nearly the same (post-fault e1 8.5e-8 rad, largest |e1| after the fault 1.0e-7 rad).
         """
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", PinftcWarning)  # λ = 0.9 as in the paper
-            return cls(beta=20.0, c1=20.0, c2=0.1, epsilon=10.0)
+            return cls(alpha=0.0141421, beta=160.0, c1=160.0, c2=0.00220971, epsilon=56.5685)
 
     def matrix(self, n: int) -> Array:
         """Rows α, β, λ, k, c1, c2, η broadcast to shape (7, n) for the kernel."""
