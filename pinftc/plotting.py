@@ -343,7 +343,13 @@ def comparison_figure(
     t_end = max(float(r.t[-1]) for r in results.values())
     labels = run_labels(results)
     styles = {
-        key: {"color": _colour(key, i), "label": labels[key], "zorder": 3 + len(results) - i}
+        key: {
+            "color": _colour(key, i),
+            "label": labels[key],
+            "zorder": 3 + len(results) - i,
+            # dashed, so it shows where it overlaps the paper-gain run drawn above it
+            "linestyle": "--" if key == "aftsmc-tuned" else "-",
+        }
         for i, (key, r) in enumerate(results.items())
     }
     initial, post = zoom_windows(onset, t_end)

@@ -547,8 +547,9 @@ def _windup(summary: ReproduceSummary) -> list[str]:
         "* **Saturation and windup.** With torque saturation on (`Scenario.saturation`), "
         + " and ".join(states)
         + " keep integrating while the torque is clipped: the paper's law has no "
-        "anti-windup, so after a saturated stretch these states overshoot and the error "
-        "recovers late. The paper scenario runs without saturation."
+        "anti-windup, so these states can grow past what the unclipped loop needs and "
+        "overshoot once the torque is back within its limits. The paper scenario runs "
+        "without saturation."
     ]
 
 
