@@ -2,7 +2,7 @@
 
 Prints one table, everything measured side by side in this run, for the two-link arm
 (paper scenario, SPEC section 7) and the 7-dof panda (an equivalent scenario: sinusoidal
-reference about the neutral posture, same h = 5e-4 s, 10 s, BS3, loss of effectiveness
+reference about the ready posture, same h = 5e-4 s, 10 s, BS3, loss of effectiveness
 from 5 s):
 
 * AFTSMC evaluation [µs]: median over many calls of ``torque()`` + ``state_derivative()``
@@ -40,6 +40,7 @@ import pinocchio as pin
 
 import pinftc
 from pinftc import _kernels
+from pinftc.defaults import home_posture
 
 STEP = 5e-4
 DURATION = 10.0
@@ -54,7 +55,7 @@ def panda_scenario() -> pinftc.Scenario:
     """The paper scenario's equivalent on the panda (7 dof, fingers locked)."""
     robot = pinftc.load_robot("panda")
     n = robot.nv
-    centre = robot.angles(robot.neutral())
+    centre = home_posture(robot)  # inside the joint limits (neutral is not, for joint 4)
     reference = pinftc.SinusoidalReference(
         amplitude=np.full(n, 0.3),
         frequency=np.linspace(1.0, 2.0, n),

@@ -28,6 +28,7 @@ from pinftc import (
     simulate,
 )
 from pinftc.controllers import AFTSMCGains, make_controller
+from pinftc.defaults import home_posture
 from pinftc.simulator import _ClosedLoop, _StageKernels
 
 
@@ -78,7 +79,7 @@ def mixed() -> Scenario:
 
 def panda_run(robot) -> Scenario:
     n = robot.nv
-    centre = robot.angles(robot.neutral())
+    centre = home_posture(robot)  # inside the joint limits (neutral is not, for joint 4)
     return Scenario(
         robot=robot,
         nominal=robot.scaled(0.98),
