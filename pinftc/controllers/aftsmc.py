@@ -75,51 +75,61 @@ class AFTSMCGains(Gains):
 
     @classmethod
     def tuned(cls) -> AFTSMCGains:
-        """Gains found by a grid search and refinement to track the paper scenario better.
+        """Gains found by a grid search and refinement, realisable on the shipped two_link arm.
 
-        Search (``benchmarks/aftsmc_gain_search.py``, every run ``paper_scenario(fault_rate=1)``,
-        everything not searched as :meth:`paper`: λ = 0.9, k = 10, η = 0.5, ι_a = 1): the
-        coarse grid α ∈ {0.02, 1, 5}, β ∈ {5, 20, 200}, c1 ∈ {1, 5, 20}, c2 ∈ {0.01, 0.1, 1},
-        ε ∈ {1, 10} (162 runs), then rounds around the best point with every gain at
-        {g/r, g, g·r}, r = 2 until the best point is the centre of its neighbourhood
-        (6 rounds), then r = √2 the same way (2 rounds): 1756 runs, 814 admissible.
-        Admissible: completes, peak torque per joint no larger than with the paper's
-        gains, chattering index at most twice theirs. Chosen: the lowest geometric mean of
-        the ratios to the paper's gains of convergence_time_e1, convergence_time_e2,
-        steady_state_error_e1 and post_fault_steady_state_error_e1 (score 0.0016; the
-        coarse grid's best, β = 20, c1 = 20, c2 = 0.1, ε = 10, the previous preset, scored
-        0.115 and sat on the grid's edge in c1 and ε). The paper's Table 2 played no part.
+        Search (``benchmarks/aftsmc_gain_search.py``; everything not searched as
+        :meth:`paper`: λ = 0.9, k = 10, η = 0.5, ι_a = 1). The paper's Table 2 values are
+        neither grid points nor seeds; the paper gains only serve as the reference run the
+        ratios and the chattering cap are taken against.
 
-        The optimum is interior now: on the final √2 lattice every gain was tried one step
-        below and above the winner with the others fixed. Lower score there: none. A step
-        of ε either way (40, 80) scores 9 % and 12 % worse, c1 down (113) 31 % worse, c2
-        down (0.0016) 2 % and up (0.0031) 0.6 % worse, β up (226) 14 % worse; β down (113),
-        c1 up (226) and c2 up two steps (0.0044) are inadmissible, all by the same rule:
-        peak u2 above the paper gains' 223 N m (272, 295, 234 N m). So the winner sits
-        against that peak-torque limit. The score is flat in α (α + βk is dominated by
-        βk = 1600: α from 0.01 to 0.028 changes it by under 0.03 %), and it is driven by
-        the steady-state errors, which fall to ~1e-8 rad.
+        * Coarse grid α ∈ {0.1, 1, 5}, β ∈ {5, 20, 100}, c1 ∈ {1, 5, 20, 100},
+          c2 ∈ {0.003, 0.03, 0.3}, ε ∈ {3, 10, 30} (324 points), then rounds around the best
+          point with every gain at {g/r, g, g·r}: r = 2 until the best point is the centre
+          of its neighbourhood (2 rounds), then r = √2 the same way (2 rounds). 1021 points,
+          444 admissible, 1465 simulations.
+        * Acceptance, in both experiments ``paper_scenario(fault_rate=1)`` and
+          ``paper_scenario(fault_rate=10)``: the run completes with finite metrics; peak
+          commanded |τ_i| over the whole run ≤ the URDF effort limit of joint i (1500,
+          500 N m), so the set runs on the shipped arm without saturating; chattering index
+          ≤ 2 × the paper gains' in the same experiment. Rejections: 548 by peak u1 at
+          ι = 1, 29 by e1 never converging; none by peak u2, chattering or at ι = 10.
+        * Score (ι = 1, lower is better): geometric mean of the ratios to the paper gains of
+          convergence_time_e1, convergence_time_e2, steady_state_error_e1 (pre-fault),
+          post_fault_steady_state_error_e1 and post_fault_peak_e1, every position error
+          floored at 1e-4 rad first: about one count of a 16-bit joint encoder
+          (2π / 2^16 = 9.6e-5 rad), so smaller errors are not measurable on a real arm.
+          With all three errors below the floor, as here, the score only rewards faster
+          convergence. Winner 0.0325 (coarse-grid best α = 5, β = 5, c1 = 100, c2 = 0.3,
+          ε = 30: 0.0447, its post-fault transient 4.4e-4 rad was above the floor).
 
-        Result: β 200 → 160, c1 0.1 → 160, c2 0.01 → 0.00221, ε 1 → 56.6, α 0.02 → 0.0141.
-        On the paper scenario (ι = 1), paper gains → these: convergence time e1
-        3.74 → 0.49 s, e2 0.615 → 0.567 s; pre-fault steady-state error e1
-        0.0093 → 3.0e-8 rad, e2 0.0031 → 2.4e-5 rad/s; post-fault (last second) e1
-        0.0045 → 8.0e-8 rad, e2 0.0016 → 1.6e-5 rad/s; largest |e1| after the fault
-        0.0073 → 9.4e-8 rad; peak torques 3856 → 2718 and 223 → 181 N m; IAE
-        0.312 → 0.098 rad s; RMS e1 0.0372 → 0.0346 rad; control energy 3.91e5 → 3.32e5
-        N² m² s. Worse: the chattering index, 1001 → 1216 N m/s (the switching gain ε is
-        57 times the paper's). Against the previous preset (β = 20, c1 = 20, c2 = 0.1,
-        ε = 10) these are slower to converge (e1 0.40 → 0.49 s, e2 0.48 → 0.57 s), have
-        higher peaks (u1 1630 → 2718 N m) and chattering (498 → 1216 N m/s), and far
-        smaller steady-state errors (2.5e-4 → 3.0e-8 rad). The peak u1 exceeds the
-        shipped two_link URDF's effort limit (1500 N m), as the paper's gains' does; with
-        ``saturation="urdf"`` the run still tracks (e1 7.6e-8 rad in the last second) but the
-        commanded peak rises to 4356 N m (no anti-windup). With ι = 10 the figures are
-        nearly the same (post-fault e1 8.5e-8 rad, largest |e1| after the fault 1.0e-7 rad).
+        Where the optimum sits (one √2 step each way, the other gains fixed): interior in
+        ε (ε = 30 scores 0.0437, ε = 60 0.03254 vs 0.03250), on the peak-u1 acceptance
+        boundary in α, β, c1 and c2: a step up in any of them breaks the 1500 N m limit
+        (α 10: 1523, β 7.07: 2335, c1 141: 2159, c2 0.424: 1542 N m), a step down scores
+        worse (0.0329, 0.0350, 0.0335, 0.0326). The peak u1 is the first sample (t = 0,
+        e1(0) = (0.5, −0.5) rad), so the binding constraint is the initial-error response.
+
+        Measured on the paper scenario, paper gains → these (ι = 1; ι = 10 in brackets
+        where it differs): convergence time e1 3.74 → 0.139 s, e2 0.615 → 0.182 s;
+        pre-fault steady-state error e1 9.3e-3 → 1.1e-6 rad, e2 3.1e-3 → 4.3e-5 rad/s;
+        post-fault (last second) e1 4.5e-3 → 9.9e-7 rad (4.5e-3 → 9.7e-7), e2 1.6e-3 →
+        2.8e-5 rad/s (1.5e-3 → 2.6e-5); largest |e1| after the fault 7.3e-3 → 1.0e-6 rad
+        (7.3e-3 → 1.4e-4); peak u1 3856 → 1482 N m (limit 1500), peak u2 223 → 93 N m
+        (limit 500); chattering index 1001 → 623 N m/s (1006 → 627); RMS e1 0.0372 →
+        0.0351 rad; IAE 0.312 → 0.062 rad s; control energy 3.91e5 → 2.50e5 N² m² s
+        (4.05e5 → 2.65e5). Worse than the paper gains: none of these metrics. The costs
+        are elsewhere: peak u1 uses 99 % of joint 1's limit (18 N m headroom, not tested
+        against larger initial errors or model errors than the scenario's); the run
+        commands 1482 N m at t = 0 with the arm at rest; the switching-gain floor is
+        ε = 42 instead of 1 (S11). RMS e1 barely moves because it is dominated by the
+        0.5 rad initial error. Against the previous preset
+        (α = 0.0141, β = 160, c1 = 160, c2 = 0.00221, ε = 56.6, peak u1 2718 N m, over the
+        limit): faster (e1 0.49 → 0.139 s), lower peaks and chattering (1216 → 623 N m/s),
+        larger but sub-floor steady-state errors (3.0e-8 → 1.1e-6 rad).
         """
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", PinftcWarning)  # λ = 0.9 as in the paper
-            return cls(alpha=0.0141421, beta=160.0, c1=160.0, c2=0.00220971, epsilon=56.5685)
+            return cls(alpha=7.07107, beta=5.0, c1=100.0, c2=0.3, epsilon=42.4264)
 
     def matrix(self, n: int) -> Array:
         """Rows α, β, λ, k, c1, c2, η broadcast to shape (7, n) for the kernel."""
