@@ -42,13 +42,21 @@ def test_law_is_s22(two_link: RobotModel, rng: np.random.Generator) -> None:
 
 def test_sliding_variable_follows_the_closed_form(two_link: RobotModel) -> None:
     """Exact model, no fault/disturbance: ṡ = −K sat(s/Φ) (S22), so s falls linearly at rate
-    K until |s| = Φ at t1 = (s0 − Φ)/K, then decays as Φ exp(−K (t − t1)/Φ)."""
+    K until |s| = Φ at t1 = (s0 − Φ)/K, then decays as Φ exp(−K (t − t1)/Φ).
+
+    BS3 is third order: halving h divides the error by about 8 (measured 4.64e-9 at
+    h = 5e-4, 5.79e-10 at h = 2.5e-4, ratio 8.01)."""
     lam, k, phi = 10.0, 5.0, 0.5
     e1_0 = np.array([0.3, 0.1])
-    scenario = exact_scenario(two_link, PAPER_REF, e1_0, np.zeros(2), duration=1.0)
-    result = pinftc.simulate(scenario, "smc", gains=BoundaryLayerSMCGains(lam=lam, k=k, phi=phi))
     s0 = lam * e1_0  # e2(0) = 0
-    t = result.t[:, None]
     t1 = (s0 - phi) / k
-    expected = np.where(t < t1, s0 - k * t, phi * np.exp(-k * (t - t1) / phi))
-    np.testing.assert_allclose(result.internals["s"], expected, atol=2e-6)
+    errors = []
+    for step in (5e-4, 2.5e-4):
+        scenario = exact_scenario(two_link, PAPER_REF, e1_0, np.zeros(2), duration=1.0, step=step)
+        gains = BoundaryLayerSMCGains(lam=lam, k=k, phi=phi)
+        result = pinftc.simulate(scenario, "smc", gains=gains)
+        t = result.t[:, None]
+        expected = np.where(t < t1, s0 - k * t, phi * np.exp(-k * (t - t1) / phi))
+        errors.append(np.abs(result.internals["s"] - expected).max())
+    assert errors[0] < 2e-8, errors
+    assert math.log2(errors[0] / errors[1]) == pytest.approx(3.0, abs=0.2), errors
