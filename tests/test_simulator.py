@@ -45,7 +45,8 @@ def test_paper_scenario_tracks_before_the_fault(paper_run):
     pre = window(r, 4.0, 5.0)
     assert np.abs(r.e1[pre]).max() < 0.01
     assert np.abs(r.e2[pre]).max() < 0.05
-    assert np.abs(r.e1[window(r, 0.0, 0.1)]).max() >= 0.5  # it did start far away
+    # no overshoot: no joint's |e1| exceeds its initial 0.5 rad (measured max 0.5, at t = 0)
+    assert np.all(np.abs(r.e1).max(axis=0) <= np.abs(r.e1[0]))
 
 
 def test_paper_scenario_keeps_tracking_after_the_fault(paper_run):
@@ -73,7 +74,8 @@ def test_logged_internals_are_consistent_with_the_errors(paper_run):
     r = paper_run
     e1 = r.e1
     phi = np.sign(e1) * np.abs(e1) ** 0.1 * np.tanh(10 * np.abs(e1) ** 0.9)
-    np.testing.assert_allclose(r.internals["sigma"], r.e2 + 0.02 * e1 + 200 * phi, atol=1e-9)
+    # measured max difference 8.5e-14 with |σ| <= 187 (round-off only)
+    np.testing.assert_allclose(r.internals["sigma"], r.e2 + 0.02 * e1 + 200 * phi, atol=1e-12)
     # reference logged analytically (S4)
     np.testing.assert_allclose(r.q_ref, np.column_stack((np.sin(2 * r.t), np.cos(3 * r.t))))
     np.testing.assert_allclose(r.e1, r.q - r.q_ref, atol=1e-15)
@@ -96,8 +98,9 @@ def test_faster_fault_with_tuned_gains_keeps_tracking():
     scenario = pinftc.paper_scenario(fault_rate=10.0, duration=7.0)
     r = pinftc.simulate(scenario, "aftsmc", gains=AFTSMCGains.tuned())
     assert r.status == "completed"
-    assert np.abs(r.e1[r.t >= 1.0]).max() < 5e-3
-    assert np.abs(r.e1[r.t >= 5.0]).max() < 5e-3
+    # measured max |e1|: 1.45e-6 rad on [1, 5) s, 1.33e-4 rad for t >= 5 s (7x / 3.8x margins)
+    assert np.abs(r.e1[window(r, 1.0, 5.0)]).max() < 1e-5
+    assert np.abs(r.e1[r.t >= 5.0]).max() < 5e-4
 
 
 def short_paper(duration=2.0, **changes):
@@ -174,7 +177,10 @@ def test_velocity_bound_divergence_names_time_joint_and_keeps_the_partial_result
         pinftc.simulate(scenario, "aftsmc", gains=AFTSMCGains.tuned())
     err = info.value
     assert err.joint == "joint2"
-    assert err.time == pytest.approx(math.asin(2.5 / 3) / 3, abs=2e-3)
+    # the bound is checked once per step: the first step end at or after the crossing
+    # (measured err.time − t_cross = 1.3e-4 s, step 5e-4 s)
+    t_cross = math.asin(2.5 / 3) / 3
+    assert t_cross <= err.time <= t_cross + scenario.step
     assert "exceeds the bound 2.5" in err.reason
     assert f"{err.time:.6g}" in str(err) and "joint2" in str(err)
     partial = err.result
@@ -365,7 +371,8 @@ def test_continuous_mode_feeds_the_plants_acceleration_into_s(paper_run):
     direct = Direct(r_nominal(), 0.02, 200.0, 0.9, 10.0, 0.1, 0.01, 0.5, 1.0, 1.0)
     rows = np.arange(0, len(r), 997)
     expected = direct.manifold(r.e1[rows], r.e2[rows], r.a[rows] - r.a_ref[rows])
-    np.testing.assert_allclose(r.internals["s"][rows], expected, rtol=1e-9, atol=1e-7)
+    # measured max difference 4.5e-13 with |s| <= 8.3 (round-off only)
+    np.testing.assert_allclose(r.internals["s"][rows], expected, rtol=1e-12, atol=1e-11)
 
 
 def r_nominal():
@@ -386,7 +393,8 @@ def test_sampled_mode_states_advance_by_forward_euler_with_backward_difference_a
     for k in range(2 * ratio, len(r) - ratio, 37 * ratio):
         de2 = (r.v[k] - r.v[k - ratio]) / period - r.a_ref[k]
         s = direct.manifold(r.e1[k], r.e2[k], de2)
-        np.testing.assert_allclose(r.internals["s"][k], s, rtol=1e-9, atol=1e-6)
+        # backward difference amplifies round-off by 1/T_c: measured max difference 1.8e-13
+        np.testing.assert_allclose(r.internals["s"][k], s, rtol=1e-12, atol=1e-11)
         rho = r.rho_hat[k]
         du, drho = direct.state_derivative(r.e1[k], r.e2[k], de2, rho)
         np.testing.assert_allclose(r.u_sw[k + ratio] - r.u_sw[k], period * du, rtol=1e-12)
@@ -439,7 +447,8 @@ def test_sampled_acceleration_filter(time_constant):
         a_est = np.zeros(2) if k == 0 else (r.v[k] - r.v[k - ratio]) / period
         a_filtered = a_filtered + blend * (a_est - a_filtered)
         s = direct.manifold(r.e1[k], r.e2[k], a_filtered - r.a_ref[k])
-        np.testing.assert_allclose(r.internals["s"][k], s, rtol=1e-9, atol=1e-6, err_msg=str(k))
+        # measured max difference 1.4e-13 (round-off amplified by 1/T_c)
+        np.testing.assert_allclose(r.internals["s"][k], s, rtol=1e-12, atol=1e-11, err_msg=str(k))
 
 
 def test_paper_scenario_matches_spec_section_7():
