@@ -34,7 +34,7 @@ from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
@@ -536,7 +536,9 @@ class _Parser:
                     self.error(path, f"file {str(file)!r} does not exist")
                     return None
                 spec = importlib.util.spec_from_file_location(f"_pinftc_user_{file.stem}", file)
-                assert spec is not None and spec.loader is not None  # noqa: S101 (spec from a file)
+                if spec is None or spec.loader is None:
+                    self.error(path, f"file {str(file)!r} is not an importable Python module")
+                    return None
                 module = importlib.util.module_from_spec(spec)
                 spec.loader.exec_module(module)
             else:
@@ -601,8 +603,11 @@ class _Parser:
             # nominal arm if it loaded), so that every problem is reported in one go.
             self.controllers(top.get("controllers", _MISSING), None, nominal, reference)
             return None
-        assert robot is not None and nominal is not None and reference is not None  # noqa: S101
-        assert duration is not None and step is not None and integrator is not None  # noqa: S101
+        # No problems recorded means every part was built (narrowing for the type checker).
+        robot, nominal = cast(RobotModel, robot), cast(RobotModel, nominal)
+        reference = cast(Reference, reference)
+        duration, step = cast(float, duration), cast(float, step)
+        integrator = cast(str, integrator)
         try:
             scenario = Scenario(
                 robot=robot,

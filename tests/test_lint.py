@@ -27,3 +27,16 @@ def test_static_check_is_clean(command: list[str], tmp_path: Path) -> None:
         [sys.executable, "-m", *command], cwd=ROOT, capture_output=True, text=True, check=False
     )
     assert proc.returncode == 0, proc.stdout + proc.stderr
+
+
+def test_library_code_never_validates_with_assert() -> None:
+    # `assert` vanishes under `python -O`; bad input must raise a PinftcError instead.
+    import ast
+
+    offenders = [
+        f"{path.relative_to(ROOT)}:{node.lineno}"
+        for path in sorted((ROOT / "pinftc").rglob("*.py"))
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8")))
+        if isinstance(node, ast.Assert)
+    ]
+    assert offenders == []

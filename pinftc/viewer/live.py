@@ -205,13 +205,15 @@ class LiveViewer:
         return self.url
 
     def _read_urls(self) -> tuple[str, str]:
-        assert self.process is not None and self.process.stdout is not None
+        process = self._running()
+        stdout = process.stdout
+        if stdout is None:
+            raise ViewerServerError("the meshcat server was started without a stdout pipe")
         found: dict[str, str] = {}
         lines: list[str] = []
 
         def reader() -> None:
-            assert self.process is not None and self.process.stdout is not None
-            for raw in self.process.stdout:
+            for raw in stdout:
                 line = raw.decode("utf-8", "replace").strip()
                 lines.append(line)
                 key, _, value = line.partition("=")
@@ -226,9 +228,15 @@ class LiveViewer:
         if len(found) < 2:
             raise ViewerServerError(
                 f"the meshcat server did not start within {self.startup_timeout:g} s "
-                f"(exit code {self.process.poll()}): {self._server_errors() or lines}"
+                f"(exit code {process.poll()}): {self._server_errors() or lines}"
             )
         return found["zmq_url"], found["web_url"]
+
+    def _running(self) -> subprocess.Popen[bytes]:
+        """The server process; an internal error if it was never started."""
+        if self.process is None:
+            raise ViewerServerError("the meshcat server is not running (call start() first)")
+        return self.process
 
     def _server_errors(self) -> str:
         if self._stderr is None:
@@ -239,10 +247,10 @@ class LiveViewer:
         return ""
 
     def _check_loopback(self) -> None:
-        assert self.process is not None
+        process = self._running()
         if not Path("/proc").is_dir():
             return
-        sockets = listening_sockets(self.process.pid)
+        sockets = listening_sockets(process.pid)
         exposed = [(a, p) for a, p in sockets if not _is_loopback(a)]
         if exposed:
             raise ViewerServerError(
