@@ -27,7 +27,9 @@ def test_every_subcommand_has_help(name: str, capsys: pytest.CaptureFixture[str]
     with pytest.raises(SystemExit) as exc:
         cli.main([name, "--help"])
     assert exc.value.code == 0
-    assert "usage: pinftc " + name in capsys.readouterr().out
+    out = capsys.readouterr().out
+    assert "usage: pinftc " + name in out
+    assert "examples:" in out
 
 
 def test_no_command_prints_help_and_fails(capsys: pytest.CaptureFixture[str]) -> None:
