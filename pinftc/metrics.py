@@ -33,7 +33,10 @@ METRIC_DEFINITIONS: dict[str, str] = {
     ),
     "peak_u{i}": "max over the run of |tau_i|, commanded torque of joint i (1-based) [N m]",
     "iae_e1": "sum over joints of the integral of |e1_i| dt (trapezoid) [rad s]",
-    "rms_e1": "max over joints of the RMS of e1_i over the run [rad]",
+    "rms_e1": (
+        "max over joints of the sample RMS sqrt(mean_k e1_i[k]^2) of e1_i over the logged "
+        "samples [rad]"
+    ),
     "control_energy": "integral of ||tau||^2 dt (commanded torque, trapezoid) [N^2 m^2 s]",
     "chattering_index": (
         "max over joints of sum_k |tau_i[k+1] - tau_i[k]| / T, the commanded torque's total "

@@ -104,10 +104,14 @@ def test_peaks_energy_and_integrals():
     iae_sin = 2 * 3 + (1 - math.cos(10 - 3 * math.pi))
     np.testing.assert_allclose(m.per_joint["iae_e1"], [iae_sin, 3.0], rtol=1e-6)
     assert m["iae_e1"] == pytest.approx(iae_sin + 3.0, rel=1e-6)
-    # RMS: sin over [0, 10] → sqrt(1/2 − sin(20)/40); constant 0.3 → 0.3
-    rms_sin = math.sqrt(0.5 - math.sin(20) / 40)
-    np.testing.assert_allclose(m.per_joint["rms_e1"], [rms_sin, 0.3], rtol=1e-3)
-    assert m["rms_e1"] == pytest.approx(rms_sin, rel=1e-3)
+    # sample RMS sqrt(mean_k e[k]²) over the N + 1 samples t_k = k h: with
+    # Σ_{k=0}^{N} cos(2kh) = sin((N + 1) h) cos(N h) / sin h,
+    # Σ sin²(kh) = (N + 1)/2 − sin((N + 1) h) cos(N h) / (2 sin h); constant 0.3 → 0.3
+    n = T.size - 1
+    sum_sin2 = (n + 1) / 2 - math.sin((n + 1) * DT) * math.cos(n * DT) / (2 * math.sin(DT))
+    rms_sin = math.sqrt(sum_sin2 / (n + 1))
+    np.testing.assert_allclose(m.per_joint["rms_e1"], [rms_sin, 0.3], rtol=1e-12)
+    assert m["rms_e1"] == pytest.approx(rms_sin, rel=1e-12)
     # energy ∫‖τ‖² = (1 + 4)·10, plus the spike's trapezoid share ((40² − 1)·DT)
     assert m["control_energy"] == pytest.approx(50.0 + (1600 - 1) * DT, rel=1e-12)
 
