@@ -143,11 +143,23 @@ def test_no_crba_and_no_inverse_in_the_law(two_link, monkeypatch, rng):
         monkeypatch.setattr(pin, name, forbidden)
     monkeypatch.setattr(np.linalg, "inv", forbidden)
     monkeypatch.setattr(np.linalg, "solve", forbidden)
-    q, v, e1, e2, a_d, u_sw, rho = random_state(rng, nominal)
-    z = np.concatenate((u_sw, [rho]))
-    tau, aux = ctrl.torque(0.0, q, v, e1, e2, a_d, z)
-    ctrl.state_derivative(aux, np.ones(2), z)
-    assert np.all(np.isfinite(tau))
+    rnea_calls: list[int] = []
+    original_rnea = pin.rnea
+
+    def counting_rnea(*args, **kwargs):
+        rnea_calls.append(1)
+        return original_rnea(*args, **kwargs)
+
+    monkeypatch.setattr(pin, "rnea", counting_rnea)
+    for evaluation in range(1, 4):
+        q, v, e1, e2, a_d, u_sw, rho = random_state(rng, nominal)
+        z = np.concatenate((u_sw, [rho]))
+        tau, aux = ctrl.torque(0.0, q, v, e1, e2, a_d, z)
+        assert len(rnea_calls) == evaluation  # exactly one nominal RNEA per torque()
+        ctrl.state_derivative(aux, np.ones(2), z)
+        ctrl.internals(aux, np.ones(2), z)
+        assert len(rnea_calls) == evaluation  # the state derivative and internals need none
+        assert np.all(np.isfinite(tau))
 
 
 def test_state_layout_and_initial_state(two_link):
@@ -310,4 +322,4 @@ def test_exact_model_closed_loop_reduces_to_the_sliding_odes(two_link):
     # σ reaches 0 in finite time (t ≈ 0.8 s on joint 2): sig^η is not Lipschitz there, RK4
     # drops to ~2nd order (measured 2.1e-6 at h = 1e-3, 5.2e-7 at h = 5e-4)
     np.testing.assert_allclose(r.internals["sigma"], sigma_ref, atol=1e-5)
-    np.testing.assert_allclose(r.e1, y[:, 2:], atol=1e-6)  # measured 4.7e-8
+    np.testing.assert_allclose(r.e1, y[:, 2:], atol=2e-7)  # measured 4.7e-8
