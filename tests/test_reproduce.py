@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from _truths import PAPER_REF, Direct
 
 import pinftc
 from pinftc import OutputError, PinftcError, Result, cli
@@ -206,8 +207,16 @@ def test_report_compares_peaks_with_the_effort_limits(full_run: tuple[Path, int,
         tau = Result.load(out / "runs" / "paper" / key).tau
         over = np.max(np.abs(tau), axis=0) > limits
         assert (f"`{key}`" in above) == bool(np.any(over)), key
-    # AFTSMC with the paper's gains peaks at t = 0 (3856 N m on joint 1)
-    assert "`aftsmc` (u1 3856 > 1500 N m)" in line
+    # AFTSMC with the paper's gains peaks at t = 0: S13 written out (tests/_truths.Direct) at
+    # q = (0.5, 0.5), q̇ = 0, the paper reference (S4), SPEC 7 gains, nominal = 0.98 × plant
+    direct = Direct(
+        pinftc.load_robot("two_link").scaled(0.98), 0.02, 200.0, 0.9, 10.0, 0.1, 0.01, 0.5, 1.0, 1.0
+    )
+    q0, v0 = np.array([0.5, 0.5]), np.zeros(2)
+    qd0, vd0, ad0 = PAPER_REF(0.0)
+    tau0 = direct.torque(q0, v0, q0 - qd0, v0 - vd0, ad0, np.zeros(2))
+    assert abs(tau0[0]) > limits[0] and abs(tau0[1]) <= limits[1]
+    assert f"`aftsmc` (u1 {abs(tau0[0]):.4g} > 1500 N m)" in line
 
 
 def test_report_reads_after_the_fault_and_warns_of_windup(full_run: tuple[Path, int, str]) -> None:
