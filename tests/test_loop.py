@@ -121,7 +121,7 @@ def test_tracks_at_1khz_through_a_fault(two_link) -> None:
             q, v = q + 2.5e-4 * v, v + 2.5e-4 * acc
         if t > 2.0:
             worst = max(worst, float(np.abs(q - ref(t + 1e-3)[0]).max()))
-    assert worst < 5e-4  # measured 3e-5
+    assert worst < 1e-4  # measured 1.5e-5 with the current tuned gains
 
 
 def test_bad_input(two_link) -> None:
