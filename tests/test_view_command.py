@@ -233,14 +233,25 @@ def test_replay_streams_the_run_at_real_time(run_dir):
     for tip in tips:
         assert np.min(np.linalg.norm(truth - tip, axis=1)) < 1e-9
     assert np.linalg.norm(tips[-1] - tips[0]) > 0.1, "the arm did not move"
-    colours = [
-        tuple(m["value"][:3])
-        for m in browser.messages
-        if m["type"] == "set_property" and m["path"] == LINK2_TIP + "/scaled/<object>"
-    ]
+    # Each frame sends the tip's pose, then its colour: pair every colour with the sample
+    # time of the pose just before it (identified above to 1e-9).
+    onset = res.fault_onset
+    assert onset == 0.5
+    frame_times: list[float] = []
+    colours: list[tuple[float, ...]] = []
+    sample = None
+    for m in browser.messages:
+        if m["type"] == "set_transform" and m["path"] == LINK2_TIP:
+            tip = np.array(m["matrix"]).reshape(4, 4).T[:3, 3]
+            sample = int(np.argmin(np.linalg.norm(truth - tip, axis=1)))
+        elif m["type"] == "set_property" and m["path"] == LINK2_TIP + "/scaled/<object>":
+            assert sample is not None, "a colour arrived before any pose"
+            frame_times.append(float(res.t[sample]))
+            colours.append(tuple(m["value"][:3]))
     first_red = colours.index(FAULT_COLOR)
     assert first_red > 0 and all(c == FAULT_COLOR for c in colours[first_red:])
-    assert (first_red + 0.0) / len(colours) == pytest.approx(0.5, abs=0.15)  # onset at 0.5 s
+    # red from the first frame at or after the onset, not one frame earlier
+    assert frame_times[first_red] >= onset > frame_times[first_red - 1], frame_times
     # The 1 s run took about 1 s to replay (server start-up and waiting excluded).
     assert outcome["seconds"] >= 1.0
 
