@@ -393,7 +393,7 @@ def test_sampled_mode_states_advance_by_forward_euler_with_backward_difference_a
     for k in range(2 * ratio, len(r) - ratio, 37 * ratio):
         de2 = (r.v[k] - r.v[k - ratio]) / period - r.a_ref[k]
         s = direct.manifold(r.e1[k], r.e2[k], de2)
-        # backward difference amplifies round-off by 1/T_c: measured max difference 1.8e-13
+        # backward difference amplifies round-off by 1/T_c: measured max difference 4.8e-14
         np.testing.assert_allclose(r.internals["s"][k], s, rtol=1e-12, atol=1e-11)
         rho = r.rho_hat[k]
         du, drho = direct.state_derivative(r.e1[k], r.e2[k], de2, rho)
@@ -447,7 +447,7 @@ def test_sampled_acceleration_filter(time_constant):
         a_est = np.zeros(2) if k == 0 else (r.v[k] - r.v[k - ratio]) / period
         a_filtered = a_filtered + blend * (a_est - a_filtered)
         s = direct.manifold(r.e1[k], r.e2[k], a_filtered - r.a_ref[k])
-        # measured max difference 1.4e-13 (round-off amplified by 1/T_c)
+        # round-off amplified by 1/T_c: measured 1.8e-13 (T_f = 0), 1.4e-13 (T_f = 5 ms)
         np.testing.assert_allclose(r.internals["s"][k], s, rtol=1e-12, atol=1e-11, err_msg=str(k))
 
 
