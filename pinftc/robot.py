@@ -10,6 +10,7 @@ example-robot-data arm name (``"panda"``, ``"ur5"``, ...).
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import importlib.metadata
 import os
 import tempfile
@@ -514,15 +515,7 @@ class RobotModel:
                 np.array(inertia.lever),
                 np.array(inertia.inertia) * factor,
             )
-        return RobotModel(
-            model=model,
-            name=self.name,
-            urdf_path=self.urdf_path,
-            package_dirs=self.package_dirs,
-            locked_joints=self.locked_joints,
-            inertia_scale=self.inertia_scale * factor,
-            _reference_q=self._reference_q,
-        )
+        return dataclasses.replace(self, model=model, inertia_scale=self.inertia_scale * factor)
 
     def with_inertias_from(self, other: RobotModel) -> RobotModel:
         """This arm's kinematics with ``other``'s link inertias (a second URDF as nominal).
@@ -538,14 +531,12 @@ class RobotModel:
         model = self.model.copy()
         for j in range(1, model.njoints):
             model.inertias[j] = other.model.inertias[j].copy()
-        return RobotModel(
+        return dataclasses.replace(
+            self,
             model=model,
             name=other.name,
             urdf_path=other.urdf_path,
-            package_dirs=self.package_dirs,
-            locked_joints=self.locked_joints,
             inertia_scale=other.inertia_scale,
-            _reference_q=self._reference_q,
         )
 
     def mesh_references(self, kind: str = "visual") -> list[tuple[str, str]]:
