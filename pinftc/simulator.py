@@ -20,7 +20,10 @@ Two implementations of continuous mode give the same numbers (to round-off):
   reference and plant-input objects too unless they have a compiled form
   (:func:`pinftc._kernels.reference_values`, :func:`pinftc._kernels.plant_torques`).
 
-With ``PINFTC_DISABLE_NUMBA=1`` every run takes the generic path with the Python objects.
+``simulate(..., compiled=False)`` makes a run take the generic path with the Python objects
+(``PINFTC_DISABLE_NUMBA=1`` does so for every run). ``simulate(..., plant="mujoco")`` or a
+:class:`pinftc.plants.Plant` instance runs sampled mode on that plant instead
+(:mod:`pinftc.plants.sampled`).
 """
 
 from __future__ import annotations
@@ -47,6 +50,7 @@ from pinftc.disturbance import Disturbance, Friction, NoDisturbance, SinusoidalD
 from pinftc.errors import DivergenceError, ParameterError
 from pinftc.faults import Bias, FaultModel, LossOfEffectiveness
 from pinftc.integrators import ButcherTableau, get_integrator
+from pinftc.plants import Plant
 from pinftc.reference import MinimumJerkReference, SinusoidalReference
 from pinftc.result import ARRAY_FIELDS, Result
 from pinftc.scenario import SampledMode, Scenario
@@ -180,6 +184,8 @@ def simulate(
     gains: Gains | dict[str, Any] | None = None,
     progress: ProgressCallback | None = None,
     raise_on_divergence: bool = True,
+    compiled: bool = True,
+    plant: str | Plant = "pinocchio",
 ) -> Result:
     """Simulate a scenario in closed loop.
 
@@ -198,12 +204,31 @@ def simulate(
         raise_on_divergence: Raise :class:`DivergenceError` (carrying the partial result)
             when the state leaves its bounds; else return the partial result with
             ``status == "diverged"``.
+        compiled: Use the compiled path where the run has one (continuous mode); False
+            takes the generic path with the Python objects (same numbers to round-off;
+            for user subclasses or debugging). ``PINFTC_DISABLE_NUMBA=1`` also does so.
+        plant: The simulated arm: ``"pinocchio"`` (pinftc's own, the default),
+            ``"mujoco"`` (:class:`pinftc.plants.mujoco.MuJoCoPlant` with its defaults; extra
+            ``pinftc[mujoco]``), or a :class:`pinftc.plants.Plant` instance. Plants other
+            than the default run sampled mode only (:mod:`pinftc.plants.sampled`).
 
     Returns:
         The result, one sample per integration step plus the initial one.
     """
     ctrl = _resolve_controller(scenario, controller, gains)
+    if not (isinstance(plant, str) and plant == "pinocchio"):
+        from pinftc.plants import make_plant
+        from pinftc.plants.sampled import run_sampled
+
+        return run_sampled(
+            scenario,
+            ctrl,
+            make_plant(plant),
+            progress=progress,
+            raise_on_divergence=raise_on_divergence,
+        )
     loop = _ClosedLoop(scenario, ctrl)
+    loop.use_kernels = loop.use_kernels and compiled
     tableau = get_integrator(scenario.integrator)
     h = float(scenario.step)
     n_steps = max(1, int(round(scenario.duration / h)))
@@ -212,7 +237,7 @@ def simulate(
     y = np.concatenate((scenario.v0, ctrl.initial_state()))
     compiled = (
         _StageKernels.lower(loop)
-        if _kernels.NUMBA_ENABLED and not isinstance(scenario.mode, SampledMode)
+        if compiled and _kernels.NUMBA_ENABLED and not isinstance(scenario.mode, SampledMode)
         else None
     )
     if compiled is not None:

@@ -1,0 +1,561 @@
+"""MuJoCo as the simulated arm: physics the controller's model was not derived from.
+
+:class:`MuJoCoPlant` builds a MuJoCo model of the scenario's robot and steps it with
+MuJoCo's own integrator (``mj_forward`` then ``mj_RungeKutta`` or ``mj_Euler``, which is
+what ``mj_step`` does) while the controller's command is held (sampled mode, see
+:mod:`pinftc.plants.sampled`).
+
+The model:
+
+* a URDF arm is written as MJCF from the Pinocchio model pinftc loaded (same joints, joint
+  placements and link inertias, locked joints already merged), to ``<directory>/<robot>
+  _mujoco.xml``; MuJoCo needs rotational inertias > 0, so principal moments below
+  1e-12 kg m² (the paper arm's point masses) are raised to 1e-12 kg m² and reported;
+* an MJCF arm (``load_robot("arm.xml")``) is loaded by MuJoCo from its own file (its
+  actuators are replaced, locked joints removed).
+
+Nothing the Pinocchio plant lacks is switched on unless asked: joint damping, friction loss,
+joint position limits and contacts are off by default, armature is the Pinocchio model's
+(which ``pinocchio.aba`` also includes), effort limits become actuator limits only when the
+scenario saturates. Every such choice is listed in :meth:`MuJoCoPlant.describe` (logged on
+``pinftc.plants.mujoco`` and stored in ``result.scenario["plant"]``).
+
+Plant inputs at every stage: MuJoCo calls its global control callback ``mjcb_control``
+inside each ``mj_forwardSkip``, and ``mj_RungeKutta`` sets ``d.time`` to the stage time
+t + c_i h and (qpos, qvel) to the stage state before each of its stages. The callback
+installed here writes the faulty actuator torque τ_a(t, q, q̇, τ) (S2) to ``ctrl`` (one
+motor per joint, gear 1) and τ_d − F(q̇) (S1) to ``qfrc_applied``, so faults, disturbance
+and friction are evaluated at every stage exactly as in pinftc's own plant. The callback is
+process-global: runs of this plant are serialised by a lock, and other MuJoCo models must
+not be stepped in the same process while one runs.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import tempfile
+import threading
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, ClassVar, Literal
+from xml.sax.saxutils import quoteattr
+
+import numpy as np
+import pinocchio as pin
+
+from pinftc.errors import ModelError, ParameterError
+from pinftc.plants import Plant, PlantInputs
+from pinftc.result import atomic_write_text
+
+if TYPE_CHECKING:
+    from pinftc.robot import RobotModel
+    from pinftc.scenario import Scenario
+
+__all__ = ["MIN_ROTATIONAL_INERTIA", "MuJoCoOptions", "MuJoCoPlant", "mujoco_xml"]
+
+Array = np.ndarray
+JointValues = None | Literal["model"] | float | Sequence[float] | Array
+"""Off (None), the robot file's own values (``"model"``), or one value / one per joint."""
+
+MIN_ROTATIONAL_INERTIA = 1e-12
+"""Principal moments below this [kg m²] are raised to it in the MuJoCo model."""
+
+INTEGRATORS = ("euler", "rk4")
+"""The scenario integrators MuJoCo has."""
+
+_LOG = logging.getLogger(__name__)
+_CALLBACK_LOCK = threading.Lock()
+
+
+def _import_mujoco() -> Any:
+    try:
+        import mujoco
+    except ImportError:
+        raise ModelError(
+            "the MuJoCo plant needs the mujoco package: pip install 'pinftc[mujoco]'"
+        ) from None
+    return mujoco
+
+
+def _joint_vector(name: str, value: Any, n: int, unit: str) -> Array:
+    arr = np.asarray(value, dtype=float).reshape(-1)
+    if arr.size == 1:
+        arr = np.full(n, float(arr[0]))
+    if arr.shape != (n,) or not np.all(np.isfinite(arr)) or np.any(arr < 0):
+        raise ParameterError(name, value, f"None, 'model', or one or {n} finite values >= 0 {unit}")
+    return arr
+
+
+@dataclass(frozen=True)
+class MuJoCoOptions:
+    """What the MuJoCo model adds to the Pinocchio model (each off unless given).
+
+    Attributes:
+        damping: Joint viscous damping [N m s/rad]: None (off, as in the Pinocchio plant),
+            ``"model"`` (the URDF ``<dynamics damping>`` or MJCF joint damping), or values.
+        armature: Rotor inertia added to each joint [kg m²]: None (the Pinocchio model's
+            armature, which ABA includes: zero for URDF arms), ``"model"`` (the same), or
+            values (the difference is unmodelled).
+        frictionloss: Dry joint friction [N m] (a MuJoCo constraint): None (off),
+            ``"model"`` (URDF ``<dynamics friction>``), or values.
+        contacts: Collide the links' collision geometry (primitives and STL/OBJ meshes of
+            a URDF; an MJCF file's own geoms).
+        joint_limits: Enforce the joint position limits (the Pinocchio plant has none).
+        directory: Where the MuJoCo-ready copy of a URDF arm is written (default: a new
+            temporary folder).
+    """
+
+    damping: JointValues = None
+    armature: JointValues = None
+    frictionloss: JointValues = None
+    contacts: bool = False
+    joint_limits: bool = False
+    directory: str | Path | None = None
+
+    def __post_init__(self) -> None:
+        for name in ("damping", "armature", "frictionloss"):
+            value = getattr(self, name)
+            if value is None or (isinstance(value, str) and value == "model"):
+                continue
+            if isinstance(value, str):
+                raise ParameterError(name, value, "None, 'model', or values >= 0")
+            _joint_vector(name, value, np.asarray(value).size or 1, "")
+        for name in ("contacts", "joint_limits"):
+            if not isinstance(getattr(self, name), bool):
+                raise ParameterError(name, getattr(self, name), "True or False")
+
+    def resolve(self, name: str, robot: RobotModel, model_values: Array, unit: str) -> Array:
+        """The per-joint values of option ``name`` (zeros when off)."""
+        value = getattr(self, name)
+        if value is None:
+            return model_values.copy() if name == "armature" else np.zeros(robot.nv)
+        if isinstance(value, str):
+            return model_values.copy()
+        return _joint_vector(name, value, robot.nv, unit)
+
+
+def _fmt(values: Any) -> str:
+    return " ".join(repr(float(x)) for x in np.asarray(values, dtype=float).reshape(-1))
+
+
+def _raised_inertia(rot: Array) -> tuple[Array, Array, bool]:
+    """(rotational inertia with principal moments >= the minimum, the moments, changed?)."""
+    sym = 0.5 * (rot + rot.T)
+    moments, axes = np.linalg.eigh(sym)
+    if moments.min() >= MIN_ROTATIONAL_INERTIA:
+        return sym, moments, False
+    raised = np.maximum(moments, MIN_ROTATIONAL_INERTIA)
+    return (axes * raised) @ axes.T, moments, True
+
+
+def mujoco_xml(
+    robot: RobotModel,
+    *,
+    damping: Array,
+    armature: Array,
+    frictionloss: Array,
+    joint_limits: bool,
+    collision: Sequence[str] = (),
+) -> tuple[str, list[str]]:
+    """MJCF text of ``robot``'s Pinocchio model, and the notes on what was changed.
+
+    One body per joint, placed by the joint placement, carrying the Pinocchio link inertia
+    (mass, centre of mass, full rotational inertia about it), one hinge or slide joint and
+    one motor (gear 1, no control limits: :class:`MuJoCoPlant` adds them when asked).
+
+    Args:
+        robot: The arm.
+        damping: Joint damping [N m s/rad], per joint.
+        armature: Joint armature [kg m²], per joint.
+        frictionloss: Joint dry friction [N m], per joint.
+        joint_limits: Write the position limits of bounded joints as ``range``.
+        collision: MJCF ``<geom>`` elements per joint (contacts), or empty.
+
+    Returns:
+        (MJCF text, one note per raised inertia).
+    """
+    model = robot.model
+    notes: list[str] = []
+    lines = [
+        f"<mujoco model={quoteattr(robot.name + '_mujoco')}>",
+        '  <compiler angle="radian" autolimits="true"/>',
+        "  <worldbody>",
+    ]
+    indent = "    "
+    for j in range(1, model.njoints):
+        i = j - 1
+        placement = model.jointPlacements[j]
+        quat = pin.Quaternion(placement.rotation)  # MJCF wants w x y z
+        inertia = model.inertias[j]
+        rot, moments, raised = _raised_inertia(np.array(inertia.inertia))
+        link = robot.link_names[i]
+        if raised:
+            notes.append(
+                f"link {link}: principal rotational inertias {_fmt(moments)} kg m² raised to "
+                f"{_fmt(np.maximum(moments, MIN_ROTATIONAL_INERTIA))} kg m² (MuJoCo needs them "
+                f"> 0; pinftc's model keeps {_fmt(moments)})"
+            )
+        kind = model.joints[j].shortname()
+        axis = _joint_axis(model, j)
+        joint_type = "slide" if "JointModelP" in kind else "hinge"
+        attrs = (
+            f'name={quoteattr(robot.joint_names[i])} type="{joint_type}" axis="{_fmt(axis)}" '
+            f'damping="{float(damping[i])!r}" armature="{float(armature[i])!r}" '
+            f'frictionloss="{float(frictionloss[i])!r}"'
+        )
+        bounded = "RUB" not in kind and "Unbounded" not in kind
+        if joint_limits and bounded:
+            low = float(model.lowerPositionLimit[model.idx_qs[j]])
+            high = float(model.upperPositionLimit[model.idx_qs[j]])
+            if math.isfinite(low) and math.isfinite(high) and low < high:
+                attrs += f' range="{low!r} {high!r}"'
+        full = (rot[0, 0], rot[1, 1], rot[2, 2], rot[0, 1], rot[0, 2], rot[1, 2])
+        lines += [
+            f"{indent}<body name={quoteattr(link)} pos=\"{_fmt(placement.translation)}\" "
+            f'quat="{_fmt([quat.w, quat.x, quat.y, quat.z])}">',
+            f"{indent}  <inertial pos=\"{_fmt(inertia.lever)}\" mass=\"{float(inertia.mass)!r}\" "
+            f'fullinertia="{_fmt(full)}"/>',
+            f"{indent}  <joint {attrs}/>",
+        ]
+        if collision:
+            lines += [f"{indent}  {geom}" for geom in collision[i].splitlines() if geom]
+        indent += "  "
+    for _ in range(1, model.njoints):
+        indent = indent[:-2]
+        lines.append(f"{indent}</body>")
+    lines.append("  </worldbody>")
+    lines.append("  <actuator>")
+    for name in robot.joint_names:
+        lines.append(f'    <motor name={quoteattr(name)} joint={quoteattr(name)} gear="1"/>')
+    lines += ["  </actuator>", "</mujoco>", ""]
+    return "\n".join(lines), notes
+
+
+def _joint_axis(model: pin.Model, j: int) -> Array:
+    kind = model.joints[j].shortname()
+    for suffix, axis in (("X", (1.0, 0, 0)), ("Y", (0, 1.0, 0)), ("Z", (0, 0, 1.0))):
+        if kind.endswith(suffix):
+            return np.array(axis)
+    return np.array(model.joints[j].extract().axis, dtype=float)
+
+
+def _collision_geoms(robot: RobotModel) -> tuple[list[str], list[str]]:
+    """Per joint, MJCF geoms of the URDF collision geometry; and notes on skipped shapes."""
+    import coal  # Pinocchio's collision library (hpp-fcl's successor), a pin dependency
+
+    geom_model = robot.load_geometry("collision")
+    per_joint = [""] * robot.nv
+    notes = []
+    for obj in geom_model.geometryObjects:
+        j = int(obj.parentJoint)
+        if j < 1:
+            continue  # the fixed base: nothing moves it
+        shape = obj.geometry
+        pos = _fmt(obj.placement.translation)
+        quat = pin.Quaternion(obj.placement.rotation)
+        where = f'pos="{pos}" quat="{_fmt([quat.w, quat.x, quat.y, quat.z])}"'
+        if isinstance(shape, coal.Box):
+            geom = f'<geom type="box" size="{_fmt(shape.halfSide)}" {where}/>'
+        elif isinstance(shape, coal.Sphere):
+            geom = f'<geom type="sphere" size="{shape.radius!r}" {where}/>'
+        elif isinstance(shape, coal.Cylinder):
+            geom = f'<geom type="cylinder" size="{shape.radius!r} {shape.halfLength!r}" {where}/>'
+        elif isinstance(shape, coal.Capsule):
+            geom = f'<geom type="capsule" size="{shape.radius!r} {shape.halfLength!r}" {where}/>'
+        else:
+            notes.append(f"collision shape {obj.name} ({type(shape).__name__}) left out")
+            continue
+        # Mass comes from the <inertial> elements only.
+        per_joint[j - 1] += geom.replace("<geom ", '<geom mass="0" ') + "\n"
+    return per_joint, notes
+
+
+class MuJoCoPlant(Plant):
+    """The scenario's arm simulated by MuJoCo (sampled mode; see the module docstring).
+
+    Args:
+        options: What the MuJoCo model adds (default: nothing, the same rigid bodies as the
+            Pinocchio plant); keyword arguments of :class:`MuJoCoOptions` may be given
+            instead.
+
+    Raises:
+        ModelError: the ``mujoco`` package is missing (install hint), or MuJoCo rejects the
+            model (its message).
+        ParameterError: bad options; at :meth:`start`, an integrator MuJoCo does not have.
+    """
+
+    name: ClassVar[str] = "mujoco"
+
+    def __init__(self, options: MuJoCoOptions | None = None, **kwargs: Any) -> None:
+        if options is not None and kwargs:
+            raise ParameterError("options", kwargs, "either a MuJoCoOptions or keywords")
+        self.options = options if options is not None else MuJoCoOptions(**kwargs)
+        self._mujoco = _import_mujoco()
+        self.model: Any = None
+        self.data: Any = None
+        self.model_file: Path | None = None
+        self.notes: list[str] = []
+        self._info: dict[str, Any] = {}
+
+    # -- building ----------------------------------------------------------------------
+    def build(self, scenario: Scenario) -> Any:
+        """Compile the MuJoCo model for ``scenario`` (called by :meth:`start`).
+
+        Returns:
+            The ``mujoco.MjModel``.
+        """
+        mj = self._mujoco
+        robot = scenario.robot
+        if scenario.integrator not in INTEGRATORS:
+            raise ParameterError(
+                "integrator",
+                scenario.integrator,
+                f"one of {', '.join(repr(i) for i in INTEGRATORS)} for the MuJoCo plant "
+                "(MuJoCo has no "
+                f"{scenario.integrator}): dataclasses.replace(scenario, integrator='rk4')",
+            )
+        opts = self.options
+        damping = opts.resolve("damping", robot, robot.damping, "[N m s/rad]")
+        armature = opts.resolve(
+            "armature", robot, np.array(robot.model.armature, dtype=float), "[kg m²]"
+        )
+        frictionloss = opts.resolve("frictionloss", robot, robot.coulomb_friction, "[N m]")
+        notes: list[str] = []
+        source_format = getattr(robot, "source_format", "urdf")
+        if source_format == "mjcf":
+            spec = self._mjcf_spec(robot, damping, armature, frictionloss, notes)
+        else:
+            collision: list[str] = []
+            if opts.contacts:
+                collision, skipped = _collision_geoms(robot)
+                notes += skipped
+            xml, raised = mujoco_xml(
+                robot,
+                damping=damping,
+                armature=armature,
+                frictionloss=frictionloss,
+                joint_limits=opts.joint_limits,
+                collision=collision,
+            )
+            notes += raised
+            spec = mj.MjSpec.from_string(xml)
+        spec.option.timestep = float(scenario.step)
+        spec.option.integrator = (
+            mj.mjtIntegrator.mjINT_RK4
+            if scenario.integrator == "rk4"
+            else mj.mjtIntegrator.mjINT_EULER
+        )
+        spec.option.gravity = np.array(robot.model.gravity.linear, dtype=float)
+        flags = int(spec.option.disableflags)
+        if not opts.contacts:
+            flags |= int(mj.mjtDisableBit.mjDSBL_CONTACT)
+        if not opts.joint_limits:
+            flags |= int(mj.mjtDisableBit.mjDSBL_LIMIT)
+        spec.option.disableflags = flags
+        limits = scenario.torque_limits()
+        by_name = {a.name: a for a in spec.actuators}
+        for i, name in enumerate(robot.joint_names):
+            if limits is not None and math.isfinite(limits[i]):
+                by_name[name].ctrllimited = 1
+                by_name[name].ctrlrange = [-float(limits[i]), float(limits[i])]
+        try:
+            model = spec.compile()
+        except ValueError as exc:
+            raise ModelError(f"MuJoCo rejects the model of {robot.name}: {exc}") from None
+        directory = Path(opts.directory) if opts.directory is not None else None
+        if directory is None:
+            directory = Path(tempfile.mkdtemp(prefix="pinftc_mujoco_"))
+        directory.mkdir(parents=True, exist_ok=True)
+        self.model_file = directory / f"{robot.name}_mujoco.xml"
+        atomic_write_text(self.model_file, spec.to_xml())
+        self.notes = notes + self._mapping_notes(
+            scenario, damping, armature, frictionloss, limits, source_format
+        )
+        self._info = {
+            "mujoco_version": mj.__version__,
+            "model_file": str(self.model_file),
+            "source": source_format,
+            "integrator": scenario.integrator,
+            "timestep": float(scenario.step),
+            "damping": damping.tolist(),
+            "armature": armature.tolist(),
+            "frictionloss": frictionloss.tolist(),
+            "contacts": opts.contacts,
+            "joint_limits": opts.joint_limits,
+        }
+        for note in self.notes:
+            _LOG.info("MuJoCo plant: %s", note)
+        return model
+
+    def _mjcf_spec(
+        self,
+        robot: RobotModel,
+        damping: Array,
+        armature: Array,
+        frictionloss: Array,
+        notes: list[str],
+    ) -> Any:
+        """The MJCF file's own spec with pinftc's motors, joint parameters and locks."""
+        mj = self._mujoco
+        spec = mj.MjSpec.from_file(str(robot.urdf_path))
+        for actuator in list(spec.actuators):
+            notes.append(f"MJCF actuator {actuator.name or '(unnamed)'} replaced by a motor")
+            spec.delete(actuator)
+        joints = {j.name: j for j in spec.joints}
+        for name in robot.locked_joints:
+            if name in joints:
+                spec.delete(joints.pop(name))
+                notes.append(f"locked joint {name} removed (its body welded at qpos0)")
+        for i, name in enumerate(robot.joint_names):
+            joint = joints[name]
+            joint.damping = [float(damping[i]), 0.0, 0.0]
+            joint.armature = float(armature[i])
+            joint.frictionloss = float(frictionloss[i])
+            motor = spec.add_actuator()
+            motor.name = name
+            motor.target = name
+            motor.trntype = mj.mjtTrn.mjTRN_JOINT
+            motor.set_to_motor()
+        return spec
+
+    def _mapping_notes(
+        self,
+        scenario: Scenario,
+        damping: Array,
+        armature: Array,
+        frictionloss: Array,
+        limits: Array | None,
+        source_format: str,
+    ) -> list[str]:
+        robot, opts = scenario.robot, self.options
+        out = []
+        if limits is None:
+            out.append("effort limits: not MuJoCo actuator limits (the scenario does not saturate)")
+        else:
+            out.append(
+                f"saturation: pinftc clips the command at {_fmt(limits)} N m and the motors' "
+                "ctrlrange is the same (MuJoCo also clips the faulty torque τ_a)"
+            )
+        file_damping = robot.damping
+        if opts.damping is None:
+            out.append(
+                f"joint damping: off (the {source_format.upper()} damping {_fmt(file_damping)} "
+                "N m s/rad is not applied, as in pinftc's plant)"
+            )
+        else:
+            out.append(f"joint damping: {_fmt(damping)} N m s/rad (not in pinftc's plant)")
+        model_armature = np.array(robot.model.armature, dtype=float)
+        if np.array_equal(armature, model_armature):
+            out.append(f"armature: {_fmt(armature)} kg m² (as in the Pinocchio model)")
+        else:
+            out.append(
+                f"armature: {_fmt(armature)} kg m² (the Pinocchio model has "
+                f"{_fmt(model_armature)})"
+            )
+        if np.any(frictionloss > 0):
+            out.append(f"friction loss: {_fmt(frictionloss)} N m (not in pinftc's plant)")
+        else:
+            out.append("friction loss: off")
+        out.append(f"joint position limits: {'on' if opts.joint_limits else 'off'}")
+        out.append(f"contacts: {'on' if opts.contacts else 'off'}")
+        if scenario.integrator == "euler":
+            out.append(
+                "integrator: MuJoCo's Euler is semi-implicit (q̇ first, then q with the new q̇; "
+                "damping implicit), pinftc's euler is explicit"
+            )
+        else:
+            out.append("integrator: rk4 (classical tableau, as pinftc's)")
+        return out
+
+    # -- running -----------------------------------------------------------------------
+    def start(self, scenario: Scenario, q: Array, v: Array) -> None:
+        """Build the model, set the state and install the control callback."""
+        mj = self._mujoco
+        robot = scenario.robot
+        self.model = self.build(scenario)
+        self.data = mj.MjData(self.model)
+        self._robot = robot
+        self._inputs = PlantInputs(scenario)
+        self._rk4 = scenario.integrator == "rk4"
+        m = self.model
+        joint_ids = [mj.mj_name2id(m, mj.mjtObj.mjOBJ_JOINT, name) for name in robot.joint_names]
+        self._qadr = np.array([m.jnt_qposadr[j] for j in joint_ids])
+        self._dofs = np.array([m.jnt_dofadr[j] for j in joint_ids])
+        self._acts = np.array(
+            [mj.mj_name2id(m, mj.mjtObj.mjOBJ_ACTUATOR, name) for name in robot.joint_names]
+        )
+        self._tau = np.zeros(robot.nv)
+        self._error: BaseException | None = None
+        self._set_state(q, v)
+        if not _CALLBACK_LOCK.acquire(timeout=60.0):
+            raise ModelError("another MuJoCo plant run holds MuJoCo's control callback")
+        self._previous_callback = mj.get_mjcb_control()
+        mj.set_mjcb_control(self._control)
+        self._installed = True
+
+    def finish(self) -> None:
+        """Restore the previous control callback."""
+        if getattr(self, "_installed", False):
+            self._mujoco.set_mjcb_control(self._previous_callback)
+            self._installed = False
+            _CALLBACK_LOCK.release()
+
+    def _set_state(self, q: Array, v: Array) -> None:
+        self.data.qpos[self._qadr] = self._robot.angles(q)
+        self.data.qvel[self._dofs] = v
+
+    def _pinocchio_q(self, qpos: Array) -> Array:
+        angles = qpos[self._qadr]
+        return angles if self._robot.is_euclidean else self._robot.configuration(angles)
+
+    def _control(self, m: Any, d: Any) -> None:
+        """MuJoCo's control callback: plant inputs at the stage's (t, q, q̇)."""
+        try:
+            q = self._pinocchio_q(d.qpos)
+            v = d.qvel[self._dofs]
+            t = float(d.time)
+            d.ctrl[self._acts] = self._inputs.actuator(t, q, v, self._tau)
+            d.qfrc_applied[self._dofs] = self._inputs.external(t, q, v)
+        except Exception as exc:  # MuJoCo would only print it; re-raised after the call
+            self._error = exc
+            d.ctrl[:] = 0.0
+
+    def _raise_callback_error(self) -> None:
+        if self._error is not None:
+            error, self._error = self._error, None
+            raise error
+
+    @property
+    def q(self) -> Array:
+        """Configuration (length nq, Pinocchio's convention)."""
+        return self._pinocchio_q(self.data.qpos)
+
+    @property
+    def v(self) -> Array:
+        """Joint velocities [rad/s]."""
+        return np.array(self.data.qvel[self._dofs])
+
+    def accelerate(self, t: float, tau: Array) -> tuple[Array, Array]:
+        """``mj_forward`` at t under τ: (q̈, the actuator torque MuJoCo applied)."""
+        self._tau = np.array(tau, dtype=float)
+        self.data.time = t
+        self._mujoco.mj_forward(self.model, self.data)
+        self._raise_callback_error()
+        return (
+            np.array(self.data.qacc[self._dofs]),
+            np.array(self.data.actuator_force[self._acts]),
+        )
+
+    def advance(self, t: float, tau: Array) -> None:
+        """MuJoCo's integrator over one step (after :meth:`accelerate` at t, as ``mj_step``)."""
+        if self._rk4:
+            self._mujoco.mj_RungeKutta(self.model, self.data, 4)
+        else:
+            self._mujoco.mj_Euler(self.model, self.data)
+        self._raise_callback_error()
+
+    def describe(self) -> dict[str, Any]:
+        """Name, MuJoCo version, model file, options and every mapping note."""
+        return {"name": self.name, **self._info, "notes": list(self.notes)}
