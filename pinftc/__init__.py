@@ -20,6 +20,8 @@ from pinftc.controllers import (
     Gains,
     NFTSMFixedTime,
     NFTSMFixedTimeGains,
+    OpenLoop,
+    ZeroTorque,
     make_controller,
 )
 from pinftc.defaults import default_scenario, heuristic_gains
@@ -53,7 +55,14 @@ from pinftc.faults import Bias, CustomFault, Fault, FaultModel, LossOfEffectiven
 from pinftc.integrators import INTEGRATORS, ButcherTableau
 from pinftc.loop import DigitalController
 from pinftc.metrics import METRIC_DEFINITIONS, Metrics, MetricsConfig, compute_metrics
-from pinftc.reference import CallableReference, MinimumJerkReference, Reference, SinusoidalReference
+from pinftc.plants import PinocchioPlant, Plant
+from pinftc.reference import (
+    CallableReference,
+    HoldReference,
+    MinimumJerkReference,
+    Reference,
+    SinusoidalReference,
+)
 from pinftc.result import Result
 from pinftc.robot import RobotModel, load_robot, robot_names
 from pinftc.scenario import SampledMode, Scenario, paper_scenario
@@ -88,6 +97,7 @@ __all__ = [
     "Friction",
     "GainError",
     "Gains",
+    "HoldReference",
     "InvalidInertiaError",
     "LossOfEffectiveness",
     "MeshNotFoundError",
@@ -99,10 +109,13 @@ __all__ = [
     "NFTSMFixedTime",
     "NFTSMFixedTimeGains",
     "NoDisturbance",
+    "OpenLoop",
     "OutputError",
     "ParameterError",
     "PinftcError",
     "PinftcWarning",
+    "PinocchioPlant",
+    "Plant",
     "Reference",
     "Result",
     "RobotModel",
@@ -118,6 +131,7 @@ __all__ = [
     "UnknownNameError",
     "UnknownRobotError",
     "UserFunctionError",
+    "ZeroTorque",
     "__version__",
     "compute_metrics",
     "default_scenario",

@@ -20,6 +20,7 @@ from pinftc.errors import ParameterError
 
 __all__ = [
     "CallableReference",
+    "HoldReference",
     "MinimumJerkReference",
     "Reference",
     "SinusoidalReference",
@@ -139,6 +140,39 @@ class MinimumJerkReference(Reference):
             "duration": self.duration,
             "t_start": self.t_start,
         }
+
+
+@dataclass(frozen=True)
+class HoldReference(Reference):
+    """No trajectory to track: q_d ≡ ``position``, q̇_d = q̈_d = 0.
+
+    ``Scenario(reference=None)`` holds the initial angles q0, so the errors e1, e2 of a run
+    with :class:`~pinftc.controllers.open_loop.ZeroTorque` or
+    :class:`~pinftc.controllers.open_loop.OpenLoop` are the displacement and velocity from
+    the start.
+
+    Attributes:
+        position: The held joint angles [rad], per joint.
+    """
+
+    position: ArrayLike
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "position", np.asarray(self.position, dtype=float).reshape(-1))
+
+    @property
+    def n(self) -> int:  # type: ignore[override]  # derived, not a field
+        """Number of joints."""
+        return int(np.asarray(self.position).size)
+
+    def __call__(self, t: float) -> tuple[Array, Array, Array]:
+        """See :meth:`Reference.__call__`."""
+        zero = np.zeros(self.n)
+        return np.array(self.position, dtype=float), zero, zero.copy()
+
+    def to_dict(self) -> dict[str, Any]:
+        """See :meth:`Reference.to_dict`."""
+        return {"kind": "hold", "position": np.asarray(self.position).tolist()}
 
 
 @dataclass(frozen=True)

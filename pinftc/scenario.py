@@ -21,7 +21,7 @@ from pinftc.errors import PinftcError, ScenarioError
 from pinftc.faults import Fault, FaultModel
 from pinftc.integrators import INTEGRATORS
 from pinftc.metrics import MetricsConfig
-from pinftc.reference import Reference
+from pinftc.reference import HoldReference, Reference
 from pinftc.robot import RobotModel
 
 __all__ = ["SampledMode", "Scenario", "paper_scenario"]
@@ -73,7 +73,9 @@ class Scenario:
     Attributes:
         robot: The plant (true model).
         nominal: The controller's model.
-        reference: Desired trajectory (joint angles).
+        reference: Desired trajectory (joint angles). None (no tracking reference) becomes a
+            :class:`~pinftc.reference.HoldReference` at q0, for
+            :class:`~pinftc.controllers.open_loop.ZeroTorque` or ``OpenLoop`` runs).
         q0: Initial joint angles [rad] (length nv; mapped to a configuration).
         v0: Initial joint velocities [rad/s].
         duration: T [s].
@@ -119,6 +121,8 @@ class Scenario:
             arr = _float_vector(getattr(self, name))
             if arr is not None:  # else problems() reports it
                 object.__setattr__(self, name, arr)
+        if self.reference is None and isinstance(self.q0, np.ndarray):
+            object.__setattr__(self, "reference", HoldReference(self.q0))
         problems = self.problems()
         if problems:
             raise ScenarioError(problems)

@@ -7,6 +7,7 @@ from typing import TYPE_CHECKING, Any
 from pinftc.controllers.aftsmc import AFTSMC, AFTSMCGains
 from pinftc.controllers.base import Controller, Gains
 from pinftc.controllers.ctc import ComputedTorque, ComputedTorqueGains
+from pinftc.controllers.open_loop import OpenLoop, ZeroTorque
 from pinftc.controllers.ref25 import NFTSMFixedTime, NFTSMFixedTimeGains
 from pinftc.controllers.ref27 import FixedTimeSuperTwisting, FixedTimeSuperTwistingGains
 from pinftc.controllers.smc import BoundaryLayerSMC, BoundaryLayerSMCGains
@@ -29,6 +30,8 @@ __all__ = [
     "Gains",
     "NFTSMFixedTime",
     "NFTSMFixedTimeGains",
+    "OpenLoop",
+    "ZeroTorque",
     "make_controller",
 ]
 

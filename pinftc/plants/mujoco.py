@@ -213,9 +213,9 @@ def mujoco_xml(
                 attrs += f' range="{low!r} {high!r}"'
         full = (rot[0, 0], rot[1, 1], rot[2, 2], rot[0, 1], rot[0, 2], rot[1, 2])
         lines += [
-            f"{indent}<body name={quoteattr(link)} pos=\"{_fmt(placement.translation)}\" "
+            f'{indent}<body name={quoteattr(link)} pos="{_fmt(placement.translation)}" '
             f'quat="{_fmt([quat.w, quat.x, quat.y, quat.z])}">',
-            f"{indent}  <inertial pos=\"{_fmt(inertia.lever)}\" mass=\"{float(inertia.mass)!r}\" "
+            f'{indent}  <inertial pos="{_fmt(inertia.lever)}" mass="{float(inertia.mass)!r}" '
             f'fullinertia="{_fmt(full)}"/>',
             f"{indent}  <joint {attrs}/>",
         ]
@@ -451,8 +451,7 @@ class MuJoCoPlant(Plant):
             out.append(f"armature: {_fmt(armature)} kg m² (as in the Pinocchio model)")
         else:
             out.append(
-                f"armature: {_fmt(armature)} kg m² (the Pinocchio model has "
-                f"{_fmt(model_armature)})"
+                f"armature: {_fmt(armature)} kg m² (the Pinocchio model has {_fmt(model_armature)})"
             )
         if np.any(frictionloss > 0):
             out.append(f"friction loss: {_fmt(frictionloss)} N m (not in pinftc's plant)")
