@@ -387,6 +387,7 @@ class MuJoCoPlant(Plant):
         }
         for note in self.notes:
             _LOG.info("MuJoCo plant: %s", note)
+        self.model = model
         return model
 
     def _mjcf_spec(
