@@ -12,27 +12,37 @@ z by forward Euler over T_c. Given the same measurements it computes exactly the
 Example::
 
     ctrl = DigitalController(AFTSMC(nominal, gains), reference, period=1e-3)
+    ctrl.warmup()  # compile the law's kernels now, not in the first period (~0.7 s)
     while running:
-        q, v = robot.read()
+        t, q, v = robot.read()
         robot.send(ctrl.step(t, q, v))
-        t += 1e-3
+
+Time must advance by one period between calls; a late or skipped period gives a
+:class:`~pinftc.errors.PinftcWarning` unless the measured interval is passed as ``dt``,
+and time standing still or going back is a :class:`~pinftc.errors.ParameterError`.
 """
 
 from __future__ import annotations
 
 import math
+import time
+import warnings
 from collections.abc import Sequence
+from typing import Literal, overload
 
 import numpy as np
 import pinocchio as pin
 
 from pinftc.controllers.base import Controller
-from pinftc.errors import ParameterError
+from pinftc.errors import ParameterError, PinftcWarning
 from pinftc.reference import Reference
 
 __all__ = ["DigitalController"]
 
 Array = np.ndarray
+
+PERIOD_TOLERANCE = 1e-6
+"""Relative deviation of the time between calls from the expected interval that warns."""
 
 
 class DigitalController:
@@ -80,7 +90,7 @@ class DigitalController:
         self.reference = reference
         self.period = float(period)
         self.torque_limit = limit
-        self._blend = self.period / (self.period + acceleration_filter)
+        self.acceleration_filter = float(acceleration_filter)
         self._model = controller.nominal.model
         self._euclidean = controller.nominal.is_euclidean
         self.reset()
@@ -90,7 +100,28 @@ class DigitalController:
         self.z: Array = self.controller.initial_state()
         self.steps = 0
         self._v_prev: Array | None = None
+        self._t_prev: float | None = None
         self._a_filtered = np.zeros(self.controller.n)
+
+    def warmup(self) -> float:
+        """Evaluate the law once, off the record, so its compiled kernels are ready.
+
+        The first call of a numba-compiled law compiles it (about 0.7 s for the AFTSMC),
+        far longer than a control period: call this before the loop starts. The state
+        (z, step count, previous velocity and time) is left untouched.
+
+        Returns:
+            The time it took [s].
+        """
+        start = time.perf_counter()
+        qd, vd, ad = self.reference(0.0)
+        q = self.controller.nominal.configuration(np.asarray(qd, dtype=float))
+        e1, e2, ad = self.errors(0.0, q, np.asarray(vd, dtype=float))
+        z = self.z.copy()
+        tau, aux = self.controller.torque(0.0, q, np.asarray(vd, dtype=float), e1, e2, ad, z)
+        self.controller.state_derivative(aux, np.zeros(self.controller.n), z)
+        self.controller.internals(aux, np.zeros(self.controller.n), z)
+        return time.perf_counter() - start
 
     def errors(self, t: float, q: Array, v: Array) -> tuple[Array, Array, Array]:
         """(e1, e2, q̈_d) at time t (S4): e1 = q ⊖ q_d, e2 = q̇ − q̇_d."""
@@ -101,35 +132,125 @@ class DigitalController:
             e1 = pin.difference(self._model, self.controller.nominal.configuration(qd), q)
         return e1, v - vd, ad
 
-    def step(self, t: float, q: Sequence[float] | Array, v: Sequence[float] | Array) -> Array:
+    @overload
+    def step(
+        self,
+        t: float,
+        q: Sequence[float] | Array,
+        v: Sequence[float] | Array,
+        *,
+        dt: float | None = None,
+        diagnostics: Literal[False] = False,
+    ) -> Array: ...
+
+    @overload
+    def step(
+        self,
+        t: float,
+        q: Sequence[float] | Array,
+        v: Sequence[float] | Array,
+        *,
+        dt: float | None = None,
+        diagnostics: Literal[True],
+    ) -> tuple[Array, dict[str, Array]]: ...
+
+    def step(
+        self,
+        t: float,
+        q: Sequence[float] | Array,
+        v: Sequence[float] | Array,
+        *,
+        dt: float | None = None,
+        diagnostics: bool = False,
+    ) -> Array | tuple[Array, dict[str, Array]]:
         """One control period: measurements in, torque out, internal state advanced.
 
         Args:
-            t: Time of the measurement [s].
-            q: Measured configuration (length nq).
+            t: Time of the measurement [s]; must exceed the previous call's.
+            q: Measured configuration (length nq), or joint angles (length nv, mapped
+                with ``robot.configuration``; for continuous joints nq != nv).
             v: Measured joint velocities [rad/s] (length nv).
+            dt: Measured time since the previous call [s] (default: the period T_c). It
+                replaces T_c in the backward-difference acceleration, its filter and the
+                forward-Euler advance of z.
+            diagnostics: Also return the controller's internals (e.g. the AFTSMC's
+                ``sigma``, ``s``), the blocks of z used for this torque (``u_sw``,
+                ``rho_hat``), ``e1``, ``e2``, ``acceleration`` (the q̈ estimate) and
+                ``tau_unclipped``. Nothing extra is computed when False.
 
         Returns:
-            The torque to hold until the next call [N m] (clipped at ``torque_limit``).
+            The torque to hold until the next call [N m] (clipped at ``torque_limit``), or
+            (torque, diagnostics) when ``diagnostics`` is True.
 
         Raises:
-            ParameterError: q or v has the wrong length or is not finite.
+            ParameterError: q or v has the wrong length or is not finite; dt is not > 0;
+                t does not exceed the previous call's.
+
+        Warns:
+            PinftcWarning: t advanced by more or less than one period (or than ``dt``)
+                since the previous call, by more than :data:`PERIOD_TOLERANCE` relative.
         """
         q = np.asarray(q, dtype=float)
         v = np.asarray(v, dtype=float)
-        nq, nv = self.controller.nominal.nq, self.controller.n
+        nominal = self.controller.nominal
+        nq, nv = nominal.nq, self.controller.n
+        if q.shape == (nv,) and nq != nv and np.all(np.isfinite(q)):
+            q = nominal.configuration(q)
         if q.shape != (nq,) or not np.all(np.isfinite(q)):
-            raise ParameterError("q", q.tolist(), f"{nq} finite numbers")
+            expected = f"{nq} finite numbers" + (f" (or {nv} joint angles)" if nq != nv else "")
+            raise ParameterError("q", q.tolist(), expected)
         if v.shape != (nv,) or not np.all(np.isfinite(v)):
             raise ParameterError("v", v.tolist(), f"{nv} finite numbers [rad/s]")
-        a_est = np.zeros(nv) if self._v_prev is None else (v - self._v_prev) / self.period
-        self._a_filtered = self._a_filtered + self._blend * (a_est - self._a_filtered)
+        interval = self._interval(float(t), dt)
+        a_est = np.zeros(nv) if self._v_prev is None else (v - self._v_prev) / interval
+        blend = interval / (interval + self.acceleration_filter)
+        self._a_filtered = self._a_filtered + blend * (a_est - self._a_filtered)
         self._v_prev = v.copy()
+        self._t_prev = float(t)
         e1, e2, ad = self.errors(t, q, v)
-        tau, aux = self.controller.torque(t, q, v, e1, e2, ad, self.z)
+        z = self.z
+        tau, aux = self.controller.torque(t, q, v, e1, e2, ad, z)
         de2 = self._a_filtered - ad
-        self.z = self.z + self.period * self.controller.state_derivative(aux, de2, self.z)
+        self.z = z + interval * self.controller.state_derivative(aux, de2, z)
         self.steps += 1
-        if self.torque_limit is not None:
-            tau = np.clip(tau, -self.torque_limit, self.torque_limit)
-        return np.asarray(tau, dtype=float)
+        tau = np.asarray(tau, dtype=float)
+        clipped = (
+            tau
+            if self.torque_limit is None
+            else np.clip(tau, -self.torque_limit, self.torque_limit)
+        )
+        if not diagnostics:
+            return clipped
+        info = dict(self.controller.internals(aux, de2, z))
+        for name, block in self.controller.state_layout.items():
+            info[name] = z[block].copy()
+        info.update(e1=e1, e2=e2, acceleration=self._a_filtered.copy(), tau_unclipped=tau)
+        return clipped, info
+
+    def _interval(self, t: float, dt: float | None) -> float:
+        """The interval this step stands for; checks that time advanced as expected."""
+        if dt is not None and not (isinstance(dt, (int, float)) and math.isfinite(dt) and dt > 0):
+            raise ParameterError("dt", dt, "a finite number > 0 [s] (the measured interval)")
+        expected = self.period if dt is None else float(dt)
+        if not math.isfinite(t):
+            raise ParameterError("t", t, "a finite time [s]")
+        if self._t_prev is None:
+            return expected
+        elapsed = t - self._t_prev
+        if not elapsed > 0:
+            raise ParameterError(
+                "t",
+                t,
+                f"later than the previous call's t = {self._t_prev:.9g} s (time must advance; "
+                "call reset() to start again)",
+            )
+        if abs(elapsed - expected) > PERIOD_TOLERANCE * expected:
+            what = f"one period T_c = {self.period:g} s" if dt is None else f"dt = {expected:g} s"
+            warnings.warn(
+                f"time advanced by {elapsed:.6g} s since the previous step, not {what} (a late "
+                "or skipped period?); the acceleration estimate and the state update use "
+                f"{expected:g} s: pass the measured interval as dt=",
+                PinftcWarning,
+                stacklevel=3,
+            )
+        return expected

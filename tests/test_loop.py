@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import warnings
 from typing import Any, ClassVar
 
 import numpy as np
@@ -65,9 +66,10 @@ def test_state_is_carried_between_calls_and_reset(panda) -> None:
     v = np.zeros(panda.nv)
     first = loop.step(0.0, q, v)
     z1 = loop.z.copy()
-    second = loop.step(0.0, q, v)  # same measurements, different internal state
+    second = loop.step(1e-3, q, v)
+    fresh = DigitalController(loop.controller, scenario.reference, 1e-3).step(1e-3, q, v)
     assert not np.allclose(z1, loop.controller.initial_state())
-    assert not np.allclose(first, second)
+    assert not np.allclose(fresh, second)  # same measurements and time, different state
     loop.reset()
     assert loop.steps == 0 and np.array_equal(loop.z, loop.controller.initial_state())
     assert np.array_equal(loop.step(0.0, q, v), first)
@@ -151,3 +153,102 @@ def test_torque_limit_clips(two_link) -> None:
     )
     tau = loop.step(0.0, np.array([0.5, 0.5]), np.zeros(2))  # far off: large command
     assert np.abs(tau) == pytest.approx([5.0, 1.0])
+
+
+class CountingAFTSMC(pinftc.AFTSMC):
+    """The AFTSMC, counting calls of internals() (the diagnostics' only extra work)."""
+
+    calls = 0
+
+    def internals(self, aux, de2, z):
+        CountingAFTSMC.calls += 1
+        return super().internals(aux, de2, z)
+
+
+def test_diagnostics_equal_the_simulators_and_cost_nothing_when_not_asked(two_link) -> None:
+    scenario = dataclasses.replace(
+        default_scenario(two_link, duration=0.05, fault_onset=0.02),
+        mode=pinftc.SampledMode(period=1e-3), integrator="euler", step=1e-3,
+    )  # fmt: skip
+    gains = heuristic_gains(scenario.nominal, scenario.reference)
+    run = pinftc.simulate(scenario, pinftc.AFTSMC(scenario.nominal, gains))
+    quiet = DigitalController(
+        CountingAFTSMC(scenario.nominal, gains), scenario.reference, 1e-3,
+        torque_limit=scenario.torque_limits(),
+    )  # fmt: skip
+    loud = DigitalController(
+        pinftc.AFTSMC(scenario.nominal, gains), scenario.reference, 1e-3,
+        torque_limit=scenario.torque_limits(),
+    )  # fmt: skip
+    for k in range(50):
+        t, q, v = run.t[k], run.q[k], run.v[k]
+        tau = quiet.step(t, q, v)
+        tau_loud, info = loud.step(t, q, v, diagnostics=True)
+        np.testing.assert_array_equal(tau, tau_loud)
+        np.testing.assert_allclose(tau, run.tau[k], rtol=1e-12, atol=1e-12)
+        for name in ("s", "sigma"):
+            np.testing.assert_allclose(info[name], run.internals[name][k], rtol=1e-10, atol=1e-12)
+        assert info["rho_hat"] == pytest.approx(run.rho_hat[k], rel=1e-12)
+        np.testing.assert_allclose(info["u_sw"], run.u_sw[k], rtol=1e-10, atol=1e-12)
+        np.testing.assert_allclose(info["e1"], run.e1[k], rtol=0, atol=1e-15)
+    assert CountingAFTSMC.calls == 0
+
+
+def test_warmup_leaves_the_state_alone(two_link) -> None:
+    ref = constant_reference(2)
+    warm = DigitalController(pinftc.AFTSMC(two_link, pinftc.AFTSMCGains.tuned()), ref, 1e-3)
+    cold = DigitalController(pinftc.AFTSMC(two_link, pinftc.AFTSMCGains.tuned()), ref, 1e-3)
+    warm.step(0.0, [0.1, 0.2], [0.0, 0.0])
+    z, steps = warm.z.copy(), warm.steps
+    assert warm.warmup() >= 0.0
+    assert warm.steps == steps and np.array_equal(warm.z, z)
+    cold.step(0.0, [0.1, 0.2], [0.0, 0.0])
+    np.testing.assert_array_equal(warm.step(1e-3, [0.1, 0.2], [0.3, 0.1]),
+                                  cold.step(1e-3, [0.1, 0.2], [0.3, 0.1]))  # fmt: skip
+
+
+def test_measured_dt_closed_form(two_link) -> None:
+    """v = a t at irregular times, dt given: a_est = a exactly and z = a (t_last − t_first)."""
+    loop = DigitalController(AccelerationIntegrator(two_link), constant_reference(2), 1e-3)
+    a = np.array([1.5, -2.0])
+    times = np.cumsum(np.r_[0.0, np.random.default_rng(3).uniform(0.5e-3, 2e-3, 40)])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # a matching dt never warns
+        loop.step(times[0], np.zeros(2), a * times[0])
+        for k in range(1, times.size):
+            loop.step(times[k], np.zeros(2), a * times[k], dt=times[k] - times[k - 1])
+    # a_f,0 = 0 (no previous velocity); every later step adds dt_k a.
+    np.testing.assert_allclose(loop.z, a * (times[-1] - times[0]), rtol=1e-12)
+
+
+def test_time_that_does_not_advance_by_one_period(two_link) -> None:
+    loop = DigitalController(AccelerationIntegrator(two_link), constant_reference(2), 1e-3)
+    loop.step(0.0, np.zeros(2), np.zeros(2))
+    with pytest.warns(pinftc.PinftcWarning, match="advanced by 0.002 s .* not one period"):
+        loop.step(2e-3, np.zeros(2), np.zeros(2))  # one period skipped
+    with pytest.raises(ParameterError, match="t must be later than the previous"):
+        loop.step(2e-3, np.zeros(2), np.zeros(2))
+    with pytest.raises(ParameterError, match="t must be later than the previous"):
+        loop.step(1e-3, np.zeros(2), np.zeros(2))
+    with pytest.raises(ParameterError, match="dt must be a finite number > 0"):
+        loop.step(3e-3, np.zeros(2), np.zeros(2), dt=0.0)
+    with pytest.warns(pinftc.PinftcWarning, match="not dt = 0.0005 s"):
+        loop.step(3e-3, np.zeros(2), np.zeros(2), dt=5e-4)
+    loop.reset()
+    loop.step(0.0, np.zeros(2), np.zeros(2))  # after reset time may start again
+
+
+def test_joint_angles_for_continuous_joints(kinova) -> None:
+    """nv joint angles are mapped with robot.configuration: the same torque as nq coordinates."""
+    scenario = default_scenario(kinova, duration=1.0)
+    gains = heuristic_gains(scenario.nominal, scenario.reference)
+    angles = scenario.q0 + 0.05
+    by_angles = DigitalController(pinftc.AFTSMC(scenario.nominal, gains), scenario.reference, 1e-3)
+    by_config = DigitalController(pinftc.AFTSMC(scenario.nominal, gains), scenario.reference, 1e-3)
+    assert kinova.nq != kinova.nv == angles.size
+    np.testing.assert_array_equal(
+        by_angles.step(0.0, angles, np.zeros(6)),
+        by_config.step(0.0, kinova.configuration(angles), np.zeros(6)),
+    )
+    with pytest.raises(ParameterError, match=r"q must be 9 finite numbers \(or 6 joint angles\)"):
+        by_angles.step(1e-3, np.zeros(5), np.zeros(6))
