@@ -24,6 +24,7 @@ from typing import TypeVar
 import numpy as np
 import pinocchio as pin
 
+from pinftc import mjcf
 from pinftc._validation import is_real
 from pinftc.errors import (
     InvalidInertiaError,
@@ -73,6 +74,8 @@ class RobotSpec:
 SHIPPED_ROBOTS: dict[str, RobotSpec] = {
     # Paper Table 1: g = 9.8 m/s².
     "two_link": RobotSpec("two_link.urdf", gravity=9.8, shipped=True),
+    # pinftc's own MJCF arm (MuJoCo XML, through pinocchio.buildModelFromMJCF).
+    "three_link_mjcf": RobotSpec("three_link_mjcf.xml", shipped=True),
 }
 
 EXAMPLE_ROBOTS: dict[str, RobotSpec] = {
@@ -224,6 +227,8 @@ def resolve_mesh(uri: str, package_dirs: Sequence[str], urdf_dir: Path) -> Path 
 
 
 def _build_model(urdf_path: Path) -> pin.Model:
+    if mjcf.is_mjcf(urdf_path):
+        return mjcf.build_model(urdf_path)
     if not urdf_path.is_file():
         raise URDFParseError(str(urdf_path), "file does not exist")
     model, reason = _call_urdfdom(lambda: pin.buildModelFromUrdf(str(urdf_path)))
@@ -251,7 +256,7 @@ def _resolve_source(source: str | os.PathLike[str]) -> tuple[Path, RobotSpec | N
             )
         return share / "example-robot-data" / "robots" / spec.urdf, spec, text
     path = Path(text).expanduser()
-    if path.suffix.lower() == ".urdf" or os.sep in text or "/" in text:
+    if path.suffix.lower() in (".urdf", *mjcf.MJCF_SUFFIXES) or os.sep in text or "/" in text:
         if not path.is_file():
             raise URDFParseError(str(path), "file does not exist")
         return path, None, path.stem
@@ -382,7 +387,7 @@ class RobotModel:
     Attributes:
         model: The Pinocchio model (gravity already set).
         name: Short name (registry name or URDF stem).
-        urdf_path: The URDF the model was built from.
+        urdf_path: The URDF or MJCF file the model was built from.
         package_dirs: Where ``package://`` URIs are resolved.
         locked_joints: Joints removed with ``buildReducedModel``.
         inertia_scale: Factor applied to every link's mass and rotational inertia.
@@ -428,6 +433,11 @@ class RobotModel:
             self.model.joints[j].shortname() in _EUCLIDEAN_JOINTS
             for j in range(1, self.model.njoints)
         )
+
+    @property
+    def source_format(self) -> str:
+        """``"urdf"`` or ``"mjcf"`` (MuJoCo XML), from the model file's suffix."""
+        return "mjcf" if mjcf.is_mjcf(self.urdf_path) else "urdf"
 
     @property
     def effort_limit(self) -> np.ndarray:
@@ -570,6 +580,9 @@ class RobotModel:
         geom_type = {"visual": pin.GeometryType.VISUAL, "collision": pin.GeometryType.COLLISION}
         if kind not in geom_type:
             raise ParameterError("geometry kind", kind, "'visual' or 'collision'")
+        if self.source_format == "mjcf":
+            full = _build_model(self.urdf_path)
+            return self._reduced_geometry(full, mjcf.build_geometry(full, self.urdf_path, kind))
         full = _build_model(self.urdf_path)
         geom, reason = _call_urdfdom(
             lambda: pin.buildGeomFromUrdf(
@@ -581,6 +594,10 @@ class RobotModel:
                 if resolve_mesh(uri, self.package_dirs, self.urdf_path.parent) is None:
                     raise MeshNotFoundError(link, uri, self.package_dirs)
             raise ModelError(f"cannot load {kind} geometry of {self.name}: {reason}")
+        return self._reduced_geometry(full, geom)
+
+    def _reduced_geometry(self, full: pin.Model, geom: pin.GeometryModel) -> pin.GeometryModel:
+        """``geom`` of the unreduced model, moved onto this model (locked joints removed)."""
         if self.locked_joints:
             ids = [full.getJointId(n) for n in self.locked_joints]
             q_ref = self._reference_q if self._reference_q is not None else pin.neutral(full)
@@ -600,8 +617,9 @@ def load_robot(
     """Load a fixed-base serial arm.
 
     Args:
-        source: A URDF path, a shipped URDF name (``"two_link"``) or an example-robot-data
-            arm (see :func:`robot_names`).
+        source: A URDF path, an MJCF path (``.xml`` / ``.mjcf``, MuJoCo's format, through
+            ``pinocchio.buildModelFromMJCF``), a shipped arm's name (``"two_link"``,
+            ``"three_link_mjcf"``) or an example-robot-data arm (see :func:`robot_names`).
         package_dirs: Extra folders for ``package://`` URIs (searched first).
         locked_joints: Joints to lock at their neutral position. For named robots the
             default locks the gripper (e.g. panda's fingers, giving 7 dof).

@@ -35,6 +35,7 @@ class RobotEntry:
         effort_limit: URDF effort limits [N m] (inf where the URDF gives none).
         locked_joints: Joints locked at load (grippers).
         error: Why it failed to load (empty when ``ok``).
+        format: The model file's format, ``"urdf"`` or ``"mjcf"``.
     """
 
     name: str
@@ -47,6 +48,7 @@ class RobotEntry:
     locked_joints: tuple[str, ...] = ()
     error: str = ""
     urdf: str = field(default="", repr=False)
+    format: str = "urdf"
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-serialisable form (inf limits become None)."""
@@ -61,6 +63,7 @@ class RobotEntry:
             "effort_limit": [None if math.isinf(x) else x for x in self.effort_limit],
             "locked_joints": list(self.locked_joints),
             "urdf": self.urdf,
+            "format": self.format,
             "error": self.error,
         }
 
@@ -85,6 +88,7 @@ def _entry(name: str) -> RobotEntry:
         effort_limit=tuple(float(x) for x in limits),
         locked_joints=robot.locked_joints,
         urdf=str(robot.urdf_path),
+        format=robot.source_format,
     )
 
 
@@ -103,7 +107,7 @@ def robot_catalog(names: list[str] | None = None) -> list[RobotEntry]:
 
 def _limits_text(limits: tuple[float, ...]) -> str:
     if not limits or all(math.isinf(x) for x in limits):
-        return "none in URDF"
+        return "none in the model file"
     return " ".join("-" if math.isinf(x) else f"{x:g}" for x in limits)
 
 
@@ -111,17 +115,26 @@ def format_catalog(entries: list[RobotEntry], *, joints: bool = False) -> str:
     """A plain-text table of the catalog (broken robots listed after, with reasons)."""
     good = [e for e in entries if e.ok]
     bad = [e for e in entries if not e.ok]
-    rows = [("name", "dof", "nq", "nv", "source", "effort limits [N m]")]
+    rows = [("name", "dof", "nq", "nv", "source", "format", "effort limits [N m]")]
     rows += [
-        (e.name, str(e.nv), str(e.nq), str(e.nv), e.source, _limits_text(e.effort_limit))
+        (
+            e.name,
+            str(e.nv),
+            str(e.nq),
+            str(e.nv),
+            e.source,
+            e.format,
+            _limits_text(e.effort_limit),
+        )
         for e in good
     ]
-    widths = [max(len(r[i]) for r in rows) for i in range(5)]
+    last = len(rows[0]) - 1
+    widths = [max(len(r[i]) for r in rows) for i in range(last)]
     lines = []
     for k, r in enumerate(rows):
-        lines.append("  ".join(r[i].ljust(widths[i]) for i in range(5)) + "  " + r[5])
+        lines.append("  ".join(r[i].ljust(widths[i]) for i in range(last)) + "  " + r[last])
         if k == 0:
-            lines.append("  ".join("-" * w for w in widths) + "  " + "-" * len(r[5]))
+            lines.append("  ".join("-" * w for w in widths) + "  " + "-" * len(r[last]))
         elif joints:
             e = good[k - 1]
             lines.append("    joints: " + ", ".join(e.joint_names))

@@ -1,4 +1,4 @@
-"""``pinftc robots``: the arms that load by name, with dof, nq/nv and effort limits."""
+"""``pinftc robots``: the arms that load by name: dof, nq/nv, file format, effort limits."""
 
 from __future__ import annotations
 
@@ -12,7 +12,8 @@ HELP = "list the arms that load by name (shipped and example-robot-data)"
 DESCRIPTION = (
     "Load every registered robot (pinftc's shipped URDFs and the fixed-base arms of "
     "example-robot-data, gripper joints locked) and list its dof, nq/nv (they differ for "
-    "continuous joints) and URDF effort limits. Robots that fail to load from the installed "
+    "continuous joints), model file format (urdf or mjcf) and effort limits. Robots that "
+    "fail to load from the installed "
     "data are listed with the reason. Exit code 1 if a requested robot does not load."
 )
 EPILOG = """examples:

@@ -432,7 +432,7 @@ class MuJoCoPlant(Plant):
     ) -> list[str]:
         robot, opts = scenario.robot, self.options
         out = []
-        if limits is None:
+        if limits is None or not np.isfinite(limits).any():
             out.append("effort limits: not MuJoCo actuator limits (the scenario does not saturate)")
         else:
             out.append(
