@@ -235,13 +235,13 @@ def simulate(
     nq, nv, nz = scenario.robot.nq, scenario.robot.nv, ctrl.n_states
     q = scenario.robot.configuration(scenario.q0)
     y = np.concatenate((scenario.v0, ctrl.initial_state()))
-    compiled = (
+    kernels = (
         _StageKernels.lower(loop)
         if compiled and _kernels.NUMBA_ENABLED and not isinstance(scenario.mode, SampledMode)
         else None
     )
-    if compiled is not None:
-        count, failure, fields = _run_compiled(compiled, loop, tableau, h, n_steps, q, y, progress)
+    if kernels is not None:
+        count, failure, fields = _run_compiled(kernels, loop, tableau, h, n_steps, q, y, progress)
     else:
         log = _Log.allocate(n_steps + 1, nq, nv, nz, ctrl.internal_names)
         if isinstance(scenario.mode, SampledMode):

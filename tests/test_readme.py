@@ -48,7 +48,7 @@ def _written_files(code: str) -> dict[str, list[str]]:
 def test_python_snippet_runs(index: int, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     """Each block runs, and what it builds is what it says: every Result it names completed
     its full duration, every file it writes exists (a saved result loads back equal), every
-    scenario file it loads is the named one."""
+    scenario file it loads is the named one, every DigitalController it names has run."""
     monkeypatch.chdir(tmp_path)  # snippets may write files
     code = _python_blocks()[index]
     namespace: dict[str, Any] = {"__name__": "__readme__"}
@@ -80,5 +80,10 @@ def test_python_snippet_runs(index: int, tmp_path: Path, monkeypatch: pytest.Mon
             for requested in re.findall(r"load_scenario_file\(\s*\"([^\"]+)\"", code):
                 assert loaded_file.source is not None
                 assert requested in (loaded_file.source.stem, str(loaded_file.source)), requested
+            checked += 1
+    for name, loop in namespace.items():
+        if isinstance(loop, pinftc.DigitalController):  # a hand-written control loop ran
+            assert loop.steps > 0, name
+            assert np.all(np.isfinite(loop.z)), name
             checked += 1
     assert checked, "the block defines nothing this test can check"

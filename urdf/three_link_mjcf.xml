@@ -8,7 +8,7 @@
   <compiler angle="radian" autolimits="true"/>
   <option gravity="0 0 -9.81"/>
   <worldbody>
-    <geom name="base" type="cylinder" size="0.06 0.04" rgba="0.2 0.2 0.2 1"/>
+    <geom name="base" type="cylinder" pos="0 0 -0.03" size="0.06 0.02" rgba="0.2 0.2 0.2 1"/>
     <body name="link1" pos="0 0 0.05">
       <joint name="shoulder" type="hinge" axis="0 1 0" range="-3 3" damping="0.4" armature="0.01"/>
       <inertial pos="0.25 0 0" mass="2.0" diaginertia="0.002 0.045 0.045"/>

@@ -66,7 +66,7 @@ class OpenLoop(Controller):
         if callable(torque):
             self._function: Callable[[float], Any] | None = torque
             self._constant: Array | None = None
-            self.profile = label or getattr(torque, "__name__", "callable")
+            self.profile: str = label or str(getattr(torque, "__name__", "callable"))
         else:
             constant = np.asarray(torque, dtype=float).reshape(-1)
             if constant.shape != (self.n,) or not np.all(np.isfinite(constant)):

@@ -411,7 +411,10 @@ class MuJoCoPlant(Plant):
                 notes.append(f"locked joint {name} removed (its body welded at qpos0)")
         for i, name in enumerate(robot.joint_names):
             joint = joints[name]
-            joint.damping = [float(damping[i]), 0.0, 0.0]
+            if np.ndim(joint.damping):  # MuJoCo 4: a damping polynomial, linear term first
+                joint.damping = [float(damping[i])] + [0.0] * (len(joint.damping) - 1)
+            else:
+                joint.damping = float(damping[i])
             joint.armature = float(armature[i])
             joint.frictionloss = float(frictionloss[i])
             motor = spec.add_actuator()
