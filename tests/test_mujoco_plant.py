@@ -254,3 +254,54 @@ def test_missing_mujoco_gives_the_install_hint(monkeypatch, two_link) -> None:
     monkeypatch.setitem(sys.modules, "mujoco", None)
     with pytest.raises(ModelError, match=r"pip install 'pinftc\[mujoco\]'"):
         MuJoCoPlant()
+
+
+TAPPER_URDF = """<?xml version="1.0"?>
+<robot name="tapper">
+  <link name="base">
+    <collision><origin xyz="0.3 0 -0.3"/><geometry><box size="1 1 0.2"/></geometry></collision>
+  </link>
+  <joint name="hinge" type="revolute">
+    <parent link="base"/><child link="arm"/><axis xyz="0 1 0"/>
+    <limit lower="-10" upper="10" effort="50" velocity="100"/>
+  </joint>
+  <link name="arm">
+    <inertial><origin xyz="0.3 0 0"/><mass value="2"/>
+      <inertia ixx="0.5" ixy="0" ixz="0" iyy="0.5" iyz="0" izz="0.5"/></inertial>
+    <collision><origin xyz="0.3 0 0"/><geometry><sphere radius="0.05"/></geometry></collision>
+  </link>
+</robot>
+"""
+
+
+def test_contacts_stop_the_link_on_the_base(tmp_path) -> None:
+    """A sphere of radius 0.05 m at 0.3 m falls onto a box whose top is at z = −0.2 m.
+
+    The sphere's centre is at z = −0.3 sin θ, so it touches at sin θ = 0.5: θ = π/6.
+    """
+    path = tmp_path / "tapper.urdf"
+    path.write_text(TAPPER_URDF, encoding="utf-8")
+    robot = pinftc.load_robot(path)
+    scenario = open_loop_scenario(robot, duration=3.0, step=1e-3)
+    free = pinftc.simulate(scenario, pinftc.ZeroTorque(robot), plant=MuJoCoPlant(damping=1.0))
+    plant = MuJoCoPlant(damping=1.0, contacts=True, directory=tmp_path)
+    stopped = pinftc.simulate(scenario, pinftc.ZeroTorque(robot), plant=plant)
+    assert free.q[:, 0].max() > 2.0  # without contacts it swings through the box
+    # Soft contact: at rest the sphere sinks in by 4e-5 m (1.5e-4 rad measured).
+    assert stopped.q[-1, 0] == pytest.approx(np.pi / 6, abs=1e-3)
+    assert plant.data.ncon == 1
+    assert any(n == "contacts: on" for n in stopped.scenario["plant"]["notes"])
+
+
+def test_friction_loss_holds_below_and_slides_above_its_level(tmp_path) -> None:
+    """Dry friction f = 1 N m: τ = 1.5 N m slides with q̈ = (τ − f)/I; τ = 0.5 N m holds."""
+    robot = one_joint_robot(tmp_path, "0 0 1")
+    scenario = open_loop_scenario(robot, duration=1.0, step=1e-3)
+    plant = MuJoCoPlant(frictionloss=1.0)
+    sliding = pinftc.simulate(scenario, pinftc.OpenLoop(robot, [1.5]), plant=plant)
+    expected = (1.5 - 1.0) * sliding.t**2 / (2 * AXIS_INERTIA)
+    np.testing.assert_allclose(sliding.q[:, 0], expected, rtol=0, atol=1e-9)
+    held = pinftc.simulate(scenario, pinftc.OpenLoop(robot, [0.5]), plant=plant)
+    # MuJoCo's friction loss is a soft constraint: a held joint creeps (7.7e-4 rad in 1 s
+    # measured), against 0.37 rad without it.
+    assert np.abs(held.q[:, 0]).max() < 2e-3

@@ -158,6 +158,7 @@ def mujoco_xml(
     frictionloss: Array,
     joint_limits: bool,
     collision: Sequence[str] = (),
+    assets: Sequence[str] = (),
 ) -> tuple[str, list[str]]:
     """MJCF text of ``robot``'s Pinocchio model, and the notes on what was changed.
 
@@ -171,7 +172,9 @@ def mujoco_xml(
         armature: Joint armature [kg m²], per joint.
         frictionloss: Joint dry friction [N m], per joint.
         joint_limits: Write the position limits of bounded joints as ``range``.
-        collision: MJCF ``<geom>`` elements per joint (contacts), or empty.
+        collision: MJCF ``<geom>`` elements of the fixed base, then of each joint's body
+            (contacts), or empty.
+        assets: MJCF ``<mesh>`` elements the collision geoms use.
 
     Returns:
         (MJCF text, one note per raised inertia).
@@ -181,8 +184,12 @@ def mujoco_xml(
     lines = [
         f"<mujoco model={quoteattr(robot.name + '_mujoco')}>",
         '  <compiler angle="radian" autolimits="true"/>',
-        "  <worldbody>",
     ]
+    if assets:
+        lines += ["  <asset>", *(f"    {a}" for a in assets), "  </asset>"]
+    lines += ["  <worldbody>"]
+    if collision:
+        lines += [f"    {geom}" for geom in collision[0].splitlines() if geom]
     indent = "    "
     for j in range(1, model.njoints):
         i = j - 1
@@ -220,7 +227,7 @@ def mujoco_xml(
             f"{indent}  <joint {attrs}/>",
         ]
         if collision:
-            lines += [f"{indent}  {geom}" for geom in collision[i].splitlines() if geom]
+            lines += [f"{indent}  {geom}" for geom in collision[j].splitlines() if geom]
         indent += "  "
     for _ in range(1, model.njoints):
         indent = indent[:-2]
@@ -241,17 +248,20 @@ def _joint_axis(model: pin.Model, j: int) -> Array:
     return np.array(model.joints[j].extract().axis, dtype=float)
 
 
-def _collision_geoms(robot: RobotModel) -> tuple[list[str], list[str]]:
-    """Per joint, MJCF geoms of the URDF collision geometry; and notes on skipped shapes."""
+def _collision_geoms(robot: RobotModel) -> tuple[list[str], list[str], list[str]]:
+    """MJCF geoms of the URDF collision geometry (base, then per joint), mesh assets, notes.
+
+    Meshes come from the geometry Pinocchio loaded (:meth:`RobotModel.load_geometry`, whose
+    mesh lookup rules apply); MuJoCo reads STL and OBJ, other formats are left out.
+    """
     import coal  # Pinocchio's collision library (hpp-fcl's successor), a pin dependency
 
     geom_model = robot.load_geometry("collision")
-    per_joint = [""] * robot.nv
-    notes = []
+    per_joint = [""] * (robot.nv + 1)
+    notes: list[str] = []
+    assets: list[str] = []
     for obj in geom_model.geometryObjects:
         j = int(obj.parentJoint)
-        if j < 1:
-            continue  # the fixed base: nothing moves it
         shape = obj.geometry
         pos = _fmt(obj.placement.translation)
         quat = pin.Quaternion(obj.placement.rotation)
@@ -264,12 +274,19 @@ def _collision_geoms(robot: RobotModel) -> tuple[list[str], list[str]]:
             geom = f'<geom type="cylinder" size="{shape.radius!r} {shape.halfLength!r}" {where}/>'
         elif isinstance(shape, coal.Capsule):
             geom = f'<geom type="capsule" size="{shape.radius!r} {shape.halfLength!r}" {where}/>'
+        elif Path(obj.meshPath).suffix.lower() in (".stl", ".obj"):
+            mesh = f"mesh{len(assets)}"
+            assets.append(
+                f'<mesh name="{mesh}" file={quoteattr(str(Path(obj.meshPath).resolve()))} '
+                f'scale="{_fmt(obj.meshScale)}"/>'
+            )
+            geom = f'<geom type="mesh" mesh="{mesh}" {where}/>'
         else:
             notes.append(f"collision shape {obj.name} ({type(shape).__name__}) left out")
             continue
         # Mass comes from the <inertial> elements only.
-        per_joint[j - 1] += geom.replace("<geom ", '<geom mass="0" ') + "\n"
-    return per_joint, notes
+        per_joint[j] += geom.replace("<geom ", '<geom mass="0" ') + "\n"
+    return per_joint, assets, notes
 
 
 class MuJoCoPlant(Plant):
@@ -328,8 +345,9 @@ class MuJoCoPlant(Plant):
             spec = self._mjcf_spec(robot, damping, armature, frictionloss, notes)
         else:
             collision: list[str] = []
+            assets: list[str] = []
             if opts.contacts:
-                collision, skipped = _collision_geoms(robot)
+                collision, assets, skipped = _collision_geoms(robot)
                 notes += skipped
             xml, raised = mujoco_xml(
                 robot,
@@ -338,6 +356,7 @@ class MuJoCoPlant(Plant):
                 frictionloss=frictionloss,
                 joint_limits=opts.joint_limits,
                 collision=collision,
+                assets=assets,
             )
             notes += raised
             spec = mj.MjSpec.from_string(xml)

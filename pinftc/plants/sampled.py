@@ -65,8 +65,10 @@ def run_sampled(
     nq, nv, nz = robot.nq, robot.nv, controller.n_states
     h = float(scenario.step)
     n_steps = max(1, int(round(scenario.duration / h)))
-    log: dict[str, Array] = {name: np.full((n_steps + 1, {"q": nq, "controller_state": nz}.get(name, nv)), np.nan)
-           for name in ARRAY_FIELDS}  # fmt: skip
+    widths = {"q": nq, "controller_state": nz}
+    log: dict[str, Array] = {
+        name: np.full((n_steps + 1, widths.get(name, nv)), np.nan) for name in ARRAY_FIELDS
+    }
     log["t"] = np.full(n_steps + 1, np.nan)
     log["saturated"] = np.zeros((n_steps + 1, nv), dtype=bool)
     internals = {name: np.full((n_steps + 1, nv), np.nan) for name in controller.internal_names}
