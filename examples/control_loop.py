@@ -84,6 +84,7 @@ def main() -> None:
     onset = args.duration / 2
     robot = SimulatedRobot(arm, arm.configuration(qd0), vd0, onset)
 
+    warmup = controller.warmup()  # compile the law before the first period
     steps = int(round(args.duration / PERIOD))
     worst = np.zeros(2)  # max |e1| before / after the fault
     compute = []
@@ -107,7 +108,10 @@ def main() -> None:
         f"controller state after the run: rho_hat = {rho:.4g}, |u_sw| max = "
         f"{np.abs(controller.z[: arm.nv]).max():.4g} rad/s^2"
     )
-    print(f"DigitalController.step: median {1e6 * np.median(compute):.1f} us per call")
+    print(
+        f"DigitalController.step: median {1e6 * np.median(compute):.1f} us per call, "
+        f"first {1e6 * compute[0]:.1f} us (after warmup() took {warmup:.2f} s)"
+    )
 
 
 if __name__ == "__main__":
