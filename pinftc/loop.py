@@ -12,7 +12,7 @@ z by forward Euler over T_c. Given the same measurements it computes exactly the
 Example::
 
     ctrl = DigitalController(AFTSMC(nominal, gains), reference, period=1e-3)
-    ctrl.warmup()  # compile the law's kernels now, not in the first period (~0.7 s)
+    ctrl.warmup()  # compile the law's kernels now, not in the first period (~0.5 s)
     while running:
         t, q, v = robot.read()
         robot.send(ctrl.step(t, q, v))
@@ -106,7 +106,7 @@ class DigitalController:
     def warmup(self) -> float:
         """Evaluate the law once, off the record, so its compiled kernels are ready.
 
-        The first call of a numba-compiled law compiles it (about 0.7 s for the AFTSMC),
+        The first call of a numba-compiled law compiles it (about 0.5 s for the AFTSMC),
         far longer than a control period: call this before the loop starts. The state
         (z, step count, previous velocity and time) is left untouched.
 

@@ -240,7 +240,7 @@ def _build_model(urdf_path: Path) -> pin.Model:
 def _resolve_source(source: str | os.PathLike[str]) -> tuple[Path, RobotSpec | None, str]:
     if not isinstance(source, (str, os.PathLike)):
         raise ParameterError(
-            "robot", source, f"a URDF path or one of the names {', '.join(robot_names())}"
+            "robot", source, f"a URDF/MJCF path or one of the names {', '.join(robot_names())}"
         )
     text = os.fspath(source)
     if text in SHIPPED_ROBOTS:

@@ -305,3 +305,23 @@ def test_friction_loss_holds_below_and_slides_above_its_level(tmp_path) -> None:
     # MuJoCo's friction loss is a soft constraint: a held joint creeps (7.7e-4 rad in 1 s
     # measured), against 0.37 rad without it.
     assert np.abs(held.q[:, 0]).max() < 2e-3
+
+
+def test_mujoco_result_saves_plots_and_plays_back(tmp_path) -> None:
+    """The same Result: save/load round trip, comparison figures, a playback page."""
+    from pinftc.plotting import comparison_figures
+    from pinftc.viewer.recording import record_html
+
+    scenario = sampled_rk4(pinftc.paper_scenario(duration=0.3))
+    pinocchio_run = pinftc.simulate(scenario, "aftsmc")
+    mujoco_run = pinftc.simulate(scenario, "aftsmc", plant=MuJoCoPlant(directory=tmp_path))
+    mujoco_run.save(tmp_path / "mujoco")
+    loaded = pinftc.Result.load(tmp_path / "mujoco")
+    np.testing.assert_array_equal(loaded.q, mujoco_run.q)
+    assert loaded.scenario["plant"]["notes"] == mujoco_run.scenario["plant"]["notes"]
+    pngs = comparison_figures(
+        {"mujoco": mujoco_run, "pinocchio": pinocchio_run}, tmp_path / "fig", prefix="plants"
+    )
+    assert all(p.stat().st_size > 1000 for p in pngs)
+    page = Path(record_html(mujoco_run, tmp_path / "run.html"))
+    assert "<html" in page.read_text(encoding="utf-8").lower()

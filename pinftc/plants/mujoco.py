@@ -511,8 +511,7 @@ class MuJoCoPlant(Plant):
         self._tau = np.zeros(robot.nv)
         self._error: BaseException | None = None
         self._set_state(q, v)
-        if not _CALLBACK_LOCK.acquire(timeout=60.0):
-            raise ModelError("another MuJoCo plant run holds MuJoCo's control callback")
+        _CALLBACK_LOCK.acquire()  # one run at a time owns the process-global callback
         self._previous_callback = mj.get_mjcb_control()
         mj.set_mjcb_control(self._control)
         self._installed = True
