@@ -325,3 +325,21 @@ def test_mujoco_result_saves_plots_and_plays_back(tmp_path) -> None:
     assert all(p.stat().st_size > 1000 for p in pngs)
     page = Path(record_html(mujoco_run, tmp_path / "run.html"))
     assert "<html" in page.read_text(encoding="utf-8").lower()
+
+
+def test_disturbance_acts_at_every_rk4_stage_closed_form(tmp_path) -> None:
+    """τ_d = A sin(ω t) on a free joint: q(t) = A/(I ω²) (ω t − sin ω t).
+
+    RK4 with the input evaluated at its stage times is accurate to O(h⁴); held over each
+    step (evaluated at the step's start only) the error would be O(h): 1.2e-4 rad here.
+    """
+    robot = one_joint_robot(tmp_path, "0 0 1")
+    amplitude, omega = 3.0, 40.0
+    disturbance = pinftc.SinusoidalDisturbance(amplitude=[amplitude], frequency=[omega])
+    scenario = dataclasses.replace(
+        open_loop_scenario(robot, duration=1.0, step=1e-3), disturbance=disturbance
+    )
+    result = pinftc.simulate(scenario, pinftc.ZeroTorque(robot), plant="mujoco")
+    t = result.t
+    expected = amplitude / (AXIS_INERTIA * omega**2) * (omega * t - np.sin(omega * t))
+    np.testing.assert_allclose(result.q[:, 0], expected, rtol=0, atol=1e-9)
