@@ -178,3 +178,19 @@ def test_robots_command_shows_the_format(capsys) -> None:
     header, _, row = capsys.readouterr().out.splitlines()[:3]
     assert header.split()[:6] == ["name", "dof", "nq", "nv", "source", "format"]
     assert row.split()[5] == "mjcf"
+
+
+def test_locked_joint_of_an_mjcf_arm_in_both_plants() -> None:
+    """The elbow locked at 0: Pinocchio reduces the model, MuJoCo welds the body; free fall."""
+    robot = pinftc.load_robot("three_link_mjcf", locked_joints=["elbow"])
+    scenario = pinftc.Scenario(
+        robot=robot, nominal=robot, reference=None, q0=[0.3, 0.2], v0=[0.0, 0.0],
+        duration=1.0, step=1e-3, integrator="rk4", mode=pinftc.SampledMode(period=1e-3),
+    )  # fmt: skip
+    reference = pinftc.simulate(scenario, pinftc.ZeroTorque(robot))
+    result = pinftc.simulate(scenario, pinftc.ZeroTorque(robot), plant="mujoco")
+    assert np.ptp(reference.q[:, 0]) > 1.0  # it swings
+    assert np.abs(result.q - reference.q).max() <= 1e-9
+    assert (
+        "locked joint elbow removed (its body welded at qpos0)" in result.scenario["plant"]["notes"]
+    )

@@ -46,6 +46,7 @@ import numpy as np
 import pinocchio as pin
 
 from pinftc.errors import ModelError, ParameterError
+from pinftc.mjcf import check_files
 from pinftc.plants import Plant, PlantInputs
 from pinftc.result import atomic_write_text
 
@@ -419,6 +420,7 @@ class MuJoCoPlant(Plant):
     ) -> Any:
         """The MJCF file's own spec with pinftc's motors, joint parameters and locks."""
         mj = self._mujoco
+        check_files(robot.urdf_path)  # what MuJoCo reads is what load_robot allowed
         spec = mj.MjSpec.from_file(str(robot.urdf_path))
         for actuator in list(spec.actuators):
             notes.append(f"MJCF actuator {actuator.name or '(unnamed)'} replaced by a motor")
