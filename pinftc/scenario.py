@@ -75,7 +75,7 @@ class Scenario:
         nominal: The controller's model.
         reference: Desired trajectory (joint angles). None (no tracking reference) becomes a
             :class:`~pinftc.reference.HoldReference` at q0, for
-            :class:`~pinftc.controllers.open_loop.ZeroTorque` or ``OpenLoop`` runs).
+            :class:`~pinftc.controllers.open_loop.ZeroTorque` or ``OpenLoop`` runs.
         q0: Initial joint angles [rad] (length nv; mapped to a configuration).
         v0: Initial joint velocities [rad/s].
         duration: T [s].
