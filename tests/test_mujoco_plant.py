@@ -137,7 +137,9 @@ def test_damping_and_armature_match_the_closed_form(tmp_path) -> None:
     np.testing.assert_allclose(rigid.q[:, 0], q_rigid, rtol=0, atol=1e-10)
     delta = damped.q[:, 0] - rigid.q[:, 0]
     np.testing.assert_allclose(delta, q_damped - q_rigid, rtol=0, atol=1e-10)
-    assert delta[-1] < -0.1  # 2 s: the closed forms differ by 0.8 rad
+    # Measured: both plants on their closed forms to 1.1e-13 rad; the difference at 2 s is
+    # −2.283 rad, as predicted (to 1.1e-13).
+    assert delta[-1] < -2.0
     assert damped.scenario["plant"]["damping"] == [b]
     assert any("joint damping: 0.8" in note for note in damped.scenario["plant"]["notes"])
 
