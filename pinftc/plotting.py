@@ -18,7 +18,9 @@ Every controller has a fixed colour from the Okabe–Ito colour-blind-safe palet
 (:data:`CONTROLLER_COLOURS`). A curve that switches at the integration rate (a
 chattering controller: its total variation is more than :data:`CHATTER_RATIO` times that
 of its 10 ms moving average) is drawn underneath the others as its moving average (thin
-line) over a shaded min–max band, so it does not hide the smooth curves. The log panels
+line) over a shaded min–max band, so it does not hide the smooth curves; in a zoom panel
+a band that would cover more than :data:`BAND_COVER_LIMIT` of the panel is not shaded but
+named in a note with its range. The log panels
 show the maximum of |e| over 10 ms bins (an envelope without the dips of zero crossings).
 
 Rendering uses matplotlib's Agg canvas directly (no pyplot, no display, the user's
@@ -48,9 +50,11 @@ if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
 __all__ = [
+    "BAND_COVER_LIMIT",
     "CHATTER_RATIO",
     "CONTROLLER_COLOURS",
     "FIGURE_KINDS",
+    "band_cover",
     "comparison_figure",
     "comparison_figures",
     "figure_style",
@@ -68,17 +72,28 @@ FIGURE_KINDS: tuple[str, ...] = ("tracking", "errors", "control")
 CONTROLLER_COLOURS: dict[str, str] = {
     "aftsmc": "#D55E00",  # vermillion
     "aftsmc-tuned": "#0072B2",  # blue
-    "ref25": "#E69F00",  # orange
-    "ref27": "#CC79A7",  # reddish purple
-    "smc": "#009E73",  # bluish green
-    "ctc": "#000000",  # black
+    "ref25": "#009E73",  # bluish green
+    "ref27": "#000000",  # black
+    "smc": "#CC79A7",  # reddish purple
+    "ctc": "#56B4E9",  # sky blue
 }
-"""Fixed colour per controller key (Okabe & Ito's colour-blind-safe palette)."""
+"""Fixed colour per controller key (Okabe & Ito's colour-blind-safe palette).
 
-_FALLBACK = ("#56B4E9", "#7f7f7f", "#bcbd22", "#17becf")
+The four runs of ``pinftc reproduce`` (AFTSMC with paper and tuned gains, Refs. [25] and
+[27]) take the four Okabe–Ito colours that stay furthest apart for normal, protanope and
+deuteranope vision when vermillion is kept for the proposed controller (CIE76 ΔE ≥ 37
+between any two; vermillion and orange, Ref. [25]'s former colour, are 18 apart)."""
+
+_FALLBACK = ("#E69F00", "#7f7f7f", "#bcbd22", "#17becf")
 _REFERENCE_COLOUR = "#7f7f7f"
 CHATTER_RATIO = 3.0
 """A curve chatters when its total variation exceeds this multiple of its moving average's."""
+
+BAND_COVER_LIMIT = 0.5
+"""A zoom panel shades a chattering band only if it covers at most this fraction of the panel.
+
+A band wider than that would paint the panel and hide the curves; it is replaced by a note
+in the curve's colour giving the band's range."""
 
 _BIN = 0.01  # [s] moving-average / envelope bin
 _DPI = 110
@@ -178,7 +193,33 @@ class _Curve:
     chatter: bool = False
 
 
-def _draw(ax: Axes, curve: _Curve, window: tuple[float, float] | None, *, label: bool) -> None:
+def band_cover(low: Array, high: Array, limits: tuple[float, float]) -> float:
+    """Mean fraction of the panel height ``limits`` that a min–max band ``[low, high]`` covers.
+
+    Args:
+        low: Lower edge of the band per bin.
+        high: Upper edge of the band per bin.
+        limits: The panel's (bottom, top) y-limits.
+
+    Returns:
+        A number in [0, 1]: 1 when the band fills the panel at every bin.
+    """
+    bottom, top = limits
+    if not top > bottom or low.size == 0:
+        return 0.0
+    covered = np.clip(high, bottom, top) - np.clip(low, bottom, top)
+    return float(np.mean(covered)) / (top - bottom)
+
+
+def _draw(
+    ax: Axes,
+    curve: _Curve,
+    window: tuple[float, float] | None,
+    *,
+    label: bool,
+    limits: tuple[float, float] | None = None,
+    notes: list[str] | None = None,
+) -> None:
     t, y = curve.t, curve.y
     if window is not None:
         mask = (t >= window[0]) & (t <= window[1])
@@ -191,7 +232,26 @@ def _draw(ax: Axes, curve: _Curve, window: tuple[float, float] | None, *, label:
         return
     span = (t[-1] - t[0]) if t.size > 1 else _BIN
     centre, mean, low, high = _binned(t, y, min(_BIN, max(span / 300.0, 1e-9)))
-    ax.fill_between(centre, low, high, color=style["color"], alpha=0.15, linewidth=0, zorder=1)
+    if limits is not None and band_cover(low, high, limits) > BAND_COVER_LIMIT:
+        # The band would paint the zoom panel: say how wide it is instead.
+        ax.text(
+            0.02,
+            0.97 - 0.09 * len(notes or []),
+            f"band {float(np.min(low)):.3g} to {float(np.max(high)):.3g}, off scale",
+            transform=ax.transAxes,
+            color=style["color"],
+            fontsize=7,
+            va="top",
+            ha="left",
+            zorder=60,
+            bbox={"facecolor": "white", "alpha": 0.8, "linewidth": 0, "pad": 1.0},
+        )
+        if notes is not None:
+            notes.append(str(style.get("label")))
+    else:
+        ax.fill_between(
+            centre, low, high, color=style["color"], alpha=0.15, linewidth=0, zorder=1
+        )
     ax.plot(centre, mean, **{**style, "linewidth": 0.8, "zorder": 2})
 
 
@@ -277,11 +337,12 @@ def _linear_panels(
     full.set_ylabel(ylabel)
     full.set_title(title, loc="left")
     for ax, (name, window) in zip(axes_row[1:], windows, strict=True):
+        limits = _zoom_limits(curves, window)
+        notes: list[str] = []
         for c in curves:
-            _draw(ax, c, window, label=False)
+            _draw(ax, c, window, label=False, limits=limits, notes=notes)
         _mark_fault(ax, onset, window[1], label=False)
         ax.set_xlim(*window)
-        limits = _zoom_limits(curves, window)
         if limits is not None:
             ax.set_ylim(*limits)
         ax.set_title(_window_title(name, window), loc="left")

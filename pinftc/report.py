@@ -1,8 +1,8 @@
 """The Markdown report of ``pinftc reproduce``: the paper's Table 2 beside ours, read honestly.
 
 :func:`render_report` turns a :class:`pinftc.reproduce.ReproduceSummary` into
-``report.md``: what was run (scenario, every parameter), the interpretations of SPEC
-section 9 that apply, Table 2 side by side, every metric, a plain reading of where and
+``report.md``: what was run (scenario, every parameter), the interpretations of
+docs/method.md section 9 that apply, Table 2 side by side, every metric, a plain reading of where and
 why the numbers differ, the figures, and the metric definitions. The text is a function
 of the results only (no dates, no paths of the output folder), so it is deterministic.
 """
@@ -12,7 +12,9 @@ from __future__ import annotations
 import inspect
 import json
 import math
+import re
 from collections.abc import Sequence
+from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -24,7 +26,7 @@ if TYPE_CHECKING:
     from pinftc.reproduce import ReproduceSummary
     from pinftc.result import Result
 
-__all__ = ["render_report"]
+__all__ = ["metric_unit", "render_report"]
 
 _PAPER_NAMES = {"aftsmc": "proposed", "ref25": "Ref. [25]", "ref27": "Ref. [27]"}
 _METRIC_TITLES = {
@@ -40,6 +42,28 @@ _FIGURE_CAPTIONS = {
     "errors": "tracking errors e1 and e2",
     "control": "commanded torques (control inputs)",
 }
+
+
+def metric_unit(key: str) -> str:
+    """The unit of a metric, read from its definition in :data:`METRIC_DEFINITIONS`.
+
+    Args:
+        key: A metric key, e.g. ``"convergence_time_e1"`` or ``"peak_u3"``.
+
+    Returns:
+        The unit the definition states in brackets (``"s"``, ``"rad/s"``, ``"N m"``...), or
+        ``"1"`` for a dimensionless metric (a definition without a bracketed unit) and for
+        a key without a definition.
+
+    Example:
+        >>> metric_unit("peak_u2")
+        'N m'
+        >>> metric_unit("saturation_duty")
+        '1'
+    """
+    definition = METRIC_DEFINITIONS.get(re.sub(r"^peak_u\d+$", "peak_u{i}", key), "")
+    units = re.findall(r"\[([^\[\]]+)\]", definition)
+    return units[-1] if units else "1"
 
 
 def _fmt(x: float | None) -> str:
@@ -98,9 +122,9 @@ def _intro(summary: ReproduceSummary) -> list[str]:
             "> **Reconstructions.** "
             + " and ".join(f"`{k}`" for k in reconstructions)
             + " are reconstructions of the paper's comparison controllers Refs. [25] and "
-            "[27] (SPEC section 9, item 8): the paper gives their manifolds and laws but "
+            "[27] (Interpretation 8, docs/method.md): the paper gives their manifolds and laws but "
             "neither their parameters nor a bibliography, so their gains here are pinftc's "
-            "(SPEC sections 4–5), not the original works'. Their numbers are not the "
+            "((S14)–(S20), docs/method.md sections 4–5), not the original works'. Their numbers are not the "
             "original methods' numbers.",
             "",
         ]
@@ -111,7 +135,7 @@ def _scenario_section(summary: ReproduceSummary) -> list[str]:
     exp0 = summary.experiments[0]
     doc = summary.scenarios[exp0].to_dict()
     fault = doc["faults"][0] if doc["faults"] else None
-    lines = ["## Scenario (SPEC section 7)", ""]
+    lines = ["## Scenario (docs/method.md section 7)", ""]
     rows = [
         ["robot", f"`{doc['robot']['name']}` (joints {', '.join(doc['robot']['joints'])})"],
         ["plant", "planar two-link arm, point masses 10 kg and 1 kg at the tips of 1 m links"],
@@ -205,15 +229,15 @@ def _interpretations(summary: ReproduceSummary) -> list[str]:
         )
     items.append(
         "Also not given by the paper: the fault evolution rate of the first experiment "
-        "(ι = 1 1/s here) and how Table 2's metrics are defined (ours: SPEC section 8, "
-        "below)."
+        "(ι = 1 1/s here) and how Table 2's metrics are defined (ours: docs/method.md "
+        "section 8, below)."
     )
     items.sort(key=lambda s: (not s[0].isdigit(), s))
     bullets = [
         f"* **Item {s.split('.', 1)[0]}.**{s.split('.', 1)[1]}" if s[0].isdigit() else f"* {s}"
         for s in items
     ]
-    return ["## Interpretations that apply (SPEC section 9)", "", *bullets, ""]
+    return ["## Interpretations that apply (docs/method.md section 9)", "", *bullets, ""]
 
 
 def _table2(summary: ReproduceSummary) -> list[str]:
@@ -239,7 +263,7 @@ def _table2(summary: ReproduceSummary) -> list[str]:
     lines += [
         f"Our values are from experiment `{exp}`. The paper's Table 2 is printed with the "
         "unit '(s)' on every row; the units here are ours. Steady-state errors are over the "
-        "last second before the fault (SPEC section 8).",
+        "last second before the fault (docs/method.md section 8).",
         "",
         *_table(header, rows),
         "",
@@ -254,8 +278,10 @@ def _all_metrics(summary: ReproduceSummary) -> list[str]:
         keys = list(metrics)
         names = list(next(iter(metrics.values())))
         lines += [f"### `{exp}`", ""]
-        rows = [[f"`{m}`", *[_fmt(metrics[k][m]) for k in keys]] for m in names]
-        lines += _table(["metric", *[f"`{k}`" for k in keys]], rows)
+        rows = [
+            [f"`{m}`", metric_unit(m), *[_fmt(metrics[k][m]) for k in keys]] for m in names
+        ]
+        lines += _table(["metric", "unit", *[f"`{k}`" for k in keys]], rows)
         status = [
             f"`{k}`: {summary.runs[exp][k].result.message}"
             for k in keys
@@ -468,8 +494,28 @@ def _effort_limits(summary: ReproduceSummary, exp: str) -> list[str]:
     )
     if over and within:
         verdict += " Within them: " + ", ".join(within) + "."
-    head = f"* **Effort limits.** The robot's URDF effort limits: {stated}."
+    if _is_shipped_paper_arm(scenario.robot):
+        head = (
+            f"* **Effort limits.** The paper gives no effort limits. The shipped two-link "
+            f"URDF's, {stated}, are pinftc's choice for the paper arm (docs/method.md "
+            "section 7), a yardstick for the peaks rather than the paper's data."
+        )
+    else:
+        head = f"* **Effort limits.** The robot's URDF effort limits: {stated}."
     return [f"{head} {verdict} {saturation}"]
+
+
+def _is_shipped_paper_arm(robot: Any) -> bool:
+    """Whether ``robot`` was built from pinftc's own two-link URDF (the paper's arm)."""
+    from pinftc.robot import _shipped_urdf_dir
+
+    path = getattr(robot, "urdf_path", None)
+    if path is None:
+        return False
+    try:
+        return Path(path).resolve() == (_shipped_urdf_dir() / "two_link.urdf").resolve()
+    except OSError:
+        return False
 
 
 def _after_fault(metrics: dict[str, dict[str, float]], first: Result) -> list[str]:
@@ -573,13 +619,13 @@ def _likely_reasons(keys: Sequence[str], compared: Sequence[str]) -> list[str]:
     reasons.append(
         "Table 2's metrics are not defined in the paper: the convergence band, the "
         "steady-state window and statistic (max or RMS), and whether peaks include the "
-        "t = 0 transient. Ours are stated below (SPEC section 8)."
+        "t = 0 transient. Ours are stated below (docs/method.md section 8)."
     )
     if "aftsmc" in keys:
         reasons += [
             "AFTSMC values the paper does not give (η, ι_a, ρ̂(0)) and the fault rate of the "
             "first experiment are pinftc's defaults; the paper's text lost the signs of its "
-            "control law (eq. 15), which SPEC re-derives.",
+            "control law (eq. 15), which pinftc re-derives (S10).",
             "The paper's gains violate its own condition 1 < λ < 2 (λ = 0.9), so its "
             "convergence guarantees do not cover the simulated case.",
         ]
@@ -616,11 +662,13 @@ def _tuned_section(summary: ReproduceSummary) -> list[str]:
         rows = []
         for m in names:
             values = [metrics[k].get(m, math.nan) for k in keys]
-            rows.append([f"`{m}`", *[_fmt(v) for v in values], _change(values)])
+            rows.append(
+                [f"`{m}`", metric_unit(m), *[_fmt(v) for v in values], _change(values)]
+            )
         lines += [
             f"Experiment `{exp}`, every metric (lower is better for all of them):",
             "",
-            *_table(["metric", *[f"`{k}`" for k in keys], "tuned vs paper"], rows),
+            *_table(["metric", "unit", *[f"`{k}`" for k in keys], "tuned vs paper"], rows),
             "",
         ]
     return lines
@@ -658,7 +706,7 @@ def _definitions(summary: ReproduceSummary) -> list[str]:
     exp0 = summary.experiments[0]
     params = summary.scenarios[exp0].metrics
     lines = [
-        "## Metric definitions (SPEC section 8)",
+        "## Metric definitions (docs/method.md section 8)",
         "",
         f"Parameters: band_e1 = {params.band_e1:g} rad, band_e2 = {params.band_e2:g} rad/s, "
         f"window = {params.window:g} s. NaN (n/a, `null` in metrics.json) means undefined: "

@@ -1,4 +1,4 @@
-"""Reproduce the paper's simulation study (SPEC sections 7–9): runs, metrics, figures, report.
+"""Reproduce the paper's simulation study (docs/method.md sections 7–9): runs, figures, report.
 
 :func:`reproduce` runs the paper scenario (:func:`pinftc.paper_scenario`) for each
 experiment of :data:`EXPERIMENTS` under each controller, and writes one folder,
@@ -55,7 +55,7 @@ __all__ = [
 
 @dataclass(frozen=True)
 class Experiment:
-    """One of the paper's two simulation experiments (SPEC section 7).
+    """One of the paper's two simulation experiments (docs/method.md section 7).
 
     Attributes:
         name: Key on the command line and in ``metrics.json``.
@@ -80,7 +80,7 @@ EXPERIMENTS: dict[str, Experiment] = {
     "fault-rate-x10": Experiment(
         "fault-rate-x10",
         10.0,
-        "fault rate increased ten-fold, ι = 10 1/s (SPEC 9, item 6)",
+        "fault rate increased ten-fold, ι = 10 1/s (Interpretation 6, docs/method.md)",
         (6, 7, 8),
     ),
 }
@@ -104,7 +104,7 @@ TABLE2_METRICS: tuple[str, ...] = (
     "peak_u1",
     "peak_u2",
 )
-"""The metrics of the paper's Table 2, as our metric keys (SPEC section 8)."""
+"""The metrics of the paper's Table 2, as our metric keys (docs/method.md section 8)."""
 
 PAPER_TABLE2: dict[str, dict[str, float]] = {
     "convergence_time_e1": {"aftsmc": 0.143, "ref25": 0.378, "ref27": 0.512},
@@ -114,7 +114,7 @@ PAPER_TABLE2: dict[str, dict[str, float]] = {
     "peak_u1": {"aftsmc": 982.02, "ref25": 487.35, "ref27": 221.4},
     "peak_u2": {"aftsmc": 79.464, "ref25": 253.14, "ref27": 29.781},
 }
-"""The paper's Table 2 as printed (SPEC section 8), for side-by-side reporting only."""
+"""The paper's Table 2 as printed (docs/method.md section 8), for side-by-side reporting."""
 
 
 class UnknownExperimentError(UnknownNameError):
@@ -206,7 +206,7 @@ def _check_positive(name: str, value: float | None, *, allow_zero: bool = False)
 def experiment_scenario(
     experiment: Experiment, *, duration: float | None = None, fault_onset: float | None = None
 ) -> Scenario:
-    """The paper scenario for one experiment (SPEC section 7).
+    """The paper scenario for one experiment (docs/method.md section 7).
 
     Args:
         experiment: Which experiment (sets the fault rate ι).
