@@ -34,6 +34,7 @@ import sys
 import tempfile
 import time
 from collections.abc import Callable
+from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
@@ -292,6 +293,12 @@ def first_call_latency() -> dict[str, float]:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="fewer repetitions (~15 s)")
+    parser.add_argument(
+        "--json",
+        metavar="PATH",
+        help="also write the measurements to PATH (the docs' performance table reads "
+        "benchmarks/results/bench_simulation.json)",
+    )
     args = parser.parse_args(argv)
     repeats, calls, blocks = (2, 500, 11) if args.quick else (5, 2000, 31)
 
@@ -358,6 +365,25 @@ def main(argv: list[str] | None = None) -> int:
         f"{latency['cold_generic']:.2f} s / {latency['warm_generic']:.2f} s (empty / warm "
         f"cache: the Controller-API kernels); import pinftc {latency['warm_import']:.2f} s"
     )
+    if args.json:
+        import datetime
+
+        from pinftc.result import atomic_write_text
+
+        meta = {
+            "date": datetime.date.today().isoformat(),
+            "mode": "quick" if args.quick else "full",
+            "repeats": repeats,
+            "cores": os.cpu_count(),
+            "load_before": round(load_before, 2),
+            "load_after": round(os.getloadavg()[0], 2),
+            "pinftc": pinftc.__version__,
+            "pinocchio": pin.__version__,
+            "numpy": np.__version__,
+            "numba": bool(_kernels.NUMBA_ENABLED),
+        }
+        doc = {"meta": meta, "rows": rows, "latency": latency}
+        atomic_write_text(Path(args.json), json.dumps(doc, indent=2, sort_keys=True) + "\n")
     return 0
 
 

@@ -3,7 +3,7 @@
 Each period the loop reads (q, q̇), calls DigitalController.step(t, q, q̇) and holds the
 returned torque until the next period (zero-order hold). The controller keeps its internal
 state (u_sw, rho_hat) and the previous velocity between calls; q̈ is a backward difference
-(SPEC section 3, sampled mode). Here "the robot" is a Pinocchio simulation of a UR5 with
+(docs/method.md section 3, sampled mode). Here "the robot" is a Pinocchio simulation of a UR5 with
 encoder noise and a 30 % loss of effectiveness on the shoulder; swap `read`/`send` for
 your robot's driver.
 

@@ -25,6 +25,7 @@ HERE = Path(__file__).resolve().parent
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--duration", type=float, default=6.0, help="simulated time [s]")
+    parser.add_argument("--plot", metavar="DIR", help="write the comparison figures (PNG) to DIR")
     args = parser.parse_args()
 
     robot = pinftc.load_robot(
@@ -59,6 +60,12 @@ def main() -> None:
     last = m["post_fault_steady_state_error_e1"]
     print(f"max |e1| over the last {m.config.window:g} s: {last:.3e} rad")
     print(f"peak |tau| per joint [N m]: {np.round(np.abs(result.tau).max(axis=0), 2).tolist()}")
+
+    if args.plot:  # tracking, errors and torques of the run (pinftc.plotting)
+        from pinftc.plotting import comparison_figures
+
+        for path in comparison_figures({"aftsmc": result}, args.plot, prefix="my-arm"):
+            print(f"wrote {path.name}")
 
 
 if __name__ == "__main__":

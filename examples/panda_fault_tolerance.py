@@ -23,6 +23,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--duration", type=float, default=6.0, help="simulated time [s]")
     parser.add_argument("--joint", default="panda_joint4", help="the faulty joint")
+    parser.add_argument("--plot", metavar="DIR", help="write the comparison figures (PNG) to DIR")
     args = parser.parse_args()
 
     onset = args.duration / 2
@@ -45,13 +46,20 @@ def main() -> None:
         f"\n{'controller':10s} {'max|e1| before fault':>22s} {'max|e1| after fault':>21s} "
         f"{'saturated':>10s}"
     )
+    results = {}
     for name, controller in controllers.items():
-        result = pinftc.simulate(scenario, controller)
+        result = results[name] = pinftc.simulate(scenario, controller)
         err = np.max(np.abs(result.e1), axis=1)
         before = err[(result.t > 0.5 * onset) & (result.t < onset)].max()
         after = err[result.t >= onset].max()
         duty = result.metrics()["saturation_duty"]
         print(f"{name:10s} {before:22.3e} {after:21.3e} {duty:10.1%}")
+
+    if args.plot:  # AFTSMC against computed torque, one row per joint (pinftc.plotting)
+        from pinftc.plotting import comparison_figures
+
+        for path in comparison_figures(results, args.plot, prefix="panda-fault"):
+            print(f"wrote {path.name}")
 
 
 if __name__ == "__main__":

@@ -249,9 +249,7 @@ def _draw(
         if notes is not None:
             notes.append(str(style.get("label")))
     else:
-        ax.fill_between(
-            centre, low, high, color=style["color"], alpha=0.15, linewidth=0, zorder=1
-        )
+        ax.fill_between(centre, low, high, color=style["color"], alpha=0.15, linewidth=0, zorder=1)
     ax.plot(centre, mean, **{**style, "linewidth": 0.8, "zorder": 2})
 
 

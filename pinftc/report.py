@@ -2,8 +2,8 @@
 
 :func:`render_report` turns a :class:`pinftc.reproduce.ReproduceSummary` into
 ``report.md``: what was run (scenario, every parameter), the interpretations of
-docs/method.md section 9 that apply, Table 2 side by side, every metric, a plain reading of where and
-why the numbers differ, the figures, and the metric definitions. The text is a function
+docs/method.md section 9 that apply, Table 2 side by side, every metric, a plain reading
+of where and why the numbers differ, the figures, and the metric definitions. The text is a function
 of the results only (no dates, no paths of the output folder), so it is deterministic.
 """
 
@@ -122,10 +122,10 @@ def _intro(summary: ReproduceSummary) -> list[str]:
             "> **Reconstructions.** "
             + " and ".join(f"`{k}`" for k in reconstructions)
             + " are reconstructions of the paper's comparison controllers Refs. [25] and "
-            "[27] (Interpretation 8, docs/method.md): the paper gives their manifolds and laws but "
-            "neither their parameters nor a bibliography, so their gains here are pinftc's "
-            "((S14)–(S20), docs/method.md sections 4–5), not the original works'. Their numbers are not the "
-            "original methods' numbers.",
+            "[27] (Interpretation 8, docs/method.md): the paper gives their manifolds and "
+            "laws but neither their parameters nor a bibliography, so their gains here are "
+            "pinftc's ((S14)–(S20), docs/method.md sections 4–5), not the original works'. "
+            "Their numbers are not the original methods' numbers.",
             "",
         ]
     return lines
@@ -278,9 +278,7 @@ def _all_metrics(summary: ReproduceSummary) -> list[str]:
         keys = list(metrics)
         names = list(next(iter(metrics.values())))
         lines += [f"### `{exp}`", ""]
-        rows = [
-            [f"`{m}`", metric_unit(m), *[_fmt(metrics[k][m]) for k in keys]] for m in names
-        ]
+        rows = [[f"`{m}`", metric_unit(m), *[_fmt(metrics[k][m]) for k in keys]] for m in names]
         lines += _table(["metric", "unit", *[f"`{k}`" for k in keys]], rows)
         status = [
             f"`{k}`: {summary.runs[exp][k].result.message}"
@@ -662,9 +660,7 @@ def _tuned_section(summary: ReproduceSummary) -> list[str]:
         rows = []
         for m in names:
             values = [metrics[k].get(m, math.nan) for k in keys]
-            rows.append(
-                [f"`{m}`", metric_unit(m), *[_fmt(v) for v in values], _change(values)]
-            )
+            rows.append([f"`{m}`", metric_unit(m), *[_fmt(v) for v in values], _change(values)])
         lines += [
             f"Experiment `{exp}`, every metric (lower is better for all of them):",
             "",

@@ -77,6 +77,7 @@ SHIPPED_ROBOTS: dict[str, RobotSpec] = {
     # pinftc's own MJCF arm (MuJoCo XML, through pinocchio.buildModelFromMJCF).
     "three_link_mjcf": RobotSpec("three_link_mjcf.xml", shipped=True),
 }
+"""URDFs shipped with pinftc, by name (loadable with :func:`load_robot`)."""
 
 EXAMPLE_ROBOTS: dict[str, RobotSpec] = {
     "panda": RobotSpec(
@@ -92,6 +93,7 @@ EXAMPLE_ROBOTS: dict[str, RobotSpec] = {
     "xarm7": RobotSpec("xarm_description/urdf/xarm7.urdf"),
     "double_pendulum": RobotSpec("double_pendulum_description/urdf/double_pendulum.urdf"),
 }
+"""Arms from example-robot-data that pinftc lists, by name, with the joints it locks."""
 
 # Joint types whose configuration space is R (integrate is q + v dt).
 _EUCLIDEAN_JOINTS = frozenset(

@@ -294,3 +294,52 @@ def test_no_display_needed_and_import_stays_light(tmp_path: Path) -> None:
         "x-errors.png",
         "x-tracking.png",
     ]
+
+
+def test_reproduce_colours_are_far_apart() -> None:
+    """Issue 8 item 18: AFTSMC (vermillion) and Ref. [25] (orange) were ΔE 18 apart."""
+    from pinftc.reproduce import COMPARED_CONTROLLERS, TUNED_KEY
+
+    keys = (*COMPARED_CONTROLLERS, TUNED_KEY)
+    assert min_colour_distance({"a": "#D55E00", "b": "#E69F00"}) < 20.0  # the old pair
+    assert min_colour_distance({k: CONTROLLER_COLOURS[k] for k in keys}) > 35.0
+
+
+def _tinted_fraction(fig: object, ax: object, colour: str, alpha: float) -> float:
+    """Fraction of an axes' pixels painted with ``colour`` at ``alpha`` over white."""
+    canvas = fig.canvas  # type: ignore[attr-defined]
+    canvas.draw()
+    rgba = np.asarray(canvas.buffer_rgba(), dtype=float)[..., :3]
+    box = ax.get_window_extent()  # type: ignore[attr-defined]
+    height = rgba.shape[0]
+    x0, x1 = int(box.x0) + 2, int(box.x1) - 2
+    y0, y1 = height - int(box.y1) + 2, height - int(box.y0) - 2
+    panel = rgba[y0:y1, x0:x1]
+    c = np.array([int(colour[i : i + 2], 16) for i in (1, 3, 5)], dtype=float)
+    tint = (1.0 - alpha) * 255.0 + alpha * c
+    return float(np.mean(np.all(np.abs(panel - tint) <= 4.0, axis=-1)))
+
+
+def test_a_wide_chattering_band_does_not_paint_a_zoom_panel(runs: dict[str, Result]) -> None:
+    """Issue 8 item 18: a ±500 N m switching band filled the whole zoom panel.
+
+    Counted on the rendered pixels: the band's tint may cover at most half of a zoom
+    panel; the band is named in a note instead, and still shaded in the full-run panel.
+    """
+    base = runs["aftsmc"]
+    flip = np.where(np.arange(base.t.size) % 2 == 0, 1.0, -1.0)[:, None]
+    label = {**base.controller, "label": "switching"}
+    noisy = dataclasses.replace(base, tau=base.tau + 500.0 * flip, controller=label)
+    with figure_style():
+        fig = comparison_figure("control", {"aftsmc": base, "ref25": noisy})
+    colour = CONTROLLER_COLOURS["ref25"]
+    full, start, post = fig.axes[3:6]  # joint 2: its torque is small next to ±500 N m
+    assert _tinted_fraction(fig, full, colour, 0.15) > 0.05  # shaded where it fits
+    for zoom in (start, post):
+        assert _tinted_fraction(fig, zoom, colour, 0.15) < 0.5, zoom.get_title()
+        notes = [t.get_text() for t in zoom.texts]
+        assert any("off scale" in n for n in notes), (zoom.get_title(), notes)
+        # the note gives the band's true range: about ±500 N m about the smooth torque
+        (note,) = [n for n in notes if "off scale" in n]
+        low, high = (float(x) for x in note.removeprefix("band ").split(", ")[0].split(" to "))
+        assert low < -400.0 and high > 400.0

@@ -481,3 +481,54 @@ def test_progress_line_is_redrawn_in_place_on_a_terminal() -> None:
     text = stream.getvalue()
     assert text.count("\r") == 2 and "100%" in text and text.endswith("\n")
     assert "\n" not in text[:-1]  # one line, redrawn
+
+
+# The physical unit of every metric the report tabulates (docs/method.md section 8).
+METRIC_UNITS = {
+    "convergence_time_e1": "s",
+    "convergence_time_e2": "s",
+    "steady_state_error_e1": "rad",
+    "steady_state_error_e2": "rad/s",
+    "post_fault_steady_state_error_e1": "rad",
+    "post_fault_steady_state_error_e2": "rad/s",
+    "post_fault_peak_e1": "rad",
+    "peak_u1": "N m",
+    "peak_u2": "N m",
+    "iae_e1": "rad s",
+    "rms_e1": "rad",
+    "control_energy": "N^2 m^2 s",
+    "chattering_index": "N m/s",
+    "saturation_duty": "1",
+}
+
+
+def test_every_metric_table_gives_each_metrics_unit(full_run: tuple[Path, int, str]) -> None:
+    """Issue 8 item 18: the 'every metric' and tuned tables had no units."""
+    out, _, report = full_run
+    metrics = no_nan((out / "metrics.json").read_text())
+    assert isinstance(metrics, dict)
+    for heading in ("Every metric, every run", "Tuned AFTSMC gains next to the paper's"):
+        text = section(report, heading)
+        for exp in EXPERIMENTS:
+            keys = metrics[exp]["aftsmc"]
+            assert set(keys) == set(METRIC_UNITS), exp  # the test knows every metric's unit
+            header = [ln for ln in text.splitlines() if ln.startswith("| metric |")][0]
+            assert header.split(" | ")[1] == "unit", heading
+            for key in keys:
+                rows = [ln for ln in text.splitlines() if ln.startswith(f"| `{key}` |")]
+                assert rows, (heading, key)
+                for row in rows:
+                    assert row.split(" | ")[1] == METRIC_UNITS[key], (heading, row)
+
+
+def test_report_says_the_paper_arm_limits_are_pinftcs_choice(
+    full_run: tuple[Path, int, str],
+) -> None:
+    """Issue 8 item 18: 1500/500 N m were called 'the robot's URDF effort limits' as if given."""
+    _, _, report = full_run
+    line = bullet(section(report, "Honest reading"), "Effort limits.")
+    assert "The paper gives no effort limits." in line
+    assert "are pinftc's choice for the paper arm" in line
+    assert "1500 N m on `joint1`" in line and "500 N m on `joint2`" in line
+    method = (Path(__file__).resolve().parent.parent / "docs" / "method.md").read_text()
+    assert "**pinftc's choice** for the paper arm" in method
