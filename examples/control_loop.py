@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import time
+from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
@@ -71,6 +72,7 @@ class SimulatedRobot:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--duration", type=float, default=4.0, help="run time [s]")
+    parser.add_argument("--plot", metavar="DIR", help="write the tracking-error figure to DIR")
     args = parser.parse_args()
 
     arm = pinftc.load_robot("ur5")
@@ -87,7 +89,7 @@ def main() -> None:
     warmup = controller.warmup()  # compile the law before the first period
     steps = int(round(args.duration / PERIOD))
     worst = np.zeros(2)  # max |e1| before / after the fault
-    compute = []
+    compute, error = [], []
     for k in range(steps):
         t = k * PERIOD
         q, v = robot.read()
@@ -97,6 +99,7 @@ def main() -> None:
         robot.send(tau)
         e1 = np.abs(pin.difference(arm.model, arm.configuration(reference(robot.t)[0]), robot.q))
         worst[int(robot.t >= onset)] = max(worst[int(robot.t >= onset)], e1.max())
+        error.append(e1.max())
 
     rho = controller.z[controller.controller.state_layout["rho_hat"]][0]
     print(
@@ -112,6 +115,38 @@ def main() -> None:
         f"DigitalController.step: median {1e6 * np.median(compute):.1f} us per call, "
         f"first {1e6 * compute[0]:.1f} us (after warmup() took {warmup:.2f} s)"
     )
+
+    if args.plot:
+        path = plot(
+            np.arange(1, steps + 1) * PERIOD, np.array(error), np.array(compute), onset, args.plot
+        )
+        print(f"wrote {path.name}")
+
+
+def plot(t: np.ndarray, error: np.ndarray, compute: np.ndarray, onset: float, folder: str) -> Path:
+    """max_i |e1_i| and the time of each controller call, against time (matplotlib, Agg)."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    from pinftc.plotting import figure_style
+
+    with figure_style():
+        fig = Figure(figsize=(10, 5), dpi=110, layout="constrained")
+        FigureCanvasAgg(fig)
+        top, bottom = fig.subplots(2, 1, sharex=True)
+        top.semilogy(t, np.maximum(error, 1e-12), color="#D55E00", label="AFTSMC at 1 kHz")
+        top.set_ylabel("max |e1| [rad]")
+        top.set_title("UR5 tracking error through a 30 % loss on shoulder_lift_joint", loc="left")
+        bottom.semilogy(t, 1e6 * compute, color="#0072B2", linewidth=0.6)  # 1st call compiles
+        bottom.set_ylabel("step() time [µs], log scale")
+        bottom.set_xlabel("time t [s]")
+        for ax in (top, bottom):
+            ax.axvline(onset, color="#444444", linestyle=":", label="fault onset")
+        top.legend(loc="upper right")
+        out = Path(folder)
+        out.mkdir(parents=True, exist_ok=True)
+        fig.savefig(out / "control-loop.png", dpi=110, metadata={"Software": None})
+    return out / "control-loop.png"
 
 
 if __name__ == "__main__":

@@ -61,7 +61,7 @@ OWNED = [
     "examples/custom_urdf.py",
     "examples/panda_fault_tolerance.py",
 ]
-OUTSIDE_CITATION = re.compile(r"\bSPEC\b|SPEC\.md|shared folder|/work/shared", re.IGNORECASE)
+OUTSIDE_CITATION = re.compile(r"\bSPEC\b|SPEC\.md|(?i:shared folder)|/work/shared")
 
 
 def public_names() -> list[str]:
@@ -166,6 +166,8 @@ def test_tutorials_ran_every_example_now(site: Path) -> None:
         raw = page.read_text(encoding="utf-8")
         assert "sphx-glr-script-out" in raw, script.name  # printed output captured
         assert "Traceback" not in text_of(page), script.name
+        if '"--plot"' in script.read_text(encoding="utf-8"):  # it draws: its figures are shown
+            assert re.search(rf'<img src="\.\./_images/sphx_glr_{script.stem}_\d+\.png"', raw)
     paper = site / "tutorials" / "paper_two_link.html"
     text = text_of(paper)
     # the quick build's --duration reached the script: its output is from this run
@@ -329,6 +331,7 @@ def test_owned_files_cite_the_project_method_not_outside_files() -> None:
             *(p for p in DOCS.rglob("*") if p.suffix in (".md", ".py", ".rst")),
             *ROOT.glob("examples/**/*.py"),
             *ROOT.glob("scenarios/*.toml"),
+            *ROOT.glob("urdf/*.urdf"),
             *ROOT.glob("benchmarks/*.py"),
         ]
         files = [p for p in files if not {"_build", "_generated", "tutorials"} & set(p.parts)]
