@@ -438,3 +438,19 @@ def test_front_page_and_tutorial_show_their_figures_in_chromium(site: Path, tmp_
             assert region.size, (name, src, info)
             drawn = float(np.mean(np.any(np.abs(region - 255.0) > 40.0, axis=-1)))
             assert drawn > 0.03, (name, src, f"only {drawn:.1%} of the figure box is drawn")
+
+
+def test_site_leaks_no_local_path_and_downloads_are_the_examples(site: Path) -> None:
+    """Nothing on the site names this machine's folders; "Download" gives examples/*.py."""
+    leaks = [
+        str(path.relative_to(site))
+        for path in site.rglob("*")
+        if path.is_file()
+        and ".doctrees" not in path.parts
+        and path.suffix != ".png"
+        and str(ROOT) in path.read_text(encoding="utf-8", errors="replace")
+    ]
+    assert not leaks
+    for script in sorted((ROOT / "examples").glob("*.py")):
+        (download,) = site.glob(f"_downloads/*/{script.name}")
+        assert download.read_bytes() == script.read_bytes(), script.name

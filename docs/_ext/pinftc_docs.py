@@ -526,7 +526,8 @@ def copy_gallery(examples: Path, target: Path) -> list[Path]:
             f"{head}\n"
             "# sphinx_gallery_start_ignore\n"
             f"__doc__ = {doc!r}\n"
-            f"__file__ = {str(target / source.name)!r}\n"
+            # sphinx-gallery runs an example in its own folder: a path without this machine's
+            f"__file__ = __import__('os').path.abspath({source.name!r})\n"
             "# sphinx_gallery_end_ignore\n"
             f"{rest}\n"
         )
@@ -791,6 +792,15 @@ def undocumented_members() -> list[str]:
     return missing
 
 
+def _original_downloads(app: Sphinx) -> None:
+    """The "Download" links give the example as in ``examples/``, without the preamble."""
+    gallery = Path(app.srcdir) / "tutorials"
+    for source in sorted((ROOT / "examples").glob("*.py")):
+        copy = gallery / source.name
+        if copy.exists():
+            shutil.copyfile(source, copy)
+
+
 def _check_every_name_documented(app: Sphinx, env: Any) -> None:
     domain = env.get_domain("py")
     for name in public_names():
@@ -808,4 +818,5 @@ def setup(app: Sphinx) -> dict[str, Any]:
     app.connect("autodoc-process-docstring", _check_docstring, priority=600)
     app.connect("missing-reference", _ignore_external)
     app.connect("env-check-consistency", _check_every_name_documented)
+    app.connect("builder-inited", _original_downloads, priority=900)  # after sphinx-gallery
     return {"parallel_read_safe": True, "parallel_write_safe": True}
