@@ -137,7 +137,7 @@ def plot(t: np.ndarray, error: np.ndarray, compute: np.ndarray, onset: float, fo
         top.semilogy(t, np.maximum(error, 1e-12), color="#D55E00", label="AFTSMC at 1 kHz")
         top.set_ylabel("max |e1| [rad]")
         top.set_title("UR5 tracking error through a 30 % loss on shoulder_lift_joint", loc="left")
-        bottom.semilogy(t, 1e6 * compute, color="#0072B2", linewidth=0.6)  # 1st call compiles
+        bottom.semilogy(t, 1e6 * compute, color="#0072B2", linewidth=0.6)  # log: slow calls show
         bottom.set_ylabel("step() time [µs], log scale")
         bottom.set_xlabel("time t [s]")
         for ax in (top, bottom):
