@@ -37,7 +37,7 @@ from pinftc.controllers.base import Controller
 from pinftc.errors import ParameterError, PinftcWarning
 from pinftc.reference import Reference
 
-__all__ = ["DigitalController"]
+__all__ = ["PERIOD_TOLERANCE", "DigitalController"]
 
 Array = np.ndarray
 
