@@ -133,7 +133,7 @@ def test_report_content(full_run: tuple[Path, int, str]) -> None:
             assert f"(viewer/{exp}-{key}.html)" in report
     for key in METRIC_DEFINITIONS:
         assert f"`{key}`:" in report
-    assert "Item 6." in report and "Item 8." in report  # SPEC 9 interpretations that apply
+    assert "Item 6." in report and "Item 8." in report  # interpretations that apply (method §9)
     assert "## Tuned AFTSMC gains next to the paper's" in report
     for gain in ("k5", "gamma0", "t_min", "epsilon"):  # every controller's parameters
         assert f"| `{gain}` |" in report
@@ -208,7 +208,7 @@ def test_report_compares_peaks_with_the_effort_limits(full_run: tuple[Path, int,
         over = np.max(np.abs(tau), axis=0) > limits
         assert (f"`{key}`" in above) == bool(np.any(over)), key
     # AFTSMC with the paper's gains peaks at t = 0: S13 written out (tests/_truths.Direct) at
-    # q = (0.5, 0.5), q̇ = 0, the paper reference (S4), SPEC 7 gains, nominal = 0.98 × plant
+    # q = (0.5, 0.5), q̇ = 0, the paper reference (S4), paper gains (§7), nominal = 0.98 × plant
     direct = Direct(
         pinftc.load_robot("two_link").scaled(0.98), 0.02, 200.0, 0.9, 10.0, 0.1, 0.01, 0.5, 1.0, 1.0
     )
