@@ -240,15 +240,20 @@ def _build_model(urdf_path: Path) -> pin.Model:
 
 
 def _resolve_source(source: str | os.PathLike[str]) -> tuple[Path, RobotSpec | None, str]:
+    """The URDF of a robot name or path, its registry entry (None for a path) and its name.
+
+    A registry name (a ``str``) always means the registry's URDF, never a file of that name
+    in the current folder; anything else (and every ``os.PathLike``) is a path.
+    """
     if not isinstance(source, (str, os.PathLike)):
         raise ParameterError(
             "robot", source, f"a URDF/MJCF path or one of the names {', '.join(robot_names())}"
         )
     text = os.fspath(source)
-    if text in SHIPPED_ROBOTS:
+    if isinstance(source, str) and text in SHIPPED_ROBOTS:
         spec = SHIPPED_ROBOTS[text]
         return _shipped_urdf_dir() / spec.urdf, spec, text
-    if text in EXAMPLE_ROBOTS:
+    if isinstance(source, str) and text in EXAMPLE_ROBOTS:
         spec = EXAMPLE_ROBOTS[text]
         share = example_robot_data_share()
         if share is None:
@@ -258,11 +263,18 @@ def _resolve_source(source: str | os.PathLike[str]) -> tuple[Path, RobotSpec | N
             )
         return share / "example-robot-data" / "robots" / spec.urdf, spec, text
     path = Path(text).expanduser()
-    if path.suffix.lower() in (".urdf", *mjcf.MJCF_SUFFIXES) or os.sep in text or "/" in text:
-        if not path.is_file():
-            raise URDFParseError(str(path), "file does not exist")
+    looks_like_path = (
+        not isinstance(source, str)
+        or path.suffix.lower() in (".urdf", *mjcf.MJCF_SUFFIXES)
+        or os.sep in text
+        or "/" in text
+    )
+    if path.is_file():
         return path, None, path.stem
-    raise UnknownRobotError(text, robot_names())
+    if not looks_like_path and not path.exists():
+        raise UnknownRobotError(text, robot_names())
+    what = "is a folder, not a URDF/MJCF file" if path.is_dir() else "does not exist"
+    raise URDFParseError(str(path), f"not a robot name, so taken as a path, and the file {what}")
 
 
 def _rename_clashing_joints(model: pin.Model, joint_ids: Sequence[int]) -> None:

@@ -280,21 +280,31 @@ def shipped_scenarios() -> dict[str, Path]:
 
 
 def resolve_scenario_path(name_or_path: str | os.PathLike[str]) -> Path:
-    """A scenario file path, or the name of a shipped one (``"paper-two-link"``).
+    """The shipped scenario of that name (``"paper-two-link"``), else the file at that path.
+
+    A shipped name always means the shipped file, never a file of that name in the current
+    folder (a planted ``paper-two-link`` there is ignored; write ``./paper-two-link`` to
+    read it). Anything else is a path, relative to the current folder.
 
     Raises:
-        ScenarioError: neither an existing file nor a shipped name (lists the shipped ones).
+        ScenarioError: not a shipped name, and no file at that path (the message says it was
+            taken as a path and lists the shipped names).
     """
     text = os.fspath(name_or_path)
+    shipped = shipped_scenarios()
+    if isinstance(name_or_path, str) and text in shipped:
+        return shipped[text]
     path = Path(text).expanduser()
     if path.is_file():
         return path
-    shipped = shipped_scenarios()
-    if text in shipped:
-        return shipped[text]
     names = ", ".join(shipped) or "(none)"
+    what = "is a folder, not a file" if path.is_dir() else "does not exist"
     raise ScenarioError(
-        [f"scenario file {text!r} does not exist (shipped scenarios: {names})"], source=text
+        [
+            f"{text!r} is not a shipped scenario name ({names}), so it was taken as a path, "
+            f"and {str(path.resolve())!r} {what}"
+        ],
+        source=text,
     )
 
 
@@ -305,19 +315,25 @@ def load_scenario_file(
     robot: str | None = None,
     package_dirs: Sequence[str | os.PathLike[str]] | None = None,
     duration: float | None = None,
+    allow_python: bool = False,
 ) -> ScenarioFile:
     """Read, validate and build a scenario file.
 
     Args:
-        path: A ``.toml`` file, or the name of a shipped scenario (``"paper-two-link"``).
+        path: The name of a shipped scenario (``"paper-two-link"``; always the shipped
+            file), else a path to a ``.toml`` file.
         robot: Replace the file's ``[robot]`` table by this robot name or URDF path
             (relative to the current folder).
         package_dirs: Package dirs for ``robot``; without ``robot``, added to the file's
             ``robot.package_dirs`` (searched first).
         duration: Replace the file's duration [s].
+        allow_python: Let the file's ``kind = "python"`` entry points import and run code.
+            Off by default: a scenario file someone sent you must not run code (see "Trust
+            model" in docs/scenario-format.md). Only set it for files you trust.
 
     Raises:
-        ScenarioError: every problem found, each with its path in the file.
+        ScenarioError: every problem found, each with its path in the file (an entry point
+            without ``allow_python`` is one, reported before anything is imported).
     """
     file = resolve_scenario_path(path)
     try:
@@ -344,21 +360,30 @@ def load_scenario_file(
             data["robot"]["package_dirs"] = extra + own
     if duration is not None:
         data["duration"] = duration
-    return _parse(data, source=file, replaced_robot=robot)
+    return _parse(data, source=file, replaced_robot=robot, allow_python=allow_python)
 
 
 def parse_scenario(
-    data: Mapping[str, Any], *, source: str | os.PathLike[str] | None = None
+    data: Mapping[str, Any],
+    *,
+    source: str | os.PathLike[str] | None = None,
+    allow_python: bool = False,
 ) -> ScenarioFile:
     """Validate and build a scenario from a parsed TOML document (a dict).
 
     Relative paths (URDFs, package dirs, ``file.py:function`` entry points) are resolved
     against the folder of ``source`` (the current folder when None).
 
+    Args:
+        data: The document.
+        source: The file it came from, for relative paths and messages.
+        allow_python: Let ``kind = "python"`` entry points import and run code (see
+            :func:`load_scenario_file`).
+
     Raises:
         ScenarioError: every problem found, each with its path.
     """
-    return _parse(data, source=source)
+    return _parse(data, source=source, allow_python=allow_python)
 
 
 def _parse(
@@ -366,10 +391,13 @@ def _parse(
     *,
     source: str | os.PathLike[str] | None = None,
     replaced_robot: str | None = None,
+    allow_python: bool = False,
 ) -> ScenarioFile:
     src = None if source is None else Path(source)
     parser = _Parser(
-        base_dir=src.parent if src is not None else Path.cwd(), replaced_robot=replaced_robot
+        base_dir=src.parent if src is not None else Path.cwd(),
+        replaced_robot=replaced_robot,
+        allow_python=allow_python,
     )
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
@@ -401,6 +429,7 @@ class _Parser:
 
     base_dir: Path
     replaced_robot: str | None = None
+    allow_python: bool = False
     problems: list[str] = field(default_factory=list)
 
     # -- primitive checks ---------------------------------------------------------
@@ -526,6 +555,16 @@ class _Parser:
         """``"package.module:function"`` or ``"file.py:function"`` (relative to the file)."""
         if not isinstance(value, str) or value.count(":") != 1:
             self.error(path, f"must be 'module:function' or 'file.py:function', got {_fmt(value)}")
+            return None
+        if not self.allow_python:
+            # Refused before anything is imported: importing a module runs its code.
+            self.error(
+                path,
+                f"= {value!r} runs Python code, and scenario files do not run code unless "
+                "you opt in (a file someone sent you could do anything); if you trust this "
+                "file, pass --allow-python to the command, or allow_python=True to "
+                "load_scenario_file/parse_scenario",
+            )
             return None
         module_name, func_name = value.split(":")
         try:

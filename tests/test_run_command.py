@@ -122,7 +122,7 @@ def test_a_diverging_run_is_saved_and_exits_1(tmp_path: Path, capsys) -> None:
     ("argv", "message"),
     [
         (("--robot", "pandaa"), "unknown robot 'pandaa'; valid choices: "),
-        (("missing.toml",), "scenario file 'missing.toml' does not exist"),
+        (("missing.toml",), "'missing.toml' is not a shipped scenario name"),
         ((), "a scenario file, or --robot NAME"),
         (("paper-two-link", "-c", "pid"), "unknown controller 'pid'; valid choices: aftsmc"),
         (("--robot", "two_link", "--duration", "-1"), "--duration must be a finite number > 0"),
@@ -252,7 +252,8 @@ def test_a_user_function_failing_mid_run_is_one_line_and_exit_2(
         'duration = 0.5\n[robot]\nname = "two_link"\n'
         f'[disturbance]\nkind = "python"\nfunction = "fns.py:{function}"\n'
     )
-    assert run_cli(str(scenario), "--out", str(tmp_path / "o"), "--no-html", "-q") == 2
+    argv = (str(scenario), "--out", str(tmp_path / "o"), "--no-html", "-q", "--allow-python")
+    assert run_cli(*argv) == 2
     err = capsys.readouterr().err
     pattern = (
         rf"pinftc run: error: disturbance function 'fns\.py:{function}' "

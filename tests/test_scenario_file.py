@@ -36,7 +36,7 @@ def write(tmp_path: Path, text: str, name: str = "s.toml") -> Path:
 def problems_of(tmp_path: Path, text: str) -> list[str]:
     path = write(tmp_path, text)
     with pytest.raises(ScenarioError) as info:
-        load_scenario_file(path)
+        load_scenario_file(path, allow_python=True)  # Python refusals: tests/test_trust.py
     assert info.value.source == str(path)
     return info.value.problems
 
@@ -190,7 +190,8 @@ def test_every_section(tmp_path: Path) -> None:
             gains = {{ leakage = 0.5 }}
             [controllers.ctc]
             """,
-        )
+        ),
+        allow_python=True,
     )
     s = sf.scenario
     assert s.robot.urdf_path == MY_ARM.resolve() and s.robot.nq == 4 and s.robot.nv == 3
@@ -233,7 +234,9 @@ def test_python_reference_entry_point(tmp_path: Path) -> None:
         kind = "python"
         function = "refs.py:FUNC"
         """
-    s = load_scenario_file(write(tmp_path, text.replace("FUNC", "wave"))).scenario
+    s = load_scenario_file(
+        write(tmp_path, text.replace("FUNC", "wave")), allow_python=True
+    ).scenario
     assert isinstance(s.reference, pinftc.CallableReference)
     assert s.reference(1.0)[0] == pytest.approx([0.1 * np.sin(1.0), 0.5, 0.8])
     problems = problems_of(tmp_path, text.replace("FUNC", "wrong"))
@@ -456,7 +459,7 @@ def test_reference_leaving_the_limits_warns_and_says_when(tmp_path: Path) -> Non
 def test_invalid_toml_and_missing_file(tmp_path: Path) -> None:
     with pytest.raises(ScenarioError, match="not valid TOML"):
         load_scenario_file(write(tmp_path, "[robot\nname = 1\n"))
-    with pytest.raises(ScenarioError, match=r"does not exist \(shipped scenarios: panda-fault"):
+    with pytest.raises(ScenarioError, match=r"not a shipped scenario name \(panda-fault.*taken as a path.*does not exist"):
         load_scenario_file(tmp_path / "none.toml")
 
 
@@ -661,7 +664,7 @@ def test_user_functions_that_fail_name_themselves_and_the_time(tmp_path: Path) -
     text = (
         '[robot]\nname = "two_link"\n[disturbance]\nkind = "python"\nfunction = "fns.py:push_nan"\n'
     )
-    s = load_scenario_file(write(tmp_path, text)).scenario
+    s = load_scenario_file(write(tmp_path, text), allow_python=True).scenario
     assert s.disturbance(0.1, s.q0, s.v0) == pytest.approx([0.0, 0.0])
     with pytest.raises(UserFunctionError) as info:
         s.disturbance(0.25, s.q0, s.v0)

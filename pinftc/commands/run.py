@@ -100,6 +100,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default=True,
         help="write viewer/<controller>.html 3-D playback (default: on)",
     )
+    parser.add_argument(
+        "--allow-python",
+        action="store_true",
+        help="let the scenario file's kind = \"python\" functions import and run code "
+        "(off by default: only for files you trust)",
+    )
     parser.add_argument("--quiet", "-q", action="store_true", help="no progress on stderr")
 
 
@@ -202,6 +208,7 @@ def _load(args: argparse.Namespace) -> Any:
             robot=args.robot,
             package_dirs=args.package_dir or None,
             duration=args.duration,
+            allow_python=args.allow_python,
         )
     if args.robot is None:
         raise ParameterError(
