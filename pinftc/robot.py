@@ -14,6 +14,8 @@ import dataclasses
 import importlib.metadata
 import os
 import tempfile
+import warnings
+import xml.etree.ElementTree as ET
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
@@ -32,6 +34,7 @@ from pinftc.errors import (
     ModelError,
     ModelStructureError,
     ParameterError,
+    PinftcWarning,
     UnknownJointError,
     UnknownRobotError,
     URDFParseError,
@@ -208,24 +211,76 @@ def _call_urdfdom(build: Callable[[], _T]) -> tuple[_T | None, str]:
     return None, _parse_reason(err[0] if err else "") or str(failure)
 
 
-def resolve_mesh(uri: str, package_dirs: Sequence[str], urdf_dir: Path) -> Path | None:
-    """The file a URDF mesh filename refers to, or None if it does not exist.
+def _locate_mesh(
+    uri: str, package_dirs: Sequence[str], urdf_dir: Path
+) -> tuple[Path, Path | None] | None:
+    """Where a URDF mesh filename points, and the package folder it must stay inside.
 
     ``package://pkg/rel`` is looked up as ``<dir>/pkg/rel`` in each package dir (the same
-    rule Pinocchio applies), ``file://`` and absolute paths as they are, anything else
-    relative to the URDF's folder.
+    rule Pinocchio applies) and must stay inside ``<dir>/pkg``; ``file://`` and absolute
+    paths are taken as they are, anything else relative to the URDF's folder (second item
+    None). None when no such file exists.
     """
     if uri.startswith("package://"):
         rel = uri[len("package://") :]
+        package = rel.split("/", 1)[0]
         for d in package_dirs:
             candidate = Path(d) / rel
             if candidate.is_file():
-                return candidate
+                return candidate, Path(d) / package
         return None
-    path = Path(uri[len("file://") :] if uri.startswith("file://") else uri)
+    path = Path(uri[len("file://") :] if uri.startswith("file://") else uri).expanduser()
     if not path.is_absolute():
         path = urdf_dir / path
-    return path if path.is_file() else None
+    return (path, None) if path.is_file() else None
+
+
+def _is_within(path: Path, root: Path) -> bool:
+    """True when ``path`` (symlinks resolved) lies inside ``root`` (resolved)."""
+    try:
+        return path.resolve().is_relative_to(root.resolve())
+    except (OSError, RuntimeError):  # a symlink loop: not inside anything
+        return False
+
+
+def _mesh_allowed(found: Path, package: Path | None, roots: Sequence[Path]) -> bool:
+    """A package mesh must stay in its package; any other in one of ``roots``."""
+    if package is not None:
+        return _is_within(found, package)
+    return any(_is_within(found, root) for root in roots)
+
+
+def resolve_mesh(uri: str, package_dirs: Sequence[str], urdf_dir: Path) -> Path | None:
+    """The file a URDF mesh filename refers to, or None if it does not exist or is off limits.
+
+    ``package://pkg/rel`` is looked up as ``<dir>/pkg/rel`` in each package dir (the same
+    rule Pinocchio applies), ``file://`` and absolute paths as they are, anything else
+    relative to the URDF's folder. Only files inside the package folder (for
+    ``package://``), the URDF's folder or one of ``package_dirs`` count (after resolving
+    symlinks and ``..``): a URDF cannot point at an arbitrary local file
+    (docs/scenario-format.md, "Trust model").
+    """
+    located = _locate_mesh(uri, package_dirs, urdf_dir)
+    if located is None:
+        return None
+    roots = [urdf_dir, *(Path(d) for d in package_dirs)]
+    return located[0] if _mesh_allowed(*located, roots) else None
+
+
+def _geometry_elements(root: ET.Element, kind: str) -> list[tuple[ET.Element, ET.Element, str]]:
+    """(parent link, the visual/collision element, link name) for every element of ``kind``."""
+    out = []
+    for link in root.iter("link"):
+        for element in link.findall(kind):
+            out.append((link, element, str(link.get("name", "?"))))
+    return out
+
+
+def _parse_urdf_xml(urdf_path: Path) -> ET.Element:
+    try:
+        return ET.parse(urdf_path).getroot()
+    except (ET.ParseError, OSError) as exc:
+        raise URDFParseError(str(urdf_path), str(exc)) from None
 
 
 def _build_model(urdf_path: Path) -> pin.Model:
@@ -585,11 +640,36 @@ class RobotModel:
                     refs.append((str(link.name), str(mesh.filename)))
         return refs
 
+    def geometry_count(self, kind: str = "visual") -> int:
+        """The number of ``<visual>`` or ``<collision>`` elements in the URDF (MJCF: ``<geom>``).
+
+        Counted from the XML, without loading any geometry (milliseconds even for thousands
+        of elements), so callers can decide before :meth:`load_geometry`, whose cost grows
+        faster than linearly with the count.
+        """
+        if kind not in ("visual", "collision"):
+            raise ParameterError("geometry kind", kind, "'visual' or 'collision'")
+        root = _parse_urdf_xml(self.urdf_path)
+        if self.source_format == "mjcf":  # every <geom>, an upper bound for either kind
+            return sum(1 for _ in root.iter("geom"))
+        return len(_geometry_elements(root, kind))
+
     def load_geometry(self, kind: str = "visual") -> pin.GeometryModel:
         """Load the visual or collision geometry (meshes resolved through package dirs).
 
+        Mesh files are looked up with :func:`resolve_mesh`'s rule (relative paths against
+        the URDF's folder). A mesh that resolves (symlinks and ``..`` followed) outside its
+        package folder, the URDF's folder and the user's package dirs is skipped with a
+        :class:`~pinftc.errors.PinftcWarning`: it is never read, so it cannot end up in a
+        shared playback page (docs/scenario-format.md, "Trust model"). Pass its folder in
+        ``package_dirs`` to allow it.
+
         Args:
             kind: ``"visual"`` or ``"collision"``.
+
+        Raises:
+            MeshNotFoundError: a mesh file does not exist.
+            ModelError: Pinocchio cannot build the geometry.
         """
         geom_type = {"visual": pin.GeometryType.VISUAL, "collision": pin.GeometryType.COLLISION}
         if kind not in geom_type:
@@ -597,16 +677,43 @@ class RobotModel:
         if self.source_format == "mjcf":
             full = _build_model(self.urdf_path)
             return self._reduced_geometry(full, mjcf.build_geometry(full, self.urdf_path, kind))
+        root = _parse_urdf_xml(self.urdf_path)
+        urdf_dir = self.urdf_path.parent
+        # The URDF's grandparent is a package dir only to find <pkg>/..., not a root for paths.
+        implicit = self.urdf_path.resolve().parent.parent
+        roots = [urdf_dir, *(Path(d) for d in self.package_dirs if Path(d).resolve() != implicit)]
+        for link, element, link_name in _geometry_elements(root, kind):
+            mesh = element.find("geometry/mesh")
+            if mesh is None:
+                continue
+            uri = str(mesh.get("filename", ""))
+            located = _locate_mesh(uri, self.package_dirs, urdf_dir)
+            if located is None:
+                raise MeshNotFoundError(link_name, uri, self.package_dirs)
+            if not _mesh_allowed(*located, roots):
+                where = (
+                    f"outside its package folder {located[1]}"
+                    if located[1] is not None
+                    else "outside the URDF's folder and the package dirs"
+                )
+                warnings.warn(
+                    f"link {link_name!r}: mesh {uri!r} resolves to {located[0].resolve()}, "
+                    f"{where}; skipped (not read, not embedded in playback pages); pass its "
+                    "folder as a package dir (--package-dir) to use it",
+                    PinftcWarning,
+                    stacklevel=2,
+                )
+                link.remove(element)
+                continue
+            mesh.set("filename", str(located[0].resolve()))
+        xml = ET.tostring(root, encoding="unicode")
         full = _build_model(self.urdf_path)
         geom, reason = _call_urdfdom(
-            lambda: pin.buildGeomFromUrdf(
-                full, str(self.urdf_path), geom_type[kind], package_dirs=list(self.package_dirs)
+            lambda: pin.buildGeomFromUrdfString(
+                full, xml, geom_type[kind], package_dirs=list(self.package_dirs)
             )
         )
         if geom is None:
-            for link, uri in self.mesh_references(kind):
-                if resolve_mesh(uri, self.package_dirs, self.urdf_path.parent) is None:
-                    raise MeshNotFoundError(link, uri, self.package_dirs)
             raise ModelError(f"cannot load {kind} geometry of {self.name}: {reason}")
         return self._reduced_geometry(full, geom)
 

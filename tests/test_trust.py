@@ -235,7 +235,7 @@ def test_meshes_outside_the_allowed_roots_are_not_embedded(tmp_path: Path, how: 
         "file-uri": f"file://{secret}",
         "dotdot": "../../../elsewhere/secret.obj",
         "symlink": "link.obj",
-        "package-dotdot": "package://arm/../../elsewhere/secret.obj",
+        "package-dotdot": "package://urdf/../../../elsewhere/secret.obj",
     }[how]
     if how == "symlink":
         os.symlink(secret, arm / "link.obj")
