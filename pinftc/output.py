@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import contextlib
 import datetime as _dt
+import errno
 import importlib.metadata
 import os
 import platform
@@ -17,6 +18,11 @@ from collections.abc import Iterator
 from pathlib import Path
 
 from pinftc.errors import OutputError
+
+try:
+    import fcntl
+except ImportError:  # pragma: no cover - not POSIX: the final rename still decides
+    fcntl = None  # type: ignore[assignment]
 
 __all__ = ["default_output_dir", "package_versions", "staged_output"]
 
@@ -33,6 +39,18 @@ def default_output_dir(prefix: str) -> Path:
 
 
 def _check_target(target: Path, force: bool) -> None:
+    if target.parent == target:
+        raise OutputError(f"output folder {target} is the file system root; give a new folder")
+    try:
+        cwd: Path | None = Path.cwd().resolve()
+    except OSError:  # the current folder was deleted: nothing to protect
+        cwd = None
+    if cwd is not None and (cwd == target or cwd.is_relative_to(target)):
+        raise OutputError(
+            f"output folder {target} is the current folder or contains it; writing the "
+            "results there would replace the folder you are working in: give a new folder "
+            "(e.g. --out results)"
+        )
     if target.exists():
         if not target.is_dir():
             raise OutputError(f"output path {target} exists and is not a folder")
@@ -52,41 +70,135 @@ def _check_target(target: Path, force: bool) -> None:
 
 
 @contextlib.contextmanager
+def _claim(target: Path) -> Iterator[None]:
+    """Hold ``.<name>.lock`` beside ``target`` so a second writer fails at once.
+
+    An advisory ``flock``, released by the kernel if the process dies (no stale locks). The
+    final rename in :func:`staged_output` is what guarantees first-wins; the lock only makes
+    the second writer fail before it computes anything.
+    """
+    lock = target.parent / f".{target.name}.lock"
+    try:
+        fd = os.open(lock, os.O_RDWR | os.O_CREAT, 0o644)
+    except OSError as exc:
+        raise OutputError(f"cannot create output folder {target}: {exc.strerror or exc}") from None
+    try:
+        if fcntl is not None:
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except OSError:
+                raise OutputError(
+                    f"output folder {target} is being written by another pinftc process; "
+                    "wait for it or choose another --out"
+                ) from None
+        try:
+            yield
+        finally:
+            with contextlib.suppress(OSError):
+                os.unlink(lock)
+    finally:
+        os.close(fd)
+
+
+@contextlib.contextmanager
 def staged_output(target: str | os.PathLike[str], *, force: bool = False) -> Iterator[Path]:
     """Yield a temporary folder; on success it replaces ``target`` atomically.
+
+    Guarantees: nothing is visible in ``target`` until the block succeeds; a second writer
+    of the same ``target`` fails (at once if the first holds the lock, else when it
+    finishes: a non-empty ``target`` is only ever replaced with ``force``); a failed
+    ``force`` swap puts the old folder back; the root, the current folder and its
+    ancestors are refused up front.
 
     Args:
         target: The final folder. Must not exist, or be empty, or ``force`` must be set.
         force: Replace an existing non-empty folder.
 
     Raises:
-        OutputError: ``target`` exists and is not empty (without ``force``), or its parent
-            is not writable. On any exception inside the block nothing is left behind.
+        OutputError: ``target`` exists and is not empty (without ``force``), is being
+            written by another process, is ``/`` or contains the current folder, its parent
+            is not writable, or a file cannot be written inside the block (an ``OSError``
+            such as a full disk becomes an ``OutputError``). On any exception inside the
+            block nothing is left behind.
     """
     target = Path(target).resolve()
     _check_target(target, force)
     try:
         target.parent.mkdir(parents=True, exist_ok=True)
-        staging = Path(tempfile.mkdtemp(prefix=f".{target.name}.partial-", dir=target.parent))
-        staging.chmod(0o777 & ~_umask())  # mkdtemp makes it private; give it a normal folder's mode
     except OSError as exc:
         raise OutputError(f"cannot create output folder {target}: {exc.strerror or exc}") from None
+    with _claim(target):
+        try:
+            staging = Path(tempfile.mkdtemp(prefix=f".{target.name}.partial-", dir=target.parent))
+            staging.chmod(0o777 & ~_umask())  # mkdtemp makes it private: a normal folder's mode
+        except OSError as exc:
+            raise OutputError(
+                f"cannot create output folder {target}: {exc.strerror or exc}"
+            ) from None
+        try:
+            yield staging
+        except BaseException as exc:
+            shutil.rmtree(staging, ignore_errors=True)
+            if isinstance(exc, OSError) and not isinstance(exc, (OutputError, BrokenPipeError)):
+                what = f" {exc.filename}" if exc.filename else ""
+                raise OutputError(
+                    f"cannot write the results{what}: {exc.strerror or exc}; nothing was "
+                    f"written to {target}"
+                ) from exc
+            raise
+        try:
+            _install(staging, target, force)
+        finally:
+            shutil.rmtree(staging, ignore_errors=True)  # gone already unless it failed
+
+
+def _install(staging: Path, target: Path, force: bool) -> None:
+    """Rename ``staging`` to ``target``; with ``force`` swap out a non-empty ``target``."""
+    if not (force and target.is_dir() and any(target.iterdir())):
+        try:
+            # rename(2) replaces an empty folder and fails on a non-empty one (atomically).
+            os.rename(staging, target)
+            return
+        except OSError as exc:
+            if not (force and exc.errno in (errno.ENOTEMPTY, errno.EEXIST)):
+                raise _install_error(exc, target) from None
+    _swap(staging, target)
+
+
+def _install_error(exc: OSError, target: Path) -> OutputError:
+    if exc.errno in (errno.ENOTEMPTY, errno.EEXIST):
+        return OutputError(
+            f"output folder {target} was filled by another writer while this run was "
+            "working; it was left as it is and these results were discarded (choose another "
+            "--out, or pass --force to replace it)"
+        )
+    return OutputError(f"cannot move results into {target}: {exc.strerror or exc}")
+
+
+def _swap(staging: Path, target: Path) -> None:
+    """Move the old folder aside, the new one in, and the old one back on failure."""
+    aside = Path(tempfile.mkdtemp(prefix=f".{target.name}.old-", dir=target.parent)) / "old"
     try:
-        yield staging
-    except BaseException:
-        shutil.rmtree(staging, ignore_errors=True)
-        raise
-    try:
-        if target.exists():
-            trash = Path(tempfile.mkdtemp(prefix=f".{target.name}.old-", dir=target.parent))
-            os.replace(target, trash / "old")
-            os.replace(staging, target)
-            shutil.rmtree(trash, ignore_errors=True)
-        else:
-            os.replace(staging, target)
+        os.rename(target, aside)
     except OSError as exc:
-        shutil.rmtree(staging, ignore_errors=True)
-        raise OutputError(f"cannot move results into {target}: {exc.strerror or exc}") from None
+        shutil.rmtree(aside.parent, ignore_errors=True)
+        raise OutputError(f"cannot replace {target}: {exc.strerror or exc}") from None
+    try:
+        os.rename(staging, target)
+    except OSError as exc:
+        try:
+            os.rename(aside, target)
+        except OSError:
+            raise OutputError(
+                f"cannot move results into {target} ({exc.strerror or exc}), nor put its "
+                f"previous contents back: they are in {aside}"
+            ) from None
+        shutil.rmtree(aside.parent, ignore_errors=True)
+        raise OutputError(
+            f"cannot move results into {target}: {exc.strerror or exc}; its previous "
+            "contents are unchanged"
+        ) from None
+    shutil.rmtree(aside.parent, ignore_errors=True)
 
 
 def _umask() -> int:

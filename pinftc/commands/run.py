@@ -26,7 +26,13 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any, TextIO
 
-from pinftc.errors import DivergenceError, ParameterError, PinftcError, PinftcWarning
+from pinftc.errors import (
+    DivergenceError,
+    OutputError,
+    ParameterError,
+    PinftcError,
+    PinftcWarning,
+)
 
 HELP = "run a scenario file (or a robot's default scenario) under one or more controllers"
 DESCRIPTION = (
@@ -181,6 +187,8 @@ def _record_html(result: Any, path: Path, robot: Any) -> str:
     try:
         # "auto": collision meshes when the visual ones would make a huge page (panda).
         record_html(result, path, robot=robot, geometry="auto")
+    except OutputError:
+        raise  # a promised file cannot be written (disk full): the run folder fails
     except PinftcError as exc:  # e.g. meshes not found: the run itself is still good
         return f"no 3-D playback for {result.controller.get('name', 'run')}: {exc}"
     return ""
