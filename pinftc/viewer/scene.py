@@ -49,6 +49,7 @@ __all__ = [
     "GHOST_COLOR",
     "GHOST_MESH_LIMIT",
     "MARKER_COLOR",
+    "MAX_GEOMETRY_ELEMENTS",
     "ROBOT_COLOR",
     "ROOT",
     "FrameSchedule",
@@ -67,6 +68,12 @@ GEOMETRY_CHOICES = ("auto", "collision", "visual")
 AUTO_VISUAL_LIMIT = 4_000_000
 """``geometry="auto"`` shows visual meshes up to this many bytes of mesh files [bytes],
 collision meshes above (panda's visual .dae files are 10.6 MB, its collision .stl 0.12 MB)."""
+
+MAX_GEOMETRY_ELEMENTS = 500
+"""A geometry set (visual or collision) with more ``<visual>``/``<collision>`` elements than
+this is not loaded for a page (counted from the URDF text first): Pinocchio's geometry
+loading grows faster than linearly (0.03 s for 500 boxes, 0.3 s for 1000, 3 s for 2000,
+minutes for 8000, uninterruptible meanwhile), and real arms have tens."""
 
 GHOST_MESH_LIMIT = 1_500_000
 """The ghost uses the lightest mesh set up to this many bytes [bytes], else a stick figure
@@ -355,8 +362,8 @@ class RunScene:
         shown = self._check_arrays()
         self.schedule = frame_schedule(np.asarray(result.t)[:shown], fps)
         self.onsets = fault_onsets(result, self.robot)
-        visual = self.robot.load_geometry("visual")
-        collision = self.robot.load_geometry("collision")
+        visual = self._load_geometry("visual", geometry)
+        collision = self._load_geometry("collision", geometry)
         self._model = self.robot.model
         self._data = self._model.createData()
         self.geometry_kind = self._choose(geometry, visual, collision)
@@ -420,6 +427,24 @@ class RunScene:
                 stacklevel=4,
             )
         return shown
+
+    def _load_geometry(self, kind: str, requested: str) -> pin.GeometryModel:
+        """The robot's ``kind`` geometry, or none when it has too many elements for a page.
+
+        Raises:
+            ModelError: ``kind`` was asked for explicitly and has too many elements.
+        """
+        count = self.robot.geometry_count(kind)
+        if count <= MAX_GEOMETRY_ELEMENTS:
+            return self.robot.load_geometry(kind)
+        too_many = (
+            f"robot {self.robot.name!r} has {count} {kind} geometry elements, more than a "
+            f"playback page shows ({MAX_GEOMETRY_ELEMENTS})"
+        )
+        if requested == kind:
+            raise ModelError(f"{too_many}; use geometry='auto'")
+        warnings.warn(f"{too_many}: not loaded for the page", PinftcWarning, stacklevel=3)
+        return pin.GeometryModel()
 
     def _choose(
         self, geometry: str, visual: pin.GeometryModel, collision: pin.GeometryModel
