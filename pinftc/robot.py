@@ -153,7 +153,8 @@ def package_dirs_for(urdf_path: Path, extra: Sequence[str | os.PathLike[str]] = 
     folder and its ``robots`` folder, then the URDF's own grandparent folder (the usual
     ``<pkg>/urdf/robot.urdf`` layout).
     """
-    dirs: list[str] = [str(Path(d)) for d in extra]
+    # Absolute, so that a stored scenario replays from any folder.
+    dirs: list[str] = [os.path.abspath(os.path.expanduser(os.fspath(d))) for d in extra]
     dirs += [d for d in os.environ.get("ROS_PACKAGE_PATH", "").split(os.pathsep) if d]
     share = example_robot_data_share()
     if share is not None:
@@ -469,6 +470,16 @@ class RobotModel:
     locked_joints: tuple[str, ...] = ()
     inertia_scale: float = 1.0
     _reference_q: np.ndarray | None = field(default=None, repr=False)
+
+    @property
+    def user_package_dirs(self) -> tuple[str, ...]:
+        """The package dirs given by the user (not those :func:`package_dirs_for` adds).
+
+        Stored with every result (``scenario["robot"]["package_dirs"]``) so that playback
+        finds the same meshes without being told again.
+        """
+        automatic = set(package_dirs_for(self.urdf_path))
+        return tuple(d for d in self.package_dirs if d not in automatic)
 
     @property
     def nq(self) -> int:

@@ -232,6 +232,7 @@ class Scenario:
                 "nv": self.robot.nv,
                 "gravity": self.robot.gravity,
                 "locked_joints": list(self.robot.locked_joints),
+                "package_dirs": list(self.robot.user_package_dirs),
             },
             "nominal": {
                 "name": self.nominal.name,

@@ -267,3 +267,42 @@ def test_cli_warns_about_a_skipped_mesh(tmp_path: Path, capsys) -> None:
     assert re.search(r"warning.*secret\.obj.*outside", err), err
     page = (out / "viewer" / "aftsmc.html").read_text()
     assert not _secret_in(page)
+
+
+# --------------------------------------------------------------------------- 13: playback
+MY_ARM = REPO / "examples" / "my_arm_description" / "urdf" / "my_arm.urdf"
+
+
+def test_the_readme_own_urdf_run_replays_without_extra_arguments(
+    tmp_path: Path, monkeypatch, capsys
+) -> None:
+    from pinftc.viewer import record_html
+
+    monkeypatch.chdir(REPO)
+    monkeypatch.delenv("ROS_PACKAGE_PATH", raising=False)
+    out = tmp_path / "mine"
+    argv = ["run", "--robot", "examples/my_arm_description/urdf/my_arm.urdf",
+            "--package-dir", "examples", "--duration", "0.1", "--out", str(out), "--no-html", "-q"]  # fmt: skip
+    assert main(argv) == 0, capsys.readouterr().err
+    saved = pinftc.Result.load(out / "runs" / "aftsmc")
+    assert saved.scenario["robot"]["package_dirs"] == [str((REPO / "examples").resolve())]
+    monkeypatch.chdir(tmp_path)  # replay from elsewhere
+    page = record_html(saved, tmp_path / "page.html")
+    assert "_meshfile_geometry" in page.read_text()  # the STL boxes, not a skeleton
+    capsys.readouterr()
+    assert main(["view", str(out), "--wait-timeout", "0.1"]) == 0, capsys.readouterr().err
+
+
+def test_view_package_dir_is_searched_first(tmp_path: Path, monkeypatch, capsys) -> None:
+    monkeypatch.delenv("ROS_PACKAGE_PATH", raising=False)
+    sf_robot = pinftc.load_robot(MY_ARM)  # no package dir: its meshes are not found...
+    with pytest.raises(pinftc.MeshNotFoundError):
+        sf_robot.load_geometry("visual")
+    from pinftc.defaults import default_scenario
+
+    result = pinftc.simulate(default_scenario(sf_robot, duration=0.05), "aftsmc")
+    result.save(tmp_path / "runs" / "aftsmc")
+    assert main(["view", str(tmp_path), "--wait-timeout", "0.1"]) == 2
+    assert "not found" in capsys.readouterr().err
+    argv = ["view", str(tmp_path), "--wait-timeout", "0.1", "--package-dir", str(REPO / "examples")]
+    assert main(argv) == 0, capsys.readouterr().err  # ...until view is told where they are

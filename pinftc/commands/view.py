@@ -37,6 +37,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("run_dir", metavar="RUN_DIR", help="run folder or one .npz result")
     parser.add_argument("--loop", action="store_true", help="repeat until interrupted")
     parser.add_argument(
+        "--package-dir",
+        action="append",
+        default=[],
+        metavar="DIR",
+        help="folder for package:// meshes, searched before those stored with the run "
+        "(repeatable)",
+    )
+    parser.add_argument(
         "--port", type=int, default=7000, help="first HTTP port to try (default 7000)"
     )
     parser.add_argument(
@@ -72,8 +80,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def main(args: argparse.Namespace) -> int:
     """Serve and replay; SIGTERM/SIGINT stop the replay and the server cleanly."""
+    from pathlib import Path
+
+    from pinftc.errors import ParameterError
     from pinftc.viewer.live import serve
 
+    for folder in args.package_dir:
+        if not Path(folder).expanduser().is_dir():
+            raise ParameterError("--package-dir", folder, "an existing folder")
     stop = threading.Event()
 
     def on_signal(signum: int, frame: FrameType | None) -> None:
@@ -92,6 +106,7 @@ def main(args: argparse.Namespace) -> int:
             select=args.run,
             stop=stop,
             out=lambda line: print(line, flush=True),
+            package_dirs=args.package_dir,
         )
     finally:
         for s, handler in previous.items():

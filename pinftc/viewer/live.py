@@ -20,14 +20,14 @@ import sys
 import tempfile
 import threading
 import time
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
 from types import TracebackType
 from typing import IO, Any
 
 from pinftc.errors import OutputError, ParameterError, PinftcError
 from pinftc.result import Result
-from pinftc.viewer.scene import ROOT, RunScene
+from pinftc.viewer.scene import ROOT, RunScene, robot_for
 
 __all__ = [
     "DEFAULT_PORT",
@@ -405,6 +405,7 @@ def serve(
     select: Iterable[str] = (),
     stop: threading.Event | None = None,
     out: Callable[[str], None] = print,
+    package_dirs: Sequence[str | os.PathLike[str]] = (),
 ) -> int:
     """Replay every run under ``run_dir`` in a loopback meshcat server (``pinftc view``).
 
@@ -420,6 +421,8 @@ def serve(
             contains one of these.
         stop: Set it to end the replay (tests, GUIs).
         out: Where progress lines go.
+        package_dirs: Package dirs for the runs' meshes, searched before those stored with
+            each run.
 
     Returns:
         The number of runs replayed.
@@ -440,7 +443,8 @@ def serve(
             result = Result.load(path)
         except (OSError, ValueError, KeyError) as exc:
             raise OutputError(f"cannot read run {path}: {exc}") from None
-        scenes.append((path, RunScene(result, geometry=geometry, fps=fps)))
+        robot = robot_for(result, package_dirs)
+        scenes.append((path, RunScene(result, robot, geometry=geometry, fps=fps)))
     with LiveViewer(port=port) as viewer:
         out(f"meshcat viewer (loopback only): {viewer.url}")
         if wait:

@@ -175,11 +175,16 @@ def fault_onsets(result: Result, robot: RobotModel) -> np.ndarray:
     return onsets
 
 
-def robot_for(result: Result) -> RobotModel:
+def robot_for(result: Result, package_dirs: Sequence[str | os.PathLike[str]] = ()) -> RobotModel:
     """Rebuild the robot of a result from ``result.scenario["robot"]``.
 
     Loads the stored URDF path when that file exists (with the stored locked joints, so a
-    registry arm loaded from its path is the same arm), else the stored name.
+    registry arm loaded from its path is the same arm), else the stored name, with the
+    stored package dirs (the ones the run was given).
+
+    Args:
+        result: The run.
+        package_dirs: More package dirs, searched before the stored ones.
 
     Raises:
         ModelError: the scenario names no robot, or it cannot be loaded.
@@ -193,11 +198,16 @@ def robot_for(result: Result) -> RobotModel:
     urdf = spec.get("urdf")
     source = str(urdf) if urdf and Path(urdf).is_file() else str(spec.get("name") or urdf)
     locked = spec.get("locked_joints")
-    package_dirs = spec.get("package_dirs") or ()
+    stored = spec.get("package_dirs") or []
+    if not (isinstance(stored, list) and all(isinstance(d, str) for d in stored)):
+        raise ModelError(
+            f"the result's scenario['robot']['package_dirs'] must be a list of folders, "
+            f"got {stored!r}"
+        )
     try:
         return load_robot(
             source,
-            package_dirs=package_dirs,
+            package_dirs=[*package_dirs, *stored],
             locked_joints=None if locked is None else tuple(locked),
             validate=False,
         )
