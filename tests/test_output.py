@@ -75,9 +75,11 @@ def test_a_second_writer_fails_at_once_and_the_first_result_survives(tmp_path: P
     target = tmp_path / "run"
     with staged_output(target) as first:
         (first / "a.txt").write_text("first")
-        with pytest.raises(OutputError, match="being written by another pinftc process"):
-            with staged_output(target):
-                pass
+        with (
+            pytest.raises(OutputError, match="being written by another pinftc process"),
+            staged_output(target),
+        ):
+            pass
     assert (target / "a.txt").read_text() == "first"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["run"]  # no lock or staging left
 
@@ -85,11 +87,13 @@ def test_a_second_writer_fails_at_once_and_the_first_result_survives(tmp_path: P
 def test_a_target_filled_meanwhile_is_not_replaced_without_force(tmp_path: Path) -> None:
     """A writer that did not take the lock (another tool) fills the target first."""
     target = tmp_path / "run"
-    with pytest.raises(OutputError, match="filled by another writer"):
-        with staged_output(target) as stage:
-            (stage / "mine.txt").write_text("second")
-            target.mkdir()
-            (target / "theirs.txt").write_text("first")
+    with (
+        pytest.raises(OutputError, match="filled by another writer"),
+        staged_output(target) as stage,
+    ):
+        (stage / "mine.txt").write_text("second")
+        target.mkdir()
+        (target / "theirs.txt").write_text("first")
     assert sorted(p.name for p in target.iterdir()) == ["theirs.txt"]
     assert (target / "theirs.txt").read_text() == "first"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["run"]
@@ -134,9 +138,11 @@ def test_a_failed_force_swap_puts_the_old_folder_back(tmp_path: Path, monkeypatc
 
     monkeypatch.setattr(os, "rename", failing)
     monkeypatch.setattr(os, "replace", failing_replace)
-    with pytest.raises(OutputError, match="previous contents are unchanged"):
-        with staged_output(target, force=True) as stage:
-            (stage / "new.txt").write_text("new")
+    with (
+        pytest.raises(OutputError, match="previous contents are unchanged"),
+        staged_output(target, force=True) as stage,
+    ):
+        (stage / "new.txt").write_text("new")
     assert sorted(p.name for p in target.iterdir()) == ["old.txt"]
     assert (target / "old.txt").read_text() == "old"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["run"]
@@ -151,9 +157,11 @@ def test_the_current_folder_and_the_root_are_refused_up_front(
     (cwd / "mine.txt").write_text("keep")
     monkeypatch.chdir(cwd)
     for target in (".", "..", "/"):
-        with pytest.raises(OutputError, match="current folder|file system root"):
-            with staged_output(target, force=force):
-                raise AssertionError("the block must not run")
+        with (
+            pytest.raises(OutputError, match="current folder|file system root"),
+            staged_output(target, force=force),
+        ):
+            raise AssertionError("the block must not run")
     assert sorted(p.name for p in cwd.iterdir()) == ["mine.txt"]
     assert sorted(p.name for p in tmp_path.iterdir()) == ["work"]
     assert not any(p.name.startswith("..old-") for p in Path("/").iterdir())
@@ -162,10 +170,12 @@ def test_the_current_folder_and_the_root_are_refused_up_front(
 # ------------------------------------------------------------------ issue 8, item 8
 def test_a_write_error_inside_the_block_is_an_output_error(tmp_path: Path) -> None:
     target = tmp_path / "run"
-    with pytest.raises(OutputError, match="No space left on device"):
-        with staged_output(target) as stage:
-            (stage / "a.txt").write_text("x")
-            raise OSError(28, "No space left on device", str(stage / "b.bin"))
+    with (
+        pytest.raises(OutputError, match="No space left on device"),
+        staged_output(target) as stage,
+    ):
+        (stage / "a.txt").write_text("x")
+        raise OSError(28, "No space left on device", str(stage / "b.bin"))
     assert list(tmp_path.iterdir()) == []
 
 

@@ -459,7 +459,10 @@ def test_reference_leaving_the_limits_warns_and_says_when(tmp_path: Path) -> Non
 def test_invalid_toml_and_missing_file(tmp_path: Path) -> None:
     with pytest.raises(ScenarioError, match="not valid TOML"):
         load_scenario_file(write(tmp_path, "[robot\nname = 1\n"))
-    with pytest.raises(ScenarioError, match=r"not a shipped scenario name \(panda-fault.*taken as a path.*does not exist"):
+    with pytest.raises(
+        ScenarioError,
+        match=r"not a shipped scenario name \(panda-fault.*taken as a path.*does not exist",
+    ):
         load_scenario_file(tmp_path / "none.toml")
 
 

@@ -68,10 +68,13 @@ def planted(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
 # --------------------------------------------------------------------------- 1: names
 def test_shipped_names_ignore_planted_files(planted: Path) -> None:
     shipped = REPO / "scenarios"
-    assert resolve_scenario_path("paper-two-link").resolve() == (
-        shipped / "paper-two-link.toml"
-    ).resolve()
-    assert resolve_scenario_path("panda-fault").resolve() == (shipped / "panda-fault.toml").resolve()
+    assert (
+        resolve_scenario_path("paper-two-link").resolve()
+        == (shipped / "paper-two-link.toml").resolve()
+    )
+    assert (
+        resolve_scenario_path("panda-fault").resolve() == (shipped / "panda-fault.toml").resolve()
+    )
     scenario = pinftc.paper_scenario(duration=0.1)
     assert scenario.name == "paper-two-link" and scenario.faults
     assert pinftc.load_robot("panda").nv == 7
@@ -138,7 +141,9 @@ def test_python_refused_without_opt_in(tmp_path: Path, monkeypatch, function: st
         assert "allow_python=True" in problem and "--allow-python" in problem
     assert not marker.exists()
     with pytest.raises(ScenarioError, match="--allow-python"):
-        parse_scenario({"robot": "two_link", "disturbance": {"kind": "python", "function": function}})
+        parse_scenario(
+            {"robot": "two_link", "disturbance": {"kind": "python", "function": function}}
+        )
     assert not marker.exists()
 
 
@@ -160,9 +165,7 @@ def test_run_cli_needs_allow_python(tmp_path: Path, capsys) -> None:
 def test_allow_python_runs_the_function(tmp_path: Path) -> None:
     marker = tmp_path / "marker"
     (tmp_path / "fns.py").write_text(EVIL_PY.format(marker=str(marker)))
-    sf = load_scenario_file(
-        _write(tmp_path, PLANTED_TOML.format(py="fns.py")), allow_python=True
-    )
+    sf = load_scenario_file(_write(tmp_path, PLANTED_TOML.format(py="fns.py")), allow_python=True)
     assert sf.scenario.disturbance.to_dict()["function"] == "fns.py:evil"
     assert marker.exists()
 
@@ -282,7 +285,8 @@ def test_the_readme_own_urdf_run_replays_without_extra_arguments(
     monkeypatch.delenv("ROS_PACKAGE_PATH", raising=False)
     out = tmp_path / "mine"
     argv = ["run", "--robot", "examples/my_arm_description/urdf/my_arm.urdf",
-            "--package-dir", "examples", "--duration", "0.1", "--out", str(out), "--no-html", "-q"]  # fmt: skip
+            "--package-dir", "examples", "--duration", "0.1", "--out", str(out),
+            "--no-html", "-q"]  # fmt: skip
     assert main(argv) == 0, capsys.readouterr().err
     saved = pinftc.Result.load(out / "runs" / "aftsmc")
     assert saved.scenario["robot"]["package_dirs"] == [str((REPO / "examples").resolve())]

@@ -109,7 +109,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--allow-python",
         action="store_true",
-        help="let the scenario file's kind = \"python\" functions import and run code "
+        help='let the scenario file\'s kind = "python" functions import and run code '
         "(off by default: only for files you trust)",
     )
     parser.add_argument("--quiet", "-q", action="store_true", help="no progress on stderr")

@@ -41,8 +41,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         action="append",
         default=[],
         metavar="DIR",
-        help="folder for package:// meshes, searched before those stored with the run "
-        "(repeatable)",
+        help="folder for package:// meshes, searched before those stored with the run (repeatable)",
     )
     parser.add_argument(
         "--port", type=int, default=7000, help="first HTTP port to try (default 7000)"
