@@ -13,10 +13,12 @@ import importlib
 import os
 import signal
 import sys
-from collections.abc import Sequence
+import warnings
+from collections.abc import Callable, Sequence
 from types import FrameType
+from typing import TextIO
 
-from pinftc.errors import PinftcError
+from pinftc.errors import PinftcError, PinftcWarning
 
 __all__ = ["COMMANDS", "build_parser", "main"]
 
@@ -80,7 +82,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     # SIGTERM unwinds like Ctrl-C, so staged output folders are cleaned up.
     previous = signal.signal(signal.SIGTERM, _terminate)
     try:
-        return int(args._main(args) or 0)
+        with warnings.catch_warnings():
+            warnings.showwarning = _warning_printer(args.command, warnings.showwarning)
+            return int(args._main(args) or 0)
     except PinftcError as exc:
         print(f"pinftc {args.command}: error: {exc}", file=sys.stderr)
         return 2
@@ -97,6 +101,25 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 143
     finally:
         signal.signal(signal.SIGTERM, previous)
+
+
+def _warning_printer(command: str, fallback: Callable[..., None]) -> Callable[..., None]:
+    """Show pinftc's warnings as ``pinftc COMMAND: warning: ...`` lines; others as usual."""
+
+    def show(
+        message: Warning | str,
+        category: type[Warning],
+        filename: str,
+        lineno: int,
+        file: TextIO | None = None,
+        line: str | None = None,
+    ) -> None:
+        if issubclass(category, PinftcWarning):
+            sys.stderr.write(f"pinftc {command}: warning: {message}\n")
+        else:
+            fallback(message, category, filename, lineno, file, line)
+
+    return show
 
 
 class _Terminated(BaseException):

@@ -310,3 +310,18 @@ def test_view_package_dir_is_searched_first(tmp_path: Path, monkeypatch, capsys)
     assert "not found" in capsys.readouterr().err
     argv = ["view", str(tmp_path), "--wait-timeout", "0.1", "--package-dir", str(REPO / "examples")]
     assert main(argv) == 0, capsys.readouterr().err  # ...until view is told where they are
+
+
+def test_view_warns_about_a_skipped_mesh(tmp_path: Path, capsys) -> None:
+    from pinftc.defaults import default_scenario
+
+    secret = tmp_path / "secret.obj"
+    secret.write_text(SECRET)
+    arm = tmp_path / "arm"
+    arm.mkdir()
+    robot = pinftc.load_robot(_mesh_urdf(arm, str(secret)))
+    result = pinftc.simulate(default_scenario(robot, duration=0.05), "aftsmc")
+    result.save(tmp_path / "run" / "runs" / "aftsmc")
+    assert main(["view", str(tmp_path / "run"), "--wait-timeout", "0.1"]) == 0
+    err = capsys.readouterr().err
+    assert re.search(r"pinftc view: warning: link 'l1': mesh .*secret\.obj.*outside", err), err
