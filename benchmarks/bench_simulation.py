@@ -172,11 +172,16 @@ def aftsmc_loop_eval_us(scenario: pinftc.Scenario, calls: int, blocks: int) -> f
     derivs = np.zeros((3, 1, nx))
     a_row = np.zeros(3)
     ws = np.zeros((1, nx + len(_kernels.WS_BLOCKS) * n))
+    io = np.zeros((4, 1, n))
+    members = np.zeros(1, dtype=np.int64)
     log = np.zeros((1, 1, 1 + len(_kernels.LOG_BLOCKS) * n + nz + 2 * n))
-    law_rows = ctrl.law_rows()
-    ref_rows = np.array([ref.amplitude, ref.frequency, ref.phase, ref.offset])
-    start = nx + _kernels.WS_BLOCKS.index("a_cmd") * n
-    q_stage, v_stage, a_cmd = ws[0, :n], ws[0, n : 2 * n], ws[0, start : start + n]
+    # One run's parameter matrix (the reference rows and code; the law rows).
+    params = np.zeros((1, len(_kernels.PARAM_ROWS), n))
+    params[0, : _kernels.LAW_ROWS] = ctrl.law_rows()
+    ref0 = _kernels.PARAM_ROWS.index("ref0")
+    params[0, ref0 : ref0 + 4] = [ref.amplitude, ref.frequency, ref.phase, ref.offset]
+    params[0, _kernels.PARAM_ROWS.index("ref_kind")] = _kernels.REF_SINUSOID
+    q_stage, v_stage, a_cmd = io[0, 0], io[1, 0], io[2, 0]
     acc = rng.uniform(-1, 1, n)
     model, data = scenario.nominal.model, scenario.nominal.model.createData()
     stage_command, stage_derivative, rnea = (
@@ -184,12 +189,12 @@ def aftsmc_loop_eval_us(scenario: pinftc.Scenario, calls: int, blocks: int) -> f
         _kernels.stage_derivative,
         pin.rnea,
     )
-    law, kind = _kernels.LAW_AFTSMC, _kernels.REF_SINUSOID
+    law = _kernels.LAW_AFTSMC
 
     def evaluate() -> object:
-        stage_command(0, 0.1, STEP, x, derivs, a_row, ws, law, law_rows, kind, ref_rows)
+        stage_command(0, 0.1, STEP, x, derivs, a_row, ws, io, members, law, params)
         tau = rnea(model, data, q_stage, v_stage, a_cmd)
-        stage_derivative(0, acc, ws, derivs, law, law_rows, log, 0, 0.1)
+        stage_derivative(0, acc, ws, derivs, members, law, params, log, 0, 0.1)
         return tau
 
     return per_call_us(evaluate, calls, blocks)

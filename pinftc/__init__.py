@@ -2,10 +2,12 @@
 
 Data flow: robot model (:func:`load_robot`) → scenario (:class:`Scenario`, reference,
 faults, disturbance) → controller (:class:`AFTSMC`, ...) → :func:`simulate` →
-:class:`Result` (arrays + :meth:`Result.metrics`). The viewer, plots and CLI are imported
+:class:`Result` (arrays + :meth:`Result.metrics`); :func:`simulate_batch` runs many
+scenarios of one arm in lockstep. The viewer, plots and CLI are imported
 lazily from their own modules.
 """
 
+from pinftc.batch import BatchCompatibility, batch_compatible, simulate_batch
 from pinftc.controllers import (
     AFTSMC,
     CONTROLLERS,
@@ -77,6 +79,7 @@ __all__ = [
     "INTEGRATORS",
     "METRIC_DEFINITIONS",
     "AFTSMCGains",
+    "BatchCompatibility",
     "Bias",
     "BoundaryLayerSMC",
     "BoundaryLayerSMCGains",
@@ -133,6 +136,7 @@ __all__ = [
     "UserFunctionError",
     "ZeroTorque",
     "__version__",
+    "batch_compatible",
     "compute_metrics",
     "default_scenario",
     "fault_evolution",
@@ -143,4 +147,5 @@ __all__ = [
     "paper_scenario",
     "robot_names",
     "simulate",
+    "simulate_batch",
 ]

@@ -10,13 +10,14 @@ give the same numbers:
 * array kernels behind the :class:`~pinftc.controllers.base.Controller` interface
   (:func:`aftsmc_command`, :func:`aftsmc_state_derivative`), accepting any leading batch
   shape ``(..., n)``;
-* closed-loop stage kernels used by the simulator's compiled path
+* closed-loop stage kernels used by the compiled engine (:mod:`pinftc.engine`)
   (:func:`stage_command`, :func:`plant_input`, :func:`stage_derivative`,
   :func:`step_update`), with Pinocchio's RNEA and ABA called between them. They work on a
-  leading batch axis ``B`` of states (arrays ``(B, width)``; the simulator uses ``B = 1``),
-  so runs can later be vectorised with ``rneaInParallel``/``abaInParallel`` (which take
-  ``(nv, B)`` column-major arrays). Parameter rows are shared by the batch: batching over
-  scenarios with different gains or faults needs a batch axis on them too.
+  leading batch axis of runs: states ``(m, width)`` for the m runs still advancing, and
+  one parameter matrix per run (gains, reference, limits, faults, disturbance, friction,
+  bound; :data:`PARAM_ROWS`) stacked as ``(B, P, n)``. Pinocchio's inputs and outputs sit in ``io``
+  ``(4, m, n)``, whose ``io[i].T`` are the ``(n, m)`` column-major arrays
+  ``rneaInParallel``/``abaInParallel`` take, without copies.
 
 The closed-loop state is ``x = [q (n) | q̇ (n), z (nz)]`` (Euclidean joints, nq = nv = n)
 and a stage derivative is ``D = [q̇, q̈, ż]``, so an explicit Runge–Kutta stage is
@@ -39,7 +40,10 @@ import numpy as np
 __all__ = [
     "LAW_AFTSMC",
     "LAW_CTC",
+    "FAULT_ROWS",
+    "LAW_ROWS",
     "LOG_BLOCKS",
+    "PARAM_ROWS",
     "NUMBA_ENABLED",
     "REF_MINIMUM_JERK",
     "REF_SINUSOID",
@@ -47,6 +51,7 @@ __all__ = [
     "aftsmc_command",
     "aftsmc_law_rows",
     "aftsmc_state_derivative",
+    "out_of_bounds",
     "plant_input",
     "plant_torques",
     "practical_sliding_function",
@@ -100,6 +105,30 @@ REF_MINIMUM_JERK = 1
 WS_BLOCKS = ("qd", "vd", "ad", "e1", "e2", "a_cmd", "w", "sigma", "tau", "tau_a", "sat", "total")
 """Per-joint blocks of the stage workspace, after the stage state (n columns each)."""
 _QD, _VD, _AD, _E1, _E2, _ACMD, _W, _SIGMA, _TAU, _TAUA, _SAT, _TOTAL = range(12)
+
+LAW_ROWS = 10
+"""Rows reserved for the law's parameters (AFTSMC uses 10, computed torque 2)."""
+FAULT_ROWS = 5
+"""Rows per fault in a parameter matrix: kind (0 loss of effectiveness, 1 bias), T_k, ι,
+mask, κ or b (the scalars broadcast over the joints)."""
+PARAM_ROWS = (
+    *(f"law{i}" for i in range(LAW_ROWS)),
+    "ref0", "ref1", "ref2", "ref3", "ref_kind", "bound", "saturated", "limit",
+    "disturbed", "dist_amplitude", "dist_frequency", "dist_phase",
+    "rubbing", "viscous", "coulomb", "smoothing",
+)  # fmt: skip
+"""One run's parameter matrix of the stage kernels, (P, n): these rows (flags and scalars
+broadcast over the joints), then :data:`FAULT_ROWS` rows per fault."""
+_P_REFERENCE = LAW_ROWS
+_P_REFERENCE_KIND = PARAM_ROWS.index("ref_kind")
+_P_BOUND = PARAM_ROWS.index("bound")
+_P_SATURATED = PARAM_ROWS.index("saturated")
+_P_LIMITS = PARAM_ROWS.index("limit")
+_P_DISTURBED = PARAM_ROWS.index("disturbed")
+_P_DISTURBANCE = PARAM_ROWS.index("dist_amplitude")
+_P_RUBBING = PARAM_ROWS.index("rubbing")
+_P_FRICTION = PARAM_ROWS.index("viscous")
+_P_FAULTS = len(PARAM_ROWS)
 
 LOG_BLOCKS = (
     "q",
@@ -195,33 +224,26 @@ def _reference_joint(kind: int, rows: np.ndarray, j: int, t: float) -> tuple[flo
 
 
 @_jit
-def _plant_joint(
-    t: float,
-    j: int,
-    tau: float,
-    v: float,
-    fault_times: np.ndarray,
-    fault_rows: np.ndarray,
-    disturbance_rows: np.ndarray,
-    friction_rows: np.ndarray,
-) -> tuple[float, float]:
-    """(τ_a, τ_a + τ_d − F) of joint j: faults (S2, S3) on τ, disturbance and friction (S1)."""
+def _plant_joint(t: float, j: int, tau: float, v: float, rows: np.ndarray) -> tuple[float, float]:
+    """(τ_a, τ_a + τ_d − F) of joint j: faults (S2, S3) on τ, disturbance and friction (S1).
+
+    ``rows`` is one run's parameter matrix (see :data:`PARAM_ROWS`).
+    """
     applied = tau
-    for f in range(fault_times.shape[0]):
-        omega = _fault_evolution(t, fault_times[f, 1], fault_times[f, 2])
+    for f in range((rows.shape[0] - _P_FAULTS) // FAULT_ROWS):
+        r = _P_FAULTS + FAULT_ROWS * f
+        omega = _fault_evolution(t, rows[r + 1, j], rows[r + 2, j])
         if omega != 0.0:
-            value = fault_rows[f, 1, j]
-            psi = -value * tau if fault_times[f, 0] == 0.0 else value
-            applied = applied + (omega * fault_rows[f, 0, j]) * psi
+            value = rows[r + 4, j]
+            psi = -value * tau if rows[r, j] == 0.0 else value
+            applied = applied + (omega * rows[r + 3, j]) * psi
     total = applied
-    if disturbance_rows.shape[0] > 0:
-        total = total + disturbance_rows[0, j] * math.sin(
-            disturbance_rows[1, j] * t + disturbance_rows[2, j]
-        )
-    if friction_rows.shape[0] > 0:
-        total = total - (
-            friction_rows[0, j] * v + friction_rows[1, j] * math.tanh(v / friction_rows[2, j])
-        )
+    if rows[_P_DISTURBED, j] != 0.0:
+        r = _P_DISTURBANCE
+        total = total + rows[r, j] * math.sin(rows[r + 1, j] * t + rows[r + 2, j])
+    if rows[_P_RUBBING, j] != 0.0:
+        r = _P_FRICTION
+        total = total - (rows[r, j] * v + rows[r + 1, j] * math.tanh(v / rows[r + 2, j]))
     return applied, total
 
 
@@ -344,7 +366,8 @@ def aftsmc_law_rows(
 def reference_values(t: float, kind: int, rows: np.ndarray, out: np.ndarray) -> None:
     """Write q_d, q̇_d, q̈_d at ``t`` of a lowered reference to ``out`` (3, n).
 
-    ``kind`` and ``rows`` as in :func:`stage_command`.
+    ``kind``: :data:`REF_SINUSOID` or :data:`REF_MINIMUM_JERK`; ``rows``: its 4 parameter
+    rows (n columns), as in a parameter matrix (:data:`PARAM_ROWS`).
     """
     for j in range(rows.shape[1]):
         out[0, j], out[1, j], out[2, j] = _reference_joint(kind, rows, j, t)
@@ -352,26 +375,24 @@ def reference_values(t: float, kind: int, rows: np.ndarray, out: np.ndarray) -> 
 
 @_jit
 def plant_torques(
-    t: float,
-    tau: np.ndarray,
-    v: np.ndarray,
-    fault_times: np.ndarray,
-    fault_rows: np.ndarray,
-    disturbance_rows: np.ndarray,
-    friction_rows: np.ndarray,
-    out: np.ndarray,
+    t: float, tau: np.ndarray, v: np.ndarray, rows: np.ndarray, out: np.ndarray
 ) -> None:
     """Write τ_a and τ_a + τ_d − F(q̇) for a (saturated) command τ to ``out`` (2, n).
 
-    The same arithmetic as :func:`plant_input` without saturation; arguments as there.
+    The same arithmetic as :func:`plant_input` without saturation, for one run whose
+    parameter matrix is ``rows`` (:data:`PARAM_ROWS`; the law and reference rows unused).
     """
     for j in range(tau.shape[0]):
-        out[0, j], out[1, j] = _plant_joint(
-            t, j, tau[j], v[j], fault_times, fault_rows, disturbance_rows, friction_rows
-        )
+        out[0, j], out[1, j] = _plant_joint(t, j, tau[j], v[j], rows)
 
 
 # ---------------------------------------------------------- closed-loop stage kernels
+#
+# Indexing: ``p`` is a position in the batch of runs still advancing (rows of x, ws, derivs,
+# io and the log chunk); ``members[p]`` is that run's index in ``params``, which keeps one
+# parameter matrix per run of the batch for its whole life (runs that stop are dropped from
+# the positions, not from the parameters). Few arguments on purpose: numba unboxes every
+# array argument on each call (~0.1-0.2 µs each), and these run three times per stage.
 
 
 @_jit
@@ -383,112 +404,112 @@ def stage_command(
     derivs: np.ndarray,
     a_row: np.ndarray,
     ws: np.ndarray,
+    io: np.ndarray,
+    members: np.ndarray,
     law: int,
-    law_rows: np.ndarray,
-    ref_kind: int,
-    ref_rows: np.ndarray,
+    params: np.ndarray,
 ) -> None:
     """Stage state, reference, errors and the law's acceleration command.
 
     Writes into ``ws``: the stage state ``x + h Σ_{j<stage} a_j D_j`` (first nx columns),
     q_d, q̇_d, q̈_d at ``t`` (S4 reference), e1 = q − q_d, e2 = q̇ − q̇_d (S4), and the
     acceleration command whose nominal RNEA is the torque: q̈_d − K_d e2 − K_p e1 (S21) or
-    q̈_d − w + u_sw (S13) with w and σ (S7, S9) kept for :func:`stage_derivative`.
+    q̈_d − w + u_sw (S13) with w and σ (S7, S9) kept for :func:`stage_derivative`. Writes the
+    stage q, q̇ and the command into ``io[0]``, ``io[1]``, ``io[2]`` for Pinocchio.
 
     Args:
         stage: Stage index i of the Runge–Kutta method.
         t: Stage time [s].
         h: Step [s].
-        x: State at the start of the step, (B, nx).
-        derivs: Stage derivatives, (stages, B, nx); rows < ``stage`` are used.
+        x: States at the start of the step, (m, nx).
+        derivs: Stage derivatives, (stages, m, nx); rows < ``stage`` are used.
         a_row: Row i of the Butcher matrix.
-        ws: Stage workspace, (B, nx + 12 n), written.
-        law: :data:`LAW_CTC` or :data:`LAW_AFTSMC`.
-        law_rows: The law's parameter rows, (rows, n).
-        ref_kind: :data:`REF_SINUSOID` or :data:`REF_MINIMUM_JERK`.
-        ref_rows: The reference's parameter rows, (4, n).
+        ws: Stage workspace, (m, nx + 12 n), written.
+        io: Pinocchio's inputs and outputs, (4, m, n): q, q̇, command/total torque, τ/q̈.
+        members: Run (index in ``params``) of each position, (m,) integers.
+        law: :data:`LAW_CTC` or :data:`LAW_AFTSMC` (one law per batch).
+        params: Every run's parameter matrix, (B, P, n) (:data:`PARAM_ROWS`).
     """
     batch, nx = x.shape
-    n = law_rows.shape[1]
-    for b in range(batch):
+    n = io.shape[2]
+    for p in range(batch):
+        rows = params[members[p]]
+        ref = rows[_P_REFERENCE : _P_REFERENCE + 4]
+        ref_kind = int(rows[_P_REFERENCE_KIND, 0])
         for c in range(nx):
             inc = 0.0
             for j in range(stage):
                 if a_row[j] != 0.0:
-                    inc += a_row[j] * derivs[j, b, c]
-            ws[b, c] = x[b, c] + h * inc if stage > 0 else x[b, c]
+                    inc += a_row[j] * derivs[j, p, c]
+            ws[p, c] = x[p, c] + h * inc if stage > 0 else x[p, c]
         for j in range(n):
-            qd, vd, ad = _reference_joint(ref_kind, ref_rows, j, t)
-            e1 = ws[b, j] - qd
-            e2 = ws[b, n + j] - vd
-            ws[b, nx + _QD * n + j] = qd
-            ws[b, nx + _VD * n + j] = vd
-            ws[b, nx + _AD * n + j] = ad
-            ws[b, nx + _E1 * n + j] = e1
-            ws[b, nx + _E2 * n + j] = e2
+            qd, vd, ad = _reference_joint(ref_kind, ref, j, t)
+            e1 = ws[p, j] - qd
+            e2 = ws[p, n + j] - vd
+            ws[p, nx + _QD * n + j] = qd
+            ws[p, nx + _VD * n + j] = vd
+            ws[p, nx + _AD * n + j] = ad
+            ws[p, nx + _E1 * n + j] = e1
+            ws[p, nx + _E2 * n + j] = e2
             if law == LAW_AFTSMC:
                 a_cmd, w, sigma = _aftsmc_joint(
-                    e1, e2, ad, ws[b, 2 * n + j],
-                    law_rows[0, j], law_rows[1, j], law_rows[2, j], law_rows[3, j],
-                    law_rows[4, j], law_rows[5, j], law_rows[6, j],
+                    e1, e2, ad, ws[p, 2 * n + j],
+                    rows[0, j], rows[1, j], rows[2, j], rows[3, j], rows[4, j], rows[5, j],
+                    rows[6, j],
                 )  # fmt: skip
-                ws[b, nx + _W * n + j] = w
-                ws[b, nx + _SIGMA * n + j] = sigma
+                ws[p, nx + _W * n + j] = w
+                ws[p, nx + _SIGMA * n + j] = sigma
             else:  # computed torque
-                a_cmd = ad - law_rows[1, j] * e2 - law_rows[0, j] * e1
-            ws[b, nx + _ACMD * n + j] = a_cmd
+                a_cmd = ad - rows[1, j] * e2 - rows[0, j] * e1
+            ws[p, nx + _ACMD * n + j] = a_cmd
+            io[0, p, j] = ws[p, j]
+            io[1, p, j] = ws[p, n + j]
+            io[2, p, j] = a_cmd
 
 
 @_jit
 def plant_input(
-    t: float,
-    tau: np.ndarray,
-    ws: np.ndarray,
-    limits: np.ndarray,
-    fault_times: np.ndarray,
-    fault_rows: np.ndarray,
-    disturbance_rows: np.ndarray,
-    friction_rows: np.ndarray,
-) -> None:
+    t: float, tau: np.ndarray, ws: np.ndarray, io: np.ndarray, members: np.ndarray,
+    params: np.ndarray,
+) -> None:  # fmt: skip
     """Saturation, actuator faults (S2, S3), disturbance and friction (S1).
 
     Writes into ``ws``: the command τ, the applied torque τ_a = sat(τ) + Σ_k ω_k(t) m_k ∘ ψ_k
     (ψ = −κ ∘ sat(τ) for loss of effectiveness, ψ = b for a bias), the saturation flags,
-    and the total joint torque τ_a + τ_d(t) − F(q̇) that enters forward dynamics.
+    and the total joint torque τ_a + τ_d(t) − F(q̇) that enters forward dynamics, also into
+    ``io[2]`` for Pinocchio's ABA.
 
     Args:
         t: Stage time [s].
-        tau: Commanded torque from the nominal RNEA, (n,) or (B, n).
+        tau: Commanded torque from the nominal RNEA, (n,) for one position or (m, n).
         ws: Stage workspace (see :func:`stage_command`).
-        limits: Saturation limits (n,) [N m], or empty for none.
-        fault_times: Per fault [kind (0 loss of effectiveness, 1 bias), T_k, ι], (F, 3).
-        fault_rows: Per fault [mask, κ or b], (F, 2, n).
-        disturbance_rows: Sinusoid rows [amplitude, frequency, phase] (3, n), or (0, n).
-        friction_rows: [F_v, F_c, v_s (broadcast)] (3, n), or (0, n) for none.
+        io: Pinocchio's inputs and outputs (see :func:`stage_command`).
+        members: Run of each position, (m,).
+        params: Every run's parameter matrix, (B, P, n) (:data:`PARAM_ROWS`).
     """
-    n = tau.size // ws.shape[0]
-    tau2 = tau.reshape((ws.shape[0], n))
+    batch = ws.shape[0]
+    n = io.shape[2]
+    tau2 = tau.reshape((batch, n))
     nx = ws.shape[1] - 12 * n
-    for b in range(ws.shape[0]):
+    for p in range(batch):
+        rows = params[members[p]]
         for j in range(n):
-            command = tau2[b, j]
+            command = tau2[p, j]
             clipped = command
-            if limits.size > 0:
-                lim = limits[j]
+            if rows[_P_SATURATED, j] != 0.0:
+                lim = rows[_P_LIMITS, j]
                 if clipped > lim:
                     clipped = lim
                 elif clipped < -lim:
                     clipped = -lim
-                ws[b, nx + _SAT * n + j] = 1.0 if clipped != command else 0.0
+                ws[p, nx + _SAT * n + j] = 1.0 if clipped != command else 0.0
             else:
-                ws[b, nx + _SAT * n + j] = 0.0
-            applied, total = _plant_joint(
-                t, j, clipped, ws[b, n + j], fault_times, fault_rows, disturbance_rows,
-                friction_rows,
-            )  # fmt: skip
-            ws[b, nx + _TAU * n + j] = command
-            ws[b, nx + _TAUA * n + j] = applied
-            ws[b, nx + _TOTAL * n + j] = total
+                ws[p, nx + _SAT * n + j] = 0.0
+            applied, total = _plant_joint(t, j, clipped, ws[p, n + j], rows)
+            ws[p, nx + _TAU * n + j] = command
+            ws[p, nx + _TAUA * n + j] = applied
+            ws[p, nx + _TOTAL * n + j] = total
+            io[2, p, j] = total
 
 
 @_jit
@@ -497,8 +518,9 @@ def stage_derivative(
     acc: np.ndarray,
     ws: np.ndarray,
     derivs: np.ndarray,
+    members: np.ndarray,
     law: int,
-    law_rows: np.ndarray,
+    params: np.ndarray,
     log: np.ndarray,
     row: int,
     t: float,
@@ -510,85 +532,103 @@ def stage_derivative(
 
     Args:
         stage: Stage index i.
-        acc: q̈ from forward dynamics, (n,) or (B, n).
+        acc: q̈ from forward dynamics, (n,) for one position or (m, n).
         ws: Stage workspace (see :func:`stage_command`).
-        derivs: Stage derivatives, (stages, B, nx); row ``stage`` is written.
+        derivs: Stage derivatives, (stages, m, nx); row ``stage`` is written.
+        members: Run of each position, (m,).
         law: Law code.
-        law_rows: The law's parameter rows.
-        log: Sample log, (samples, B, 1 + 11 n + nz + n_internals n).
+        params: Every run's parameter matrix, (B, P, n) (:data:`PARAM_ROWS`).
+        log: Sample log, (samples, m, 1 + 11 n + nz + n_internals n), by position.
         row: Log row to write, or −1.
         t: Time of the sample [s].
     """
     _, batch, nx = derivs.shape
-    n = law_rows.shape[1]
+    n = params.shape[2]
     nz = nx - 2 * n
     acc2 = acc.reshape((batch, n))
-    for b in range(batch):
+    for p in range(batch):
+        rows = params[members[p]]
         norm2 = 0.0
         for j in range(n):
-            a = acc2[b, j]
-            derivs[stage, b, j] = ws[b, n + j]
-            derivs[stage, b, n + j] = a
+            a = acc2[p, j]
+            derivs[stage, p, j] = ws[p, n + j]
+            derivs[stage, p, n + j] = a
             if law == LAW_AFTSMC:
-                s = (a - ws[b, nx + _AD * n + j]) + ws[b, nx + _W * n + j]
+                s = (a - ws[p, nx + _AD * n + j]) + ws[p, nx + _W * n + j]
                 norm2 += s * s
-                rho = ws[b, 3 * n]
-                derivs[stage, b, 2 * n + j] = -(law_rows[7, j] + rho) * _sign(s)
+                rho = ws[p, 3 * n]
+                derivs[stage, p, 2 * n + j] = -(rows[7, j] + rho) * _sign(s)
                 if row >= 0:
-                    log[row, b, 1 + 11 * n + nz + j] = ws[b, nx + _SIGMA * n + j]
-                    log[row, b, 1 + 11 * n + nz + n + j] = s
+                    log[row, p, 1 + 11 * n + nz + j] = ws[p, nx + _SIGMA * n + j]
+                    log[row, p, 1 + 11 * n + nz + n + j] = s
         if law == LAW_AFTSMC:
-            rho = ws[b, 3 * n]
-            derivs[stage, b, 3 * n] = math.sqrt(norm2) * law_rows[8, 0] - law_rows[9, 0] * rho
+            rho = ws[p, 3 * n]
+            derivs[stage, p, 3 * n] = math.sqrt(norm2) * rows[8, 0] - rows[9, 0] * rho
         if row >= 0:
-            out = log[row, b]
+            out = log[row, p]
             out[0] = t
             for j in range(n):
-                out[1 + j] = ws[b, j]
-                out[1 + n + j] = ws[b, n + j]
-                out[1 + 2 * n + j] = acc2[b, j]
-                out[1 + 3 * n + j] = ws[b, nx + _QD * n + j]
-                out[1 + 4 * n + j] = ws[b, nx + _VD * n + j]
-                out[1 + 5 * n + j] = ws[b, nx + _AD * n + j]
-                out[1 + 6 * n + j] = ws[b, nx + _TAU * n + j]
-                out[1 + 7 * n + j] = ws[b, nx + _TAUA * n + j]
-                out[1 + 8 * n + j] = ws[b, nx + _SAT * n + j]
-                out[1 + 9 * n + j] = ws[b, nx + _E1 * n + j]
-                out[1 + 10 * n + j] = ws[b, nx + _E2 * n + j]
+                out[1 + j] = ws[p, j]
+                out[1 + n + j] = ws[p, n + j]
+                out[1 + 2 * n + j] = acc2[p, j]
+                out[1 + 3 * n + j] = ws[p, nx + _QD * n + j]
+                out[1 + 4 * n + j] = ws[p, nx + _VD * n + j]
+                out[1 + 5 * n + j] = ws[p, nx + _AD * n + j]
+                out[1 + 6 * n + j] = ws[p, nx + _TAU * n + j]
+                out[1 + 7 * n + j] = ws[p, nx + _TAUA * n + j]
+                out[1 + 8 * n + j] = ws[p, nx + _SAT * n + j]
+                out[1 + 9 * n + j] = ws[p, nx + _E1 * n + j]
+                out[1 + 10 * n + j] = ws[p, nx + _E2 * n + j]
             for c in range(nz):
-                out[1 + 11 * n + c] = ws[b, 2 * n + c]
+                out[1 + 11 * n + c] = ws[p, 2 * n + c]
 
 
 @_jit
 def step_update(
-    h: float, x: np.ndarray, derivs: np.ndarray, b_row: np.ndarray, n: int, bound: float
-) -> int:
-    """Advance x ← x + h Σ_j b_j D_j; return how many batch rows left their bounds.
+    h: float, x: np.ndarray, derivs: np.ndarray, b_row: np.ndarray, members: np.ndarray,
+    params: np.ndarray,
+) -> int:  # fmt: skip
+    """Advance x ← x + h Σ_j b_j D_j; return how many positions left their bounds.
 
-    A row is bad when some |q̇_i| > ``bound`` or q̇ or z is not finite (as the generic
-    path's check; q itself is not checked).
+    A position is bad when some |q̇_i| > its run's bound or q̇ or z is not finite (as the
+    generic path's check; q itself is not checked). :func:`out_of_bounds` says which.
 
     Args:
         h: Step [s].
-        x: State, (B, nx), updated in place.
-        derivs: Stage derivatives, (stages, B, nx).
+        x: States, (m, nx), updated in place.
+        derivs: Stage derivatives, (stages, m, nx).
         b_row: Butcher weights b.
-        n: Number of joints.
-        bound: Divergence bound on |q̇_i| [rad/s].
+        members: Run of each position, (m,).
+        params: Every run's parameter matrix, (B, P, n) (:data:`PARAM_ROWS`).
     """
     batch, nx = x.shape
-    bad = 0
-    for b in range(batch):
+    n = params.shape[2]
+    count = 0
+    for p in range(batch):
+        bound = params[members[p], _P_BOUND, 0]
         ok = True
         for c in range(nx):
             inc = 0.0
             for j in range(b_row.shape[0]):
                 if b_row[j] != 0.0:
-                    inc += b_row[j] * derivs[j, b, c]
-            value = x[b, c] + h * inc
-            x[b, c] = value
+                    inc += b_row[j] * derivs[j, p, c]
+            value = x[p, c] + h * inc
+            x[p, c] = value
             if c >= n and not (math.isfinite(value) and (c >= 2 * n or abs(value) <= bound)):
                 ok = False
         if not ok:
-            bad += 1
-    return bad
+            count += 1
+    return count
+
+
+def out_of_bounds(x: np.ndarray, n: int, bounds: np.ndarray) -> np.ndarray:
+    """Which positions :func:`step_update` counted as bad, (m,) booleans (the same test).
+
+    Args:
+        x: States, (m, nx).
+        n: Number of joints.
+        bounds: Each position's bound on |q̇_i|, (m,) [rad/s].
+    """
+    finite = np.isfinite(x[:, n:]).all(axis=1)
+    inside = (np.abs(x[:, n : 2 * n]) <= bounds[:, None]).all(axis=1)
+    return ~(finite & inside)

@@ -12,9 +12,10 @@ Two implementations of continuous mode give the same numbers (to round-off):
 * the *compiled path*, used whenever every part of the run has a compiled form (Euclidean
   joints; AFTSMC or computed torque; sinusoidal or minimum-jerk reference; loss of
   effectiveness and constant bias faults; no or sinusoidal disturbance; friction;
-  saturation). Per integrator stage it makes two Pinocchio calls (nominal RNEA, plant ABA)
-  and three numba kernels (:mod:`pinftc._kernels`) that do everything else, including the
-  log, in preallocated arrays. Its state is ``x = [q | q̇, z]`` with a leading batch axis.
+  saturation): the lockstep engine of :mod:`pinftc.engine`, given a batch of one (the
+  same code :func:`pinftc.simulate_batch` runs many scenarios through). Per integrator stage
+  it makes two Pinocchio calls (nominal RNEA, plant ABA) and three numba kernels
+  (:mod:`pinftc._kernels`) that do everything else, including the log.
 * the *generic path* for everything else (user callables, other controllers, joints with
   nq != nv, sampled mode), which calls the controller through its interface, and the
   reference and plant-input objects too unless they have a compiled form
@@ -28,7 +29,6 @@ Two implementations of continuous mode give the same numbers (to round-off):
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any, cast
@@ -37,27 +37,21 @@ import numpy as np
 import pinocchio as pin
 
 from pinftc import _kernels
-from pinftc._validation import as_joint_vector
-from pinftc.controllers import (
-    AFTSMC,
-    ComputedTorque,
-    ComputedTorqueGains,
-    Controller,
-    Gains,
-    make_controller,
-)
-from pinftc.disturbance import Disturbance, Friction, NoDisturbance, SinusoidalDisturbance
+from pinftc.controllers import Controller, Gains, make_controller
+from pinftc.disturbance import Disturbance
+from pinftc.engine import CompiledRun, StageKernels, lower_plant, lower_reference, run_lockstep
+from pinftc.engine import check_state as _check
 from pinftc.errors import DivergenceError, ParameterError
-from pinftc.faults import Bias, FaultModel, LossOfEffectiveness
 from pinftc.integrators import ButcherTableau, get_integrator
 from pinftc.plants import Plant
-from pinftc.reference import MinimumJerkReference, SinusoidalReference
 from pinftc.result import ARRAY_FIELDS, Result
 from pinftc.scenario import SampledMode, Scenario
 
 __all__ = ["ProgressCallback", "simulate"]
 
 Array = np.ndarray
+_StageKernels = StageKernels  # the compiled form of a run (tests lower loops with it)
+_WORLD = pin.Convention.WORLD  # the engine's (abaInParallel's) convention, for equal numbers
 ProgressCallback = Callable[[float], None]
 """Called with the completed fraction in [0, 1]."""
 
@@ -117,8 +111,9 @@ class _ClosedLoop:
         # Kernel parameters of the reference and of the plant's inputs, where they exist;
         # with numba on, the generic path calls one kernel instead of the objects' many
         # small NumPy calls (without numba the kernels would be slow Python loops).
-        self.compiled_reference = _lower_reference(self.reference, self.nv)
-        self.compiled_plant = _lower_plant(self)
+        self.compiled_reference = lower_reference(self.reference, self.nv)
+        plant = lower_plant(self.fault_model, self.disturbance, self.friction, self.nv)
+        self.compiled_plant = None if isinstance(plant, str) else plant
         self.use_kernels = _kernels.NUMBA_ENABLED
 
     def errors(self, t: float, q: Array, v: Array) -> tuple[Array, Array, Array, Array, Array]:
@@ -145,14 +140,14 @@ class _ClosedLoop:
         """(q̈, τ_a): q̈ = ABA(q, q̇, τ_a + τ_d − F(q̇)) with τ_a from the faults (S1, S2)."""
         if self.use_kernels and self.compiled_plant is not None:
             out = np.empty((2, self.nv))
-            _kernels.plant_torques(t, tau, v, *self.compiled_plant, out)
+            _kernels.plant_torques(t, tau, v, self.compiled_plant, out)
             tau_a, total = out
-            return pin.aba(self.model, self.data, q, v, total), tau_a
+            return pin.aba(self.model, self.data, q, v, total, _WORLD), tau_a
         tau_a = self.fault_model.apply(t, q, v, tau) if self.has_faults else tau
         total = tau_a + self.disturbance(t, q, v)
         if self.friction is not None:
             total = total - self.friction(v)
-        return pin.aba(self.model, self.data, q, v, total), tau_a
+        return pin.aba(self.model, self.data, q, v, total, _WORLD), tau_a
 
     def integrate(self, q: Array, dq: Array) -> Array:
         """Return q ⊕ dq."""
@@ -227,63 +222,123 @@ def simulate(
             progress=progress,
             raise_on_divergence=raise_on_divergence,
         )
-    loop = _ClosedLoop(scenario, ctrl)
-    loop.use_kernels = loop.use_kernels and compiled
-    tableau = get_integrator(scenario.integrator)
-    h = float(scenario.step)
-    n_steps = max(1, int(round(scenario.duration / h)))
-    nq, nv, nz = scenario.robot.nq, scenario.robot.nv, ctrl.n_states
-    q = scenario.robot.configuration(scenario.q0)
-    y = np.concatenate((scenario.v0, ctrl.initial_state()))
-    kernels = (
-        _StageKernels.lower(loop)
-        if compiled and _kernels.NUMBA_ENABLED and not isinstance(scenario.mode, SampledMode)
-        else None
-    )
-    if kernels is not None:
-        count, failure, fields = _run_compiled(kernels, loop, tableau, h, n_steps, q, y, progress)
+    run = _PreparedRun.build(scenario, ctrl, compiled=compiled)
+    if isinstance(run.compiled, StageKernels):  # a batch of one through the compiled engine
+        (outcome,) = run_lockstep(
+            [run.compiled_run()],
+            run.loop.model,
+            run.controller.nominal.model,
+            run.tableau,
+            run.h,
+            run.controller.internal_names,
+            progress=progress,
+        )
+        count, failure, fields = outcome.count, outcome.failure, outcome.fields
     else:
-        log = _Log.allocate(n_steps + 1, nq, nv, nz, ctrl.internal_names)
+        ctrl = run.controller
+        nq, nv, nz = scenario.robot.nq, scenario.robot.nv, ctrl.n_states
+        log = _Log.allocate(run.n_steps + 1, nq, nv, nz, ctrl.internal_names)
         if isinstance(scenario.mode, SampledMode):
             count, failure = _run_sampled(
-                loop, scenario.mode, tableau, h, n_steps, q, y, log, progress
-            )
+                run.loop, scenario.mode, run.tableau, run.h, run.n_steps, run.q, run.y, log,
+                progress,
+            )  # fmt: skip
         else:
-            count, failure = _run_continuous(loop, tableau, h, n_steps, q, y, log, progress)
+            count, failure = _run_continuous(
+                run.loop, run.tableau, run.h, run.n_steps, run.q, run.y, log, progress
+            )
         fields = log.truncated(count)
-    result = Result(
-        **fields,
-        state_layout={k: (s.start, s.stop) for k, s in ctrl.state_layout.items()},
-        joint_names=scenario.robot.joint_names,
-        controller=ctrl.describe(),
-        scenario=scenario.to_dict(),
-        fault_onset=loop.fault_model.first_onset,
-    )
-    if failure is not None:
-        time, joint, reason = failure
-        result.status = "diverged"
-        result.message = (
-            f"diverged at t = {time:.6g} s on joint {scenario.robot.joint_names[joint]!r}: {reason}"
-        )
-        if raise_on_divergence:
-            raise DivergenceError(time, scenario.robot.joint_names[joint], reason, result)
+    result = run.result(fields, failure, raise_on_divergence)
     if progress is not None:
         progress(1.0)
     return result
 
 
-def _check(v: Array, y: Array, bound: float) -> tuple[int, str] | None:
-    """None if the state is fine, else (joint index, reason)."""
-    if np.abs(v).max() <= bound and math.isfinite(y.sum()):
-        return None
-    bad_v = ~np.isfinite(v)
-    if bad_v.any():
-        return int(np.flatnonzero(bad_v)[0]), "non-finite velocity"
-    over = np.abs(v) > bound
-    if over.any():
-        j = int(np.flatnonzero(over)[0])
-        return j, f"|q̇| = {abs(v[j]):.4g} rad/s exceeds the bound {bound:g}"
-    return 0, "non-finite controller state"
+@dataclass
+class _PreparedRun:
+    """A scenario and its controller, ready to run on either path.
+
+    Attributes:
+        controller: The controller.
+        loop: The closed loop (the generic path's objects; the compiled path's source).
+        tableau: The Runge–Kutta method.
+        h: Step [s].
+        n_steps: Integration steps.
+        q: Initial configuration (length nq).
+        y: Initial [q̇, z].
+        compiled: Its compiled form, or why it has none.
+    """
+
+    controller: Controller
+    loop: _ClosedLoop
+    tableau: ButcherTableau
+    h: float
+    n_steps: int
+    q: Array
+    y: Array
+    compiled: StageKernels | str
+
+    @classmethod
+    def build(cls, scenario: Scenario, ctrl: Controller, *, compiled: bool = True) -> _PreparedRun:
+        """Prepare a run; ``compiled=False`` chooses the generic path (``simulate``'s flag)."""
+        loop = _ClosedLoop(scenario, ctrl)
+        loop.use_kernels = loop.use_kernels and compiled
+        h = float(scenario.step)
+        if not compiled:
+            compiled_form: StageKernels | str = "compiled=False chooses the generic path"
+        elif not _kernels.NUMBA_ENABLED:
+            compiled_form = "numba is off (PINFTC_DISABLE_NUMBA or not installed)"
+        elif isinstance(scenario.mode, SampledMode):
+            compiled_form = "sampled mode runs on the generic path"
+        else:
+            compiled_form = StageKernels.lower_or_reason(loop)
+        return cls(
+            controller=ctrl,
+            loop=loop,
+            tableau=get_integrator(scenario.integrator),
+            h=h,
+            n_steps=max(1, int(round(scenario.duration / h))),
+            q=scenario.robot.configuration(scenario.q0),
+            y=np.concatenate((scenario.v0, ctrl.initial_state())),
+            compiled=compiled_form,
+        )
+
+    def compiled_run(self) -> CompiledRun:
+        """The run for :func:`pinftc.engine.run_lockstep` (compiled form required)."""
+        return CompiledRun(
+            kernels=cast(StageKernels, self.compiled),
+            x0=np.concatenate((self.q, self.y)),
+            n_steps=self.n_steps,
+        )
+
+    def result(
+        self,
+        fields: dict[str, Any],
+        failure: tuple[float, int, str] | None,
+        raise_on_divergence: bool,
+    ) -> Result:
+        """The Result of this run from its logged arrays and how it ended.
+
+        Raises:
+            DivergenceError: it diverged and ``raise_on_divergence`` is set.
+        """
+        scenario, ctrl = self.loop.scenario, self.controller
+        result = Result(
+            **fields,
+            state_layout={k: (s.start, s.stop) for k, s in ctrl.state_layout.items()},
+            joint_names=scenario.robot.joint_names,
+            controller=ctrl.describe(),
+            scenario=scenario.to_dict(),
+            fault_onset=self.loop.fault_model.first_onset,
+        )
+        if failure is not None:
+            time, joint, reason = failure
+            name = scenario.robot.joint_names[joint]
+            result.status = "diverged"
+            result.message = f"diverged at t = {time:.6g} s on joint {name!r}: {reason}"
+            if raise_on_divergence:
+                raise DivergenceError(time, name, reason, result)
+        return result
 
 
 def _run_continuous(
@@ -458,191 +513,3 @@ def _run_sampled(
         if progress is not None and k % report_every == 0:
             progress(k / n_steps)
     return n_steps + 1, None
-
-
-@dataclass(frozen=True)
-class _StageKernels:
-    """A run lowered to the parameter arrays of the compiled stage kernels (_kernels)."""
-
-    law: int
-    law_rows: Array
-    ref_kind: int
-    ref_rows: Array
-    limits: Array
-    fault_times: Array
-    fault_rows: Array
-    disturbance_rows: Array
-    friction_rows: Array
-
-    @classmethod
-    def lower(cls, loop: _ClosedLoop) -> _StageKernels | None:
-        """The compiled form of ``loop``, or None when some part has none.
-
-        Only exact types are lowered (here and in the ``_lower_*`` helpers): a subclass may
-        override the behaviour the kernels reimplement, so it goes through the generic path.
-        """
-        if not loop.euclidean or loop.compiled_reference is None or loop.compiled_plant is None:
-            return None
-        law = _lower_law(loop.controller, loop.nv)
-        if law is None:
-            return None
-        limits = np.zeros(0) if loop.limits is None else np.asarray(loop.limits, dtype=float)
-        return cls(*law, *loop.compiled_reference, limits, *loop.compiled_plant)
-
-
-def _lower_law(ctrl: Controller, n: int) -> tuple[int, Array] | None:
-    """(law code, parameter rows) of the built-in laws, else None."""
-    if type(ctrl) is AFTSMC:
-        return _kernels.LAW_AFTSMC, np.ascontiguousarray(ctrl.law_rows(), dtype=float)
-    if type(ctrl) is ComputedTorque:
-        gains = cast(ComputedTorqueGains, ctrl.gains)
-        rows = np.array([as_joint_vector("kp", gains.kp, n), as_joint_vector("kd", gains.kd, n)])
-        return _kernels.LAW_CTC, rows
-    return None
-
-
-def _lower_reference(ref: Any, n: int) -> tuple[int, Array] | None:
-    """(reference code, parameter rows) for :func:`_kernels.reference_values`, else None."""
-    if type(ref) is SinusoidalReference:
-        rows = [ref.amplitude, ref.frequency, ref.phase, ref.offset]
-        return _kernels.REF_SINUSOID, np.array(rows, dtype=float)
-    if type(ref) is MinimumJerkReference:
-        rows = [ref.start, ref.goal, np.full(n, ref.duration), np.full(n, ref.t_start)]
-        return _kernels.REF_MINIMUM_JERK, np.array(rows, dtype=float)
-    return None
-
-
-def _lower_plant(loop: _ClosedLoop) -> tuple[Array, Array, Array, Array] | None:
-    """(fault times, fault rows, disturbance rows, friction rows) for the plant kernels."""
-    n = loop.nv
-    faults = _lower_faults(loop.fault_model, n)
-    if faults is None:
-        return None
-    dist = loop.disturbance
-    if type(dist) is NoDisturbance:
-        disturbance_rows = np.zeros((0, n))
-    elif type(dist) is SinusoidalDisturbance:
-        disturbance_rows = np.array([dist.amplitude, dist.frequency, dist.phase], dtype=float)
-    else:
-        return None
-    friction = loop.friction
-    if friction is None:
-        friction_rows = np.zeros((0, n))
-    elif type(friction) is Friction:
-        rows = [friction.viscous, friction.coulomb, np.full(n, friction.smoothing_velocity)]
-        friction_rows = np.array(rows, dtype=float)
-    else:
-        return None
-    return faults[0], faults[1], disturbance_rows, friction_rows
-
-
-def _lower_faults(fault_model: FaultModel, n: int) -> tuple[Array, Array] | None:
-    """([kind, T_k, ι] per fault, [mask, κ or b] per fault), or None if not lowerable."""
-    times = np.zeros((len(fault_model.faults), 3))
-    rows = np.zeros((len(fault_model.faults), 2, n))
-    for i, (fault, mask) in enumerate(zip(fault_model.faults, fault_model.masks, strict=True)):
-        if type(fault) is LossOfEffectiveness:
-            kind, value = 0.0, np.broadcast_to(np.asarray(fault.kappa, dtype=float), (n,))
-        elif type(fault) is Bias and not callable(fault.bias):
-            kind, value = 1.0, np.broadcast_to(np.asarray(fault.bias, dtype=float), (n,))
-        else:
-            return None
-        times[i] = (kind, fault.onset, fault.rate)
-        rows[i, 0] = mask
-        rows[i, 1] = value
-    return times, rows
-
-
-def _run_compiled(
-    kernels: _StageKernels,
-    loop: _ClosedLoop,
-    tableau: ButcherTableau,
-    h: float,
-    n_steps: int,
-    q: Array,
-    y: Array,
-    progress: ProgressCallback | None,
-) -> tuple[int, tuple[float, int, str] | None, dict[str, Any]]:
-    """Continuous mode on the compiled stage kernels (see the module docstring).
-
-    Returns:
-        (samples written, failure or None, the Result's array fields).
-    """
-    n = loop.nv
-    ctrl = loop.controller
-    nz = ctrl.n_states
-    nx = 2 * n + nz
-    stages = tableau.stages
-    x = np.empty((1, nx))
-    x[0, :n] = q
-    x[0, n:] = y
-    derivs = np.zeros((stages, 1, nx))
-    ws = np.zeros((1, nx + len(_kernels.WS_BLOCKS) * n))
-    n_internal = len(ctrl.internal_names)
-    log = np.full((n_steps + 1, 1, 1 + len(_kernels.LOG_BLOCKS) * n + nz + n_internal * n), np.nan)
-
-    def block(name: str) -> Array:
-        start = nx + _kernels.WS_BLOCKS.index(name) * n
-        return ws[0, start : start + n]
-
-    # Views Pinocchio reads; the kernels write into them in place.
-    q_stage, v_stage, a_cmd, total = ws[0, :n], ws[0, n : 2 * n], block("a_cmd"), block("total")
-    # Bind everything the hot loop touches to locals.
-    stage_command, plant_input = _kernels.stage_command, _kernels.plant_input
-    stage_derivative, step_update = _kernels.stage_derivative, _kernels.step_update
-    rnea, aba = pin.rnea, pin.aba
-    nominal = ctrl.nominal.model
-    nominal_data = nominal.createData()
-    plant, plant_data = loop.model, loop.data
-    law, law_rows, ref_kind, ref_rows = (
-        kernels.law,
-        kernels.law_rows,
-        kernels.ref_kind,
-        kernels.ref_rows,
-    )
-    limits, fault_times, fault_rows = kernels.limits, kernels.fault_times, kernels.fault_rows
-    disturbance_rows, friction_rows = kernels.disturbance_rows, kernels.friction_rows
-    a_tab = [np.ascontiguousarray(row, dtype=float) for row in tableau.a]
-    b_tab = np.ascontiguousarray(tableau.b, dtype=float)
-    c_tab = [float(c) for c in tableau.c]
-    bound = float(loop.scenario.velocity_bound)
-    report_every = max(1, n_steps // 100)
-
-    def evaluate(stage: int, t: float, row: int) -> None:
-        stage_command(stage, t, h, x, derivs, a_tab[stage], ws, law, law_rows, ref_kind, ref_rows)
-        tau = rnea(nominal, nominal_data, q_stage, v_stage, a_cmd)
-        plant_input(t, tau, ws, limits, fault_times, fault_rows, disturbance_rows, friction_rows)
-        acc = aba(plant, plant_data, q_stage, v_stage, total)
-        stage_derivative(stage, acc, ws, derivs, law, law_rows, log, row, t)
-
-    count, failure = n_steps + 1, None
-    for k in range(n_steps):
-        t = k * h
-        evaluate(0, t, k)
-        for i in range(1, stages):
-            evaluate(i, t + c_tab[i] * h, -1)
-        if step_update(h, x, derivs, b_tab, n, bound):
-            bad = _check(x[0, n : 2 * n], x[0, n:], bound)
-            joint, reason = bad if bad is not None else (0, "non-finite state")
-            count, failure = k + 1, ((k + 1) * h, joint, reason)
-            break
-        if progress is not None and k % report_every == 0:
-            progress(k / n_steps)
-    else:
-        evaluate(0, n_steps * h, n_steps)
-    return count, failure, _log_fields(log[:count, 0], n, nz, ctrl.internal_names)
-
-
-def _log_fields(log: Array, n: int, nz: int, internal_names: tuple[str, ...]) -> dict[str, Any]:
-    """Split the compiled path's log matrix into the Result's arrays (copies)."""
-    names = (*ARRAY_FIELDS, *internal_names)
-    widths = (1, *(n,) * len(_kernels.LOG_BLOCKS), nz, *(n,) * len(internal_names))
-    fields: dict[str, Any] = {}
-    start = 0
-    for name, width in zip(names, widths, strict=True):
-        fields[name] = log[:, start : start + width].copy()
-        start += width
-    fields["t"] = fields["t"][:, 0]
-    fields["saturated"] = fields["saturated"] != 0.0
-    fields["internals"] = {name: fields.pop(name) for name in internal_names}
-    return fields

@@ -4,7 +4,10 @@ Independent truth: S5–S12 written out in array form in tests/_truths.py (φ fr
 singular textbook form sign(e)|e|^{1−λ} tanh(k|e|^λ), φ' from (S6)), the reference, fault,
 disturbance and friction objects of pinftc evaluated row by row, and the Runge–Kutta stage sum
 x + h Σ a_ij D_j computed with NumPy. Every batch row must match its own direct value, so
-rows cannot leak into each other.
+rows cannot leak into each other. The stage kernels take one parameter row per run (gains,
+reference, limits, faults, disturbance, friction, bound) and a ``members`` map from batch
+positions to those rows; the fixtures give every run different parameters and permute the
+map, so a position reading another run's row shows.
 """
 
 from __future__ import annotations
@@ -64,20 +67,33 @@ def test_aftsmc_array_kernels_accept_strided_views(rng):
 
 
 class StageFixture:
-    """A batch of B different closed-loop stages on an n-joint arm with nz = n + 1."""
+    """B different closed-loop stages on an n-joint arm, each run with its own parameters.
+
+    Positions p = 0..B-1 hold the states; ``members[p]`` is the run whose parameter row
+    they use (a permutation, plus one parameter row no position uses).
+    """
 
     def __init__(self, rng, n=4, batch=3, law=_kernels.LAW_AFTSMC):
         self.n, self.batch, self.law = n, batch, law
         self.nz = n + 1 if law == _kernels.LAW_AFTSMC else 0
         self.nx = 2 * self.n + self.nz
-        self.g = random_aftsmc_gains(rng, n, lam_low=0.5)
+        runs = batch + 1
+        self.members = rng.permutation(runs)[:batch].astype(np.int64)
+        self.g = [random_aftsmc_gains(rng, n, lam_low=0.5) for _ in range(runs)]
         if law == _kernels.LAW_AFTSMC:
-            self.law_rows = _kernels.aftsmc_law_rows(
-                gain_matrix(self.g), self.g["epsilon"], 1 / self.g["iota_a"], self.g["leakage"]
+            self.law_rows = np.array(
+                [
+                    _kernels.aftsmc_law_rows(
+                        gain_matrix(g), g["epsilon"], 1 / g["iota_a"], g["leakage"]
+                    )
+                    for g in self.g
+                ]
             )
         else:
-            self.kp, self.kd = rng.uniform(1, 100, n), rng.uniform(1, 20, n)
-            self.law_rows = np.array([self.kp, self.kd])
+            self.kp, self.kd = rng.uniform(1, 100, (runs, n)), rng.uniform(1, 20, (runs, n))
+            self.law_rows = np.stack((self.kp, self.kd), axis=1)
+        self.params = np.zeros((runs, len(_kernels.PARAM_ROWS), n))
+        self.params[:, : self.law_rows.shape[1]] = self.law_rows
         self.tableau = INTEGRATORS["bs3"]
         self.h = 5e-3
         self.x = rng.uniform(-1, 1, (batch, self.nx))
@@ -85,6 +101,7 @@ class StageFixture:
             self.x[:, -1] = np.abs(self.x[:, -1])
         self.derivs = rng.uniform(-3, 3, (self.tableau.stages, batch, self.nx))
         self.ws = np.zeros((batch, self.nx + len(_kernels.WS_BLOCKS) * n))
+        self.io = np.full((4, batch, n), np.nan)
         n_int = 2 if law == _kernels.LAW_AFTSMC else 0
         self.log = np.full(
             (2, batch, 1 + len(_kernels.LOG_BLOCKS) * n + self.nz + n_int * n), np.nan
@@ -94,102 +111,159 @@ class StageFixture:
         start = self.nx + _kernels.WS_BLOCKS.index(name) * self.n
         return self.ws[:, start : start + self.n]
 
+    def set_row(self, run, name, value):
+        """Row ``name`` of ``run``'s parameter matrix (:data:`_kernels.PARAM_ROWS`)."""
+        self.params[run, _kernels.PARAM_ROWS.index(name)] = value
 
-@pytest.mark.parametrize("law", [_kernels.LAW_AFTSMC, _kernels.LAW_CTC])
-@pytest.mark.parametrize("reference_kind", ["sinusoid", "min_jerk"])
-def test_stage_command_rows(rng, law, reference_kind):
-    f = StageFixture(rng, law=law)
-    n, stage, t = f.n, 2, 0.7
-    if reference_kind == "sinusoid":
+
+def random_reference(rng, kind, n):
+    if kind == "sinusoid":
         ref = SinusoidalReference(
             amplitude=rng.uniform(0.1, 1, n),
             frequency=rng.uniform(0.5, 3, n),
             phase=rng.uniform(-1, 1, n),
             offset=rng.uniform(-1, 1, n),
         )
-        kind, rows = (
-            _kernels.REF_SINUSOID,
-            np.array([ref.amplitude, ref.frequency, ref.phase, ref.offset]),
-        )
-    else:
-        ref = MinimumJerkReference(
-            start=rng.uniform(-1, 1, n), goal=rng.uniform(-1, 1, n), duration=1.3, t_start=0.2
-        )
-        kind = _kernels.REF_MINIMUM_JERK
-        rows = np.array([ref.start, ref.goal, np.full(n, 1.3), np.full(n, 0.2)])
+        return ref, _kernels.REF_SINUSOID, [ref.amplitude, ref.frequency, ref.phase, ref.offset]
+    duration, t_start = rng.uniform(0.5, 1.5), rng.uniform(0.0, 0.5)
+    ref = MinimumJerkReference(
+        start=rng.uniform(-1, 1, n), goal=rng.uniform(-1, 1, n), duration=duration,
+        t_start=t_start,
+    )  # fmt: skip
+    rows = [ref.start, ref.goal, np.full(n, duration), np.full(n, t_start)]
+    return ref, _kernels.REF_MINIMUM_JERK, rows
+
+
+@pytest.mark.parametrize("law", [_kernels.LAW_AFTSMC, _kernels.LAW_CTC])
+def test_stage_command_rows(rng, law):
+    f = StageFixture(rng, law=law)
+    n, stage, t = f.n, 2, 0.7
+    runs = f.law_rows.shape[0]
+    refs = []
+    for b in range(runs):  # both reference kinds in one batch
+        ref, kind, rows = random_reference(rng, ("sinusoid", "min_jerk")[b % 2], n)
+        refs.append(ref)
+        f.set_row(b, "ref_kind", kind)
+        for i, row in enumerate(rows):
+            f.set_row(b, f"ref{i}", row)
     a_row = np.ascontiguousarray(f.tableau.a[stage])
-    _kernels.stage_command(stage, t, f.h, f.x, f.derivs, a_row, f.ws, law, f.law_rows, kind, rows)
+    _kernels.stage_command(
+        stage, t, f.h, f.x, f.derivs, a_row, f.ws, f.io, f.members, law, f.params
+    )
     xs = f.x + f.h * np.einsum("j,jbc->bc", a_row[:stage], f.derivs[:stage])
     np.testing.assert_allclose(f.ws[:, : f.nx], xs, rtol=1e-14, atol=1e-14)
-    qd, vd, ad = ref(t)
-    for name, want in (("qd", qd), ("vd", vd), ("ad", ad)):
-        np.testing.assert_allclose(
-            f.block(name), np.broadcast_to(want, (f.batch, n)), rtol=1e-13, atol=1e-13
-        )
-    e1, e2 = xs[:, :n] - qd, xs[:, n : 2 * n] - vd
-    np.testing.assert_allclose(f.block("e1"), e1, rtol=1e-13, atol=1e-13)
-    np.testing.assert_allclose(f.block("e2"), e2, rtol=1e-13, atol=1e-13)
-    if law == _kernels.LAW_AFTSMC:
-        a_cmd, w, sigma = direct_command(f.g, e1, e2, ad, xs[:, 2 * n : 3 * n])
-        np.testing.assert_allclose(f.block("w"), w, rtol=1e-12, atol=1e-12)
-        np.testing.assert_allclose(f.block("sigma"), sigma, rtol=1e-12, atol=1e-12)
-    else:
-        a_cmd = ad - f.kd * e2 - f.kp * e1  # (S21)
-    np.testing.assert_allclose(f.block("a_cmd"), a_cmd, rtol=1e-12, atol=1e-12)
+    for p, b in enumerate(f.members):
+        qd, vd, ad = refs[b](t)
+        for name, want in (("qd", qd), ("vd", vd), ("ad", ad)):
+            np.testing.assert_allclose(f.block(name)[p], want, rtol=1e-13, atol=1e-13)
+        e1, e2 = xs[p, :n] - qd, xs[p, n : 2 * n] - vd
+        np.testing.assert_allclose(f.block("e1")[p], e1, rtol=1e-13, atol=1e-13)
+        np.testing.assert_allclose(f.block("e2")[p], e2, rtol=1e-13, atol=1e-13)
+        if law == _kernels.LAW_AFTSMC:
+            a_cmd, w, sigma = direct_command(f.g[b], e1, e2, ad, xs[p, 2 * n : 3 * n])
+            np.testing.assert_allclose(f.block("w")[p], w, rtol=1e-12, atol=1e-12)
+            np.testing.assert_allclose(f.block("sigma")[p], sigma, rtol=1e-12, atol=1e-12)
+        else:
+            a_cmd = ad - f.kd[b] * e2 - f.kp[b] * e1  # (S21)
+        np.testing.assert_allclose(f.block("a_cmd")[p], a_cmd, rtol=1e-12, atol=1e-12)
+    # Pinocchio's inputs: the stage q, q̇ and the command, one (n,) row per position.
+    np.testing.assert_array_equal(f.io[0], f.ws[:, :n])
+    np.testing.assert_array_equal(f.io[1], f.ws[:, n : 2 * n])
+    np.testing.assert_array_equal(f.io[2], f.block("a_cmd"))
 
 
 def test_stage_zero_copies_the_state(rng):
     f = StageFixture(rng)
     f.derivs[:] = np.nan  # stage 0 must not read any derivative
-    rows = np.array([np.ones(f.n), np.ones(f.n), np.zeros(f.n), np.zeros(f.n)])
+    f.set_row(slice(None), "ref0", 1.0)
+    f.set_row(slice(None), "ref1", 1.0)
     _kernels.stage_command(
-        0, 0.0, f.h, f.x, f.derivs, np.zeros(3), f.ws, f.law, f.law_rows, 0, rows
+        0, 0.0, f.h, f.x, f.derivs, np.zeros(3), f.ws, f.io, f.members, f.law, f.params
     )
     np.testing.assert_array_equal(f.ws[:, : f.nx], f.x)
 
 
-@pytest.mark.parametrize("saturate", [True, False])
-def test_plant_input_rows_match_the_fault_and_disturbance_objects(rng, two_link, saturate):
+def test_plant_input_rows_match_the_fault_and_disturbance_objects(rng, two_link):
+    """Runs with different faults (counts too), limits, disturbances and friction, or none."""
     n, batch, t = 2, 4, 6.3
     f = StageFixture(rng, n=n, batch=batch)
     f.ws[:, : f.nx] = f.x
     tau = rng.uniform(-40, 40, (batch, n))
-    limits = np.array([25.0, np.inf]) if saturate else np.zeros(0)
-    faults = (
-        LossOfEffectiveness(kappa=[0.3, 0.6], onset=5.0, rate=1.0),
-        LossOfEffectiveness(kappa=0.2, onset=6.0, rate=math.inf, joints=["joint2"]),
-        Bias(bias=[1.5, -2.0], onset=1.0, rate=2.0),
-        Bias(bias=3.0, onset=7.0, rate=1.0),  # not yet active at t
-    )
-    model = FaultModel.build(two_link, faults)
-    fault_times = np.array(
-        [[0.0 if isinstance(x, LossOfEffectiveness) else 1.0, x.onset, x.rate] for x in faults]
-    )
-    values = [
-        np.broadcast_to(
-            np.asarray(x.kappa if isinstance(x, LossOfEffectiveness) else x.bias, float), (n,)
-        )
-        for x in faults
-    ]
-    fault_rows = np.array([[m, v] for m, v in zip(model.masks, values, strict=True)])
-    dist = SinusoidalDisturbance(amplitude=[2.0, 4.0], frequency=[math.pi, 2.0], phase=[0.1, 0.0])
-    friction = Friction(viscous=[0.5, 0.2], coulomb=[0.3, 0.1], smoothing_velocity=0.05)
-    _kernels.plant_input(
-        t, tau, f.ws, limits, fault_times, fault_rows,
-        np.array([dist.amplitude, dist.frequency, dist.phase]),
-        np.array([friction.viscous, friction.coulomb, np.full(n, 0.05)]),
-    )  # fmt: skip
-    for b in range(batch):
-        q, v = f.x[b, :n], f.x[b, n : 2 * n]
-        clipped = np.clip(tau[b], -limits, limits) if saturate else tau[b]
-        applied = model.apply(t, q, v, clipped)  # (S2), (S3)
-        total = applied + dist(t, q, v) - friction(v)  # (S1)
-        np.testing.assert_array_equal(f.block("tau")[b], tau[b])
-        np.testing.assert_allclose(f.block("tau_a")[b], applied, rtol=1e-14, atol=1e-13)
-        np.testing.assert_allclose(f.block("total")[b], total, rtol=1e-14, atol=1e-13)
-        np.testing.assert_array_equal(f.block("sat")[b], (clipped != tau[b]).astype(float))
-    if saturate:
-        assert f.block("sat").any()
+    runs = f.law_rows.shape[0]
+    fault_sets = [
+        (
+            LossOfEffectiveness(kappa=[0.3, 0.6], onset=5.0, rate=1.0),
+            LossOfEffectiveness(kappa=0.2, onset=6.0, rate=math.inf, joints=["joint2"]),
+            Bias(bias=[1.5, -2.0], onset=1.0, rate=2.0),
+            Bias(bias=3.0, onset=7.0, rate=1.0),  # not yet active at t
+        ),
+        (),
+        (Bias(bias=[-4.0, 2.5], onset=6.0, rate=math.inf),),
+        (LossOfEffectiveness(kappa=[0.9, 0.1], onset=2.0, rate=3.0, joints=["joint1"]),),
+        (LossOfEffectiveness(kappa=0.5, onset=0.0, rate=0.5),),
+    ][:runs]
+    limits_per_run = [np.array([25.0, np.inf]), None, np.array([5.0, 3.0]), None, None][:runs]
+    dists = [
+        SinusoidalDisturbance(amplitude=[2.0, 4.0], frequency=[math.pi, 2.0], phase=[0.1, 0.0]),
+        None,
+        SinusoidalDisturbance(amplitude=[-1.0, 0.5], frequency=[1.0, 7.0], phase=[0.0, 2.0]),
+        None,
+        None,
+    ][:runs]
+    frictions = [
+        Friction(viscous=[0.5, 0.2], coulomb=[0.3, 0.1], smoothing_velocity=0.05),
+        Friction(viscous=[1.5, 0.0], coulomb=[0.0, 2.0], smoothing_velocity=0.2),
+        None,
+        None,
+        None,
+    ][:runs]
+    first_fault = len(_kernels.PARAM_ROWS)
+    n_faults = max(len(x) for x in fault_sets)
+    params = np.zeros((runs, first_fault + _kernels.FAULT_ROWS * n_faults, n))
+    params[:, first_fault + 1 :: _kernels.FAULT_ROWS] = np.inf  # padding never starts
+    f.params = params
+    models = []
+    for b in range(runs):
+        faults = fault_sets[b]
+        model = FaultModel.build(two_link, faults)
+        models.append(model)
+        for i, x in enumerate(faults):
+            value = x.kappa if isinstance(x, LossOfEffectiveness) else x.bias
+            r = first_fault + _kernels.FAULT_ROWS * i
+            params[b, r] = 0.0 if isinstance(x, LossOfEffectiveness) else 1.0
+            params[b, r + 1], params[b, r + 2] = x.onset, x.rate
+            params[b, r + 3], params[b, r + 4] = model.masks[i], value
+        if limits_per_run[b] is not None:
+            f.set_row(b, "saturated", 1.0)
+            f.set_row(b, "limit", limits_per_run[b])
+        if dists[b] is not None:
+            f.set_row(b, "disturbed", 1.0)
+            f.set_row(b, "dist_amplitude", dists[b].amplitude)
+            f.set_row(b, "dist_frequency", dists[b].frequency)
+            f.set_row(b, "dist_phase", dists[b].phase)
+        if frictions[b] is not None:
+            fr = frictions[b]
+            f.set_row(b, "rubbing", 1.0)
+            f.set_row(b, "viscous", fr.viscous)
+            f.set_row(b, "coulomb", fr.coulomb)
+            f.set_row(b, "smoothing", fr.smoothing_velocity)
+    _kernels.plant_input(t, tau, f.ws, f.io, f.members, f.params)
+    for p, b in enumerate(f.members):
+        q, v = f.x[p, :n], f.x[p, n : 2 * n]
+        lim = limits_per_run[b]
+        clipped = np.clip(tau[p], -lim, lim) if lim is not None else tau[p]
+        applied = models[b].apply(t, q, v, clipped)  # (S2), (S3)
+        total = applied.copy()  # (S1)
+        if dists[b] is not None:
+            total = total + dists[b](t, q, v)
+        if frictions[b] is not None:
+            total = total - frictions[b](v)
+        np.testing.assert_array_equal(f.block("tau")[p], tau[p])
+        np.testing.assert_allclose(f.block("tau_a")[p], applied, rtol=1e-14, atol=1e-13)
+        np.testing.assert_allclose(f.block("total")[p], total, rtol=1e-14, atol=1e-13)
+        np.testing.assert_array_equal(f.io[2, p], f.block("total")[p])
+        np.testing.assert_array_equal(f.block("sat")[p], (clipped != tau[p]).astype(float))
+    assert f.block("sat").any()
 
 
 def test_stage_derivative_rows_and_log(rng):
@@ -198,102 +272,38 @@ def test_stage_derivative_rows_and_log(rng):
     f.ws[:] = rng.uniform(-1, 1, f.ws.shape)
     f.ws[:, 3 * n] = np.abs(f.ws[:, 3 * n])  # ρ̂ >= 0
     acc = rng.uniform(-5, 5, (f.batch, n))
-    _kernels.stage_derivative(stage, acc, f.ws, f.derivs, f.law, f.law_rows, f.log, 1, t)
-    zdot, s = direct_zdot(f.g, acc - f.block("ad"), f.block("w"), f.ws[:, 3 * n : 3 * n + 1])
-    expected = np.concatenate((f.ws[:, n : 2 * n], acc, zdot), axis=1)
-    np.testing.assert_allclose(f.derivs[stage], expected, rtol=1e-13, atol=1e-13)
-    row = f.log[1]
-    np.testing.assert_array_equal(row[:, 0], t)
-    columns = [f.ws[:, :n], f.ws[:, n : 2 * n], acc]
-    columns += [f.block(b) for b in ("qd", "vd", "ad", "tau", "tau_a", "sat", "e1", "e2")]
-    columns += [f.ws[:, 2 * n : 2 * n + nz], f.block("sigma"), s]
-    np.testing.assert_allclose(row[:, 1:], np.concatenate(columns, axis=1), rtol=1e-14, atol=1e-14)
+    _kernels.stage_derivative(stage, acc, f.ws, f.derivs, f.members, f.law, f.params, f.log, 1, t)
+    for p, b in enumerate(f.members):
+        zdot, s = direct_zdot(
+            f.g[b], acc[p] - f.block("ad")[p], f.block("w")[p], f.ws[p, 3 * n : 3 * n + 1]
+        )
+        expected = np.concatenate((f.ws[p, n : 2 * n], acc[p], zdot))
+        np.testing.assert_allclose(f.derivs[stage, p], expected, rtol=1e-13, atol=1e-13)
+        row = f.log[1, p]
+        assert row[0] == t
+        columns = [f.ws[p, :n], f.ws[p, n : 2 * n], acc[p]]
+        columns += [f.block(x)[p] for x in ("qd", "vd", "ad", "tau", "tau_a", "sat", "e1", "e2")]
+        columns += [f.ws[p, 2 * n : 2 * n + nz], f.block("sigma")[p], s]
+        np.testing.assert_allclose(row[1:], np.concatenate(columns), rtol=1e-14, atol=1e-14)
     assert np.isnan(f.log[0]).all()  # row −1 writes nothing, other rows untouched
 
 
-def test_step_update_and_bounds_per_row(rng):
+def test_step_update_and_bounds_per_run(rng):
     f = StageFixture(rng, batch=4)
-    n, bound = f.n, 50.0
+    n = f.n
+    bounds = rng.uniform(40.0, 60.0, f.law_rows.shape[0])
     b_row = np.ascontiguousarray(f.tableau.b)
-    f.derivs[:, 2, n + 1] = 1e6  # row 2: |q̇| over the bound
-    f.derivs[:, 3, -1] = np.nan  # row 3: ρ̂ not finite
+    f.derivs[:, 2, n + 1] = 1e6  # position 2: |q̇| over the bound
+    f.derivs[:, 3, -1] = np.nan  # position 3: ρ̂ not finite
+    # Position 1: q̇_1 = 20 rad/s, over its own run's bound 10, under every other run's.
+    f.derivs[:, 1, n] = 0.0
+    f.x[1, n] = 20.0
+    bounds[f.members[1]] = 10.0
+    for b, bound in enumerate(bounds):
+        f.set_row(b, "bound", bound)
     expected = f.x + f.h * np.einsum("j,jbc->bc", b_row, f.derivs)
-    bad = _kernels.step_update(f.h, f.x, f.derivs, b_row, n, bound)
+    count = _kernels.step_update(f.h, f.x, f.derivs, b_row, f.members, f.params)
     np.testing.assert_allclose(f.x, expected, rtol=1e-14, atol=1e-14)
-    assert bad == 2
-
-
-def test_a_batch_of_states_reproduces_separate_runs(two_link):
-    """B initial states stepped together (stage kernels + rneaInParallel/abaInParallel).
-
-    This is the layout a vectorised simulator would use: states (B, nx) row-major for the
-    kernels, Pinocchio's batched calls on (nv, B) column-major copies. Each row must follow
-    its own ``simulate`` run.
-    """
-    import dataclasses
-
-    import pinocchio as pin
-
-    import pinftc
-    from pinftc.simulator import _ClosedLoop, _StageKernels
-
-    batch = 3
-    base = pinftc.paper_scenario(duration=0.2)
-    base = dataclasses.replace(
-        base, faults=(LossOfEffectiveness(kappa=0.3, onset=0.05, rate=20.0),)
-    )
-    q0s = np.array([[0.5, 0.5], [0.2, -0.4], [-1.0, 1.2]])
-    ctrl = pinftc.AFTSMC(base.nominal)
-    k = _StageKernels.lower(_ClosedLoop(base, ctrl))
-    n, nz = two_link.nv, ctrl.n_states
-    nx = 2 * n + nz
-    tab = INTEGRATORS["bs3"]
-    h, steps = base.step, int(round(base.duration / base.step))
-    x = np.zeros((batch, nx))
-    x[:, :n] = q0s
-    derivs = np.zeros((tab.stages, batch, nx))
-    ws = np.zeros((batch, nx + len(_kernels.WS_BLOCKS) * n))
-    log = np.full((steps + 1, batch, 1 + len(_kernels.LOG_BLOCKS) * n + nz + 2 * n), np.nan)
-    nominal_pool, plant_pool = (
-        pin.ModelPool(base.nominal.model, batch),
-        pin.ModelPool(two_link.model, batch),
-    )
-    q_f, v_f, a_f, tau_f, acc_f = (np.zeros((n, batch), order="F") for _ in range(5))
-    a_cmd = slice(
-        nx + _kernels.WS_BLOCKS.index("a_cmd") * n, nx + (_kernels.WS_BLOCKS.index("a_cmd") + 1) * n
-    )
-    total = slice(
-        nx + _kernels.WS_BLOCKS.index("total") * n, nx + (_kernels.WS_BLOCKS.index("total") + 1) * n
-    )
-
-    def stage(i, t, row):
-        a_row = np.ascontiguousarray(tab.a[i])
-        _kernels.stage_command(
-            i, t, h, x, derivs, a_row, ws, k.law, k.law_rows, k.ref_kind, k.ref_rows
-        )
-        q_f[:], v_f[:], a_f[:] = ws[:, :n].T, ws[:, n : 2 * n].T, ws[:, a_cmd].T
-        pin.rneaInParallel(1, nominal_pool, q_f, v_f, a_f, tau_f)
-        _kernels.plant_input(
-            t, np.ascontiguousarray(tau_f.T), ws, k.limits, k.fault_times, k.fault_rows,
-            k.disturbance_rows, k.friction_rows,
-        )  # fmt: skip
-        a_f[:] = ws[:, total].T
-        pin.abaInParallel(1, plant_pool, q_f, v_f, a_f, acc_f)
-        _kernels.stage_derivative(
-            i, np.ascontiguousarray(acc_f.T), ws, derivs, k.law, k.law_rows, log, row, t
-        )
-
-    for step in range(steps):
-        for i in range(tab.stages):
-            stage(i, step * h + tab.c[i] * h, step if i == 0 else -1)
-        assert _kernels.step_update(h, x, derivs, tab.b, n, 1e4) == 0
-    stage(0, steps * h, steps)
-    for b in range(batch):
-        single = pinftc.simulate(dataclasses.replace(base, q0=q0s[b]))
-        np.testing.assert_allclose(log[:, b, 1 : 1 + n], single.q, rtol=1e-10, atol=1e-12)
-        np.testing.assert_allclose(
-            log[:, b, 1 + 6 * n : 1 + 7 * n], single.tau, rtol=1e-10, atol=1e-10
-        )
-        np.testing.assert_allclose(
-            log[:, b, 1 + 11 * n : 1 + 11 * n + nz], single.controller_state, rtol=1e-10, atol=1e-12
-        )
+    assert count == 3
+    bad = _kernels.out_of_bounds(f.x, n, bounds[f.members])
+    np.testing.assert_array_equal(bad, [False, True, True, True])

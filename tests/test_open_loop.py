@@ -88,7 +88,7 @@ def test_compiled_false_takes_the_generic_path(monkeypatch, two_link) -> None:
     def refuse(*args, **kwargs):
         raise AssertionError("compiled path used")
 
-    monkeypatch.setattr(simulator, "_run_compiled", refuse)
+    monkeypatch.setattr(simulator, "run_lockstep", refuse)
     generic = pinftc.simulate(scenario, "aftsmc", compiled=False)
     np.testing.assert_allclose(generic.q, compiled.q, rtol=0, atol=1e-12)
     with pytest.raises(AssertionError, match="compiled path used"):

@@ -155,7 +155,9 @@ class PinocchioPlant(Plant):
     def _acceleration(self, t: float, q: Array, v: Array, tau: Array) -> tuple[Array, Array]:
         tau_a = self._inputs.actuator(t, q, v, tau)
         total = tau_a + self._inputs.external(t, q, v)
-        return np.array(pin.aba(self._model, self._data, q, v, total)), tau_a
+        # WORLD: the convention of simulate()'s own plant (and of abaInParallel).
+        acc = pin.aba(self._model, self._data, q, v, total, pin.Convention.WORLD)
+        return np.array(acc), tau_a
 
     def _integrate(self, q: Array, dq: Array) -> Array:
         return q + dq if self._euclidean else np.array(pin.integrate(self._model, q, dq))

@@ -1,0 +1,238 @@
+"""Speed of simulate_batch against a loop of simulate and Pinocchio's batch calls (issue 11).
+
+Prints two tables, everything measured side by side in this run.
+
+1. Panda (7 dof), B = 1, 8, 64, 256 scenarios (10 s, BS3, h = 5e-4 s, AFTSMC, a loss of
+   effectiveness or a bias on one joint per scenario, onsets and severities varied), per
+   scenario: wall time of ``simulate_batch`` (1 and 2 threads) and of a loop of ``simulate``
+   over (a sample of) the same scenarios; the floor measured on the same batch:
+   ``rneaInParallel`` + ``abaInParallel`` alone, no controller, 1 and 2 threads; all also
+   per scenario and integrator stage [µs].
+2. Cost per scenario-stage against n: the two-link arm (2), the panda (7) and a generated
+   20-joint serial chain, at one batch size, AFTSMC without fault (under the faults of
+   table 1 some runs of the generated chain diverge, which would shorten them).
+
+Targets (issue 11): at B >= 64 with 1 thread, simulate_batch within 1.3x of the 1-thread
+floor; with 2 threads, >= 3.5x the throughput of one simulate process.
+
+``simulate`` calls are timed on at most ``--loop`` scenarios of each batch (their cost does
+not depend on B). Results are dropped as soon as timed, but a batch's results all exist at
+once: ~16 MB per 10 s panda run, ~4 GB at B = 256 (``--quick`` runs 1 s: ~0.4 GB). Usage::
+
+    python benchmarks/bench_batch.py [--quick]
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import gc
+import math
+import os
+import tempfile
+import time
+from collections.abc import Callable
+from functools import partial
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+
+import pinftc
+from pinftc.defaults import home_posture
+
+STEP = 5e-4
+STAGES = 3  # BS3
+BATCHES = (1, 8, 64, 256)
+FLOOR_RATIO_TARGET = 1.3
+THREADS_SPEEDUP_TARGET = 3.5
+
+
+def chain_urdf(path: Path, n: int = 20) -> Path:
+    """A serial chain of ``n`` revolute joints (axes alternating z, y), 0.1 m links."""
+    links, joints = [], []
+    for i in range(n + 1):
+        mass = 2.0 * 0.93**i
+        links.append(
+            f'<link name="link{i}"><inertial><origin xyz="0 0 0.05"/><mass value="{mass:.4f}"/>'
+            f'<inertia ixx="{0.01 * mass:.5f}" iyy="{0.01 * mass:.5f}" izz="{0.004 * mass:.5f}" '
+            'ixy="0" ixz="0" iyz="0"/></inertial></link>'
+        )
+    for i in range(n):
+        axis = "0 0 1" if i % 2 == 0 else "0 1 0"
+        joints.append(
+            f'<joint name="joint{i + 1}" type="revolute"><parent link="link{i}"/>'
+            f'<child link="link{i + 1}"/><origin xyz="0 0 0.1"/><axis xyz="{axis}"/>'
+            '<limit lower="-3" upper="3" effort="500" velocity="10"/></joint>'
+        )
+    path.write_text(f'<robot name="chain{n}">{"".join(links)}{"".join(joints)}</robot>')
+    return path
+
+
+def scenario_for(robot: pinftc.RobotModel, index: int, duration: float) -> pinftc.Scenario:
+    """Scenario ``index`` of a campaign on ``robot``: one faulty joint, varied fault."""
+    n = robot.nv
+    centre = home_posture(robot)
+    joint = robot.joint_names[index % n]
+    onset = duration * (0.3 + 0.1 * (index % 5))
+    if index % 2 == 0:
+        fault: pinftc.Fault = pinftc.LossOfEffectiveness(
+            kappa=0.2 + 0.05 * (index % 7), onset=onset, rate=1.0 + index % 3, joints=[joint]
+        )
+    else:
+        fault = pinftc.Bias(bias=1.0 + index % 4, onset=onset, rate=math.inf, joints=[joint])
+    return pinftc.Scenario(
+        robot=robot,
+        nominal=robot.scaled(0.98),
+        reference=pinftc.SinusoidalReference(
+            amplitude=np.full(n, 0.3),
+            frequency=np.linspace(1.0, 2.0, n),
+            phase=np.zeros(n),
+            offset=centre,
+        ),
+        q0=centre + 0.1,
+        v0=np.zeros(n),
+        duration=duration,
+        step=STEP,
+        integrator="bs3",
+        faults=(fault,),
+        disturbance=pinftc.SinusoidalDisturbance(amplitude=np.full(n, 1.0), frequency=math.pi),
+        name=f"{robot.name}-{index}",
+    )
+
+
+def floor_us(model: pin.Model, batch: int, threads: int, reps: int, repeats: int) -> float:
+    """rneaInParallel + abaInParallel on a (n, batch) batch, per scenario and stage [µs].
+
+    Best of ``repeats`` blocks of ``reps`` call pairs (as the runs are best of ``repeats``).
+    """
+    rng = np.random.default_rng(0)
+    n = model.nv
+    q, v, a, out = (np.asfortranarray(rng.uniform(-1, 1, (n, batch))) for _ in range(4))
+    pool = pin.ModelPool(model, threads)
+    pin.rneaInParallel(threads, pool, q, v, a, out)
+    best = math.inf
+    for _ in range(repeats):
+        start = time.perf_counter()
+        for _ in range(reps):
+            pin.rneaInParallel(threads, pool, q, v, a, out)
+            pin.abaInParallel(threads, pool, q, v, a, out)
+        best = min(best, time.perf_counter() - start)
+    return best / (reps * batch) * 1e6
+
+
+def simulate_each(pairs: list[tuple[pinftc.Scenario, Any]]) -> list[pinftc.Result]:
+    """A loop of simulate over (scenario, controller) pairs."""
+    return [pinftc.simulate(scenario, controller) for scenario, controller in pairs]
+
+
+def per_scenario_s(run: Callable[[], list[pinftc.Result]], count: int, repeats: int) -> float:
+    """Wall time of ``run()`` per scenario [s], best of ``repeats``; every run must complete."""
+    best = math.inf
+    for _ in range(repeats):
+        start = time.perf_counter()
+        results = run()
+        best = min(best, time.perf_counter() - start)
+        bad = [r.scenario["name"] for r in results if r.status != "completed"]
+        if bad:
+            raise RuntimeError(f"benchmark runs did not complete: {bad}")
+        del results
+        gc.collect()
+    return best / count
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="1 s runs instead of 10 s")
+    parser.add_argument("--loop", type=int, default=None, help="simulate calls timed per B")
+    parser.add_argument(
+        "--table", choices=("1", "2", "both"), default="both", help="which table to measure"
+    )
+    args = parser.parse_args(argv)
+    duration = 1.0 if args.quick else 10.0
+    repeats = 1 if args.quick else 2
+    loop_cap = args.loop or (2 if args.quick else 4)
+    stage_count = STAGES * round(duration / STEP)
+    load_before = os.getloadavg()[0]
+
+    panda = pinftc.load_robot("panda")
+    warm = [scenario_for(panda, i, 0.01) for i in range(3)]
+    pinftc.simulate_batch(warm)
+    pinftc.simulate_batch(warm, threads=2)
+    pinftc.simulate(warm[0])
+
+    print(
+        f"pinftc {pinftc.__version__}, pinocchio {pin.__version__}, {os.cpu_count()} cores; "
+        f"panda, AFTSMC, BS3, h = {STEP:g} s, {duration:g} s per run "
+        f"({'quick' if args.quick else 'full'}); simulate timed on <= {loop_cap} runs per B; "
+        f"every time the best of {repeats}"
+    )
+    header = (
+        f"{'B':>5} {'batch 1t':>10} {'batch 2t':>10} {'simulate':>10} | "
+        f"{'batch 1t':>9} {'batch 2t':>9} {'simulate':>9} {'floor 1t':>9} {'floor 2t':>9} | "
+        f"{'1t/floor':>8} {'2t vs sim':>9}"
+    )
+    print(f"{'':>5} {'wall per scenario [s]':^32} | {'per scenario-stage [µs]':^49} |")
+    print(header)
+    print("-" * len(header))
+    for batch in BATCHES if args.table != "2" else ():
+        scenarios = [scenario_for(panda, i, duration) for i in range(batch)]
+        one = per_scenario_s(
+            partial(pinftc.simulate_batch, scenarios, group_size=batch), batch, repeats
+        )
+        two = per_scenario_s(
+            partial(pinftc.simulate_batch, scenarios, threads=2, group_size=batch), batch, repeats
+        )
+        sample = [(s, "aftsmc") for s in scenarios[: min(batch, loop_cap)]]
+        single = per_scenario_s(partial(simulate_each, sample), len(sample), repeats)
+        reps = max(20, 20000 // batch)
+        floor1 = floor_us(panda.model, batch, 1, reps, repeats)
+        floor2 = floor_us(panda.model, batch, 2, reps, repeats)
+        us = [x / stage_count * 1e6 for x in (one, two, single)]
+        print(
+            f"{batch:>5} {one:>10.4f} {two:>10.4f} {single:>10.4f} | "
+            f"{us[0]:>9.2f} {us[1]:>9.2f} {us[2]:>9.2f} {floor1:>9.2f} {floor2:>9.2f} | "
+            f"{us[0] / floor1:>7.2f}x {single / two:>8.2f}x"
+        )
+        del scenarios, sample
+    print(
+        f"targets at B >= 64: 1t/floor <= {FLOOR_RATIO_TARGET:g}x; "
+        f"2t vs sim >= {THREADS_SPEEDUP_TARGET:g}x"
+    )
+
+    batch = 64
+    print(
+        f"\ncost per scenario-stage [µs] against n (B = {batch}, 1 thread, {duration:g} s runs, "
+        "AFTSMC, no fault)"
+    )
+    print(f"{'arm':>10} {'n':>3} {'batch':>8} {'floor':>8} {'simulate':>9} {'batch/floor':>11}")
+    with tempfile.TemporaryDirectory() as tmp:
+        arms = [
+            pinftc.load_robot("two_link"),
+            panda,
+            pinftc.load_robot(str(chain_urdf(Path(tmp) / "chain20.urdf"))),
+        ]
+        if args.table == "1":
+            arms = []
+        for arm in arms:
+            scenarios = [
+                dataclasses.replace(scenario_for(arm, i, duration), faults=()) for i in range(batch)
+            ]
+            ctrls = ["aftsmc"] * batch
+            pinftc.simulate(scenario_for(arm, 0, 0.01))
+            per = per_scenario_s(partial(pinftc.simulate_batch, scenarios, ctrls), batch, repeats)
+            pairs = list(zip(scenarios, ctrls, strict=True))[:loop_cap]
+            single = per_scenario_s(partial(simulate_each, pairs), len(pairs), repeats)
+            floor = floor_us(arm.model, batch, 1, 300, repeats)
+            per_us, single_us = per / stage_count * 1e6, single / stage_count * 1e6
+            print(
+                f"{arm.name:>10} {arm.nv:>3} {per_us:>8.2f} {floor:>8.2f} {single_us:>9.2f} "
+                f"{per_us / floor:>10.2f}x"
+            )
+    print(f"load average {load_before:.2f} before, {os.getloadavg()[0]:.2f} after")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,422 @@
+"""The compiled closed-loop engine: runs of one arm advanced in lockstep (continuous mode).
+
+One implementation for one run and for many: :func:`pinftc.simulate` hands it a batch of
+one, :func:`pinftc.simulate_batch` a group of runs sharing the plant and nominal models,
+integrator and step. Per integrator stage it makes three numba kernel calls
+(:mod:`pinftc._kernels`: reference, errors and law; saturation, faults, disturbance and
+friction; ż and the log) for the whole batch and two Pinocchio calls between them, the
+nominal RNEA (S13, S21) and the plant's ABA (S1): ``pinocchio.rnea``/``aba`` when one run is
+left, ``rneaInParallel``/``abaInParallel`` on a ``ModelPool`` otherwise. Both use the same
+algorithms with the WORLD convention, so a run gives the same numbers, bit for bit, alone or
+in any batch.
+
+Every per-run parameter (gains, reference, saturation limits, faults, disturbance,
+friction, velocity bound) is a row of the run's parameter matrix
+(:data:`pinftc._kernels.PARAM_ROWS`), stacked over the batch; durations are per run too. A run that
+reaches its own duration or diverges is dropped from the batch at that step (its log stops
+there, exactly as if it had run alone); the others go on.
+
+State of run b: ``x = [q (n) | q̇ (n), z (nz)]`` (Euclidean joints, nq = nv = n). Its stage
+derivative is ``D = [q̇, q̈, ż]``, so an explicit Runge–Kutta stage is ``x + h Σ a_ij D_j``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Any, cast
+
+import numpy as np
+import pinocchio as pin
+
+from pinftc import _kernels
+from pinftc._validation import as_joint_vector
+from pinftc.controllers import AFTSMC, ComputedTorque, ComputedTorqueGains, Controller
+from pinftc.disturbance import Disturbance, Friction, NoDisturbance, SinusoidalDisturbance
+from pinftc.errors import ParameterError
+from pinftc.faults import Bias, FaultModel, LossOfEffectiveness
+from pinftc.integrators import ButcherTableau
+from pinftc.reference import MinimumJerkReference, SinusoidalReference
+from pinftc.result import ARRAY_FIELDS
+
+__all__ = [
+    "LOG_CHUNK_BYTES",
+    "CompiledRun",
+    "Outcome",
+    "StageKernels",
+    "check_state",
+    "log_fields",
+    "lower_plant",
+    "lower_reference",
+    "run_lockstep",
+]
+
+Array = np.ndarray
+
+LOG_CHUNK_BYTES = 32 * 2**20
+"""Size of the log buffer the kernels write a batch into before it is copied per run."""
+
+_WORLD = pin.Convention.WORLD  # abaInParallel's convention; pin.aba defaults to LOCAL
+
+
+_ROW = {name: i for i, name in enumerate(_kernels.PARAM_ROWS)}
+
+
+@dataclass(frozen=True)
+class StageKernels:
+    """One run lowered to the compiled stage kernels (_kernels).
+
+    Attributes:
+        law: Law code (:data:`~pinftc._kernels.LAW_AFTSMC`, :data:`~pinftc._kernels.LAW_CTC`).
+        params: The run's parameter matrix, (P, n) (:data:`~pinftc._kernels.PARAM_ROWS`).
+    """
+
+    law: int
+    params: Array
+
+    @classmethod
+    def lower(cls, loop: Any) -> StageKernels | None:
+        """The compiled form of a closed loop, or None when some part has none."""
+        lowered = cls.lower_or_reason(loop)
+        return lowered if isinstance(lowered, StageKernels) else None
+
+    @classmethod
+    def lower_or_reason(cls, loop: Any) -> StageKernels | str:
+        """The compiled form of a closed loop, or why it has none.
+
+        ``loop`` is the simulator's closed loop (scenario, controller, reference, fault
+        model, disturbance, friction, limits, ``euclidean``). Only exact types are lowered
+        (here and in the ``lower_*`` helpers): a subclass may override the behaviour the
+        kernels reimplement, so it goes through the generic path.
+        """
+        if not loop.euclidean:
+            return "the arm has joints with nq != nv (continuous joints)"
+        reference = lower_reference(loop.reference, loop.nv)
+        if reference is None:
+            return f"the reference ({type(loop.reference).__name__}) has no compiled form"
+        params = lower_plant(loop.fault_model, loop.disturbance, loop.friction, loop.nv)
+        if isinstance(params, str):
+            return params
+        law = _lower_law(loop.controller, loop.nv)
+        if law is None:
+            return f"the controller ({type(loop.controller).__name__}) has no compiled form"
+        code, law_rows = law
+        params[: law_rows.shape[0]] = law_rows
+        params[_ROW["ref0"] : _ROW["ref0"] + 4] = reference[1]
+        params[_ROW["ref_kind"]] = reference[0]
+        params[_ROW["bound"]] = float(loop.scenario.velocity_bound)
+        if loop.limits is not None:
+            params[_ROW["saturated"]] = 1.0
+            params[_ROW["limit"]] = np.asarray(loop.limits, dtype=float)
+        return cls(code, params)
+
+
+def _lower_law(ctrl: Controller, n: int) -> tuple[int, Array] | None:
+    """(law code, parameter rows) of the built-in laws, else None."""
+    if type(ctrl) is AFTSMC:
+        return _kernels.LAW_AFTSMC, np.ascontiguousarray(ctrl.law_rows(), dtype=float)
+    if type(ctrl) is ComputedTorque:
+        gains = cast(ComputedTorqueGains, ctrl.gains)
+        rows = np.array([as_joint_vector("kp", gains.kp, n), as_joint_vector("kd", gains.kd, n)])
+        return _kernels.LAW_CTC, rows
+    return None
+
+
+def lower_reference(ref: Any, n: int) -> tuple[int, Array] | None:
+    """(reference code, parameter rows) for :func:`_kernels.reference_values`, else None."""
+    if type(ref) is SinusoidalReference:
+        rows = [ref.amplitude, ref.frequency, ref.phase, ref.offset]
+        return _kernels.REF_SINUSOID, np.array(rows, dtype=float)
+    if type(ref) is MinimumJerkReference:
+        rows = [ref.start, ref.goal, np.full(n, ref.duration), np.full(n, ref.t_start)]
+        return _kernels.REF_MINIMUM_JERK, np.array(rows, dtype=float)
+    return None
+
+
+def lower_plant(
+    fault_model: FaultModel, disturbance: Disturbance, friction: Friction | None, n: int
+) -> Array | str:
+    """A parameter matrix (P, n) with the plant's rows filled: faults, disturbance, friction.
+
+    The law, reference, bound and saturation rows are left zero (no saturation). Returns
+    why not as a message when some part has no compiled form. ``friction`` is None for
+    none (also for zero friction).
+    """
+    faults = fault_model.faults
+    params = np.zeros((len(_kernels.PARAM_ROWS) + _kernels.FAULT_ROWS * len(faults), n))
+    for i, (fault, mask) in enumerate(zip(faults, fault_model.masks, strict=True)):
+        if type(fault) is LossOfEffectiveness:
+            kind, value = 0.0, np.broadcast_to(np.asarray(fault.kappa, dtype=float), (n,))
+        elif type(fault) is Bias and not callable(fault.bias):
+            kind, value = 1.0, np.broadcast_to(np.asarray(fault.bias, dtype=float), (n,))
+        else:
+            what = "a callable bias" if type(fault) is Bias else type(fault).__name__
+            return f"fault {i} ({what}) has no compiled form"
+        r = len(_kernels.PARAM_ROWS) + _kernels.FAULT_ROWS * i
+        params[r : r + 3] = np.array([[kind], [fault.onset], [fault.rate]])  # broadcast
+        params[r + 3], params[r + 4] = mask, value
+    if type(disturbance) is SinusoidalDisturbance:
+        params[_ROW["disturbed"]] = 1.0
+        r = _ROW["dist_amplitude"]
+        params[r], params[r + 1], params[r + 2] = (
+            disturbance.amplitude,
+            disturbance.frequency,
+            disturbance.phase,
+        )
+    elif type(disturbance) is not NoDisturbance:
+        return f"the disturbance ({type(disturbance).__name__}) has no compiled form"
+    if type(friction) is Friction:
+        params[_ROW["rubbing"]] = 1.0
+        r = _ROW["viscous"]
+        params[r], params[r + 1] = friction.viscous, friction.coulomb
+        params[r + 2] = friction.smoothing_velocity
+    elif friction is not None:
+        return f"the friction ({type(friction).__name__}) has no compiled form"
+    return params
+
+
+@dataclass(frozen=True)
+class CompiledRun:
+    """One run for :func:`run_lockstep`.
+
+    Attributes:
+        kernels: Its lowered parameters.
+        x0: Initial state [q | q̇, z], (2 n + nz,).
+        n_steps: Number of integration steps (samples written: n_steps + 1).
+    """
+
+    kernels: StageKernels
+    x0: Array
+    n_steps: int
+
+
+@dataclass
+class Outcome:
+    """How one run of a batch ended.
+
+    Attributes:
+        count: Samples written.
+        failure: (time [s], joint index, reason) when it diverged, else None.
+        fields: The Result's arrays (``t``, ``q``, ..., ``internals``).
+    """
+
+    count: int
+    failure: tuple[float, int, str] | None
+    fields: dict[str, Any] = field(repr=False)
+
+
+def check_state(v: Array, y: Array, bound: float) -> tuple[int, str] | None:
+    """None if the state is fine, else (joint index, reason) for the divergence message.
+
+    Args:
+        v: q̇ [rad/s].
+        y: [q̇, z] (z must be finite too).
+        bound: Bound on every |q̇_i| [rad/s].
+    """
+    if np.abs(v).max() <= bound and math.isfinite(y.sum()):
+        return None
+    bad_v = ~np.isfinite(v)
+    if bad_v.any():
+        return int(np.flatnonzero(bad_v)[0]), "non-finite velocity"
+    over = np.abs(v) > bound
+    if over.any():
+        j = int(np.flatnonzero(over)[0])
+        return j, f"|q̇| = {abs(v[j]):.4g} rad/s exceeds the bound {bound:g}"
+    return 0, "non-finite controller state"
+
+
+def _stack(runs: Sequence[CompiledRun], n: int) -> Array:
+    """The runs' parameter matrices as one (B, P, n) array.
+
+    A run with fewer faults than another pads with faults that never start (T_k = inf).
+    """
+    size = max(r.kernels.params.shape[0] for r in runs)
+    params = np.zeros((len(runs), size, n))
+    first_fault = len(_kernels.PARAM_ROWS)
+    params[:, first_fault + 1 :: _kernels.FAULT_ROWS] = math.inf  # onset
+    params[:, first_fault + 2 :: _kernels.FAULT_ROWS] = 1.0  # rate
+    for b, run in enumerate(runs):
+        rows = run.kernels.params
+        params[b, : rows.shape[0]] = rows
+    return params
+
+
+def run_lockstep(
+    runs: Sequence[CompiledRun],
+    plant: pin.Model,
+    nominal: pin.Model,
+    tableau: ButcherTableau,
+    h: float,
+    internal_names: tuple[str, ...],
+    *,
+    threads: int = 1,
+    progress: Callable[[float], None] | None = None,
+) -> list[Outcome]:
+    """Advance runs of one arm in lockstep on the compiled stage kernels.
+
+    Args:
+        runs: The runs; one law, one state width (n, nz) for all.
+        plant: The plant model all runs share (ABA, S1).
+        nominal: The nominal model all runs' controllers share (RNEA, S13/S21).
+        tableau: The explicit Runge–Kutta method.
+        h: Step [s].
+        internal_names: The law's logged internals (each n columns).
+        threads: Threads of Pinocchio's parallel calls (when more than one run is left).
+        progress: Called with the completed fraction of the longest run.
+
+    Returns:
+        One outcome per run, in order.
+
+    Raises:
+        ParameterError: the runs do not share one law and one state width.
+    """
+    if not runs:
+        return []
+    n = int(plant.nv)
+    nx = runs[0].x0.size
+    nz = nx - 2 * n
+    for run in runs:
+        if run.kernels.law != runs[0].kernels.law or run.x0.size != nx:
+            raise ParameterError("runs", run.kernels.law, "one law and state size for a batch")
+    law = runs[0].kernels.law
+    params = _stack(runs, n)
+    bounds = params[:, _ROW["bound"], 0]
+    count = len(runs)
+    stages = tableau.stages
+    width = 1 + len(_kernels.LOG_BLOCKS) * n + nz + len(internal_names) * n
+    n_steps = np.array([r.n_steps for r in runs], dtype=np.int64)
+    max_steps = int(n_steps.max())
+    buffers: list[Array | None] = [np.full((r.n_steps + 1, width), np.nan) for r in runs]
+    direct = count == 1  # the kernels log straight into the run's own buffer
+    if direct:
+        chunk = max_steps + 1
+        log = cast(Array, buffers[0]).reshape(chunk, 1, width)
+    else:
+        chunk = max(16, min(max_steps + 1, LOG_CHUNK_BYTES // (8 * width * count)))
+        log = np.full((chunk, count, width), np.nan)
+    counts = [0] * count
+    failures: list[tuple[float, int, str] | None] = [None] * count
+
+    # Per-position arrays (rebuilt when runs leave the batch).
+    members = np.arange(count, dtype=np.int64)
+    x = np.ascontiguousarray(np.stack([r.x0 for r in runs]), dtype=float)
+    derivs = ws = io = np.empty(0)
+    io_t: tuple[Array, ...] = ()  # (n, m) column-major views of io for the batch calls
+    io_1: tuple[Array, ...] = ()  # (n,) views of io for one position
+
+    def allocate(m: int) -> None:
+        nonlocal derivs, ws, io, io_t, io_1
+        derivs = np.zeros((stages, m, nx))
+        ws = np.zeros((m, nx + len(_kernels.WS_BLOCKS) * n))
+        io = np.zeros((4, m, n))
+        io_t = tuple(io[i].T for i in range(4))
+        io_1 = tuple(io[i, 0] for i in range(3)) if m else ()
+
+    allocate(count)
+    single = count == 1  # one position left: Pinocchio's plain calls (same numbers)
+    # ModelPool copies the model once per thread; a batch of one never needs them.
+    nominal_pool = pin.ModelPool(nominal, threads) if count > 1 else None
+    plant_pool = pin.ModelPool(plant, threads) if count > 1 else None
+    nominal_data, plant_data = nominal.createData(), plant.createData()
+    stage_command, plant_input = _kernels.stage_command, _kernels.plant_input
+    stage_derivative, step_update = _kernels.stage_derivative, _kernels.step_update
+    a_tab = [np.ascontiguousarray(row, dtype=float) for row in tableau.a]
+    b_tab = np.ascontiguousarray(tableau.b, dtype=float)
+    c_tab = [float(c) for c in tableau.c]
+    rnea, aba = pin.rnea, pin.aba
+    rnea_batch, aba_batch = pin.rneaInParallel, pin.abaInParallel
+    report_every = max(1, max_steps // 100)
+
+    def evaluate(stage: int, t: float, row: int) -> None:
+        stage_command(stage, t, h, x, derivs, a_tab[stage], ws, io, members, law, params)
+        if single:
+            q1, v1, u1 = io_1
+            tau = rnea(nominal, nominal_data, q1, v1, u1)
+            plant_input(t, tau, ws, io, members, params)
+            acc = aba(plant, plant_data, q1, v1, u1, _WORLD)
+        else:
+            rnea_batch(threads, nominal_pool, io_t[0], io_t[1], io_t[2], io_t[3])
+            plant_input(t, io[3], ws, io, members, params)
+            aba_batch(threads, plant_pool, io_t[0], io_t[1], io_t[2], io_t[3])
+            acc = io[3]
+        stage_derivative(stage, acc, ws, derivs, members, law, params, log, row, t)
+
+    first = 0  # sample of the log chunk's row 0
+
+    def flush(stop: int) -> None:
+        """Copy the chunk's samples [first, stop) to the runs' buffers."""
+        if not direct:
+            for p, b in enumerate(members):
+                cast(Array, buffers[b])[first:stop] = log[: stop - first, p]
+
+    def keep(mask: Array) -> int:
+        """Drop the positions not in ``mask`` (with their stage-0 derivatives).
+
+        Returns the next step at which a remaining run ends (-1 when none is left).
+        """
+        nonlocal members, x, single
+        members = members[mask]
+        single = members.size == 1
+        x = np.ascontiguousarray(x[mask])
+        kept = derivs[:, mask]
+        allocate(members.size)
+        derivs[:] = kept
+        return int(n_steps[members].min()) if members.size else -1
+
+    next_end = int(n_steps.min())
+
+    for k in range(max_steps + 1):
+        t = k * h
+        if k - first == chunk:
+            flush(k)
+            first = k
+        evaluate(0, t, k - first)
+        if k == next_end:  # some runs wrote their last sample
+            ending = n_steps[members] == k
+            flush(k + 1)
+            first = k + 1
+            for b in members[ending]:
+                counts[b] = k + 1
+            next_end = keep(~ending)
+            if members.size == 0:
+                break
+        for i in range(1, stages):
+            evaluate(i, t + c_tab[i] * h, -1)
+        if step_update(h, x, derivs, b_tab, members, params):
+            flush(k + 1)
+            first = k + 1
+            diverged = _kernels.out_of_bounds(x, n, bounds[members])
+            for p in np.flatnonzero(diverged):
+                b = int(members[p])
+                found = check_state(x[p, n : 2 * n], x[p, n:], float(bounds[b]))
+                joint, reason = found if found is not None else (0, "non-finite state")
+                counts[b], failures[b] = k + 1, ((k + 1) * h, joint, reason)
+            next_end = keep(~diverged)
+            if members.size == 0:
+                break
+        if progress is not None and k % report_every == 0:
+            progress(k / max_steps)
+    outcomes = []
+    for b in range(count):
+        buffer = cast(Array, buffers[b])
+        outcomes.append(
+            Outcome(counts[b], failures[b], log_fields(buffer[: counts[b]], n, nz, internal_names))
+        )
+        buffers[b] = None  # free each run's log once its arrays are copied out
+    return outcomes
+
+
+def log_fields(log: Array, n: int, nz: int, internal_names: tuple[str, ...]) -> dict[str, Any]:
+    """Split a run's log matrix (samples, width) into the Result's arrays (copies)."""
+    names = (*ARRAY_FIELDS, *internal_names)
+    widths = (1, *(n,) * len(_kernels.LOG_BLOCKS), nz, *(n,) * len(internal_names))
+    fields: dict[str, Any] = {}
+    start = 0
+    for name, width in zip(names, widths, strict=True):
+        fields[name] = log[:, start : start + width].copy()
+        start += width
+    fields["t"] = fields["t"][:, 0]
+    fields["saturated"] = fields["saturated"] != 0.0
+    fields["internals"] = {name: fields.pop(name) for name in internal_names}
+    return fields
