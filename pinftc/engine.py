@@ -92,6 +92,11 @@ class StageKernels:
         """
         if not loop.euclidean:
             return "the arm has joints with nq != nv (continuous joints)"
+        # Parts that only the generic path implements, where the installed pinftc has them.
+        if getattr(loop.fault_model, "has_sensor_faults", False):
+            return "sensor faults run on the generic path"
+        if getattr(loop.controller, "saturation_aware", False):
+            return "the controller's anti-windup runs on the generic path"
         reference = lower_reference(loop.reference, loop.nv)
         if reference is None:
             return f"the reference ({type(loop.reference).__name__}) has no compiled form"
