@@ -473,7 +473,9 @@ class RobotModel:
 
     @property
     def user_package_dirs(self) -> tuple[str, ...]:
-        """The package dirs given by the user (not those :func:`~pinftc.robot.package_dirs_for` adds).
+        """The package dirs given by the user.
+
+        Not those that :func:`~pinftc.robot.package_dirs_for` adds.
 
         Stored with every result (``scenario["robot"]["package_dirs"]``) so that playback
         finds the same meshes without being told again.
