@@ -18,12 +18,15 @@ from pinftc._kernels import LOG_BLOCKS
 from pinftc.errors import OutputError, ParameterError, UnknownNameError
 from pinftc.metrics import Metrics, MetricsConfig, compute_metrics
 
-__all__ = ["ARRAY_FIELDS", "Result", "atomic_write_bytes", "atomic_write_text"]
+__all__ = ["ARRAY_FIELDS", "MEASURED_FIELDS", "Result", "atomic_write_bytes", "atomic_write_text"]
 
 Array = np.ndarray
 
 ARRAY_FIELDS: tuple[str, ...] = ("t", *LOG_BLOCKS, "controller_state")
 """The Result's sampled arrays, in the order of a log row of the compiled path."""
+
+MEASURED_FIELDS: tuple[str, ...] = ("q_measured", "v_measured")
+"""The measured state (S24): optional in saved files (older ones have q, q̇ only)."""
 
 
 @dataclass
@@ -50,6 +53,9 @@ class Result:
         fault_onset: First fault onset [s] (inf if none).
         status: ``"completed"`` or ``"diverged"``.
         message: Why a run stopped early (empty otherwise).
+        q_measured: What the controller read of q (S24), (N, nq); equal to ``q`` without
+            sensor faults (the default when not given).
+        v_measured: Likewise for q̇, (N, nv).
     """
 
     t: Array
@@ -73,6 +79,14 @@ class Result:
     fault_onset: float = math.inf
     status: str = "completed"
     message: str = ""
+    q_measured: Array | None = field(default=None, repr=False)
+    v_measured: Array | None = field(default=None, repr=False)
+
+    def __post_init__(self) -> None:
+        if self.q_measured is None:
+            self.q_measured = np.array(self.q, copy=True)
+        if self.v_measured is None:
+            self.v_measured = np.array(self.v, copy=True)
 
     def __repr__(self) -> str:
         # The arrays are long: summarise them instead of printing every sample.
@@ -126,7 +140,7 @@ class Result:
     # ------------------------------------------------------------------ persistence
     def arrays(self) -> dict[str, Array]:
         """Every array, internals prefixed ``internal_``."""
-        out = {name: getattr(self, name) for name in ARRAY_FIELDS}
+        out = {name: getattr(self, name) for name in (*ARRAY_FIELDS, *MEASURED_FIELDS)}
         out.update({f"internal_{k}": v for k, v in self.internals.items()})
         return out
 
@@ -205,6 +219,8 @@ class Result:
             fault_onset=math.inf if onset is None else float(onset),
             status=meta.get("status", "completed"),
             message=meta.get("message", ""),
+            q_measured=arrays.get("q_measured"),
+            v_measured=arrays.get("v_measured"),
         )
 
 

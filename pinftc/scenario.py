@@ -173,9 +173,14 @@ class Scenario:
                 out.append(f"faults[{i}] must be a Fault, got {type(fault).__name__}")
                 continue
             try:
-                FaultModel.build(self.robot, [fault])
+                FaultModel.build(self.robot, [fault], self._fault_limits())
             except PinftcError as exc:
                 out.append(f"faults[{i}]: {exc}")
+        if not out and len(self.faults) > 1:
+            try:  # together: the κ on one joint must not sum past 1 (S23)
+                self.fault_model()
+            except PinftcError as exc:
+                out.append(f"faults: {exc}")
         if not isinstance(self.disturbance, Disturbance):
             out.append(f"disturbance must be a Disturbance or None, got {self.disturbance!r}")
         else:
@@ -211,8 +216,15 @@ class Scenario:
         return np.asarray(self.saturation, dtype=float).reshape(-1)
 
     def fault_model(self) -> FaultModel:
-        """The faults resolved against the plant."""
-        return FaultModel.build(self.robot, self.faults)
+        """The faults resolved against the plant (a new one per run: it keeps τ(T_k⁻))."""
+        return FaultModel.build(self.robot, self.faults, self._fault_limits())
+
+    def _fault_limits(self) -> Array | None:
+        """τ̄ of (S23): the saturation limits when given, else the URDF efforts (None)."""
+        try:
+            return self.torque_limits()
+        except (TypeError, ValueError):  # an invalid saturation is reported by problems()
+            return None
 
     def to_dict(self) -> dict[str, Any]:
         """The resolved scenario, JSON-serialisable (written beside every result)."""

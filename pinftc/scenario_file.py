@@ -39,6 +39,7 @@ from typing import Any, cast
 import numpy as np
 
 from pinftc.controllers import CONTROLLERS, AFTSMCGains, Controller, Gains, make_controller
+from pinftc.controllers.aftsmc import ANTI_WINDUP
 from pinftc.defaults import (
     GainHeuristic,
     default_reference,
@@ -59,7 +60,7 @@ from pinftc.errors import (
     UnknownJointError,
     UserFunctionError,
 )
-from pinftc.faults import Bias, CustomFault, Fault, LossOfEffectiveness
+from pinftc.faults import FAULT_KINDS, Bias, CustomFault, Fault, LossOfEffectiveness
 from pinftc.integrators import INTEGRATORS
 from pinftc.metrics import MetricsConfig
 from pinftc.reference import (
@@ -253,6 +254,19 @@ class UserFunction:
                     f"returned a non-finite value: {which}{_fmt(np.asarray(part).tolist())}",
                 )
         return out
+
+
+_OTHER_FAULT_KEYS: dict[str, tuple[str, ...]] = {
+    "drift": ("slope", "cap"),
+    "lock_in_place": (),
+    "float": (),
+    "hard_over": ("sign",),
+    "intermittent": ("fault", "windows", "period", "duty"),
+    "sensor_bias": ("bias", "velocity_bias"),
+    "frozen": (),
+    "sensor_noise": ("std", "velocity_std", "seed"),
+}
+"""Scenario-file keys of the fault kinds of (S23), (S24) besides kind/joints/onset."""
 
 
 def _placeholder_gains(gains_type: type[Gains]) -> Gains:
@@ -985,8 +999,18 @@ class _Parser:
                 out.append(fault)
         return out
 
-    def fault(self, path: str, item: Any, robot: RobotModel | None, n: int | None) -> Fault | None:
-        kinds = ("loss_of_effectiveness", "bias", "python")
+    def fault(
+        self,
+        path: str,
+        item: Any,
+        robot: RobotModel | None,
+        n: int | None,
+        *,
+        nested: bool = False,
+    ) -> Fault | None:
+        kinds = ("loss_of_effectiveness", "bias", "python", *_OTHER_FAULT_KEYS)
+        if nested:  # inside an intermittent fault
+            kinds = tuple(k for k in kinds if k != "intermittent")
         if not isinstance(item, Mapping):
             self.error(path, f"must be a table, got {_fmt(item)}")
             return None
@@ -996,6 +1020,8 @@ class _Parser:
             return None
         if self.string(f"{path}.kind", kind, kinds) is None:
             return None
+        if kind in _OTHER_FAULT_KEYS:
+            return self.other_fault(path, kind, item, robot, n)
         extra = {"loss_of_effectiveness": "kappa", "bias": "bias", "python": "function"}[kind]
         t = self.table(path, item, ("kind", "joints", "onset", "rate", extra))
         if t is None:
@@ -1052,6 +1078,79 @@ class _Parser:
                 label=payload[1],
             ),
         )
+
+    def other_fault(
+        self, path: str, kind: str, item: Mapping[str, Any], robot: RobotModel | None, n: int | None
+    ) -> Fault | None:
+        """The kinds of (S23), (S24) beyond loss of effectiveness and bias (docs/method.md)."""
+        keys = _OTHER_FAULT_KEYS[kind]
+        common = ("kind",) if kind == "intermittent" else ("kind", "joints", "onset")
+        t = self.table(path, item, (*common, *keys))
+        if t is None:
+            return None
+        kwargs: dict[str, Any] = {}
+        ok = True
+        if kind == "intermittent":
+            if "fault" not in t:
+                self.error(f"{path}.fault", "is required (a table: the fault that comes and goes)")
+                return None
+            inner = self.fault(f"{path}.fault", t["fault"], robot, n, nested=True)
+            ok = inner is not None
+            kwargs["fault"] = inner
+            if "windows" in t:
+                wins = t["windows"]
+                good = isinstance(wins, list) and all(
+                    isinstance(w, list) and len(w) == 2 and all(_is_number(x) for x in w)
+                    for w in wins
+                )
+                if not good:
+                    self.error(
+                        f"{path}.windows",
+                        f"must be a list of [t_a, t_b] pairs [s], got {_fmt(wins)}",
+                    )
+                    ok = False
+                kwargs["windows"] = wins
+            for key in ("period", "duty"):
+                if key in t:
+                    kwargs[key] = self.number(f"{path}.{key}", t[key], low=0, low_open=True)
+                    ok = ok and kwargs[key] is not None
+        else:
+            joints = self.joints(f"{path}.joints", t.get("joints", "all"), robot)
+            onset = self.number(f"{path}.onset", t.get("onset", 0.0), low=0, unit=" [s]")
+            ok = joints is not False and onset is not None
+            kwargs["joints"] = None if joints is True else joints
+            kwargs["onset"] = onset
+            units = {"slope": " [N m/s]", "cap": " [N m]", "bias": " [rad]",
+                     "velocity_bias": " [rad/s]"}  # fmt: skip
+            for key in keys:
+                if key not in t:
+                    continue
+                value = t[key]
+                if key == "sign":
+                    if value not in (-1, 1) or isinstance(value, bool):
+                        self.error(f"{path}.sign", f"must be 1 or -1, got {_fmt(value)}")
+                        ok = False
+                    kwargs[key] = value
+                elif key == "seed":
+                    if not isinstance(value, int) or isinstance(value, bool) or value < 0:
+                        self.error(f"{path}.seed", f"must be an integer >= 0, got {_fmt(value)}")
+                        ok = False
+                    kwargs[key] = value
+                elif key in ("std", "velocity_std"):
+                    kwargs[key] = self.number(f"{path}.{key}", value, low=0)
+                    ok = ok and kwargs[key] is not None
+                elif key == "cap" and isinstance(value, str):
+                    kwargs[key] = self.number(f"{path}.cap", value, allow_inf=True, unit=" [N m]")
+                    ok = ok and kwargs[key] is not None
+                else:
+                    low = 0.0 if key == "cap" else None
+                    arr = self.vector(f"{path}.{key}", value, n, low=low, unit=units.get(key, ""))
+                    ok = ok and arr is not None
+                    kwargs[key] = None if arr is None else arr.tolist()
+        if not ok:
+            return None
+        cls = FAULT_KINDS[kind]
+        return cast(Fault | None, self.build(path, lambda: cls(**kwargs)))
 
     def joints(self, path: str, value: Any, robot: RobotModel | None) -> list[Any] | bool:
         """True for all joints, a list of names/indices, or False on error."""
@@ -1227,6 +1326,10 @@ class _Parser:
         if o is None or any(k not in names for k in o):
             return None
         for key, item in o.items():
+            if key == "anti_windup" and is_aftsmc:  # a mode name, not a number (S27)
+                if self.string(f"{path}.gains.{key}", item, ANTI_WINDUP) is None:
+                    return None
+                continue
             ok = _is_number(item) or (isinstance(item, list) and all(_is_number(x) for x in item))
             if not ok:
                 self.error(

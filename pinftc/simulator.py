@@ -70,6 +70,8 @@ class _Log:
             name: np.full((n_samples, widths.get(name, nv)), np.nan) for name in ARRAY_FIELDS
         }
         arrays["t"] = np.full(n_samples, np.nan)
+        arrays["q_measured"] = np.full((n_samples, nq), np.nan)
+        arrays["v_measured"] = np.full((n_samples, nv), np.nan)
         arrays["saturated"] = np.zeros((n_samples, nv), dtype=bool)
         return cls(
             arrays=arrays, internals={name: np.full((n_samples, nv), np.nan) for name in names}
@@ -104,6 +106,8 @@ class _ClosedLoop:
         self.reference = scenario.reference
         self.fault_model = scenario.fault_model()
         self.has_faults = bool(self.fault_model.faults)
+        self.has_sensor_faults = self.fault_model.has_sensor_faults
+        self.needs_commands = self.fault_model.needs_commands
         self.disturbance = cast(Disturbance, scenario.disturbance)  # None became NoDisturbance
         friction = scenario.friction
         self.friction = None if friction is None or friction.is_zero else friction
@@ -154,6 +158,34 @@ class _ClosedLoop:
         if self.euclidean:
             return q + dq
         return pin.integrate(self.model, q, dq)
+
+    def difference(self, q0: Array, q1: Array) -> Array:
+        """Return q1 ⊖ q0."""
+        if self.euclidean:
+            return q1 - q0
+        return pin.difference(self.model, q0, q1)
+
+    def measure(self, t: float, q: Array, v: Array, sample: bool) -> tuple[Array, Array]:
+        """(q_m, q̇_m), what the controller reads (S24); (q, q̇) without sensor faults."""
+        if not self.has_sensor_faults:
+            return q, v
+        return self.fault_model.measure(t, q, v, self.integrate, self.difference, sample=sample)
+
+    def command(self, t: float, tau: Array, logged: bool) -> tuple[Array, Array | None]:
+        """Saturate the raw command; a logged one is remembered for τ(T_k⁻) (S23)."""
+        tau_cmd, clipped = self.saturate(tau)
+        if logged and self.needs_commands:
+            self.fault_model.record_command(t, tau_cmd)
+        return tau_cmd, clipped
+
+    def state_derivative(
+        self, aux: Any, de2: Array, z: Array, tau: Array, clipped: Array | None
+    ) -> Array:
+        """ż, with the controller's anti-windup where a joint was clipped (S27)."""
+        zdot = self.controller.state_derivative(aux, de2, z)
+        if clipped is not None and clipped.any():
+            zdot = self.controller.saturation_feedback(zdot, aux, de2, z, tau, clipped)
+        return zdot
 
 
 def _resolve_controller(
@@ -362,11 +394,13 @@ def _run_continuous(
         v = ys[:nv]
         z = ys[nv:]
         qd, vd, ad, e1, e2 = loop.errors(t, qs, v)
-        tau, aux = ctrl.torque(t, qs, v, e1, e2, ad, z)
-        tau_cmd, clipped = loop.saturate(tau)
+        q_m, v_m = loop.measure(t, qs, v, row >= 0)
+        e1_m, e2_m = (e1, e2) if q_m is qs and v_m is v else loop.errors(t, q_m, v_m)[3:]
+        tau, aux = ctrl.torque(t, q_m, v_m, e1_m, e2_m, ad, z)
+        tau_cmd, clipped = loop.command(t, tau, row >= 0)
         acc, tau_a = loop.forward_dynamics(t, qs, v, tau_cmd)
         de2 = acc - ad
-        zdot = ctrl.state_derivative(aux, de2, z)
+        zdot = loop.state_derivative(aux, de2, z, tau, clipped)
         if row >= 0:
             log.record(
                 row,
@@ -374,6 +408,8 @@ def _run_continuous(
                 t=t,
                 q=qs,
                 v=v,
+                q_measured=q_m,
+                v_measured=v_m,
                 a=acc,
                 q_ref=qd,
                 v_ref=vd,
@@ -458,22 +494,27 @@ def _run_sampled(
 
     for k in range(n_steps + 1):
         t = k * h
+        q_fault, v_fault = loop.measure(t, q, v, True)
         if k % ratio == 0 and k < n_steps:
             q_meas = (
-                q
+                q_fault
                 if mode.position_noise == 0
-                else loop.integrate(q, rng.normal(0.0, mode.position_noise, nv))
+                else loop.integrate(q_fault, rng.normal(0.0, mode.position_noise, nv))
             )
-            v_meas = v if mode.velocity_noise == 0 else v + rng.normal(0.0, mode.velocity_noise, nv)
+            v_meas = (
+                v_fault
+                if mode.velocity_noise == 0
+                else v_fault + rng.normal(0.0, mode.velocity_noise, nv)
+            )
             a_est = np.zeros(nv) if v_meas_prev is None else (v_meas - v_meas_prev) / period
             a_filtered = a_filtered + blend * (a_est - a_filtered)
             v_meas_prev = v_meas
             _, _, ad_m, e1_m, e2_m = loop.errors(t, q_meas, v_meas)
             tau_raw, aux = ctrl.torque(t, q_meas, v_meas, e1_m, e2_m, ad_m, z)
-            tau_hold, clipped = loop.saturate(tau_raw)
+            tau_hold, clipped = loop.command(t, tau_raw, True)
             de2 = a_filtered - ad_m
             internals = ctrl.internals(aux, de2, z)
-            z_next = z + period * ctrl.state_derivative(aux, de2, z)
+            z_next = z + period * loop.state_derivative(aux, de2, z, tau_raw, clipped)
         else:
             z_next = z
         qd, vd, ad, e1, e2 = loop.errors(t, q, v)
@@ -484,6 +525,8 @@ def _run_sampled(
             t=t,
             q=q,
             v=v,
+            q_measured=q_fault,
+            v_measured=v_fault,
             a=d0[nv:],
             q_ref=qd,
             v_ref=vd,

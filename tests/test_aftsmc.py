@@ -188,6 +188,7 @@ def test_paper_preset_and_spec_defaults():
         "iota_a": 1.0,
         "rho0": 0.0,
         "leakage": 0.0,
+        "anti_windup": "none",  # the paper's law (S27 is an option)
     }
     assert gains.to_dict() == expected
     AFTSMCGains.tuned()  # must construct without error

@@ -308,7 +308,9 @@ def test_all_problems_are_reported_at_once_with_their_paths(tmp_path: Path) -> N
         "faults[1].onset must be >= 0 [s], got -2",
         "faults[1].rate must be > 0 [1/s], got 0",
         "faults[1].kappa must be <= 1, got 1.5",
-        "faults[2].kind must be one of loss_of_effectiveness, bias, python, got 'stuck'",
+        "faults[2].kind must be one of loss_of_effectiveness, bias, python, drift, "
+        "lock_in_place, float, hard_over, intermittent, sensor_bias, frozen, sensor_noise, "
+        "got 'stuck'",
         "controllers.ctc.gains: kp must be in (0, inf), got -1.0",
     ]
     assert problems == expected

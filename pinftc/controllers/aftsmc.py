@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import warnings
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, ClassVar
@@ -16,7 +17,10 @@ from pinftc.errors import GainError, PinftcWarning
 if TYPE_CHECKING:
     from pinftc.robot import RobotModel
 
-__all__ = ["AFTSMC", "AFTSMCGains"]
+__all__ = ["ANTI_WINDUP", "AFTSMC", "AFTSMCGains"]
+
+ANTI_WINDUP: tuple[str, ...] = ("none", "conditional")
+"""Anti-windup modes of :class:`AFTSMCGains` (S27)."""
 
 
 @dataclass(frozen=True)
@@ -35,6 +39,13 @@ class AFTSMCGains(Gains):
         iota_a: ι_a > 0, adaptation gain (S12).
         rho0: ρ̂(0) >= 0 (S12).
         leakage: l >= 0, optional ρ̂ leakage (SPEC 9, item 4).
+        anti_windup: ``"none"`` (the paper's law, default) or ``"conditional"``:
+            conditional integration while a joint's command is clipped (S27),
+            docs/method.md. Chosen over back-calculation because it needs no extra gain
+            and no map from the torque excess to an acceleration (back-calculation would
+            need M̂⁻¹ or a diagonal approximation of it): u̇_sw,i = 0 while joint i is
+            clipped and u̇_sw,i pushes τ_i further into the limit, and ρ̂ integrates ‖s‖
+            over the unclipped joints only. Without clipping it changes nothing.
     """
 
     alpha: Vector = 0.02
@@ -48,8 +59,11 @@ class AFTSMCGains(Gains):
     iota_a: float = 1.0
     rho0: float = 0.0
     leakage: float = 0.0
+    anti_windup: str = "none"
 
     def __post_init__(self) -> None:
+        if not isinstance(self.anti_windup, str) or self.anti_windup not in ANTI_WINDUP:
+            raise GainError("anti_windup", self.anti_windup, f"one of {', '.join(ANTI_WINDUP)}")
         self._check_interval("alpha", "beta", "k", "c1", "c2", "epsilon", low=0.0)
         (lam,) = self._check_interval("lam", low=0.0, high=2.0)
         if np.any((lam <= 1.0) | (lam >= 2.0)):
@@ -205,6 +219,32 @@ class AFTSMC(Controller):
             de2, aux[0], z, self._epsilon, self._inv_iota_a, self._leakage, zdot
         )
         return zdot
+
+    @property
+    def saturation_aware(self) -> bool:
+        """True with ``anti_windup = "conditional"`` (S27)."""
+        return bool(self.gains.anti_windup != "none")  # type: ignore[attr-defined]
+
+    def saturation_feedback(
+        self, zdot: Array, aux: Any, de2: Array, z: Array, tau: Array, clipped: Array
+    ) -> Array:
+        """Conditional integration (S27) on the clipped joints; ż unchanged without it.
+
+        u̇_sw,i = 0 where joint i is clipped and sign(u̇_sw,i) sign(τ_i) > 0 (the
+        integrator would push further into the limit; the sign of the acceleration-level
+        u̇_sw is compared with the torque's, i.e. M̂ is taken as diagonal for this test);
+        ρ̂̇ = ‖s over the unclipped joints‖ / ι_a − l ρ̂.
+        """
+        if not self.saturation_aware:
+            return zdot
+        n = self.n
+        out = np.array(zdot, dtype=float)
+        windup = clipped & (np.sign(out[:n]) * np.sign(tau) > 0)
+        out[:n] = np.where(windup, 0.0, out[:n])
+        s = de2 + aux[0]
+        free = np.where(clipped, 0.0, s)
+        out[n] = math.sqrt(float(free @ free)) * self._inv_iota_a - self._leakage * z[n]
+        return out
 
     def internals(self, aux: Any, de2: Array, z: Array) -> dict[str, Array]:
         """σ (S7) and s (S9)."""

@@ -171,6 +171,32 @@ class Controller(ABC):
         """ż given the acceleration error ``de2 = q̈ − q̈_d`` [rad/s²]."""
         return np.zeros(0)
 
+    @property
+    def saturation_aware(self) -> bool:
+        """True when :meth:`saturation_feedback` can change ż (anti-windup, S27).
+
+        Such runs take the simulator's generic path.
+        """
+        return False
+
+    def saturation_feedback(
+        self, zdot: Array, aux: Any, de2: Array, z: Array, tau: Array, clipped: Array
+    ) -> Array:
+        """ż corrected for the joints whose command was clipped (anti-windup); default ż.
+
+        Called by the simulator only when some joint is clipped, so a controller without
+        clipping runs exactly as without this hook.
+
+        Args:
+            zdot: ż from :meth:`state_derivative`.
+            aux: As for :meth:`state_derivative`.
+            de2: q̈ − q̈_d [rad/s²].
+            z: Internal state.
+            tau: The raw (unclipped) command [N m].
+            clipped: Per joint, whether the command was clipped.
+        """
+        return zdot
+
     def internals(self, aux: Any, de2: Array, z: Array) -> dict[str, Array]:
         """Diagnostics named by :attr:`internal_names` (each length n)."""
         return {}
