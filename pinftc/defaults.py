@@ -73,6 +73,11 @@ HOME_POSTURES: dict[str, tuple[float, ...]] = {
     "ur3": (0.0, -1.571, 1.571, -1.571, -1.571, 0.0),
     "ur5": (0.0, -1.571, 1.571, -1.571, -1.571, 0.0),
     "ur10": (0.0, -1.571, 1.571, -1.571, -1.571, 0.0),
+    # UFactory xArm 7: shoulder and elbow bent. Mid-limits puts joint 2 at 0 (upper arm
+    # vertical), where the axes of joints 1 and 3 are colinear: their mass-matrix rows
+    # nearly coincide, and a 30 % loss on joint 1 or 3 alone is a large input mismatch in
+    # that nearly singular pair (0.80 rad post-fault error, 25 % of samples clipped).
+    "xarm7": (0.0, 0.5, 0.0, 1.2, 0.0, 0.7, 0.0),
 }
 """Home postures [rad] of named arms (joint angles in velocity order)."""
 

@@ -56,6 +56,8 @@ class Result:
         q_measured: What the controller read of q (S24), (N, nq); equal to ``q`` without
             sensor faults (the default when not given).
         v_measured: Likewise for q̇, (N, nv).
+        feasibility: The torque-feasibility check of the scenario ((S26),
+            :meth:`pinftc.feasibility.Feasibility.to_dict`); empty if not computed.
     """
 
     t: Array
@@ -81,6 +83,7 @@ class Result:
     message: str = ""
     q_measured: Array | None = field(default=None, repr=False)
     v_measured: Array | None = field(default=None, repr=False)
+    feasibility: dict[str, Any] = field(default_factory=dict, repr=False)
 
     def __post_init__(self) -> None:
         if self.q_measured is None:
@@ -154,6 +157,7 @@ class Result:
             "status": self.status,
             "message": self.message,
             "state_layout": {k: list(v) for k, v in self.state_layout.items()},
+            "feasibility": self.feasibility,
             "metrics": self.metrics().to_dict(),
         }
 
@@ -219,6 +223,7 @@ class Result:
             fault_onset=math.inf if onset is None else float(onset),
             status=meta.get("status", "completed"),
             message=meta.get("message", ""),
+            feasibility=meta.get("feasibility") or {},
             q_measured=arrays.get("q_measured"),
             v_measured=arrays.get("v_measured"),
         )

@@ -42,6 +42,7 @@ from pinftc.disturbance import Disturbance
 from pinftc.engine import CompiledRun, StageKernels, lower_plant, lower_reference, run_lockstep
 from pinftc.engine import check_state as _check
 from pinftc.errors import DivergenceError, ParameterError
+from pinftc.feasibility import feasibility
 from pinftc.integrators import ButcherTableau, get_integrator
 from pinftc.plants import Plant
 from pinftc.result import ARRAY_FIELDS, Result
@@ -363,11 +364,15 @@ class _PreparedRun:
             scenario=scenario.to_dict(),
             fault_onset=self.loop.fault_model.first_onset,
         )
+        check = feasibility(scenario)
+        result.feasibility = check.to_dict()
         if failure is not None:
             time, joint, reason = failure
             name = scenario.robot.joint_names[joint]
             result.status = "diverged"
             result.message = f"diverged at t = {time:.6g} s on joint {name!r}: {reason}"
+            if not check.feasible:  # not the controller's failure (S26)
+                result.message += f"; the scenario is infeasible: {check.summary()}"
             if raise_on_divergence:
                 raise DivergenceError(time, name, reason, result)
         return result

@@ -317,5 +317,8 @@ def main(args: argparse.Namespace) -> int:
         warnings.showwarning = show
         folder, outcomes = run(args)
     print(format_table(outcomes))
+    check = outcomes[0].result.feasibility if outcomes else {}
+    if check:  # the scenario's, the same for every controller (S26)
+        print(f"\n{check['summary']}")
     print(f"\nrun folder: {folder}")
     return 1 if any(o.result.status != "completed" for o in outcomes) else 0

@@ -17,7 +17,11 @@ from pinftc.errors import GainError, PinftcWarning
 if TYPE_CHECKING:
     from pinftc.robot import RobotModel
 
-__all__ = ["ANTI_WINDUP", "AFTSMC", "AFTSMCGains"]
+__all__ = [
+    "AFTSMC",
+    "ANTI_WINDUP",
+    "AFTSMCGains",
+]
 
 ANTI_WINDUP: tuple[str, ...] = ("none", "conditional")
 """Anti-windup modes of :class:`AFTSMCGains` (S27)."""

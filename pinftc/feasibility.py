@@ -1,0 +1,248 @@
+"""Can any controller hold this fault? The torque-feasibility check of (S26), docs/method.md.
+
+Along the reference the plant needs ``τ_req(t) = RNEA_true(q_d, q̇_d, q̈_d) + F(q̇_d)``
+(the torque that makes it follow q_d exactly). After the faults (S23) the actuator of joint
+i can deliver ``(1 − Σκ_i ω(t)) τ + b_i(t)`` with ``|τ| ≤ τ̄_i`` for the additive kinds, 0
+for float, the held torque for lock-in-place (taken as ``τ_req(T_k)``, the torque needed at
+the onset) and ``σ_i τ̄_i`` for hard-over. The margin
+
+    μ_i(t) = (1 − Σκ_i ω(t)) τ̄_i − |τ_req,i(t) − b_i(t)| − max|τ_d,i|      (additive kinds)
+    μ_i(t) = −|τ_req,i(t) − τ_held,i| − max|τ_d,i|                         (overriding kinds)
+
+is the torque left (N m) after the worst disturbance; the scenario is infeasible on joint
+i if ``min_t μ_i < 0``. The check covers the whole run (before the onset the healthy range
+applies, so an arm that cannot follow its reference even without a fault is reported too).
+``τ̄`` is the scenario's saturation limit; without saturation it is infinite for the
+additive kinds (only float, lock-in-place and hard-over can then be infeasible), and
+hard-over uses the URDF effort. Sensor faults (S24) do not change what the actuators can
+deliver and are ignored here.
+
+Sampling: every ``max(step, duration / 4000)`` s plus each fault onset, and ``max|τ_d,i|``
+is the sinusoid's amplitude (exact) or, for other disturbances, the largest value sampled
+along the reference.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any, cast
+
+import numpy as np
+import pinocchio as pin
+
+from pinftc.disturbance import Disturbance, NoDisturbance, SinusoidalDisturbance
+from pinftc.faults import (
+    AdditiveFault,
+    Bias,
+    Drift,
+    Fault,
+    HardOver,
+    Intermittent,
+    LockInPlace,
+    LossOfEffectiveness,
+    OverridingFault,
+)
+
+if TYPE_CHECKING:
+    from pinftc.scenario import Scenario
+
+__all__ = ["Feasibility", "feasibility"]
+
+Array = np.ndarray
+
+_MAX_SAMPLES = 4000
+
+
+@dataclass(frozen=True)
+class Feasibility:
+    """The outcome of :func:`feasibility` (S26).
+
+    Attributes:
+        feasible: True when every joint's margin stays >= 0 over the run.
+        joint_names: Joints, in velocity order.
+        margin: Per joint, min over the run of μ_i [N m] (inf: unlimited).
+        margin_percent: ``margin`` as % of the effort limit τ̄_i (NaN where τ̄_i is inf).
+        worst_time: Per joint, the time of the smallest margin [s].
+        limits: τ̄ per joint [N m] (inf: no saturation).
+        t: Sample times [s].
+        margins: μ_i(t), shape (len(t), nv) [N m].
+        required: τ_req(t), shape (len(t), nv) [N m].
+    """
+
+    feasible: bool
+    joint_names: tuple[str, ...]
+    margin: Array
+    margin_percent: Array
+    worst_time: Array
+    limits: Array
+    t: Array
+    margins: Array
+    required: Array
+
+    @property
+    def worst_joint(self) -> str:
+        """The joint with the smallest margin (in % of its limit where limits are finite)."""
+        return self.joint_names[self._worst]
+
+    @property
+    def worst_margin(self) -> float:
+        """Its margin [N m]."""
+        return float(self.margin[self._worst])
+
+    @property
+    def worst_margin_percent(self) -> float:
+        """Its margin in % of its effort limit (NaN without a finite limit)."""
+        return float(self.margin_percent[self._worst])
+
+    @property
+    def worst_at(self) -> float:
+        """The time of its smallest margin [s]."""
+        return float(self.worst_time[self._worst])
+
+    @property
+    def _worst(self) -> int:
+        if np.any(np.isfinite(self.margin_percent)):
+            key = np.where(np.isfinite(self.margin_percent), self.margin_percent, np.inf)
+            negative = self.margin < 0
+            if np.any(negative & ~np.isfinite(self.margin_percent)):  # unlimited joints failing
+                return int(np.argmin(np.where(negative, self.margin, np.inf)))
+            return int(np.argmin(key))
+        return int(np.argmin(self.margin))
+
+    def summary(self) -> str:
+        """One line for ``pinftc run`` and reports."""
+        pct = self.worst_margin_percent
+        pct_text = "" if not math.isfinite(pct) else f" = {pct:+.1f} % of its limit"
+        where = f"joint {self.worst_joint!r} at t = {self.worst_at:.3g} s"
+        if self.feasible:
+            if not math.isfinite(self.worst_margin):
+                return "feasibility (S26): feasible (no effort limits, no overriding fault)"
+            return (
+                f"feasibility (S26): feasible, worst margin {self.worst_margin:.4g} N m"
+                f"{pct_text} ({where})"
+            )
+        return (
+            f"feasibility (S26): INFEASIBLE on {where}: the faulty actuator falls "
+            f"{-self.worst_margin:.4g} N m short{pct_text}; no controller can track this "
+            "reference, so a failure here is not the controller's"
+        )
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-serialisable summary (no per-sample arrays; inf and NaN become None)."""
+
+        def num(x: float) -> float | None:
+            return float(x) if math.isfinite(x) else None
+
+        return {
+            "feasible": self.feasible,
+            "worst_joint": self.worst_joint,
+            "worst_time": num(self.worst_at),
+            "worst_margin": num(self.worst_margin),
+            "worst_margin_percent": num(self.worst_margin_percent),
+            "margin": {j: num(m) for j, m in zip(self.joint_names, self.margin, strict=True)},
+            "margin_percent": {
+                j: num(m) for j, m in zip(self.joint_names, self.margin_percent, strict=True)
+            },
+            "summary": self.summary(),
+        }
+
+
+def _disturbance_bound(dist: Disturbance, times: Array, refs: list[tuple[Array, Array]]) -> Array:
+    if type(dist) is NoDisturbance:
+        return np.zeros(len(refs[0][1]))
+    if type(dist) is SinusoidalDisturbance:
+        return np.abs(np.asarray(dist.amplitude, dtype=float))
+    values = [np.abs(dist(float(t), q, v)) for t, (q, v) in zip(times, refs, strict=True)]
+    return np.max(values, axis=0)
+
+
+def _inner(fault: Fault) -> Fault:
+    return fault.inner if isinstance(fault, Intermittent) else fault
+
+
+def feasibility(scenario: Scenario) -> Feasibility:
+    """The torque-feasibility check of (S26) for ``scenario`` (see the module docstring).
+
+    Args:
+        scenario: The run to check (plant, reference, faults, disturbance, friction,
+            saturation).
+
+    Returns:
+        A :class:`Feasibility`.
+    """
+    robot = scenario.robot
+    model, data = robot.model, robot.model.createData()
+    nv = robot.nv
+    duration = float(scenario.duration)
+    dt = max(float(scenario.step), duration / _MAX_SAMPLES)
+    grid = np.arange(0.0, duration + 0.5 * dt, dt)
+    fault_model = scenario.fault_model()
+    onsets = [f.onset for f in fault_model.faults if f.onset <= duration]
+    times = np.unique(np.concatenate([grid, np.asarray(onsets, dtype=float)]))
+    required = np.empty((times.size, nv))
+    refs = []
+    friction = scenario.friction
+    for k, t in enumerate(times):
+        qd, vd, ad = scenario.reference(float(t))
+        q = robot.configuration(qd)
+        tau = pin.rnea(model, data, q, vd, ad)
+        if friction is not None and not friction.is_zero:
+            tau = tau + friction(vd)
+        required[k] = tau
+        refs.append((q, np.asarray(vd, dtype=float)))
+    d_max = _disturbance_bound(cast(Disturbance, scenario.disturbance), times, refs)
+    sat = scenario.torque_limits()
+    limits = np.full(nv, np.inf) if sat is None else np.asarray(sat, dtype=float)
+    effort = fault_model.limits  # hard-over: the saturation limit, else the URDF effort
+    kappa = np.zeros((times.size, nv))
+    bias = np.zeros((times.size, nv))
+    override = np.full((times.size, nv), np.nan)  # the held/forced torque, NaN: none
+    for fault, mask in zip(fault_model.faults, fault_model.masks, strict=True):
+        inner = _inner(fault)
+        if inner.acts_on == "sensor":
+            continue
+        on = np.array([fault.active(float(t)) for t in times])
+        if isinstance(inner, OverridingFault):
+            k0 = int(np.searchsorted(times, fault.onset))
+            held = required[min(k0, times.size - 1)]
+            if isinstance(inner, LockInPlace):
+                value = held
+            elif isinstance(inner, HardOver):
+                value = inner.override(held, effort)
+            else:  # float
+                value = np.zeros(nv)
+            rows = np.flatnonzero(on)
+            cols = mask > 0
+            override[np.ix_(rows, cols)] = value[cols]  # later in the list wins (S23)
+            continue
+        omega = np.array([fault.omega(float(t)) for t in times]) * on
+        if isinstance(inner, LossOfEffectiveness):
+            kappa += omega[:, None] * mask * np.asarray(inner.kappa, dtype=float)
+        elif isinstance(inner, (Bias, Drift)) and not callable(getattr(inner, "bias", None)):
+            for row in np.flatnonzero(on).tolist():
+                psi = cast(AdditiveFault, inner).signature(
+                    float(times[row]), refs[row][0], refs[row][1], required[row]
+                )
+                bias[row] += omega[row] * mask * psi
+    with np.errstate(invalid="ignore"):
+        additive = (1.0 - kappa) * limits - np.abs(required - bias) - d_max
+        overridden = -np.abs(required - override) - d_max
+    margins = np.where(np.isnan(override), additive, overridden)
+    worst_rows = np.argmin(margins, axis=0)
+    margin = margins[worst_rows, np.arange(nv)]
+    percent_base = np.where(np.isfinite(limits), limits, effort)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        percent = np.where(np.isfinite(percent_base), 100.0 * margin / percent_base, np.nan)
+    percent = np.where(np.isfinite(margin), percent, np.nan)
+    return Feasibility(
+        feasible=bool(np.all(margin >= 0)),
+        joint_names=robot.joint_names,
+        margin=margin,
+        margin_percent=percent,
+        worst_time=times[worst_rows],
+        limits=limits,
+        t=times,
+        margins=margins,
+        required=required,
+    )

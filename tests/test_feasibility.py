@@ -1,0 +1,110 @@
+"""The torque-feasibility check of (S26), docs/method.md, against hand-computed answers.
+
+The two-link arm held still (q_d ≡ 0, both links horizontal) needs exactly its gravity
+torque, which has the closed form (paper eq. 30) G = [r1 (m1 + m2) g + r2 m2 g, r2 m2 g]
+= [117.6, 9.8] N m with r = 1 m, m = (10, 1) kg, g = 9.8 m/s².
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from _truths import exact_model_scenario
+
+import pinftc
+from pinftc.faults import Bias, Float, HardOver, LockInPlace, LossOfEffectiveness
+
+G = np.array([11 * 9.8 + 9.8, 9.8])  # [N m]
+LIMITS = np.array([150.0, 20.0])  # [N m]
+HOLD = pinftc.SinusoidalReference(amplitude=[0.0, 0.0], frequency=[1.0, 1.0], offset=[0.0, 0.0])
+
+
+def _scenario(two_link, faults, *, saturation=LIMITS, disturbance=None, duration=2.0):
+    return exact_model_scenario(
+        two_link,
+        HOLD,
+        q0=np.zeros(2),
+        v0=np.zeros(2),
+        duration=duration,
+        step=1e-3,
+        faults=tuple(faults),
+        saturation=saturation,
+        disturbance=disturbance,
+    )
+
+
+def test_healthy_margin_is_the_limit_minus_gravity(two_link):
+    check = pinftc.feasibility(_scenario(two_link, []))
+    assert check.feasible
+    np.testing.assert_allclose(check.required, np.broadcast_to(G, check.required.shape), atol=1e-9)
+    np.testing.assert_allclose(check.margin, LIMITS - G, rtol=1e-12)
+    np.testing.assert_allclose(check.margin_percent, 100 * (LIMITS - G) / LIMITS, rtol=1e-12)
+
+
+@pytest.mark.parametrize(
+    ("faults", "disturbance", "joint", "expected"),
+    [
+        # (1 − κ) τ̄ − |G| on joint 1
+        ([LossOfEffectiveness(joints=[0], onset=1.0, rate=math.inf, kappa=0.3)], None, 0,
+         0.7 * 150 - G[0]),
+        ([LossOfEffectiveness(joints=[0], onset=1.0, rate=math.inf, kappa=0.2)], None, 0,
+         0.8 * 150 - G[0]),
+        # ... − max|τ_d|
+        ([LossOfEffectiveness(joints=[0], onset=1.0, rate=math.inf, kappa=0.2)],
+         pinftc.SinusoidalDisturbance(amplitude=[2.0, 4.0], frequency=math.pi), 0,
+         0.8 * 150 - G[0] - 2.0),
+        # bias: (1 − κ) τ̄ − |G − b|
+        ([LossOfEffectiveness(joints=[0], onset=1.0, rate=math.inf, kappa=0.3),
+          Bias(joints=[0], onset=1.0, rate=math.inf, bias=10.0)], None, 0,
+         0.7 * 150 - abs(G[0] - 10.0)),
+        ([Float(joints=[1], onset=1.0)], None, 1, -G[1]),  # nothing holds the link up
+        ([LockInPlace(joints=[1], onset=1.0)], None, 1, 0.0),  # holds exactly G (static)
+        ([HardOver(joints=[1], onset=1.0)], None, 1, -abs(20.0 - G[1])),  # +τ̄: sign of G
+        ([HardOver(joints=[1], onset=1.0, sign=-1)], None, 1, -abs(-20.0 - G[1])),
+    ],
+)  # fmt: skip
+def test_faulty_margins_match_the_closed_form(two_link, faults, disturbance, joint, expected):
+    check = pinftc.feasibility(_scenario(two_link, faults, disturbance=disturbance))
+    assert check.margin[joint] == pytest.approx(expected, abs=1e-9)
+    assert check.feasible is bool(check.margin.min() >= 0)
+    assert check.feasible is bool(expected >= 0)
+    if expected < 0:
+        assert check.worst_joint == two_link.joint_names[joint]
+        assert check.worst_at >= 1.0  # only after the onset
+        assert check.worst_margin_percent == pytest.approx(100 * expected / LIMITS[joint])
+        assert "INFEASIBLE" in check.summary()
+
+
+def test_ramp_uses_the_fault_evolution(two_link):
+    """With ι = 1 the loss builds as ω(t): the margin is (1 − 0.3 ω(t)) τ̄ − G at every t."""
+    fault = LossOfEffectiveness(joints=[0], onset=1.0, rate=1.0, kappa=0.3)
+    check = pinftc.feasibility(_scenario(two_link, [fault], duration=3.0))
+    omega = np.where(check.t >= 1.0, -np.expm1(-(check.t - 1.0)), 0.0)
+    np.testing.assert_allclose(check.margins[:, 0], (1 - 0.3 * omega) * 150 - G[0], atol=1e-9)
+    # infeasible once (1 - 0.3 ω) 150 < 117.6, i.e. ω > 0.72: t > 1 + ln(1/0.28) = 2.27 s
+    assert not check.feasible and check.worst_at == pytest.approx(3.0)
+    first_negative = check.t[np.flatnonzero(check.margins[:, 0] < 0)[0]]
+    assert first_negative == pytest.approx(1.0 + math.log(1 / (1 - (150 - G[0]) / 45)), abs=2e-3)
+
+
+def test_without_saturation_only_overriding_faults_can_be_infeasible(two_link):
+    loe = LossOfEffectiveness(joints=None, onset=1.0, rate=math.inf, kappa=0.9)
+    assert pinftc.feasibility(_scenario(two_link, [loe], saturation=None)).feasible
+    float_fault = Float(joints=[1], onset=1.0)
+    check = pinftc.feasibility(_scenario(two_link, [float_fault], saturation=None))
+    assert not check.feasible and check.margin[1] == pytest.approx(-G[1])
+
+
+def test_an_infeasible_run_says_so(two_link, tmp_path):
+    """A run that fails where the check said infeasible: the result and its file carry it."""
+    fault = LossOfEffectiveness(joints=[0], onset=0.5, rate=math.inf, kappa=0.3)
+    scenario = _scenario(two_link, [fault], duration=1.5)
+    result = pinftc.simulate(scenario, "ctc", gains={"kp": 100.0, "kd": 20.0})
+    assert result.feasibility["feasible"] is False
+    assert result.feasibility["worst_joint"] == "joint1"
+    assert result.feasibility["worst_margin"] == pytest.approx(0.7 * 150 - G[0])
+    assert np.abs(result.e1[-1, 0]) > 0.1  # the arm falls: no controller can hold it
+    result.save(tmp_path / "r")
+    assert pinftc.Result.load(tmp_path / "r").feasibility == result.feasibility
