@@ -70,6 +70,7 @@ from pinftc.faults import (
     fault_evolution,
     fault_from_dict,
 )
+from pinftc.fdi import MomentumObserver, ResidualObserver
 from pinftc.feasibility import Feasibility, feasibility
 from pinftc.integrators import INTEGRATORS, ButcherTableau
 from pinftc.loop import DigitalController
@@ -133,6 +134,7 @@ __all__ = [
     "MinimumJerkReference",
     "ModelError",
     "ModelStructureError",
+    "MomentumObserver",
     "NFTSMFixedTime",
     "NFTSMFixedTimeGains",
     "NoDisturbance",
@@ -144,6 +146,7 @@ __all__ = [
     "PinocchioPlant",
     "Plant",
     "Reference",
+    "ResidualObserver",
     "Result",
     "RobotModel",
     "SampledMode",

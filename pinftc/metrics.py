@@ -17,7 +17,8 @@ Array = np.ndarray
 METRIC_DEFINITIONS: dict[str, str] = {
     "convergence_time_e1": (
         "earliest t with max_i |e1_i(tau)| <= band_e1 for every sample tau in [t, T_end), "
-        "T_end = first fault onset (end of run if none) [s]; NaN if never"
+        "T_end = first fault onset (end of run if none) [s]; NaN if never. Here and in every "
+        "metric e1 = q - q_d uses the true q, never a faulty sensor's reading (S24)"
     ),
     "convergence_time_e2": "as convergence_time_e1 for e2 with band_e2 [s]",
     "steady_state_error_e1": "max_i max |e1_i| over [T_end - window, T_end) (pre-fault) [rad]",
@@ -43,6 +44,18 @@ METRIC_DEFINITIONS: dict[str, str] = {
         "variation per second [N m/s]"
     ),
     "saturation_duty": "fraction of samples in which at least one joint's torque was clipped",
+    "detection_delay": (
+        "with a detector (S25): first detection at or after the first fault onset minus the "
+        "onset [s]; NaN without a fault in the run, inf if never detected"
+    ),
+    "false_alarm": (
+        "with a detector: 1 if it detected before the first fault onset or in a run without "
+        "a fault, else 0"
+    ),
+    "isolation_correct": (
+        "with a detector: 1 if the joints isolated at detection are exactly the faulty ones "
+        "(without a fault: none isolated), else 0"
+    ),
 }
 """What each metric key means; printed in every report."""
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import io
 import json
 import math
@@ -16,6 +17,7 @@ import numpy as np
 
 from pinftc._kernels import LOG_BLOCKS
 from pinftc.errors import OutputError, ParameterError, UnknownNameError
+from pinftc.fdi import detection_metrics
 from pinftc.metrics import Metrics, MetricsConfig, compute_metrics
 
 __all__ = ["ARRAY_FIELDS", "MEASURED_FIELDS", "Result", "atomic_write_bytes", "atomic_write_text"]
@@ -56,6 +58,10 @@ class Result:
         q_measured: What the controller read of q (S24), (N, nq); equal to ``q`` without
             sensor faults (the default when not given).
         v_measured: Likewise for q̇, (N, nv).
+        residual: Fault-detection residual r (S25), (N, nv) [N m]; None without a detector.
+        kappa_hat: Loss-of-effectiveness estimate κ̂ (S25), (N, nv); None without one.
+        detection: The detector's settings and conclusions (threshold, ``detected_at``,
+            ``isolated_joints``, ...); empty without a detector.
         feasibility: The torque-feasibility check of the scenario ((S26),
             :meth:`pinftc.feasibility.Feasibility.to_dict`); empty if not computed.
     """
@@ -84,6 +90,9 @@ class Result:
     q_measured: Array | None = field(default=None, repr=False)
     v_measured: Array | None = field(default=None, repr=False)
     feasibility: dict[str, Any] = field(default_factory=dict, repr=False)
+    residual: Array | None = field(default=None, repr=False)
+    kappa_hat: Array | None = field(default=None, repr=False)
+    detection: dict[str, Any] = field(default_factory=dict, repr=False)
 
     def __post_init__(self) -> None:
         if self.q_measured is None:
@@ -116,6 +125,17 @@ class Result:
         return self.controller_state[:, start:stop]
 
     @property
+    def detected_at(self) -> float:
+        """First detection time [s] (S25); NaN if none or without a detector."""
+        value = self.detection.get("detected_at")
+        return math.nan if value is None else float(value)
+
+    @property
+    def isolated_joints(self) -> tuple[str, ...]:
+        """Joints the detector isolated (S25); empty if none."""
+        return tuple(self.detection.get("isolated_joints", ()))
+
+    @property
     def rho_hat(self) -> Array:
         """ρ̂ (AFTSMC), shape (N,)."""
         return self.state("rho_hat")[:, 0]
@@ -130,7 +150,7 @@ class Result:
         if config is None:
             params = self.scenario.get("metrics") or {}
             config = MetricsConfig(**params) if params else MetricsConfig()
-        return compute_metrics(
+        metrics = compute_metrics(
             self.t,
             self.e1,
             self.e2,
@@ -139,11 +159,18 @@ class Result:
             saturated=self.saturated,
             config=config,
         )
+        if not self.detection:
+            return metrics
+        values = {**metrics.values, **detection_metrics(self.detection)}
+        return dataclasses.replace(metrics, values=values)
 
     # ------------------------------------------------------------------ persistence
     def arrays(self) -> dict[str, Array]:
         """Every array, internals prefixed ``internal_``."""
         out = {name: getattr(self, name) for name in (*ARRAY_FIELDS, *MEASURED_FIELDS)}
+        for name in ("residual", "kappa_hat"):
+            if getattr(self, name) is not None:
+                out[name] = getattr(self, name)
         out.update({f"internal_{k}": v for k, v in self.internals.items()})
         return out
 
@@ -158,6 +185,7 @@ class Result:
             "message": self.message,
             "state_layout": {k: list(v) for k, v in self.state_layout.items()},
             "feasibility": self.feasibility,
+            "detection": self.detection,
             "metrics": self.metrics().to_dict(),
         }
 
@@ -224,6 +252,9 @@ class Result:
             status=meta.get("status", "completed"),
             message=meta.get("message", ""),
             feasibility=meta.get("feasibility") or {},
+            detection=meta.get("detection") or {},
+            residual=arrays.get("residual"),
+            kappa_hat=arrays.get("kappa_hat"),
             q_measured=arrays.get("q_measured"),
             v_measured=arrays.get("v_measured"),
         )

@@ -19,6 +19,7 @@ from pinftc._validation import is_real
 from pinftc.disturbance import Disturbance, Friction, NoDisturbance
 from pinftc.errors import PinftcError, ScenarioError
 from pinftc.faults import Fault, FaultModel
+from pinftc.fdi import MomentumObserver
 from pinftc.integrators import INTEGRATORS
 from pinftc.metrics import MetricsConfig
 from pinftc.reference import HoldReference, Reference
@@ -89,6 +90,8 @@ class Scenario:
         velocity_bound: Divergence bound on max |q̇_i| [rad/s].
         metrics: Metric parameters (SPEC 8).
         name: Label for reports.
+        detector: Fault detection and isolation beside the controller (S25), e.g.
+            :class:`pinftc.fdi.MomentumObserver`; None (default) for none.
     """
 
     robot: RobotModel
@@ -107,6 +110,7 @@ class Scenario:
     velocity_bound: float = 1e4
     metrics: MetricsConfig = field(default_factory=MetricsConfig)
     name: str = "custom"
+    detector: MomentumObserver | None = None
 
     def __post_init__(self) -> None:
         faults = self.faults
@@ -181,6 +185,14 @@ class Scenario:
                 self.fault_model()
             except PinftcError as exc:
                 out.append(f"faults: {exc}")
+        if self.detector is not None:
+            if not isinstance(self.detector, MomentumObserver):
+                out.append(f"detector must be a MomentumObserver or None, got {self.detector!r}")
+            else:
+                try:
+                    self.detector.check(nv)
+                except PinftcError as exc:
+                    out.append(f"detector: {exc}")
         if not isinstance(self.disturbance, Disturbance):
             out.append(f"disturbance must be a Disturbance or None, got {self.disturbance!r}")
         else:
@@ -266,6 +278,7 @@ class Scenario:
             else [None if math.isinf(x) else x for x in limits],
             "velocity_bound": self.velocity_bound,
             "metrics": self.metrics.__dict__,
+            "detector": None if self.detector is None else self.detector.to_dict(),
         }
 
 

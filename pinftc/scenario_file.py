@@ -61,6 +61,7 @@ from pinftc.errors import (
     UserFunctionError,
 )
 from pinftc.faults import FAULT_KINDS, Bias, CustomFault, Fault, LossOfEffectiveness
+from pinftc.fdi import MomentumObserver
 from pinftc.integrators import INTEGRATORS
 from pinftc.metrics import MetricsConfig
 from pinftc.reference import (
@@ -107,6 +108,7 @@ TOP_LEVEL_KEYS = (
     "mode",
     "controllers",
     "metrics",
+    "detector",
 )
 """Keys allowed at the top of a scenario file."""
 
@@ -651,6 +653,7 @@ class _Parser:
         mode = self.mode(top.get("mode", "continuous"), step)
         saturation = self.saturation(top.get("saturation", "none"), n)
         metrics = self.metrics(top.get("metrics", {}))
+        detector = self.detector(top.get("detector", _MISSING))
         if self.problems:
             # No scenario to run, but the controllers can still be checked (against the
             # nominal arm if it loaded), so that every problem is reported in one go.
@@ -679,6 +682,7 @@ class _Parser:
                 velocity_bound=velocity_bound if velocity_bound is not None else 1e4,
                 metrics=metrics,
                 name=name,
+                detector=detector,
             )
         except ScenarioError as exc:
             self.problems.extend(exc.problems)
@@ -1151,6 +1155,32 @@ class _Parser:
             return None
         cls = FAULT_KINDS[kind]
         return cast(Fault | None, self.build(path, lambda: cls(**kwargs)))
+
+    def detector(self, value: Any) -> MomentumObserver | None:
+        """The ``[detector]`` table (S25): kind = "momentum_observer" and its settings."""
+        if value is _MISSING:
+            return None
+        keys = (
+            "kind",
+            "gain",
+            "threshold",
+            "multiple",
+            "calibration_start",
+            "dwell",
+            "torque_floor",
+        )
+        t = self.table("detector", value, keys)
+        if t is None or any(k not in keys for k in t):  # unknown keys already reported
+            return None
+        kind = t.pop("kind", MomentumObserver.kind)
+        if self.string("detector.kind", kind, (MomentumObserver.kind,)) is None:
+            return None
+        for key in ("gain", "threshold"):
+            item = t.get(key)
+            if isinstance(item, list) and not all(_is_number(x) for x in item):
+                self.error(f"detector.{key}", f"must be a number or a list of numbers, got {item}")
+                return None
+        return cast(MomentumObserver | None, self.build("detector", lambda: MomentumObserver(**t)))
 
     def joints(self, path: str, value: Any, robot: RobotModel | None) -> list[Any] | bool:
         """True for all joints, a list of names/indices, or False on error."""

@@ -29,6 +29,8 @@ Two implementations of continuous mode give the same numbers (to round-off):
 
 from __future__ import annotations
 
+import dataclasses
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any, cast
@@ -42,6 +44,8 @@ from pinftc.disturbance import Disturbance
 from pinftc.engine import CompiledRun, StageKernels, lower_plant, lower_reference, run_lockstep
 from pinftc.engine import check_state as _check
 from pinftc.errors import DivergenceError, ParameterError
+from pinftc.faults import FaultModel
+from pinftc.fdi import THRESHOLD_FLOOR, MomentumObserver, detect
 from pinftc.feasibility import feasibility
 from pinftc.integrators import ButcherTableau, get_integrator
 from pinftc.plants import Plant
@@ -282,6 +286,8 @@ def simulate(
             )
         fields = log.truncated(count)
     result = run.result(fields, failure, raise_on_divergence)
+    if scenario.detector is not None:
+        _run_detector(scenario, run.controller, run.loop.fault_model, result)
     if progress is not None:
         progress(1.0)
     return result
@@ -376,6 +382,85 @@ class _PreparedRun:
             if raise_on_divergence:
                 raise DivergenceError(time, name, reason, result)
         return result
+
+
+def _sent(tau: Array, limits: Array | None) -> Array:
+    """The command the actuators were sent: τ after clipping."""
+    return tau if limits is None else np.clip(tau, -limits, limits)
+
+
+def _run_detector(
+    scenario: Scenario, ctrl: Controller, fault_model: FaultModel, result: Result
+) -> None:
+    """Fault detection and isolation over the logged run (S25; :mod:`pinftc.fdi`).
+
+    The observer does not feed back into control, so it runs over the logged measured
+    state and the clipped command after the run; "auto" thresholds come from a fault-free
+    run of the same scenario with the same controller.
+    """
+    det = cast(MomentumObserver, scenario.detector)
+    limits = scenario.torque_limits()
+    observer = det.observer(scenario.nominal)
+    command = _sent(result.tau, limits)
+    residual = observer.run(
+        result.t, cast(Array, result.q_measured), cast(Array, result.v_measured), command
+    )
+    nv = scenario.robot.nv
+    calibration: dict[str, Any] = {}
+    if isinstance(det.threshold, str):  # "auto"
+        clean = dataclasses.replace(scenario, faults=(), detector=None)
+        reference_run = simulate(clean, ctrl, raise_on_divergence=False)
+        conv = reference_run.metrics()["convergence_time_e1"]
+        start = det.calibration_start
+        if start is None:
+            start = float(conv) if math.isfinite(conv) else 1.0
+        clean_r = observer.run(
+            reference_run.t,
+            cast(Array, reference_run.q_measured),
+            cast(Array, reference_run.v_measured),
+            _sent(reference_run.tau, limits),
+        )
+        window = reference_run.t >= start
+        if not window.any():
+            window = reference_run.t >= reference_run.t[-1]
+        level = np.abs(clean_r[window]).max(axis=0)
+        threshold = np.maximum(det.multiple * level, THRESHOLD_FLOOR)
+        calibration = {"fault_free_max": level.tolist(), "from": start}
+    else:
+        threshold = np.broadcast_to(np.asarray(det.threshold, dtype=float), (nv,)).copy()
+        start = 0.0 if det.calibration_start is None else float(det.calibration_start)
+    peak = np.abs(command).max(axis=0)
+    effort = np.where(np.isfinite(fault_model.limits), fault_model.limits, peak)
+    onset = fault_model.first_onset
+    found = detect(
+        result.t,
+        residual,
+        command,
+        threshold,
+        start,
+        det.dwell,
+        observer.gain,
+        det.torque_floor * effort,
+        scenario.robot.joint_names,
+        onset,
+    )
+    names = scenario.robot.joint_names
+    result.residual = found.residual
+    result.kappa_hat = found.kappa_hat
+    result.detection = {
+        **det.to_dict(),
+        "threshold_used": found.threshold.tolist(),
+        "armed_from": found.armed_from,
+        "calibration": calibration,
+        "detected_at": None if math.isnan(found.detected_at) else found.detected_at,
+        "first_after_onset": None
+        if math.isnan(found.first_after_onset)
+        else found.first_after_onset,
+        "isolated_joints": list(found.isolated_joints),
+        "onset": None if math.isinf(onset) else onset,
+        "t_end": float(result.t[-1]),
+        "faulty_joints": [names[i] for i in np.flatnonzero(fault_model.faulty_joints())],
+    }
 
 
 def _run_continuous(
