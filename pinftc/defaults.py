@@ -54,10 +54,12 @@ __all__ = [
     "GainHeuristic",
     "acceleration_demand",
     "angle_limits",
-    "bandwidth",
     "available_acceleration",
+    "bandwidth",
     "default_reference",
     "default_scenario",
+    "feasible_home",
+    "gravity_load",
     "heuristic_gains",
     "home_posture",
     "reference_limit_violations",
@@ -383,6 +385,49 @@ def warn_reference_limits(robot: RobotModel, reference: Reference, duration: flo
         )
 
 
+def gravity_load(robot: RobotModel, posture: Sequence[float] | Array, kappa: float = 0.3) -> float:
+    """max_i |G_i(q)| / ((1 − κ) τ̄_i): the share of the faulty effort gravity alone takes.
+
+    Joints without a URDF effort limit do not count. Above 1 no controller can hold the
+    posture after a loss of effectiveness κ on every joint (S26).
+    """
+    q = robot.configuration(np.asarray(posture, dtype=float))
+    gravity = pin.computeGeneralizedGravity(robot.model, robot.model.createData(), q)
+    limit = robot.effort_limit
+    ok = np.isfinite(limit) & (limit > 0)
+    if not ok.any() or kappa >= 1:
+        return 0.0 if not ok.any() else math.inf
+    return float(np.max(np.abs(gravity[ok]) / ((1.0 - kappa) * limit[ok])))
+
+
+def feasible_home(
+    robot: RobotModel, kappa: float = 0.3, start: Sequence[float] | Array | None = None
+) -> Array:
+    """A posture near ``start`` (default :func:`home_posture`) with a low :func:`gravity_load`.
+
+    Coordinate search: twice over the joints with finite limits, each joint's angle is set to
+    the best of 17 values inside its limits (keeping room for the default amplitude and the
+    0.05 rad margin), the others fixed. Used by :func:`default_scenario` only when the
+    default home is infeasible under the default fault (S26).
+    """
+    home = home_posture(robot) if start is None else np.array(start, dtype=float)
+    lower, upper = angle_limits(robot)
+    room = 0.15 + _ANGLE_MARGIN
+    best = gravity_load(robot, home, kappa)
+    for _ in range(2):
+        for j in range(robot.nv):
+            lo, hi = lower[j] + room, upper[j] - room
+            if not (math.isfinite(lo) and math.isfinite(hi)) or hi <= lo:
+                lo, hi = home[j] - math.pi, home[j] + math.pi
+            for value in np.linspace(lo, hi, 17):
+                trial = home.copy()
+                trial[j] = value
+                load = gravity_load(robot, trial, kappa)
+                if load < best - 1e-12:
+                    best, home = load, trial
+    return home
+
+
 def default_scenario(
     robot: str | RobotModel,
     *,
@@ -401,6 +446,13 @@ def default_scenario(
     the plant with inertias × ``nominal_scale``; torques saturate at the URDF effort limits.
     Pair it with :func:`heuristic_gains` of ``scenario.nominal``.
 
+    Feasibility (S26): when the arm cannot follow the reference about its home posture
+    under the fault (e.g. example-robot-data's talos_left_arm, whose shoulder needs 97 % of
+    its effort limit to hold the mid-limit posture against gravity), the reference is
+    centred on :func:`feasible_home` instead; if that is still infeasible a
+    :class:`PinftcWarning` says which joint falls short and by how much (a run will then
+    fail whatever the controller).
+
     Args:
         robot: A robot name (see ``pinftc robots``) or a loaded model.
         duration: T [s].
@@ -412,25 +464,44 @@ def default_scenario(
         nominal_scale: Nominal-to-true inertia ratio.
         saturation: Clip torques at the URDF effort limits.
     """
+    from pinftc.feasibility import feasibility  # it builds on scenarios
+
     arm = load_robot(robot) if isinstance(robot, str) else robot
-    reference = default_reference(arm)
-    qd0, vd0, _ = reference(0.0)
     onset = 0.5 * duration if fault_onset is None else fault_onset
     faults = (
         (LossOfEffectiveness(joints=fault_joints, onset=onset, rate=fault_rate, kappa=fault_kappa),)
         if fault_kappa > 0
         else ()
     )
-    return Scenario(
-        robot=arm,
-        nominal=arm.scaled(nominal_scale),
-        reference=reference,
-        q0=qd0,
-        v0=vd0,
-        duration=duration,
-        step=step,
-        integrator="bs3",
-        faults=faults,
-        saturation="urdf" if saturation else None,
-        name=f"{arm.name}-default",
+
+    def build(reference: SinusoidalReference) -> Scenario:
+        qd0, vd0, _ = reference(0.0)
+        return Scenario(
+            robot=arm,
+            nominal=arm.scaled(nominal_scale),
+            reference=reference,
+            q0=qd0,
+            v0=vd0,
+            duration=duration,
+            step=step,
+            integrator="bs3",
+            faults=faults,
+            saturation="urdf" if saturation else None,
+            name=f"{arm.name}-default",
+        )
+
+    scenario = build(default_reference(arm))
+    if not faults or feasibility(scenario).feasible:
+        return scenario
+    kappa = float(np.max(np.asarray(fault_kappa, dtype=float)))
+    moved = build(default_reference(arm, home=feasible_home(arm, kappa)))
+    check = feasibility(moved)
+    if check.feasible:
+        return moved
+    warnings.warn(
+        f"{arm.name}: no home posture found where the default fault ({fault_kappa:g} loss of "
+        f"effectiveness) is feasible: {check.summary()} (S26)",
+        PinftcWarning,
+        stacklevel=2,
     )
+    return moved

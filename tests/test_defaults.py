@@ -8,6 +8,7 @@ and stays inside the URDF torque limits with saturation on.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import warnings
 import xml.etree.ElementTree as ET
@@ -204,7 +205,7 @@ def test_reference_leaving_a_limit_warns_with_the_time(panda) -> None:
 
 
 # --------------------------------------------------------------------------- acceptance
-def _track(name: str, joints, *, duration: float = 3.0, onset: float = 1.0):
+def _track(name, joints, *, duration: float = 3.0, onset: float = 1.0):
     scenario = default_scenario(
         name, duration=duration, fault_onset=onset, fault_joints=joints, fault_rate=1.0
     )
@@ -252,12 +253,30 @@ def test_default_scenario_tracks_through_a_30_percent_fault(name, joints) -> Non
     _check_tracking(scenario, result, joints)
 
 
-def test_panda_tracks_through_a_fault_on_each_single_joint(panda) -> None:
-    errors = []
-    for joint in panda.joint_names:
-        scenario, result = _track("panda", [joint], duration=4.0, onset=1.0)
-        errors.append(_check_tracking(scenario, result, [joint]))
-    assert max(errors) < TRACKING_TOLERANCE
+# Every listed arm x every single joint (and all joints), as ``pinftc robots`` lists them.
+# Short runs: 2.5 s with the default fault (30 %, ι = 1 s⁻¹) from 0.5 s, so ω reaches 0.86 and
+# the fault acts for 2 s, 10 time constants of the slowest loop (ω_min = 5 rad/s). The one
+# failure found (xarm7, fault on joint1 at its old mid-limit home) left 1e-4 rad within
+# 0.3 s of the onset and reached 0.04 rad by 1 s, so a loss of stability shows well inside
+# this window. Measured here: worst 2.2e-4 rad (double_pendulum, joint2); the full 10-s
+# default runs (fault at 5 s) measured 2.7e-4 rad, the same arm and joint.
+LISTED = pinftc.robot_names()
+SWEEP = [(arm, joint) for arm in LISTED for joint in (None, *pinftc.load_robot(arm).joint_names)]
+
+
+@pytest.mark.parametrize(("name", "joint"), SWEEP, ids=[f"{a}-{j or 'all'}" for a, j in SWEEP])
+def test_every_listed_arm_tracks_through_a_fault_on_any_single_joint(name, joint) -> None:
+    joints = None if joint is None else [joint]
+    scenario, result = _track(name, joints, duration=2.5, onset=0.5)
+    assert pinftc.feasibility(scenario).feasible  # the defaults are feasible (S26)
+    _check_tracking(scenario, result, joints)
+
+
+def test_the_sweep_covers_every_listed_arm() -> None:
+    from pinftc.robots_catalog import robot_catalog
+
+    listed = {entry.name for entry in robot_catalog() if entry.ok}
+    assert listed == set(LISTED) and len(SWEEP) == sum(1 + e.nv for e in robot_catalog())
 
 
 def test_computed_torque_does_much_worse_on_the_same_fault() -> None:
@@ -278,3 +297,48 @@ def test_default_scenario_settings(kinova) -> None:
     qd0, vd0, _ = scenario.reference(0.0)
     assert scenario.q0 == pytest.approx(qd0) and scenario.v0 == pytest.approx(vd0)
     assert default_scenario(kinova, fault_kappa=0.0).faults == ()
+
+
+# --------------------------------------------------------------------------- feasibility (S26)
+def _talos_left_arm() -> pinftc.RobotModel:
+    from pinftc.robot import example_robot_data_share
+
+    share = example_robot_data_share()
+    assert share is not None  # example-robot-data is a dependency
+    robots = share / "example-robot-data" / "robots"
+    return pinftc.load_robot(
+        robots / "talos_data/robots/talos_left_arm.urdf", package_dirs=[robots]
+    )
+
+
+def test_an_infeasible_home_is_moved_to_a_feasible_one() -> None:
+    """talos_left_arm (issue 10): at mid-limits gravity takes 97 % of the shoulder's effort, so
+    after a 30 % loss no controller can hold it; the default scenario moves home instead."""
+    from pinftc.defaults import feasible_home, gravity_load
+
+    arm = _talos_left_arm()
+    assert gravity_load(arm, home_posture(arm), kappa=0.0) == pytest.approx(0.97, abs=0.01)
+    plain = dataclasses.replace(
+        default_scenario(arm, duration=4.0, fault_kappa=0.0),
+        faults=(pinftc.LossOfEffectiveness(onset=2.0, kappa=0.3),),
+    )
+    assert not pinftc.feasibility(plain).feasible
+    moved = feasible_home(arm)
+    assert gravity_load(arm, moved) < 1.0 < gravity_load(arm, home_posture(arm))
+    scenario, result = _track(arm, None, duration=3.0, onset=1.0)
+    assert pinftc.feasibility(scenario).feasible
+    assert scenario.reference.offset == pytest.approx(moved)
+    _check_tracking(scenario, result, None)
+
+
+def test_no_feasible_home_is_said(two_link) -> None:
+    """Joint limits that keep the two-link arm near horizontal and efforts under its gravity
+    load (117.6 N m at q = 0): every posture is infeasible, and default_scenario says so."""
+    model = two_link.model.copy()
+    model.lowerPositionLimit[:] = -0.3
+    model.upperPositionLimit[:] = 0.3
+    model.effortLimit[:] = [100.0, 20.0]
+    weak = pinftc.RobotModel(model, "weak_two_link", two_link.urdf_path)
+    with pytest.warns(PinftcWarning, match=r"weak_two_link: no home posture.*INFEASIBLE on joint"):
+        scenario = default_scenario(weak, duration=2.0)
+    assert not pinftc.feasibility(scenario).feasible
