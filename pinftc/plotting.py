@@ -59,6 +59,7 @@ __all__ = [
     "comparison_figures",
     "figure_style",
     "is_chattering",
+    "residual_figure",
     "run_label",
     "run_labels",
     "zoom_windows",
@@ -531,7 +532,45 @@ def comparison_figures(
         for kind in FIGURE_KINDS:
             fig = comparison_figure(kind, results, title=title, joint_names=joint_names)
             written.append(_save(fig, folder / f"{prefix}-{kind}.png"))
+        for key, result in results.items():  # runs with a fault detector (S25)
+            if result.residual is not None:
+                fig = residual_figure(result, title=f"{run_label(key, result)} {title}".strip())
+                written.append(_save(fig, folder / f"{prefix}-residual-{key}.png"))
     return written
+
+
+def residual_figure(result: Result, *, title: str = "") -> Figure:
+    """The detector's residual |r_i| per joint with its threshold θ_i (S25).
+
+    Vertical lines mark the fault onset and the detection time.
+
+    Raises:
+        ParameterError: the run had no detector.
+    """
+    from matplotlib.figure import Figure
+
+    if result.residual is None:
+        raise ParameterError("result", "no residual", "a run with a detector (Scenario.detector)")
+    n = result.residual.shape[1]
+    fig = Figure(figsize=(_WIDTH, 0.9 + 1.1 * n), dpi=_DPI, layout="constrained")
+    axes = fig.subplots(n, 1, sharex=True, squeeze=False)
+    threshold = result.detection.get("threshold_used") or [math.nan] * n
+    names = result.joint_names or tuple(f"joint {i + 1}" for i in range(n))
+    detected = result.detected_at
+    for i, ax in enumerate(axes[:, 0]):
+        ax.plot(result.t, np.abs(result.residual[:, i]), color="#0072B2", label="|r| (S25)")
+        ax.axhline(threshold[i], color="#D55E00", linestyle="--", label="threshold θ")
+        if math.isfinite(result.fault_onset):
+            ax.axvline(result.fault_onset, color="#000000", linestyle=":", label="fault onset")
+        if math.isfinite(detected):
+            ax.axvline(detected, color="#009E73", linestyle="-.", label="detection")
+        ax.set_ylabel(f"{names[i]} [N m]")
+    axes[-1, 0].set_xlabel("time t [s]")
+    handles, labels = axes[0, 0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="outside lower center", ncols=len(labels))
+    isolated = ", ".join(result.isolated_joints) or "none"
+    fig.suptitle(f"fault detection {title} (isolated: {isolated})".strip(), fontsize=10)
+    return fig
 
 
 def _finish(fig: Figure, axes: Any, title: str, note: str) -> None:

@@ -258,7 +258,7 @@ def test_default_scenario_tracks_through_a_30_percent_fault(name, joints) -> Non
 # the fault acts for 2 s, 10 time constants of the slowest loop (ω_min = 5 rad/s). The one
 # failure found (xarm7, fault on joint1 at its old mid-limit home) left 1e-4 rad within
 # 0.3 s of the onset and reached 0.04 rad by 1 s, so a loss of stability shows well inside
-# this window. Measured here: worst 2.2e-4 rad (double_pendulum, joint2); the full 10-s
+# this window. Measured here: worst 1.5e-4 rad (double_pendulum, joint1); the full 10-s
 # default runs (fault at 5 s) measured 2.7e-4 rad, the same arm and joint.
 LISTED = pinftc.robot_names()
 SWEEP = [(arm, joint) for arm in LISTED for joint in (None, *pinftc.load_robot(arm).joint_names)]

@@ -190,3 +190,39 @@ def test_detector_table_in_a_scenario_file():
         parse_scenario(tomllib.loads(bad))
     assert "detector.mystery is not a known key" in str(info.value)
     assert dataclasses.replace(scenario, detector=None).detector is None
+
+
+def test_residual_figure_shows_threshold_onset_and_detection(two_link, tmp_path):
+    from pinftc.plotting import comparison_figures, residual_figure
+
+    result = _step_fault_run(two_link, [10.0, 10.0], duration=0.8)
+    fig = residual_figure(result)
+    axes = fig.axes
+    assert len(axes) == 2
+    lines = axes[0].get_lines()
+    labels = [line.get_label() for line in lines]
+    assert labels == ["|r| (S25)", "threshold θ", "fault onset", "detection"]
+    assert lines[1].get_ydata()[0] == 10.0
+    assert lines[2].get_xdata()[0] == 0.5 and lines[3].get_xdata()[0] == result.detected_at
+    assert "isolated: joint1" in fig.get_suptitle()
+    paths = comparison_figures({"ctc": result}, tmp_path, prefix="x")
+    assert paths[-1].name == "x-residual-ctc.png" and paths[-1].stat().st_size > 0
+    plain = dataclasses.replace(result, residual=None)
+    with pytest.raises(ParameterError, match="detector"):
+        residual_figure(plain)
+
+
+def test_playback_page_marks_the_detection_on_the_isolated_joint(two_link, tmp_path):
+    from _viewer_support import animation_clips, html_commands, track
+
+    from pinftc.viewer import record_html
+
+    result = _step_fault_run(two_link, [10.0, 10.0], duration=0.8)
+    page = record_html(result, tmp_path / "run.html", robot=two_link)
+    clips = animation_clips(html_commands(page))
+    times, shown = track(clips["/meshcat/pinftc/detected/joint1/<object>"], ".visible")
+    before = [s for t, s in zip(times, shown, strict=True) if t < result.detected_at - 1 / 30]
+    after = [s for t, s in zip(times, shown, strict=True) if t >= result.detected_at]
+    assert before and not any(before) and after and all(after)
+    assert not any("detected/joint2" in p for p in clips)
+    assert f"fault detected at t = {result.detected_at:g} s on joint1" in page.read_text()

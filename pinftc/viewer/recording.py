@@ -209,6 +209,11 @@ def _caption(scene: RunScene) -> str:
         parts.append(
             f"fault on {names} from t = {onset:g} s: link turns red, orange ring on the joint"
         )
+    if scene.detected_joints:
+        isolated = ", ".join(scene.robot.joint_names[j] for j in scene.detected_joints)
+        parts.append(
+            f"fault detected at t = {scene.detected_at:g} s on {isolated}: blue ring (S25)"
+        )
     if res.status != "completed":
         parts.append(f"status: {res.status}")
     return " · ".join(parts)

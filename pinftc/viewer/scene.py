@@ -94,6 +94,9 @@ GHOST_OPACITY = 0.35
 MARKER_COLOR = (1.0, 0.55, 0.0)
 """RGB [0, 1] of the fault-onset marker rings."""
 
+DETECTION_COLOR = (0.0, 0.45, 0.7)
+"""RGB [0, 1] of the rings on the joints a fault detector isolated, from its detection (S25)."""
+
 BACKGROUND_TOP = (0.97, 0.97, 0.98)
 """RGB [0, 1] at the top of the background gradient."""
 
@@ -408,6 +411,13 @@ class RunScene:
         # Parts fixed to the base get one transform, not a keyframe per frame.
         self._static = {p.node for parts in self.parts.values() for p in parts if p.joint < 0}
         self.faulty_joints = [int(i) for i in np.flatnonzero(np.isfinite(self.onsets))]
+        # A run with a detector (S25): a blue ring on each isolated joint from detection on.
+        detected = result.detected_at
+        self.detected_at = detected if np.isfinite(detected) else np.inf
+        names = self.robot.joint_names
+        self.detected_joints = [
+            names.index(n) for n in result.isolated_joints if np.isfinite(detected) and n in names
+        ]
         self.marker_radius = 0.1 * self._reach()
         self._marker_offset = self._joint_axes()
         self._q_ref = np.array(
@@ -576,10 +586,12 @@ class RunScene:
         joints = self.joint_placements(self._q[k])
         for j in self.faulty_joints:
             poses[self._marker_node(j)] = joints[j] @ self._marker_offset[j]
+        for j in self.detected_joints:
+            poses[self._marker_node(j, "detected")] = joints[j] @ self._marker_offset[j]
         return poses
 
-    def _marker_node(self, joint: int) -> str:
-        return f"{ROOT}/fault/{_safe(self.robot.joint_names[joint])}"
+    def _marker_node(self, joint: int, kind: str = "fault") -> str:
+        return f"{ROOT}/{kind}/{_safe(self.robot.joint_names[joint])}"
 
     # ------------------------------------------------------------------ camera
     def _camera(self) -> tuple[np.ndarray, np.ndarray]:
@@ -630,6 +642,11 @@ class RunScene:
                 _Torus(self.marker_radius, 0.1 * self.marker_radius),
                 mg.MeshPhongMaterial(color=_hex(MARKER_COLOR), opacity=0.6, transparent=True),
             )
+        for j in self.detected_joints:
+            vis[self._marker_node(j, "detected")].set_object(
+                _Torus(1.3 * self.marker_radius, 0.06 * self.marker_radius),
+                mg.MeshPhongMaterial(color=_hex(DETECTION_COLOR), opacity=0.8, transparent=True),
+            )
         static = self.placements("robot", self._q[0]) | self.placements("reference", self._q[0])
         for node in sorted(self._static):
             vis[node].set_transform(static[node])
@@ -662,6 +679,9 @@ class RunScene:
                 vis[part.node]["scaled"]["<object>"].set_property("color", [*rgb, 1.0])
         for j in self.faulty_joints:
             vis[self._marker_node(j)]["<object>"].set_property("visible", bool(t >= self.onsets[j]))
+        for j in self.detected_joints:
+            node = vis[self._marker_node(j, "detected")]["<object>"]
+            node.set_property("visible", bool(t >= self.detected_at))
 
     def animation(self, vis: meshcat.Visualizer) -> Animation:
         """The whole run as a meshcat animation (frame k at time k / fps: real time)."""
@@ -682,10 +702,13 @@ class RunScene:
                 anim.at_frame(vis, frame_no)[part.node]["scaled"]["<object>"].set_property(
                     "material.color", "color", value
                 )
-        for j in self.faulty_joints:
-            onset_frame = (self.onsets[j] - t0) * fps
-            for frame_no, value in self._step_keys(onset_frame, last, False, True):
-                anim.at_frame(vis, frame_no)[self._marker_node(j)]["<object>"].set_property(
+        rings = [(self._marker_node(j), self.onsets[j]) for j in self.faulty_joints]
+        rings += [
+            (self._marker_node(j, "detected"), self.detected_at) for j in self.detected_joints
+        ]
+        for node, start in rings:
+            for frame_no, value in self._step_keys((start - t0) * fps, last, False, True):
+                anim.at_frame(vis, frame_no)[node]["<object>"].set_property(
                     "visible", "boolean", value
                 )
         return anim
