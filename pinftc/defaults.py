@@ -26,7 +26,11 @@ pinftc derives them from the arm itself:
 
 Measured with these defaults (10 s, fault at 5 s, BS3, h = 1 ms, URDF torque limits): the
 largest post-fault |e1| is 1.3e-5 rad on panda (worst of all-joint and the 7 single-joint
-faults), 5e-7 rad on ur5, 1.6e-4 rad on kinova; no torque reaches its limit.
+faults), 5e-7 rad on ur5, 1.6e-4 rad on kinova; over every listed arm (69 cases: all
+joints and each single joint) the median is 6.6e-6 rad and the worst 2.7e-4 rad
+(double_pendulum, fault on joint2); no torque reaches its limit. xarm7 has a home posture
+of its own for this (:data:`HOME_POSTURES`); an arm whose home is infeasible under the
+fault (S26) gets :func:`feasible_home` (see :func:`default_scenario`).
 
 :func:`default_scenario` puts these together with a nominal model 5 % lighter than the
 plant and a 30 % loss-of-effectiveness fault.
