@@ -211,14 +211,18 @@ class DigitalController:
         z = self.z
         tau, aux = self.controller.torque(t, q, v, e1, e2, ad, z)
         de2 = self._a_filtered - ad
-        self.z = z + interval * self.controller.state_derivative(aux, de2, z)
-        self.steps += 1
+        zdot = self.controller.state_derivative(aux, de2, z)
         tau = np.asarray(tau, dtype=float)
         clipped = (
             tau
             if self.torque_limit is None
             else np.clip(tau, -self.torque_limit, self.torque_limit)
         )
+        over = clipped != tau
+        if over.any():  # anti-windup, as in the simulator (S27)
+            zdot = self.controller.saturation_feedback(zdot, aux, de2, z, tau, over)
+        self.z = z + interval * zdot
+        self.steps += 1
         if not diagnostics:
             return clipped
         info = dict(self.controller.internals(aux, de2, z))

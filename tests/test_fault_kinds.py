@@ -362,3 +362,21 @@ def test_an_old_kind_gives_the_same_numbers_on_both_paths(two_link, controller):
             getattr(generic, name), getattr(compiled, name), rtol=1e-10, atol=1e-9
         )
 
+
+def test_sensor_bias_in_sampled_mode_reaches_the_digital_controller():
+    """The same closed form as in continuous mode, with a 1 kHz zero-order-hold controller."""
+    flat = pinftc.load_robot("two_link", gravity=0.0)
+    scenario = exact_model_scenario(
+        flat,
+        PAPER_REF,
+        q0=np.array([0.5, 0.5]),
+        v0=np.zeros(2),
+        duration=2.0,
+        step=1e-3,
+        faults=(SensorBias(joints=["joint1"], onset=0.3, bias=0.02),),
+        mode=pinftc.SampledMode(period=1e-3),
+    )
+    result = pinftc.simulate(scenario, "ctc", gains={"kp": 100.0, "kd": 25.0})
+    after = result.t >= 0.3
+    np.testing.assert_allclose(result.q_measured[after, 0] - result.q[after, 0], 0.02, atol=1e-15)
+    assert result.e1[-1, 0] == pytest.approx(-0.02, abs=1e-3)  # e -> -b, up to the ZOH lag

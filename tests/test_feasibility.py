@@ -108,3 +108,40 @@ def test_an_infeasible_run_says_so(two_link, tmp_path):
     assert np.abs(result.e1[-1, 0]) > 0.1  # the arm falls: no controller can hold it
     result.save(tmp_path / "r")
     assert pinftc.Result.load(tmp_path / "r").feasibility == result.feasibility
+
+
+def test_pinftc_run_prints_the_check_and_saves_it(tmp_path, capsys):
+    """The feasibility line of ``pinftc run`` and the saved result metadata (S26)."""
+    import json
+
+    from pinftc.cli import main
+
+    text = """
+    duration = 0.5
+    saturation = [150.0, 20.0]
+    [robot]
+    name = "two_link"
+    [reference]
+    kind = "sinusoid"
+    amplitude = [0.0, 0.0]
+    frequency = [1.0, 1.0]
+    offset = [0.0, 0.0]
+    [[faults]]
+    kind = "loss_of_effectiveness"
+    joints = ["joint1"]
+    onset = 0.2
+    rate = "inf"
+    kappa = 0.3
+    [controllers.ctc]
+    gains = { kp = 100.0, kd = 20.0 }
+    """
+    path = tmp_path / "hold.toml"
+    path.write_text("\n".join(line.strip() for line in text.splitlines()) + "\n")
+    out = tmp_path / "run"
+    assert main(["run", str(path), "--out", str(out), "--no-html", "-q"]) == 0
+    printed = capsys.readouterr().out
+    assert "feasibility (S26): INFEASIBLE on joint 'joint1'" in printed
+    assert "12.6 N m short" in printed  # 0.7 x 150 - 117.6 N m
+    meta = json.loads((out / "runs" / "ctc.json").read_text())
+    assert meta["feasibility"]["feasible"] is False
+    assert meta["feasibility"]["worst_margin"] == pytest.approx(0.7 * 150 - G[0])
