@@ -252,13 +252,25 @@ def simulate(
         from pinftc.plants import make_plant
         from pinftc.plants.sampled import run_sampled
 
-        return run_sampled(
+        faults = scenario.fault_model()
+        if faults.has_sensor_faults or faults.needs_commands or ctrl.saturation_aware:
+            raise ParameterError(
+                "plant",
+                plant if isinstance(plant, str) else type(plant).__name__,
+                "the default 'pinocchio' plant for sensor faults, lock-in-place and hard-over "
+                "faults and anti-windup (S23, S24, S27): the other plants do not model them yet",
+            )
+        result = run_sampled(
             scenario,
             ctrl,
             make_plant(plant),
             progress=progress,
             raise_on_divergence=raise_on_divergence,
         )
+        result.feasibility = feasibility(scenario).to_dict()
+        if scenario.detector is not None:
+            _run_detector(scenario, ctrl, faults, result, plant)
+        return result
     run = _PreparedRun.build(scenario, ctrl, compiled=compiled)
     if isinstance(run.compiled, StageKernels):  # a batch of one through the compiled engine
         (outcome,) = run_lockstep(
@@ -390,7 +402,11 @@ def _sent(tau: Array, limits: Array | None) -> Array:
 
 
 def _run_detector(
-    scenario: Scenario, ctrl: Controller, fault_model: FaultModel, result: Result
+    scenario: Scenario,
+    ctrl: Controller,
+    fault_model: FaultModel,
+    result: Result,
+    plant: Any = "pinocchio",
 ) -> None:
     """Fault detection and isolation over the logged run (S25; :mod:`pinftc.fdi`).
 
@@ -409,7 +425,7 @@ def _run_detector(
     calibration: dict[str, Any] = {}
     if isinstance(det.threshold, str):  # "auto"
         clean = dataclasses.replace(scenario, faults=(), detector=None)
-        reference_run = simulate(clean, ctrl, raise_on_divergence=False)
+        reference_run = simulate(clean, ctrl, raise_on_divergence=False, plant=plant)
         conv = reference_run.metrics()["convergence_time_e1"]
         start = det.calibration_start
         if start is None:

@@ -226,3 +226,23 @@ def test_playback_page_marks_the_detection_on_the_isolated_joint(two_link, tmp_p
     assert before and not any(before) and after and all(after)
     assert not any("detected/joint2" in p for p in clips)
     assert f"fault detected at t = {result.detected_at:g} s on joint1" in page.read_text()
+
+
+def test_detector_and_feasibility_on_the_mujoco_plant(two_link):
+    """The detector runs over any plant's logged run; kinds that plant lacks are refused."""
+    import mujoco  # noqa: F401
+
+    fault = LossOfEffectiveness(joints=["joint1"], onset=0.3, rate=math.inf, kappa=0.3)
+    scenario = dataclasses.replace(
+        _scenario(two_link, faults=[fault], detector=MomentumObserver(gain=50.0), duration=0.6),
+        mode=pinftc.SampledMode(period=1e-3),
+        integrator="rk4",
+    )
+    result = pinftc.simulate(scenario, "ctc", gains=CTC, plant="mujoco")
+    assert result.feasibility["feasible"] is True
+    assert result.isolated_joints == ("joint1",)
+    assert 0 < result.metrics()["detection_delay"] < 0.02
+    assert result.metrics()["false_alarm"] == 0.0
+    locked = dataclasses.replace(scenario, faults=(pinftc.LockInPlace(onset=0.3),))
+    with pytest.raises(ParameterError, match="'pinocchio' plant for sensor faults, lock-in-place"):
+        pinftc.simulate(locked, "ctc", gains=CTC, plant="mujoco")
