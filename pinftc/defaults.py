@@ -1,6 +1,6 @@
 """Defaults that work on any listed arm: home posture, reference, AFTSMC gains, scenario.
 
-The paper tunes its gains for one planar two-link arm (SPEC section 3). For another arm
+The paper tunes its gains for one planar two-link arm (docs/method.md, section 3). For another arm
 pinftc derives them from the arm itself:
 
 * **Home posture.** A known "ready" posture for the common arms (:data:`HOME_POSTURES`),
@@ -22,7 +22,7 @@ pinftc derives them from the arm itself:
   sized to how fast a 30 % loss of effectiveness on *any* set of joints can build up along
   the reference (:func:`acceleration_demand`, fault rate ι = 1 s⁻¹):
   ``ε_i = max(1, 0.3 (ι max_t D_i + max_t Ḋ_i))`` [rad/s³], and ρ̂ (S12) adapts on top.
-  A small leakage (SPEC section 9, item 4) keeps ρ̂ from drifting up on chattering.
+  A small leakage (interpretation 4, docs/method.md) keeps ρ̂ from drifting up on chattering.
 
 Measured with these defaults (10 s, fault at 5 s, BS3, h = 1 ms, URDF torque limits): the
 largest post-fault |e1| is 1.3e-5 rad on panda (worst of all-joint and the 7 single-joint
@@ -221,7 +221,7 @@ class GainHeuristic:
         fault_fraction: Loss of effectiveness κ_f the switching floor ε is sized for.
         fault_rate: Fault evolution rate ι_f [1/s] ε is sized for (S3).
         iota_a: Adaptation gain ι_a (S12).
-        leakage: ρ̂ leakage l (SPEC section 9, item 4).
+        leakage: ρ̂ leakage l (interpretation 4, docs/method.md).
     """
 
     design_error: float = 0.05

@@ -1,4 +1,6 @@
-"""Closed-loop simulation of plant (S1–S3) and controller, fixed-step (SPEC sections 3, 7).
+"""Closed-loop simulation of plant (S1–S3) and controller, fixed-step.
+
+Sections 3 and 7 of docs/method.md.
 
 State layout: the configuration ``q`` (length nq, on the joint manifold) and one flat
 vector ``y = [q̇ (nv), z (n_states)]``. Stage derivatives are stored as
@@ -223,7 +225,8 @@ def simulate(
 
     In continuous mode the controller is evaluated at every integrator stage and its
     internal state z is integrated with the plant; the plant's q̈ enters the controller's
-    manifold (SPEC 3, "Where q̈ comes from"). In sampled mode the controller runs every
+    manifold (docs/method.md, section 3, "Where the joint acceleration comes from"). In
+    sampled mode the controller runs every
     T_c with zero-order hold, q̈ is a backward difference of the measured velocity and z
     advances by forward Euler.
 

@@ -292,7 +292,12 @@ def modules_page() -> str:
                 seen_data.add(key)
             entries += _directive(module_name, name, obj)
         heading = f"``{module_name}``"
-        lines += [heading, "-" * len(heading), "", f".. automodule:: {module_name}", ""]
+        lines += [heading, "-" * len(heading), "", f".. automodule:: {module_name}"]
+        # pinftc.feasibility is also a function of that name (documented in api): the
+        # module's entry must not claim the same object name.
+        if getattr(pinftc, module_name.removeprefix("pinftc."), module) is not module:
+            lines.append("   :no-index:")
+        lines.append("")
         lines += entries
     return "\n".join(lines) + "\n"
 

@@ -1,4 +1,7 @@
-"""The proposed adaptive fault-tolerant sliding-mode controller (SPEC S5–S13; paper 10–18)."""
+"""The proposed adaptive fault-tolerant sliding-mode controller.
+
+(S5)–(S13), docs/method.md; the paper's equations 10–18.
+"""
 
 from __future__ import annotations
 
@@ -34,15 +37,16 @@ class AFTSMCGains(Gains):
     Attributes:
         alpha: α > 0, linear term of σ (S7).
         beta: β > 0, weight of the practical term φ (S7).
-        lam: λ ∈ (0, 2), exponent in φ (S5); outside (1, 2) warns (SPEC 9, item 1).
+        lam: λ ∈ (0, 2), exponent in φ (S5); outside (1, 2) warns (interpretation 1,
+            docs/method.md).
         k: k > 0, tanh gain in φ (S5).
         c1: c1 > 0 (S9).
         c2: c2 > 0 (S9).
-        eta: η ∈ (0, 1), fast-terminal exponent (S9; SPEC 9, item 2).
+        eta: η ∈ (0, 1), fast-terminal exponent (S9; interpretation 2, docs/method.md).
         epsilon: ε > 0, switching gain floor (S11) [rad/s³].
         iota_a: ι_a > 0, adaptation gain (S12).
         rho0: ρ̂(0) >= 0 (S12).
-        leakage: l >= 0, optional ρ̂ leakage (SPEC 9, item 4).
+        leakage: l >= 0, optional ρ̂ leakage (interpretation 4, docs/method.md).
         anti_windup: ``"none"`` (the paper's law, default) or ``"conditional"``:
             conditional integration while a joint's command is clipped (S27),
             docs/method.md. Chosen over back-calculation because it needs no extra gain
@@ -73,7 +77,8 @@ class AFTSMCGains(Gains):
         if np.any((lam <= 1.0) | (lam >= 2.0)):
             warnings.warn(
                 f"AFTSMC lam = {lam.tolist()} is outside (1, 2), the range of the paper's "
-                "proof; the nonsingular form (S5-S6) is still well defined (SPEC 9, item 1)",
+                "proof; the nonsingular form (S5-S6) is still well defined (interpretation 1, "
+                "docs/method.md)",
                 PinftcWarning,
                 stacklevel=3,
             )
@@ -86,7 +91,7 @@ class AFTSMCGains(Gains):
 
     @classmethod
     def paper(cls) -> AFTSMCGains:
-        """Section 4 of the paper, with SPEC defaults η = 0.5, ι_a = 1, ρ̂_0 = 0."""
+        """Section 4 of the paper, with the method's defaults η = 0.5, ι_a = 1, ρ̂_0 = 0."""
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", PinftcWarning)  # λ = 0.9 is the paper's own value
             return cls()
@@ -160,7 +165,7 @@ class AFTSMCGains(Gains):
 
 
 class AFTSMC(Controller):
-    """Adaptive fault-tolerant sliding-mode control of Wang & Wang (SPEC S5–S13).
+    """Adaptive fault-tolerant sliding-mode control of Wang & Wang ((S5)–(S13), docs/method.md).
 
     Internal state z = [u_sw (n), ρ̂ (1)]. Per evaluation: one fused element-wise kernel
     (S5–S10), one nominal RNEA (S13), and in :meth:`state_derivative` one kernel for
