@@ -38,6 +38,7 @@ plant and a 30 % loss-of-effectiveness fault.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import warnings
 from collections.abc import Sequence
@@ -46,8 +47,9 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from pinftc.controllers.aftsmc import AFTSMCGains
-from pinftc.errors import ParameterError, PinftcWarning
+from pinftc._validation import is_real
+from pinftc.controllers import CONTROLLERS, AFTSMCGains, Gains
+from pinftc.errors import ParameterError, PinftcWarning, UnknownControllerError
 from pinftc.faults import LossOfEffectiveness
 from pinftc.reference import Reference, SinusoidalReference
 from pinftc.robot import RobotModel, load_robot
@@ -60,6 +62,7 @@ __all__ = [
     "angle_limits",
     "available_acceleration",
     "bandwidth",
+    "controller_defaults",
     "default_reference",
     "default_scenario",
     "feasible_home",
@@ -67,6 +70,7 @@ __all__ = [
     "heuristic_gains",
     "home_posture",
     "reference_limit_violations",
+    "warn_initial_limits",
     "warn_reference_limits",
 ]
 
@@ -85,7 +89,15 @@ HOME_POSTURES: dict[str, tuple[float, ...]] = {
     # that nearly singular pair (0.80 rad post-fault error, 25 % of samples clipped).
     "xarm7": (0.0, 0.5, 0.0, 1.2, 0.0, 0.7, 0.0),
 }
-"""Home postures [rad] of named arms (joint angles in velocity order)."""
+"""Home postures [rad] of catalog arms (joint angles in velocity order).
+
+Keyed by the :func:`pinftc.robot_names` entry the arm was loaded from
+(:attr:`pinftc.RobotModel.catalog_name`), not by the URDF's file name: a KUKA URDF saved
+as ``panda.urdf`` is not a Franka arm and gets mid-limits.
+"""
+
+PAPER_ARM = "two_link"
+"""The catalog arm of the paper; a controller given by name gets the paper's gains on it."""
 
 _ANGLE_MARGIN = 0.05  # [rad] kept between the reference and a joint limit
 
@@ -111,11 +123,13 @@ def angle_limits(robot: RobotModel) -> tuple[Array, Array]:
 
 
 def home_posture(robot: RobotModel) -> Array:
-    """The home posture [rad]: :data:`HOME_POSTURES` for known arms, else mid-limits.
+    """The home posture [rad]: :data:`HOME_POSTURES` for catalog arms, else mid-limits.
 
+    The posture is looked up by :attr:`~pinftc.RobotModel.catalog_name` (the name the arm
+    was loaded by), so a URDF given by path always gets mid-limits whatever its file name.
     Joints with no limits or a range wider than 2π (UR-style ±2π) sit at 0.
     """
-    known = HOME_POSTURES.get(robot.name)
+    known = HOME_POSTURES.get(robot.catalog_name) if robot.catalog_name else None
     if known is not None and len(known) == robot.nv:
         return np.array(known, dtype=float)
     lower, upper = angle_limits(robot)
@@ -237,6 +251,10 @@ class GainHeuristic:
     leakage: float = 0.1
 
     def __post_init__(self) -> None:
+        for item in dataclasses.fields(self):
+            value = getattr(self, item.name)
+            if not is_real(value):
+                raise ParameterError(item.name, value, "a number")
         for name in (
             "design_error",
             "fraction",
@@ -378,6 +396,59 @@ def reference_limit_violations(
     return out
 
 
+def warn_initial_limits(robot: RobotModel, q0: Array) -> None:
+    """Emit a :class:`PinftcWarning` per joint whose initial angle is outside its limits.
+
+    A warning, not a refusal: the simulator does not model joint stops, so such a run is
+    well defined, but it is probably not what was meant (a posture of another arm, degrees
+    for radians).
+    """
+    lower, upper = angle_limits(robot)
+    q = np.asarray(q0, dtype=float)
+    for i in np.flatnonzero((q < lower) | (q > upper)):
+        warnings.warn(
+            f"q0 of joint {robot.joint_names[i]!r} = {q[i]:.4g} is outside its limits "
+            f"[{lower[i]:.4g}, {upper[i]:.4g}]",
+            PinftcWarning,
+            stacklevel=3,
+        )
+
+
+def controller_defaults(
+    name: str, nominal: RobotModel, reference: Reference | None = None
+) -> tuple[Gains, str]:
+    """The gains a controller given only by name gets, and where they come from.
+
+    The one place this is decided, for :func:`pinftc.simulate`,
+    :func:`pinftc.make_controller`, scenario files without gains and ``pinftc run``:
+
+    * AFTSMC on the paper's arm (:data:`PAPER_ARM`, loaded by that name): the paper's gains
+      (:meth:`AFTSMCGains.paper`), preset ``"paper"``;
+    * AFTSMC on any other arm: :func:`heuristic_gains` of ``nominal`` for ``reference``,
+      preset ``"heuristic"``;
+    * other controllers: their ``default()`` gains, else their dataclass defaults,
+      preset ``"default"``.
+
+    Args:
+        name: Registered controller name.
+        nominal: The controller's model.
+        reference: The trajectory to track; default :func:`default_reference`.
+
+    Raises:
+        UnknownControllerError: ``name`` is not registered (lists the names).
+    """
+    try:
+        cls = CONTROLLERS[name]
+    except (KeyError, TypeError):
+        raise UnknownControllerError(name, CONTROLLERS) from None
+    if cls.gains_type is AFTSMCGains:
+        if nominal.catalog_name == PAPER_ARM:
+            return AFTSMCGains.paper(), "paper"
+        return heuristic_gains(nominal, reference), "heuristic"
+    factory = getattr(cls.gains_type, "default", None)
+    return (factory() if callable(factory) else cls.gains_type()), "default"
+
+
 def warn_reference_limits(robot: RobotModel, reference: Reference, duration: float) -> None:
     """Emit a :class:`PinftcWarning` per joint whose reference leaves its limits (says when)."""
     for joint, t, value, lo, hi in reference_limit_violations(robot, reference, duration):
@@ -470,7 +541,14 @@ def default_scenario(
     """
     from pinftc.feasibility import feasibility  # it builds on scenarios
 
+    for label, value in (("duration", duration), ("step", step)):
+        if not (is_real(value) and math.isfinite(value) and value > 0):
+            raise ParameterError(label, value, "a finite number > 0 [s]")
     arm = load_robot(robot) if isinstance(robot, str) else robot
+    if not isinstance(arm, RobotModel):
+        raise ParameterError("robot", robot, "a robot name or a RobotModel")
+    reference = default_reference(arm)
+    qd0, vd0, _ = reference(0.0)
     onset = 0.5 * duration if fault_onset is None else fault_onset
     faults = (
         (LossOfEffectiveness(joints=fault_joints, onset=onset, rate=fault_rate, kappa=fault_kappa),)

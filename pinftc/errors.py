@@ -21,6 +21,7 @@ __all__ = [
     "ParameterError",
     "PinftcError",
     "PinftcWarning",
+    "ResultFileError",
     "ScenarioError",
     "URDFParseError",
     "UnknownControllerError",
@@ -146,6 +147,24 @@ class ParameterError(PinftcError, ValueError):
         self.value = value
         self.expected = expected
         super().__init__(f"{name} must be {expected}, got {_short(value)}")
+
+
+class ResultFileError(ParameterError):
+    """A saved result (``.npz`` + ``.json``) is missing, empty, corrupt or malformed.
+
+    Attributes:
+        path: The offending file.
+        reason: What is wrong with it.
+    """
+
+    def __init__(self, path: str, reason: str) -> None:
+        self.path = path
+        self.reason = reason
+        super().__init__("result file", path, "a result written by Result.save")
+        self.args = (f"{path!r} is not a result written by Result.save: {reason}",)
+
+    def __str__(self) -> str:
+        return str(self.args[0])
 
 
 class GainError(ParameterError):

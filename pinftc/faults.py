@@ -113,6 +113,13 @@ class Fault(ABC):
             raise ParameterError(
                 "joints", self.joints, "None (all joints) or a non-empty list of names/indices"
             )
+        if self.joints is not None:
+            for joint in self.joints:
+                if isinstance(joint, bool) or not isinstance(joint, (str, int, np.integer)):
+                    raise ParameterError(
+                        "joints", self.joints, "joint names (str) or indices (int), not "
+                        f"{type(joint).__name__} {joint!r}"
+                    )
         onset = check_finite("onset", self.onset)
         if onset < 0:
             raise ParameterError("onset", self.onset, ">= 0 [s]")

@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 
 from pinftc._kernels import LOG_BLOCKS
-from pinftc.errors import OutputError, ParameterError, UnknownNameError
+from pinftc.errors import OutputError, ResultFileError, UnknownNameError
 from pinftc.fdi import detection_metrics
 from pinftc.metrics import Metrics, MetricsConfig, compute_metrics
 
@@ -213,51 +213,105 @@ class Result:
         """Read a result written by :meth:`save` (give either file or the common stem).
 
         Raises:
-            ParameterError: the .npz is missing, unreadable or not a result.
+            ResultFileError: a file is missing, empty, corrupt, not a result, or its arrays
+                do not have the shapes a result has (the message names the file and what
+                is wrong).
         """
         base = Path(path)
         if base.suffix in (".npz", ".json"):
             base = base.with_suffix("")
         npz_path = _with_extension(base, ".npz")
-        try:
-            with np.load(npz_path) as data:
-                arrays = {k: np.array(data[k]) for k in data.files}
-        except (OSError, ValueError) as exc:  # missing, unreadable or not an .npz
-            raise ParameterError(
-                "result path", str(npz_path), f"an .npz written by Result.save ({exc})"
-            ) from None
-        missing = [name for name in ARRAY_FIELDS if name not in arrays]
-        if missing:
-            raise ParameterError(
-                "result path", str(npz_path), f"a result .npz (arrays {missing} are missing)"
-            )
-        meta: dict[str, Any] = {}
+        arrays = _read_arrays(npz_path)
         meta_path = _with_extension(base, ".json")
-        if meta_path.is_file():
-            meta = json.loads(meta_path.read_text())
+        meta = _read_metadata(meta_path) if meta_path.is_file() else {}
+        _check_shapes(npz_path, arrays)
         internals = {
             k[len("internal_") :]: v for k, v in arrays.items() if k.startswith("internal_")
         }
-        onset = meta.get("fault_onset")
-        return cls(
-            **{name: arrays[name] for name in ARRAY_FIELDS},
-            internals=internals,
-            state_layout={
-                k: (int(v[0]), int(v[1])) for k, v in meta.get("state_layout", {}).items()
-            },
-            joint_names=tuple(meta.get("joint_names", ())),
-            controller=meta.get("controller", {}),
-            scenario=meta.get("scenario", {}),
-            fault_onset=math.inf if onset is None else float(onset),
-            status=meta.get("status", "completed"),
-            message=meta.get("message", ""),
-            feasibility=meta.get("feasibility") or {},
-            detection=meta.get("detection") or {},
-            residual=arrays.get("residual"),
-            kappa_hat=arrays.get("kappa_hat"),
-            q_measured=arrays.get("q_measured"),
-            v_measured=arrays.get("v_measured"),
-        )
+        try:
+            onset = meta.get("fault_onset")
+            layout = {k: (int(v[0]), int(v[1])) for k, v in meta.get("state_layout", {}).items()}
+            return cls(
+                **{name: arrays[name] for name in ARRAY_FIELDS},
+                internals=internals,
+                state_layout=layout,
+                joint_names=tuple(str(j) for j in meta.get("joint_names", ())),
+                controller=dict(meta.get("controller", {})),
+                scenario=dict(meta.get("scenario", {})),
+                fault_onset=math.inf if onset is None else float(onset),
+                status=str(meta.get("status", "completed")),
+                message=str(meta.get("message", "")),
+                feasibility=dict(meta.get("feasibility") or {}),
+                detection=dict(meta.get("detection") or {}),
+                residual=arrays.get("residual"),
+                kappa_hat=arrays.get("kappa_hat"),
+                q_measured=arrays.get("q_measured"),
+                v_measured=arrays.get("v_measured"),
+            )
+        except (TypeError, ValueError, IndexError, AttributeError) as exc:
+            raise _not_a_result(meta_path, f"its metadata is malformed ({exc})") from None
+
+
+def _not_a_result(path: Path, what: str) -> ResultFileError:
+    return ResultFileError(str(path), what)
+
+
+def _read_arrays(npz_path: Path) -> dict[str, Array]:
+    if not npz_path.is_file():
+        what = "it is a folder" if npz_path.is_dir() else "it does not exist"
+        raise _not_a_result(npz_path, what)
+    if npz_path.stat().st_size == 0:
+        raise _not_a_result(npz_path, "it is empty (0 bytes)")
+    try:
+        # allow_pickle=False (NumPy's default, stated): a result file never runs code.
+        data = np.load(npz_path, allow_pickle=False)
+        if not isinstance(data, np.lib.npyio.NpzFile):
+            raise _not_a_result(npz_path, "it holds one array, not an .npz archive")
+        with data:
+            arrays = {k: np.array(data[k]) for k in data.files}
+    except ResultFileError:
+        raise
+    except Exception as exc:  # noqa: BLE001 - zipfile, zlib, NumPy format errors alike
+        raise _not_a_result(
+            npz_path, f"it cannot be read as an .npz ({type(exc).__name__}: {exc})"
+        ) from None
+    missing = [name for name in ARRAY_FIELDS if name not in arrays]
+    if missing:
+        raise _not_a_result(npz_path, f"the arrays {missing} are missing")
+    return arrays
+
+
+def _read_metadata(meta_path: Path) -> dict[str, Any]:
+    try:
+        meta = json.loads(meta_path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, ValueError) as exc:
+        raise _not_a_result(meta_path, f"it is not readable JSON ({exc})") from None
+    if not isinstance(meta, dict):
+        raise _not_a_result(meta_path, f"it holds a {type(meta).__name__}, not a JSON object")
+    return meta
+
+
+def _check_shapes(npz_path: Path, arrays: dict[str, Array]) -> None:
+    """One row per sample in every array; per-joint arrays all as wide as ``v``."""
+    t = arrays["t"]
+    if t.ndim != 1 or t.dtype.kind != "f":
+        raise _not_a_result(npz_path, f"'t' is {t.dtype} of shape {t.shape}, expected (N,) floats")
+    n = t.size
+    width = arrays["v"].shape[1] if arrays["v"].ndim == 2 else -1
+    for name, arr in arrays.items():
+        if name == "t" or not (name in ARRAY_FIELDS or name.startswith("internal_")):
+            continue  # optional arrays (residual, kappa_hat, ...) keep their own shapes
+        if arr.ndim != 2 or arr.shape[0] != n:
+            raise _not_a_result(
+                npz_path, f"{name!r} has shape {arr.shape}, expected ({n}, columns)"
+            )
+        per_joint = name in ARRAY_FIELDS and name not in ("q", "controller_state")
+        if (per_joint or name.startswith("internal_")) and arr.shape[1] != width:
+            raise _not_a_result(
+                npz_path, f"{name!r} has {arr.shape[1]} columns, 'v' has {width} (one per joint)"
+            )
+        if arr.dtype.kind not in "fb":
+            raise _not_a_result(npz_path, f"{name!r} has dtype {arr.dtype}, expected numbers")
 
 
 def _current_umask() -> int:

@@ -13,6 +13,7 @@ import contextlib
 import dataclasses
 import importlib.metadata
 import os
+import re
 import tempfile
 import warnings
 import xml.etree.ElementTree as ET
@@ -27,6 +28,7 @@ import numpy as np
 import pinocchio as pin
 
 from pinftc import mjcf
+from pinftc._urdf_checks import check_mimic_joints, check_urdf_xml
 from pinftc._validation import is_real
 from pinftc.errors import (
     InvalidInertiaError,
@@ -117,6 +119,9 @@ _SUPPORTED_JOINTS = _EUCLIDEAN_JOINTS | {
     "JointModelRUBZ",
     "JointModelRevoluteUnboundedUnaligned",
 }
+
+
+_MIN_SCALE, _MAX_SCALE = 1e-6, 1e6  # allowed inertia scale factors (RobotModel.scaled)
 
 
 def robot_names() -> list[str]:
@@ -285,14 +290,39 @@ def _parse_urdf_xml(urdf_path: Path) -> ET.Element:
 
 
 def _build_model(urdf_path: Path) -> pin.Model:
+    if urdf_path.is_dir():
+        raise URDFParseError(str(urdf_path), "is a folder, not a URDF file")
     if mjcf.is_mjcf(urdf_path):
         return mjcf.build_model(urdf_path)
     if not urdf_path.is_file():
         raise URDFParseError(str(urdf_path), "file does not exist")
-    model, reason = _call_urdfdom(lambda: pin.buildModelFromUrdf(str(urdf_path)))
+    with _captured_stderr() as err:
+        try:
+            model: pin.Model | None = pin.buildModelFromUrdf(str(urdf_path))
+            failure = ""
+        except (ValueError, RuntimeError) as exc:
+            model, failure = None, str(exc)
+    stderr_text = err[0] if err else ""
     if model is None:
-        raise URDFParseError(str(urdf_path), reason)
+        raise URDFParseError(str(urdf_path), _parse_reason(stderr_text) or failure)
+    _raise_inertial_failures(stderr_text)
     return model
+
+
+_INERTIAL_FAILURE = re.compile(r"Could not parse inertial element for Link \[(.*?)\]")
+
+
+def _raise_inertial_failures(stderr_text: str) -> None:
+    """Raise on an ``<inertial>`` urdfdom could not parse (it goes on with zero inertia)."""
+    match = _INERTIAL_FAILURE.search(stderr_text)
+    if match is None:
+        return
+    lines = [ln.strip().removeprefix("Error:").strip() for ln in stderr_text.splitlines()]
+    reasons = [ln for ln in lines if ln.startswith("Inertial:")]
+    reason = reasons[0] if reasons else "a number does not parse"
+    raise InvalidInertiaError(
+        match.group(1), f"urdfdom could not parse its <inertial> element ({reason})"
+    )
 
 
 def _resolve_source(source: str | os.PathLike[str]) -> tuple[Path, RobotSpec | None, str]:
@@ -381,6 +411,20 @@ def _validate_structure(model: pin.Model, name: str) -> None:
         raise ModelStructureError(f"{name}: the model has no actuated joint")
 
 
+def _validate_limits(model: pin.Model, name: str) -> None:
+    """Refuse position limits with lower > upper (1-dof joints; continuous joints have none)."""
+    for j in range(1, model.njoints):
+        if model.nqs[j] != 1:
+            continue
+        iq = model.idx_qs[j]
+        lower, upper = float(model.lowerPositionLimit[iq]), float(model.upperPositionLimit[iq])
+        if lower > upper:
+            raise ModelStructureError(
+                f"{name}: joint {model.names[j]!r} has position limits lower = {lower:g} > "
+                f"upper = {upper:g}; swap them in the URDF's <limit>"
+            )
+
+
 def _validate_inertias(model: pin.Model, name: str) -> None:
     for j in range(1, model.njoints):
         inertia = model.inertias[j]
@@ -404,7 +448,10 @@ def _validate_inertias(model: pin.Model, name: str) -> None:
             raise InvalidInertiaError(
                 link,
                 f"principal moments {np.array2string(eig, precision=4)} kg m² violate the "
-                f"triangle inequality (robot {name})",
+                f"triangle inequality I1 + I2 >= I3 (robot {name}): no rigid body has them. "
+                "To simulate the model anyway, skip the physical checks: "
+                "load_robot(..., validate=False), pinftc run --no-validate, or "
+                "validate = false in the scenario file's [robot] table",
             )
 
 
@@ -461,6 +508,10 @@ class RobotModel:
         package_dirs: Where ``package://`` URIs are resolved.
         locked_joints: Joints removed with ``buildReducedModel``.
         inertia_scale: Factor applied to every link's mass and rotational inertia.
+        catalog_name: The :func:`robot_names` entry it was loaded from (``"panda"``), or
+            None for a URDF given by path. Per-arm defaults (home posture, the paper arm's
+            gains) key on this, never on the file name.
+        validated: Whether :func:`load_robot` ran the physical checks (``validate``).
     """
 
     model: pin.Model
@@ -470,6 +521,16 @@ class RobotModel:
     locked_joints: tuple[str, ...] = ()
     inertia_scale: float = 1.0
     _reference_q: np.ndarray | None = field(default=None, repr=False)
+    catalog_name: str | None = None
+    validated: bool = True
+
+    def __repr__(self) -> str:
+        # The dataclass repr would print Pinocchio's whole model dump.
+        scale = "" if self.inertia_scale == 1.0 else f", inertia_scale={self.inertia_scale:g}"
+        return (
+            f"RobotModel(name={self.name!r}, nv={self.nv}, joints={list(self.joint_names)}, "
+            f"urdf={str(self.urdf_path)!r}{scale})"
+        )
 
     @property
     def user_package_dirs(self) -> tuple[str, ...]:
@@ -595,10 +656,13 @@ class RobotModel:
         This is the paper's nominal model (SPEC S1, "Model uncertainty": 0.98).
 
         Raises:
-            ParameterError: ``factor`` is not a finite positive number.
+            ParameterError: ``factor`` is not a number in [1e-6, 1e6]. The bound is a
+                choice: a nominal model a million times lighter or heavier than the plant
+                is not a model of it, and far larger factors overflow the dynamics (1e300
+                gives infinite inertia matrices and NaN gains downstream).
         """
-        if not (is_real(factor) and np.isfinite(factor) and factor > 0):
-            raise ParameterError("inertia scale", factor, "a finite number > 0")
+        if not (is_real(factor) and _MIN_SCALE <= factor <= _MAX_SCALE):
+            raise ParameterError("inertia scale", factor, "a number in [1e-06, 1e+06]")
         model = self.model.copy()
         for j in range(1, model.njoints):
             inertia = model.inertias[j]
@@ -759,7 +823,13 @@ def load_robot(
             default locks the gripper (e.g. panda's fingers, giving 7 dof).
         gravity: Gravity magnitude [m/s²], acting along −z. Default: the robot's own
             (9.8 for ``two_link``, paper Table 1), else 9.81.
-        validate: Check masses, inertias, structure and forward dynamics.
+        validate: Check the physics: masses > 0, rotational inertias positive
+            semi-definite and meeting the triangle inequality, a serial fixed-base
+            structure, finite forward dynamics. ``False`` skips these (for third-party
+            URDFs with slightly inconsistent inertias). What would make a silently wrong
+            model is checked either way: numbers in ``<inertial>`` that do not parse, a zero
+            joint axis, a link with two parents, an unlocked ``<mimic>`` joint, position
+            limits with lower > upper.
 
     Returns:
         The robot model.
@@ -769,17 +839,31 @@ def load_robot(
         URDFParseError: the URDF is missing or malformed (with the parser's reason).
         UnknownJointError: a joint to lock does not exist (lists the joints).
         InvalidInertiaError: a link has a non-positive mass or invalid inertia.
-        ModelStructureError: floating base, branches or unsupported joints.
+        ModelStructureError: floating base, branches, unsupported joints, a zero axis,
+            an unlocked mimic joint, or lower > upper position limits.
+        ParameterError: ``package_dirs``, ``locked_joints`` or ``gravity`` is malformed.
     """
+    if isinstance(package_dirs, (str, os.PathLike)) or not (
+        isinstance(package_dirs, Sequence)
+        and all(isinstance(d, (str, os.PathLike)) for d in package_dirs)
+    ):
+        raise ParameterError(
+            "package_dirs", package_dirs, "a list of folders (str or Path), e.g. ['meshes/']"
+        )
+    if not isinstance(validate, bool):
+        raise ParameterError("validate", validate, "True or False")
     urdf_path, spec, name = _resolve_source(source)
-    full = _build_model(urdf_path)
     if locked_joints is None:
         locked_joints = spec.locked_joints if spec is not None else ()
-    elif isinstance(locked_joints, str):
+    elif isinstance(locked_joints, str) or not (
+        isinstance(locked_joints, Sequence) and all(isinstance(j, str) for j in locked_joints)
+    ):
         raise ParameterError(
             "locked_joints", locked_joints, "a list of joint names (not a single string)"
         )
     locked = tuple(locked_joints)
+    full = _build_model(urdf_path)
+    mimics: dict[str, str] = {} if mjcf.is_mjcf(urdf_path) else check_urdf_xml(urdf_path)
     all_joints = [str(full.names[j]) for j in range(1, full.njoints)]
     for joint in locked:
         if joint not in all_joints:
@@ -792,10 +876,12 @@ def load_robot(
     if not (is_real(g) and np.isfinite(g) and g >= 0):
         raise ParameterError("gravity", g, "a finite number >= 0 [m/s²]")
     model.gravity.linear = np.array([0.0, 0.0, -float(g)])
+    _validate_limits(model, name)
     if validate:
         _validate_structure(model, name)
         _validate_inertias(model, name)
         _validate_dynamics(model, name)
+    check_mimic_joints(name, mimics, locked)
     return RobotModel(
         model=model,
         name=name,
@@ -803,4 +889,6 @@ def load_robot(
         package_dirs=tuple(package_dirs_for(urdf_path, package_dirs)),
         locked_joints=locked,
         _reference_q=np.array(q_ref),
+        catalog_name=name if spec is not None else None,
+        validated=validate,
     )

@@ -25,9 +25,18 @@ from pinftc.metrics import MetricsConfig
 from pinftc.reference import HoldReference, Reference
 from pinftc.robot import RobotModel
 
-__all__ = ["SampledMode", "Scenario", "paper_scenario"]
+__all__ = ["MAX_LOG_BYTES", "SampledMode", "Scenario", "paper_scenario"]
 
 Array = np.ndarray
+
+MAX_LOG_BYTES = 4 * 2**30
+"""Largest sample log a scenario may ask for [bytes] (4 GiB).
+
+A run stores every integration step (:class:`pinftc.Result`), so ``duration / step``
+samples of about ``8 (13 nv + nq + 2)`` bytes each (time, state, reference, torques,
+errors, the controller state and its internals); a scenario whose log would be larger is
+refused before anything is allocated (a 1e6 s run at h = 1e-6 s would need petabytes).
+"""
 
 
 @dataclass(frozen=True)
@@ -130,9 +139,11 @@ class Scenario:
         problems = self.problems()
         if problems:
             raise ScenarioError(problems)
-        from pinftc.defaults import warn_reference_limits  # defaults builds on this module
+        # defaults builds on this module
+        from pinftc.defaults import warn_initial_limits, warn_reference_limits
 
         warn_reference_limits(self.robot, self.reference, self.duration)
+        warn_initial_limits(self.robot, self.q0)
 
     def problems(self) -> list[str]:
         """Every invalid field, as ``field: message`` strings (empty when valid)."""
@@ -155,16 +166,18 @@ class Scenario:
             out.append(f"reference must have {nv} joints, got {self.reference.n}")
         else:
             out += _reference_problems(self.reference, nv)
+        times_ok = True
         for name in ("duration", "step", "velocity_bound"):
             value = getattr(self, name)
             if not (is_real(value) and math.isfinite(value) and value > 0):
                 out.append(f"{name} must be a finite number > 0, got {value!r}")
-        if (
-            isinstance(self.step, (int, float))
-            and isinstance(self.duration, (int, float))
-            and self.step > self.duration > 0
-        ):
-            out.append(f"step must be <= duration ({self.duration:g} s), got {self.step:g}")
+                times_ok = times_ok and name == "velocity_bound"
+        if times_ok:
+            out += _time_grid_problems(float(self.duration), float(self.step), self.robot)
+        if not isinstance(self.name, str):
+            out.append(f"name must be a string, got {self.name!r}")
+        if not isinstance(self.metrics, MetricsConfig):
+            out.append(f"metrics must be a MetricsConfig, got {self.metrics!r}")
         if self.integrator not in INTEGRATORS:
             valid = ", ".join(sorted(INTEGRATORS))
             out.append(f"integrator must be one of {valid}, got {self.integrator!r}")
@@ -280,6 +293,36 @@ class Scenario:
             "metrics": self.metrics.__dict__,
             "detector": None if self.detector is None else self.detector.to_dict(),
         }
+
+
+def _time_grid_problems(duration: float, step: float, robot: RobotModel) -> list[str]:
+    """The run must be a whole number of steps and its log must fit :data:`MAX_LOG_BYTES`.
+
+    A duration that is not a whole multiple of the step is refused rather than rounded:
+    the simulator takes ``round(duration / step)`` steps, so 1.0 s with h = 0.3 s would
+    silently end at 0.9 s (and rounding up would run past the duration asked for).
+    """
+    if step > duration:
+        return [f"step must be <= duration ({duration:g} s), got {step:g}"]
+    steps = duration / step
+    out = []
+    if abs(steps - round(steps)) > 1e-6 * max(1.0, steps):
+        lower, upper = math.floor(steps) * step, math.ceil(steps) * step
+        out.append(
+            f"duration must be a whole multiple of the step {step:g} s, got {duration:g} s "
+            f"({steps:.6g} steps; the run would end at {lower:g} s): use duration = "
+            f"{lower:g} or {upper:g} s, or a step that divides {duration:g} s"
+        )
+    samples = steps + 1.0
+    row = 8 * (13 * robot.nv + robot.nq + 2)  # log row: arrays, z (nv + 1), internals
+    need = samples * row
+    if need > MAX_LOG_BYTES:
+        out.append(
+            f"duration / step = {steps:.4g} steps would need a {need / 2**30:.4g} GiB sample "
+            f"log ({row} bytes per step for {robot.nv} joints), over the "
+            f"{MAX_LOG_BYTES / 2**30:g} GiB cap: shorten the duration or enlarge the step"
+        )
+    return out
 
 
 def _float_vector(value: Any) -> Array | None:

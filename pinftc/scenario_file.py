@@ -42,6 +42,7 @@ from pinftc.controllers import CONTROLLERS, AFTSMCGains, Controller, Gains, make
 from pinftc.controllers.aftsmc import ANTI_WINDUP
 from pinftc.defaults import (
     GainHeuristic,
+    controller_defaults,
     default_reference,
     heuristic_gains,
     home_posture,
@@ -156,6 +157,16 @@ class ScenarioFile:
     source: Path | None = None
     description: str = ""
 
+    def __repr__(self) -> str:
+        # The dataclass repr would nest the scenario's full repr (models, arrays).
+        sc = self.scenario
+        return (
+            f"ScenarioFile(name={sc.name!r}, robot={sc.robot.name!r}, nv={sc.robot.nv}, "
+            f"duration={sc.duration:g}, step={sc.step:g}, faults={len(sc.faults)}, "
+            f"controllers={[c.name for c in self.controllers]}, "
+            f"source={None if self.source is None else str(self.source)!r})"
+        )
+
     def controller(self, name: str) -> ControllerChoice:
         """The named controller: the file's settings, else the default gains for the arm."""
         for choice in self.controllers:
@@ -174,27 +185,17 @@ class ScenarioFile:
 
 
 def default_controller_choice(name: str, scenario: Scenario) -> ControllerChoice:
-    """A controller with no settings in the file: heuristic AFTSMC gains, else the defaults.
+    """A controller with no settings in the file: :func:`pinftc.defaults.controller_defaults`.
+
+    AFTSMC gets the paper's gains on the paper's arm and heuristic gains on any other,
+    every other controller its default gains: exactly what :func:`pinftc.simulate` gives a
+    controller passed by name.
 
     Raises:
         UnknownControllerError: ``name`` is not registered (lists the names).
     """
-    cls = _controller_class(name)
-    if cls.gains_type is AFTSMCGains:
-        gains: Gains = heuristic_gains(scenario.nominal, scenario.reference)
-        return ControllerChoice(name, gains, HEURISTIC_PRESET)
-    factory = getattr(cls.gains_type, "default", None)
-    gains = factory() if callable(factory) else cls.gains_type()
-    return ControllerChoice(name, gains, "default")
-
-
-def _controller_class(name: str) -> type[Controller]:
-    from pinftc.errors import UnknownControllerError
-
-    try:
-        return CONTROLLERS[name]
-    except KeyError:
-        raise UnknownControllerError(name, CONTROLLERS) from None
+    gains, preset = controller_defaults(name, scenario.nominal, scenario.reference)
+    return ControllerChoice(name, gains, preset)
 
 
 def _replace_gains(base: Gains, overrides: dict[str, Any]) -> Gains:
@@ -233,10 +234,13 @@ class UserFunction:
             out = self.function(t, *args)
         except PinftcError:
             raise
-        except Exception as exc:  # the user's code: say whose and when
-            raise UserFunctionError(
-                self.role, self.label, float(t), f"raised {type(exc).__name__}: {exc}"
-            ) from exc
+        except (Exception, SystemExit) as exc:  # the user's code: say whose and when
+            # sys.exit() in a user function must not end the caller's program with the
+            # user's code (KeyboardInterrupt still propagates: the user asked to stop).
+            what = f"called sys.exit({exc.code!r})" if isinstance(exc, SystemExit) else (
+                f"raised {type(exc).__name__}: {exc}"
+            )
+            raise UserFunctionError(self.role, self.label, float(t), what) from exc
         parts = out if isinstance(out, tuple) else (out,)
         for i, part in enumerate(parts):
             try:
@@ -332,6 +336,7 @@ def load_scenario_file(
     package_dirs: Sequence[str | os.PathLike[str]] | None = None,
     duration: float | None = None,
     allow_python: bool = False,
+    validate: bool | None = None,
 ) -> ScenarioFile:
     """Read, validate and build a scenario file.
 
@@ -346,6 +351,8 @@ def load_scenario_file(
         allow_python: Let the file's ``kind = "python"`` entry points import and run code.
             Off by default: a scenario file someone sent you must not run code (see "Trust
             model" in docs/scenario-format.md). Only set it for files you trust.
+        validate: Override the file's ``robot.validate`` (the physical checks of
+            :func:`pinftc.load_robot`); None keeps the file's (default true).
 
     Raises:
         ScenarioError: every problem found, each with its path in the file (an entry point
@@ -376,7 +383,18 @@ def load_scenario_file(
             data["robot"]["package_dirs"] = extra + own
     if duration is not None:
         data["duration"] = duration
-    return _parse(data, source=file, replaced_robot=robot, allow_python=allow_python)
+    if validate is not None and not isinstance(validate, bool):
+        raise ScenarioError([f"validate must be True, False or None, got {validate!r}"])
+    if robot is not None:
+        # The file's name and description are about its own arm: say which arm runs now.
+        arm = Path(robot).stem if robot.lower().endswith(".urdf") else robot
+        name = data.get("name", file.stem)
+        if isinstance(name, str):
+            data["name"] = f"{name}-{arm}"
+        data["description"] = f"{file.name} with its [robot] replaced by {robot}"
+    return _parse(
+        data, source=file, replaced_robot=robot, allow_python=allow_python, validate=validate
+    )
 
 
 def parse_scenario(
@@ -408,12 +426,14 @@ def _parse(
     source: str | os.PathLike[str] | None = None,
     replaced_robot: str | None = None,
     allow_python: bool = False,
+    validate: bool | None = None,
 ) -> ScenarioFile:
     src = None if source is None else Path(source)
     parser = _Parser(
         base_dir=src.parent if src is not None else Path.cwd(),
         replaced_robot=replaced_robot,
         allow_python=allow_python,
+        validate=validate,
     )
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
@@ -446,6 +466,7 @@ class _Parser:
     base_dir: Path
     replaced_robot: str | None = None
     allow_python: bool = False
+    validate: bool | None = None
     problems: list[str] = field(default_factory=list)
 
     # -- primitive checks ---------------------------------------------------------
@@ -707,9 +728,17 @@ class _Parser:
             return None
         if isinstance(value, str):
             value = {"name": value}
-        t = self.table("robot", value, ("name", "urdf", "package_dirs", "locked_joints", "gravity"))
+        t = self.table(
+            "robot", value, ("name", "urdf", "package_dirs", "locked_joints", "gravity", "validate")
+        )
         if t is None:
             return None
+        validate = t.get("validate", True)
+        if not isinstance(validate, bool):
+            self.error("robot.validate", f"must be true or false, got {_fmt(validate)}")
+            return None
+        if self.validate is not None:  # load_scenario_file(validate=...), --no-validate
+            validate = self.validate
         if ("name" in t) == ("urdf" in t):
             self.error("robot", "needs exactly one of 'name' (a robot name) or 'urdf' (a path)")
             return None
@@ -738,7 +767,11 @@ class _Parser:
         key = "robot.name" if "name" in t else "robot.urdf"
         try:
             return load_robot(
-                source, package_dirs=package_dirs, locked_joints=locked, gravity=gravity
+                source,
+                package_dirs=package_dirs,
+                locked_joints=locked,
+                gravity=gravity,
+                validate=validate,
             )
         except UnknownJointError as exc:  # only locked joints are looked up while loading
             self.problems.append(f"robot.locked_joints: {exc}")
@@ -785,6 +818,7 @@ class _Parser:
                     package_dirs=dirs,
                     locked_joints=robot.locked_joints,
                     gravity=robot.gravity,
+                    validate=robot.validated,
                 ),
             )
             if other is None:
@@ -795,7 +829,8 @@ class _Parser:
         scale = self.number("nominal.scale", t.get("scale", 0.95), low=0, low_open=True)
         if scale is None or robot is None:
             return None
-        return robot.scaled(scale)
+        arm = robot
+        return self.build("nominal.scale", lambda: arm.scaled(scale))
 
     def home(self, path: str, value: Any, robot: RobotModel | None, n: int | None) -> Array | None:
         if value == "home":
@@ -1250,9 +1285,11 @@ class _Parser:
         return mode
 
     def saturation(self, value: Any, n: int | None) -> Any:
-        if value in ("none", False):
+        # Compare by identity for booleans: 0 == False and 1 == True in Python, and
+        # saturation = 0 is a (refused) limit of 0 N m, not "no saturation".
+        if value is False or (isinstance(value, str) and value == "none"):
             return None
-        if value == "urdf" or value is True:
+        if value is True or (isinstance(value, str) and value == "urdf"):
             return "urdf"
         if isinstance(value, str):
             self.error("saturation", f"must be 'urdf', 'none' or per-joint limits, got {value!r}")
@@ -1340,13 +1377,13 @@ class _Parser:
             return None
         heuristic = None
         if preset == HEURISTIC_PRESET:
-            params = self.table(
-                f"{path}.heuristic",
-                t.get("heuristic", {}),
-                [f.name for f in dataclasses.fields(GainHeuristic)],
-            )
-            if params is None:
-                return None
+            allowed = [f.name for f in dataclasses.fields(GainHeuristic)]
+            params = self.table(f"{path}.heuristic", t.get("heuristic", {}), allowed)
+            if params is None or any(k not in allowed for k in params):
+                return None  # unknown keys already reported
+            for key, item in params.items():
+                if self.number(f"{path}.heuristic.{key}", item) is None:
+                    return None
             heuristic = self.build(f"{path}.heuristic", lambda: GainHeuristic(**params))
             if heuristic is None:
                 return None

@@ -208,7 +208,12 @@ def _resolve_controller(
                 f"a controller built on a model with joints {list(scenario.robot.joint_names)}",
             )
         return controller
-    return make_controller(controller, scenario.nominal, gains)
+    if not isinstance(controller, str):
+        raise ParameterError(
+            "controller", controller, "a registered name ('aftsmc', ...) or a Controller"
+        )
+    # Same per-arm defaults as pinftc run and scenario files (defaults.controller_defaults).
+    return make_controller(controller, scenario.nominal, gains, reference=scenario.reference)
 
 
 def simulate(
@@ -234,7 +239,10 @@ def simulate(
         scenario: The experiment.
         controller: A registered name (``"aftsmc"``, ``"ctc"``, ...) or a controller
             built on ``scenario.nominal``.
-        gains: Gains for a controller given by name.
+        gains: Gains for a controller given by name; None for the per-arm defaults
+            (:func:`pinftc.defaults.controller_defaults`: the paper's AFTSMC gains on the
+            paper's arm, heuristic gains for the scenario's reference on any other, as
+            ``pinftc run`` uses).
         progress: Optional callback, called with the completed fraction.
         raise_on_divergence: Raise :class:`DivergenceError` (carrying the partial result)
             when the state leaves its bounds; else return the partial result with
@@ -250,6 +258,8 @@ def simulate(
     Returns:
         The result, one sample per integration step plus the initial one.
     """
+    if not isinstance(scenario, Scenario):
+        raise ParameterError("scenario", scenario, "a pinftc.Scenario")
     ctrl = _resolve_controller(scenario, controller, gains)
     if not (isinstance(plant, str) and plant == "pinocchio"):
         from pinftc.plants import make_plant

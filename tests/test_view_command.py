@@ -277,7 +277,7 @@ def test_play_keeps_real_time(run_dir):
 
 def test_no_browser_within_timeout_stops_cleanly(run_dir):
     lines: list[str] = []
-    assert serve(run_dir, wait=True, wait_timeout=0.5, out=lines.append) == 0
+    assert serve(run_dir, wait=True, wait_timeout=0.5, out=lines.append) is None
     assert "no browser connected" in lines[-1]
     assert not server_processes(os.getpid())
 

@@ -13,8 +13,7 @@ DESCRIPTION = (
     "Load every registered robot (pinftc's shipped URDFs and the fixed-base arms of "
     "example-robot-data, gripper joints locked) and list its dof, nq/nv (they differ for "
     "continuous joints), model file format (urdf or mjcf) and effort limits. Robots that "
-    "fail to load from the installed "
-    "data are listed with the reason. Exit code 1 if a requested robot does not load."
+    "fail to load from the installed data are listed with the reason."
 )
 EPILOG = """examples:
   pinftc robots                    # the table
@@ -22,6 +21,9 @@ EPILOG = """examples:
   pinftc robots panda kinova       # only these
   pinftc robots --json > robots.json
   pinftc run --robot panda         # run the default scenario on one of them
+
+exit codes: 0 every requested robot loads, 1 a requested robot is registered but does not
+load from the installed data, 2 a requested name is not registered (bad input)
 """
 
 

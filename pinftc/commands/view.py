@@ -24,6 +24,9 @@ EPILOG = """examples:
   pinftc view out/runs/aftsmc.npz --loop          # one run, repeated until Ctrl-C
   pinftc view out --run fault-rate-x10 --geometry collision --port 7100
   pinftc view out --no-wait                       # start playing at once
+
+exit codes: 0 done (or stopped with Ctrl-C), 1 no browser connected within --wait-timeout
+(nothing replayed), 2 bad input (no readable result under RUN_DIR, bad options)
 """
 
 
@@ -110,5 +113,12 @@ def main(args: argparse.Namespace) -> int:
     finally:
         for s, handler in previous.items():
             signal.signal(s, handler)
+    if played is None:
+        print(
+            f"pinftc view: no browser connected within {args.wait_timeout:g} s; "
+            "nothing replayed",
+            file=sys.stderr,
+        )
+        return 1
     print(f"replayed {played} run(s); viewer stopped", file=sys.stderr)
     return 0

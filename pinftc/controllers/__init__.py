@@ -11,10 +11,12 @@ from pinftc.controllers.open_loop import OpenLoop, ZeroTorque
 from pinftc.controllers.ref25 import NFTSMFixedTime, NFTSMFixedTimeGains
 from pinftc.controllers.ref27 import FixedTimeSuperTwisting, FixedTimeSuperTwistingGains
 from pinftc.controllers.smc import BoundaryLayerSMC, BoundaryLayerSMCGains
-from pinftc.errors import GainError, UnknownControllerError
+from pinftc.errors import GainError, ParameterError, UnknownControllerError
+
+from pinftc.robot import RobotModel
 
 if TYPE_CHECKING:
-    from pinftc.robot import RobotModel
+    from pinftc.reference import Reference
 
 __all__ = [
     "AFTSMC",
@@ -46,14 +48,23 @@ CONTROLLERS: dict[str, type[Controller]] = {
 
 
 def make_controller(
-    name: str, nominal: RobotModel, gains: Gains | dict[str, Any] | None = None
+    name: str,
+    nominal: RobotModel,
+    gains: Gains | dict[str, Any] | None = None,
+    *,
+    reference: Reference | None = None,
 ) -> Controller:
     """Build a registered controller by name.
 
     Args:
         name: A key of :data:`CONTROLLERS`.
         nominal: The controller's model.
-        gains: A gains object, a dict of gain values, or None for the defaults.
+        gains: A gains object, a dict of gain values, or None for the per-arm defaults of
+            :func:`pinftc.defaults.controller_defaults` (AFTSMC: the paper's gains on the
+            paper's arm, heuristic gains for ``reference`` on any other) -- the same
+            defaults ``pinftc run`` and scenario files use.
+        reference: The trajectory the controller will track (sizes the heuristic gains);
+            default :func:`pinftc.defaults.default_reference`.
 
     Raises:
         UnknownControllerError: ``name`` is not registered (lists the names).
@@ -61,9 +72,14 @@ def make_controller(
     """
     try:
         cls = CONTROLLERS[name]
-    except KeyError:
+    except (KeyError, TypeError):
         raise UnknownControllerError(name, CONTROLLERS) from None
-    if isinstance(gains, dict):
+    _check_nominal(nominal)
+    if gains is None:
+        from pinftc.defaults import controller_defaults  # defaults imports this package
+
+        gains = controller_defaults(name, nominal, reference)[0]
+    elif isinstance(gains, dict):
         gains_cls = cls.gains_type
         unknown = sorted(set(gains) - set(gains_cls.field_names()))
         if unknown:
@@ -72,3 +88,8 @@ def make_controller(
             )
         gains = gains_cls(**gains)
     return cls(nominal, gains)  # type: ignore[arg-type]  # subclasses take their own gains or None
+
+
+def _check_nominal(nominal: Any) -> None:
+    if not isinstance(nominal, RobotModel):
+        raise ParameterError("nominal", nominal, "a RobotModel (pinftc.load_robot(...))")

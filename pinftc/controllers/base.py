@@ -17,16 +17,15 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from dataclasses import asdict, dataclass, fields
-from typing import TYPE_CHECKING, Any, ClassVar
+from typing import Any, ClassVar
 
 import numpy as np
 import pinocchio as pin
 
 from pinftc._validation import as_finite_array, as_joint_vector, check_range
-from pinftc.errors import GainError
+from pinftc.errors import GainError, ParameterError
 
-if TYPE_CHECKING:
-    from pinftc.robot import RobotModel
+from pinftc.robot import RobotModel
 
 __all__ = ["Controller", "Gains", "gain_array", "sig"]
 
@@ -39,8 +38,14 @@ def gain_array(name: str, value: Any) -> Array:
     """A gain as an at-least-1-D float array, for range checks in ``__post_init__``.
 
     Raises:
-        GainError: ``value`` is not a number or sequence of numbers, or not finite.
+        GainError: ``value`` is not a number or sequence of numbers (True/False are not
+            gains), or not finite.
     """
+    items = value if isinstance(value, (list, tuple)) else [value]
+    if any(isinstance(v, (bool, np.bool_)) for v in items) or (
+        isinstance(value, np.ndarray) and value.dtype == bool
+    ):
+        raise GainError(name, value, "a number or a sequence of numbers, not a bool")
     return as_finite_array(name, value, GainError)
 
 
@@ -125,6 +130,10 @@ class Controller(ABC):
     """True for controllers reconstructed from an incomplete description (SPEC 9, item 8)."""
 
     def __init__(self, nominal: RobotModel, gains: Gains) -> None:
+        if not isinstance(nominal, RobotModel):
+            raise ParameterError(
+                "nominal", nominal, "a RobotModel, the controller's model (pinftc.load_robot)"
+            )
         self.nominal = nominal
         self.gains = gains
         self._data = nominal.model.createData()  # Pinocchio workspace, not controller state

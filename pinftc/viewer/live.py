@@ -406,7 +406,7 @@ def serve(
     stop: threading.Event | None = None,
     out: Callable[[str], None] = print,
     package_dirs: Sequence[str | os.PathLike[str]] = (),
-) -> int:
+) -> int | None:
     """Replay every run under ``run_dir`` in a loopback meshcat server (``pinftc view``).
 
     Args:
@@ -425,7 +425,8 @@ def serve(
             each run.
 
     Returns:
-        The number of runs replayed.
+        The number of runs replayed, or None when no browser connected within
+        ``wait_timeout`` (nothing was replayed).
     """
     paths = find_results(run_dir)
     labels = {p: _label(p, Path(run_dir)) for p in paths}
@@ -450,8 +451,10 @@ def serve(
         if wait:
             out("waiting for a browser tab to connect (open the URL above; Ctrl-C to quit)")
             if not viewer.wait_for_browser(wait_timeout, stop):
+                if stop is not None and stop.is_set():
+                    return 0  # interrupted while waiting: the user stopped it
                 out("no browser connected; stopping")
-                return 0
+                return None
         played = 0
         while True:
             for path, scene in scenes:

@@ -22,6 +22,7 @@ Node layout under ``/meshcat/pinftc`` (three.js convention: meshcat puts an obje
 
 from __future__ import annotations
 
+import io
 import math
 import os
 import warnings
@@ -253,6 +254,33 @@ class _MeshFile(mg.MeshGeometry):
         return {**super().lower(object_data), "type": "_meshfile_geometry"}
 
 
+_STL_FACET = np.dtype([("normal", "<f4", 3), ("vertices", "<f4", (3, 3)), ("attribute", "<u2")])
+
+
+def _stl_with_normals(contents: bytes) -> bytes:
+    """A binary STL with every zero facet normal replaced by the facet's own normal.
+
+    three.js lights a facet by the normal stored in the file; many exporters write
+    (0, 0, 0) (example-robot-data's UR collision meshes all do), which renders as a black
+    silhouette on which no fault colour shows. ASCII STL and malformed files pass unchanged.
+    """
+    if len(contents) < 84:
+        return contents
+    count = int(np.frombuffer(contents, dtype="<u4", count=1, offset=80)[0])
+    if len(contents) != 84 + count * _STL_FACET.itemsize:
+        return contents  # ASCII ("solid ...") or truncated
+    facets = np.frombuffer(contents, dtype=_STL_FACET, count=count, offset=84).copy()
+    zero = ~np.any(facets["normal"] != 0.0, axis=1)
+    if not zero.any():
+        return contents
+    v = facets["vertices"][zero].astype(float)
+    normal = np.cross(v[:, 1] - v[:, 0], v[:, 2] - v[:, 0])
+    length = np.linalg.norm(normal, axis=1, keepdims=True)
+    normal = np.divide(normal, length, out=np.zeros_like(normal), where=length > 0)
+    facets["normal"][zero] = normal
+    return contents[:84] + facets.tobytes()
+
+
 def _meshcat_geometry(obj: pin.GeometryObject) -> Any | None:
     """The meshcat geometry of a Pinocchio geometry object, or None if unsupported."""
     geom = obj.geometry
@@ -261,7 +289,8 @@ def _meshcat_geometry(obj: pin.GeometryObject) -> Any | None:
     suffix = Path(path).suffix.lower() if path else ""
     if suffix in (".dae", ".stl", ".obj") and os.path.isfile(path):
         if suffix == ".stl":
-            mesh = mg.StlMeshGeometry.from_file(path)
+            fixed = _stl_with_normals(Path(path).read_bytes())
+            mesh = mg.StlMeshGeometry.from_stream(io.BytesIO(fixed))
         elif suffix == ".dae":
             mesh = mg.DaeMeshGeometry.from_file(path)
         else:
