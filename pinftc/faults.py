@@ -117,8 +117,9 @@ class Fault(ABC):
             for joint in self.joints:
                 if isinstance(joint, bool) or not isinstance(joint, (str, int, np.integer)):
                     raise ParameterError(
-                        "joints", self.joints, "joint names (str) or indices (int), not "
-                        f"{type(joint).__name__} {joint!r}"
+                        "joints",
+                        self.joints,
+                        f"joint names (str) or indices (int), not {type(joint).__name__} {joint!r}",
                     )
         onset = check_finite("onset", self.onset)
         if onset < 0:

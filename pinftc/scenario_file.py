@@ -41,6 +41,7 @@ import numpy as np
 from pinftc.controllers import CONTROLLERS, AFTSMCGains, Controller, Gains, make_controller
 from pinftc.controllers.aftsmc import ANTI_WINDUP
 from pinftc.defaults import (
+    PAPER_ARM,
     GainHeuristic,
     controller_defaults,
     default_reference,
@@ -237,8 +238,10 @@ class UserFunction:
         except (Exception, SystemExit) as exc:  # the user's code: say whose and when
             # sys.exit() in a user function must not end the caller's program with the
             # user's code (KeyboardInterrupt still propagates: the user asked to stop).
-            what = f"called sys.exit({exc.code!r})" if isinstance(exc, SystemExit) else (
-                f"raised {type(exc).__name__}: {exc}"
+            what = (
+                f"called sys.exit({exc.code!r})"
+                if isinstance(exc, SystemExit)
+                else (f"raised {type(exc).__name__}: {exc}")
             )
             raise UserFunctionError(self.role, self.label, float(t), what) from exc
         parts = out if isinstance(out, tuple) else (out,)
@@ -1369,7 +1372,11 @@ class _Parser:
         ]
         if is_aftsmc:
             presets.append(HEURISTIC_PRESET)
-        preset = t.get("preset", HEURISTIC_PRESET if is_aftsmc else "default")
+        # The default preset is what a controller given by name gets on this arm
+        # (defaults.controller_defaults): the paper's gains on the paper's arm.
+        on_paper_arm = nominal is not None and nominal.catalog_name == PAPER_ARM
+        default_preset = ("paper" if on_paper_arm else HEURISTIC_PRESET) if is_aftsmc else "default"
+        preset = t.get("preset", default_preset)
         if self.string(f"{path}.preset", preset, presets) is None:
             return None
         if "heuristic" in t and preset != HEURISTIC_PRESET:

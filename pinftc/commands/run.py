@@ -96,6 +96,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="DIR",
         help="folder for package:// URIs of a --robot URDF (repeatable)",
     )
+    parser.add_argument(
+        "--no-validate",
+        dest="validate",
+        action="store_false",
+        help="skip the robot's physical checks (inertia triangle inequality, ...); "
+        "same as validate = false in the file's [robot]",
+    )
     parser.add_argument("--out", "-o", metavar="DIR", help="run folder (default ./pinftc-run-*)")
     parser.add_argument("--force", action="store_true", help="replace a non-empty run folder")
     parser.add_argument("--duration", type=float, metavar="S", help="override the duration [s]")
@@ -217,6 +224,7 @@ def _load(args: argparse.Namespace) -> Any:
             package_dirs=args.package_dir or None,
             duration=args.duration,
             allow_python=args.allow_python,
+            validate=None if getattr(args, "validate", True) else False,
         )
     if args.robot is None:
         raise ParameterError(
@@ -226,7 +234,10 @@ def _load(args: argparse.Namespace) -> Any:
     from pinftc.robot import load_robot
 
     kwargs = {} if args.duration is None else {"duration": args.duration}
-    scenario = default_scenario(load_robot(args.robot, package_dirs=args.package_dir), **kwargs)
+    robot = load_robot(
+        args.robot, package_dirs=args.package_dir, validate=getattr(args, "validate", True)
+    )
+    scenario = default_scenario(robot, **kwargs)
     return ScenarioFile(
         scenario,
         (default_controller_choice("aftsmc", scenario),),

@@ -115,8 +115,7 @@ def main(args: argparse.Namespace) -> int:
             signal.signal(s, handler)
     if played is None:
         print(
-            f"pinftc view: no browser connected within {args.wait_timeout:g} s; "
-            "nothing replayed",
+            f"pinftc view: no browser connected within {args.wait_timeout:g} s; nothing replayed",
             file=sys.stderr,
         )
         return 1

@@ -12,7 +12,6 @@ from pinftc.controllers.ref25 import NFTSMFixedTime, NFTSMFixedTimeGains
 from pinftc.controllers.ref27 import FixedTimeSuperTwisting, FixedTimeSuperTwistingGains
 from pinftc.controllers.smc import BoundaryLayerSMC, BoundaryLayerSMCGains
 from pinftc.errors import GainError, ParameterError, UnknownControllerError
-
 from pinftc.robot import RobotModel
 
 if TYPE_CHECKING:
@@ -87,7 +86,7 @@ def make_controller(
                 f"{name} gains", unknown, f"names among {', '.join(gains_cls.field_names())}"
             )
         gains = gains_cls(**gains)
-    return cls(nominal, gains)  # type: ignore[arg-type]  # subclasses take their own gains or None
+    return cls(nominal, gains)
 
 
 def _check_nominal(nominal: Any) -> None:

@@ -24,7 +24,6 @@ import pinocchio as pin
 
 from pinftc._validation import as_finite_array, as_joint_vector, check_range
 from pinftc.errors import GainError, ParameterError
-
 from pinftc.robot import RobotModel
 
 __all__ = ["Controller", "Gains", "gain_array", "sig"]
