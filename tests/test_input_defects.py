@@ -383,7 +383,7 @@ def test_a_folder_as_robot_says_it_is_a_folder(tmp_path):
     folder = tmp_path / "my_arm.urdf"
     folder.mkdir()
     for source in (folder, str(tmp_path) + "/"):
-        with pytest.raises(URDFParseError, match="is a folder, not a URDF file"):
+        with pytest.raises(URDFParseError, match="is a folder, not a URDF or MJCF file"):
             pinftc.load_robot(source)
     proc = subprocess.run(
         [sys.executable, "-m", "pinftc.cli", "run", "--robot", str(folder), "--no-html"],
