@@ -321,8 +321,11 @@ def test_progress_is_reported_monotonically_up_to_one():
 
 
 def test_step_not_dividing_duration():
-    """n_steps = round(T / h); the stored times are exactly k h."""
-    r = pinftc.simulate(short_paper(duration=0.0107, step=1e-3), "ctc")
+    """A duration that is not a whole number of steps is refused (it would end early);
+    one that is gives the stored times exactly k h, ending at the duration."""
+    with pytest.raises(pinftc.ScenarioError, match="whole multiple of the step"):
+        short_paper(duration=0.0107, step=1e-3)
+    r = pinftc.simulate(short_paper(duration=0.011, step=1e-3), "ctc")
     assert len(r) == 12
     np.testing.assert_allclose(r.t, np.arange(12) * 1e-3, rtol=0, atol=1e-15)
 
