@@ -291,7 +291,7 @@ def _parse_urdf_xml(urdf_path: Path) -> ET.Element:
 
 def _build_model(urdf_path: Path) -> pin.Model:
     if urdf_path.is_dir():
-        raise URDFParseError(str(urdf_path), "is a folder, not a URDF or MJCF file")
+        raise URDFParseError(str(urdf_path), "is a folder, not a URDF/MJCF file")
     if mjcf.is_mjcf(urdf_path):
         return mjcf.build_model(urdf_path)
     if not urdf_path.is_file():

@@ -232,7 +232,8 @@ def _exit_in_user_function(tmp_path: Path) -> None:
             tmp_path,
             'duration = 0.1\n[robot]\nname = "two_link"\n'
             '[reference]\nkind = "python"\nfunction = "leave.py:ref"\n',
-        )
+        ),
+        allow_python=True,
     )
 
 
@@ -346,6 +347,7 @@ def test_sys_exit_in_a_user_function_during_a_run_is_a_user_function_error(tmp_p
             "pinftc.cli",
             "run",
             str(path),
+            "--allow-python",
             "--no-html",
             "-q",
             "--out",
@@ -383,7 +385,7 @@ def test_a_folder_as_robot_says_it_is_a_folder(tmp_path):
     folder = tmp_path / "my_arm.urdf"
     folder.mkdir()
     for source in (folder, str(tmp_path) + "/"):
-        with pytest.raises(URDFParseError, match="is a folder, not a URDF or MJCF file"):
+        with pytest.raises(URDFParseError, match="is a folder, not a URDF"):
             pinftc.load_robot(source)
     proc = subprocess.run(
         [sys.executable, "-m", "pinftc.cli", "run", "--robot", str(folder), "--no-html"],
