@@ -92,7 +92,7 @@ HOME_POSTURES: dict[str, tuple[float, ...]] = {
 """Home postures [rad] of catalog arms (joint angles in velocity order).
 
 Keyed by the :func:`pinftc.robot_names` entry the arm was loaded from
-(:attr:`pinftc.RobotModel.catalog_name`), not by the URDF's file name: a KUKA URDF saved
+(``RobotModel.catalog_name``), not by the URDF's file name: a KUKA URDF saved
 as ``panda.urdf`` is not a Franka arm and gets mid-limits.
 """
 
@@ -125,7 +125,7 @@ def angle_limits(robot: RobotModel) -> tuple[Array, Array]:
 def home_posture(robot: RobotModel) -> Array:
     """The home posture [rad]: :data:`HOME_POSTURES` for catalog arms, else mid-limits.
 
-    The posture is looked up by :attr:`~pinftc.RobotModel.catalog_name` (the name the arm
+    The posture is looked up by ``RobotModel.catalog_name`` (the name the arm
     was loaded by), so a URDF given by path always gets mid-limits whatever its file name.
     Joints with no limits or a range wider than 2π (UR-style ±2π) sit at 0.
     """
@@ -422,7 +422,7 @@ def controller_defaults(
     The one place this is decided, for :func:`pinftc.simulate`,
     :func:`pinftc.make_controller`, scenario files without gains and ``pinftc run``:
 
-    * AFTSMC on the paper's arm (:data:`PAPER_ARM`, loaded by that name): the paper's gains
+    * AFTSMC on the paper's arm (``PAPER_ARM``, loaded by that name): the paper's gains
       (:meth:`AFTSMCGains.paper`), preset ``"paper"``;
     * AFTSMC on any other arm: :func:`heuristic_gains` of ``nominal`` for ``reference``,
       preset ``"heuristic"``;

@@ -294,7 +294,8 @@ def test_the_readme_own_urdf_run_replays_without_extra_arguments(
     page = record_html(saved, tmp_path / "page.html")
     assert "_meshfile_geometry" in page.read_text()  # the STL boxes, not a skeleton
     capsys.readouterr()
-    assert main(["view", str(out), "--wait-timeout", "0.1"]) == 0, capsys.readouterr().err
+    # 1: the runs loaded, then no browser connected within the timeout (2 would be bad input)
+    assert main(["view", str(out), "--wait-timeout", "0.1"]) == 1, capsys.readouterr().err
 
 
 def test_view_package_dir_is_searched_first(tmp_path: Path, monkeypatch, capsys) -> None:
@@ -309,7 +310,7 @@ def test_view_package_dir_is_searched_first(tmp_path: Path, monkeypatch, capsys)
     assert main(["view", str(tmp_path), "--wait-timeout", "0.1"]) == 2
     assert "not found" in capsys.readouterr().err
     argv = ["view", str(tmp_path), "--wait-timeout", "0.1", "--package-dir", str(REPO / "examples")]
-    assert main(argv) == 0, capsys.readouterr().err  # ...until view is told where they are
+    assert main(argv) == 1, capsys.readouterr().err  # ...until view is told where they are
 
 
 def test_view_warns_about_a_skipped_mesh(tmp_path: Path, capsys) -> None:
@@ -322,6 +323,6 @@ def test_view_warns_about_a_skipped_mesh(tmp_path: Path, capsys) -> None:
     robot = pinftc.load_robot(_mesh_urdf(arm, str(secret)))
     result = pinftc.simulate(default_scenario(robot, duration=0.05), "aftsmc")
     result.save(tmp_path / "run" / "runs" / "aftsmc")
-    assert main(["view", str(tmp_path / "run"), "--wait-timeout", "0.1"]) == 0
+    assert main(["view", str(tmp_path / "run"), "--wait-timeout", "0.1"]) == 1  # no browser
     err = capsys.readouterr().err
     assert re.search(r"pinftc view: warning: link 'l1': mesh .*secret\.obj.*outside", err), err
