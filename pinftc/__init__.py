@@ -75,6 +75,7 @@ from pinftc.feasibility import Feasibility, feasibility
 from pinftc.integrators import INTEGRATORS, ButcherTableau
 from pinftc.loop import DigitalController
 from pinftc.metrics import METRIC_DEFINITIONS, Metrics, MetricsConfig, compute_metrics
+from pinftc.outcome import OUTCOMES, Criteria, Outcome
 from pinftc.plants import PinocchioPlant, Plant
 from pinftc.reference import (
     CallableReference,
@@ -96,6 +97,7 @@ __all__ = [
     "CONTROLLERS",
     "INTEGRATORS",
     "METRIC_DEFINITIONS",
+    "OUTCOMES",
     "AFTSMCGains",
     "BatchCompatibility",
     "Bias",
@@ -107,6 +109,7 @@ __all__ = [
     "ComputedTorque",
     "ComputedTorqueGains",
     "Controller",
+    "Criteria",
     "CustomFault",
     "DigitalController",
     "Disturbance",
@@ -139,6 +142,7 @@ __all__ = [
     "NFTSMFixedTimeGains",
     "NoDisturbance",
     "OpenLoop",
+    "Outcome",
     "OutputError",
     "ParameterError",
     "PinftcError",

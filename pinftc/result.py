@@ -19,6 +19,7 @@ from pinftc._kernels import LOG_BLOCKS
 from pinftc.errors import OutputError, ParameterError, UnknownNameError
 from pinftc.fdi import detection_metrics
 from pinftc.metrics import Metrics, MetricsConfig, compute_metrics
+from pinftc.outcome import Criteria, Outcome, judge
 
 __all__ = ["ARRAY_FIELDS", "MEASURED_FIELDS", "Result", "atomic_write_bytes", "atomic_write_text"]
 
@@ -164,6 +165,25 @@ class Result:
         values = {**metrics.values, **detection_metrics(self.detection)}
         return dataclasses.replace(metrics, values=values)
 
+    def outcome(self, criteria: Criteria | None = None) -> Outcome:
+        """Recovered, degraded or diverged (rule in :mod:`pinftc.outcome`).
+
+        Args:
+            criteria: Band and window; default the scenario's (``[criteria]`` of a scenario
+                file), else :class:`Criteria`.
+        """
+        if criteria is None:
+            params = self.scenario.get("criteria") or {}
+            criteria = Criteria(**params) if params else Criteria()
+        return judge(
+            self.t,
+            self.e1,
+            fault_onset=self.fault_onset,
+            status=self.status,
+            message=self.message,
+            criteria=criteria,
+        )
+
     # ------------------------------------------------------------------ persistence
     def arrays(self) -> dict[str, Array]:
         """Every array, internals prefixed ``internal_``."""
@@ -187,6 +207,7 @@ class Result:
             "feasibility": self.feasibility,
             "detection": self.detection,
             "metrics": self.metrics().to_dict(),
+            "outcome": self.outcome().to_dict(),
         }
 
     def save(self, path: str | os.PathLike[str]) -> tuple[Path, Path]:

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 import numbers
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Literal, cast
 
@@ -22,6 +22,7 @@ from pinftc.faults import Fault, FaultModel
 from pinftc.fdi import MomentumObserver
 from pinftc.integrators import INTEGRATORS
 from pinftc.metrics import MetricsConfig
+from pinftc.outcome import Criteria
 from pinftc.reference import HoldReference, Reference
 from pinftc.robot import RobotModel
 
@@ -92,6 +93,7 @@ class Scenario:
         name: Label for reports.
         detector: Fault detection and isolation beside the controller (S25), e.g.
             :class:`pinftc.fdi.MomentumObserver`; None (default) for none.
+        criteria: What counts as recovered (:mod:`pinftc.outcome`).
     """
 
     robot: RobotModel
@@ -111,6 +113,7 @@ class Scenario:
     metrics: MetricsConfig = field(default_factory=MetricsConfig)
     name: str = "custom"
     detector: MomentumObserver | None = None
+    criteria: Criteria = field(default_factory=Criteria)
 
     def __post_init__(self) -> None:
         faults = self.faults
@@ -215,6 +218,8 @@ class Scenario:
                     out.append(f"saturation must be {nv} limits > 0 [N m], got {self.saturation!r}")
                 elif limits.shape != (nv,) or not np.all(limits > 0):
                     out.append(f"saturation must be {nv} limits > 0 [N m], got {limits.tolist()}")
+        if not isinstance(self.criteria, Criteria):
+            out.append(f"criteria must be a Criteria, got {self.criteria!r}")
         return out
 
     def torque_limits(self) -> Array | None:
@@ -257,6 +262,7 @@ class Scenario:
                 "gravity": self.robot.gravity,
                 "locked_joints": list(self.robot.locked_joints),
                 "package_dirs": list(self.robot.user_package_dirs),
+                "inertia_scale": self.robot.inertia_scale,
             },
             "nominal": {
                 "name": self.nominal.name,
@@ -279,7 +285,24 @@ class Scenario:
             "velocity_bound": self.velocity_bound,
             "metrics": self.metrics.__dict__,
             "detector": None if self.detector is None else self.detector.to_dict(),
+            "criteria": self.criteria.to_dict(),
         }
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> Scenario:
+        """Rebuild a scenario from :meth:`to_dict` output (e.g. ``Result.scenario``).
+
+        ``Scenario.from_dict(s.to_dict()).to_dict() == s.to_dict()`` and both simulate to
+        bit-identical results. The robot is reloaded by its shipped name, else from its URDF
+        path and package dirs; nothing else is read and no code is run.
+
+        Raises:
+            ScenarioError: a part is missing or malformed, or is a user callable (which a
+                dict cannot carry), each named with its path.
+        """
+        from pinftc.scenario_dict import scenario_from_dict  # it builds on this module
+
+        return scenario_from_dict(data)
 
 
 def _float_vector(value: Any) -> Array | None:

@@ -64,6 +64,7 @@ from pinftc.faults import FAULT_KINDS, Bias, CustomFault, Fault, LossOfEffective
 from pinftc.fdi import MomentumObserver
 from pinftc.integrators import INTEGRATORS
 from pinftc.metrics import MetricsConfig
+from pinftc.outcome import Criteria
 from pinftc.reference import (
     CallableReference,
     MinimumJerkReference,
@@ -109,6 +110,7 @@ TOP_LEVEL_KEYS = (
     "controllers",
     "metrics",
     "detector",
+    "criteria",
 )
 """Keys allowed at the top of a scenario file."""
 
@@ -654,6 +656,7 @@ class _Parser:
         saturation = self.saturation(top.get("saturation", "none"), n)
         metrics = self.metrics(top.get("metrics", {}))
         detector = self.detector(top.get("detector", _MISSING))
+        criteria = self.criteria(top.get("criteria", {}))
         if self.problems:
             # No scenario to run, but the controllers can still be checked (against the
             # nominal arm if it loaded), so that every problem is reported in one go.
@@ -683,6 +686,7 @@ class _Parser:
                 metrics=metrics,
                 name=name,
                 detector=detector,
+                criteria=criteria,
             )
         except ScenarioError as exc:
             self.problems.extend(exc.problems)
@@ -1272,6 +1276,18 @@ class _Parser:
                 if x is not None:
                     kwargs[key] = x
         return dataclasses.replace(base, **kwargs)
+
+    def criteria(self, value: Any) -> Criteria:
+        t = self.table("criteria", value, ("band", "hold"))
+        if t is None:
+            return Criteria()
+        kwargs = {}
+        for key, unit in (("band", " [rad]"), ("hold", " [s]")):
+            if key in t:
+                x = self.number(f"criteria.{key}", t[key], low=0, low_open=True, unit=unit)
+                if x is not None:
+                    kwargs[key] = x
+        return Criteria(**kwargs)
 
     def controllers(
         self,

@@ -25,7 +25,7 @@ def test_paper_file_under_two_controllers(tmp_path: Path, capsys) -> None:
     out = tmp_path / "paper"
     rc = run_cli(
         "paper-two-link", "-c", "aftsmc", "-c", "ctc", "--duration", "0.5",
-        "--out", str(out), "--no-html", "-q",
+        "--out", str(out), "--no-html", "-q", "--no-fail",
     )  # fmt: skip
     assert rc == 0
     printed = capsys.readouterr().out
@@ -206,6 +206,7 @@ def test_every_help_example_works(example: str, tmp_path: Path, monkeypatch, cap
                 argv[argv.index(option) + 1] = value
             else:
                 argv += [option, value]
+        argv.append("--no-fail")  # 0.2 s runs end outside the band (exit 3 otherwise)
     monkeypatch.chdir(REPO)
     rc = main(argv)
     captured = capsys.readouterr()
@@ -219,7 +220,8 @@ def test_every_help_example_works(example: str, tmp_path: Path, monkeypatch, cap
 
 def test_shipped_names_work_from_any_folder(tmp_path: Path, monkeypatch, capsys) -> None:
     monkeypatch.chdir(tmp_path)
-    assert run_cli("paper-two-link", "--duration", "0.1", "--out", "here", "--no-html", "-q") == 0
+    argv = ("paper-two-link", "--duration", "0.1", "--out", "here", "--no-html", "-q", "--no-fail")
+    assert run_cli(*argv) == 0
     assert (tmp_path / "here" / "runs" / "aftsmc.npz").is_file()
 
 

@@ -58,7 +58,8 @@ With --robot, a file's [robot] is replaced; joints the file names (faults) must 
 new arm and per-joint lists must have its length, else the problems are listed (exit 2).
 
 exit codes: 0 done, 1 a run diverged (its partial result is saved), 2 bad input (also a
-user Python function that fails or returns NaN/inf during the run)
+user Python function that fails or returns NaN/inf during the run), 3 a run ended degraded
+(outside the [criteria] band at the end, docs/scenario-format.md); --no-fail: 0 for 1 and 3
 """
 
 _TABLE_METRICS = (
@@ -113,6 +114,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "(off by default: only for files you trust)",
     )
     parser.add_argument("--quiet", "-q", action="store_true", help="no progress on stderr")
+    parser.add_argument(
+        "--no-fail",
+        action="store_true",
+        help="exit 0 even when a run diverged or ended degraded (the outcome is still printed)",
+    )
 
 
 # --------------------------------------------------------------------------- helpers
@@ -164,11 +170,11 @@ def _json_value(x: float) -> float | None:
 
 def format_table(outcomes: Sequence[RunOutcome]) -> str:
     """The comparison table printed after the runs."""
-    head = ["controller", "status", *(label for _, label in _TABLE_METRICS), "peak |tau| [N m]"]
+    head = ["controller", "outcome", *(label for _, label in _TABLE_METRICS), "peak |tau| [N m]"]
     rows = [head]
     for o in outcomes:
         peak = max((v for k, v in o.metrics.items() if k.startswith("peak_u")), default=math.nan)
-        cells = [o.controller, o.result.status]
+        cells = [o.controller, o.result.outcome().kind]
         for key, _ in _TABLE_METRICS:
             x = o.metrics.get(key, math.nan)
             cells.append("-" if not math.isfinite(x) else f"{x:.4g}")
@@ -238,9 +244,7 @@ def _load(args: argparse.Namespace) -> Any:
 
 def run(args: argparse.Namespace, *, stream: TextIO | None = None) -> tuple[Path, list[RunOutcome]]:
     """Do the work of ``pinftc run``; return the run folder and the outcomes."""
-    from pinftc.output import default_output_dir, package_versions, staged_output
-    from pinftc.result import atomic_write_text
-    from pinftc.simulator import simulate
+    from pinftc.output import default_output_dir
 
     err = stream if stream is not None else sys.stderr
     sf = _load(args)
@@ -251,18 +255,58 @@ def run(args: argparse.Namespace, *, stream: TextIO | None = None) -> tuple[Path
     target = (
         Path(args.out) if args.out else default_output_dir(f"pinftc-run-{_slug(scenario.name)}")
     )
+    return write_run_folder(
+        target,
+        sf,
+        force=args.force,
+        plot=args.plot,
+        html=args.html,
+        quiet=args.quiet,
+        stream=err,
+    )
+
+
+def write_run_folder(
+    target: Path,
+    sf: Any,
+    *,
+    force: bool = False,
+    plot: bool = False,
+    html: bool = True,
+    quiet: bool = False,
+    stream: TextIO | None = None,
+) -> tuple[Path, list[RunOutcome]]:
+    """Simulate ``sf.scenario`` under each of ``sf.controllers`` into a run folder.
+
+    Also used by ``pinftc campaign replay`` (one campaign run's full folder).
+
+    Args:
+        target: The run folder (written all-or-nothing).
+        sf: A :class:`~pinftc.scenario_file.ScenarioFile` whose controllers are the runs.
+        force: Replace a non-empty folder.
+        plot: Also write figures.
+        html: Write the playback pages.
+        quiet: No progress on ``stream``.
+        stream: Where progress goes (default stderr).
+    """
+    from pinftc.output import package_versions, staged_output
+    from pinftc.result import atomic_write_text
+    from pinftc.simulator import simulate
+
+    err = stream if stream is not None else sys.stderr
+    scenario = sf.scenario
     outcomes: list[RunOutcome] = []
     notes: list[str] = []
-    with staged_output(target, force=args.force) as stage:
-        for choice in choices:
+    with staged_output(target, force=force) as stage:
+        for choice in sf.controllers:
             controller = choice.build(scenario.nominal)
-            progress = None if args.quiet else _progress_printer(choice.name, err)
+            progress = None if quiet else _progress_printer(choice.name, err)
             start = time.perf_counter()
             try:
                 result = simulate(scenario, controller, progress=progress)
             except DivergenceError as exc:
                 result = exc.result
-                if err.isatty() and not args.quiet:
+                if err.isatty() and not quiet:
                     err.write("\n")
                 err.write(f"pinftc run: {choice.name}: {exc}\n")
             except PinftcError:
@@ -283,10 +327,10 @@ def run(args: argparse.Namespace, *, stream: TextIO | None = None) -> tuple[Path
             stage / "scenario.json", json.dumps(sf.to_dict(), indent=2, allow_nan=False) + "\n"
         )
         atomic_write_text(stage / "versions.json", json.dumps(package_versions(), indent=2) + "\n")
-        if args.plot:
+        if plot:
             results = {o.controller: o.result for o in outcomes}
             _write_figures(results, stage / "figures", scenario.name, sf.description)
-        if args.html:
+        if html:
             for o in outcomes:
                 note = _record_html(
                     o.result, stage / "viewer" / f"{o.controller}.html", scenario.robot
@@ -300,7 +344,7 @@ def run(args: argparse.Namespace, *, stream: TextIO | None = None) -> tuple[Path
 
 
 def main(args: argparse.Namespace) -> int:
-    """Run, print the table and where the folder is; 1 if a run diverged."""
+    """Run, print the table and where the folder is; the exit code of :func:`exit_code`."""
 
     def show(
         message: Warning | str,
@@ -321,4 +365,13 @@ def main(args: argparse.Namespace) -> int:
     if check:  # the scenario's, the same for every controller (S26)
         print(f"\n{check['summary']}")
     print(f"\nrun folder: {folder}")
-    return 1 if any(o.result.status != "completed" for o in outcomes) else 0
+    return exit_code([o.result.outcome().kind for o in outcomes], no_fail=args.no_fail)
+
+
+def exit_code(kinds: Sequence[str], *, no_fail: bool = False) -> int:
+    """1 if a run diverged, else 3 if one ended degraded, else 0 (always 0 with ``no_fail``)."""
+    if no_fail:
+        return 0
+    if "diverged" in kinds:
+        return 1
+    return 3 if "degraded" in kinds else 0
