@@ -8,6 +8,7 @@ lazily from their own modules.
 """
 
 from pinftc.batch import BatchCompatibility, batch_compatible, simulate_batch
+from pinftc.campaign import Campaign, CampaignResult
 from pinftc.controllers import (
     AFTSMC,
     CONTROLLERS,
@@ -106,6 +107,8 @@ __all__ = [
     "ButcherTableau",
     "CallableDisturbance",
     "CallableReference",
+    "Campaign",
+    "CampaignResult",
     "ComputedTorque",
     "ComputedTorqueGains",
     "Controller",

@@ -386,6 +386,7 @@ def parse_scenario(
     *,
     source: str | os.PathLike[str] | None = None,
     allow_python: bool = False,
+    load: Callable[..., RobotModel] | None = None,
 ) -> ScenarioFile:
     """Validate and build a scenario from a parsed TOML document (a dict).
 
@@ -397,11 +398,12 @@ def parse_scenario(
         source: The file it came from, for relative paths and messages.
         allow_python: Let ``kind = "python"`` entry points import and run code (see
             :func:`load_scenario_file`).
+        load: A :func:`~pinftc.robot.load_robot` replacement (campaigns pass a caching one).
 
     Raises:
         ScenarioError: every problem found, each with its path.
     """
-    return _parse(data, source=source, allow_python=allow_python)
+    return _parse(data, source=source, allow_python=allow_python, load=load)
 
 
 def _parse(
@@ -410,12 +412,14 @@ def _parse(
     source: str | os.PathLike[str] | None = None,
     replaced_robot: str | None = None,
     allow_python: bool = False,
+    load: Callable[..., RobotModel] | None = None,
 ) -> ScenarioFile:
     src = None if source is None else Path(source)
     parser = _Parser(
         base_dir=src.parent if src is not None else Path.cwd(),
         replaced_robot=replaced_robot,
         allow_python=allow_python,
+        load=load or load_robot,
     )
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
@@ -448,6 +452,7 @@ class _Parser:
     base_dir: Path
     replaced_robot: str | None = None
     allow_python: bool = False
+    load: Callable[..., RobotModel] = load_robot
     problems: list[str] = field(default_factory=list)
 
     # -- primitive checks ---------------------------------------------------------
@@ -741,7 +746,7 @@ class _Parser:
             return None
         key = "robot.name" if "name" in t else "robot.urdf"
         try:
-            return load_robot(
+            return self.load(
                 source, package_dirs=package_dirs, locked_joints=locked, gravity=gravity
             )
         except UnknownJointError as exc:  # only locked joints are looked up while loading
@@ -784,7 +789,7 @@ class _Parser:
                 return None
             other = self.build(
                 "nominal.urdf",
-                lambda: load_robot(
+                lambda: self.load(
                     path,
                     package_dirs=dirs,
                     locked_joints=robot.locked_joints,

@@ -1,0 +1,377 @@
+"""Executors: where campaign runs (or any picklable tasks) are computed.
+
+One small interface, three implementations::
+
+    class Executor:
+        workers: int                                   # parallel slots
+        def map_unordered(fn, tasks, *, max_in_flight=None) -> Iterator[(task, value)]
+        def close()                                    # also: with executor: ...
+
+``map_unordered(fn, tasks)`` calls ``fn(task)`` for every task and yields ``(task, value)``
+pairs in completion order, each task exactly once. ``value`` is what ``fn`` returned, or a
+:class:`TaskFailure` when ``fn`` raised or its worker died (the executor does not raise for
+a task's failure). ``tasks`` is consumed lazily and at most ``max_in_flight`` tasks
+(default ``2 * workers``) are submitted and not yet yielded, so memory stays bounded for any
+number of tasks. Closing the generator early (``break``, an exception or a signal in the
+consumer) cancels what was not started. ``fn`` must be a module-level function and each
+task picklable (they travel to other processes or machines); a task may be a group (a
+list) when ``fn`` takes one, as :func:`pinftc.campaign.runs.execute` does.
+
+- :class:`SerialExecutor`: in this process, one task at a time (tests, debugging).
+- :class:`ProcessExecutor`: local worker processes (``concurrent.futures`` with the
+  forkserver start method, spawn where it is missing), one BLAS/OpenMP thread each. A
+  killed worker breaks the pool: the pool is rebuilt and the lost tasks resubmitted once.
+- :class:`DaskExecutor`: a ``dask.distributed`` scheduler at an address, or a
+  ``LocalCluster`` it starts (``address="local"``; processes, one thread each, 127.0.0.1).
+
+Campaigns (:class:`pinftc.Campaign`) and any other fan-out (gain tuning, batches) use them
+through this interface only.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures as cf
+import multiprocessing
+import os
+import signal
+from abc import ABC, abstractmethod
+from collections.abc import Callable, Iterable, Iterator
+from dataclasses import dataclass
+from typing import Any, TypeVar
+
+from pinftc.errors import ParameterError, PinftcError
+
+__all__ = [
+    "THREAD_VARIABLES",
+    "DaskExecutor",
+    "Executor",
+    "ProcessExecutor",
+    "SerialExecutor",
+    "TaskFailure",
+    "limit_threads",
+    "make_executor",
+]
+
+T = TypeVar("T")
+
+THREAD_VARIABLES = (
+    "OMP_NUM_THREADS",
+    "OPENBLAS_NUM_THREADS",
+    "MKL_NUM_THREADS",
+    "BLIS_NUM_THREADS",
+    "VECLIB_MAXIMUM_THREADS",
+    "NUMEXPR_NUM_THREADS",
+    "NUMBA_NUM_THREADS",
+)
+"""Environment variables that size BLAS/OpenMP/numba thread pools; workers get 1 each."""
+
+_INSTALL_HINT = "pip install 'pinftc[cluster]' (or: pip install 'dask[distributed]')"
+
+
+@dataclass(frozen=True)
+class TaskFailure:
+    """A task that did not return: ``fn`` raised, or its worker was lost.
+
+    Attributes:
+        error: Exception type name (``"BrokenProcessPool"`` for a dead worker).
+        message: Its text.
+    """
+
+    error: str
+    message: str
+
+    def __str__(self) -> str:
+        return f"{self.error}: {self.message}"
+
+
+def limit_threads() -> None:
+    """Make this process use one BLAS/OpenMP thread (worker initializer; idempotent).
+
+    Local workers get the variables before they start (so before NumPy loads); this also
+    sets them for any child process and, where threadpoolctl is installed, limits pools
+    that are already running.
+    """
+    for name in THREAD_VARIABLES:
+        os.environ[name] = "1"
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:
+        return
+    threadpool_limits(1)
+
+
+def _init_local_worker() -> None:
+    limit_threads()
+    # Ctrl-C goes to the whole process group: the coordinator decides what to stop.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+class Executor(ABC):
+    """See the module docstring for the contract."""
+
+    workers: int = 1
+
+    @abstractmethod
+    def map_unordered(
+        self, fn: Callable[[T], Any], tasks: Iterable[T], *, max_in_flight: int | None = None
+    ) -> Iterator[tuple[T, Any]]:
+        """Yield ``(task, fn(task) or TaskFailure)`` in completion order (module docstring)."""
+
+    def close(self) -> None:  # noqa: B027 (optional hook)
+        """Release workers (idempotent)."""
+
+    def describe(self) -> str:
+        """One line for progress output and the report."""
+        return f"{type(self).__name__}({self.workers} workers)"
+
+    def __enter__(self) -> Executor:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def _bound(self, max_in_flight: int | None) -> int:
+        bound = 2 * self.workers if max_in_flight is None else max_in_flight
+        if not (isinstance(bound, int) and bound >= 1):
+            raise ParameterError("max_in_flight", max_in_flight, "an integer >= 1")
+        return bound
+
+
+class SerialExecutor(Executor):
+    """Every task in this process, in order (``max_in_flight`` is irrelevant)."""
+
+    workers = 1
+
+    def map_unordered(
+        self, fn: Callable[[T], Any], tasks: Iterable[T], *, max_in_flight: int | None = None
+    ) -> Iterator[tuple[T, Any]]:
+        """See :class:`Executor`."""
+        self._bound(max_in_flight)
+        for task in tasks:
+            try:
+                value = fn(task)
+            except Exception as exc:
+                value = TaskFailure(type(exc).__name__, str(exc))
+            yield task, value
+
+
+class ProcessExecutor(Executor):
+    """Local worker processes (``concurrent.futures.ProcessPoolExecutor``).
+
+    Args:
+        workers: Number of processes (default: the machine's cores).
+        start_method: ``"forkserver"`` (default where available) or ``"spawn"``; never
+            fork, which would copy the coordinator's threads and locks.
+    """
+
+    def __init__(self, workers: int | None = None, start_method: str | None = None) -> None:
+        workers = (os.cpu_count() or 1) if workers is None else workers
+        if not (isinstance(workers, int) and not isinstance(workers, bool) and workers >= 1):
+            raise ParameterError("workers", workers, "an integer >= 1")
+        methods = multiprocessing.get_all_start_methods()
+        method = start_method or ("forkserver" if "forkserver" in methods else "spawn")
+        if method not in ("forkserver", "spawn") or method not in methods:
+            raise ParameterError("start_method", method, "'forkserver' or 'spawn'")
+        self.workers = workers
+        self.start_method = method
+        self._pool: cf.ProcessPoolExecutor | None = None
+
+    def describe(self) -> str:
+        """See :meth:`Executor.describe`."""
+        return f"{self.workers} local worker process(es) ({self.start_method})"
+
+    def _get_pool(self) -> cf.ProcessPoolExecutor:
+        if self._pool is None:
+            # Workers inherit the environment at start: one thread each from the first
+            # import on (the initializer runs only after NumPy has been imported).
+            saved = {k: os.environ.get(k) for k in THREAD_VARIABLES}
+            os.environ.update({k: "1" for k in THREAD_VARIABLES})
+            try:
+                context = multiprocessing.get_context(self.start_method)
+                self._pool = cf.ProcessPoolExecutor(
+                    self.workers, mp_context=context, initializer=_init_local_worker
+                )
+                # Start every worker now, while the variables are set.
+                for f in [self._pool.submit(os.getpid) for _ in range(self.workers)]:
+                    f.result()
+            finally:
+                for k, v in saved.items():
+                    if v is None:
+                        os.environ.pop(k, None)
+                    else:
+                        os.environ[k] = v
+        return self._pool
+
+    def map_unordered(
+        self, fn: Callable[[T], Any], tasks: Iterable[T], *, max_in_flight: int | None = None
+    ) -> Iterator[tuple[T, Any]]:
+        """See :class:`Executor`."""
+        bound = self._bound(max_in_flight)
+        source = iter(tasks)
+        retry: list[tuple[T, int]] = []  # tasks lost with a dead worker, with their tries
+        pending: dict[cf.Future[Any], tuple[T, int]] = {}
+        exhausted = False
+        try:
+            while True:
+                while len(pending) < bound and (retry or not exhausted):
+                    if retry:
+                        task, tries = retry.pop()
+                    else:
+                        try:
+                            task, tries = next(source), 0
+                        except StopIteration:
+                            exhausted = True
+                            break
+                    try:
+                        pending[self._get_pool().submit(fn, task)] = (task, tries)
+                    except cf.process.BrokenProcessPool:
+                        self._reset()
+                        retry.append((task, tries))
+                if not pending:
+                    return
+                done, _ = cf.wait(pending, return_when=cf.FIRST_COMPLETED)
+                broken = False
+                for future in done:
+                    task, tries = pending.pop(future)
+                    exc = future.exception()
+                    if isinstance(exc, cf.process.BrokenProcessPool):
+                        broken = True
+                        if tries == 0:
+                            retry.append((task, 1))
+                            continue
+                        yield task, TaskFailure("BrokenProcessPool", "the worker process died")
+                    elif exc is not None:
+                        yield task, TaskFailure(type(exc).__name__, str(exc))
+                    else:
+                        yield task, future.result()
+                if broken:
+                    # every other in-flight task died with the pool: resubmit them too
+                    retry.extend(pending.values())
+                    pending.clear()
+                    self._reset()
+        finally:
+            for future in pending:
+                future.cancel()
+
+    def _reset(self) -> None:
+        if self._pool is not None:
+            self._pool.shutdown(wait=False, cancel_futures=True)
+            self._pool = None
+
+    def close(self) -> None:
+        """Stop the workers (running tasks are abandoned, queued ones cancelled)."""
+        if self._pool is not None:
+            pool, self._pool = self._pool, None
+            pool.shutdown(wait=True, cancel_futures=True)
+
+
+class DaskExecutor(Executor):
+    """Tasks on a ``dask.distributed`` cluster.
+
+    Args:
+        address: A scheduler address (``"tcp://host:8786"``), or ``"local"`` to start a
+            ``LocalCluster`` of ``workers`` processes with one thread each, on 127.0.0.1.
+        workers: LocalCluster size (default: the machine's cores); ignored for an address
+            (the cluster's own thread count is used).
+        timeout: Seconds to wait for the scheduler.
+
+    Raises:
+        PinftcError: dask.distributed is not installed (with the install command), or the
+            scheduler cannot be reached.
+    """
+
+    def __init__(self, address: str, workers: int | None = None, timeout: float = 30.0) -> None:
+        try:
+            import distributed
+        except ImportError:
+            raise PinftcError(
+                f"--dask needs dask.distributed, which is not installed: {_INSTALL_HINT}"
+            ) from None
+        self.address = address
+        self._cluster: Any = None
+        try:
+            if address == "local":
+                n = (os.cpu_count() or 1) if workers is None else workers
+                self._cluster = distributed.LocalCluster(
+                    n_workers=n,
+                    threads_per_worker=1,
+                    processes=True,
+                    host="127.0.0.1",
+                    dashboard_address=None,
+                    silence_logs=40,  # logging.ERROR: progress output stays readable
+                )
+                self.client = distributed.Client(self._cluster, timeout=timeout)
+            else:
+                self.client = distributed.Client(address, timeout=timeout)
+        except (OSError, TimeoutError) as exc:
+            self.close()
+            raise PinftcError(f"cannot reach the Dask scheduler at {address!r}: {exc}") from None
+        threads = self.client.nthreads()
+        self.workers = max(1, sum(threads.values())) if threads else (workers or 1)
+        # Workers rebuild robots from URDF paths and package dirs; limit their threads.
+        self.client.run(limit_threads)
+
+    def describe(self) -> str:
+        """See :meth:`Executor.describe`."""
+        where = "a local Dask cluster" if self.address == "local" else self.address
+        return f"Dask on {where} ({self.workers} worker threads)"
+
+    def map_unordered(
+        self, fn: Callable[[T], Any], tasks: Iterable[T], *, max_in_flight: int | None = None
+    ) -> Iterator[tuple[T, Any]]:
+        """See :class:`Executor`."""
+        from distributed import as_completed
+
+        bound = self._bound(max_in_flight)
+        source = iter(tasks)
+        pending: dict[Any, T] = {}
+        completed = as_completed()
+
+        def submit_one() -> bool:
+            try:
+                task = next(source)
+            except StopIteration:
+                return False
+            future = self.client.submit(fn, task, pure=False)
+            pending[future] = task
+            completed.add(future)
+            return True
+
+        try:
+            while len(pending) < bound and submit_one():
+                pass
+            for future in completed:
+                task = pending.pop(future)
+                if future.status == "finished":
+                    value: Any = future.result()
+                else:
+                    exc = future.exception()
+                    value = TaskFailure(type(exc).__name__, str(exc))
+                future.release()
+                yield task, value
+                while len(pending) < bound and submit_one():
+                    pass
+        finally:
+            for future in pending:
+                future.cancel()
+
+    def close(self) -> None:
+        """Close the client (and the LocalCluster it started)."""
+        client = getattr(self, "client", None)
+        if client is not None:
+            client.close()
+            self.client = None  # type: ignore[assignment]
+        if self._cluster is not None:
+            self._cluster.close()
+            self._cluster = None
+
+
+def make_executor(workers: int | None = None, dask: str | None = None) -> Executor:
+    """The executor for the CLI options: ``--dask ADDRESS|local``, else local processes.
+
+    ``workers=1`` without Dask still uses one worker process (the coordinator stays free to
+    record and report); use :class:`SerialExecutor` for in-process runs.
+    """
+    if dask is not None:
+        return DaskExecutor(dask, workers)
+    return ProcessExecutor(workers)

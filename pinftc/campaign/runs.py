@@ -1,0 +1,343 @@
+"""Resolved runs: every point of a campaign as a frozen, JSON-serialisable run spec with a key.
+
+A :class:`RunSpec` holds everything a worker needs and nothing it must not trust: the
+resolved scenario as ``Scenario.to_dict()``, the controller's registry name and its gains
+as plain numbers. Its key is a hash of exactly those three (canonical JSON: sorted keys,
+no whitespace, floats by ``repr``), so the same run always has the same key and any change
+to it (a gain, the band, the URDF path) makes a new run.
+
+:func:`execute` is the task function the executors run in the workers: module level,
+taking one run spec or a list of them (a group, e.g. for a batch engine), returning one
+:class:`RunRecord` per run. A run that raises is recorded as ``error`` with its message; it
+never raises itself.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import math
+import os
+import time
+import warnings
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from pinftc.errors import PinftcError, PinftcWarning, ScenarioError
+from pinftc.robot import RobotModel, load_robot
+
+__all__ = [
+    "KEY_LENGTH",
+    "RobotCache",
+    "RunRecord",
+    "RunSpec",
+    "canonical_json",
+    "execute",
+    "resolve_runs",
+    "run_key",
+]
+
+KEY_LENGTH = 16
+"""Hex digits of a run key (64 bits of SHA-256)."""
+
+
+def canonical_json(value: Any) -> str:
+    """JSON with sorted keys and no whitespace; floats by ``repr`` (exact); NaN refused."""
+    return json.dumps(value, sort_keys=True, separators=(",", ":"), allow_nan=False)
+
+
+def run_key(scenario: Mapping[str, Any], controller: str, gains: Mapping[str, Any]) -> str:
+    """The stable key of a run: SHA-256 of its canonical scenario, controller and gains."""
+    text = canonical_json({"scenario": scenario, "controller": controller, "gains": gains})
+    return hashlib.sha256(text.encode("utf-8")).hexdigest()[:KEY_LENGTH]
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """One resolved run.
+
+    Attributes:
+        key: :func:`run_key` of the three fields below.
+        scenario: ``Scenario.to_dict()`` of the resolved scenario.
+        controller: Controller registry name.
+        gains: ``Gains.to_dict()``.
+        levels: Axis name -> level of this run (JSON values; not part of the key).
+        preset: Where the gains came from (``"heuristic"``, ``"paper"``...).
+    """
+
+    key: str
+    scenario: Mapping[str, Any] = field(repr=False)
+    controller: str
+    gains: Mapping[str, Any] = field(repr=False)
+    levels: Mapping[str, Any] = field(default_factory=dict)
+    preset: str = "default"
+
+    @classmethod
+    def make(
+        cls,
+        scenario: Mapping[str, Any],
+        controller: str,
+        gains: Mapping[str, Any],
+        levels: Mapping[str, Any] | None = None,
+        preset: str = "default",
+    ) -> RunSpec:
+        """A run spec with its key computed."""
+        return cls(
+            run_key(scenario, controller, gains),
+            scenario,
+            controller,
+            gains,
+            dict(levels or {}),
+            preset,
+        )
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-serialisable form (what the store keeps)."""
+        return {
+            "key": self.key,
+            "scenario": self.scenario,
+            "controller": self.controller,
+            "gains": self.gains,
+            "levels": self.levels,
+            "preset": self.preset,
+        }
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> RunSpec:
+        """Inverse of :meth:`to_dict`; the key is recomputed and must match.
+
+        Raises:
+            ScenarioError: malformed, or the key does not match the contents.
+        """
+        try:
+            spec = cls.make(
+                data["scenario"],
+                data["controller"],
+                data["gains"],
+                data.get("levels", {}),
+                data.get("preset", "default"),
+            )
+        except (KeyError, TypeError, ValueError) as exc:
+            raise ScenarioError([f"run spec: malformed ({exc})"]) from None
+        if spec.key != data.get("key"):
+            raise ScenarioError([f"run spec {data.get('key')!r}: key does not match its contents"])
+        return spec
+
+    def build(self, load: Callable[..., RobotModel] | None = None) -> tuple[Any, Any]:
+        """The scenario and controller (robots loaded through ``load``)."""
+        from pinftc.controllers import make_controller
+        from pinftc.scenario_dict import scenario_from_dict
+
+        scenario = scenario_from_dict(self.scenario, load=load or load_robot)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", PinftcWarning)  # a preset's own range notes
+            controller = make_controller(self.controller, scenario.nominal, dict(self.gains))
+        return scenario, controller
+
+    def simulate(self, load: Callable[..., RobotModel] | None = None) -> Any:
+        """Rebuild and simulate this run (``raise_on_divergence=False``)."""
+        from pinftc.simulator import simulate
+
+        scenario, controller = self.build(load)
+        return simulate(scenario, controller, raise_on_divergence=False)
+
+
+@dataclass(frozen=True)
+class RunRecord:
+    """What a finished run left.
+
+    Attributes:
+        key: The run's key.
+        outcome: ``recovered``, ``degraded``, ``diverged`` or ``error``.
+        metrics: ``Result.metrics().values`` (empty for an error).
+        wall_s: Wall time of rebuild + simulation in the worker [s].
+        final_error: Max position error over the judging window [rad] (NaN if none).
+        t_recover: See :class:`pinftc.outcome.Outcome` [s].
+        message: The exception (error) or divergence message.
+    """
+
+    key: str
+    outcome: str
+    metrics: Mapping[str, float] = field(default_factory=dict)
+    wall_s: float = math.nan
+    final_error: float = math.nan
+    t_recover: float = math.nan
+    message: str = ""
+
+
+class RobotCache:
+    """A :func:`~pinftc.robot.load_robot` that loads each distinct robot once.
+
+    Robot models are immutable, so one loaded arm serves every run that names it (per
+    process: workers keep one cache each).
+    """
+
+    def __init__(self) -> None:
+        self._robots: dict[str, RobotModel] = {}
+
+    def __call__(self, source: Any, **kwargs: Any) -> RobotModel:
+        """``load_robot(source, **kwargs)``, cached by its arguments."""
+        key = canonical_json(
+            {
+                "source": [type(source).__name__, os.fspath(source)],
+                **{k: _plain(v) for k, v in kwargs.items()},
+            }
+        )
+        robot = self._robots.get(key)
+        if robot is None:
+            robot = self._robots[key] = load_robot(source, **kwargs)
+        return robot
+
+    def __len__(self) -> int:
+        return len(self._robots)
+
+
+def _plain(value: Any) -> Any:
+    if isinstance(value, (str, int, float, bool)) or value is None:
+        return value
+    if isinstance(value, os.PathLike):
+        return os.fspath(value)
+    return [_plain(v) for v in value]
+
+
+_WORKER_ROBOTS = RobotCache()
+"""The robot cache of this process (each worker process has its own)."""
+
+
+def _one(spec: RunSpec) -> RunRecord:
+    start = time.perf_counter()
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", PinftcWarning)
+            result = spec.simulate(_WORKER_ROBOTS)
+            values = dict(result.metrics().values)
+            outcome = result.outcome()
+    except Exception as exc:  # any failure of one run is data, not a crash
+        return RunRecord(
+            spec.key,
+            "error",
+            wall_s=time.perf_counter() - start,
+            message=f"{type(exc).__name__}: {exc}",
+        )
+    return RunRecord(
+        spec.key,
+        outcome.kind,
+        metrics={k: float(v) for k, v in values.items()},
+        wall_s=time.perf_counter() - start,
+        final_error=outcome.final_error,
+        t_recover=outcome.t_recover,
+        message=outcome.message,
+    )
+
+
+def execute(task: RunSpec | Sequence[RunSpec]) -> list[RunRecord]:
+    """Run one spec or a group of specs in this process; one record per spec, in order.
+
+    This is the task function handed to :meth:`Executor.map_unordered
+    <pinftc.campaign.executors.Executor.map_unordered>`. It never raises for a run's own
+    failure (the record says ``error``); robots are loaded once per process.
+    """
+    from pinftc.campaign.executors import limit_threads
+
+    limit_threads()
+    specs = [task] if isinstance(task, RunSpec) else list(task)
+    return [_one(s) for s in specs]
+
+
+# --------------------------------------------------------------------------- resolution
+def resolve_runs(spec: Any, *, load: Callable[..., RobotModel] | None = None) -> list[RunSpec]:
+    """Every run of a campaign, in order, duplicates (same key) dropped.
+
+    Each axis level is first checked alone against the base, so that every bad level is
+    reported at once with its axis; then every point is resolved (file's
+    ``[controllers]`` gains for each controller, else that controller's defaults for the
+    arm, as ``pinftc run`` gives them).
+
+    Args:
+        spec: A :class:`~pinftc.campaign.spec.CampaignSpec`.
+        load: Robot loader (default: a fresh :class:`RobotCache`).
+
+    Raises:
+        ScenarioError: every problem, each with the axis and level (or ``base``) it is in.
+    """
+    from pinftc.campaign.spec import apply_level, level_problem
+
+    load = load or RobotCache()
+    base_dir = spec.base_source.parent if spec.base_source is not None else Path.cwd()
+    problems: list[str] = []
+    notes: dict[str, warnings.WarningMessage] = {}
+
+    def parse(doc: dict[str, Any]) -> Any:
+        from pinftc.scenario_file import parse_scenario
+
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            sf = parse_scenario(doc, source=spec.base_source, load=load)
+        for w in caught:
+            notes.setdefault(str(w.message), w)
+        return sf
+
+    try:
+        parse(spec.base)
+    except ScenarioError as exc:
+        problems += [f"base: {p}" for p in exc.problems]
+    for axis in spec.axes:
+        if axis.name == "controller" or axis.is_range:
+            continue
+        for level in axis.levels:
+            try:
+                doc, offset = apply_level(spec.base, axis.name, level, base_dir)
+                sf = parse(doc)
+                if offset is not None:
+                    _offset(sf.scenario, offset)
+            except (PinftcError, KeyError, IndexError) as exc:
+                problems += [p for p in level_problem(axis.name, level, exc) if p not in problems]
+    if problems:
+        raise ScenarioError(problems, source=None if spec.source is None else str(spec.source))
+
+    runs: dict[str, RunSpec] = {}
+    for point in spec.points():
+        doc, offset = spec.base, None
+        controllers = spec.controllers
+        try:
+            for name, level in point.items():
+                if name == "controller":
+                    controllers = (level,)
+                    continue
+                doc, off = apply_level(doc, name, level, base_dir)
+                offset = off if off is not None else offset
+            sf = parse(doc)
+            scenario = sf.scenario if offset is None else _offset(sf.scenario, offset)
+            scenario_dict = scenario.to_dict()
+            for controller in controllers:
+                choice = sf.controller(controller)
+                run = RunSpec.make(
+                    scenario_dict, controller, choice.gains.to_dict(), point, choice.preset
+                )
+                runs.setdefault(run.key, run)
+        except (PinftcError, KeyError, IndexError) as exc:
+            where = ", ".join(f"{k} = {json.dumps(v)}" for k, v in point.items())
+            text = exc.problems if isinstance(exc, ScenarioError) else [str(exc)]
+            problems += [f"point ({where}): {p}" for p in text]
+    if problems:
+        raise ScenarioError(problems, source=None if spec.source is None else str(spec.source))
+    for w in notes.values():  # once each, not once per run
+        warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
+    return list(runs.values())
+
+
+def _offset(scenario: Any, offset: Any) -> Any:
+    """The scenario with ``offset`` added to q0 (validated by the Scenario constructor)."""
+    q0 = np.asarray(scenario.q0, dtype=float)
+    try:
+        delta = np.broadcast_to(np.asarray(offset, dtype=float), q0.shape)
+    except ValueError:
+        raise ScenarioError(
+            [f"q0_offset must be one number or {q0.size} (one per joint), got {offset!r}"]
+        ) from None
+    return dataclasses.replace(scenario, q0=q0 + delta)

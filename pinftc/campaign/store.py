@@ -1,0 +1,207 @@
+"""The campaign store: one SQLite file per campaign folder, one row per finished run.
+
+``DIR/campaign.sqlite`` in WAL mode, written only by the coordinator (one writer), each
+finished run committed in its own transaction with the key as PRIMARY KEY: a ``kill -9`` at
+any moment loses at most the runs in flight, never leaves a half-written or duplicated row,
+and a rerun skips every key already present. Rows of runs that a changed campaign file no
+longer has are kept (they are simply not in its table); rows still valid are reused.
+
+A second coordinator on the same folder is refused while the first holds its lock
+(``DIR/.campaign.lock``, an advisory ``flock`` released when the process dies).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import sqlite3
+import time
+from collections.abc import Iterable, Iterator, Mapping
+from pathlib import Path
+from typing import Any
+
+from pinftc.campaign.runs import RunRecord, RunSpec
+from pinftc.errors import OutputError
+
+__all__ = ["STORE_NAME", "Store"]
+
+STORE_NAME = "campaign.sqlite"
+"""The store's file name inside a campaign folder."""
+
+_SCHEMA = """
+CREATE TABLE IF NOT EXISTS runs (
+    key TEXT PRIMARY KEY,
+    controller TEXT NOT NULL,
+    spec TEXT NOT NULL,
+    outcome TEXT NOT NULL,
+    message TEXT NOT NULL,
+    metrics TEXT NOT NULL,
+    final_error REAL,
+    t_recover REAL,
+    wall_s REAL,
+    finished_at REAL NOT NULL
+);
+CREATE TABLE IF NOT EXISTS meta (name TEXT PRIMARY KEY, value TEXT NOT NULL);
+"""
+
+
+def _num(x: float) -> float | None:
+    return None if x is None or not math.isfinite(x) else float(x)
+
+
+class Store:
+    """An open campaign store.
+
+    Args:
+        folder: The campaign folder (made if missing).
+        lock: Take the folder's writer lock (the coordinator); readers pass False.
+
+    Raises:
+        OutputError: the folder cannot be written, or another campaign is writing it.
+    """
+
+    def __init__(self, folder: str | os.PathLike[str], *, lock: bool = True) -> None:
+        self.folder = Path(folder)
+        self._lock_fd: int | None = None
+        try:
+            if lock:
+                self.folder.mkdir(parents=True, exist_ok=True)
+                self._take_lock()
+            elif not (self.folder / STORE_NAME).is_file():
+                raise OutputError(f"{self.folder} is not a campaign folder (no {STORE_NAME})")
+            self.db = sqlite3.connect(self.folder / STORE_NAME, isolation_level=None)
+            self.db.execute("PRAGMA journal_mode=WAL")
+            self.db.execute("PRAGMA synchronous=FULL")
+            self.db.execute("PRAGMA busy_timeout=10000")
+            self.db.executescript(_SCHEMA)
+        except sqlite3.Error as exc:
+            self.close()
+            raise OutputError(f"cannot open the campaign store in {self.folder}: {exc}") from None
+        except OSError as exc:
+            self.close()
+            raise OutputError(
+                f"cannot write the campaign folder {self.folder}: {exc.strerror or exc}"
+            ) from None
+
+    def _take_lock(self) -> None:
+        import fcntl
+
+        fd = os.open(self.folder / ".campaign.lock", os.O_RDWR | os.O_CREAT, 0o644)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            os.close(fd)
+            raise OutputError(
+                f"another campaign is writing {self.folder} (lock held); wait for it to finish"
+            ) from None
+        self._lock_fd = fd
+
+    def close(self) -> None:
+        """Close the database and release the lock."""
+        db = getattr(self, "db", None)
+        if db is not None:
+            db.close()
+            self.db = None  # type: ignore[assignment]
+        if self._lock_fd is not None:
+            os.close(self._lock_fd)
+            self._lock_fd = None
+
+    def __enter__(self) -> Store:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    # ------------------------------------------------------------------ writing
+    def add(self, spec: RunSpec, record: RunRecord) -> bool:
+        """Commit one finished run in its own transaction; False if its key was present."""
+        metrics = {k: _num(v) for k, v in record.metrics.items()}
+        with self._transaction():
+            cursor = self.db.execute(
+                "INSERT OR IGNORE INTO runs VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+                (
+                    spec.key,
+                    spec.controller,
+                    json.dumps(spec.to_dict(), allow_nan=False),
+                    record.outcome,
+                    record.message,
+                    json.dumps(metrics, allow_nan=False),
+                    _num(record.final_error),
+                    _num(record.t_recover),
+                    _num(record.wall_s),
+                    time.time(),
+                ),
+            )
+        return cursor.rowcount == 1
+
+    def set_meta(self, values: Mapping[str, Any]) -> None:
+        """Store campaign-level facts (spec text, versions...) as JSON, in one transaction."""
+        with self._transaction():
+            for name, value in values.items():
+                self.db.execute(
+                    "INSERT OR REPLACE INTO meta VALUES (?, ?)", (name, json.dumps(value))
+                )
+
+    class _Tx:
+        def __init__(self, db: sqlite3.Connection) -> None:
+            self.db = db
+
+        def __enter__(self) -> None:
+            self.db.execute("BEGIN IMMEDIATE")
+
+        def __exit__(self, kind: object, *rest: object) -> None:
+            self.db.execute("ROLLBACK" if kind is not None else "COMMIT")
+
+    def _transaction(self) -> Store._Tx:
+        return Store._Tx(self.db)
+
+    # ------------------------------------------------------------------ reading
+    def keys(self) -> set[str]:
+        """Keys of every stored run."""
+        return {row[0] for row in self.db.execute("SELECT key FROM runs")}
+
+    def meta(self) -> dict[str, Any]:
+        """Every meta value."""
+        return {n: json.loads(v) for n, v in self.db.execute("SELECT name, value FROM meta")}
+
+    def __len__(self) -> int:
+        return int(self.db.execute("SELECT COUNT(*) FROM runs").fetchone()[0])
+
+    def rows(self, keys: Iterable[str] | None = None) -> Iterator[dict[str, Any]]:
+        """Stored runs as dicts (spec and metrics decoded; None metrics back to NaN)."""
+        query = (
+            "SELECT key, controller, spec, outcome, message, metrics, final_error, t_recover, "
+            "wall_s FROM runs"
+        )
+        wanted = None if keys is None else set(keys)
+        for row in self.db.execute(query + " ORDER BY finished_at"):
+            if wanted is not None and row[0] not in wanted:
+                continue
+            metrics = {k: math.nan if v is None else v for k, v in json.loads(row[5]).items()}
+            yield {
+                "key": row[0],
+                "controller": row[1],
+                "spec": json.loads(row[2]),
+                "outcome": row[3],
+                "message": row[4],
+                "metrics": metrics,
+                "final_error": math.nan if row[6] is None else row[6],
+                "t_recover": math.nan if row[7] is None else row[7],
+                "wall_s": math.nan if row[8] is None else row[8],
+            }
+
+    def spec(self, key: str) -> RunSpec:
+        """The run spec stored under ``key`` (a unique prefix is enough).
+
+        Raises:
+            OutputError: no run, or several, match.
+        """
+        rows = self.db.execute(
+            "SELECT key, spec FROM runs WHERE key LIKE ? ORDER BY key LIMIT 2",
+            (key.replace("%", "").replace("_", "") + "%",),
+        ).fetchall()
+        if len(rows) != 1 or not key:
+            what = "no run" if not rows else "several runs"
+            raise OutputError(f"{what} in {self.folder} with key {key!r}")
+        return RunSpec.from_dict(json.loads(rows[0][1]))
