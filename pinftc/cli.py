@@ -23,6 +23,7 @@ from pinftc.errors import PinftcError, PinftcWarning
 __all__ = ["COMMANDS", "build_parser", "main"]
 
 COMMANDS: dict[str, str] = {
+    "campaign": "pinftc.commands.campaign",
     "reproduce": "pinftc.commands.reproduce",
     "robots": "pinftc.commands.robots",
     "run": "pinftc.commands.run",
@@ -38,6 +39,7 @@ EPILOG = """examples:
   pinftc run my-scenario.toml --plot     # your own scenario file (docs/scenario-format.md)
   pinftc run --robot panda               # the default scenario for any listed arm
   pinftc view RUN_DIR                    # replay a run in meshcat (loopback only)
+  pinftc campaign paper-faults --out faults   # every fault x joint set x kappa x controller
 """
 
 
