@@ -175,15 +175,19 @@ class ScenarioFile:
         }
 
 
-def default_controller_choice(name: str, scenario: Scenario) -> ControllerChoice:
+def default_controller_choice(
+    name: str, scenario: Scenario, heuristic: Callable[..., Gains] | None = None
+) -> ControllerChoice:
     """A controller with no settings in the file: heuristic AFTSMC gains, else the defaults.
+
+    ``heuristic`` replaces :func:`~pinftc.defaults.heuristic_gains` (campaigns cache it).
 
     Raises:
         UnknownControllerError: ``name`` is not registered (lists the names).
     """
     cls = _controller_class(name)
     if cls.gains_type is AFTSMCGains:
-        gains: Gains = heuristic_gains(scenario.nominal, scenario.reference)
+        gains: Gains = (heuristic or heuristic_gains)(scenario.nominal, scenario.reference)
         return ControllerChoice(name, gains, HEURISTIC_PRESET)
     factory = getattr(cls.gains_type, "default", None)
     gains = factory() if callable(factory) else cls.gains_type()
@@ -387,6 +391,7 @@ def parse_scenario(
     source: str | os.PathLike[str] | None = None,
     allow_python: bool = False,
     load: Callable[..., RobotModel] | None = None,
+    heuristic: Callable[..., Gains] | None = None,
 ) -> ScenarioFile:
     """Validate and build a scenario from a parsed TOML document (a dict).
 
@@ -399,11 +404,14 @@ def parse_scenario(
         allow_python: Let ``kind = "python"`` entry points import and run code (see
             :func:`load_scenario_file`).
         load: A :func:`~pinftc.robot.load_robot` replacement (campaigns pass a caching one).
+        heuristic: A :func:`~pinftc.defaults.heuristic_gains` replacement (likewise).
 
     Raises:
         ScenarioError: every problem found, each with its path.
     """
-    return _parse(data, source=source, allow_python=allow_python, load=load)
+    return _parse(
+        data, source=source, allow_python=allow_python, load=load, heuristic=heuristic
+    )
 
 
 def _parse(
@@ -413,13 +421,15 @@ def _parse(
     replaced_robot: str | None = None,
     allow_python: bool = False,
     load: Callable[..., RobotModel] | None = None,
+    heuristic: Callable[..., Gains] | None = None,
 ) -> ScenarioFile:
     src = None if source is None else Path(source)
     parser = _Parser(
         base_dir=src.parent if src is not None else Path.cwd(),
         replaced_robot=replaced_robot,
         allow_python=allow_python,
-        load=load or load_robot,
+        load=load if load is not None else load_robot,
+        heuristic=heuristic if heuristic is not None else heuristic_gains,
     )
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
@@ -453,6 +463,7 @@ class _Parser:
     replaced_robot: str | None = None
     allow_python: bool = False
     load: Callable[..., RobotModel] = load_robot
+    heuristic: Callable[..., Gains] = heuristic_gains
     problems: list[str] = field(default_factory=list)
 
     # -- primitive checks ---------------------------------------------------------
@@ -1310,7 +1321,8 @@ class _Parser:
             if scenario is None:
                 return ()
             choice = self.build(
-                "controllers", lambda: default_controller_choice("aftsmc", scenario)
+                "controllers",
+                lambda: default_controller_choice("aftsmc", scenario, self.heuristic),
             )
             return () if choice is None else (choice,)
         if not isinstance(value, Mapping) or not value:
@@ -1396,7 +1408,7 @@ class _Parser:
                 base = _placeholder_gains(gains_type)
             else:
                 arm = nominal
-                base = self.build(path, lambda: heuristic_gains(arm, reference, heuristic))
+                base = self.build(path, lambda: self.heuristic(arm, reference, heuristic))
         elif preset == "default":
             factory = getattr(gains_type, "default", None)
             base = self.build(path, factory if callable(factory) else gains_type)

@@ -33,6 +33,7 @@ from pinftc.robot import RobotModel, load_robot
 
 __all__ = [
     "KEY_LENGTH",
+    "HeuristicCache",
     "RobotCache",
     "RunRecord",
     "RunSpec",
@@ -193,8 +194,43 @@ class RobotCache:
             robot = self._robots[key] = load_robot(source, **kwargs)
         return robot
 
-    def __len__(self) -> int:
+    @property
+    def size(self) -> int:
+        """Number of distinct robots loaded."""
         return len(self._robots)
+
+
+class HeuristicCache:
+    """:func:`~pinftc.defaults.heuristic_gains`, computed once per distinct arm and reference.
+
+    Only for one campaign's resolution, where arms come from one :class:`RobotCache`: the
+    key is the nominal model's provenance (URDF, locked joints, gravity, inertia scale) plus
+    the reference and heuristic parameters.
+    """
+
+    def __init__(self) -> None:
+        self._gains: dict[str, Any] = {}
+
+    def __call__(self, nominal: RobotModel, reference: Any = None, heuristic: Any = None) -> Any:
+        """``heuristic_gains(nominal, reference, heuristic)``, cached."""
+        from pinftc.defaults import heuristic_gains
+
+        key = canonical_json(
+            {
+                "nominal": [
+                    nominal.name,
+                    str(nominal.urdf_path),
+                    list(nominal.locked_joints),
+                    nominal.gravity,
+                    nominal.inertia_scale,
+                ],
+                "reference": None if reference is None else reference.to_dict(),
+                "heuristic": None if heuristic is None else dataclasses.asdict(heuristic),
+            }
+        )
+        if key not in self._gains:
+            self._gains[key] = heuristic_gains(nominal, reference, heuristic)
+        return self._gains[key]
 
 
 def _plain(value: Any) -> Any:
@@ -266,8 +302,10 @@ def resolve_runs(spec: Any, *, load: Callable[..., RobotModel] | None = None) ->
         ScenarioError: every problem, each with the axis and level (or ``base``) it is in.
     """
     from pinftc.campaign.spec import apply_level, level_problem
+    from pinftc.scenario_file import default_controller_choice
 
-    load = load or RobotCache()
+    load = load if load is not None else RobotCache()
+    heuristic = HeuristicCache()
     base_dir = spec.base_source.parent if spec.base_source is not None else Path.cwd()
     problems: list[str] = []
     notes: dict[str, warnings.WarningMessage] = {}
@@ -277,7 +315,7 @@ def resolve_runs(spec: Any, *, load: Callable[..., RobotModel] | None = None) ->
 
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
-            sf = parse_scenario(doc, source=spec.base_source, load=load)
+            sf = parse_scenario(doc, source=spec.base_source, load=load, heuristic=heuristic)
         for w in caught:
             notes.setdefault(str(w.message), w)
         return sf
@@ -315,7 +353,10 @@ def resolve_runs(spec: Any, *, load: Callable[..., RobotModel] | None = None) ->
             scenario = sf.scenario if offset is None else _offset(sf.scenario, offset)
             scenario_dict = scenario.to_dict()
             for controller in controllers:
-                choice = sf.controller(controller)
+                own = [c for c in sf.controllers if c.name == controller]
+                choice = (
+                    own[0] if own else default_controller_choice(controller, scenario, heuristic)
+                )
                 run = RunSpec.make(
                     scenario_dict, controller, choice.gains.to_dict(), point, choice.preset
                 )
