@@ -39,6 +39,7 @@ __all__ = [
     "RunSpec",
     "canonical_json",
     "execute",
+    "level_problems",
     "resolve_runs",
     "run_key",
 ]
@@ -301,54 +302,23 @@ def resolve_runs(spec: Any, *, load: Callable[..., RobotModel] | None = None) ->
     Raises:
         ScenarioError: every problem, each with the axis and level (or ``base``) it is in.
     """
-    from pinftc.campaign.spec import apply_level, level_problem
+    from pinftc.campaign.spec import apply_point
     from pinftc.scenario_file import default_controller_choice
 
     load = load if load is not None else RobotCache()
     heuristic = HeuristicCache()
     base_dir = spec.base_source.parent if spec.base_source is not None else Path.cwd()
-    problems: list[str] = []
     notes: dict[str, warnings.WarningMessage] = {}
-
-    def parse(doc: dict[str, Any]) -> Any:
-        from pinftc.scenario_file import parse_scenario
-
-        with warnings.catch_warnings(record=True) as caught:
-            warnings.simplefilter("always")
-            sf = parse_scenario(doc, source=spec.base_source, load=load, heuristic=heuristic)
-        for w in caught:
-            notes.setdefault(str(w.message), w)
-        return sf
-
-    try:
-        parse(spec.base)
-    except ScenarioError as exc:
-        problems += [f"base: {p}" for p in exc.problems]
-    for axis in spec.axes:
-        if axis.name == "controller" or axis.is_range:
-            continue
-        for level in axis.levels:
-            try:
-                doc, offset = apply_level(spec.base, axis.name, level, base_dir)
-                sf = parse(doc)
-                if offset is not None:
-                    _offset(sf.scenario, offset)
-            except (PinftcError, KeyError, IndexError) as exc:
-                problems += [p for p in level_problem(axis.name, level, exc) if p not in problems]
+    parse = _parser(spec, load, heuristic, notes)
+    problems = level_problems(spec, load=load, parse=parse)
     if problems:
         raise ScenarioError(problems, source=None if spec.source is None else str(spec.source))
 
     runs: dict[str, RunSpec] = {}
     for point in spec.points():
-        doc, offset = spec.base, None
-        controllers = spec.controllers
+        controllers = (point["controller"],) if "controller" in point else spec.controllers
         try:
-            for name, level in point.items():
-                if name == "controller":
-                    controllers = (level,)
-                    continue
-                doc, off = apply_level(doc, name, level, base_dir)
-                offset = off if off is not None else offset
+            doc, offset = apply_point(spec.base, point, base_dir)
             sf = parse(doc)
             scenario = sf.scenario if offset is None else _offset(sf.scenario, offset)
             scenario_dict = scenario.to_dict()
@@ -370,6 +340,71 @@ def resolve_runs(spec: Any, *, load: Callable[..., RobotModel] | None = None) ->
     for w in notes.values():  # once each, not once per run
         warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
     return list(runs.values())
+
+
+def _parser(
+    spec: Any, load: Any, heuristic: Any, notes: dict[str, warnings.WarningMessage]
+) -> Callable[[dict[str, Any]], Any]:
+    """parse_scenario against the spec's base folder, collecting warnings (once each)."""
+    from pinftc.scenario_file import parse_scenario
+
+    def parse(doc: dict[str, Any]) -> Any:
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            sf = parse_scenario(doc, source=spec.base_source, load=load, heuristic=heuristic)
+        for w in caught:
+            notes.setdefault(str(w.message), w)
+        return sf
+
+    return parse
+
+
+def level_problems(
+    spec: Any,
+    *,
+    load: Callable[..., RobotModel] | None = None,
+    parse: Callable[[dict[str, Any]], Any] | None = None,
+) -> list[str]:
+    """Problems of the base and of each axis level, all of them.
+
+    Each level is applied together with the first level of every other axis (so that axes
+    that go together, such as ``fault.kind`` and ``fault.bias``, are checked together), or
+    alone on the base when that reference point itself has problems.
+
+    Args:
+        spec: A campaign spec (its base and axes are used).
+        load: Robot loader.
+        parse: Document parser (default: the scenario-file parser, warnings dropped).
+    """
+    from pinftc.campaign.spec import apply_point, level_problem
+
+    if parse is None:
+        parse = _parser(spec, load if load is not None else RobotCache(), HeuristicCache(), {})
+    base_dir = spec.base_source.parent if spec.base_source is not None else Path.cwd()
+    problems: list[str] = []
+    try:
+        parse(spec.base)
+    except ScenarioError as exc:
+        return [f"base: {p}" for p in exc.problems]  # every level would repeat them
+    discrete = [a for a in spec.axes if a.name != "controller" and not a.is_range]
+    reference = {a.name: a.levels[0] for a in discrete}
+    try:
+        doc, offset = apply_point(spec.base, reference, base_dir)
+        sf = parse(doc)
+        if offset is not None:
+            _offset(sf.scenario, offset)
+    except (PinftcError, KeyError, IndexError):
+        reference = {}
+    for axis in discrete:
+        for level in axis.levels:
+            try:
+                doc, offset = apply_point(spec.base, {**reference, axis.name: level}, base_dir)
+                sf = parse(doc)
+                if offset is not None:
+                    _offset(sf.scenario, offset)
+            except (PinftcError, KeyError, IndexError) as exc:
+                problems += [p for p in level_problem(axis.name, level, exc) if p not in problems]
+    return problems
 
 
 def _offset(scenario: Any, offset: Any) -> Any:

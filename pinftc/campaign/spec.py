@@ -57,6 +57,7 @@ __all__ = [
     "Axis",
     "CampaignSpec",
     "apply_level",
+    "apply_point",
     "describe_level",
     "level_problem",
     "load_campaign_spec",
@@ -69,7 +70,9 @@ __all__ = [
 CAMPAIGN_KEYS = ("name", "description", "base", "controllers", "axes", "sampling", "criteria")
 """Campaign keys besides the base overrides."""
 
-OVERRIDE_KEYS = tuple(k for k in TOP_LEVEL_KEYS if k not in ("name", "description", "controllers"))
+OVERRIDE_KEYS = tuple(
+    k for k in TOP_LEVEL_KEYS if k not in ("name", "description", "controllers", "criteria")
+)
 """Scenario-file keys a campaign may set at its top level to override the base."""
 
 AXIS_SHORTHANDS: dict[str, str] = {
@@ -305,6 +308,25 @@ def apply_level(
     return out, None
 
 
+def apply_point(
+    doc: dict[str, Any], point: Mapping[str, Any], base_dir: Path
+) -> tuple[dict[str, Any], Any]:
+    """``doc`` with every level of ``point`` applied (``controller`` skipped); q0 offset.
+
+    ``robot`` and ``fault.kind`` go first: they replace whole parts that other axes then
+    fill in (a new fault kind keeps only joints/onset/rate of the base's fault).
+    """
+    first = ("robot", "fault.kind")
+    order = sorted(point, key=lambda a: first.index(a) if a in first else len(first))
+    offset = None
+    for name in order:
+        if name == "controller":
+            continue
+        doc, off = apply_level(doc, name, point[name], base_dir)
+        offset = off if off is not None else offset
+    return doc, offset
+
+
 def _python_parts(doc: Mapping[str, Any]) -> Iterator[str]:
     """Paths of every ``kind = "python"`` part of a scenario document."""
     for key in ("reference", "disturbance"):
@@ -391,12 +413,18 @@ def parse_campaign(
             if a.is_range:
                 error(f"axes.{a.name}", "is a range; ranges need [sampling] random or sobol")
     criteria = _criteria(data.get("criteria", {}), error)
-    if problems or base is None:
-        raise ScenarioError(problems, source=None if src is None else str(src))
-    if criteria:
+    if base is not None and criteria:
         merged = dict(base.get("criteria") or {})
         merged.update(criteria)
         base["criteria"] = merged
+    if problems and base is not None and not any(p.startswith("base ") for p in problems):
+        # Report bad axis levels together with the file's other problems.
+        from pinftc.campaign.runs import level_problems
+
+        partial = CampaignSpec(name, base, base_source, controllers, axes, source=src)
+        problems += level_problems(partial)
+    if problems or base is None:
+        raise ScenarioError(problems, source=None if src is None else str(src))
     return CampaignSpec(
         name=name,
         description=description,
