@@ -401,7 +401,39 @@ def test_dask_scheduler_and_worker_processes(tmp_path: Path, dask_pair, capsys) 
         _metrics_equal(result.rows[key]["metrics"], fresh.metrics().values)
 
 
-def test_resume_after_sigkill_of_the_coordinator(tmp_path: Path) -> None:
+def _rows(db: Path) -> int:
+    if not db.is_file():
+        return 0
+    with sqlite3.connect(db, timeout=10) as con:
+        try:
+            return int(con.execute("SELECT COUNT(*) FROM runs").fetchone()[0])
+        except sqlite3.OperationalError:  # tables not made yet
+            return 0
+
+
+def _start_and_wait(argv: list[str], env: dict, db: Path, rows: int) -> subprocess.Popen:
+    proc = subprocess.Popen(
+        argv, env=env, start_new_session=True, stderr=subprocess.PIPE, text=True
+    )
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and proc.poll() is None and _rows(db) < rows:
+        time.sleep(0.05)
+    assert proc.poll() is None, "the campaign finished before it could be stopped"
+    return proc
+
+
+def _group_gone(pgid: int) -> bool:
+    deadline = time.monotonic() + 30
+    while time.monotonic() < deadline:
+        try:
+            os.killpg(pgid, 0)
+        except ProcessLookupError:
+            return True
+        time.sleep(0.1)
+    return False
+
+
+def test_sigterm_then_sigkill_of_the_coordinator_then_resume(tmp_path: Path) -> None:
     f = _tiny(tmp_path).read_text()
     f = f.replace("duration = 0.6", "duration = 1.5").replace(
         '"fault.onset" = [0.1, 0.3]', '"fault.onset" = [0.1, 0.2, 0.3]'
@@ -411,27 +443,23 @@ def test_resume_after_sigkill_of_the_coordinator(tmp_path: Path) -> None:
     argv = [sys.executable, "-m", "pinftc.cli", "campaign", str(tmp_path / "tiny.toml"),
             "--out", str(out), "--workers", "1", "--no-report", "-q"]  # fmt: skip
     env = {**os.environ, "PYTHONPATH": str(REPO)}
-    proc = subprocess.Popen(argv, env=env, start_new_session=True, stderr=subprocess.PIPE)
     db = out / "campaign.sqlite"
-    deadline = time.monotonic() + 120
-    count = 0
-    while time.monotonic() < deadline and proc.poll() is None:
-        if db.is_file():
-            with sqlite3.connect(db, timeout=10) as con:
-                try:
-                    count = con.execute("SELECT COUNT(*) FROM runs").fetchone()[0]
-                except sqlite3.OperationalError:
-                    count = 0
-            if count >= 2:
-                break
-        time.sleep(0.05)
-    assert proc.poll() is None, "the campaign finished before it could be killed"
-    os.killpg(proc.pid, signal.SIGKILL)  # the coordinator and its worker, at once
+    # SIGTERM: stop submitting, keep what finished, exit 143, leave no worker behind
+    proc = _start_and_wait(argv, env, db, 1)
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 143 and "terminated" in err and "Traceback" not in err
+    assert _group_gone(proc.pid), "worker processes outlived the coordinator"
+    after_term = _rows(db)
+    assert 1 <= after_term < 12
+    # SIGKILL of the coordinator and its worker at once, mid-campaign
+    proc = _start_and_wait(argv, env, db, after_term + 1)
+    os.killpg(proc.pid, signal.SIGKILL)
     proc.wait(timeout=30)
     with sqlite3.connect(db) as con:
         assert con.execute("PRAGMA integrity_check").fetchone()[0] == "ok"
-        partial = con.execute("SELECT COUNT(*) FROM runs").fetchone()[0]
-    assert 2 <= partial < 12
+    partial = _rows(db)
+    assert after_term < partial < 12
     rerun = subprocess.run(argv, env=env, capture_output=True, text=True, timeout=300)
     assert rerun.returncode == 0, rerun.stderr
     with sqlite3.connect(db) as con:

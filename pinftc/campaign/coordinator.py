@@ -127,10 +127,15 @@ class Campaign:
                         done += 1
                         if progress is not None:
                             progress(done, len(runs), spec, record)
-            finally:
-                stream.close()  # cancels what is still queued (interrupts included)
-                if own:
-                    executor.close()
+            except BaseException:
+                # Interrupted (Ctrl-C, SIGTERM) or failed: what finished is committed; stop
+                # the workers now rather than after their current runs.
+                stream.close()
+                executor.abort()
+                raise
+            stream.close()
+            if own:
+                executor.close()
             rows = {r["key"]: r for r in store.rows(r.key for r in runs)}
         table = build_table(runs, rows, self.spec.axis_names())
         export_table(table, folder)

@@ -6,6 +6,7 @@ One small interface, three implementations::
         workers: int                                   # parallel slots
         def map_unordered(fn, tasks, *, max_in_flight=None) -> Iterator[(task, value)]
         def close()                                    # also: with executor: ...
+        def abort()                                    # stop now (after an interrupt)
 
 ``map_unordered(fn, tasks)`` calls ``fn(task)`` for every task and yields ``(task, value)``
 pairs in completion order, each task exactly once. ``value`` is what ``fn`` returned, or a
@@ -119,6 +120,10 @@ class Executor(ABC):
 
     def close(self) -> None:  # noqa: B027 (optional hook)
         """Release workers (idempotent)."""
+
+    def abort(self) -> None:
+        """Stop at once, abandoning running tasks (after an interrupt); default :meth:`close`."""
+        self.close()
 
     def describe(self) -> str:
         """One line for progress output and the report."""
@@ -259,10 +264,21 @@ class ProcessExecutor(Executor):
             self._pool = None
 
     def close(self) -> None:
-        """Stop the workers (running tasks are abandoned, queued ones cancelled)."""
+        """Stop the workers once their running tasks end (queued ones are cancelled)."""
         if self._pool is not None:
             pool, self._pool = self._pool, None
             pool.shutdown(wait=True, cancel_futures=True)
+
+    def abort(self) -> None:
+        """Stop now: queued tasks cancelled, worker processes terminated."""
+        if self._pool is not None:
+            pool, self._pool = self._pool, None
+            processes = list(getattr(pool, "_processes", {}).values())
+            pool.shutdown(wait=False, cancel_futures=True)
+            for process in processes:
+                process.terminate()
+            for process in processes:
+                process.join(timeout=10)
 
 
 class DaskExecutor(Executor):

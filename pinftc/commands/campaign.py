@@ -160,9 +160,13 @@ def run_campaign(args: argparse.Namespace, *, stream: TextIO | None = None) -> A
         result = campaign.run(
             folder, executor=executor, max_in_flight=args.max_in_flight, progress=progress
         )
-    finally:
+    except BaseException:
         progress.close()
-        executor.close()
+        if not args.quiet:
+            err.write(f"pinftc campaign: stopped; finished runs are kept in {folder}\n")
+        raise
+    progress.close()
+    executor.close()
     if not args.no_report:
         from pinftc.campaign.report import write_report
 
