@@ -52,6 +52,16 @@ def _isort_key(name: str) -> tuple[int, str]:
         "pinftc.metrics",
         "pinftc.integrators",
         "pinftc.controllers",
+        "pinftc.outcome",
+        "pinftc.scenario_dict",
+        "pinftc.campaign",
+        "pinftc.campaign.spec",
+        "pinftc.campaign.runs",
+        "pinftc.campaign.executors",
+        "pinftc.campaign.store",
+        "pinftc.campaign.table",
+        "pinftc.campaign.report",
+        "pinftc.campaign.coordinator",
     ],
 )
 def test_all_is_sorted_and_complete(module):
@@ -112,3 +122,17 @@ def test_installed_wheel_finds_the_shipped_urdf_by_name(installed_wheel, tmp_pat
     assert Path(urdf).is_relative_to(site)
     assert Path(urdf).name == "two_link.urdf"
     assert (nv, gravity) == (2, 9.8)
+
+
+def test_installed_wheel_ships_the_campaigns(installed_wheel, tmp_path):
+    """Shipped campaign names resolve to the installed package data, not the repository."""
+    with zipfile.ZipFile(installed_wheel.wheel) as zf:
+        names = set(zf.namelist())
+    for name in ("paper-faults", "panda-single-joint"):
+        assert f"pinftc/_campaigns/{name}.toml" in names
+    code = (
+        "import json; from pinftc.campaign.spec import resolve_campaign_path; "
+        "print(json.dumps(str(resolve_campaign_path('paper-faults'))))"
+    )
+    path = installed_wheel.run(code, cwd=tmp_path)
+    assert Path(path).is_relative_to(installed_wheel.site)
