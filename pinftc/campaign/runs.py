@@ -277,11 +277,10 @@ def execute(task: RunSpec | Sequence[RunSpec]) -> list[RunRecord]:
 
     This is the task function handed to :meth:`Executor.map_unordered
     <pinftc.campaign.executors.Executor.map_unordered>`. It never raises for a run's own
-    failure (the record says ``error``); robots are loaded once per process.
+    failure (the record says ``error``); robots are loaded once per process. Thread limits
+    are the executor's business (worker initializers), not this function's: run in the
+    caller's process it changes nothing there.
     """
-    from pinftc.campaign.executors import limit_threads
-
-    limit_threads()
     specs = [task] if isinstance(task, RunSpec) else list(task)
     return [_one(s) for s in specs]
 
