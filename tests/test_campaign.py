@@ -225,6 +225,7 @@ def test_axes_for_other_fields_and_sampling(tmp_path: Path) -> None:
 
 
 # --------------------------------------------------------------------------- running
+@pytest.mark.filterwarnings("ignore:AFTSMC lam:pinftc.PinftcWarning")  # the paper preset
 def test_serial_run_records_errors_resumes_and_keeps_valid_rows(tmp_path: Path) -> None:
     good, doomed = tmp_path / "good.urdf", tmp_path / "doomed.urdf"
     shutil.copy(TWO_LINK, good)
@@ -390,6 +391,7 @@ def dask_pair(tmp_path: Path):
             p.wait(timeout=30)
 
 
+@pytest.mark.filterwarnings("ignore:AFTSMC lam:pinftc.PinftcWarning")  # the paper preset
 def test_dask_scheduler_and_worker_processes(tmp_path: Path, dask_pair, capsys) -> None:
     f = _tiny(tmp_path)
     out = tmp_path / "out"
@@ -433,6 +435,7 @@ def _group_gone(pgid: int) -> bool:
     return False
 
 
+@pytest.mark.filterwarnings("ignore:AFTSMC lam:pinftc.PinftcWarning")  # the paper preset
 def test_sigterm_then_sigkill_of_the_coordinator_then_resume(tmp_path: Path) -> None:
     f = _tiny(tmp_path).read_text()
     f = f.replace("duration = 0.6", "duration = 1.5").replace(
@@ -507,3 +510,25 @@ def test_cli_report_and_replay(tmp_path: Path, capsys) -> None:
     assert (tmp_path / "r" / "viewer" / f"{controller}.html").is_file()
     assert any((tmp_path / "r" / "figures").glob("*.png"))
     assert main(["campaign", "replay", str(out), "ffff"]) == 2
+    (tmp_path / "busy").mkdir()
+    (tmp_path / "busy" / "notes.txt").write_text("mine")
+    assert main(["campaign", str(f), "--out", str(tmp_path / "busy"), "-q"]) == 2
+    assert sorted(p.name for p in (tmp_path / "busy").iterdir()) == ["notes.txt"]
+
+
+def test_store_one_writer_and_no_duplicates(tmp_path: Path) -> None:
+    from pinftc.campaign.runs import RunRecord, RunSpec
+    from pinftc.campaign.store import Store
+
+    spec = RunSpec.make({"name": "x"}, "ctc", {"kp": 1.0}, {"fault.kappa": 0.1})
+    with Store(tmp_path / "c") as store:
+        with pytest.raises(pinftc.OutputError, match="another campaign"):
+            Store(tmp_path / "c")
+        assert store.add(spec, RunRecord(spec.key, "recovered", {"rms_e1": float("nan")}, 1.0))
+        assert not store.add(spec, RunRecord(spec.key, "degraded", {}, 2.0))  # key present
+        assert len(store) == 1
+        (row,) = store.rows()
+        assert row["outcome"] == "recovered" and np.isnan(row["metrics"]["rms_e1"])
+        assert store.spec(spec.key[:6]) == spec
+    with Store(tmp_path / "c") as again:  # the lock went with the first writer
+        assert again.keys() == {spec.key}

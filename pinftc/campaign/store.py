@@ -66,6 +66,15 @@ class Store:
         self._lock_fd: int | None = None
         try:
             if lock:
+                if (
+                    self.folder.is_dir()
+                    and not (self.folder / STORE_NAME).is_file()
+                    and any(self.folder.iterdir())
+                ):
+                    raise OutputError(
+                        f"{self.folder} is not empty and holds no campaign ({STORE_NAME}); "
+                        "choose another --out"
+                    )
                 self.folder.mkdir(parents=True, exist_ok=True)
                 self._take_lock()
             elif not (self.folder / STORE_NAME).is_file():
@@ -75,6 +84,9 @@ class Store:
             self.db.execute("PRAGMA synchronous=FULL")
             self.db.execute("PRAGMA busy_timeout=10000")
             self.db.executescript(_SCHEMA)
+        except OutputError:
+            self.close()
+            raise
         except sqlite3.Error as exc:
             self.close()
             raise OutputError(f"cannot open the campaign store in {self.folder}: {exc}") from None

@@ -12,10 +12,11 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+import warnings
 from pathlib import Path
 from typing import Any, TextIO
 
-from pinftc.errors import ParameterError
+from pinftc.errors import ParameterError, PinftcWarning
 
 HELP = "run a fault-tolerance campaign (faults x joints x severities x controllers), resumable"
 DESCRIPTION = (
@@ -188,7 +189,9 @@ def replay(args: argparse.Namespace) -> Path:
     with Store(folder, lock=False) as store:
         spec = store.spec(key)
     scenario = scenario_from_dict(spec.scenario)
-    gains = CONTROLLERS[spec.controller].gains_type(**spec.gains)
+    with warnings.catch_warnings():  # a preset's own range notes were given when it ran
+        warnings.simplefilter("ignore", PinftcWarning)
+        gains = CONTROLLERS[spec.controller].gains_type(**spec.gains)
     levels = ", ".join(f"{k} = {v}" for k, v in spec.levels.items())
     sf = ScenarioFile(
         scenario,
