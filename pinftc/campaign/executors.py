@@ -21,7 +21,8 @@ list) when ``fn`` takes one, as :func:`pinftc.campaign.runs.execute` does.
 - :class:`SerialExecutor`: in this process, one task at a time (tests, debugging).
 - :class:`ProcessExecutor`: local worker processes (``concurrent.futures`` with the
   forkserver start method, spawn where it is missing), one BLAS/OpenMP thread each. A
-  killed worker breaks the pool: the pool is rebuilt and the lost tasks resubmitted once.
+  killed worker breaks the pool: the pool is rebuilt and every task lost with it runs again
+  once, alone; a task whose worker dies again then is a ``TaskFailure``.
 - :class:`DaskExecutor`: a ``dask.distributed`` scheduler at an address, or a
   ``LocalCluster`` it starts (``address="local"``; processes, one thread each, 127.0.0.1).
 
@@ -219,7 +220,11 @@ class ProcessExecutor(Executor):
         try:
             while True:
                 while len(pending) < bound and (retry or not exhausted):
+                    if any(tries for _, tries in pending.values()):
+                        break  # a task lost with a dead worker is running again, alone
                     if retry:
+                        if pending:
+                            break
                         task, tries = retry.pop()
                     else:
                         try:
@@ -232,28 +237,31 @@ class ProcessExecutor(Executor):
                     except cf.process.BrokenProcessPool:
                         self._reset()
                         retry.append((task, tries))
+                        break
                 if not pending:
                     return
                 done, _ = cf.wait(pending, return_when=cf.FIRST_COMPLETED)
-                broken = False
+                lost: list[tuple[T, int]] = []
                 for future in done:
                     task, tries = pending.pop(future)
                     exc = future.exception()
                     if isinstance(exc, cf.process.BrokenProcessPool):
-                        broken = True
-                        if tries == 0:
-                            retry.append((task, 1))
-                            continue
-                        yield task, TaskFailure("BrokenProcessPool", "the worker process died")
+                        lost.append((task, tries))
                     elif exc is not None:
                         yield task, TaskFailure(type(exc).__name__, str(exc))
                     else:
                         yield task, future.result()
-                if broken:
-                    # every other in-flight task died with the pool: resubmit them too
-                    retry.extend(pending.values())
+                if lost:
+                    # The pool is broken: every task in flight died with it. Each runs again
+                    # alone, once; one that kills its worker again (so alone) is the culprit.
+                    lost += list(pending.values())
                     pending.clear()
                     self._reset()
+                    for task, tries in lost:
+                        if tries:
+                            yield task, TaskFailure("BrokenProcessPool", "the worker process died")
+                        else:
+                            retry.append((task, 1))
         finally:
             for future in pending:
                 future.cancel()
