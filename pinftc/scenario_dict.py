@@ -9,6 +9,9 @@ names (and, for playback, its meshes) and never runs code: user callables (``cal
 references and disturbances, ``custom`` faults, function-valued biases) are refused with
 the part named, since a dict carries only their label.
 
+A result's ``plant`` entry (runs on another plant, e.g. MuJoCo) is not part of the scenario
+and is ignored: pass ``plant=`` to :func:`~pinftc.simulate` again.
+
 Each part is rebuilt from the ``kind`` its class writes: faults through
 :func:`pinftc.faults.fault_from_dict` (every kind of :data:`pinftc.faults.FAULT_KINDS`,
 actuator and sensor faults alike), the detector through
@@ -71,6 +74,7 @@ _SCENARIO_KEYS = (
     "metrics",
     "criteria",
     "detector",
+    "plant",  # simulate(plant=...) records its plant beside the scenario: not part of it
 )
 
 

@@ -38,7 +38,7 @@ def test_every_shipped_scenario_round_trips(name: str) -> None:
         _same_runs(sf.scenario, again, choice.name, choice.gains)
 
 
-@pytest.mark.parametrize("arm", ["panda", "ur5", "kinova", "two_link"])
+@pytest.mark.parametrize("arm", ["panda", "ur5", "kinova", "two_link", "three_link_mjcf"])
 def test_default_scenarios_round_trip(arm: str) -> None:
     s = pinftc.default_scenario(arm, duration=0.2, fault_onset=0.1)
     _same_runs(s, _round_trip(s), "aftsmc", pinftc.heuristic_gains(s.nominal, s.reference))
@@ -121,3 +121,13 @@ def test_loading_reads_only_the_named_urdf(tmp_path, monkeypatch) -> None:
     s = pinftc.default_scenario("two_link", duration=0.2)
     again = pinftc.Scenario.from_dict(s.to_dict())
     assert again.robot.urdf_path == s.robot.urdf_path
+
+
+def test_hold_reference_and_a_plant_entry_round_trip() -> None:
+    base = pinftc.paper_scenario(duration=0.2)
+    s = dataclasses.replace(base, reference=pinftc.HoldReference(base.q0))
+    again = _round_trip(s)
+    _same_runs(s, again, "ctc", None)
+    d = s.to_dict()
+    d["plant"] = {"name": "mujoco"}  # written beside the scenario by simulate(plant=...)
+    assert pinftc.Scenario.from_dict(d).to_dict() == s.to_dict()
