@@ -39,7 +39,7 @@ import signal
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
-from typing import Any, TypeVar
+from typing import Any
 
 from pinftc.errors import ParameterError, PinftcError
 
@@ -53,8 +53,6 @@ __all__ = [
     "limit_threads",
     "make_executor",
 ]
-
-T = TypeVar("T")
 
 THREAD_VARIABLES = (
     "OMP_NUM_THREADS",
@@ -115,8 +113,8 @@ class Executor(ABC):
 
     @abstractmethod
     def map_unordered(
-        self, fn: Callable[[T], Any], tasks: Iterable[T], *, max_in_flight: int | None = None
-    ) -> Iterator[tuple[T, Any]]:
+        self, fn: Callable[[Any], Any], tasks: Iterable[Any], *, max_in_flight: int | None = None
+    ) -> Iterator[tuple[Any, Any]]:
         """Yield ``(task, fn(task) or TaskFailure)`` in completion order (module docstring)."""
 
     def close(self) -> None:  # noqa: B027 (optional hook)
@@ -149,8 +147,8 @@ class SerialExecutor(Executor):
     workers = 1
 
     def map_unordered(
-        self, fn: Callable[[T], Any], tasks: Iterable[T], *, max_in_flight: int | None = None
-    ) -> Iterator[tuple[T, Any]]:
+        self, fn: Callable[[Any], Any], tasks: Iterable[Any], *, max_in_flight: int | None = None
+    ) -> Iterator[tuple[Any, Any]]:
         """See :class:`Executor`."""
         self._bound(max_in_flight)
         for task in tasks:
@@ -209,13 +207,13 @@ class ProcessExecutor(Executor):
         return self._pool
 
     def map_unordered(
-        self, fn: Callable[[T], Any], tasks: Iterable[T], *, max_in_flight: int | None = None
-    ) -> Iterator[tuple[T, Any]]:
+        self, fn: Callable[[Any], Any], tasks: Iterable[Any], *, max_in_flight: int | None = None
+    ) -> Iterator[tuple[Any, Any]]:
         """See :class:`Executor`."""
         bound = self._bound(max_in_flight)
         source = iter(tasks)
-        retry: list[tuple[T, int]] = []  # tasks lost with a dead worker, with their tries
-        pending: dict[cf.Future[Any], tuple[T, int]] = {}
+        retry: list[tuple[Any, int]] = []  # tasks lost with a dead worker, with their tries
+        pending: dict[cf.Future[Any], tuple[Any, int]] = {}
         exhausted = False
         try:
             while True:
@@ -241,7 +239,7 @@ class ProcessExecutor(Executor):
                 if not pending:
                     return
                 done, _ = cf.wait(pending, return_when=cf.FIRST_COMPLETED)
-                lost: list[tuple[T, int]] = []
+                lost: list[tuple[Any, int]] = []
                 for future in done:
                     task, tries = pending.pop(future)
                     exc = future.exception()
@@ -341,14 +339,14 @@ class DaskExecutor(Executor):
         return f"Dask on {where} ({self.workers} worker threads)"
 
     def map_unordered(
-        self, fn: Callable[[T], Any], tasks: Iterable[T], *, max_in_flight: int | None = None
-    ) -> Iterator[tuple[T, Any]]:
+        self, fn: Callable[[Any], Any], tasks: Iterable[Any], *, max_in_flight: int | None = None
+    ) -> Iterator[tuple[Any, Any]]:
         """See :class:`Executor`."""
         from distributed import as_completed
 
         bound = self._bound(max_in_flight)
         source = iter(tasks)
-        pending: dict[Any, T] = {}
+        pending: dict[Any, Any] = {}
         completed = as_completed()
 
         def submit_one() -> bool:
