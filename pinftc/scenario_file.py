@@ -409,9 +409,7 @@ def parse_scenario(
     Raises:
         ScenarioError: every problem found, each with its path.
     """
-    return _parse(
-        data, source=source, allow_python=allow_python, load=load, heuristic=heuristic
-    )
+    return _parse(data, source=source, allow_python=allow_python, load=load, heuristic=heuristic)
 
 
 def _parse(
