@@ -6,6 +6,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -131,3 +132,12 @@ def test_hold_reference_and_a_plant_entry_round_trip() -> None:
     d = s.to_dict()
     d["plant"] = {"name": "mujoco"}  # written beside the scenario by simulate(plant=...)
     assert pinftc.Scenario.from_dict(d).to_dict() == s.to_dict()
+
+
+def test_own_urdf_with_package_dirs_round_trips() -> None:
+    root = Path(__file__).resolve().parent.parent / "examples"
+    arm = pinftc.load_robot(root / "my_arm_description/urdf/my_arm.urdf", package_dirs=[root])
+    s = pinftc.default_scenario(arm, duration=0.2)
+    again = _round_trip(s)
+    assert again.robot.package_dirs == s.robot.package_dirs
+    _same_runs(s, again, "aftsmc", pinftc.heuristic_gains(s.nominal, s.reference))
