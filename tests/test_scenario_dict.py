@@ -141,3 +141,24 @@ def test_own_urdf_with_package_dirs_round_trips() -> None:
     again = _round_trip(s)
     assert again.robot.package_dirs == s.robot.package_dirs
     _same_runs(s, again, "aftsmc", pinftc.heuristic_gains(s.nominal, s.reference))
+
+
+@pytest.mark.parametrize(
+    "fault",
+    [
+        pinftc.faults.LockInPlace(joints=["joint1"], onset=0.1, rate=math.inf),
+        pinftc.faults.Float(joints=["joint2"], onset=0.1, rate=math.inf),
+        pinftc.faults.HardOver(joints=["joint1"], onset=0.1, rate=math.inf),
+        pinftc.faults.Drift(joints=["joint1"], onset=0.1),
+        pinftc.faults.SensorBias(joints=["joint1"], onset=0.1, rate=math.inf),
+        pinftc.faults.FrozenSensor(joints=["joint1"], onset=0.1, rate=math.inf),
+        pinftc.faults.SensorNoise(joints=["joint1"], onset=0.1, rate=math.inf),
+    ],
+    ids=lambda f: f.kind,
+)
+def test_every_fault_kind_and_the_detector_round_trip(fault) -> None:
+    import pinftc.fdi
+
+    base = pinftc.paper_scenario(duration=0.3)
+    s = dataclasses.replace(base, faults=(fault,), detector=pinftc.fdi.MomentumObserver())
+    _same_runs(s, _round_trip(s), "ctc", None)
