@@ -138,7 +138,8 @@ def test_pinftc_run_prints_the_check_and_saves_it(tmp_path, capsys):
     path = tmp_path / "hold.toml"
     path.write_text("\n".join(line.strip() for line in text.splitlines()) + "\n")
     out = tmp_path / "run"
-    assert main(["run", str(path), "--out", str(out), "--no-html", "-q"]) == 0
+    # the run ends degraded (exit 3, issue 9): this test is about the printed check
+    assert main(["run", str(path), "--out", str(out), "--no-html", "-q", "--no-fail"]) == 0
     printed = capsys.readouterr().out
     assert "feasibility (S26): INFEASIBLE on joint 'joint1'" in printed
     assert "12.6 N m short" in printed  # 0.7 x 150 - 117.6 N m
