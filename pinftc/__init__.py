@@ -8,6 +8,7 @@ lazily from their own modules.
 """
 
 from pinftc.batch import BatchCompatibility, batch_compatible, simulate_batch
+from pinftc.campaign import Campaign, CampaignResult
 from pinftc.controllers import (
     AFTSMC,
     CONTROLLERS,
@@ -76,6 +77,7 @@ from pinftc.feasibility import Feasibility, feasibility
 from pinftc.integrators import INTEGRATORS, ButcherTableau
 from pinftc.loop import DigitalController
 from pinftc.metrics import METRIC_DEFINITIONS, Metrics, MetricsConfig, compute_metrics
+from pinftc.outcome import OUTCOMES, Criteria, Outcome
 from pinftc.plants import PinocchioPlant, Plant
 from pinftc.reference import (
     CallableReference,
@@ -97,6 +99,7 @@ __all__ = [
     "CONTROLLERS",
     "INTEGRATORS",
     "METRIC_DEFINITIONS",
+    "OUTCOMES",
     "AFTSMCGains",
     "BatchCompatibility",
     "Bias",
@@ -105,9 +108,12 @@ __all__ = [
     "ButcherTableau",
     "CallableDisturbance",
     "CallableReference",
+    "Campaign",
+    "CampaignResult",
     "ComputedTorque",
     "ComputedTorqueGains",
     "Controller",
+    "Criteria",
     "CustomFault",
     "DigitalController",
     "Disturbance",
@@ -140,6 +146,7 @@ __all__ = [
     "NFTSMFixedTimeGains",
     "NoDisturbance",
     "OpenLoop",
+    "Outcome",
     "OutputError",
     "ParameterError",
     "PinftcError",

@@ -41,7 +41,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import warnings
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -415,7 +415,11 @@ def warn_initial_limits(robot: RobotModel, q0: Array) -> None:
 
 
 def controller_defaults(
-    name: str, nominal: RobotModel, reference: Reference | None = None
+    name: str,
+    nominal: RobotModel,
+    reference: Reference | None = None,
+    *,
+    heuristic: Callable[..., Gains] | None = None,
 ) -> tuple[Gains, str]:
     """The gains a controller given only by name gets, and where they come from.
 
@@ -433,6 +437,7 @@ def controller_defaults(
         name: Registered controller name.
         nominal: The controller's model.
         reference: The trajectory to track; default :func:`default_reference`.
+        heuristic: Replaces :func:`heuristic_gains` (campaigns pass a cached one).
 
     Raises:
         UnknownControllerError: ``name`` is not registered (lists the names).
@@ -444,7 +449,7 @@ def controller_defaults(
     if cls.gains_type is AFTSMCGains:
         if nominal.catalog_name == PAPER_ARM:
             return AFTSMCGains.paper(), "paper"
-        return heuristic_gains(nominal, reference), "heuristic"
+        return (heuristic or heuristic_gains)(nominal, reference), "heuristic"
     factory = getattr(cls.gains_type, "default", None)
     return (factory() if callable(factory) else cls.gains_type()), "default"
 

@@ -66,6 +66,7 @@ from pinftc.faults import FAULT_KINDS, Bias, CustomFault, Fault, LossOfEffective
 from pinftc.fdi import MomentumObserver
 from pinftc.integrators import INTEGRATORS
 from pinftc.metrics import MetricsConfig
+from pinftc.outcome import Criteria
 from pinftc.reference import (
     CallableReference,
     MinimumJerkReference,
@@ -111,6 +112,7 @@ TOP_LEVEL_KEYS = (
     "controllers",
     "metrics",
     "detector",
+    "criteria",
 )
 """Keys allowed at the top of a scenario file."""
 
@@ -185,17 +187,23 @@ class ScenarioFile:
         }
 
 
-def default_controller_choice(name: str, scenario: Scenario) -> ControllerChoice:
+def default_controller_choice(
+    name: str, scenario: Scenario, heuristic: Callable[..., Gains] | None = None
+) -> ControllerChoice:
     """A controller with no settings in the file: :func:`pinftc.defaults.controller_defaults`.
 
     AFTSMC gets the paper's gains on the paper's arm and heuristic gains on any other,
     every other controller its default gains: exactly what :func:`pinftc.simulate` gives a
     controller passed by name.
 
+    ``heuristic`` replaces :func:`~pinftc.defaults.heuristic_gains` (campaigns cache it).
+
     Raises:
         UnknownControllerError: ``name`` is not registered (lists the names).
     """
-    gains, preset = controller_defaults(name, scenario.nominal, scenario.reference)
+    gains, preset = controller_defaults(
+        name, scenario.nominal, scenario.reference, heuristic=heuristic
+    )
     return ControllerChoice(name, gains, preset)
 
 
@@ -405,6 +413,8 @@ def parse_scenario(
     *,
     source: str | os.PathLike[str] | None = None,
     allow_python: bool = False,
+    load: Callable[..., RobotModel] | None = None,
+    heuristic: Callable[..., Gains] | None = None,
 ) -> ScenarioFile:
     """Validate and build a scenario from a parsed TOML document (a dict).
 
@@ -416,11 +426,13 @@ def parse_scenario(
         source: The file it came from, for relative paths and messages.
         allow_python: Let ``kind = "python"`` entry points import and run code (see
             :func:`load_scenario_file`).
+        load: A :func:`~pinftc.robot.load_robot` replacement (campaigns pass a caching one).
+        heuristic: A :func:`~pinftc.defaults.heuristic_gains` replacement (likewise).
 
     Raises:
         ScenarioError: every problem found, each with its path.
     """
-    return _parse(data, source=source, allow_python=allow_python)
+    return _parse(data, source=source, allow_python=allow_python, load=load, heuristic=heuristic)
 
 
 def _parse(
@@ -430,6 +442,8 @@ def _parse(
     replaced_robot: str | None = None,
     allow_python: bool = False,
     validate: bool | None = None,
+    load: Callable[..., RobotModel] | None = None,
+    heuristic: Callable[..., Gains] | None = None,
 ) -> ScenarioFile:
     src = None if source is None else Path(source)
     parser = _Parser(
@@ -437,6 +451,8 @@ def _parse(
         replaced_robot=replaced_robot,
         allow_python=allow_python,
         validate=validate,
+        load=load if load is not None else load_robot,
+        heuristic=heuristic if heuristic is not None else heuristic_gains,
     )
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
@@ -470,6 +486,8 @@ class _Parser:
     replaced_robot: str | None = None
     allow_python: bool = False
     validate: bool | None = None
+    load: Callable[..., RobotModel] = load_robot
+    heuristic: Callable[..., Gains] = heuristic_gains
     problems: list[str] = field(default_factory=list)
 
     # -- primitive checks ---------------------------------------------------------
@@ -678,6 +696,7 @@ class _Parser:
         saturation = self.saturation(top.get("saturation", "none"), n)
         metrics = self.metrics(top.get("metrics", {}))
         detector = self.detector(top.get("detector", _MISSING))
+        criteria = self.criteria(top.get("criteria", {}))
         if self.problems:
             # No scenario to run, but the controllers can still be checked (against the
             # nominal arm if it loaded), so that every problem is reported in one go.
@@ -707,6 +726,7 @@ class _Parser:
                 metrics=metrics,
                 name=name,
                 detector=detector,
+                criteria=criteria,
             )
         except ScenarioError as exc:
             self.problems.extend(exc.problems)
@@ -769,7 +789,7 @@ class _Parser:
             return None
         key = "robot.name" if "name" in t else "robot.urdf"
         try:
-            return load_robot(
+            return self.load(
                 source,
                 package_dirs=package_dirs,
                 locked_joints=locked,
@@ -816,7 +836,7 @@ class _Parser:
                 return None
             other = self.build(
                 "nominal.urdf",
-                lambda: load_robot(
+                lambda: self.load(
                     path,
                     package_dirs=dirs,
                     locked_joints=robot.locked_joints,
@@ -1313,6 +1333,18 @@ class _Parser:
                     kwargs[key] = x
         return dataclasses.replace(base, **kwargs)
 
+    def criteria(self, value: Any) -> Criteria:
+        t = self.table("criteria", value, ("band", "hold"))
+        if t is None:
+            return Criteria()
+        kwargs = {}
+        for key, unit in (("band", " [rad]"), ("hold", " [s]")):
+            if key in t:
+                x = self.number(f"criteria.{key}", t[key], low=0, low_open=True, unit=unit)
+                if x is not None:
+                    kwargs[key] = x
+        return Criteria(**kwargs)
+
     def controllers(
         self,
         value: Any,
@@ -1329,7 +1361,8 @@ class _Parser:
             if scenario is None:
                 return ()
             choice = self.build(
-                "controllers", lambda: default_controller_choice("aftsmc", scenario)
+                "controllers",
+                lambda: default_controller_choice("aftsmc", scenario, self.heuristic),
             )
             return () if choice is None else (choice,)
         if not isinstance(value, Mapping) or not value:
@@ -1419,7 +1452,7 @@ class _Parser:
                 base = _placeholder_gains(gains_type)
             else:
                 arm = nominal
-                base = self.build(path, lambda: heuristic_gains(arm, reference, heuristic))
+                base = self.build(path, lambda: self.heuristic(arm, reference, heuristic))
         elif preset == "default":
             factory = getattr(gains_type, "default", None)
             base = self.build(path, factory if callable(factory) else gains_type)
