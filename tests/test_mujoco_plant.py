@@ -205,8 +205,10 @@ def test_limits_and_damping_are_mapped_only_when_asked(panda, tmp_path) -> None:
     scenario = sampled_rk4(default_scenario(panda, duration=0.002))  # saturation "urdf"
     plant = MuJoCoPlant(directory=tmp_path)
     plant.build(scenario)
-    assert plant.model.actuator_ctrllimited.all()
-    np.testing.assert_array_equal(plant.model.actuator_ctrlrange[:, 1], panda.effort_limit)
+    # pinftc saturates the command; MuJoCo must not clip the faulty torque again.
+    assert not plant.model.actuator_ctrllimited.any()
+    assert not plant.model.actuator_forcelimited.any()
+    assert any("N m (the model file's effort limits)" in n for n in plant.notes)
     np.testing.assert_array_equal(plant.model.dof_damping, 0.0)  # URDF says 0.003
     assert not plant.model.jnt_limited.any()
     assert plant.model.opt.disableflags & mujoco.mjtDisableBit.mjDSBL_CONTACT
@@ -345,3 +347,62 @@ def test_disturbance_acts_at_every_rk4_stage_closed_form(tmp_path) -> None:
     t = result.t
     expected = amplitude / (AXIS_INERTIA * omega**2) * (omega * t - np.sin(omega * t))
     np.testing.assert_allclose(result.q[:, 0], expected, rtol=0, atol=1e-9)
+
+
+def test_agrees_with_pinocchio_plant_under_bias_and_saturation() -> None:
+    """A bias fault on a saturated command: τ_a = sat(τ) + ψ exceeds the limit, on both plants.
+
+    pinftc clips the command τ; the faulty torque τ_a (S2) is what the broken actuator
+    delivers and must not be clipped again (here it peaks at 1500 + 400 N m on joint 1).
+    """
+    scenario = dataclasses.replace(
+        sampled_rk4(pinftc.paper_scenario(duration=0.2)),
+        saturation="urdf",
+        faults=(pinftc.Bias(bias=[400.0, 100.0], onset=0.0, rate=float("inf")),),
+    )
+    reference = pinftc.simulate(scenario, "aftsmc", raise_on_divergence=False)
+    result = pinftc.simulate(scenario, "aftsmc", plant="mujoco", raise_on_divergence=False)
+    limits = scenario.torque_limits()
+    assert reference.saturated[:, 0].any()  # the command really saturates
+    assert np.abs(reference.tau_applied[:, 0]).max() == pytest.approx(limits[0] + 400.0)
+    np.testing.assert_allclose(result.tau_applied, reference.tau_applied, rtol=0, atol=1e-7)
+    assert np.abs(result.q - reference.q).max() <= 1e-9
+    plant = result.scenario["plant"]
+    assert not any("ctrlrange" in note and "same" in note for note in plant["notes"])
+    assert any("not clipped again" in note for note in plant["notes"])
+
+
+def test_model_file_folder_is_removed_unless_a_directory_is_given(tmp_path) -> None:
+    import tempfile
+
+    scenario = sampled_rk4(pinftc.paper_scenario(duration=0.005))
+    before = set(Path(tempfile.gettempdir()).glob("pinftc_mujoco_*"))
+    plant = MuJoCoPlant()
+    pinftc.simulate(scenario, "aftsmc", plant=plant)
+    assert set(Path(tempfile.gettempdir()).glob("pinftc_mujoco_*")) == before
+    assert plant.model_file is not None and not plant.model_file.exists()
+    kept = MuJoCoPlant(directory=tmp_path)
+    pinftc.simulate(scenario, "aftsmc", plant=kept)
+    assert kept.model_file is not None and kept.model_file.is_file()
+
+
+def test_a_nested_run_in_the_same_thread_is_refused_not_deadlocked(tmp_path) -> None:
+    robot = one_joint_robot(tmp_path, "0 0 1")
+    scenario = open_loop_scenario(robot, duration=0.01, step=1e-3)
+    nested: list[BaseException] = []
+
+    def disturbance(t, q, v):
+        if not nested:
+            try:
+                pinftc.simulate(scenario, pinftc.ZeroTorque(robot), plant="mujoco")
+            except pinftc.PinftcError as exc:
+                nested.append(exc)
+        return np.zeros(1)
+
+    outer = dataclasses.replace(scenario, disturbance=pinftc.CallableDisturbance(disturbance))
+    result = pinftc.simulate(outer, pinftc.ZeroTorque(robot), plant="mujoco")
+    assert result.status == "completed"
+    assert len(nested) == 1 and "already running" in str(nested[0])
+    assert mujoco.get_mjcb_control() is None
+    # The lock was released: a later run works.
+    pinftc.simulate(scenario, pinftc.ZeroTorque(robot), plant="mujoco")

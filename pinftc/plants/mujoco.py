@@ -16,9 +16,13 @@ The model:
 
 Nothing the Pinocchio plant lacks is switched on unless asked: joint damping, friction loss,
 joint position limits and contacts are off by default, armature is the Pinocchio model's
-(which ``pinocchio.aba`` also includes), effort limits become actuator limits only when the
-scenario saturates. Every such choice is listed in :meth:`MuJoCoPlant.describe` (logged on
-``pinftc.plants.mujoco`` and stored in ``result.scenario["plant"]``).
+(which ``pinocchio.aba`` also includes); an MJCF file's MuJoCo-only physics (stiffness,
+gravity compensation, fluid forces, equality constraints, tendons) is removed unless
+``keep_mujoco_physics=True``. The motors have no control or force limits: pinftc saturates
+the command τ itself, and the faulty torque τ_a = sat(τ) + ψ (S2) must reach the joint
+unclipped, as in pinftc's plant. Every such choice is listed in
+:meth:`MuJoCoPlant.describe` (logged on ``pinftc.plants.mujoco`` and stored in
+``result.scenario["plant"]``).
 
 Plant inputs at every stage: MuJoCo calls its global control callback ``mjcb_control``
 inside each ``mj_forwardSkip``, and ``mj_RungeKutta`` sets ``d.time`` to the stage time
@@ -45,7 +49,7 @@ from xml.sax.saxutils import quoteattr
 import numpy as np
 import pinocchio as pin
 
-from pinftc.errors import ModelError, ParameterError
+from pinftc.errors import ModelError, ParameterError, PinftcError
 from pinftc.mjcf import check_files
 from pinftc.plants import Plant, PlantInputs
 from pinftc.result import atomic_write_text
@@ -68,6 +72,25 @@ INTEGRATORS = ("euler", "rk4")
 
 _LOG = logging.getLogger(__name__)
 _CALLBACK_LOCK = threading.Lock()
+_CALLBACK_OWNER: list[int | None] = [None]  # thread id of the run holding the lock
+
+
+def _acquire_callback() -> None:
+    """Own the process-global control callback (other threads wait; this one may not nest)."""
+    me = threading.get_ident()
+    if _CALLBACK_OWNER[0] == me:
+        raise PinftcError(
+            "a MuJoCo plant run is already running in this thread (MuJoCo's control callback "
+            "is process-global): start the second run after the first ends, or in another "
+            "process"
+        )
+    _CALLBACK_LOCK.acquire()
+    _CALLBACK_OWNER[0] = me
+
+
+def _release_callback() -> None:
+    _CALLBACK_OWNER[0] = None
+    _CALLBACK_LOCK.release()
 
 
 def _import_mujoco() -> Any:
@@ -81,7 +104,12 @@ def _import_mujoco() -> Any:
 
 
 def _joint_vector(name: str, value: Any, n: int, unit: str) -> Array:
-    arr = np.asarray(value, dtype=float).reshape(-1)
+    try:
+        arr = np.asarray(value, dtype=float).reshape(-1)
+    except (TypeError, ValueError):
+        raise ParameterError(
+            name, value, f"None, 'model', or one or {n} finite values >= 0 {unit}"
+        ) from None
     if arr.size == 1:
         arr = np.full(n, float(arr[0]))
     if arr.shape != (n,) or not np.all(np.isfinite(arr)) or np.any(arr < 0):
@@ -104,8 +132,12 @@ class MuJoCoOptions:
         contacts: Collide the links' collision geometry (primitives and STL/OBJ meshes of
             a URDF; an MJCF file's own geoms).
         joint_limits: Enforce the joint position limits (the Pinocchio plant has none).
-        directory: Where the MuJoCo-ready copy of a URDF arm is written (default: a new
-            temporary folder).
+        keep_mujoco_physics: Keep an MJCF file's MuJoCo-only physics (joint stiffness and
+            spring reference, gravity compensation, fluid density/viscosity/wind, equality
+            constraints, tendons), which the Pinocchio model does not have. Default: off,
+            each removed or zeroed and listed in the plant's notes.
+        directory: Where the MuJoCo-ready copy of the model is written (default: a
+            temporary folder, removed when the run ends).
     """
 
     damping: JointValues = None
@@ -113,6 +145,7 @@ class MuJoCoOptions:
     frictionloss: JointValues = None
     contacts: bool = False
     joint_limits: bool = False
+    keep_mujoco_physics: bool = False
     directory: str | Path | None = None
 
     def __post_init__(self) -> None:
@@ -123,9 +156,15 @@ class MuJoCoOptions:
             if isinstance(value, str):
                 raise ParameterError(name, value, "None, 'model', or values >= 0")
             _joint_vector(name, value, np.asarray(value).size or 1, "")
-        for name in ("contacts", "joint_limits"):
+        for name in ("contacts", "joint_limits", "keep_mujoco_physics"):
             if not isinstance(getattr(self, name), bool):
                 raise ParameterError(name, getattr(self, name), "True or False")
+        if self.directory is not None:
+            if not isinstance(self.directory, (str, Path)):
+                raise ParameterError("directory", self.directory, "None or a folder path")
+            path = Path(self.directory)
+            if path.exists() and not path.is_dir():
+                raise ParameterError("directory", str(path), "a folder (this is a file)")
 
     def resolve(self, name: str, robot: RobotModel, model_values: Array, unit: str) -> Array:
         """The per-joint values of option ``name`` (zeros when off)."""
@@ -165,7 +204,7 @@ def mujoco_xml(
 
     One body per joint, placed by the joint placement, carrying the Pinocchio link inertia
     (mass, centre of mass, full rotational inertia about it), one hinge or slide joint and
-    one motor (gear 1, no control limits: :class:`MuJoCoPlant` adds them when asked).
+    one motor (gear 1, no control limits: pinftc saturates the command itself).
 
     Args:
         robot: The arm.
@@ -316,6 +355,7 @@ class MuJoCoPlant(Plant):
         self.model_file: Path | None = None
         self.notes: list[str] = []
         self._info: dict[str, Any] = {}
+        self._folder: tempfile.TemporaryDirectory[str] | None = None
 
     # -- building ----------------------------------------------------------------------
     def build(self, scenario: Scenario) -> Any:
@@ -374,28 +414,25 @@ class MuJoCoPlant(Plant):
         if not opts.joint_limits:
             flags |= int(mj.mjtDisableBit.mjDSBL_LIMIT)
         spec.option.disableflags = flags
+        # pinftc clips the command τ itself (saturation, S2's sat); the motors must deliver
+        # τ_a = sat(τ) + ψ unclipped, so neither MuJoCo control nor force limits are set.
+        for actuator in spec.actuators:
+            actuator.ctrllimited = mj.mjtLimited.mjLIMITED_FALSE
+            actuator.forcelimited = mj.mjtLimited.mjLIMITED_FALSE
         limits = scenario.torque_limits()
-        by_name = {a.name: a for a in spec.actuators}
-        for i, name in enumerate(robot.joint_names):
-            if limits is not None and math.isfinite(limits[i]):
-                by_name[name].ctrllimited = 1
-                by_name[name].ctrlrange = [-float(limits[i]), float(limits[i])]
         try:
             model = spec.compile()
         except ValueError as exc:
             raise ModelError(f"MuJoCo rejects the model of {robot.name}: {exc}") from None
-        directory = Path(opts.directory) if opts.directory is not None else None
-        if directory is None:
-            directory = Path(tempfile.mkdtemp(prefix="pinftc_mujoco_"))
-        directory.mkdir(parents=True, exist_ok=True)
-        self.model_file = directory / f"{robot.name}_mujoco.xml"
+        self.model_file = self._model_folder() / f"{robot.name}_mujoco.xml"
         atomic_write_text(self.model_file, spec.to_xml())
         self.notes = notes + self._mapping_notes(
             scenario, damping, armature, frictionloss, limits, source_format
         )
         self._info = {
             "mujoco_version": mj.__version__,
-            "model_file": str(self.model_file),
+            # A temporary copy is removed when the run ends: not worth a reference.
+            "model_file": None if self._folder is not None else str(self.model_file),
             "source": source_format,
             "integrator": scenario.integrator,
             "timestep": float(scenario.step),
@@ -456,12 +493,23 @@ class MuJoCoPlant(Plant):
     ) -> list[str]:
         robot, opts = scenario.robot, self.options
         out = []
-        if limits is None or not np.isfinite(limits).any():
-            out.append("effort limits: not MuJoCo actuator limits (the scenario does not saturate)")
+        source = (
+            "the model file's effort limits"
+            if isinstance(scenario.saturation, str)
+            else "the scenario's limits"
+        )
+        if scenario.saturation is None:
+            out.append("saturation: none (the scenario does not saturate); motors unlimited")
+        elif limits is None or not np.isfinite(limits).any():
+            out.append(
+                "saturation: none (saturation='urdf' but the model file gives no finite effort "
+                "limits); the motors are unlimited"
+            )
         else:
             out.append(
-                f"saturation: pinftc clips the command at {_fmt(limits)} N m and the motors' "
-                "ctrlrange is the same (MuJoCo also clips the faulty torque τ_a)"
+                f"saturation: pinftc clips the command at {_fmt(limits)} N m ({source}); the "
+                "motors are unlimited, so the faulty torque τ_a = sat(τ) + ψ is not clipped "
+                "again"
             )
         file_damping = robot.damping
         if opts.damping is None:
@@ -493,37 +541,69 @@ class MuJoCoPlant(Plant):
             out.append("integrator: rk4 (classical tableau, as pinftc's)")
         return out
 
+    def _model_folder(self) -> Path:
+        """The ``directory`` option, or a temporary folder removed when the run ends."""
+        if self.options.directory is not None:
+            directory = Path(self.options.directory)
+            try:
+                directory.mkdir(parents=True, exist_ok=True)
+            except OSError as exc:
+                raise ParameterError(
+                    "directory", str(directory), f"a folder that can be created ({exc})"
+                ) from None
+            if not directory.is_dir():
+                raise ParameterError("directory", str(directory), "a folder, not a file")
+            return directory
+        self._remove_folder()
+        self._folder = tempfile.TemporaryDirectory(prefix="pinftc_mujoco_")
+        return Path(self._folder.name)
+
+    def _remove_folder(self) -> None:
+        folder, self._folder = self._folder, None
+        if folder is not None:
+            folder.cleanup()
+
     # -- running -----------------------------------------------------------------------
     def start(self, scenario: Scenario, q: Array, v: Array) -> None:
         """Build the model, set the state and install the control callback."""
         mj = self._mujoco
         robot = scenario.robot
-        self.model = self.build(scenario)
-        self.data = mj.MjData(self.model)
-        self._robot = robot
-        self._inputs = PlantInputs(scenario)
-        self._rk4 = scenario.integrator == "rk4"
-        m = self.model
-        joint_ids = [mj.mj_name2id(m, mj.mjtObj.mjOBJ_JOINT, name) for name in robot.joint_names]
-        self._qadr = np.array([m.jnt_qposadr[j] for j in joint_ids])
-        self._dofs = np.array([m.jnt_dofadr[j] for j in joint_ids])
-        self._acts = np.array(
-            [mj.mj_name2id(m, mj.mjtObj.mjOBJ_ACTUATOR, name) for name in robot.joint_names]
-        )
-        self._tau = np.zeros(robot.nv)
-        self._error: BaseException | None = None
-        self._set_state(q, v)
-        _CALLBACK_LOCK.acquire()  # one run at a time owns the process-global callback
+        _acquire_callback()  # before building: a nested run fails fast, with nothing made
+        try:
+            self.model = self.build(scenario)
+            self.data = mj.MjData(self.model)
+            self._robot = robot
+            self._inputs = PlantInputs(scenario)
+            self._rk4 = scenario.integrator == "rk4"
+            m = self.model
+            joint_ids = [
+                mj.mj_name2id(m, mj.mjtObj.mjOBJ_JOINT, name) for name in robot.joint_names
+            ]
+            self._qadr = np.array([m.jnt_qposadr[j] for j in joint_ids])
+            self._dofs = np.array([m.jnt_dofadr[j] for j in joint_ids])
+            self._acts = np.array(
+                [mj.mj_name2id(m, mj.mjtObj.mjOBJ_ACTUATOR, name) for name in robot.joint_names]
+            )
+            self._tau = np.zeros(robot.nv)
+            self._error: BaseException | None = None
+            self._set_state(q, v)
+        except BaseException:
+            _release_callback()
+            self._remove_folder()
+            raise
         self._previous_callback = mj.get_mjcb_control()
         mj.set_mjcb_control(self._control)
         self._installed = True
 
     def finish(self) -> None:
-        """Restore the previous control callback."""
-        if getattr(self, "_installed", False):
-            self._mujoco.set_mjcb_control(self._previous_callback)
-            self._installed = False
-            _CALLBACK_LOCK.release()
+        """Restore the previous control callback; remove the temporary model folder."""
+        try:
+            if getattr(self, "_installed", False):
+                self._mujoco.set_mjcb_control(self._previous_callback)
+                self._installed = False
+                _release_callback()
+        finally:
+            self._remove_folder()
 
     def _set_state(self, q: Array, v: Array) -> None:
         self.data.qpos[self._qadr] = self._robot.angles(q)
