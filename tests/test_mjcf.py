@@ -16,6 +16,7 @@ import pinftc
 from pinftc.cli import main as cli_main
 from pinftc.defaults import default_scenario, heuristic_gains
 from pinftc.errors import InvalidInertiaError, ModelError, ModelStructureError
+from pinftc.plants.mujoco import MuJoCoPlant
 from pinftc.viewer.recording import record_html
 
 SHIPPED = Path(pinftc.load_robot("three_link_mjcf").urdf_path)
@@ -194,3 +195,51 @@ def test_locked_joint_of_an_mjcf_arm_in_both_plants() -> None:
     assert (
         "locked joint elbow removed (its body welded at qpos0)" in result.scenario["plant"]["notes"]
     )
+
+
+def mujoco_only_physics_arm(tmp_path: Path) -> Path:
+    """The shipped arm plus physics Pinocchio's MJCF parser does not read."""
+    text = SHIPPED.read_text(encoding="utf-8")
+    text = text.replace(
+        '<option gravity="0 0 -9.81"/>',
+        '<option gravity="0 0 -9.81" density="1.2" viscosity="0.5" wind="1 0 0"/>',
+    )
+    text = text.replace('damping="0.4"', 'damping="0.4" stiffness="50" springref="0.3"')
+    text = text.replace(
+        '<body name="link2" pos="0.5 0 0">', '<body name="link2" pos="0.5 0 0" gravcomp="1">'
+    )
+    text = text.replace("  <actuator>", """  <tendon>
+    <fixed name="coupling" stiffness="20">
+      <joint joint="elbow" coef="1"/><joint joint="wrist" coef="-1"/>
+    </fixed>
+  </tendon>
+  <equality><joint name="lock" joint1="shoulder" joint2="elbow"/></equality>
+  <actuator>""")  # fmt: skip
+    path = tmp_path / "extra_physics.xml"
+    path.write_text(text, encoding="utf-8")
+    return path
+
+
+def test_mujoco_only_physics_is_removed_and_listed_unless_kept(tmp_path) -> None:
+    """Stiffness, gravcomp, fluid forces, a tendon and an equality: the Pinocchio plant has
+    none, so by default the MuJoCo plant drops each (and says so) and the two agree."""
+    robot = pinftc.load_robot(mujoco_only_physics_arm(tmp_path))
+    scenario = pinftc.Scenario(
+        robot=robot, nominal=robot, reference=None, q0=np.array([0.3, -0.4, 0.2]),
+        v0=np.zeros(3), duration=0.5, step=1e-3, integrator="rk4",
+        mode=pinftc.SampledMode(period=1e-3),
+    )  # fmt: skip
+    reference = pinftc.simulate(scenario, pinftc.ZeroTorque(robot))
+    result = pinftc.simulate(scenario, pinftc.ZeroTorque(robot), plant="mujoco")
+    assert np.abs(result.q - reference.q).max() <= 1e-9
+    removed = [n for n in result.scenario["plant"]["notes"] if "physics removed" in n]
+    for item in ("joint shoulder: stiffness 50.0", "body link2: gravcomp 1.0",
+                 "fluid density 1.2", "fluid viscosity 0.5", "wind 1.0 0.0 0.0",
+                 "equality constraint lock", "tendon coupling"):  # fmt: skip
+        assert sum(item in n for n in removed) == 1, item
+    kept = pinftc.simulate(
+        scenario, pinftc.ZeroTorque(robot), plant=MuJoCoPlant(keep_mujoco_physics=True)
+    )
+    assert np.abs(kept.q - reference.q).max() > 0.1
+    notes = kept.scenario["plant"]["notes"]
+    assert sum("physics kept" in n for n in notes) == 7

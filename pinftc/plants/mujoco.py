@@ -329,6 +329,61 @@ def _collision_geoms(robot: RobotModel) -> tuple[list[str], list[str], list[str]
     return per_joint, assets, notes
 
 
+def _zero(value: Any) -> Any:
+    """``value`` (a number or MuJoCo 4's polynomial coefficients) set to zero."""
+    return [0.0] * len(value) if np.ndim(value) else 0.0
+
+
+def _mujoco_only_physics(mj: Any, spec: Any, keep: bool, notes: list[str]) -> None:
+    """Remove (or, when ``keep``, list) what an MJCF file has and the Pinocchio model lacks.
+
+    Joint stiffness / spring reference / spring-damper, body gravity compensation, fluid
+    forces (density, viscosity, wind), equality constraints and tendons: pinocchio's MJCF
+    parser reads none of them, so the controller's model and pinftc's plant have none.
+    """
+    found: list[str] = []
+    for joint in spec.joints:
+        if np.any(np.asarray(joint.stiffness) != 0):
+            found.append(f"joint {joint.name}: stiffness {_fmt(joint.stiffness)} N m/rad")
+            if not keep:
+                joint.stiffness = _zero(joint.stiffness)
+        if np.any(np.asarray(joint.springdamper) != 0):
+            found.append(f"joint {joint.name}: springdamper {_fmt(joint.springdamper)}")
+            if not keep:
+                joint.springdamper = [0.0, 0.0]
+        if float(joint.springref) != 0.0 and not keep:
+            joint.springref = 0.0  # no force without stiffness; reset for a clean copy
+    for body in spec.bodies:
+        if float(body.gravcomp) != 0.0:
+            found.append(f"body {body.name}: gravcomp {float(body.gravcomp)!r}")
+            if not keep:
+                body.gravcomp = 0.0
+    option = spec.option
+    for name, unit in (("density", "kg/m³"), ("viscosity", "Pa s")):
+        if float(getattr(option, name)) != 0.0:
+            found.append(f"fluid {name} {float(getattr(option, name))!r} {unit}")
+            if not keep:
+                setattr(option, name, 0.0)
+    if np.any(np.asarray(option.wind) != 0):
+        found.append(f"wind {_fmt(option.wind)} m/s")
+        if not keep:
+            option.wind = np.zeros(3)
+    for kind, elements in (("equality constraint", spec.equalities), ("tendon", spec.tendons)):
+        for element in list(elements):
+            label = element.name or "(unnamed)"
+            found.append(f"{kind} {label}")
+            if not keep:
+                spec.delete(element)
+    for item in found:
+        if keep:
+            notes.append(f"MuJoCo-only physics kept: {item} (not in pinftc's model or plant)")
+        else:
+            notes.append(
+                f"MuJoCo-only physics removed: {item} (not in pinftc's model or plant; "
+                "keep_mujoco_physics=True keeps it)"
+            )
+
+
 class MuJoCoPlant(Plant):
     """The scenario's arm simulated by MuJoCo (sampled mode; see the module docstring).
 
@@ -467,8 +522,19 @@ class MuJoCoPlant(Plant):
             if name in joints:
                 spec.delete(joints.pop(name))
                 notes.append(f"locked joint {name} removed (its body welded at qpos0)")
+        _mujoco_only_physics(mj, spec, self.options.keep_mujoco_physics, notes)
         for i, name in enumerate(robot.joint_names):
             joint = joints[name]
+            if np.any(np.asarray(joint.actfrcrange) != 0) or int(joint.actfrclimited) != int(
+                mj.mjtLimited.mjLIMITED_FALSE
+            ):
+                joint.actfrclimited = mj.mjtLimited.mjLIMITED_FALSE
+                if np.any(np.asarray(joint.actfrcrange) != 0):
+                    notes.append(
+                        f"joint {name}: actuatorfrcrange {_fmt(joint.actfrcrange)} N m not "
+                        "applied by MuJoCo (it is in the model's effort limits, which pinftc "
+                        "applies to the command when the scenario saturates)"
+                    )
             if np.ndim(joint.damping):  # MuJoCo 4: a damping polynomial, linear term first
                 joint.damping = [float(damping[i])] + [0.0] * (len(joint.damping) - 1)
             else:
