@@ -243,3 +243,70 @@ def test_mujoco_only_physics_is_removed_and_listed_unless_kept(tmp_path) -> None
     assert np.abs(kept.q - reference.q).max() > 0.1
     notes = kept.scenario["plant"]["notes"]
     assert sum("physics kept" in n for n in notes) == 7
+
+
+LIMITS_MJCF = """<mujoco model="limits">
+  <compiler angle="radian"/>
+  <default>
+    <default class="strong"><motor gear="4" ctrlrange="-3 3" forcerange="-2.5 2.5"/></default>
+  </default>
+  <worldbody>
+    <body name="l1"><joint name="j1" axis="0 1 0"/>
+      <inertial pos="0.1 0 0" mass="1" diaginertia="0.01 0.01 0.01"/>
+      <body name="l2" pos="0.2 0 0"><joint name="j2" axis="0 1 0"/>
+        <inertial pos="0.1 0 0" mass="1" diaginertia="0.01 0.01 0.01"/>
+        <body name="l3" pos="0.2 0 0"><joint name="j3" axis="0 1 0" actuatorfrcrange="-7 7"/>
+          <inertial pos="0.1 0 0" mass="1" diaginertia="0.01 0.01 0.01"/>
+          <body name="l4" pos="0.2 0 0"><joint name="j4" axis="0 1 0"/>
+            <inertial pos="0.1 0 0" mass="1" diaginertia="0.01 0.01 0.01"/>
+            <body name="l5" pos="0.2 0 0"><joint name="j5" axis="0 1 0"/>
+              <inertial pos="0.1 0 0" mass="1" diaginertia="0.01 0.01 0.01"/>
+            </body>
+          </body>
+        </body>
+      </body>
+    </body>
+  </worldbody>
+  <actuator>
+    <motor joint="j1" gear="5" ctrlrange="-2 2"/>
+    <motor joint="j2" class="strong"/>
+    <motor joint="j3" gear="2" ctrlrange="-5 5"/>
+    <motor joint="j4"/>
+    <motor joint="j5" ctrlrange="-1 1" ctrllimited="false"/>
+  </actuator>
+</mujoco>
+"""
+
+
+def test_mjcf_actuator_limits_become_effort_limits_as_mujoco_applies_them(tmp_path) -> None:
+    """The truth is MuJoCo itself: a huge control, and the joint torque it lets through."""
+    path = tmp_path / "limits.xml"
+    path.write_text(LIMITS_MJCF, encoding="utf-8")
+    robot = pinftc.load_robot(path)
+    model = mujoco.MjModel.from_xml_path(str(path))
+    data = mujoco.MjData(model)
+    data.ctrl[:] = 1e9
+    mujoco.mj_forward(model, data)
+    delivered = np.where(np.abs(data.qfrc_actuator) > 1e8, np.inf, data.qfrc_actuator)
+    np.testing.assert_array_equal(delivered, [10.0, 10.0, 7.0, np.inf, np.inf])
+    np.testing.assert_array_equal(robot.effort_limit, delivered)
+    shipped = pinftc.load_robot("three_link_mjcf")
+    np.testing.assert_array_equal(shipped.effort_limit, [60.0, 30.0, 10.0])
+
+
+def test_saturation_urdf_on_the_mjcf_arm_uses_its_motor_limits(capsys) -> None:
+    robot = pinftc.load_robot("three_link_mjcf")
+    scenario = dataclasses.replace(
+        default_scenario(robot, duration=0.05), saturation="urdf", step=5e-4,
+        mode=pinftc.SampledMode(period=1e-3), integrator="rk4",
+        faults=(pinftc.Bias(bias=[5.0, 5.0, 5.0], onset=0.0, rate=float("inf")),),
+    )  # fmt: skip
+    np.testing.assert_array_equal(scenario.torque_limits(), [60.0, 30.0, 10.0])
+    gains = heuristic_gains(scenario.nominal, scenario.reference)
+    reference = pinftc.simulate(scenario, pinftc.AFTSMC(scenario.nominal, gains))
+    result = pinftc.simulate(scenario, pinftc.AFTSMC(scenario.nominal, gains), plant="mujoco")
+    assert np.abs(result.q - reference.q).max() <= 1e-9
+    notes = result.scenario["plant"]["notes"]
+    assert any("clips the command at 60.0 30.0 10.0 N m" in n for n in notes)
+    assert cli_main(["robots", "three_link_mjcf"]) == 0
+    assert "60 30 10" in capsys.readouterr().out
