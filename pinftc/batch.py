@@ -20,7 +20,7 @@ the same engine as a batch of one, so each run's Result is the one ``simulate`` 
 from __future__ import annotations
 
 import numbers
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -81,6 +81,8 @@ def batch_compatible(
     Raises:
         ParameterError: ``controller``/``gains`` do not fit the scenario (as ``simulate``).
     """
+    if not isinstance(scenario, Scenario):
+        raise ParameterError("scenario", scenario, "a Scenario")
     run = _PreparedRun.build(scenario, _resolve_controller(scenario, controller, gains))
     if isinstance(run.compiled, StageKernels):
         return BatchCompatibility(True)
@@ -123,6 +125,8 @@ def simulate_batch(
     for name, value in (("threads", threads), ("group_size", group_size)):
         if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < 1:
             raise ParameterError(name, value, "an integer >= 1")
+    if isinstance(scenarios, (Scenario, str, bytes)) or not isinstance(scenarios, Iterable):
+        raise ParameterError("scenarios", scenarios, "a sequence of Scenarios")
     scenarios = list(scenarios)
     for i, scenario in enumerate(scenarios):
         if not isinstance(scenario, Scenario):

@@ -33,6 +33,7 @@ from typing import Literal, overload
 import numpy as np
 import pinocchio as pin
 
+from pinftc._validation import is_real
 from pinftc.controllers.base import Controller
 from pinftc.errors import ParameterError, PinftcWarning
 from pinftc.reference import Reference
@@ -43,6 +44,16 @@ Array = np.ndarray
 
 PERIOD_TOLERANCE = 1e-6
 """Relative deviation of the time between calls from the expected interval that warns."""
+
+
+def _measurement(name: str, value: object, expected: str) -> Array:
+    """A measured vector as floats, or a ParameterError saying what was expected."""
+    if isinstance(value, (str, bytes)):
+        raise ParameterError(name, value, expected)
+    try:
+        return np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ParameterError(name, value, expected) from None
 
 
 class DigitalController:
@@ -74,18 +85,28 @@ class DigitalController:
         acceleration_filter: float = 0.0,
         torque_limit: Sequence[float] | Array | None = None,
     ) -> None:
-        if not (isinstance(period, (int, float)) and math.isfinite(period) and period > 0):
+        if not (is_real(period) and math.isfinite(period) and period > 0):
             raise ParameterError("period", period, "a finite number > 0 [s]")
-        if not (math.isfinite(acceleration_filter) and acceleration_filter >= 0):
-            raise ParameterError("acceleration_filter", acceleration_filter, ">= 0 [s]")
+        if not (
+            is_real(acceleration_filter)
+            and math.isfinite(acceleration_filter)
+            and acceleration_filter >= 0
+        ):
+            raise ParameterError("acceleration_filter", acceleration_filter, "a number >= 0 [s]")
         n = controller.n
         if getattr(reference, "n", n) != n:
             raise ParameterError("reference", reference.n, f"a reference of {n} joints")
         limit = None
         if torque_limit is not None:
-            limit = np.asarray(torque_limit, dtype=float).reshape(-1)
+            expected = f"None or {n} limits > 0 [N m]"
+            if isinstance(torque_limit, str):
+                raise ParameterError("torque_limit", torque_limit, expected)
+            try:
+                limit = np.asarray(torque_limit, dtype=float).reshape(-1)
+            except (TypeError, ValueError):
+                raise ParameterError("torque_limit", torque_limit, expected) from None
             if limit.shape != (n,) or not np.all(limit > 0):
-                raise ParameterError("torque_limit", limit.tolist(), f"{n} limits > 0 [N m]")
+                raise ParameterError("torque_limit", limit.tolist(), expected)
         self.controller = controller
         self.reference = reference
         self.period = float(period)
@@ -190,15 +211,17 @@ class DigitalController:
             PinftcWarning: t advanced by more or less than one period (or than ``dt``)
                 since the previous call, by more than :data:`PERIOD_TOLERANCE` relative.
         """
-        q = np.asarray(q, dtype=float)
-        v = np.asarray(v, dtype=float)
         nominal = self.controller.nominal
         nq, nv = nominal.nq, self.controller.n
+        if not is_real(t):
+            raise ParameterError("t", t, "a finite time [s]")
+        expected_q = f"{nq} finite numbers" + (f" (or {nv} joint angles)" if nq != nv else "")
+        q = _measurement("q", q, expected_q)
+        v = _measurement("v", v, f"{nv} finite numbers [rad/s]")
         if q.shape == (nv,) and nq != nv and np.all(np.isfinite(q)):
             q = nominal.configuration(q)
         if q.shape != (nq,) or not np.all(np.isfinite(q)):
-            expected = f"{nq} finite numbers" + (f" (or {nv} joint angles)" if nq != nv else "")
-            raise ParameterError("q", q.tolist(), expected)
+            raise ParameterError("q", q.tolist(), expected_q)
         if v.shape != (nv,) or not np.all(np.isfinite(v)):
             raise ParameterError("v", v.tolist(), f"{nv} finite numbers [rad/s]")
         interval = self._interval(float(t), dt)

@@ -260,6 +260,8 @@ def simulate(
     """
     if not isinstance(scenario, Scenario):
         raise ParameterError("scenario", scenario, "a pinftc.Scenario")
+    if not isinstance(compiled, bool):
+        raise ParameterError("compiled", compiled, "True or False")
     ctrl = _resolve_controller(scenario, controller, gains)
     if not (isinstance(plant, str) and plant == "pinocchio"):
         from pinftc.plants import make_plant
