@@ -68,10 +68,10 @@ def batch_compatible(
     """Whether :func:`simulate_batch` runs this scenario in a lockstep group.
 
     Incompatible: sampled mode; joints with nq != nv; a controller other than the AFTSMC
-    or computed torque (or a subclass of them); a reference other than sinusoidal or
-    minimum-jerk (e.g. a user callable); a fault other than loss of effectiveness or a
-    constant bias; a disturbance other than none or sinusoidal; numba off. Runs on
-    different models are compatible but go to different groups.
+    or computed torque (or a subclass of them); a reference other than sinusoidal,
+    minimum-jerk or hold (``reference=None``), e.g. a user callable; a fault other than
+    loss of effectiveness or a constant bias; a disturbance other than none or sinusoidal;
+    numba off. Runs on different models are compatible but go to different groups.
 
     Args:
         scenario: The experiment.

@@ -37,7 +37,7 @@ from pinftc.disturbance import Disturbance, Friction, NoDisturbance, SinusoidalD
 from pinftc.errors import ParameterError
 from pinftc.faults import Bias, FaultModel, LossOfEffectiveness
 from pinftc.integrators import ButcherTableau
-from pinftc.reference import MinimumJerkReference, SinusoidalReference
+from pinftc.reference import HoldReference, MinimumJerkReference, SinusoidalReference
 from pinftc.result import ARRAY_FIELDS
 
 __all__ = [
@@ -136,6 +136,12 @@ def lower_reference(ref: Any, n: int) -> tuple[int, Array] | None:
     if type(ref) is MinimumJerkReference:
         rows = [ref.start, ref.goal, np.full(n, ref.duration), np.full(n, ref.t_start)]
         return _kernels.REF_MINIMUM_JERK, np.array(rows, dtype=float)
+    if type(ref) is HoldReference:
+        # A zero-amplitude sinusoid about the held angles: q_d = offset + 0 sin(...) = offset
+        # and q̇_d = q̈_d = 0 exactly (to the sign of zero), as HoldReference gives.
+        zero = np.zeros(n)
+        rows = [zero, zero, zero, np.broadcast_to(ref.position, (n,))]
+        return _kernels.REF_SINUSOID, np.array(rows, dtype=float)
     return None
 
 

@@ -12,7 +12,7 @@ added without changing the layout.
 Two implementations of continuous mode give the same numbers (to round-off):
 
 * the *compiled path*, used whenever every part of the run has a compiled form (Euclidean
-  joints; AFTSMC or computed torque; sinusoidal or minimum-jerk reference; loss of
+  joints; AFTSMC or computed torque; sinusoidal, minimum-jerk or hold reference; loss of
   effectiveness and constant bias faults; no or sinusoidal disturbance; friction;
   saturation): the lockstep engine of :mod:`pinftc.engine`, given a batch of one (the
   same code :func:`pinftc.simulate_batch` runs many scenarios through). Per integrator stage

@@ -104,8 +104,9 @@ def test_two_link_batch_equals_single_runs_and_the_generic_path(controller):
         assert result.status == "completed"
         assert result.t[-1] == pytest.approx(scenario.duration)
         assert_equal_runs(result, simulate(scenario, controller, gains=g))
-        # The independent implementation: every object through its Python interface.
-        slow = simulate(generic(scenario), controller, gains=g)
+        # The independent implementation: the generic path (its own plant and law code),
+        # every object through its Python interface.
+        slow = simulate(generic(scenario), controller, gains=g, compiled=False)
         for name in ("q", "v", "tau"):
             np.testing.assert_allclose(
                 getattr(result, name), getattr(slow, name), rtol=1e-12, atol=1e-12, err_msg=name
@@ -235,3 +236,32 @@ def test_bad_arguments_are_rejected():
     with pytest.raises(ParameterError, match="scenarios"):
         simulate_batch([scenarios[0], "paper"])
     assert simulate_batch([]) == []
+
+
+def test_regulation_runs_hold_reference_are_batched_bit_equal_to_the_hold() -> None:
+    """Scenario(reference=None) holds q0: lowered as a zero-amplitude sinusoid about q0."""
+    base = pinftc.paper_scenario(duration=0.2)
+    runs = [
+        dataclasses.replace(base, reference=None),
+        dataclasses.replace(base, reference=None, q0=np.array([-0.3, 1.1]), v0=np.array([1.0, 0])),
+    ]
+    hold = runs[1].reference
+    assert type(hold) is pinftc.HoldReference
+    kind, rows = pinftc.engine.lower_reference(hold, 2)
+    out = np.empty((3, 2))
+    for t in np.linspace(0.0, 50.0, 1001):
+        pinftc._kernels.reference_values(t, kind, rows, out)
+        for got, want in zip(out, hold(t), strict=True):
+            np.testing.assert_array_equal(got, want)
+    for scenario in runs:
+        assert tuple(batch_compatible(scenario)) == (True, "")
+    results = simulate_batch(runs)
+    for scenario, result in zip(runs, results, strict=True):
+        assert_equal_runs(result, simulate(scenario), rtol=0)
+        slow = simulate(scenario, compiled=False)
+        for name in ("q", "v", "tau", "q_ref", "v_ref", "a_ref"):
+            np.testing.assert_allclose(
+                getattr(result, name), getattr(slow, name), rtol=1e-12, atol=1e-12, err_msg=name
+            )
+        np.testing.assert_array_equal(result.q_ref, np.broadcast_to(scenario.q0, result.q.shape))
+        np.testing.assert_array_equal(result.v_ref, 0.0)
