@@ -60,6 +60,7 @@ OWNED = [
     "examples/control_loop.py",
     "examples/custom_urdf.py",
     "examples/panda_fault_tolerance.py",
+    "examples/mujoco_plant.py",
 ]
 OUTSIDE_CITATION = re.compile(r"\bSPEC\b|SPEC\.md|(?i:shared folder)|/work/shared")
 

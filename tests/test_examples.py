@@ -17,6 +17,14 @@ CASES = {
     "panda_fault_tolerance.py": ("0.6", [r"^aftsmc\s+\S+\s+\S+\s+0\.0%$", r"^ctc\s"]),
     "custom_urdf.py": ("0.4", [r"nq = 4, nv = 3", r"visual meshes: \['box\.stl'\]", "completed"]),
     "control_loop.py": ("0.3", [r"300 control periods at 1000 Hz", r"rho_hat = "]),
+    "mujoco_plant.py": (
+        "0.3",
+        [
+            r"^mujoco\s+\S+\s+\S+\s+(0\.000e\+00|\d\.\d{3}e-(1[1-9]|[2-9]\d)) rad$",
+            r"^mujoco \+ damping\s",
+            "joint damping: 0.4 0.3 0.2",
+        ],
+    ),
 }
 
 
