@@ -150,14 +150,15 @@ def _with_includes(path: Path, root: ET.Element, depth: int = 0) -> list[ET.Elem
 
 
 def actuator_limits(path: Path) -> dict[str, float]:
-    """The joint torque [N m] each joint's actuators can give, from the MJCF ``<actuator>``s.
+    """The joint torque [N m] each joint's actuators can give (the MJCF ``<actuator>`` list).
 
-    A ``<motor>`` on a joint gives |gear| x its ``ctrlrange`` bound, any actuator with a
-    ``forcerange`` gives |gear| x that bound; where both are set the smaller wins (MuJoCo
-    clips at each); several actuators on one joint add up. An asymmetric range counts with
-    its larger magnitude (pinftc's saturation is symmetric). Default classes
-    (``<default class=...>``, nested) and ``<include>``d files are followed. A joint's own
-    ``actuatorfrcrange`` (read by Pinocchio) is combined by :func:`build_model`, again the
+    A ``<motor>`` on a joint gives the gear's magnitude times its ``ctrlrange`` bound, any
+    actuator with a ``forcerange`` gives the gear's magnitude times that bound; where both
+    are set the smaller wins (MuJoCo clips at each); several actuators on one joint add
+    up. An asymmetric range counts with its larger magnitude (pinftc's saturation is
+    symmetric). Default classes (``<default class=...>``, nested) and the files of
+    ``<include>`` elements are followed. A joint's own ``actuatorfrcrange`` (read by
+    Pinocchio) is combined by :func:`build_model`, again the
     smaller wins. Joints driven by an actuator without limits are left out (no limit).
     """
     roots = _with_includes(path, _parse(path))

@@ -334,7 +334,7 @@ def _zero(value: Any) -> Any:
     return [0.0] * len(value) if np.ndim(value) else 0.0
 
 
-def _mujoco_only_physics(mj: Any, spec: Any, keep: bool, notes: list[str]) -> None:
+def _mujoco_only_physics(spec: Any, keep: bool, notes: list[str]) -> None:
     """Remove (or, when ``keep``, list) what an MJCF file has and the Pinocchio model lacks.
 
     Joint stiffness / spring reference / spring-damper, body gravity compensation, fluid
@@ -522,7 +522,7 @@ class MuJoCoPlant(Plant):
             if name in joints:
                 spec.delete(joints.pop(name))
                 notes.append(f"locked joint {name} removed (its body welded at qpos0)")
-        _mujoco_only_physics(mj, spec, self.options.keep_mujoco_physics, notes)
+        _mujoco_only_physics(spec, self.options.keep_mujoco_physics, notes)
         for i, name in enumerate(robot.joint_names):
             joint = joints[name]
             if np.any(np.asarray(joint.actfrcrange) != 0) or int(joint.actfrclimited) != int(
