@@ -8,7 +8,7 @@ import numpy as np
 
 from pinftc.errors import UnknownNameError
 
-__all__ = ["INTEGRATORS", "ButcherTableau", "get_integrator"]
+__all__ = ["INTEGRATORS", "ButcherTableau", "get_integrator", "stage_sum"]
 
 
 @dataclass(frozen=True)
@@ -62,3 +62,19 @@ def get_integrator(name: str) -> ButcherTableau:
         return INTEGRATORS[name]
     except KeyError:
         raise UnknownNameError("integrator", name, INTEGRATORS) from None
+
+
+def stage_sum(weights: np.ndarray, derivs: list[np.ndarray], count: int) -> np.ndarray:
+    """Σ_j weights[j] D_j over the first ``count`` stage derivatives, skipping zero weights.
+
+    The increment of an explicit Runge-Kutta stage (``weights`` a row of ``a``) or of the
+    step (``weights`` = ``b``); shared by every Python-side integration loop.
+    """
+    out: np.ndarray | None = None
+    for j in range(count):
+        w = weights[j]
+        if w == 0.0:
+            continue
+        term = w * derivs[j]
+        out = term if out is None else out + term
+    return out if out is not None else np.zeros_like(derivs[0])

@@ -49,7 +49,7 @@ from pinftc.errors import DivergenceError, ParameterError
 from pinftc.faults import FaultModel
 from pinftc.fdi import THRESHOLD_FLOOR, MomentumObserver, detect
 from pinftc.feasibility import feasibility
-from pinftc.integrators import ButcherTableau, get_integrator
+from pinftc.integrators import ButcherTableau, get_integrator, stage_sum
 from pinftc.plants import Plant
 from pinftc.result import ARRAY_FIELDS, Result
 from pinftc.scenario import SampledMode, Scenario
@@ -552,10 +552,10 @@ def _run_continuous(
             if i == 0:
                 derivs[0] = evaluate(t, q, y, k)
                 continue
-            inc = _combine(a_tab[i], derivs, i)
+            inc = stage_sum(a_tab[i], derivs, i)
             qs = loop.integrate(q, h * inc[:nv])
             derivs[i] = evaluate(t + c_tab[i] * h, qs, y + h * inc[nv:], -1)
-        inc = _combine(b_tab, derivs, stages)
+        inc = stage_sum(b_tab, derivs, stages)
         q = loop.integrate(q, h * inc[:nv])
         y = y + h * inc[nv:]
         bad = _check(y[:nv], y, bound)
@@ -565,18 +565,6 @@ def _run_continuous(
             progress(k / n_steps)
     evaluate(n_steps * h, q, y, n_steps)
     return n_steps + 1, None
-
-
-def _combine(weights: Array, derivs: list[Array], count: int) -> Array:
-    """Σ_j weights[j] D_j over the first ``count`` stages, skipping zero weights."""
-    out: Array | None = None
-    for j in range(count):
-        w = weights[j]
-        if w == 0.0:
-            continue
-        term = w * derivs[j]
-        out = term if out is None else out + term
-    return out if out is not None else np.zeros_like(derivs[0])
 
 
 def _run_sampled(
@@ -663,11 +651,11 @@ def _run_sampled(
             break
         derivs: list[Array] = [d0] + [np.empty(0)] * (stages - 1)
         for i in range(1, stages):
-            inc = _combine(a_tab[i], derivs, i)
+            inc = stage_sum(a_tab[i], derivs, i)
             derivs[i] = plant(t + c_tab[i] * h, loop.integrate(q, h * inc[:nv]), v + h * inc[nv:])[
                 0
             ]
-        inc = _combine(b_tab, derivs, stages)
+        inc = stage_sum(b_tab, derivs, stages)
         q = loop.integrate(q, h * inc[:nv])
         v = v + h * inc[nv:]
         z = z_next

@@ -27,7 +27,7 @@ import numpy as np
 import pinocchio as pin
 
 from pinftc.errors import ParameterError
-from pinftc.integrators import get_integrator
+from pinftc.integrators import get_integrator, stage_sum
 
 if TYPE_CHECKING:
     from pinftc.disturbance import Disturbance
@@ -175,24 +175,15 @@ class PinocchioPlant(Plant):
         tab, h, nv = self._tableau, self._h, self._v.size
         derivs = [np.concatenate((self._v, self._first))]
         for i in range(1, tab.stages):
-            inc = _combine(tab.a[i], derivs)
+            inc = stage_sum(tab.a[i], derivs, i)
             qs = self._integrate(self._q, h * inc[:nv])
             vs = self._v + h * inc[nv:]
             acc, _ = self._acceleration(t + tab.c[i] * h, qs, vs, tau)
             derivs.append(np.concatenate((vs, acc)))
-        inc = _combine(tab.b, derivs)
+        inc = stage_sum(tab.b, derivs, tab.stages)
         self._q = self._integrate(self._q, h * inc[:nv])
         self._v = self._v + h * inc[nv:]
         self._first = None
-
-
-def _combine(weights: Any, derivs: list[Array]) -> Array:
-    """Σ_j weights[j] D_j over the stages computed so far, skipping zero weights."""
-    out = np.zeros_like(derivs[0])
-    for w, d in zip(weights, derivs, strict=False):
-        if w != 0.0:
-            out = out + w * d
-    return out
 
 
 def make_plant(plant: str | Plant, **options: Any) -> Plant:

@@ -11,13 +11,13 @@ step, as in every :class:`~pinftc.result.Result`.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable
 
 import numpy as np
 import pinocchio as pin
 
 from pinftc.controllers.base import Controller
+from pinftc.engine import check_state
 from pinftc.errors import DivergenceError, ParameterError
 from pinftc.plants import Plant
 from pinftc.result import ARRAY_FIELDS, Result
@@ -179,23 +179,9 @@ def _loop(
         plant.advance(t, tau_hold)
         z = z_next
         v_new = plant.v
-        bad = _check(v_new, z, bound)
+        bad = check_state(v_new, np.concatenate((v_new, z)), bound)
         if bad is not None:
             return k + 1, ((k + 1) * h, bad[0], bad[1])
         if progress is not None and k % report_every == 0:
             progress(k / n_steps)
     return n_steps + 1, None
-
-
-def _check(v: Array, z: Array, bound: float) -> tuple[int, str] | None:
-    """None if the state is fine, else (joint index, reason)."""
-    if np.abs(v).max() <= bound and math.isfinite(float(v.sum() + z.sum())):
-        return None
-    bad_v = ~np.isfinite(v)
-    if bad_v.any():
-        return int(np.flatnonzero(bad_v)[0]), "non-finite velocity"
-    over = np.abs(v) > bound
-    if over.any():
-        j = int(np.flatnonzero(over)[0])
-        return j, f"|q̇| = {abs(v[j]):.4g} rad/s exceeds the bound {bound:g}"
-    return 0, "non-finite controller state"
