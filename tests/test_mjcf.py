@@ -294,19 +294,32 @@ def test_mjcf_actuator_limits_become_effort_limits_as_mujoco_applies_them(tmp_pa
     np.testing.assert_array_equal(shipped.effort_limit, [60.0, 30.0, 10.0])
 
 
-def test_saturation_urdf_on_the_mjcf_arm_uses_its_motor_limits(capsys) -> None:
-    robot = pinftc.load_robot("three_link_mjcf")
+def test_saturation_urdf_on_the_mjcf_arm_uses_its_motor_limits(tmp_path, capsys) -> None:
+    """The motors' ctrlrange and the wrist's actuatorfrcrange saturate the command; the
+    faulty torque sat(τ) + ψ then exceeds them on both plants (MuJoCo does not clip again)."""
+    arm = tmp_path / "arm.xml"
+    arm.write_text(
+        SHIPPED.read_text(encoding="utf-8").replace(
+            'damping="0.2"', 'damping="0.2" actuatorfrcrange="-1 1"'
+        ),
+        encoding="utf-8",
+    )
+    robot = pinftc.load_robot(arm)
     scenario = dataclasses.replace(
         default_scenario(robot, duration=0.05), saturation="urdf", step=5e-4,
         mode=pinftc.SampledMode(period=1e-3), integrator="rk4",
-        faults=(pinftc.Bias(bias=[5.0, 5.0, 5.0], onset=0.0, rate=float("inf")),),
+        faults=(pinftc.Bias(bias=[5.0, 5.0, 3.0], onset=0.0, rate=float("inf")),),
     )  # fmt: skip
-    np.testing.assert_array_equal(scenario.torque_limits(), [60.0, 30.0, 10.0])
+    np.testing.assert_array_equal(scenario.torque_limits(), [60.0, 30.0, 1.0])
     gains = heuristic_gains(scenario.nominal, scenario.reference)
     reference = pinftc.simulate(scenario, pinftc.AFTSMC(scenario.nominal, gains))
     result = pinftc.simulate(scenario, pinftc.AFTSMC(scenario.nominal, gains), plant="mujoco")
+    assert reference.saturated[:, 2].any()
+    assert np.abs(reference.tau_applied[:, 2]).max() > 2.0  # measured 2.53 N m
+    np.testing.assert_allclose(result.tau_applied, reference.tau_applied, rtol=0, atol=1e-9)
     assert np.abs(result.q - reference.q).max() <= 1e-9
     notes = result.scenario["plant"]["notes"]
-    assert any("clips the command at 60.0 30.0 10.0 N m" in n for n in notes)
+    assert any("clips the command at 60.0 30.0 1.0 N m" in n for n in notes)
+    assert any("joint wrist: actuatorfrcrange -1.0 1.0 N m not applied" in n for n in notes)
     assert cli_main(["robots", "three_link_mjcf"]) == 0
     assert "60 30 10" in capsys.readouterr().out
