@@ -27,6 +27,7 @@ COMMANDS: dict[str, str] = {
     "reproduce": "pinftc.commands.reproduce",
     "robots": "pinftc.commands.robots",
     "run": "pinftc.commands.run",
+    "tune": "pinftc.commands.tune",
     "view": "pinftc.commands.view",
 }
 """Subcommand name -> module implementing it."""
@@ -38,6 +39,7 @@ EPILOG = """examples:
   pinftc run paper-two-link --controller aftsmc --controller ref25   # a shipped scenario
   pinftc run my-scenario.toml --plot     # your own scenario file (docs/scenario-format.md)
   pinftc run --robot panda               # the default scenario for any listed arm
+  pinftc tune paper-two-link --controller ref25 --out tune-ref25   # gains under a budget
   pinftc view RUN_DIR                    # replay a run in meshcat (loopback only)
   pinftc campaign paper-faults --out faults   # every fault x joint set x kappa x controller
 """

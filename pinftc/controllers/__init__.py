@@ -5,7 +5,7 @@ from __future__ import annotations
 from typing import TYPE_CHECKING, Any
 
 from pinftc.controllers.aftsmc import AFTSMC, AFTSMCGains
-from pinftc.controllers.base import Controller, Gains
+from pinftc.controllers.base import Controller, Gains, SearchRange
 from pinftc.controllers.ctc import ComputedTorque, ComputedTorqueGains
 from pinftc.controllers.open_loop import OpenLoop, ZeroTorque
 from pinftc.controllers.ref25 import NFTSMFixedTime, NFTSMFixedTimeGains
@@ -33,6 +33,7 @@ __all__ = [
     "NFTSMFixedTimeGains",
     "OpenLoop",
     "ZeroTorque",
+    "SearchRange",
     "make_controller",
 ]
 

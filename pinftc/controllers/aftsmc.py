@@ -14,7 +14,7 @@ import numpy as np
 
 from pinftc import _kernels
 from pinftc._validation import as_joint_vector
-from pinftc.controllers.base import Array, Controller, Gains, Vector
+from pinftc.controllers.base import Array, Controller, Gains, SearchRange, Vector
 from pinftc.errors import GainError, PinftcWarning
 
 if TYPE_CHECKING:
@@ -68,6 +68,16 @@ class AFTSMCGains(Gains):
     rho0: float = 0.0
     leakage: float = 0.0
     anti_windup: str = "none"
+
+    search_space: ClassVar[dict[str, SearchRange]] = {
+        "alpha": SearchRange(1e-2, 1e2),
+        "beta": SearchRange(1.0, 1e3),
+        "c1": SearchRange(1e-2, 1e3),
+        "c2": SearchRange(1e-3, 10.0),
+        "epsilon": SearchRange(0.1, 1e3),
+    }
+    """Searched by :func:`pinftc.tuning.tune` (λ, k, η, ι_a, ρ̂_0 stay): decades around
+    the paper's values and the earlier grid search's winner."""
 
     def __post_init__(self) -> None:
         if not isinstance(self.anti_windup, str) or self.anti_windup not in ANTI_WINDUP:

@@ -26,7 +26,7 @@ from pinftc._validation import as_finite_array, as_joint_vector, check_range
 from pinftc.errors import GainError, ParameterError
 from pinftc.robot import RobotModel
 
-__all__ = ["Controller", "Gains", "gain_array", "sig"]
+__all__ = ["Controller", "Gains", "SearchRange", "gain_array", "sig"]
 
 Array = np.ndarray
 Vector = float | tuple[float, ...] | list[float] | Array
@@ -58,8 +58,33 @@ def sig(x: Array, p: Array | float) -> Array:
 
 
 @dataclass(frozen=True)
+class SearchRange:
+    """The interval :func:`pinftc.tuning.tune` searches one scalar gain over.
+
+    Attributes:
+        low: Smallest value tried (> 0 when ``log``).
+        high: Largest value tried (> ``low``).
+        log: Sample log-uniformly (gains whose useful values span decades).
+    """
+
+    low: float
+    high: float
+    log: bool = True
+
+    def __post_init__(self) -> None:
+        ok = all(isinstance(x, (int, float)) and np.isfinite(x) for x in (self.low, self.high))
+        if not ok or not self.low < self.high or (self.log and self.low <= 0.0):
+            expected = "0 < low < high" if self.log else "low < high, both finite"
+            raise GainError("search range", (self.low, self.high), expected)
+
+
+@dataclass(frozen=True)
 class Gains:
     """Base of every controller's gain set: validated at construction, JSON-describable."""
+
+    search_space: ClassVar[dict[str, SearchRange]] = {}
+    """Gains :func:`pinftc.tuning.tune` searches (scalars, broadcast to every joint); the
+    others keep the starting gain set's values."""
 
     def to_dict(self) -> dict[str, Any]:
         """Gains as plain lists/floats."""

@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, ClassVar
 
-from pinftc.controllers.base import Array, Controller, Gains, Vector
+from pinftc.controllers.base import Array, Controller, Gains, SearchRange, Vector
 from pinftc.errors import GainError
 
 if TYPE_CHECKING:
@@ -25,6 +25,12 @@ class ComputedTorqueGains(Gains):
 
     kp: Vector = 100.0
     kd: Vector = 20.0
+
+    search_space: ClassVar[dict[str, SearchRange]] = {
+        "kp": SearchRange(1.0, 1e4),
+        "kd": SearchRange(1.0, 1e3),
+    }
+    """Searched by :func:`pinftc.tuning.tune`: natural frequencies 1 to 100 rad/s."""
 
     def __post_init__(self) -> None:
         self._check_interval("kp", "kd", low=0.0)

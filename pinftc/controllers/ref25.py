@@ -13,7 +13,7 @@ from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 
-from pinftc.controllers.base import Array, Controller, Gains, Vector, gain_array, sig
+from pinftc.controllers.base import Array, Controller, Gains, SearchRange, Vector, gain_array, sig
 from pinftc.errors import GainError
 
 if TYPE_CHECKING:
@@ -53,6 +53,20 @@ class NFTSMFixedTimeGains(Gains):
     m0: Vector = 0.5
     k5: Vector = 15.0
     k6: Vector = 15.0
+
+    search_space: ClassVar[dict[str, SearchRange]] = {
+        "k1": SearchRange(0.1, 10.0),
+        "k2": SearchRange(0.05, 5.0),
+        "lambda1": SearchRange(1.0, 1e3),
+        "lambda2": SearchRange(1.0, 1e3),
+        "lambda3": SearchRange(1.0, 1e3),
+        "k5": SearchRange(1e-3, 100.0),
+        "k6": SearchRange(1e-3, 100.0),
+    }
+    """Searched by :func:`pinftc.tuning.tune` (the exponents stay: their admissible
+    intervals are the conditions of (S14)–(S15)). k5 and k6 enter (S16) only as
+    k5 + k6 sign(s), the torque-level switching that dominates chattering, hence down to
+    1e-3 N m."""
 
     def __post_init__(self) -> None:
         self._check_interval("k1", "k2", "lambda1", "lambda2", "lambda3", low=0.0)

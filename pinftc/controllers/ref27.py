@@ -12,7 +12,7 @@ from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 
-from pinftc.controllers.base import Array, Controller, Gains, Vector, sig
+from pinftc.controllers.base import Array, Controller, Gains, SearchRange, Vector, sig
 from pinftc.errors import GainError
 
 if TYPE_CHECKING:
@@ -52,6 +52,18 @@ class FixedTimeSuperTwistingGains(Gains):
     m1: Vector = 1.5
     m2: Vector = 0.5
     t_min: Vector = 1e-3
+
+    search_space: ClassVar[dict[str, SearchRange]] = {
+        "k1": SearchRange(0.1, 10.0),
+        "k2": SearchRange(0.5, 50.0),
+        "k_p": SearchRange(0.1, 1e3),
+        "k_i": SearchRange(1.0, 1e4),
+        "k_r": SearchRange(1e-3, 100.0),
+        "lambda1": SearchRange(1.0, 1e3),
+        "lambda2": SearchRange(1.0, 1e3),
+    }
+    """Searched by :func:`pinftc.tuning.tune` (exponents and T_min stay); k_r, the
+    switching gain of (S19), down to 1e-3 rad/s²."""
 
     def __post_init__(self) -> None:
         self._check_interval("k1", "k2", "k_p", "k_i", "lambda1", "lambda2", "t_min", low=0.0)

@@ -7,7 +7,7 @@ from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 
-from pinftc.controllers.base import Array, Controller, Gains, Vector
+from pinftc.controllers.base import Array, Controller, Gains, SearchRange, Vector
 from pinftc.errors import GainError
 
 if TYPE_CHECKING:
@@ -33,6 +33,13 @@ class BoundaryLayerSMCGains(Gains):
     lam: Vector = 10.0
     k: Vector = 50.0
     phi: Vector = 0.05
+
+    search_space: ClassVar[dict[str, SearchRange]] = {
+        "lam": SearchRange(1.0, 100.0),
+        "k": SearchRange(1.0, 1e3),
+        "phi": SearchRange(1e-3, 1.0),
+    }
+    """Searched by :func:`pinftc.tuning.tune`."""
 
     def __post_init__(self) -> None:
         self._check_interval("lam", "k", "phi", low=0.0)

@@ -1,0 +1,947 @@
+"""Fair gain tuning: a seeded, resumable Optuna search of one controller's gains under a budget.
+
+:func:`tune` searches the gains a controller's gains class declares in its
+``search_space`` (log-uniform ranges, :class:`pinftc.controllers.SearchRange`) on one
+scenario or a small set of them, so the gains must hold over several faults. Everything
+not searched keeps the starting gain set's values (the scenario file's entry for the
+controller, else the class's default: the paper's gains for AFTSMC).
+
+The procedure, stated once (the report and the shipped ``fair()`` presets cite it):
+
+* **Budget** (:class:`Budget`), a trial is *feasible* when, in every scenario, the run
+  completes and (1) every peak commanded |τ_i| is at most the effort limit of joint i (the
+  URDF's, unless given); (2) the chattering index (the commanded torque's total variation
+  per second, docs/method.md) is at most a cap, by default 2 × that of the starting gains
+  on the same scenario; (3) the run *recovered*: after the first fault onset the position
+  error is back within the convergence band ``band_e1`` of the scenario's metrics and stays
+  there, i.e. max_i |e1_i| ≤ band over the last metrics window (:func:`recovery_time`
+  gives the time it takes); (4) e1 converged into that band before the fault.
+* **Objective** (lower is better): the geometric mean over the scenarios of
+  ``t_c · max(ē, 1e-4 rad) / 1e-4 rad`` [s], with t_c the convergence time of e1 (floored
+  at one integration step) and ē the largest |e1| from the fault onset to the end
+  (``post_fault_peak_e1``). The 1e-4 rad floor is one count of a 16-bit joint encoder
+  (2π / 2^16 = 9.6e-5 rad): below it an error is not measurable, so a run that tracks
+  within it is only rewarded for converging faster.
+* **Sampler**: Optuna's TPE with the constraints set on each trial
+  (``Trial.set_constraint``; constrained TPE: feasible trials rank by the objective,
+  infeasible ones by their total violation). Chosen over CMA-ES because
+  Optuna's CMA-ES takes no constraints (an infeasible run could only be a penalty, which
+  distorts its covariance), needs far more than 100 evaluations in 5–7 dimensions to adapt,
+  and TPE works on log-scale ranges directly. The starting gains are enqueued as trial 0
+  when they lie in the search space, so the result is never worse than them.
+* **Reproducibility**: trials are asked in batches of ``batch`` (default 2), each from a
+  TPE sampler seeded with (``seed``, trial number), and told in order; the sequence of
+  trials is therefore a function of the seed and the stored history only, the same for
+  any number of worker processes.
+* **Storage**: the study lives in ``DIR/study.db`` (Optuna's SQLite RDB storage). Every
+  completed trial is committed when it is told; a search killed at any point resumes
+  when rerun with the same arguments: trials left running by the dead process are
+  evaluated again with their stored parameters, and the count continues.
+
+Output folder: ``best.toml`` (a ``[controllers.<name>]`` snippet for scenario files,
+docs/scenario-format.md, marked infeasible when no trial met the budget), ``pareto.png``
+(convergence time vs chattering vs peak torque), ``trials.csv``, ``summary.json`` and
+``study.db``.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import csv
+import fcntl
+import functools
+import hashlib
+import io
+import json
+import math
+import multiprocessing
+import os
+import warnings
+from collections.abc import Callable, Iterator, Mapping, Sequence
+from concurrent.futures import Executor, ProcessPoolExecutor
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from pinftc.controllers import CONTROLLERS, AFTSMCGains, Gains
+from pinftc.errors import GainError, OutputError, ParameterError, PinftcWarning
+from pinftc.result import atomic_write_text
+from pinftc.scenario import Scenario
+from pinftc.scenario_file import ScenarioFile, load_scenario_file
+from pinftc.simulator import simulate
+
+if TYPE_CHECKING:
+    import optuna
+
+__all__ = [
+    "CONSTRAINTS",
+    "DEFAULT_BATCH",
+    "DEFAULT_TRIALS",
+    "E1_FLOOR",
+    "Budget",
+    "ResolvedBudget",
+    "TuneResult",
+    "evaluate_gains",
+    "gains_snippet",
+    "pareto_mask",
+    "recovery_time",
+    "trial_terms",
+    "tune",
+]
+
+E1_FLOOR = 1e-4
+"""Position errors below this are not told apart [rad]: one count of a 16-bit encoder."""
+
+DEFAULT_TRIALS = 100
+"""Trials of a search when not given."""
+
+DEFAULT_BATCH = 2
+"""Trials asked of the sampler before any of them is told (fixes the sequence)."""
+
+CONSTRAINTS: tuple[str, ...] = ("effort", "chattering", "recovered", "converged")
+"""The budget's constraints, in the order given to the sampler (feasible: all ≤ 0)."""
+
+_VIOLATION = 1e3  # constraint value of a run that did not complete
+_FAILED_OBJECTIVE = 50.0  # ln-objective of such a run (worse than any completed run)
+_STUDY = "pinftc-tune"
+_OPTUNA_HINT = (
+    "pinftc tune needs Optuna: python -m pip install 'pinftc[tune]' (or: pip install optuna)"
+)
+
+
+def _optuna() -> Any:
+    try:
+        import optuna
+    except ModuleNotFoundError as exc:
+        if exc.name != "optuna":
+            raise
+        raise ParameterError("tuning backend", "optuna", _OPTUNA_HINT) from None
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    return optuna
+
+
+# --------------------------------------------------------------------------- budget
+@dataclass(frozen=True)
+class Budget:
+    """The constraints a tuned gain set must meet (module docstring, "Budget").
+
+    Attributes:
+        effort: Peak |τ_i| allowed per joint [N m]; None: the URDF effort limits of each
+            scenario's arm.
+        chattering: Chattering-index cap [N m/s], the same in every scenario; None:
+            ``chattering_factor`` × that of the starting gains on each scenario.
+        chattering_factor: See ``chattering``.
+        band: Recovery band on max_i |e1_i| [rad]; None: each scenario's ``band_e1``.
+    """
+
+    effort: tuple[float, ...] | None = None
+    chattering: float | None = None
+    chattering_factor: float = 2.0
+    band: float | None = None
+
+    def __post_init__(self) -> None:
+        if self.effort is not None:
+            values = tuple(self.effort) if not isinstance(self.effort, (int, float)) else ()
+            if not values or not all(_positive(x) for x in values):
+                raise ParameterError("budget effort", self.effort, "positive finite N m, per joint")
+            object.__setattr__(self, "effort", tuple(float(x) for x in values))
+        for name in ("chattering", "chattering_factor", "band"):
+            value = getattr(self, name)
+            if value is not None and not _positive(value):
+                raise ParameterError(f"budget {name}", value, "a finite number > 0")
+
+    @classmethod
+    def parse(cls, items: Sequence[str]) -> Budget:
+        """A budget from ``KEY=VALUE`` items (the ``--budget`` option).
+
+        Keys: ``effort`` (``urdf`` or ``1500,500`` N m), ``chattering`` (a cap in N m/s, or
+        ``2x`` for a factor of the starting gains'), ``band`` (rad).
+
+        Raises:
+            ParameterError: an unknown key or a bad value (named).
+        """
+        kwargs: dict[str, Any] = {}
+        for item in items:
+            key, sep, value = item.partition("=")
+            key, value = key.strip(), value.strip()
+            try:
+                if not sep:
+                    raise ValueError
+                if key == "effort":
+                    if value != "urdf":
+                        kwargs["effort"] = tuple(float(x) for x in value.split(","))
+                elif key == "chattering":
+                    if value.endswith("x"):
+                        kwargs["chattering_factor"] = float(value[:-1])
+                    else:
+                        kwargs["chattering"] = float(value)
+                elif key == "band":
+                    kwargs["band"] = float(value)
+                else:
+                    raise ParameterError(
+                        "--budget", item, "KEY=VALUE with KEY one of effort, chattering, band"
+                    )
+            except ValueError:
+                raise ParameterError(
+                    "--budget",
+                    item,
+                    "effort=urdf|N,N,..  chattering=CAP|FACTORx  band=RAD (numbers)",
+                ) from None
+        return cls(**kwargs)
+
+
+@dataclass(frozen=True)
+class ResolvedBudget:
+    """A :class:`Budget` made concrete for a set of scenarios (one entry per scenario).
+
+    Attributes:
+        effort: Per scenario, the peak |τ_i| allowed per joint [N m].
+        chattering: Per scenario, the chattering-index cap [N m/s].
+        band: Per scenario, the recovery band [rad].
+        window: Per scenario, the final window the error must stay in the band [s].
+    """
+
+    effort: tuple[tuple[float, ...], ...]
+    chattering: tuple[float, ...]
+    band: tuple[float, ...]
+    window: tuple[float, ...]
+
+    def describe(self) -> str:
+        """One line for reports and ``best.toml``."""
+
+        def join(values: Sequence[float]) -> str:
+            unique = sorted(set(values))
+            return ", ".join(f"{x:.4g}" for x in unique)
+
+        efforts = sorted({", ".join(f"{x:g}" for x in e) for e in self.effort})
+        return (
+            f"peak |tau_i| <= ({'; '.join(efforts)}) N m; chattering index <= "
+            f"{join(self.chattering)} N m/s; recovered: max_i |e1_i| <= {join(self.band)} rad "
+            f"over the last {join(self.window)} s after the fault; e1 converged before it"
+        )
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON form."""
+        return {
+            "effort": [list(e) for e in self.effort],
+            "chattering": list(self.chattering),
+            "band": list(self.band),
+            "window": list(self.window),
+        }
+
+
+def _positive(x: Any) -> bool:
+    return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) and x > 0
+
+
+def _resolve_budget(
+    budget: Budget, scenarios: Sequence[Scenario], baseline: Sequence[Mapping[str, Any]]
+) -> ResolvedBudget:
+    efforts: list[tuple[float, ...]] = []
+    for sc in scenarios:
+        if budget.effort is not None:
+            if len(budget.effort) not in (1, sc.robot.nv):
+                raise ParameterError(
+                    "budget effort", budget.effort, f"1 or {sc.robot.nv} values (the arm's joints)"
+                )
+            efforts.append(tuple(np.broadcast_to(budget.effort, sc.robot.nv).tolist()))
+            continue
+        limits = np.asarray(sc.robot.effort_limit, dtype=float)
+        if not np.all(np.isfinite(limits) & (limits > 0)):
+            raise ParameterError(
+                "budget effort",
+                limits.tolist(),
+                f"finite URDF effort limits on {sc.robot.name}; give --budget effort=N,N,...",
+            )
+        efforts.append(tuple(limits.tolist()))
+    caps: list[float] = []
+    for sc, row in zip(scenarios, baseline, strict=True):
+        if budget.chattering is not None:
+            caps.append(float(budget.chattering))
+            continue
+        base = float(row.get("chattering_index", math.nan))
+        if row.get("status") != "completed" or not math.isfinite(base) or base <= 0:
+            raise ParameterError(
+                "budget chattering",
+                None,
+                f"a cap (--budget chattering=N): the starting gains on {sc.name!r} give no "
+                f"usable chattering index ({row.get('status')})",
+            )
+        caps.append(budget.chattering_factor * base)
+    bands = [budget.band if budget.band is not None else sc.metrics.band_e1 for sc in scenarios]
+    return ResolvedBudget(
+        effort=tuple(efforts),
+        chattering=tuple(caps),
+        band=tuple(float(b) for b in bands),
+        window=tuple(float(sc.metrics.window) for sc in scenarios),
+    )
+
+
+# --------------------------------------------------------------------------- evaluation
+def recovery_time(t: np.ndarray, e1: np.ndarray, onset: float, band: float) -> float:
+    """Time from ``onset`` until max_i |e1_i| enters ``band`` for good [s].
+
+    Args:
+        t: Sample times [s], shape (N,).
+        e1: Position errors [rad], shape (N, n).
+        onset: First fault onset [s].
+        band: Band on max_i |e1_i| [rad].
+
+    Returns:
+        0 if the error never leaves the band after ``onset``; NaN if it is outside the band
+        at the last sample (or no sample lies after ``onset``).
+    """
+    after = t >= onset
+    if not np.any(after):
+        return math.nan
+    err = np.max(np.abs(np.asarray(e1)[after]), axis=1)
+    outside = np.flatnonzero(err > band)
+    if outside.size == 0:
+        return 0.0
+    last = int(outside[-1])
+    if last + 1 >= err.size:
+        return math.nan
+    return float(t[after][last + 1] - onset)
+
+
+def evaluate_gains(
+    scenarios: Sequence[Scenario], controller: str, gains: Mapping[str, Any]
+) -> list[dict[str, Any]]:
+    """Simulate one gain set on every scenario; the metrics a trial is judged on.
+
+    A module-level function of picklable arguments, so any executor (local processes, a
+    Dask cluster) can run trials.
+
+    Args:
+        scenarios: The scenarios.
+        controller: A registered controller name.
+        gains: A complete gain set (every field of the controller's gains class).
+
+    Returns:
+        Per scenario: ``status`` (``"completed"``, ``"diverged"`` or ``"invalid gains: ..."``),
+        every metric of :meth:`pinftc.Result.metrics`, ``recovery_time`` [s] (NaN without a
+        fault), ``fault_onset``, ``step`` and ``duration`` [s].
+    """
+    rows: list[dict[str, Any]] = []
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", PinftcWarning)  # e.g. the paper's own λ = 0.9
+        for scenario in scenarios:
+            try:
+                result = simulate(
+                    scenario, controller, gains=dict(gains), raise_on_divergence=False
+                )
+            except GainError as exc:
+                rows.append({"status": f"invalid gains: {exc}"})
+                continue
+            values = dict(result.metrics().values)
+            onset = float(result.fault_onset)
+            band = float(scenario.metrics.band_e1)
+            faulted = math.isfinite(onset) and onset < float(result.t[-1])
+            rec = recovery_time(result.t, result.e1, onset, band) if faulted else math.nan
+            rows.append(
+                {
+                    "status": result.status,
+                    **values,
+                    "recovery_time": rec,
+                    "fault_onset": onset if faulted else math.nan,
+                    "step": float(scenario.step),
+                    "duration": float(result.t[-1]),
+                }
+            )
+    return rows
+
+
+def trial_terms(
+    rows: Sequence[Mapping[str, Any]], budget: ResolvedBudget
+) -> tuple[float, dict[str, float]]:
+    """The objective (natural log of the score) and the constraint values of one trial.
+
+    Args:
+        rows: :func:`evaluate_gains` output, one row per scenario.
+        budget: The resolved budget (same scenario order).
+
+    Returns:
+        (ln score, {constraint: value}) with the constraints of :data:`CONSTRAINTS`
+        (feasible when every value is ≤ 0): effort max_s max_i peak_i / limit_i − 1,
+        chattering max_s chattering_s / cap_s − 1, recovered max_s ē_s / band_s − 1 with ē
+        the post-fault error over the last window, converged the number of scenarios whose
+        e1 never converged before the fault.
+    """
+    cons = dict.fromkeys(CONSTRAINTS, -math.inf)
+    cons["converged"] = 0.0
+    logs: list[float] = []
+    for s, row in enumerate(rows):
+        needed = ("chattering_index", "post_fault_steady_state_error_e1")
+        if row.get("status") != "completed" or any(math.isnan(row[k]) for k in needed[:1]):
+            return _FAILED_OBJECTIVE, dict.fromkeys(CONSTRAINTS, _VIOLATION)
+        limits = budget.effort[s]
+        peaks = [row[f"peak_u{i}"] for i in range(1, len(limits) + 1)]
+        cons["effort"] = max(
+            cons["effort"], max(p / lim for p, lim in zip(peaks, limits, strict=True)) - 1
+        )
+        cons["chattering"] = max(
+            cons["chattering"], row["chattering_index"] / budget.chattering[s] - 1
+        )
+        post = row["post_fault_steady_state_error_e1"]
+        if math.isfinite(row["fault_onset"]):
+            cons["recovered"] = max(cons["recovered"], post / budget.band[s] - 1)
+        tc = row["convergence_time_e1"]
+        if not math.isfinite(tc):
+            cons["converged"] += 1.0
+            onset = row["fault_onset"]
+            tc = onset if math.isfinite(onset) else row["duration"]
+        peak_after = row["post_fault_peak_e1"]
+        factor = max(peak_after, E1_FLOOR) / E1_FLOOR if math.isfinite(peak_after) else 1.0
+        logs.append(math.log(max(tc, row["step"])) + math.log(factor))
+    if cons["recovered"] == -math.inf:
+        cons["recovered"] = -1.0  # no scenario has a fault: nothing to recover from
+    cons = {k: (v if math.isfinite(v) else _VIOLATION) for k, v in cons.items()}
+    return float(np.mean(logs)), cons
+
+
+def pareto_mask(points: np.ndarray) -> np.ndarray:
+    """Which rows of ``points`` (shape (N, d), all minimised) no other row dominates.
+
+    A row dominates another when it is ≤ in every column and < in at least one.
+    """
+    pts = np.asarray(points, dtype=float)
+    keep = np.ones(len(pts), dtype=bool)
+    for i, p in enumerate(pts):
+        dominated = np.all(pts <= p, axis=1) & np.any(pts < p, axis=1)
+        keep[i] = not np.any(dominated)
+    return keep
+
+
+# --------------------------------------------------------------------------- results
+@dataclass
+class TuneResult:
+    """What :func:`tune` found.
+
+    Attributes:
+        controller: The controller's registry name.
+        gains: The best trial's complete gain set.
+        feasible: Whether that trial meets the budget (False: no trial did; it is then
+            the trial with the smallest total violation).
+        trial: The best trial's number.
+        score: Its score [s] (module docstring, "Objective").
+        constraints: Its constraint values (:data:`CONSTRAINTS`).
+        metrics: Its :func:`evaluate_gains` rows, one per scenario.
+        trials: Completed trials in the study.
+        n_feasible: How many of them meet the budget.
+        budget: The resolved budget.
+        seed: The seed.
+        scenarios: Scenario names, in order.
+        baseline: The starting gains' rows (what the default chattering cap is taken from).
+        out: The output folder, or None.
+        files: Files written in ``out`` (relative names).
+        command: A ``pinftc tune`` command line that reruns this search, when known.
+    """
+
+    controller: str
+    gains: Gains
+    feasible: bool
+    trial: int
+    score: float
+    constraints: dict[str, float]
+    metrics: list[dict[str, Any]]
+    trials: int
+    n_feasible: int
+    budget: ResolvedBudget
+    seed: int
+    scenarios: list[str]
+    baseline: list[dict[str, Any]]
+    out: Path | None = None
+    files: list[str] = field(default_factory=list)
+    command: str = ""
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON form (NaN as null), as written to ``summary.json``."""
+        return _clean(
+            {
+                "controller": self.controller,
+                "gains": self.gains.to_dict(),
+                "feasible": self.feasible,
+                "trial": self.trial,
+                "score": self.score,
+                "constraints": self.constraints,
+                "metrics": self.metrics,
+                "trials": self.trials,
+                "n_feasible": self.n_feasible,
+                "budget": self.budget.to_dict(),
+                "budget_text": self.budget.describe(),
+                "seed": self.seed,
+                "scenarios": self.scenarios,
+                "baseline": self.baseline,
+                "command": self.command,
+            }
+        )
+
+
+def _clean(x: Any) -> Any:
+    if isinstance(x, float):
+        return x if math.isfinite(x) else None
+    if isinstance(x, dict):
+        return {k: _clean(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_clean(v) for v in x]
+    return x
+
+
+def _preset_base(controller: str) -> tuple[str, Gains]:
+    """The preset a ``best.toml`` snippet starts from, and its gains."""
+    gains_type = CONTROLLERS[controller].gains_type
+    if gains_type is AFTSMCGains:
+        return "paper", AFTSMCGains.paper()
+    factory = getattr(gains_type, "default", None)
+    return "default", factory() if callable(factory) else gains_type()
+
+
+def _toml_value(value: Any) -> str:
+    if isinstance(value, list):
+        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
+    return repr(float(value))
+
+
+def gains_snippet(controller: str, gains: Gains, comments: Sequence[str] = ()) -> str:
+    """A ``[controllers.<name>]`` table for scenario files (docs/scenario-format.md).
+
+    The preset is ``paper`` (AFTSMC) or ``default``; ``gains`` lists every value that
+    differs from it, written exactly (``repr``), so the file loads back the same gains.
+    """
+    preset, base = _preset_base(controller)
+    ref = base.to_dict()
+    searched = set(type(gains).search_space)
+    items = [
+        f"{k} = {_toml_value(v)}"
+        for k, v in gains.to_dict().items()
+        if k in searched or v != ref.get(k)
+    ]
+    lines = [f"# {c}" for c in comments]
+    lines += [f"[controllers.{controller}]", f'preset = "{preset}"']
+    lines.append("gains = { " + ", ".join(items) + " }")
+    return "\n".join(lines) + "\n"
+
+
+# --------------------------------------------------------------------------- inputs
+ScenarioInput = Scenario | ScenarioFile | str | os.PathLike[str]
+
+
+def _load(item: ScenarioInput) -> tuple[Scenario, ScenarioFile | None]:
+    if isinstance(item, Scenario):
+        return item, None
+    sf = item if isinstance(item, ScenarioFile) else load_scenario_file(item)
+    return sf.scenario, sf
+
+
+def _start_gains(controller: str, file: ScenarioFile | None) -> Gains:
+    """The scenario file's gains for ``controller``, else the class default (AFTSMC: paper)."""
+    if file is not None:
+        return file.controller(controller).gains
+    return _preset_base(controller)[1]
+
+
+def _digest(scenarios: Sequence[Scenario]) -> list[str]:
+    return [
+        hashlib.sha256(json.dumps(sc.to_dict(), sort_keys=True).encode()).hexdigest()[:16]
+        for sc in scenarios
+    ]
+
+
+# --------------------------------------------------------------------------- the search
+def _seed_for(seed: int, number: int) -> int:
+    return int(np.random.SeedSequence([seed, number]).generate_state(1)[0])
+
+
+def _sampler(optuna_mod: Any, seed: int, number: int) -> Any:
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", optuna_mod.exceptions.ExperimentalWarning)
+        return optuna_mod.samplers.TPESampler(
+            seed=_seed_for(seed, number),
+            multivariate=True,
+        )
+
+
+@contextlib.contextmanager
+def _locked(out: Path) -> Iterator[None]:
+    """Hold ``DIR/.lock`` so two searches never share a study (released on any exit)."""
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        fh = open(out / ".lock", "a")  # noqa: SIM115 - held for the whole search
+    except OSError as exc:
+        raise OutputError(f"cannot use output folder {out}: {exc.strerror or exc}") from None
+    try:
+        try:
+            fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            raise OutputError(f"another pinftc tune is using {out}") from None
+        yield
+    finally:
+        fh.close()
+
+
+@contextlib.contextmanager
+def _executor(workers: int) -> Iterator[Executor | None]:
+    if workers == 1:
+        yield None
+        return
+    method = "fork" if "fork" in multiprocessing.get_all_start_methods() else "spawn"
+    with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context(method)) as pool:
+        yield pool
+
+
+def tune(
+    scenarios: ScenarioInput | Sequence[ScenarioInput],
+    controller: str,
+    *,
+    trials: int = DEFAULT_TRIALS,
+    budget: Budget | None = None,
+    seed: int = 0,
+    out: str | os.PathLike[str] | None = None,
+    workers: int = 1,
+    batch: int = DEFAULT_BATCH,
+    start: Gains | None = None,
+    figure: bool = True,
+    command: str = "",
+    progress: Callable[[str], None] | None = None,
+) -> TuneResult:
+    """Search a controller's gains under a budget (the procedure of the module docstring).
+
+    Args:
+        scenarios: A scenario, a scenario file (path or shipped name) or a sequence of them.
+        controller: A registered controller name.
+        trials: Completed trials the study should hold (a resumed study only runs the
+            missing ones; a larger number extends it).
+        budget: The constraints; default :class:`Budget()` (URDF effort limits,
+            chattering ≤ 2 × the starting gains', the scenario's band).
+        seed: Seed of the sampler.
+        out: Output folder (``study.db`` is kept there and resumed); None: in memory, no
+            files.
+        workers: Processes evaluating trials (1: in this process).
+        batch: Trials asked before any is told; part of the seeded sequence.
+        start: Starting gains (unsearched values, trial 0, default chattering cap);
+            default the first scenario file's entry for ``controller``, else the class's
+            default (the paper's gains for AFTSMC).
+        figure: Draw ``pareto.png`` (matplotlib).
+        command: The command line to record in ``best.toml`` and ``summary.json``.
+        progress: Called with one line per finished trial.
+
+    Returns:
+        The best trial (feasible if any trial is).
+
+    Raises:
+        UnknownControllerError: ``controller`` is not registered.
+        ParameterError: bad ``trials``, ``workers``, ``batch``, budget, or no searchable
+            gains; or Optuna is not installed (with the install hint).
+        ScenarioError: a scenario file is invalid.
+        OutputError: ``out`` holds a study of a different search, is in use by another
+            search, or cannot be written.
+    """
+    from pinftc.errors import UnknownControllerError
+
+    if controller not in CONTROLLERS:
+        raise UnknownControllerError(controller, CONTROLLERS)
+    for name, value in (("trials", trials), ("workers", workers), ("batch", batch)):
+        if not isinstance(value, int) or isinstance(value, bool) or value < 1:
+            raise ParameterError(name, value, "an integer >= 1")
+    if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
+        raise ParameterError("seed", seed, "an integer >= 0")
+    items = (
+        [scenarios]
+        if isinstance(scenarios, (Scenario, ScenarioFile, str, os.PathLike))
+        else list(scenarios)
+    )
+    if not items:
+        raise ParameterError("scenarios", scenarios, "at least one scenario")
+    loaded = [_load(item) for item in items]
+    scs = [sc for sc, _ in loaded]
+    gains_type = CONTROLLERS[controller].gains_type
+    space = dict(gains_type.search_space)
+    if not space:
+        raise ParameterError(
+            "controller", controller, "a controller whose gains declare a search space"
+        )
+    base = start if start is not None else _start_gains(controller, loaded[0][1])
+    if not isinstance(base, gains_type):
+        raise GainError("start", base, f"a {gains_type.__name__}")
+    budget = budget or Budget()
+    optuna = _optuna()
+    distributions = {
+        k: optuna.distributions.FloatDistribution(r.low, r.high, log=r.log)
+        for k, r in space.items()
+    }
+    evaluate = functools.partial(evaluate_gains, scs, controller)
+    target = Path(out) if out is not None else None
+    with contextlib.ExitStack() as stack:
+        if target is not None:
+            stack.enter_context(_locked(target))
+            storage: Any = optuna.storages.RDBStorage(f"sqlite:///{target.resolve() / 'study.db'}")
+        else:
+            storage = optuna.storages.InMemoryStorage()
+        config = {
+            "controller": controller,
+            "scenarios": _digest(scs),
+            "seed": seed,
+            "batch": batch,
+            "space": {k: [r.low, r.high, r.log] for k, r in space.items()},
+            "start": _clean(base.to_dict()),
+            "budget": _clean(
+                {
+                    "effort": budget.effort,
+                    "chattering": budget.chattering,
+                    "chattering_factor": budget.chattering_factor,
+                    "band": budget.band,
+                }
+            ),
+        }
+        study = optuna.create_study(
+            storage=storage, study_name=_STUDY, direction="minimize", load_if_exists=True
+        )
+        stored = study.user_attrs.get("config")
+        if stored is None:
+            baseline = evaluate(base.to_dict())
+            study.set_user_attr("config", config)
+            study.set_user_attr("baseline", _clean(baseline))
+            first = {k: base.to_dict()[k] for k in space}
+            if all(
+                np.ndim(v) == 0 and space[k].low <= float(v) <= space[k].high
+                for k, v in first.items()
+            ):
+                study.enqueue_trial({k: float(v) for k, v in first.items()})
+        elif stored != _clean(config):
+            diff = sorted(k for k in config if _clean(config[k]) != stored.get(k))
+            raise OutputError(
+                f"{target} holds the study of a different search (differs in: "
+                f"{', '.join(diff)}); choose another --out or remove it"
+            )
+        baseline = [_unclean(r) for r in study.user_attrs["baseline"]]
+        resolved = _resolve_budget(budget, scs, baseline)
+        _search(
+            optuna, study, trials, distributions, base, evaluate, resolved,
+            seed, batch, workers, progress,
+        )  # fmt: skip
+        result = _best(study, controller, base, resolved, seed, scs, baseline)
+        result.command = command
+        if target is not None:
+            result.out = target.resolve()
+            result.files = _write_outputs(target, study, result, figure)
+    return result
+
+
+def _unclean(row: Mapping[str, Any]) -> dict[str, Any]:
+    return {k: (math.nan if v is None else v) for k, v in row.items()}
+
+
+def _search(
+    optuna: Any,
+    study: Any,
+    trials: int,
+    distributions: dict[str, Any],
+    base: Gains,
+    evaluate: Callable[[dict[str, Any]], list[dict[str, Any]]],
+    budget: ResolvedBudget,
+    seed: int,
+    batch: int,
+    workers: int,
+    progress: Callable[[str], None] | None,
+) -> None:
+    state = optuna.trial.TrialState
+    start = base.to_dict()
+
+    def run(batch_trials: list[Any]) -> None:
+        gain_sets = [{**start, **t.params} for t in batch_trials]
+        results = list(pool.map(evaluate, gain_sets)) if pool else list(map(evaluate, gain_sets))
+        for t, rows in zip(batch_trials, results, strict=True):
+            value, cons = trial_terms(rows, budget)
+            # Optuna's Trial handle on a stored trial (also for trials a dead run left RUNNING)
+            handle = optuna.trial.Trial(study, t._trial_id)
+            handle.set_user_attr("metrics", _clean(rows))
+            for name, c in cons.items():
+                handle.set_constraint(name, c)  # read by TPE: feasible when all <= 0
+            study.sampler = _sampler(optuna, seed, t.number)
+            study.tell(t.number, value)
+            if progress:
+                feasible = all(v <= 0 for v in cons.values())
+                done = len(study.get_trials(deepcopy=False, states=(state.COMPLETE,)))
+                progress(
+                    f"trial {t.number} ({done}/{trials}): score {math.exp(value):.4g} s, "
+                    + ("feasible" if feasible else "infeasible")
+                )
+
+    with _executor(workers) as pool:
+        stale = study.get_trials(deepcopy=False, states=(state.RUNNING,))
+        for i in range(0, len(stale), batch):
+            run(stale[i : i + batch])  # left running by a killed search: same params again
+        while True:
+            done = len(study.get_trials(deepcopy=False, states=(state.COMPLETE,)))
+            if done >= trials:
+                break
+            asked = []
+            for _ in range(min(batch, trials - done)):
+                study.sampler = _sampler(optuna, seed, len(study.get_trials(deepcopy=False)))
+                asked.append(study.ask(distributions))
+            run([study._storage.get_trial(t._trial_id) for t in asked])
+
+
+def _violation(cons: Mapping[str, float]) -> float:
+    return float(sum(max(v, 0.0) for v in cons.values()))
+
+
+def _best(
+    study: Any,
+    controller: str,
+    base: Gains,
+    budget: ResolvedBudget,
+    seed: int,
+    scenarios: Sequence[Scenario],
+    baseline: list[dict[str, Any]],
+) -> TuneResult:
+    import optuna
+
+    done = study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.COMPLETE,))
+    if not done:
+        raise ParameterError("trials", 0, "at least one completed trial")
+
+    def key(t: Any) -> tuple[float, float, int]:
+        return (_violation(t.constraints), float(t.value), t.number)
+
+    best = min(done, key=key)
+    cons = dict(best.constraints)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", PinftcWarning)
+        gains = type(base)(**{**base.to_dict(), **best.params})
+    return TuneResult(
+        controller=controller,
+        gains=gains,
+        feasible=_violation(cons) == 0.0,
+        trial=best.number,
+        score=math.exp(float(best.value)),
+        constraints=cons,
+        metrics=[_unclean(r) for r in best.user_attrs["metrics"]],
+        trials=len(done),
+        n_feasible=sum(_violation(t.constraints) == 0.0 for t in done),
+        budget=budget,
+        seed=seed,
+        scenarios=[sc.name for sc in scenarios],
+        baseline=baseline,
+    )
+
+
+# --------------------------------------------------------------------------- outputs
+def _trial_points(trial: Any, budget: ResolvedBudget) -> tuple[float, float, float]:
+    """(worst convergence time [s], worst chattering [N m/s], worst peak / limit)."""
+    rows = trial.user_attrs["metrics"]
+    tc = max((r.get("convergence_time_e1") or math.inf) for r in rows)
+    ch = max((r.get("chattering_index") or math.inf) for r in rows)
+    peak = max(
+        max((r.get(f"peak_u{i}") or math.inf) / lim for i, lim in enumerate(budget.effort[s], 1))
+        for s, r in enumerate(rows)
+    )
+    return float(tc), float(ch), float(peak)
+
+
+def _write_outputs(out: Path, study: Any, result: TuneResult, figure: bool) -> list[str]:
+    import optuna
+
+    done = study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.COMPLETE,))
+    verdict = (
+        f"feasible: meets the budget ({result.n_feasible} of {result.trials} trials do)"
+        if result.feasible
+        else "INFEASIBLE: no trial met the budget; this is the trial with the smallest total "
+        "violation ("
+        + ", ".join(f"{k} {v:+.3g}" for k, v in result.constraints.items() if v > 0)
+        + ")"
+    )
+    comments = [
+        f"pinftc tune: best of {result.trials} trials (TPE, seed {result.seed}), trial "
+        f"{result.trial}, controller {result.controller} on {', '.join(result.scenarios)}",
+        f"budget: {result.budget.describe()}",
+        f"score (geometric mean of t_conv_e1 * max(post-fault peak |e1|, {E1_FLOOR:g} rad) / "
+        f"{E1_FLOOR:g} rad): {result.score:.6g} s",
+        verdict,
+    ]
+    if result.command:
+        comments.append(f"regenerate: {result.command}")
+    atomic_write_text(out / "best.toml", gains_snippet(result.controller, result.gains, comments))
+    atomic_write_text(
+        out / "summary.json", json.dumps(result.to_dict(), indent=2, allow_nan=False) + "\n"
+    )
+    buf = io.StringIO()
+    names = list(type(result.gains).search_space)
+    writer = csv.writer(buf, lineterminator="\n")
+    writer.writerow(
+        ["trial", "score_s", "feasible", *CONSTRAINTS, "conv_time_e1_s", "chattering_Nm_s",
+         "peak_over_limit", *names]
+    )  # fmt: skip
+    for t in done:
+        cons = t.constraints
+        writer.writerow(
+            [t.number, f"{math.exp(t.value):.6g}", _violation(cons) == 0.0]
+            + [f"{cons[k]:.6g}" for k in CONSTRAINTS]
+            + [f"{x:.6g}" for x in _trial_points(t, result.budget)]
+            + [repr(t.params[k]) for k in names]
+        )
+    atomic_write_text(out / "trials.csv", buf.getvalue())
+    files = ["best.toml", "study.db", "summary.json", "trials.csv"]
+    if figure:
+        _pareto_figure(out / "pareto.png", done, result)
+        files.append("pareto.png")
+    return sorted(files)
+
+
+def _pareto_figure(path: Path, done: Sequence[Any], result: TuneResult) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    pts = np.array([_trial_points(t, result.budget) for t in done])
+    qualified = np.array(
+        [
+            t.constraints["recovered"] <= 0
+            and t.constraints["converged"] <= 0
+            for t in done
+        ]
+    )
+    finite = np.all(np.isfinite(pts), axis=1)
+    ok = qualified & finite
+    front = np.zeros(len(pts), dtype=bool)
+    if np.any(ok):
+        front[np.flatnonzero(ok)] = pareto_mask(pts[ok])
+    best = [t.number for t in done].index(result.trial)
+    labels = ("convergence time e1 [s]", "chattering index [N m/s]", "peak |tau_i| / effort limit")
+    caps = (None, max(result.budget.chattering), 1.0)
+    fig, axes = plt.subplots(1, 3, figsize=(13, 4.2))
+    for ax, (a, b) in zip(axes, ((0, 1), (0, 2), (1, 2)), strict=True):
+        ax.scatter(pts[finite & ~ok, a], pts[finite & ~ok, b], s=10, c="0.75",
+                   label="not recovered / not converged")  # fmt: skip
+        ax.scatter(pts[ok & ~front, a], pts[ok & ~front, b], s=14, c="tab:blue", alpha=0.5,
+                   label="recovered")  # fmt: skip
+        ax.scatter(pts[front, a], pts[front, b], s=30, c="tab:orange", edgecolors="k",
+                   label="Pareto front (recovered)")  # fmt: skip
+        if finite[best]:
+            ax.scatter(pts[best, a], pts[best, b], s=140, marker="*", c="tab:red",
+                       edgecolors="k", label=f"best (trial {result.trial})", zorder=5)  # fmt: skip
+        for axis, idx in (("x", a), ("y", b)):
+            cap = caps[idx]
+            if cap is not None:
+                (ax.axvline if axis == "x" else ax.axhline)(cap, ls="--", c="tab:red", lw=0.8)
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_xlabel(labels[a])
+        ax.set_ylabel(labels[b])
+        ax.grid(True, which="both", alpha=0.3)
+    axes[0].legend(fontsize=7, loc="best")
+    fig.suptitle(
+        f"pinftc tune {result.controller}: {result.trials} trials, seed {result.seed} "
+        f"({'feasible' if result.feasible else 'INFEASIBLE'} best; dashed: budget)",
+        fontsize=10,
+    )
+    fig.tight_layout()
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=110, metadata={"Software": None})
+    plt.close(fig)
+    from pinftc.result import atomic_write_bytes
+
+    atomic_write_bytes(path, buf.getvalue())
