@@ -3,7 +3,8 @@
 Data flow: robot model (:func:`load_robot`) → scenario (:class:`Scenario`, reference,
 faults, disturbance) → controller (:class:`AFTSMC`, ...) → :func:`simulate` →
 :class:`Result` (arrays + :meth:`Result.metrics`); :func:`simulate_batch` runs many
-scenarios of one arm in lockstep. The viewer, plots and CLI are imported
+scenarios of one arm in lockstep; :func:`tune` searches a controller's gains under a
+budget (Optuna, imported lazily). The viewer, plots and CLI are imported
 lazily from their own modules.
 """
 
@@ -24,6 +25,7 @@ from pinftc.controllers import (
     NFTSMFixedTime,
     NFTSMFixedTimeGains,
     OpenLoop,
+    SearchRange,
     ZeroTorque,
     make_controller,
 )
@@ -91,6 +93,7 @@ from pinftc.robot import RobotModel, load_robot, robot_names
 from pinftc.scenario import SampledMode, Scenario, paper_scenario
 from pinftc.scenario_file import ScenarioFile, load_scenario_file
 from pinftc.simulator import simulate
+from pinftc.tuning import Budget, TuneResult, tune
 
 __version__ = "0.1.0"
 
@@ -103,6 +106,7 @@ __all__ = [
     "AFTSMCGains",
     "BatchCompatibility",
     "Bias",
+    "Budget",
     "BoundaryLayerSMC",
     "BoundaryLayerSMCGains",
     "ButcherTableau",
@@ -162,10 +166,12 @@ __all__ = [
     "Scenario",
     "ScenarioError",
     "ScenarioFile",
+    "SearchRange",
     "SensorBias",
     "SensorNoise",
     "SinusoidalDisturbance",
     "SinusoidalReference",
+    "TuneResult",
     "URDFParseError",
     "UnknownControllerError",
     "UnknownJointError",
@@ -188,4 +194,5 @@ __all__ = [
     "robot_names",
     "simulate",
     "simulate_batch",
+    "tune",
 ]

@@ -247,7 +247,8 @@ def _table2(summary: ReproduceSummary) -> list[str]:
     exp = "paper" if "paper" in summary.experiments else summary.experiments[0]
     metrics = summary.metrics[exp]
     compared = [k for k in ("aftsmc", "ref25", "ref27") if k in metrics]
-    extra = [k for k in summary.controllers if k not in compared]
+    # the fair runs have their own table (_fair_section)
+    extra = [k for k in summary.controllers if k not in compared and not k.endswith("-fair")]
     header = ["metric"]
     for key in compared:
         header += [f"paper: {_PAPER_NAMES[key]}", f"ours: `{key}`", "ours / paper"]
@@ -268,6 +269,127 @@ def _table2(summary: ReproduceSummary) -> list[str]:
         *_table(header, rows),
         "",
     ]
+    return lines
+
+
+_FAIR_ROWS: tuple[tuple[str, str], ...] = (
+    ("score", "score (search objective) [s]"),
+    ("convergence_time_e1", "convergence time e1 [s]"),
+    ("convergence_time_e2", "convergence time e2 [s]"),
+    ("steady_state_error_e1", "pre-fault steady-state error e1 [rad]"),
+    ("post_fault_peak_e1", "post-fault peak e1 [rad]"),
+    ("post_fault_steady_state_error_e1", "post-fault steady-state error e1 [rad]"),
+    ("recovery_time", "recovery time after the fault [s]"),
+    ("peak_u1", "peak u1 [N m]"),
+    ("peak_u2", "peak u2 [N m]"),
+    ("chattering_index", "chattering index [N m/s]"),
+    ("control_energy", "control energy [N² m² s]"),
+)
+_FLOORED = {"steady_state_error_e1", "post_fault_peak_e1", "post_fault_steady_state_error_e1"}
+
+
+def _verdict(cons: dict[str, float]) -> str:
+    """'yes', or what the run breaks ('no: effort +12 %, not recovered')."""
+    broken = []
+    for name, value in cons.items():
+        if value <= 0:
+            continue
+        if name in ("effort", "chattering"):
+            broken.append(f"{name} +{100 * value:.3g} %")
+        else:
+            broken.append(f"not {name}")
+    return "yes" if not broken else "no: " + ", ".join(broken)
+
+
+def _winner(values: dict[str, float], metric: str, floor: float) -> str:
+    """The controller(s) with the smallest value; errors below ``floor`` tie."""
+    finite = {k: v for k, v in values.items() if math.isfinite(v)}
+    if not finite:
+        return "none (undefined for every controller within the budget)"
+    if metric in _FLOORED:
+        finite = {k: max(v, floor) for k, v in finite.items()}
+    best = min(finite.values())
+    tied = [k for k, v in finite.items() if v == best]
+    rest = sorted((v, k) for k, v in finite.items() if v != best)
+    shown = {k: values[k] for k in tied}
+    text = ", ".join(f"`{k}` ({_fmt(shown[k])})" for k in tied)
+    if len(tied) > 1 and metric in _FLOORED and best == floor:
+        text = f"tie below the {floor:g} rad floor: " + text
+    elif len(tied) > 1:
+        text = "tie: " + text
+    if rest:
+        text += f"; next `{rest[0][1]}` ({_fmt(values[rest[0][1]])})"
+    return text
+
+
+def _fair_section(summary: ReproduceSummary) -> list[str]:
+    from pinftc.controllers import CONTROLLERS
+    from pinftc.reproduce import FAIR_SUFFIX
+    from pinftc.tuning import E1_FLOOR
+
+    record = summary.fair
+    if record is None:
+        return []
+    names = list(record.commands)
+    origin = (
+        "searched in this run (`--retune`; studies in `tune/<controller>/`)"
+        if record.source == "retuned"
+        else "the shipped presets (`<Gains>.fair()`), produced by that search"
+    )
+    lines = [
+        "## Fair comparison: every controller tuned by the same search under one budget",
+        "",
+        "The paper's comparison (Table 2 above) pits the proposed controller against two "
+        "reconstructions whose gains nobody tuned. Here every controller gets the same "
+        f"search: `pinftc.tune` (Optuna TPE, seed {record.seed}, {record.trials} trials per "
+        "controller, on the `paper` experiment), under one budget: "
+        f"{record.budget_text}. Among the gain sets within it, the search minimises the "
+        "geometric mean of t_conv_e1 · max(post-fault peak |e1|, 1e-4 rad) / 1e-4 rad "
+        "(1e-4 rad: one count of a 16-bit encoder; smaller errors are not told apart). "
+        f"Gains: {origin}. The `fault-rate-x10` experiment is a check, not searched on.",
+        "",
+        "Controllers: "
+        + "; ".join(f"`{n}` {CONTROLLERS[n].label}" for n in names)
+        + ". To regenerate one controller's gains: "
+        + "; ".join(f"`{record.commands[n]}`" for n in names[:1])
+        + " (the others with their own `--controller`).",
+        "",
+    ]
+    for exp in summary.experiments:
+        metrics = summary.metrics[exp]
+        cons = record.constraints.get(exp, {})
+        values: dict[str, dict[str, float]] = {}
+        for n in names:
+            m = dict(metrics.get(n + FAIR_SUFFIX, {}))
+            m["score"] = record.scores.get(exp, {}).get(n, math.nan)
+            m["recovery_time"] = record.recovery.get(exp, {}).get(n, math.nan)
+            values[n] = m
+        rows = [["within the budget", *[_verdict(cons.get(n, {})) for n in names]]]
+        rows += [
+            [title, *[_fmt(values[n].get(key, math.nan)) for n in names]]
+            for key, title in _FAIR_ROWS
+        ]
+        lines += [
+            f"### `{exp}`",
+            "",
+            *_table(["metric", *[f"`{n}` (fair)" for n in names]], rows),
+            "",
+        ]
+        within = [n for n in names if cons.get(n) and max(cons[n].values()) <= 0]
+        if not within:
+            lines += ["No controller's fair gains meet the budget in this experiment.", ""]
+            continue
+        outside = [n for n in names if n not in within]
+        lines.append(
+            "Best on each metric (smallest value; among the controllers within the budget"
+            + (f", i.e. not {', '.join(f'`{n}`' for n in outside)}" if outside else "")
+            + "; errors below 1e-4 rad tie):"
+        )
+        lines.append("")
+        for key, title in _FAIR_ROWS:
+            pick = {n: values[n].get(key, math.nan) for n in within}
+            lines.append(f"* {title}: {_winner(pick, key, E1_FLOOR)}")
+        lines.append("")
     return lines
 
 
@@ -734,6 +856,7 @@ def render_report(summary: ReproduceSummary) -> str:
         _intro(summary),
         _reading(summary),
         _table2(summary),
+        _fair_section(summary),
         _tuned_section(summary),
         _scenario_section(summary),
         _controllers_section(summary),

@@ -12,6 +12,7 @@ all-or-nothing (:func:`pinftc.output.staged_output`)::
     DIR/runs/<experiment>/<ctrl>.json  metrics with their definitions, scenario, gains
     DIR/figures/*.png                  the content of the paper's Figures 3–8
     DIR/viewer/<experiment>-<ctrl>.html  recorded 3-D playback (when pinftc.viewer exists)
+    DIR/tune/<ctrl>/                   the searches of ``gains="fair", retune=True``
 
 Nothing in the files depends on the time of day or the output path, so the same inputs
 give byte-identical files, viewer pages included.
@@ -36,15 +37,18 @@ from pinftc.output import default_output_dir, package_versions, staged_output
 from pinftc.result import Result, atomic_write_text
 from pinftc.scenario import Scenario, paper_scenario
 from pinftc.simulator import simulate
+from pinftc.tuning import FAIR, Budget, outcome_row, resolve_budget, trial_terms, tune
 
 __all__ = [
     "COMPARED_CONTROLLERS",
     "EXPERIMENTS",
+    "FAIR_SUFFIX",
     "GAIN_SETS",
     "PAPER_TABLE2",
     "TABLE2_METRICS",
     "TUNED_KEY",
     "Experiment",
+    "FairRecord",
     "ReproduceSummary",
     "RunRecord",
     "UnknownExperimentError",
@@ -89,9 +93,14 @@ EXPERIMENTS: dict[str, Experiment] = {
 COMPARED_CONTROLLERS: tuple[str, ...] = ("aftsmc", "ref25", "ref27")
 """The controllers of the paper's comparison, run by default."""
 
-GAIN_SETS: tuple[str, ...] = ("paper", "tuned")
+GAIN_SETS: tuple[str, ...] = ("paper", "tuned", "fair")
 """Values of ``gains``: ``tuned`` adds a run of AFTSMC with :meth:`AFTSMCGains.tuned`
-next to one with the paper's gains."""
+next to one with the paper's gains; ``fair`` adds a run of every controller of
+:data:`pinftc.tuning.FAIR` with its ``fair()`` gains (all tuned by the same search under
+one budget), as runs ``<controller>-fair``."""
+
+FAIR_SUFFIX = "-fair"
+"""Suffix of the run keys of ``gains="fair"`` (``"ref25-fair"``)."""
 
 TUNED_KEY = "aftsmc-tuned"
 """Run key of AFTSMC with the tuned gains (``gains="tuned"``)."""
@@ -142,6 +151,34 @@ class RunRecord:
 
 
 @dataclass
+class FairRecord:
+    """The fair comparison of ``gains="fair"``: the gains' origin, each run against the budget.
+
+    Attributes:
+        source: ``"presets"`` (the shipped ``fair()`` gains) or ``"retuned"`` (searched
+            in this run, ``DIR/tune/<controller>/``).
+        trials: Completed trials per controller.
+        seed: The search's seed.
+        budget: The budget (:data:`pinftc.tuning.FAIR`).
+        commands: Per controller, the ``pinftc tune`` command that regenerates its gains.
+        constraints: ``{experiment: {controller: {constraint: value}}}`` (≤ 0: met).
+        scores: ``{experiment: {controller: score [s]}}`` (the search's objective).
+        recovery: ``{experiment: {controller: recovery time after the fault [s]}}``.
+        budget_text: The budget in words, resolved on the first experiment.
+    """
+
+    source: str
+    trials: int
+    seed: int
+    budget: Budget
+    commands: dict[str, str]
+    constraints: dict[str, dict[str, dict[str, float]]] = field(default_factory=dict)
+    scores: dict[str, dict[str, float]] = field(default_factory=dict)
+    recovery: dict[str, dict[str, float]] = field(default_factory=dict)
+    budget_text: str = ""
+
+
+@dataclass
 class ReproduceSummary:
     """What :func:`reproduce` did.
 
@@ -157,6 +194,7 @@ class ReproduceSummary:
         viewer_files: Playback pages, relative to ``out``.
         viewer_note: Why there are no playback pages, or "" when there are.
         files: Every file written, relative to ``out``, sorted.
+        fair: The fair comparison (``gains="fair"``), else None.
     """
 
     out: Path
@@ -170,6 +208,7 @@ class ReproduceSummary:
     viewer_files: list[str]
     viewer_note: str
     files: list[str]
+    fair: FairRecord | None = None
 
 
 ProgressCallback = Callable[[str, float], None]
@@ -235,16 +274,76 @@ def experiment_scenario(
     return dataclasses.replace(scenario, **changes) if changes else scenario
 
 
-def _run_gains(key: str) -> Gains | None:
+def _run_gains(key: str, fair: dict[str, Gains]) -> Gains | None:
     if key == TUNED_KEY:
         return AFTSMCGains.tuned()
     if key == "aftsmc":
         return AFTSMCGains.paper()
+    if key.endswith(FAIR_SUFFIX):
+        return fair[_controller_name(key)]
     return None
 
 
 def _controller_name(key: str) -> str:
-    return "aftsmc" if key == TUNED_KEY else key
+    return "aftsmc" if key == TUNED_KEY else key.removesuffix(FAIR_SUFFIX)
+
+
+def _fair_gains(
+    stage: Path,
+    scenario: Scenario,
+    *,
+    retune: bool,
+    trials: int | None,
+    workers: int,
+    progress: ProgressCallback,
+) -> tuple[dict[str, Gains], FairRecord]:
+    """The fair gains: the shipped presets, or searched now on ``scenario`` (retune)."""
+    n_trials = trials if trials is not None else FAIR.trials
+    record = FairRecord(
+        source="retuned" if retune else "presets",
+        trials=n_trials if retune else FAIR.trials,
+        seed=FAIR.seed,
+        budget=FAIR.budget,
+        commands={c: FAIR.command(c) for c in FAIR.controllers},
+    )
+    gains: dict[str, Gains] = {}
+    for i, name in enumerate(FAIR.controllers):
+        if not retune:
+            gains[name] = CONTROLLERS[name].gains_type.fair()  # type: ignore[attr-defined]
+            continue
+        progress(f"tuning {name} ({n_trials} trials)", 0.3 * i / len(FAIR.controllers))
+        found = tune(
+            scenario,
+            name,
+            trials=n_trials,
+            budget=FAIR.budget,
+            seed=FAIR.seed,
+            out=stage / "tune" / name,
+            workers=workers,
+            command=FAIR.command(name),
+        )
+        gains[name] = found.gains
+    return gains, record
+
+
+def _judge_fair(
+    record: FairRecord, runs: dict[str, dict[str, RunRecord]], scenarios: dict[str, Scenario]
+) -> None:
+    """Each fair run against the budget, in each experiment (fills ``record``)."""
+    for exp, by_key in runs.items():
+        budget = resolve_budget(record.budget, [scenarios[exp]])
+        if not record.budget_text:
+            record.budget_text = budget.describe()
+        record.constraints[exp], record.scores[exp], record.recovery[exp] = {}, {}, {}
+        for key, run in by_key.items():
+            if not key.endswith(FAIR_SUFFIX):
+                continue
+            name = _controller_name(key)
+            row = outcome_row(run.result, scenarios[exp])
+            value, cons = trial_terms([row], budget)
+            record.constraints[exp][name] = cons
+            record.scores[exp][name] = math.exp(value)
+            record.recovery[exp][name] = float(row["recovery_time"])
 
 
 def _record_viewer(result: Result, path: Path, scenario: Scenario) -> bool:
@@ -283,6 +382,9 @@ def reproduce(
     html: bool = True,
     figures: bool = True,
     progress: ProgressCallback | None = None,
+    retune: bool = False,
+    trials: int | None = None,
+    workers: int = 1,
 ) -> ReproduceSummary:
     """Run the paper's experiments and write the reproduction folder.
 
@@ -290,9 +392,11 @@ def reproduce(
         out: Output folder; default a new ``pinftc-reproduce-<timestamp>`` under the
             current directory. Must not exist or be empty, unless ``force``.
         force: Replace an existing non-empty folder.
-        gains: ``"paper"`` (AFTSMC with the paper's gains) or ``"tuned"`` (also AFTSMC with
+        gains: ``"paper"`` (AFTSMC with the paper's gains), ``"tuned"`` (also AFTSMC with
             :meth:`AFTSMCGains.tuned`, as run :data:`TUNED_KEY`, right after AFTSMC with
-            the paper's gains, which then runs even if ``controllers`` leaves it out).
+            the paper's gains, which then runs even if ``controllers`` leaves it out) or
+            ``"fair"`` (also every controller of :data:`pinftc.tuning.FAIR` with its
+            ``fair()`` gains, as runs ``<controller>-fair``, and the fair-comparison table).
         duration: Run length [s]; default the paper's 10 s.
         fault_onset: Fault onset [s]; default the paper's 5 s.
         experiments: Names from :data:`EXPERIMENTS`; default all of them.
@@ -301,6 +405,11 @@ def reproduce(
             :mod:`pinftc.viewer`; skipped with a note in the report when it is absent).
         figures: Draw the figures (matplotlib).
         progress: Optional callback ``(message, fraction)``.
+        retune: With ``gains="fair"``: search the fair gains now (:func:`pinftc.tune`, the
+            procedure of :data:`pinftc.tuning.FAIR`, on this run's ``paper`` experiment)
+            instead of using the shipped presets; the studies go to ``DIR/tune/``.
+        trials: Trials per controller when retuning; default ``FAIR.trials``.
+        workers: Processes per search when retuning.
 
     Returns:
         What was run and written.
@@ -308,7 +417,8 @@ def reproduce(
     Raises:
         UnknownExperimentError: an experiment name is unknown (lists the valid ones).
         UnknownControllerError: a controller name is unknown (lists the valid ones).
-        ParameterError: bad ``gains``, ``duration`` or ``fault_onset``.
+        ParameterError: bad ``gains``, ``duration``, ``fault_onset``, or ``retune``
+            without ``gains="fair"``.
         OutputError: ``out`` exists and is not empty (without ``force``), or cannot be
             written. Nothing is left behind on any error.
     """
@@ -324,6 +434,10 @@ def reproduce(
         if "aftsmc" not in keys:
             keys.insert(0, "aftsmc")
         keys.insert(keys.index("aftsmc") + 1, TUNED_KEY)
+    if retune and gains != "fair":
+        raise ParameterError("retune", retune, 'only with gains = "fair"')
+    if gains == "fair":
+        keys += [name + FAIR_SUFFIX for name in FAIR.controllers]
     target = Path(out) if out is not None else default_output_dir("pinftc-reproduce")
     scenarios = {
         name: experiment_scenario(EXPERIMENTS[name], duration=duration, fault_onset=fault_onset)
@@ -333,6 +447,20 @@ def reproduce(
     report_progress = progress or (lambda message, fraction: None)
 
     with staged_output(target, force=force) as stage:
+        fair_gains: dict[str, Gains] = {}
+        fair: FairRecord | None = None
+        if gains == "fair":
+            tuning_scenario = scenarios.get("paper") or experiment_scenario(
+                EXPERIMENTS["paper"], duration=duration, fault_onset=fault_onset
+            )
+            fair_gains, fair = _fair_gains(
+                stage,
+                tuning_scenario,
+                retune=retune,
+                trials=trials,
+                workers=workers,
+                progress=report_progress,
+            )
         runs: dict[str, dict[str, RunRecord]] = {}
         metrics: dict[str, dict[str, dict[str, float]]] = {}
         done = 0
@@ -350,7 +478,7 @@ def reproduce(
                 result = simulate(
                     scenarios[exp],
                     _controller_name(key),
-                    gains=_run_gains(key),
+                    gains=_run_gains(key, fair_gains),
                     progress=on_step,
                     raise_on_divergence=False,
                 )
@@ -360,6 +488,8 @@ def reproduce(
                 runs[exp][key] = record
                 metrics[exp][key] = dict(result.metrics().values)
                 done += 1
+        if fair is not None:
+            _judge_fair(fair, runs, scenarios)
         atomic_write_text(stage / "metrics.json", _json_metrics(metrics))
         scenario_doc = {
             "experiments": {
@@ -386,10 +516,22 @@ def reproduce(
             for i, exp in enumerate(exp_names):
                 fraction = _SIMULATION_SHARE + 0.1 * i / len(exp_names)
                 report_progress(f"drawing figures of {exp}", fraction)
-                results = {key: runs[exp][key].result for key in keys}
+                results = {k: runs[exp][k].result for k in keys if not k.endswith(FAIR_SUFFIX)}
                 paths = plotting.comparison_figures(
                     results, stage / "figures", prefix=exp, title=EXPERIMENTS[exp].title
                 )
+                if fair is not None:  # the fair runs on their own figures, one per kind
+                    fair_results = {
+                        _controller_name(k): runs[exp][k].result
+                        for k in keys
+                        if k.endswith(FAIR_SUFFIX)
+                    }
+                    paths += plotting.comparison_figures(
+                        fair_results,
+                        stage / "figures",
+                        prefix=f"{exp}-fair",
+                        title=f"{EXPERIMENTS[exp].title}, fair gains",
+                    )
                 figure_files += [str(p.relative_to(stage)) for p in paths]
 
         viewer_files: list[str] = []
@@ -419,6 +561,7 @@ def reproduce(
             viewer_files=viewer_files,
             viewer_note=viewer_note,
             files=[],
+            fair=fair,
         )
         from pinftc import report
 

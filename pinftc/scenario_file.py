@@ -1400,7 +1400,7 @@ class _Parser:
         is_aftsmc = gains_type is AFTSMCGains
         presets = [
             p
-            for p in ("default", "paper", "tuned")
+            for p in ("default", "paper", "tuned", "fair")
             if p == "default" or callable(getattr(gains_type, p, None))
         ]
         if is_aftsmc:

@@ -61,7 +61,7 @@ from collections.abc import Callable, Iterator, Mapping, Sequence
 from concurrent.futures import Executor, ProcessPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
@@ -72,21 +72,22 @@ from pinftc.scenario import Scenario
 from pinftc.scenario_file import ScenarioFile, load_scenario_file
 from pinftc.simulator import simulate
 
-if TYPE_CHECKING:
-    import optuna
-
 __all__ = [
     "CONSTRAINTS",
     "DEFAULT_BATCH",
     "DEFAULT_TRIALS",
     "E1_FLOOR",
+    "FAIR",
     "Budget",
+    "FairProcedure",
     "ResolvedBudget",
     "TuneResult",
     "evaluate_gains",
     "gains_snippet",
+    "outcome_row",
     "pareto_mask",
     "recovery_time",
+    "resolve_budget",
     "trial_terms",
     "tune",
 ]
@@ -279,6 +280,70 @@ def _resolve_budget(
     )
 
 
+def resolve_budget(
+    budget: Budget,
+    scenarios: Sequence[Scenario],
+    baseline: Sequence[Mapping[str, Any]] | None = None,
+) -> ResolvedBudget:
+    """``budget`` made concrete for ``scenarios``.
+
+    Args:
+        budget: The budget.
+        scenarios: The scenarios (effort limits from their arms, bands from their metrics).
+        baseline: The starting gains' :func:`evaluate_gains` rows; needed only when
+            ``budget.chattering`` is None (the cap is then a factor of theirs).
+
+    Raises:
+        ParameterError: no effort limits, or no chattering cap can be derived.
+    """
+    rows = list(baseline) if baseline is not None else [{} for _ in scenarios]
+    return _resolve_budget(budget, scenarios, rows)
+
+
+@dataclass(frozen=True)
+class FairProcedure:
+    """The search behind every controller's ``fair()`` gains and ``pinftc reproduce --gains fair``.
+
+    Attributes:
+        scenario: The shipped scenario searched on (the paper's experiment, ι = 1 1/s).
+        controllers: The controllers tuned.
+        trials: Completed trials per controller.
+        seed: The seed.
+        budget: The one budget every controller is tuned under: the URDF effort limits
+            (1500, 500 N m) and a chattering index ≤ 2000 N m/s, about 2 × that of the
+            proposed controller with the paper's gains on this scenario (1001 N m/s).
+    """
+
+    scenario: str = "paper-two-link"
+    controllers: tuple[str, ...] = ("aftsmc", "ref25", "ref27", "ctc", "smc")
+    trials: int = DEFAULT_TRIALS
+    seed: int = 0
+    budget: Budget = Budget(chattering=2000.0)
+
+    def command(self, controller: str, out: str = "DIR") -> str:
+        """The ``pinftc tune`` command line that regenerates ``controller``'s fair gains."""
+        parts = [
+            "pinftc tune",
+            self.scenario,
+            f"--controller {controller}",
+            f"--trials {self.trials}",
+            f"--seed {self.seed}",
+        ]
+        if self.budget.effort is not None:
+            parts.append("--budget effort=" + ",".join(f"{x:g}" for x in self.budget.effort))
+        if self.budget.chattering is not None:
+            parts.append(f"--budget chattering={self.budget.chattering:g}")
+        else:
+            parts.append(f"--budget chattering={self.budget.chattering_factor:g}x")
+        if self.budget.band is not None:
+            parts.append(f"--budget band={self.budget.band:g}")
+        return " ".join([*parts, f"--out {out}"])
+
+
+FAIR = FairProcedure()
+"""The fair-comparison procedure (see :class:`FairProcedure`)."""
+
+
 # --------------------------------------------------------------------------- evaluation
 def recovery_time(t: np.ndarray, e1: np.ndarray, onset: float, band: float) -> float:
     """Time from ``onset`` until max_i |e1_i| enters ``band`` for good [s].
@@ -335,22 +400,24 @@ def evaluate_gains(
             except GainError as exc:
                 rows.append({"status": f"invalid gains: {exc}"})
                 continue
-            values = dict(result.metrics().values)
-            onset = float(result.fault_onset)
-            band = float(scenario.metrics.band_e1)
-            faulted = math.isfinite(onset) and onset < float(result.t[-1])
-            rec = recovery_time(result.t, result.e1, onset, band) if faulted else math.nan
-            rows.append(
-                {
-                    "status": result.status,
-                    **values,
-                    "recovery_time": rec,
-                    "fault_onset": onset if faulted else math.nan,
-                    "step": float(scenario.step),
-                    "duration": float(result.t[-1]),
-                }
-            )
+            rows.append(outcome_row(result, scenario))
     return rows
+
+
+def outcome_row(result: Any, scenario: Scenario) -> dict[str, Any]:
+    """One :func:`evaluate_gains` row from a simulated result (for runs made elsewhere)."""
+    values = dict(result.metrics().values)
+    onset = float(result.fault_onset)
+    band = float(scenario.metrics.band_e1)
+    faulted = math.isfinite(onset) and onset < float(result.t[-1])
+    return {
+        "status": result.status,
+        **values,
+        "recovery_time": recovery_time(result.t, result.e1, onset, band) if faulted else math.nan,
+        "fault_onset": onset if faulted else math.nan,
+        "step": float(scenario.step),
+        "duration": float(result.t[-1]),
+    }
 
 
 def trial_terms(
@@ -700,15 +767,17 @@ def tune(
         )
         stored = study.user_attrs.get("config")
         if stored is None:
+            # "config" is written last: a search killed before it starts over cleanly.
             baseline = evaluate(base.to_dict())
-            study.set_user_attr("config", config)
-            study.set_user_attr("baseline", _clean(baseline))
             first = {k: base.to_dict()[k] for k in space}
-            if all(
+            inside = all(
                 np.ndim(v) == 0 and space[k].low <= float(v) <= space[k].high
                 for k, v in first.items()
-            ):
+            )
+            if inside and not study.get_trials(deepcopy=False):
                 study.enqueue_trial({k: float(v) for k, v in first.items()})
+            study.set_user_attr("baseline", _clean(baseline))
+            study.set_user_attr("config", config)
         elif stored != _clean(config):
             diff = sorted(k for k in config if _clean(config[k]) != stored.get(k))
             raise OutputError(
@@ -770,9 +839,22 @@ def _search(
                 )
 
     with _executor(workers) as pool:
+        # Trials a killed search left running: evaluated again with their stored params,
+        # in the batches they were asked in. A batch cut short between two asks is
+        # completed first, so the resumed sequence is the uninterrupted one.
         stale = study.get_trials(deepcopy=False, states=(state.RUNNING,))
+        if stale:
+            everything = study.get_trials(deepcopy=False)
+            last = stale[-1].number
+            start_of_batch = last - last % batch
+            missing = start_of_batch + min(batch, trials - start_of_batch) - (last + 1)
+            if last == everything[-1].number:
+                for _ in range(max(missing, 0)):
+                    study.sampler = _sampler(optuna, seed, len(study.get_trials(deepcopy=False)))
+                    asked = study.ask(distributions)
+                    stale.append(study._storage.get_trial(asked._trial_id))
         for i in range(0, len(stale), batch):
-            run(stale[i : i + batch])  # left running by a killed search: same params again
+            run(stale[i : i + batch])
         while True:
             done = len(study.get_trials(deepcopy=False, states=(state.COMPLETE,)))
             if done >= trials:
@@ -832,13 +914,18 @@ def _best(
 def _trial_points(trial: Any, budget: ResolvedBudget) -> tuple[float, float, float]:
     """(worst convergence time [s], worst chattering [N m/s], worst peak / limit)."""
     rows = trial.user_attrs["metrics"]
-    tc = max((r.get("convergence_time_e1") or math.inf) for r in rows)
-    ch = max((r.get("chattering_index") or math.inf) for r in rows)
+
+    def get(row: Mapping[str, Any], key: str) -> float:
+        value = row.get(key)  # None: NaN in storage, or a run that did not complete
+        return math.inf if value is None or not math.isfinite(value) else float(value)
+
+    tc = max(get(r, "convergence_time_e1") for r in rows)
+    ch = max(get(r, "chattering_index") for r in rows)
     peak = max(
-        max((r.get(f"peak_u{i}") or math.inf) / lim for i, lim in enumerate(budget.effort[s], 1))
+        max(get(r, f"peak_u{i}") / lim for i, lim in enumerate(budget.effort[s], 1))
         for s, r in enumerate(rows)
     )
-    return float(tc), float(ch), float(peak)
+    return tc, ch, peak
 
 
 def _write_outputs(out: Path, study: Any, result: TuneResult, figure: bool) -> list[str]:
@@ -898,11 +985,7 @@ def _pareto_figure(path: Path, done: Sequence[Any], result: TuneResult) -> None:
 
     pts = np.array([_trial_points(t, result.budget) for t in done])
     qualified = np.array(
-        [
-            t.constraints["recovered"] <= 0
-            and t.constraints["converged"] <= 0
-            for t in done
-        ]
+        [t.constraints["recovered"] <= 0 and t.constraints["converged"] <= 0 for t in done]
     )
     finite = np.all(np.isfinite(pts), axis=1)
     ok = qualified & finite

@@ -20,6 +20,8 @@ examples:
   pinftc reproduce                                  # everything, into ./pinftc-reproduce-*/
   pinftc reproduce --out paper --gains tuned        # also AFTSMC with tuned gains
   pinftc reproduce --gains tuned --controller ref25 # aftsmc, aftsmc-tuned, ref25
+  pinftc reproduce --gains fair --out fair          # + all five controllers, fair gains
+  pinftc reproduce --gains fair --retune --workers 2  # search the fair gains again
   pinftc reproduce --experiment paper --controller aftsmc --controller ref27
   pinftc reproduce --out quick --duration 2 --fault-onset 1 --no-html --force
 """
@@ -39,9 +41,21 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--gains",
         default="paper",
         metavar="SET",
-        help=f"AFTSMC gains: {' or '.join(GAIN_SETS)} (tuned runs AFTSMC with the tuned "
+        help=f"gain sets: {', '.join(GAIN_SETS)} (tuned runs AFTSMC with the tuned "
         "gains and, side by side, with the paper's gains, even if --controller leaves "
-        "aftsmc out; default: paper)",
+        "aftsmc out; fair adds every controller with gains tuned by the same search under "
+        "one budget, and a fair-comparison table; default: paper)",
+    )
+    parser.add_argument(
+        "--retune",
+        action="store_true",
+        help="with --gains fair: rerun the searches (DIR/tune/) instead of the shipped presets",
+    )
+    parser.add_argument(
+        "--trials", type=int, metavar="N", help="with --retune: trials per controller (default 100)"
+    )
+    parser.add_argument(
+        "--workers", type=int, default=1, metavar="N", help="with --retune: processes per search"
     )
     parser.add_argument(
         "--duration", type=float, metavar="S", help="run length [s] (default: the paper's 10)"
@@ -116,6 +130,9 @@ def main(args: argparse.Namespace) -> int:
             controllers=args.controller,
             html=not args.no_html,
             progress=progress,
+            retune=args.retune,
+            trials=args.trials,
+            workers=args.workers,
         )
     finally:
         progress.close()

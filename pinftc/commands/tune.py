@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import shlex
 import sys
+from pathlib import Path
 
 HELP = "search a controller's gains under a torque/chattering budget (Optuna TPE, resumable)"
 DESCRIPTION = """\
@@ -86,5 +87,5 @@ def main(args: argparse.Namespace) -> int:
     )
     print(f"best: trial {result.trial} of {result.trials}, score {result.score:.4g} s, {verdict}")
     print(f"budget: {result.budget.describe()}")
-    print(f"wrote {result.out / 'best.toml'}")
+    print(f"wrote {Path(args.out).resolve() / 'best.toml'}")
     return 0

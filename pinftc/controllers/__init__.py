@@ -32,8 +32,8 @@ __all__ = [
     "NFTSMFixedTime",
     "NFTSMFixedTimeGains",
     "OpenLoop",
-    "ZeroTorque",
     "SearchRange",
+    "ZeroTorque",
     "make_controller",
 ]
 
