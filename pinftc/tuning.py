@@ -36,7 +36,10 @@ The procedure, stated once (the report and the shipped ``fair()`` presets cite i
 * **Storage**: the study lives in ``DIR/study.db`` (Optuna's SQLite RDB storage). Every
   completed trial is committed when it is told; a search killed at any point resumes
   when rerun with the same arguments: trials left running by the dead process are
-  evaluated again with their stored parameters, and the count continues.
+  evaluated again with their stored parameters (a batch cut short is completed first),
+  and the count continues; the resumed study is the uninterrupted one, except when the
+  kill fell while a trial's parameters were being stored (its missing ones are then
+  drawn again, from the same seeded sampler).
 
 Output folder: ``best.toml`` (a ``[controllers.<name>]`` snippet for scenario files,
 docs/scenario-format.md, marked infeasible when no trial met the budget), ``pareto.png``
@@ -850,9 +853,16 @@ def _search(
             missing = start_of_batch + min(batch, trials - start_of_batch) - (last + 1)
             if last == everything[-1].number:
                 for _ in range(max(missing, 0)):
-                    study.sampler = _sampler(optuna, seed, len(study.get_trials(deepcopy=False)))
+                    study.sampler = _sampler(optuna, seed, _next_number(study))
                     asked = study.ask(distributions)
                     stale.append(study._storage.get_trial(asked._trial_id))
+            for j, t in enumerate(stale):
+                if set(t.params) != set(distributions):  # killed while ask() stored them
+                    study.sampler = _sampler(optuna, seed, t.number)
+                    handle = optuna.trial.Trial(study, t._trial_id)
+                    for name, d in distributions.items():
+                        handle.suggest_float(name, d.low, d.high, log=d.log)
+                    stale[j] = study._storage.get_trial(t._trial_id)
         for i in range(0, len(stale), batch):
             run(stale[i : i + batch])
         while True:
@@ -861,9 +871,17 @@ def _search(
                 break
             asked = []
             for _ in range(min(batch, trials - done)):
-                study.sampler = _sampler(optuna, seed, len(study.get_trials(deepcopy=False)))
+                study.sampler = _sampler(optuna, seed, _next_number(study))
                 asked.append(study.ask(distributions))
             run([study._storage.get_trial(t._trial_id) for t in asked])
+
+
+def _next_number(study: Any) -> int:
+    """The number the next ``ask()`` gives: an enqueued trial's, else one past the last."""
+    import optuna
+
+    waiting = study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.WAITING,))
+    return waiting[0].number if waiting else len(study.get_trials(deepcopy=False))
 
 
 def _violation(cons: Mapping[str, float]) -> float:

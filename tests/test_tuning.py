@@ -275,3 +275,42 @@ def contextlib_closing(db: sqlite3.Connection) -> object:
     import contextlib
 
     return contextlib.closing(db)
+
+
+def _study(out: Path):  # type: ignore[no-untyped-def]
+    import optuna
+
+    return optuna.load_study(study_name="pinftc-tune", storage=f"sqlite:///{out / 'study.db'}")
+
+
+def test_resume_after_a_kill_between_the_asks_of_a_batch_is_the_uninterrupted_search(
+    tiny: Path, tmp_path: Path
+) -> None:
+    import optuna
+
+    space = pinftc.ComputedTorqueGains.search_space
+    dists = {
+        k: optuna.distributions.FloatDistribution(r.low, r.high, log=r.log)
+        for k, r in space.items()
+    }
+    # past TPE's 10 random start-up trials, so that trial 13 depends on trial 12 (running)
+    tuning.tune(tiny, "ctc", trials=12, seed=4, out=tmp_path / "cut", figure=False)
+    study = _study(tmp_path / "cut")
+    # what a search of 14 trials had done when killed right after asking 12 of batch [12, 13]
+    study.sampler = tuning._sampler(optuna, 4, 12)
+    study.ask(dists)
+    # ... and of batch [2, 3] in a second study, killed while trial 2 stored its parameters
+    tuning.tune(tiny, "ctc", trials=2, seed=4, out=tmp_path / "half", figure=False)
+    half = _study(tmp_path / "half")
+    half.sampler = tuning._sampler(optuna, 4, 2)
+    trial = half.ask()
+    kp = trial.suggest_float("kp", space["kp"].low, space["kp"].high, log=True)
+    tuning.tune(tiny, "ctc", trials=14, seed=4, out=tmp_path / "cut", figure=False)
+    tuning.tune(tiny, "ctc", trials=4, seed=4, out=tmp_path / "half", figure=False)
+    tuning.tune(tiny, "ctc", trials=14, seed=4, out=tmp_path / "whole", figure=False)
+    whole = _params(tmp_path / "whole")
+    assert _params(tmp_path / "cut") == whole
+    resumed = _params(tmp_path / "half")
+    assert [n for n, _, _ in resumed] == [0, 1, 2, 3] and resumed[2][1]["kp"] == kp
+    assert all(set(p) == {"kp", "kd"} for _, p, _ in resumed)
+    assert resumed[:2] == whole[:2]
