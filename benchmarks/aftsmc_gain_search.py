@@ -1,4 +1,13 @@
-"""The search behind ``AFTSMCGains.tuned()``: a grid on the paper scenario, then refinement.
+"""Cross-check of ``pinftc tune``: the former grid search for AFTSMC gains, then refinement.
+
+``AFTSMCGains.tuned()`` no longer comes from here: it is the fair-comparison search
+(``pinftc tune``, :data:`pinftc.tuning.FAIR`) applied to AFTSMC, the same procedure every
+controller gets. This script stays as an independent cross-check of that search: a
+brute-force grid with different rules (both experiments, five ratios). Its last winner,
+α = 7.07, β = 5, c1 = 100, c2 = 0.3, ε = 42.4 (peak u1 1482 N m, chattering 623 N m/s,
+convergence time e1 0.139 s, errors below 1e-4 rad) also meets the fair budget and scores
+0.139 s by ``pinftc tune``'s objective, against 0.1595 s for the 100-trial TPE result:
+the grid's 1465 simulations found a slightly better point than TPE's 100.
 
 Run: ``python benchmarks/aftsmc_gain_search.py [out.json]`` (two worker processes; last
 run: 1021 points, 1465 simulations of 10 s, about 4 minutes on two cores).

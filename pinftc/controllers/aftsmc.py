@@ -108,61 +108,61 @@ class AFTSMCGains(Gains):
 
     @classmethod
     def tuned(cls) -> AFTSMCGains:
-        """Gains found by a grid search and refinement, realisable on the shipped two_link arm.
+        """The fair-comparison search applied to AFTSMC alone: the same gains as :meth:`fair`.
 
-        Search (``benchmarks/aftsmc_gain_search.py``; everything not searched as
-        :meth:`paper`: λ = 0.9, k = 10, η = 0.5, ι_a = 1). The paper's Table 2 values are
-        neither grid points nor seeds; the paper gains only serve as the reference run the
-        ratios and the chattering cap are taken against.
+        ``pinftc reproduce --gains tuned`` runs them beside the paper's gains. They come from
+        ``pinftc tune paper-two-link --controller aftsmc --trials 100 --seed 0 --budget
+        chattering=2000 --out DIR`` (:meth:`fair` gives the search, the budget and the
+        measured metrics): every peak |τ_i| within the URDF effort limits (1500, 500 N m),
+        chattering index ≤ 2000 N m/s (2 × the paper gains' 1001 N m/s on this scenario,
+        rounded: the default budget of ``pinftc tune`` for AFTSMC), recovered after the
+        fault; the score, convergence time e1 × max(post-fault peak |e1|, 1e-4 rad) /
+        1e-4 rad, minimised. The paper's Table 2 plays no part.
 
-        * Coarse grid α ∈ {0.1, 1, 5}, β ∈ {5, 20, 100}, c1 ∈ {1, 5, 20, 100},
-          c2 ∈ {0.003, 0.03, 0.3}, ε ∈ {3, 10, 30} (324 points), then rounds around the best
-          point with every gain at {g/r, g, g·r}: r = 2 until the best point is the centre
-          of its neighbourhood (2 rounds), then r = √2 the same way (2 rounds). 1021 points,
-          444 admissible, 1465 simulations.
-        * Acceptance, in both experiments ``paper_scenario(fault_rate=1)`` and
-          ``paper_scenario(fault_rate=10)``: the run completes with finite metrics; peak
-          commanded |τ_i| over the whole run ≤ the URDF effort limit of joint i (1500,
-          500 N m), so the set runs on the shipped arm without saturating; chattering index
-          ≤ 2 × the paper gains' in the same experiment. Rejections: 548 by peak u1 at
-          ι = 1, 29 by e1 never converging; none by peak u2, chattering or at ι = 10.
-        * Score (ι = 1, lower is better): geometric mean of the ratios to the paper gains of
-          convergence_time_e1, convergence_time_e2, steady_state_error_e1 (pre-fault),
-          post_fault_steady_state_error_e1 and post_fault_peak_e1, every position error
-          floored at 1e-4 rad first: about one count of a 16-bit joint encoder
-          (2π / 2^16 = 9.6e-5 rad), so smaller errors are not measurable on a real arm.
-          With all three errors below the floor, as here, the score only rewards faster
-          convergence. Winner 0.0325 (coarse-grid best α = 5, β = 5, c1 = 100, c2 = 0.3,
-          ε = 30: 0.0447, its post-fault transient 4.4e-4 rad was above the floor).
+        Against the paper's gains on the paper scenario (ι = 1): convergence time e1
+        3.74 → 0.16 s, pre-fault steady-state e1 9.3e-3 → 1.8e-6 rad, post-fault peak e1
+        7.3e-3 → 2.6e-6 rad, peak u1 3856 → 1337 N m (89 % of joint 1's limit; the paper's
+        gains exceed it), peak u2 223 → 117 N m, chattering index 1001 → 923 N m/s. The
+        cost: ε = 119 instead of 1 (S11) and the peak u1, at t = 0 from the 0.5 rad initial
+        error, close to the limit.
 
-        Where the optimum sits (one √2 step each way, the other gains fixed): interior in
-        ε (ε = 30 scores 0.0437, ε = 60 0.03254 vs 0.03250), on the peak-u1 acceptance
-        boundary in α, β, c1 and c2: a step up in any of them breaks the 1500 N m limit
-        (α 10: 1523, β 7.07: 2335, c1 141: 2159, c2 0.424: 1542 N m), a step down scores
-        worse (0.0329, 0.0350, 0.0335, 0.0326). The peak u1 is the first sample (t = 0,
-        e1(0) = (0.5, −0.5) rad), so the binding constraint is the initial-error response.
+        The previous preset (α = 7.07, β = 5, c1 = 100, c2 = 0.3, ε = 42.4) came from the
+        grid search kept as a cross-check in ``benchmarks/aftsmc_gain_search.py``; it also
+        meets this budget and scores 0.139 s against these gains' 0.1595 s: 1465 grid
+        simulations found a slightly faster set than the 100 TPE trials every controller
+        gets here.
+        """
+        return cls.fair()
 
-        Measured on the paper scenario, paper gains → these (ι = 1; ι = 10 in brackets
-        where it differs): convergence time e1 3.74 → 0.139 s, e2 0.615 → 0.182 s;
-        pre-fault steady-state error e1 9.3e-3 → 1.1e-6 rad, e2 3.1e-3 → 4.3e-5 rad/s;
-        post-fault (last second) e1 4.5e-3 → 9.9e-7 rad (4.5e-3 → 9.7e-7), e2 1.6e-3 →
-        2.8e-5 rad/s (1.5e-3 → 2.6e-5); largest |e1| after the fault 7.3e-3 → 1.0e-6 rad
-        (7.3e-3 → 1.4e-4); peak u1 3856 → 1482 N m (limit 1500), peak u2 223 → 93 N m
-        (limit 500); chattering index 1001 → 623 N m/s (1006 → 627); RMS e1 0.0372 →
-        0.0351 rad; IAE 0.312 → 0.062 rad s; control energy 3.91e5 → 2.50e5 N² m² s
-        (4.05e5 → 2.65e5). Worse than the paper gains: none of these metrics. The costs
-        are elsewhere: peak u1 uses 99 % of joint 1's limit (18 N m headroom, not tested
-        against larger initial errors or model errors than the scenario's); the run
-        commands 1482 N m at t = 0 with the arm at rest; the switching-gain floor is
-        ε = 42 instead of 1 (S11). RMS e1 barely moves because it is dominated by the
-        0.5 rad initial error. Against the previous preset
-        (α = 0.0141, β = 160, c1 = 160, c2 = 0.00221, ε = 56.6, peak u1 2718 N m, over the
-        limit): faster (e1 0.49 → 0.139 s), lower peaks and chattering (1216 → 623 N m/s),
-        larger but sub-floor steady-state errors (3.0e-8 → 1.1e-6 rad).
+    @classmethod
+    def fair(cls) -> AFTSMCGains:
+        """The fair-comparison gains: every controller tuned by one search under one budget.
+
+        Gains tuned by the fair-comparison search (:data:`pinftc.tuning.FAIR`).
+        Regenerate with ``pinftc tune paper-two-link --controller aftsmc --trials 100
+        --seed 0 --budget chattering=2000 --out DIR`` (then ``DIR/best.toml``; any
+        ``--workers``, same result): Optuna TPE, seed 0, best of 100 trials (trial 94;
+        51 of them within the budget) on the paper scenario (ι = 1 1/s), unsearched
+        gains at the class defaults. Within the fair budget: peak |τ_i| ≤ the URDF
+        effort limits (1500, 500 N m), chattering index ≤ 2000 N m/s, |e1| ≤ 0.01 rad
+        over the last second and converged before the fault; within it at ι = 10 too.
+
+        Measured on the paper scenario, ι = 1 (ι = 10 in brackets): convergence time e1
+        0.1595 s (0.1595), convergence time e2 0.202 s (0.202), steady state error e1
+        1.809e-06 rad (1.809e-06), post fault peak e1 2.571e-06 rad (2.416e-06), post
+        fault steady state error e1 2.04e-06 rad (1.948e-06), peak u1 1337 N m (1337),
+        peak u2 117.2 N m (117.2), chattering index 923.2 N m/s (920.6); score 0.1595 s
+        (0.1595 s).
         """
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", PinftcWarning)  # λ = 0.9 as in the paper
-            return cls(alpha=7.07107, beta=5.0, c1=100.0, c2=0.3, epsilon=42.4264)
+            return cls(
+                alpha=0.03672273649886072,
+                beta=5.882933994710823,
+                c1=55.6780992485728,
+                c2=0.6854143144664283,
+                epsilon=118.68155085247326,
+            )
 
     def matrix(self, n: int) -> Array:
         """Rows α, β, λ, k, c1, c2, η broadcast to shape (7, n) for the kernel."""

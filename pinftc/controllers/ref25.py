@@ -91,6 +91,36 @@ class NFTSMFixedTimeGains(Gains):
         """The SPEC section 4 preset (not the original work's values, which are unknown)."""
         return cls()
 
+    @classmethod
+    def fair(cls) -> NFTSMFixedTimeGains:
+        """The fair-comparison gains: every controller tuned by one search under one budget.
+
+        Gains tuned by the fair-comparison search (:data:`pinftc.tuning.FAIR`).
+        Regenerate with ``pinftc tune paper-two-link --controller ref25 --trials 100
+        --seed 0 --budget chattering=2000 --out DIR`` (then ``DIR/best.toml``; any
+        ``--workers``, same result): Optuna TPE, seed 0, best of 100 trials (trial 78;
+        44 of them within the budget) on the paper scenario (ι = 1 1/s), unsearched
+        gains at the class defaults. Within the fair budget: peak |τ_i| ≤ the URDF
+        effort limits (1500, 500 N m), chattering index ≤ 2000 N m/s, |e1| ≤ 0.01 rad
+        over the last second and converged before the fault; within it at ι = 10 too.
+
+        Measured on the paper scenario, ι = 1 (ι = 10 in brackets): convergence time e1
+        0.2345 s (0.2345), convergence time e2 0.2935 s (0.2935), steady state error e1
+        0.0006253 rad (0.0006253), post fault peak e1 0.003129 rad (0.004716), post
+        fault steady state error e1 0.0005857 rad (0.0005876), peak u1 1443 N m (1443),
+        peak u2 79.57 N m (79.57), chattering index 425 N m/s (429); score 7.338 s
+        (11.06 s).
+        """
+        return cls(
+            k1=2.4659875243415117,
+            k2=0.056804534557289864,
+            lambda1=1.1568750367520515,
+            lambda2=199.39604616869755,
+            lambda3=4.246740582568876,
+            k5=0.021607852176387075,
+            k6=0.0016288786582867643,
+        )
+
 
 class NFTSMFixedTime(Controller):
     """Ref. [25] reconstruction: NFTSM manifold (S14), fixed-time reaching law (S15), law (S16).

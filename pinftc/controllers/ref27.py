@@ -78,6 +78,36 @@ class FixedTimeSuperTwistingGains(Gains):
         """The SPEC section 5 preset (not the original work's values, which are unknown)."""
         return cls()
 
+    @classmethod
+    def fair(cls) -> FixedTimeSuperTwistingGains:
+        """The fair-comparison gains: every controller tuned by one search under one budget.
+
+        Gains tuned by the fair-comparison search (:data:`pinftc.tuning.FAIR`).
+        Regenerate with ``pinftc tune paper-two-link --controller ref27 --trials 100
+        --seed 0 --budget chattering=2000 --out DIR`` (then ``DIR/best.toml``; any
+        ``--workers``, same result): Optuna TPE, seed 0, best of 100 trials (trial 72;
+        51 of them within the budget) on the paper scenario (ι = 1 1/s), unsearched
+        gains at the class defaults. Within the fair budget: peak |τ_i| ≤ the URDF
+        effort limits (1500, 500 N m), chattering index ≤ 2000 N m/s, |e1| ≤ 0.01 rad
+        over the last second and converged before the fault; within it at ι = 10 too.
+
+        Measured on the paper scenario, ι = 1 (ι = 10 in brackets): convergence time e1
+        0.251 s (0.251), convergence time e2 0.313 s (0.313), steady state error e1
+        2.323e-07 rad (2.323e-07), post fault peak e1 2.297e-07 rad (2.223e-07), post
+        fault steady state error e1 2.172e-07 rad (2.223e-07), peak u1 1449 N m (1449),
+        peak u2 68.49 N m (68.49), chattering index 1849 N m/s (1830); score 0.251 s
+        (0.251 s).
+        """
+        return cls(
+            k1=1.1414138462079457,
+            k2=48.3544726520969,
+            k_p=1.2903837952806432,
+            k_i=113.51330789907196,
+            k_r=0.036532833531699976,
+            lambda1=186.084569885234,
+            lambda2=190.3456307113633,
+        )
+
 
 class FixedTimeSuperTwisting(Controller):
     """Ref. [27] reconstruction: manifold (S17), super-twisting (S18), law (S19–S20).
