@@ -35,6 +35,28 @@ class ComputedTorqueGains(Gains):
     def __post_init__(self) -> None:
         self._check_interval("kp", "kd", low=0.0)
 
+    @classmethod
+    def fair(cls) -> ComputedTorqueGains:
+        """The fair-comparison gains: every controller tuned by one search under one budget.
+
+        Gains tuned by the fair-comparison search (:data:`pinftc.tuning.FAIR`).
+        Regenerate with ``pinftc tune paper-two-link --controller ctc --trials 100
+        --seed 0 --budget chattering=2000 --out DIR`` (then ``DIR/best.toml``; any
+        ``--workers``, same result): Optuna TPE, seed 0, best of 100 trials (trial 99;
+        13 of them within the budget) on the paper scenario (ι = 1 1/s), unsearched
+        gains at the class defaults. Within the fair budget: peak |τ_i| ≤ the URDF
+        effort limits (1500, 500 N m), chattering index ≤ 2000 N m/s, |e1| ≤ 0.01 rad
+        over the last second and converged before the fault; within it at ι = 10 too.
+
+        Measured on the paper scenario, ι = 1 (ι = 10 in brackets): convergence time e1
+        0.706 s (0.706), convergence time e2 0.7285 s (0.7285), steady state error e1
+        0.003252 rad (0.003252), post fault peak e1 0.007301 rad (0.009016), post fault
+        steady state error e1 0.004102 rad (0.004183), peak u1 1088 N m (1088), peak u2
+        361.5 N m (361.5), chattering index 250.2 N m/s (255.6); score 51.54 s (63.65
+        s).
+        """
+        return cls(kp=1439.92995027914, kd=267.4779557443048)
+
 
 class ComputedTorque(Controller):
     """τ = RNEA_nominal(q, q̇, q̈_d − K_d e2 − K_p e1) (S21).

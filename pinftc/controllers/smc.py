@@ -44,6 +44,28 @@ class BoundaryLayerSMCGains(Gains):
     def __post_init__(self) -> None:
         self._check_interval("lam", "k", "phi", low=0.0)
 
+    @classmethod
+    def fair(cls) -> BoundaryLayerSMCGains:
+        """The fair-comparison gains: every controller tuned by one search under one budget.
+
+        Gains tuned by the fair-comparison search (:data:`pinftc.tuning.FAIR`).
+        Regenerate with ``pinftc tune paper-two-link --controller smc --trials 100
+        --seed 0 --budget chattering=2000 --out DIR`` (then ``DIR/best.toml``; any
+        ``--workers``, same result): Optuna TPE, seed 0, best of 100 trials (trial 82;
+        46 of them within the budget) on the paper scenario (ι = 1 1/s), unsearched
+        gains at the class defaults. Within the fair budget: peak |τ_i| ≤ the URDF
+        effort limits (1500, 500 N m), chattering index ≤ 2000 N m/s, |e1| ≤ 0.01 rad
+        over the last second and converged before the fault; within it at ι = 10 too.
+
+        Measured on the paper scenario, ι = 1 (ι = 10 in brackets): convergence time e1
+        0.273 s (0.273), convergence time e2 0.322 s (0.322), steady state error e1
+        4.154e-05 rad (4.154e-05), post fault peak e1 9.277e-05 rad (0.0001139), post
+        fault steady state error e1 4.032e-05 rad (4.038e-05), peak u1 1259 N m (1259),
+        peak u2 147.2 N m (147.2), chattering index 356.5 N m/s (361.9); score 0.273 s
+        (0.311 s).
+        """
+        return cls(lam=44.98936690052551, k=92.3643745844615, phi=0.032505068351175406)
+
 
 class BoundaryLayerSMC(Controller):
     """τ = RNEA_nominal(q, q̇, q̈_d − Λ e2 − K sat(s/Φ)), s = e2 + Λ e1 (S22).
