@@ -386,11 +386,34 @@ def _fair_section(summary: ReproduceSummary) -> list[str]:
             + "; errors below 1e-4 rad tie):"
         )
         lines.append("")
+        sole: dict[str, list[str]] = {}
         for key, title in _FAIR_ROWS:
             pick = {n: values[n].get(key, math.nan) for n in within}
             lines.append(f"* {title}: {_winner(pick, key, E1_FLOOR)}")
+            best = _sole_best(pick, key, E1_FLOOR)
+            if best is not None:
+                sole.setdefault(best, []).append(title.rsplit(" [", 1)[0])
+        if sole:
+            lines += [
+                "",
+                "In short, alone best: "
+                + "; ".join(f"`{n}` on {', '.join(sole[n])}" for n in names if n in sole)
+                + (". No controller is best on every metric." if len(sole) > 1 else "."),
+            ]
         lines.append("")
     return lines
+
+
+def _sole_best(values: dict[str, float], metric: str, floor: float) -> str | None:
+    """The one controller with the smallest value (errors floored), or None on a tie."""
+    finite = {k: v for k, v in values.items() if math.isfinite(v)}
+    if metric in _FLOORED:
+        finite = {k: max(v, floor) for k, v in finite.items()}
+    if not finite:
+        return None
+    best = min(finite.values())
+    tied = [k for k, v in finite.items() if v == best]
+    return tied[0] if len(tied) == 1 else None
 
 
 def _all_metrics(summary: ReproduceSummary) -> list[str]:
