@@ -746,7 +746,11 @@ def tune(
     with contextlib.ExitStack() as stack:
         if target is not None:
             stack.enter_context(_locked(target))
-            storage: Any = optuna.storages.RDBStorage(f"sqlite:///{target.resolve() / 'study.db'}")
+            # a reader (optuna-dashboard, a test) may hold the file briefly: wait, not fail
+            storage: Any = optuna.storages.RDBStorage(
+                f"sqlite:///{target.resolve() / 'study.db'}",
+                engine_kwargs={"connect_args": {"timeout": 60}},
+            )
         else:
             storage = optuna.storages.InMemoryStorage()
         config = {

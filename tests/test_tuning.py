@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import json
 import math
-import sqlite3
 import subprocess
 import sys
 import time
@@ -238,27 +237,21 @@ def test_bad_arguments_are_typed_errors(tiny: Path, monkeypatch: pytest.MonkeyPa
 def test_kill_9_mid_study_then_rerun_resumes_without_losing_trials(
     tiny: Path, tmp_path: Path
 ) -> None:
-    out = tmp_path / "o"
+    out, log = tmp_path / "o", tmp_path / "stderr.txt"
     cmd = [sys.executable, "-m", "pinftc.cli", "tune", str(tiny), "--controller", "ctc"]
     cmd += ["--trials", "30", "--seed", "2", "--out", str(out), "--no-figure"]
-    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    deadline = time.monotonic() + 90
-    complete = 0
-    try:
-        while complete < 4 and time.monotonic() < deadline and proc.poll() is None:
-            time.sleep(0.05)
-            if (out / "study.db").exists():
-                with contextlib_closing(sqlite3.connect(out / "study.db", timeout=5)) as db:
-                    try:
-                        (complete,) = db.execute(
-                            "select count(*) from trials where state = 'COMPLETE'"
-                        ).fetchone()
-                    except sqlite3.OperationalError:  # tables not created yet
-                        complete = 0
-    finally:
-        proc.kill()  # SIGKILL: no cleanup runs
-        proc.wait(timeout=30)
-    assert proc.returncode == -9, "the search finished before it could be killed"
+    with open(log, "w") as err:
+        proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=err)
+        deadline = time.monotonic() + 90
+        try:  # one progress line per told trial: wait for the 4th, leaving the study alone
+            while "(4/30)" not in log.read_text() and time.monotonic() < deadline:
+                if proc.poll() is not None:
+                    break
+                time.sleep(0.02)
+        finally:
+            proc.kill()  # SIGKILL: no cleanup runs
+            proc.wait(timeout=30)
+    assert proc.returncode == -9, "the search ended before it could be killed: " + log.read_text()
     before = _params(out)
     assert 4 <= len(before) < 30
     rerun = subprocess.run(cmd, capture_output=True, text=True, timeout=180, check=False)
@@ -269,12 +262,6 @@ def test_kill_9_mid_study_then_rerun_resumes_without_losing_trials(
     # and they are the trials an uninterrupted search with that seed completes first
     fresh = tuning.tune(tiny, "ctc", trials=len(before), seed=2, out=tmp_path / "f", figure=False)
     assert fresh.trials == len(before) and _params(tmp_path / "f") == before
-
-
-def contextlib_closing(db: sqlite3.Connection) -> object:
-    import contextlib
-
-    return contextlib.closing(db)
 
 
 def _study(out: Path):  # type: ignore[no-untyped-def]
