@@ -115,3 +115,17 @@ def test_retune_searches_and_runs_what_it_found_and_names_the_winners(
     times = {n: metrics[f"{n}-fair"]["convergence_time_e2"] for n in within}
     times = {n: v for n, v in times.items() if v is not None and math.isfinite(v)}
     assert f"`{min(times, key=times.__getitem__)}`" in line.split(";")[0]
+
+
+def test_scenario_files_take_the_fair_preset(tmp_path: Path) -> None:
+    from pinftc.scenario_file import resolve_scenario_path
+
+    text = resolve_scenario_path("paper-two-link").read_text()
+    text = text.replace('preset = "paper"', 'preset = "fair"')
+    text += '\n[controllers.ref27]\npreset = "fair"\ngains = { k_r = 0.5 }\n'
+    path = tmp_path / "fair.toml"
+    path.write_text(text)
+    sf = pinftc.load_scenario_file(path)
+    assert sf.controller("aftsmc").gains == _fair("aftsmc")
+    expected = {**_fair("ref27").to_dict(), "k_r": 0.5}
+    assert sf.controller("ref27").gains.to_dict() == expected

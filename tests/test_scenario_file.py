@@ -429,7 +429,7 @@ def test_controller_sections(tmp_path: Path) -> None:
         """,
     )
     assert problems[0].startswith("controllers.pid is not a known controller (valid: aftsmc")
-    assert problems[1] == "controllers.ctc.preset must be one of default, got 'paper'"
+    assert problems[1] == "controllers.ctc.preset must be one of default, fair, got 'paper'"
     assert problems[2] == "controllers.aftsmc.heuristic is only used with preset = 'heuristic'"
 
 
