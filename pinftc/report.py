@@ -797,6 +797,7 @@ def _tuned_section(summary: ReproduceSummary) -> list[str]:
         return []
     doc = (inspect.getdoc(AFTSMCGains.tuned) or "").replace("``", "`")
     doc = doc.replace(":meth:`paper`", "`AFTSMCGains.paper()`")
+    doc = doc.replace(":meth:`fair`", "`AFTSMCGains.fair()`")
     lines = ["## Tuned AFTSMC gains next to the paper's", "", doc, ""]
     keys = [k for k in ("aftsmc", TUNED_KEY) if k in summary.controllers]
     for exp in summary.experiments:
