@@ -635,10 +635,15 @@ def _sampler(optuna_mod: Any, seed: int, number: int) -> Any:
 
 @contextlib.contextmanager
 def _locked(out: Path) -> Iterator[None]:
-    """Hold ``DIR/.lock`` so two searches never share a study (released on any exit)."""
+    """Hold a lock on ``DIR/study.db`` so two searches never share a study.
+
+    ``flock`` is released on any exit, ``kill -9`` included, and is independent of the
+    POSIX record locks SQLite itself takes on the file (an empty new file is a new
+    database to SQLite).
+    """
     try:
         out.mkdir(parents=True, exist_ok=True)
-        fh = open(out / ".lock", "a")  # noqa: SIM115 - held for the whole search
+        fh = open(out / "study.db", "ab")  # noqa: SIM115 - held for the whole search
     except OSError as exc:
         raise OutputError(f"cannot use output folder {out}: {exc.strerror or exc}") from None
     try:

@@ -301,3 +301,20 @@ def test_resume_after_a_kill_between_the_asks_of_a_batch_is_the_uninterrupted_se
     assert [n for n, _, _ in resumed] == [0, 1, 2, 3] and resumed[2][1]["kp"] == kp
     assert all(set(p) == {"kp", "kd"} for _, p, _ in resumed)
     assert resumed[:2] == whole[:2]
+
+
+def test_a_second_search_on_the_same_folder_is_refused_while_the_first_runs(
+    tiny: Path, tmp_path: Path
+) -> None:
+    import fcntl
+
+    out = tmp_path / "o"
+    tuning.tune(tiny, "ctc", trials=1, out=out, figure=False)
+    assert sorted(p.name for p in out.iterdir()) == [
+        "best.toml", "study.db", "summary.json", "trials.csv"
+    ]  # fmt: skip
+    with open(out / "study.db", "ab") as held:  # what a running search holds
+        fcntl.flock(held, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        with pytest.raises(OutputError, match="another pinftc tune is using"):
+            tuning.tune(tiny, "ctc", trials=2, out=out, figure=False)
+    assert tuning.tune(tiny, "ctc", trials=2, out=out, figure=False).trials == 2
