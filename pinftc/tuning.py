@@ -1009,6 +1009,7 @@ def _pareto_figure(path: Path, done: Sequence[Any], result: TuneResult) -> None:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.ticker import NullFormatter
 
     pts = np.array([_trial_points(t, result.budget) for t in done])
     qualified = np.array(
@@ -1039,6 +1040,8 @@ def _pareto_figure(path: Path, done: Sequence[Any], result: TuneResult) -> None:
                 (ax.axvline if axis == "x" else ax.axhline)(cap, ls="--", c="tab:red", lw=0.8)
         ax.set_xscale("log")
         ax.set_yscale("log")
+        for axis in (ax.xaxis, ax.yaxis):  # short ranges: minor labels would overlap
+            axis.set_minor_formatter(NullFormatter())
         ax.set_xlabel(labels[a])
         ax.set_ylabel(labels[b])
         ax.grid(True, which="both", alpha=0.3)
