@@ -569,6 +569,10 @@ def _preset_base(controller: str) -> tuple[str, Gains]:
 
 
 def _toml_value(value: Any) -> str:
+    if isinstance(value, str):  # e.g. AFTSMC's anti_windup
+        return json.dumps(value)
+    if isinstance(value, bool):
+        return "true" if value else "false"
     if isinstance(value, list):
         return "[" + ", ".join(_toml_value(v) for v in value) + "]"
     return repr(float(value))

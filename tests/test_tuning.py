@@ -318,3 +318,16 @@ def test_a_second_search_on_the_same_folder_is_refused_while_the_first_runs(
         with pytest.raises(OutputError, match="another pinftc tune is using"):
             tuning.tune(tiny, "ctc", trials=2, out=out, figure=False)
     assert tuning.tune(tiny, "ctc", trials=2, out=out, figure=False).trials == 2
+
+
+def test_best_toml_keeps_non_numeric_gains_of_the_start(tiny: Path, tmp_path: Path) -> None:
+    start = pinftc.AFTSMCGains.paper()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", pinftc.PinftcWarning)  # the paper's λ = 0.9
+        start = type(start)(**{**start.to_dict(), "anti_windup": "conditional"})
+    result = tuning.tune(tiny, "aftsmc", trials=1, start=start, out=tmp_path / "o", figure=False)
+    snippet = (tmp_path / "o" / "best.toml").read_text()
+    assert 'anti_windup = "conditional"' in snippet
+    combined = tmp_path / "with-best.toml"
+    combined.write_text(TINY + "\n" + snippet)
+    assert pinftc.load_scenario_file(combined).controller("aftsmc").gains == result.gains
