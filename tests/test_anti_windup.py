@@ -3,7 +3,8 @@
 Expectations stated up front:
 
 * without clipping the option changes nothing: bit-identical runs (both on the generic path);
-* on the paper arm with tuned gains and effort limits of 300/100 N m (the tuned set asks
+* on the paper arm with the grid-search gains (the earlier ``AFTSMCGains.tuned()``,
+  benchmarks/aftsmc_gain_search.py) and effort limits of 300/100 N m (the set asks
   for 1482 N m at t = 0) the paper's law winds up: u_sw and ρ̂ integrate while the command is
   clipped, the arm never leaves the limits and ends far off; with conditional integration
   the clip ends within 2 s and tracking recovers to < 1e-4 rad (the check says this
@@ -26,6 +27,15 @@ import pinftc
 from pinftc.controllers.aftsmc import AFTSMC, AFTSMCGains
 from pinftc.defaults import angle_limits, default_reference, default_scenario, heuristic_gains
 from pinftc.errors import GainError, PinftcWarning
+
+
+def _grid_gains() -> AFTSMCGains:
+    """The grid search's winner (benchmarks/aftsmc_gain_search.py), the numbers below are its."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", PinftcWarning)  # the paper's λ = 0.9
+        return dataclasses.replace(
+            AFTSMCGains.paper(), alpha=7.07107, beta=5.0, c1=100.0, c2=0.3, epsilon=42.4264
+        )
 
 
 def _gains(base: AFTSMCGains, mode: str) -> AFTSMCGains:
@@ -61,11 +71,11 @@ def test_conditional_integration_is_the_stated_formula(two_link, rng):
 
 @pytest.mark.parametrize("saturation", [None, "urdf"])
 def test_without_clipping_the_option_changes_nothing(saturation):
-    """Tuned gains on the paper arm peak at 1482 N m < 1500: nothing is ever clipped."""
+    """The grid-search gains on the paper arm peak at 1482 N m < 1500: nothing is ever clipped."""
     scenario = dataclasses.replace(pinftc.paper_scenario(duration=1.0), saturation=saturation)
     runs = {}
     for mode in ("none", "conditional"):
-        ctrl = AFTSMC(scenario.nominal, _gains(AFTSMCGains.tuned(), mode))
+        ctrl = AFTSMC(scenario.nominal, _gains(_grid_gains(), mode))
         runs[mode] = pinftc.simulate(scenario, ctrl, compiled=False)
     assert not runs["none"].saturated.any()
     for name in ("q", "v", "tau", "tau_applied", "controller_state", "e1", "e2"):
@@ -79,7 +89,7 @@ def test_conditional_integration_recovers_where_the_paper_law_winds_up():
     assert pinftc.feasibility(scenario).feasible
     out = {}
     for mode in ("none", "conditional"):
-        ctrl = AFTSMC(scenario.nominal, _gains(AFTSMCGains.tuned(), mode))
+        ctrl = AFTSMC(scenario.nominal, _gains(_grid_gains(), mode))
         out[mode] = pinftc.simulate(scenario, ctrl, compiled=False)
     wound, aware = out["none"], out["conditional"]
     # The paper's law: still clipped at the end, metres of error, ρ̂ in the thousands.
