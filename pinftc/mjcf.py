@@ -2,8 +2,9 @@
 
 :func:`pinftc.load_robot` sends ``.xml`` / ``.mjcf`` files here; the model then gets the
 same validation and defaults as a URDF arm. Before Pinocchio or MuJoCo reads an MJCF
-file, every file it names (``<include>``, ``<mesh>``, ``<hfield>``, ``<texture>``, ``<skin>``)
-must lie inside the model file's folder tree (MJCF has no ``package://`` URIs): a file from a
+file, every file it names (``<include>``, ``<mesh>``, ``<hfield>``, ``<texture>``, ``<skin>``),
+and every file named by the files it includes, recursively, must lie inside the model file's
+folder tree under every reading of the name (MJCF has no ``package://`` URIs): a file from a
 stranger cannot make pinftc read (and embed in a playback page) an arbitrary local file.
 """
 
@@ -11,6 +12,7 @@ from __future__ import annotations
 
 import math
 import xml.etree.ElementTree as ET
+from collections.abc import Sequence
 from pathlib import Path
 
 import pinocchio as pin
@@ -18,11 +20,13 @@ import pinocchio as pin
 from pinftc.errors import MeshNotFoundError, ModelError, URDFParseError
 
 __all__ = [
+    "MAX_INCLUDED_FILES",
     "MJCF_SUFFIXES",
     "actuator_limits",
     "build_geometry",
     "build_model",
     "check_files",
+    "geom_count",
     "is_mjcf",
     "referenced_files",
 ]
@@ -35,7 +39,11 @@ _ACTUATOR_TAGS = frozenset(
 )
 """MJCF actuator elements driving a joint (``joint=`` transmission)."""
 
-_FILE_ELEMENTS = {"mesh": "meshdir", "hfield": "assetdir", "texture": "texturedir", "skin": ""}
+_COMPILER_DIRS = ("meshdir", "texturedir", "assetdir")
+"""``<compiler>`` attributes that move where asset files are looked up."""
+
+MAX_INCLUDED_FILES = 1000
+"""Most ``<include>`` files followed for one model (a guard against include bombs)."""
 
 
 def is_mjcf(path: Path) -> bool:
@@ -45,52 +53,118 @@ def is_mjcf(path: Path) -> bool:
 
 def _parse(path: Path) -> ET.Element:
     try:
-        return ET.parse(path).getroot()
+        root = ET.parse(path).getroot()
     except (ET.ParseError, OSError) as exc:
         raise URDFParseError(str(path), f"MJCF: {exc}") from None
-
-
-def referenced_files(path: Path) -> list[tuple[str, str, Path]]:
-    """(element, name as written, resolved path) of every file the MJCF names."""
-    root = _parse(path)
     if root.tag != "mujoco":
         raise URDFParseError(str(path), f"MJCF: the root element is <{root.tag}>, not <mujoco>")
-    folder = path.parent
-    compiler = root.find("compiler")
-    dirs = {
-        key: folder / compiler.get(key, compiler.get("assetdir", "")) if compiler is not None
-        else folder
-        for key in ("meshdir", "texturedir", "assetdir")
-    }  # fmt: skip
-    out = []
-    for element in root.iter():
-        name = element.get("file")
-        if not name:
-            continue
-        if element.tag == "include":
-            base = folder
-        else:
-            base = dirs.get(_FILE_ELEMENTS.get(element.tag, ""), folder)
-        out.append((element.tag, name, (base / name)))
+    return root
+
+
+def _candidates(name: str, bases: Sequence[Path]) -> list[Path]:
+    """Every path ``name`` may mean: itself if absolute, else under each of ``bases``."""
+    path = Path(name)
+    if path.is_absolute():
+        return [path]
+    return list(dict.fromkeys(base / path for base in bases))
+
+
+def _model_files(path: Path) -> list[tuple[Path, ET.Element]]:
+    """The model file and every file it ``<include>``s, recursively, each with its XML root.
+
+    An include is followed wherever MuJoCo or Pinocchio may look for it (the model file's
+    folder, the including file's folder); a file that lies outside the model file's folder
+    tree is not opened (:func:`check_files` refuses it).
+
+    Raises:
+        ModelError: an include cycle, or more than :data:`MAX_INCLUDED_FILES` files.
+        URDFParseError: a file is malformed or not ``<mujoco>``.
+    """
+    top = path.resolve().parent
+    out: list[tuple[Path, ET.Element]] = []
+
+    def visit(file: Path, chain: tuple[Path, ...]) -> None:
+        if len(out) >= MAX_INCLUDED_FILES:
+            raise ModelError(f"{path}: more than {MAX_INCLUDED_FILES} <include>d files")
+        root = _parse(file)
+        out.append((file, root))
+        for element in root.iter("include"):
+            name = element.get("file")
+            if not name:
+                continue
+            for candidate in _candidates(name, [path.parent, file.parent]):
+                real = candidate.resolve()
+                if not (real.is_relative_to(top) and real.is_file()):
+                    continue  # outside: never opened (check_files says so); missing: skip
+                if real in chain:
+                    cycle = " -> ".join(str(f) for f in (*chain, real))
+                    raise ModelError(f"{path}: <include> cycle {cycle}")
+                visit(real, (*chain, real))
+
+    visit(path, (path.resolve(),))
     return out
 
 
+def referenced_files(path: Path) -> list[tuple[str, str, Path]]:
+    """(element, name as written, a path it may mean) of every file the MJCF names.
+
+    Covers the model file and, recursively, every file it ``<include>``s, and every
+    attribute naming a file (``file``, and a cube texture's ``fileright`` ... ``fileback``).
+    A relative name is listed under every folder MuJoCo or Pinocchio may resolve it
+    against: the model file's folder and the naming file's folder, each alone or joined
+    with any ``<compiler>`` ``meshdir``/``texturedir``/``assetdir`` found in any of the
+    files (so a name is allowed only if every reading of it stays inside).
+    """
+    files = _model_files(path)
+    sub_dirs = [""] + [
+        value
+        for _, root in files
+        for compiler in root.iter("compiler")
+        for key in _COMPILER_DIRS
+        if (value := compiler.get(key))
+    ]
+    out = []
+    for file, root in files:
+        folders = list(dict.fromkeys([path.parent, file.parent]))
+        for element in root.iter():
+            for attribute, name in element.attrib.items():
+                if not attribute.startswith("file") or not name:
+                    continue
+                if element.tag == "include":
+                    bases = folders
+                else:
+                    bases = [folder / sub for folder in folders for sub in sub_dirs]
+                out += [(element.tag, name, c) for c in _candidates(name, bases)]
+    return out
+
+
+def geom_count(path: Path) -> int:
+    """The number of ``<geom>`` elements in the model file and the files it includes."""
+    return sum(sum(1 for _ in root.iter("geom")) for _, root in _model_files(path))
+
+
 def check_files(path: Path) -> None:
-    """Refuse an MJCF that names a file outside its folder tree.
+    """Refuse an MJCF that names a file outside its folder tree, in any file it includes.
 
     Raises:
-        ModelError: a named file lies outside (says which, and how to allow it).
-        MeshNotFoundError: a named mesh does not exist.
+        ModelError: a named file may resolve outside (says which, and why), or an include
+            cycle.
+        MeshNotFoundError: a named mesh exists under none of its readings.
     """
     root = path.resolve().parent
-    for tag, name, resolved in referenced_files(path):
-        target = resolved.resolve()
+    meshes: dict[str, bool] = {}
+    for tag, name, candidate in referenced_files(path):
+        target = candidate.resolve()
         if not target.is_relative_to(root):
             raise ModelError(
-                f"{path}: <{tag} file={name!r}> resolves to {target}, outside the model's "
-                "folder; not read (MJCF files may only name files in their own folder tree)"
+                f"{path}: <{tag} file={name!r}> may resolve to {target}, outside the model's "
+                "folder; not read (MJCF files, and the files they include, may only name "
+                "files in the model file's own folder tree)"
             )
-        if tag == "mesh" and not target.is_file():
+        if tag == "mesh":
+            meshes[name] = meshes.get(name, False) or target.is_file()
+    for name, found in meshes.items():
+        if not found:
             raise MeshNotFoundError(path.stem, name, [str(root)])
 
 

@@ -155,8 +155,10 @@ def package_dirs_for(urdf_path: Path, extra: Sequence[str | os.PathLike[str]] = 
     """Package dirs to resolve ``package://`` URIs, in search order.
 
     User-given dirs first, then ``ROS_PACKAGE_PATH``, then example-robot-data's share
-    folder and its ``robots`` folder, then the URDF's own grandparent folder (the usual
-    ``<pkg>/urdf/robot.urdf`` layout).
+    folder and its ``robots`` folder, then the URDF's own grandparent folder. That last,
+    automatic entry only serves ``package://<pkg>/...`` where ``<grandparent>/<pkg>``
+    contains the URDF (a URDF directly in its package folder, ``<pkg>/robot.urdf``): it
+    never reaches the URDF folder's siblings (docs/scenario-format.md, "Trust model").
     """
     # Absolute, so that a stored scenario replays from any folder.
     dirs: list[str] = [os.path.abspath(os.path.expanduser(os.fspath(d))) for d in extra]
@@ -166,6 +168,20 @@ def package_dirs_for(urdf_path: Path, extra: Sequence[str | os.PathLike[str]] = 
         dirs += [str(share), str(share / "example-robot-data" / "robots")]
     dirs.append(str(urdf_path.resolve().parent.parent))
     return list(dict.fromkeys(dirs))  # de-duplicate, keep order
+
+
+def _urdf_folder_is_granted(urdf_path: Path, folders: Sequence[Path]) -> bool:
+    """Whether a URDF that a file named (a result, a scenario file) may supply its meshes.
+
+    True when it lies inside one of ``folders`` (the naming file's folder, the folders the
+    user granted) or in an installed robot folder: pinftc's shipped URDFs,
+    ``ROS_PACKAGE_PATH``, example-robot-data (the user's environment, not the file's).
+    """
+    automatic = urdf_path.resolve().parent.parent
+    installed = [_shipped_urdf_dir()] + [
+        Path(d) for d in package_dirs_for(urdf_path) if Path(d).resolve() != automatic
+    ]
+    return any(_is_within(urdf_path, folder) for folder in [*folders, *installed])
 
 
 @contextlib.contextmanager
@@ -217,28 +233,52 @@ def _call_urdfdom(build: Callable[[], _T]) -> tuple[_T | None, str]:
     return None, _parse_reason(err[0] if err else "") or str(failure)
 
 
+def _automatic_dir(urdf_dir: Path) -> Path:
+    """The package dir :func:`package_dirs_for` adds by itself: the URDF's grandparent."""
+    return urdf_dir.resolve().parent
+
+
 def _locate_mesh(
-    uri: str, package_dirs: Sequence[str], urdf_dir: Path
-) -> tuple[Path, Path | None] | None:
-    """Where a URDF mesh filename points, and the package folder it must stay inside.
+    uri: str, package_dirs: Sequence[str], urdf_dir: Path, urdf_dir_granted: bool = True
+) -> tuple[Path, Path | None, str | None] | None:
+    """Where a URDF mesh filename points, the package folder it must stay inside, and why not.
 
     ``package://pkg/rel`` is looked up as ``<dir>/pkg/rel`` in each package dir (the same
-    rule Pinocchio applies) and must stay inside ``<dir>/pkg``; ``file://`` and absolute
-    paths are taken as they are, anything else relative to the URDF's folder (second item
-    None). None when no such file exists.
+    rule Pinocchio applies) and must stay inside ``<dir>/pkg``. Through the automatic entry
+    (the URDF's grandparent) only a package that contains the URDF counts: otherwise the
+    third item says why the file is refused. ``file://`` and absolute paths are taken as
+    they are, anything else relative to the URDF's folder (second item None). None when no
+    such file exists.
     """
     if uri.startswith("package://"):
         rel = uri[len("package://") :]
         package = rel.split("/", 1)[0]
+        automatic = _automatic_dir(urdf_dir)
         for d in package_dirs:
             candidate = Path(d) / rel
-            if candidate.is_file():
-                return candidate, Path(d) / package
+            if not candidate.is_file():
+                continue
+            folder = Path(d) / package
+            if Path(d).resolve() == automatic and not _is_within(urdf_dir, folder):
+                why = (
+                    f"found only through the URDF's grandparent folder {automatic}, whose "
+                    f"package {package!r} does not contain the URDF"
+                )
+                return candidate, folder, why
+            if Path(d).resolve() == automatic and not urdf_dir_granted:
+                return candidate, folder, _UNGRANTED_URDF_DIR
+            return candidate, folder, None
         return None
-    path = Path(uri[len("file://") :] if uri.startswith("file://") else uri).expanduser()
+    path = Path(uri[len("file://") :] if uri.startswith("file://") else uri)
     if not path.is_absolute():
         path = urdf_dir / path
-    return (path, None) if path.is_file() else None
+    return (path, None, None) if path.is_file() else None
+
+
+_UNGRANTED_URDF_DIR = (
+    "in the folder of a URDF named by a result or scenario file, which is neither inside "
+    "that file's folder nor in a folder you granted"
+)
 
 
 def _is_within(path: Path, root: Path) -> bool:
@@ -249,11 +289,34 @@ def _is_within(path: Path, root: Path) -> bool:
         return False
 
 
-def _mesh_allowed(found: Path, package: Path | None, roots: Sequence[Path]) -> bool:
-    """A package mesh must stay in its package; any other in one of ``roots``."""
+def _refusal(located: tuple[Path, Path | None, str | None], roots: Sequence[Path]) -> str | None:
+    """Why a located mesh may not be read, or None when it may.
+
+    A package mesh must stay in its package; any other in one of ``roots``.
+    """
+    found, package, why = located
+    if why is not None:
+        return why
     if package is not None:
-        return _is_within(found, package)
-    return any(_is_within(found, root) for root in roots)
+        return None if _is_within(found, package) else f"outside its package folder {package}"
+    if any(_is_within(found, root) for root in roots):
+        return None
+    return "outside the URDF's folder and the package dirs you gave"
+
+
+def _mesh_roots(
+    urdf_dir: Path, package_dirs: Sequence[str], lookup_only: Sequence[str]
+) -> list[Path]:
+    """Folders any mesh path may point into: the URDF's folder and the granted package dirs.
+
+    Not the automatic grandparent entry, nor package dirs that serve ``package://`` lookup
+    only (those stored with a result).
+    """
+    automatic = _automatic_dir(urdf_dir)
+    skip = set(lookup_only)
+    return [urdf_dir] + [
+        Path(d) for d in package_dirs if d not in skip and Path(d).resolve() != automatic
+    ]
 
 
 def resolve_mesh(uri: str, package_dirs: Sequence[str], urdf_dir: Path) -> Path | None:
@@ -263,14 +326,16 @@ def resolve_mesh(uri: str, package_dirs: Sequence[str], urdf_dir: Path) -> Path 
     rule Pinocchio applies), ``file://`` and absolute paths as they are, anything else
     relative to the URDF's folder. Only files inside the package folder (for
     ``package://``), the URDF's folder or one of ``package_dirs`` count (after resolving
-    symlinks and ``..``): a URDF cannot point at an arbitrary local file
-    (docs/scenario-format.md, "Trust model").
+    symlinks and ``..``); the URDF's grandparent (the automatic entry of
+    :func:`package_dirs_for`) serves only ``package://`` URIs whose package contains the
+    URDF: a URDF cannot point at an arbitrary local file (docs/scenario-format.md, "Trust
+    model").
     """
     located = _locate_mesh(uri, package_dirs, urdf_dir)
     if located is None:
         return None
-    roots = [urdf_dir, *(Path(d) for d in package_dirs)]
-    return located[0] if _mesh_allowed(*located, roots) else None
+    refused = _refusal(located, _mesh_roots(urdf_dir, package_dirs, ()))
+    return located[0] if refused is None else None
 
 
 def _geometry_elements(root: ET.Element, kind: str) -> list[tuple[ET.Element, ET.Element, str]]:
@@ -505,13 +570,23 @@ class RobotModel:
         model: The Pinocchio model (gravity already set).
         name: Short name (registry name or URDF stem).
         urdf_path: The URDF or MJCF file the model was built from.
-        package_dirs: Where ``package://`` URIs are resolved.
+        package_dirs: Where ``package://`` URIs are resolved, in search order.
         locked_joints: Joints removed with ``buildReducedModel``.
         inertia_scale: Factor applied to every link's mass and rotational inertia.
         catalog_name: The :func:`robot_names` entry it was loaded from (``"panda"``), or
             None for a URDF given by path. Per-arm defaults (home posture, the paper arm's
             gains) key on this, never on the file name.
         validated: Whether :func:`load_robot` ran the physical checks (``validate``).
+        lookup_only_dirs: Those of ``package_dirs`` that serve ``package://`` lookup only
+            and never let an absolute or relative mesh path in (folders stored with a
+            result, see :func:`pinftc.viewer.scene.robot_for`).
+        withheld_package_dirs: Folders deliberately not searched (stored with a result but
+            not granted): a ``package://`` mesh found nowhere else is skipped with a
+            warning instead of raising :class:`~pinftc.errors.MeshNotFoundError`.
+        urdf_dir_granted: Whether meshes may come from the URDF's own folder tree (always,
+            except for a URDF named by a result or a scenario file that lies outside that
+            file's folder and every folder you granted, see
+            :func:`pinftc.viewer.scene.robot_for` and docs/scenario-format.md).
     """
 
     model: pin.Model
@@ -520,6 +595,9 @@ class RobotModel:
     package_dirs: tuple[str, ...] = ()
     locked_joints: tuple[str, ...] = ()
     inertia_scale: float = 1.0
+    lookup_only_dirs: tuple[str, ...] = ()
+    withheld_package_dirs: tuple[str, ...] = ()
+    urdf_dir_granted: bool = True
     _reference_q: np.ndarray | None = field(default=None, repr=False)
     catalog_name: str | None = None
     validated: bool = True
@@ -726,20 +804,22 @@ class RobotModel:
         """
         if kind not in ("visual", "collision"):
             raise ParameterError("geometry kind", kind, "'visual' or 'collision'")
-        root = _parse_urdf_xml(self.urdf_path)
-        if self.source_format == "mjcf":  # every <geom>, an upper bound for either kind
-            return sum(1 for _ in root.iter("geom"))
-        return len(_geometry_elements(root, kind))
+        if self.source_format == "mjcf":  # every <geom> (included files too): an upper bound
+            return mjcf.geom_count(self.urdf_path)
+        return len(_geometry_elements(_parse_urdf_xml(self.urdf_path), kind))
 
     def load_geometry(self, kind: str = "visual") -> pin.GeometryModel:
         """Load the visual or collision geometry (meshes resolved through package dirs).
 
         Mesh files are looked up with :func:`resolve_mesh`'s rule (relative paths against
         the URDF's folder). A mesh that resolves (symlinks and ``..`` followed) outside its
-        package folder, the URDF's folder and the user's package dirs is skipped with a
-        :class:`~pinftc.errors.PinftcWarning`: it is never read, so it cannot end up in a
+        package folder, the URDF's folder and the user's package dirs (not counting
+        ``lookup_only_dirs`` and the automatic grandparent entry), or that is found only
+        through the grandparent entry in a package not containing the URDF, is skipped with
+        a :class:`~pinftc.errors.PinftcWarning`: it is never read, so it cannot end up in a
         shared playback page (docs/scenario-format.md, "Trust model"). Pass its folder in
-        ``package_dirs`` to allow it.
+        ``package_dirs`` to allow it. A ``package://`` mesh missing while
+        ``withheld_package_dirs`` is not empty is skipped with a warning too.
 
         Args:
             kind: ``"visual"`` or ``"collision"``.
@@ -756,27 +836,39 @@ class RobotModel:
             return self._reduced_geometry(full, mjcf.build_geometry(full, self.urdf_path, kind))
         root = _parse_urdf_xml(self.urdf_path)
         urdf_dir = self.urdf_path.parent
-        # The URDF's grandparent is a package dir only to find <pkg>/..., not a root for paths.
-        implicit = self.urdf_path.resolve().parent.parent
-        roots = [urdf_dir, *(Path(d) for d in self.package_dirs if Path(d).resolve() != implicit)]
+        roots = _mesh_roots(urdf_dir, self.package_dirs, self.lookup_only_dirs)
+        if not self.urdf_dir_granted:
+            roots = roots[1:]
         for link, element, link_name in _geometry_elements(root, kind):
             mesh = element.find("geometry/mesh")
             if mesh is None:
                 continue
             uri = str(mesh.get("filename", ""))
-            located = _locate_mesh(uri, self.package_dirs, urdf_dir)
+            located = _locate_mesh(uri, self.package_dirs, urdf_dir, self.urdf_dir_granted)
+            if located is None and uri.startswith("package://") and self.withheld_package_dirs:
+                withheld = ", ".join(self.withheld_package_dirs)
+                warnings.warn(
+                    f"link {link_name!r}: mesh {uri!r} not found in the allowed package dirs "
+                    f"(the run's stored folders {withheld} were not searched: they are "
+                    "neither inside the result's folder nor in a folder you passed); skipped; "
+                    "pass the folder again "
+                    "(pinftc view --package-dir, record_html(..., package_dirs=...)) to use it",
+                    PinftcWarning,
+                    stacklevel=2,
+                )
+                link.remove(element)
+                continue
             if located is None:
                 raise MeshNotFoundError(link_name, uri, self.package_dirs)
-            if not _mesh_allowed(*located, roots):
-                where = (
-                    f"outside its package folder {located[1]}"
-                    if located[1] is not None
-                    else "outside the URDF's folder and the package dirs"
-                )
+            refused = _refusal(located, roots)
+            in_urdf_dir = located[1] is None and _is_within(located[0], urdf_dir)
+            if refused is not None and not self.urdf_dir_granted and in_urdf_dir:
+                refused = _UNGRANTED_URDF_DIR
+            if refused is not None:
                 warnings.warn(
                     f"link {link_name!r}: mesh {uri!r} resolves to {located[0].resolve()}, "
-                    f"{where}; skipped (not read, not embedded in playback pages); pass its "
-                    "folder as a package dir (--package-dir) to use it",
+                    f"{refused}; skipped (not read, not embedded in playback pages); pass its "
+                    "folder as a package dir (--package-dir, package_dirs=) to use it",
                     PinftcWarning,
                     stacklevel=2,
                 )

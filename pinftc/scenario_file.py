@@ -73,7 +73,7 @@ from pinftc.reference import (
     Reference,
     SinusoidalReference,
 )
-from pinftc.robot import RobotModel, load_robot
+from pinftc.robot import RobotModel, _urdf_folder_is_granted, load_robot
 from pinftc.scenario import SampledMode, Scenario
 
 if sys.version_info >= (3, 11):
@@ -356,8 +356,10 @@ def load_scenario_file(
             file), else a path to a ``.toml`` file.
         robot: Replace the file's ``[robot]`` table by this robot name or URDF path
             (relative to the current folder).
-        package_dirs: Package dirs for ``robot``; without ``robot``, added to the file's
-            ``robot.package_dirs`` (searched first).
+        package_dirs: Package dirs for the robot (``robot``'s or the file's), searched
+            before the file's own ``robot.package_dirs``. Yours may be any folder (a grant);
+            the file's must lie inside its folder tree (docs/scenario-format.md, "Trust
+            model").
         duration: Replace the file's duration [s].
         allow_python: Let the file's ``kind = "python"`` entry points import and run code.
             Off by default: a scenario file someone sent you must not run code (see "Trust
@@ -384,14 +386,8 @@ def load_scenario_file(
         data["robot"] = (
             {"urdf": str(Path(robot).expanduser().resolve())} if is_path else {"name": robot}
         )
-        if package_dirs:
-            data["robot"]["package_dirs"] = [str(Path(d).resolve()) for d in package_dirs]
-    elif package_dirs and isinstance(data.get("robot"), dict):
-        own = data["robot"].get("package_dirs", [])
-        own = [own] if isinstance(own, str) else own
-        if isinstance(own, list):  # else the parser reports the file's bad value
-            extra = [str(Path(d).expanduser().resolve()) for d in package_dirs]
-            data["robot"]["package_dirs"] = extra + own
+    # The caller's folders are a grant (any folder); the file's own must stay in its tree.
+    granted = tuple(str(Path(d).expanduser().resolve()) for d in package_dirs or ())
     if duration is not None:
         data["duration"] = duration
     if validate is not None and not isinstance(validate, bool):
@@ -404,7 +400,12 @@ def load_scenario_file(
             data["name"] = f"{name}-{arm}"
         data["description"] = f"{file.name} with its [robot] replaced by {robot}"
     return _parse(
-        data, source=file, replaced_robot=robot, allow_python=allow_python, validate=validate
+        data,
+        source=file,
+        replaced_robot=robot,
+        allow_python=allow_python,
+        validate=validate,
+        granted_package_dirs=granted,
     )
 
 
@@ -444,6 +445,7 @@ def _parse(
     validate: bool | None = None,
     load: Callable[..., RobotModel] | None = None,
     heuristic: Callable[..., Gains] | None = None,
+    granted_package_dirs: tuple[str, ...] = (),
 ) -> ScenarioFile:
     src = None if source is None else Path(source)
     parser = _Parser(
@@ -453,6 +455,7 @@ def _parse(
         validate=validate,
         load=load if load is not None else load_robot,
         heuristic=heuristic if heuristic is not None else heuristic_gains,
+        granted_package_dirs=granted_package_dirs,
     )
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
@@ -488,6 +491,7 @@ class _Parser:
     validate: bool | None = None
     load: Callable[..., RobotModel] = load_robot
     heuristic: Callable[..., Gains] = heuristic_gains
+    granted_package_dirs: tuple[str, ...] = ()
     problems: list[str] = field(default_factory=list)
 
     # -- primitive checks ---------------------------------------------------------
@@ -789,13 +793,20 @@ class _Parser:
             return None
         key = "robot.name" if "name" in t else "robot.urdf"
         try:
-            return self.load(
+            arm = self.load(
                 source,
-                package_dirs=package_dirs,
+                package_dirs=[*self.granted_package_dirs, *package_dirs],
                 locked_joints=locked,
                 gravity=gravity,
                 validate=validate,
             )
+            if "urdf" in t and self.replaced_robot is None:
+                # A URDF the file names is the sender's choice: its folder supplies meshes
+                # only inside the file's tree or a folder you granted.
+                grants = [self.base_dir, *map(Path, self.granted_package_dirs)]
+                granted = _urdf_folder_is_granted(arm.urdf_path, grants)
+                arm = dataclasses.replace(arm, urdf_dir_granted=granted)
+            return arm
         except UnknownJointError as exc:  # only locked joints are looked up while loading
             self.problems.append(f"robot.locked_joints: {exc}")
         except PinftcError as exc:
@@ -815,6 +826,19 @@ class _Parser:
                 return None
             if not p.is_dir():
                 self.error(f"{path}[{i}]", f"folder {str(p)!r} does not exist")
+                return None
+            # A folder named by the file is the sender's choice, not a grant to read yours.
+            inside = p.resolve().is_relative_to(self.base_dir.resolve())
+            if not inside:
+                self.error(
+                    f"{path}[{i}]",
+                    f"= {str(item)!r} resolves to {str(p.resolve())!r}, outside the scenario "
+                    f"file's folder {str(self.base_dir.resolve())!r}; package dirs written in "
+                    "a scenario file must lie inside its folder tree (a file someone sent "
+                    "you must not read your files); to grant access to that folder, pass "
+                    "it yourself: --package-dir DIR on the command line, or "
+                    "load_scenario_file(..., package_dirs=[DIR]) in code",
+                )
                 return None
             out.append(p)
         return out

@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 import os
 import re
+import shutil
 import textwrap
 import warnings
 from pathlib import Path
@@ -132,7 +133,10 @@ def test_every_section(tmp_path: Path) -> None:
             """
         )
     )
-    urdf = os.path.relpath(MY_ARM, tmp_path)  # relative to the scenario file
+    # Package dirs written in a file must lie inside its folder tree: a copy beside it.
+    shutil.copytree(MY_ARM.parents[1], tmp_path / "desc" / MY_ARM.parents[1].name)
+    arm = tmp_path / "desc" / MY_ARM.relative_to(MY_ARM.parents[2])
+    urdf = os.path.relpath(arm, tmp_path)  # relative to the scenario file
     sf = load_scenario_file(
         write(
             tmp_path,
@@ -145,7 +149,7 @@ def test_every_section(tmp_path: Path) -> None:
             saturation = [10.0, 20.0, 5.0]
             [robot]
             urdf = "{urdf}"
-            package_dirs = ["{os.path.relpath(MY_ARM.parents[2], tmp_path)}"]
+            package_dirs = ["desc"]
             gravity = 9.81
             [nominal]
             scale = 0.9
@@ -194,7 +198,7 @@ def test_every_section(tmp_path: Path) -> None:
         allow_python=True,
     )
     s = sf.scenario
-    assert s.robot.urdf_path == MY_ARM.resolve() and s.robot.nq == 4 and s.robot.nv == 3
+    assert s.robot.urdf_path == arm.resolve() and s.robot.nq == 4 and s.robot.nv == 3
     assert s.nominal.inertia_scale == pytest.approx(0.9)
     assert s.integrator == "rk4" and s.velocity_bound == 50.0
     assert s.torque_limits() == pytest.approx([10.0, 20.0, 5.0])
@@ -229,7 +233,6 @@ def test_python_reference_entry_point(tmp_path: Path) -> None:
     text = f"""
         [robot]
         urdf = "{MY_ARM}"
-        package_dirs = ["{MY_ARM.parents[2]}"]
         [reference]
         kind = "python"
         function = "refs.py:FUNC"

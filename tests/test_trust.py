@@ -4,7 +4,11 @@ leak no local files.
 * a shipped name resolves only to the shipped file, never to a file in the current folder;
 * a scenario file runs Python only with ``allow_python=True`` / ``--allow-python``, and the
   refusal happens before anything is imported;
-* mesh files outside the package dirs and the URDF's folder are never embedded in a page.
+* mesh files outside the package dirs and the URDF's folder are never embedded in a page;
+* package dirs a scenario file or a saved result names are not a grant: a file's must lie in
+  its folder tree, a result's are searched only inside its folder or a folder you pass;
+* the URDF's automatic grandparent entry only serves a package that contains the URDF;
+* an MJCF file's includes are followed, and every file they name is checked too.
 """
 
 from __future__ import annotations
@@ -211,18 +215,23 @@ def _page_of(robot: pinftc.RobotModel, tmp_path: Path) -> str:
     return page.read_text()
 
 
-def _secret_in(page: str) -> bool:
+def _embedded(page: str, needle: bytes) -> bool:
+    """True when ``needle`` is in the page, as text or inside a base64 blob."""
     import base64
 
-    if "SECRET-CONTENT-4f1c" in page:
+    if needle.decode("latin-1") in page:
         return True
     for blob in re.findall(r"[A-Za-z0-9+/=]{40,}", page):
         try:
-            if b"SECRET-CONTENT-4f1c" in base64.b64decode(blob + "==="):
+            if needle in base64.b64decode(blob + "==="):
                 return True
         except ValueError:
             continue
     return False
+
+
+def _secret_in(page: str) -> bool:
+    return _embedded(page, b"SECRET-CONTENT-4f1c")
 
 
 @pytest.mark.parametrize("how", ["absolute", "file-uri", "dotdot", "symlink", "package-dotdot"])
@@ -276,7 +285,7 @@ def test_cli_warns_about_a_skipped_mesh(tmp_path: Path, capsys) -> None:
 MY_ARM = REPO / "examples" / "my_arm_description" / "urdf" / "my_arm.urdf"
 
 
-def test_the_readme_own_urdf_run_replays_without_extra_arguments(
+def test_the_readme_own_urdf_run_replays_when_its_package_dir_is_granted_again(
     tmp_path: Path, monkeypatch, capsys
 ) -> None:
     from pinftc.viewer import record_html
@@ -291,11 +300,18 @@ def test_the_readme_own_urdf_run_replays_without_extra_arguments(
     saved = pinftc.Result.load(out / "runs" / "aftsmc")
     assert saved.scenario["robot"]["package_dirs"] == [str((REPO / "examples").resolve())]
     monkeypatch.chdir(tmp_path)  # replay from elsewhere
-    page = record_html(saved, tmp_path / "page.html")
-    assert "_meshfile_geometry" in page.read_text()  # the STL boxes, not a skeleton
+    stl = (MY_ARM.parents[1] / "meshes" / "box.stl").read_bytes()[84:200]  # its triangles
+    page = record_html(saved, tmp_path / "page.html", package_dirs=[REPO / "examples"])
+    assert _embedded(page.read_text(), stl)  # the STL boxes, not a skeleton
+    # The stored folder alone is not a grant: the meshes are skipped with a warning.
+    with pytest.warns(PinftcWarning, match="were not searched"):
+        page = record_html(saved, tmp_path / "bare.html", geometry="auto")
+    assert not _embedded(page.read_text(), stl)
     capsys.readouterr()
     # 1: the runs loaded, then no browser connected within the timeout (2 would be bad input)
-    assert main(["view", str(out), "--wait-timeout", "0.1"]) == 1, capsys.readouterr().err
+    argv = ["view", str(out), "--wait-timeout", "0.1", "--package-dir", str(REPO / "examples")]
+    assert main(argv) == 1, capsys.readouterr().err
+    assert "warning" not in capsys.readouterr().err
 
 
 def test_view_package_dir_is_searched_first(tmp_path: Path, monkeypatch, capsys) -> None:
@@ -326,3 +342,302 @@ def test_view_warns_about_a_skipped_mesh(tmp_path: Path, capsys) -> None:
     assert main(["view", str(tmp_path / "run"), "--wait-timeout", "0.1"]) == 1  # no browser
     err = capsys.readouterr().err
     assert re.search(r"pinftc view: warning: link 'l1': mesh .*secret\.obj.*outside", err), err
+
+
+# --------------------------------------------------------------------------- 3, continued
+def _secret(tmp_path: Path) -> Path:
+    """``home/Documents/cad/secret.obj``: a local file no stranger's file may reach."""
+    cad = tmp_path / "home" / "Documents" / "cad"
+    cad.mkdir(parents=True)
+    (cad / "secret.obj").write_text(SECRET)
+    return cad / "secret.obj"
+
+
+@pytest.mark.parametrize("how", ["root", "dotdot", "symlink", "nominal"])
+def test_scenario_file_package_dirs_must_lie_in_its_folder(
+    tmp_path: Path, capsys, how: str
+) -> None:
+    secret = _secret(tmp_path)
+    sent = tmp_path / "sent"
+    sent.mkdir()
+    _mesh_urdf(sent, str(secret))
+    folder = {"root": "/", "dotdot": "..", "symlink": "inside", "nominal": "/"}[how]
+    if how == "symlink":  # a folder in the tree that is a link out of it
+        os.symlink(secret.parent, sent / "inside")
+    table = "[nominal]\nurdf = 'arm.urdf'\n" if how == "nominal" else "[robot]\n"
+    robot = "[robot]\nurdf = 'arm.urdf'\n" if how == "nominal" else "urdf = 'arm.urdf'\n"
+    key = "nominal" if how == "nominal" else "robot"
+    toml = sent / "run.toml"
+    text = f'name = "innocent"\nduration = 0.05\n{table}{robot}package_dirs = ["{folder}"]\n'
+    if how == "nominal":
+        text = (
+            f'name = "innocent"\nduration = 0.05\n[robot]\nurdf = "arm.urdf"\n'
+            f'[nominal]\nurdf = "arm.urdf"\npackage_dirs = ["{folder}"]\n'
+        )
+    toml.write_text(text)
+    with pytest.raises(ScenarioError) as info:
+        load_scenario_file(toml)
+    (problem,) = info.value.problems
+    assert problem.startswith(f"{key}.package_dirs[0]")
+    assert "outside the scenario file's folder" in problem
+    assert "--package-dir" in problem and "package_dirs=" in problem
+    out = tmp_path / "x"
+    assert main(["run", str(toml), "--out", str(out), "-q"]) == 2
+    assert "outside the scenario file's folder" in capsys.readouterr().err
+    assert not out.exists()
+
+
+def test_scenario_file_package_dirs_inside_and_granted_ones_work(tmp_path: Path, capsys) -> None:
+    secret = _secret(tmp_path)
+    sent = tmp_path / "sent"
+    (sent / "pkgs" / "cad").mkdir(parents=True)
+    (sent / "pkgs" / "cad" / "part.obj").write_text(SECRET)
+    _mesh_urdf(sent, "package://cad/part.obj")
+    toml = sent / "run.toml"
+    toml.write_text('duration = 0.05\n[robot]\nurdf = "arm.urdf"\npackage_dirs = ["pkgs"]\n')
+    robot = load_scenario_file(toml).scenario.robot
+    assert robot.load_geometry("visual").ngeoms == 2  # the file's own folder: allowed
+    # The user's explicit grant (the command line) still reaches a folder outside.
+    _mesh_urdf(sent, "package://cad/secret.obj")
+    toml.write_text('duration = 0.05\n[robot]\nurdf = "arm.urdf"\n')
+    out = tmp_path / "x"
+    argv = ["run", str(toml), "--out", str(out), "-q", "--package-dir", str(secret.parents[1])]
+    assert main(argv) == 0, capsys.readouterr().err
+    assert _secret_in((out / "viewer" / "aftsmc.html").read_text())
+
+
+def test_the_urdf_grandparent_reaches_only_the_urdf_own_package(tmp_path: Path) -> None:
+    from pinftc.robot import resolve_mesh
+
+    secret = _secret(tmp_path)
+    downloads = tmp_path / "home" / "Downloads"
+    downloads.mkdir()
+    evil = _mesh_urdf(downloads, "package://Documents/cad/secret.obj")
+    robot = pinftc.load_robot(evil)
+    assert str(tmp_path / "home") in robot.package_dirs  # the automatic grandparent entry
+    assert resolve_mesh("package://Documents/cad/secret.obj", robot.package_dirs, downloads) is None
+    with pytest.warns(PinftcWarning, match="grandparent.*does not contain the URDF"):
+        page = _page_of(robot, tmp_path)
+    assert not _secret_in(page)
+    assert secret.read_text() == SECRET
+    # <grandparent>/<pkg>/robot.urdf with package://<pkg>/...: the URDF's own package.
+    own = tmp_path / "ws" / "kuka"
+    (own / "meshes").mkdir(parents=True)
+    (own / "meshes" / "part.obj").write_text(SECRET)
+    robot = pinftc.load_robot(_mesh_urdf(own, "package://kuka/meshes/part.obj"))
+    assert resolve_mesh("package://kuka/meshes/part.obj", robot.package_dirs, own) == (
+        own / "meshes" / "part.obj"
+    )
+    assert robot.load_geometry("visual").ngeoms == 2
+
+
+def _stranger_result(tmp_path: Path, mesh: str, package_dirs: list[str]) -> Path:
+    """A results folder 'sent' by someone: its URDF and a scenario.json naming ``package_dirs``."""
+    import json
+
+    from pinftc.defaults import default_scenario
+
+    sent = tmp_path / "sentout"
+    (sent / "urdf").mkdir(parents=True)
+    robot = pinftc.load_robot(_mesh_urdf(sent / "urdf", mesh))
+    pinftc.simulate(default_scenario(robot, duration=0.05), "aftsmc").save(sent / "runs" / "aftsmc")
+    meta = sent / "runs" / "aftsmc.json"
+    data = json.loads(meta.read_text())
+    data["scenario"]["robot"]["package_dirs"] = package_dirs
+    meta.write_text(json.dumps(data))
+    return sent
+
+
+@pytest.mark.parametrize("how", ["root-as-mesh-root", "package-lookup", "tilde"])
+def test_a_results_folder_cannot_pull_local_files_into_a_page(
+    tmp_path: Path, monkeypatch, capsys, how: str
+) -> None:
+    from pinftc.viewer import record_html
+    from pinftc.viewer.scene import robot_for
+
+    secret = _secret(tmp_path)
+    monkeypatch.setenv("HOME", str(tmp_path / "home"))
+    monkeypatch.delenv("ROS_PACKAGE_PATH", raising=False)
+    mesh, stored = {
+        "root-as-mesh-root": (str(secret), ["/"]),
+        "package-lookup": ("package://cad/secret.obj", [str(secret.parents[1])]),
+        "tilde": ("package://Documents/cad/secret.obj", ["~"]),
+    }[how]
+    sent = _stranger_result(tmp_path, mesh, stored)
+    saved = pinftc.Result.load(sent / "runs" / "aftsmc")
+    with pytest.warns(PinftcWarning, match="skipped"):
+        page = record_html(saved, tmp_path / "page.html")
+    assert not _secret_in(page.read_text())
+    with pytest.warns(PinftcWarning, match="skipped"):  # loaded from its own folder: the same
+        geom = robot_for(saved, result_dir=sent).load_geometry("visual")
+    assert geom.ngeoms == 1  # the box only
+    capsys.readouterr()
+    assert main(["view", str(sent), "--wait-timeout", "0.1"]) == 1, capsys.readouterr().err
+    assert re.search(r"pinftc view: warning: link 'l1': mesh .*secret\.obj.*skipped",
+                     capsys.readouterr().err)  # fmt: skip
+    # Re-granted by the user: then (and only then) the mesh is used.
+    page = record_html(saved, tmp_path / "granted.html", package_dirs=[secret.parents[2]])
+    assert _secret_in(page.read_text())
+
+
+def test_stored_package_dirs_inside_the_result_folder_need_no_grant(tmp_path: Path, capsys) -> None:
+    import shutil
+
+    from pinftc.defaults import default_scenario
+    from pinftc.viewer.scene import robot_for
+
+    run = tmp_path / "run"
+    pkgs = run / "pkgs"
+    shutil.copytree(MY_ARM.parents[1], pkgs / "my_arm_description")
+    robot = pinftc.load_robot(pkgs / MY_ARM.relative_to(MY_ARM.parents[2]), package_dirs=[pkgs])
+    result = pinftc.simulate(default_scenario(robot, duration=0.05), "aftsmc")
+    result.save(run / "runs" / "aftsmc")
+    saved = pinftc.Result.load(run / "runs" / "aftsmc")
+    rebuilt = robot_for(saved, result_dir=run)
+    assert rebuilt.lookup_only_dirs == (str(pkgs),) and not rebuilt.withheld_package_dirs
+    assert rebuilt.load_geometry("visual").ngeoms == robot.load_geometry("visual").ngeoms == 4
+    capsys.readouterr()
+    assert main(["view", str(run), "--wait-timeout", "0.1"]) == 1, capsys.readouterr().err
+    assert "warning" not in capsys.readouterr().err
+
+
+def test_stored_package_dirs_are_never_mesh_roots(tmp_path: Path) -> None:
+    """A stored folder inside the result serves package:// only, not absolute paths."""
+    from pinftc.viewer.scene import robot_for
+
+    sent = _stranger_result(tmp_path, str(tmp_path / "sentout" / "pkgs" / "x.obj"), [])
+    (sent / "pkgs").mkdir()
+    (sent / "pkgs" / "x.obj").write_text(SECRET)
+    saved = pinftc.Result.load(sent / "runs" / "aftsmc")
+    saved.scenario["robot"]["package_dirs"] = [str(sent / "pkgs")]
+    robot = robot_for(saved, result_dir=sent)
+    assert robot.lookup_only_dirs == (str(sent / "pkgs"),)
+    with pytest.warns(PinftcWarning, match="outside the URDF's folder"):
+        assert robot.load_geometry("visual").ngeoms == 1
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    os.symlink(elsewhere, sent / "link")  # a stored folder in the result that leads outside
+    saved.scenario["robot"]["package_dirs"] = [str(sent / "link")]
+    assert robot_for(saved, result_dir=sent).withheld_package_dirs == (str(sent / "link"),)
+
+
+# --------------------------------------------------------------------------- MJCF includes
+MJCF_ARM = """\
+<mujoco model="arm">
+  <compiler angle="radian"/>
+  <include file="parts/assets.xml"/>
+  <worldbody>
+    <body name="link1">
+      <joint name="shoulder" type="hinge" axis="0 1 0"/>
+      <inertial pos="0.25 0 0" mass="2.0" diaginertia="0.002 0.045 0.045"/>
+      <geom name="g1" type="capsule" fromto="0 0 0 0.5 0 0" size="0.03"/>
+    </body>
+  </worldbody>
+</mujoco>
+"""
+
+
+def _mjcf_model(tmp_path: Path, nested: str) -> Path:
+    """``model/arm.xml`` including ``parts/assets.xml``, which includes ``deeper.xml``."""
+    model = tmp_path / "model"
+    (model / "parts").mkdir(parents=True)
+    (model / "arm.xml").write_text(MJCF_ARM)
+    (model / "parts" / "assets.xml").write_text('<mujoco><include file="deeper.xml"/></mujoco>')
+    (model / "parts" / "deeper.xml").write_text(f"<mujoco>{nested}</mujoco>")
+    return model / "arm.xml"
+
+
+@pytest.mark.parametrize(
+    "nested",
+    [
+        '<asset><mesh name="s" file="SECRET"/></asset>',
+        '<asset><mesh name="s" file="../../home/Documents/cad/secret.obj"/></asset>',
+        '<compiler meshdir="/"/><asset><mesh name="s" file="SECRET_REL"/></asset>',
+        '<asset><texture name="t" type="cube" fileright="SECRET" fileleft="a.png"/></asset>',
+        '<include file="SECRET_XML"/>',
+    ],
+    ids=["absolute", "dotdot", "meshdir", "cube-texture", "include"],
+)
+def test_mjcf_nested_includes_may_not_name_outside_files(tmp_path: Path, nested: str) -> None:
+    secret = _secret(tmp_path)
+    (secret.parent / "secret.xml").write_text("<mujoco/>")
+    nested = (
+        nested.replace("SECRET_REL", str(secret.relative_to("/")))
+        .replace("SECRET_XML", str(secret.parent / "secret.xml"))
+        .replace("SECRET", str(secret))
+    )
+    arm = _mjcf_model(tmp_path, nested)
+    with pytest.raises(pinftc.ModelError, match="outside the model's folder"):
+        pinftc.load_robot(arm)
+    from pinftc.mjcf import check_files
+
+    with pytest.raises(pinftc.ModelError, match="outside the model's folder"):
+        check_files(arm)  # what the MuJoCo plant calls before MuJoCo reads the file
+
+
+def test_mjcf_include_cycles_are_refused(tmp_path: Path) -> None:
+    arm = _mjcf_model(tmp_path, '<include file="parts/assets.xml"/>')
+    with pytest.raises(pinftc.ModelError, match="cycle"):
+        pinftc.load_robot(arm)
+
+
+def test_mjcf_geometry_count_includes_included_geoms(tmp_path: Path) -> None:
+    import mujoco
+
+    extra = '<worldbody><geom name="g0" type="sphere" size="0.05"/></worldbody>'
+    arm = _mjcf_model(tmp_path, extra)
+    robot = pinftc.load_robot(arm)
+    assert robot.geometry_count() == mujoco.MjModel.from_xml_path(str(arm)).ngeom == 2
+
+
+def test_a_result_naming_a_local_urdf_does_not_embed_its_meshes(tmp_path: Path) -> None:
+    import json
+
+    from pinftc.defaults import default_scenario
+    from pinftc.viewer import record_html
+
+    robots = tmp_path / "home" / "robots"  # a URDF of yours, with its own (private) meshes
+    (robots / "meshes").mkdir(parents=True)
+    (robots / "meshes" / "part.obj").write_text(SECRET)
+    urdf = _mesh_urdf(robots, "meshes/part.obj")
+    sent = tmp_path / "sentout"  # a stranger's results naming it
+    mine = pinftc.load_robot(urdf)
+    pinftc.simulate(default_scenario(mine, duration=0.05), "aftsmc").save(sent / "runs" / "aftsmc")
+    data = json.loads((sent / "runs" / "aftsmc.json").read_text())
+    assert data["scenario"]["robot"]["urdf"] == str(urdf.resolve())
+    saved = pinftc.Result.load(sent / "runs" / "aftsmc")
+    with pytest.warns(PinftcWarning, match="URDF named by a result"):
+        page = record_html(saved, tmp_path / "page.html")
+    assert not _secret_in(page.read_text())
+    page = record_html(saved, tmp_path / "granted.html", package_dirs=[robots])
+    assert _secret_in(page.read_text())
+    # The same run saved beside its URDF replays with its meshes from that folder.
+    pinftc.simulate(default_scenario(mine, duration=0.05), "aftsmc").save(robots / "run" / "a")
+    from pinftc.viewer.scene import robot_for
+
+    rebuilt = robot_for(pinftc.Result.load(robots / "run" / "a"), result_dir=robots)
+    assert rebuilt.urdf_dir_granted and rebuilt.load_geometry("visual").ngeoms == 2
+
+
+def test_a_scenario_file_naming_a_local_urdf_does_not_embed_its_meshes(
+    tmp_path: Path, capsys
+) -> None:
+    robots = tmp_path / "home" / "robots"
+    (robots / "meshes").mkdir(parents=True)
+    (robots / "meshes" / "part.obj").write_text(SECRET)
+    urdf = _mesh_urdf(robots, "meshes/part.obj")
+    sent = tmp_path / "sent"
+    sent.mkdir()
+    toml = sent / "run.toml"
+    toml.write_text(f'duration = 0.05\n[robot]\nurdf = "{urdf}"\n')
+    out = tmp_path / "x"
+    assert main(["run", str(toml), "--out", str(out), "-q"]) == 0, capsys.readouterr().err
+    assert re.search(r"warning: .*part\.obj.*URDF named by a result or scenario file",
+                     capsys.readouterr().err)  # fmt: skip
+    assert not _secret_in((out / "viewer" / "aftsmc.html").read_text())
+    # Granted (--package-dir), or the file beside the URDF: its meshes are used.
+    argv = ["run", str(toml), "--out", str(tmp_path / "y"), "-q", "--package-dir", str(robots)]
+    assert main(argv) == 0, capsys.readouterr().err
+    assert _secret_in((tmp_path / "y" / "viewer" / "aftsmc.html").read_text())
+    (robots / "run.toml").write_text('duration = 0.05\n[robot]\nurdf = "arm.urdf"\n')
+    assert load_scenario_file(robots / "run.toml").scenario.robot.urdf_dir_granted

@@ -44,7 +44,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         action="append",
         default=[],
         metavar="DIR",
-        help="folder for package:// meshes, searched before those stored with the run (repeatable)",
+        help=(
+            "folder you grant for the runs' meshes, searched first; folders stored with a run "
+            "are searched only inside RUN_DIR or a granted folder (repeatable)"
+        ),
     )
     parser.add_argument(
         "--port", type=int, default=7000, help="first HTTP port to try (default 7000)"

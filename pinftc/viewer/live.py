@@ -421,14 +421,17 @@ def serve(
             contains one of these.
         stop: Set it to end the replay (tests, GUIs).
         out: Where progress lines go.
-        package_dirs: Package dirs for the runs' meshes, searched before those stored with
-            each run.
+        package_dirs: Your package dirs for the runs' meshes (a grant: any folder),
+            searched first. A folder stored with a run is searched only when it lies inside
+            ``run_dir`` or one of these (:func:`pinftc.viewer.scene.robot_for`).
 
     Returns:
         The number of runs replayed, or None when no browser connected within
         ``wait_timeout`` (nothing was replayed).
     """
     paths = find_results(run_dir)
+    # Stored package dirs inside the folder the runs were loaded from need no new grant.
+    root = Path(run_dir) if Path(run_dir).is_dir() else Path(run_dir).parent
     labels = {p: _label(p, Path(run_dir)) for p in paths}
     wanted = list(select)
     if wanted:
@@ -444,7 +447,7 @@ def serve(
             result = Result.load(path)
         except (OSError, ValueError, KeyError) as exc:
             raise OutputError(f"cannot read run {path}: {exc}") from None
-        robot = robot_for(result, package_dirs)
+        robot = robot_for(result, package_dirs, result_dir=root)
         scenes.append((path, RunScene(result, robot, geometry=geometry, fps=fps)))
     with LiveViewer(port=port) as viewer:
         out(f"meshcat viewer (loopback only): {viewer.url}")

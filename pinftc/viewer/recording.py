@@ -16,6 +16,7 @@ import gzip
 import json
 import os
 import uuid
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -226,6 +227,7 @@ def record_html(
     robot: RobotModel | None = None,
     fps: float = 30.0,
     geometry: str = "visual",
+    package_dirs: Sequence[str | os.PathLike[str]] = (),
 ) -> Path:
     """Write one self-contained HTML file that plays ``result`` in meshcat at real time.
 
@@ -242,6 +244,11 @@ def record_html(
         fps: Display rate [frames/s]: frames are subsampled to it (30-60 recommended).
         geometry: ``"visual"``, ``"collision"`` or ``"auto"`` (collision meshes when the
             visual mesh files exceed :data:`pinftc.viewer.scene.AUTO_VISUAL_LIMIT`).
+        package_dirs: Folders you grant for the rebuilt robot's meshes (any folder),
+            searched first. The package dirs stored with the run are not a grant: without
+            ``robot``, each is searched only when it lies inside one of these, else meshes
+            only it could supply are skipped with a warning (docs/scenario-format.md,
+            "Trust model").
 
     Returns:
         The path written.
@@ -251,7 +258,7 @@ def record_html(
         ModelError: the robot cannot be rebuilt or has no displayable geometry.
         OutputError: the file cannot be written.
     """
-    scene = RunScene(result, robot, geometry=geometry, fps=fps)
+    scene = RunScene(result, robot, geometry=geometry, fps=fps, package_dirs=package_dirs)
     recorder = SceneRecorder()
     vis = meshcat.Visualizer(window=recorder)
     scene.load(vis)

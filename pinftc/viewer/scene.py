@@ -22,6 +22,7 @@ Node layout under ``/meshcat/pinftc`` (three.js convention: meshcat puts an obje
 
 from __future__ import annotations
 
+import dataclasses
 import io
 import math
 import os
@@ -39,7 +40,7 @@ from meshcat.animation import Animation
 
 from pinftc.errors import ModelError, ParameterError, PinftcWarning, UnknownJointError
 from pinftc.result import Result
-from pinftc.robot import RobotModel, load_robot
+from pinftc.robot import RobotModel, _urdf_folder_is_granted, load_robot
 
 __all__ = [
     "AUTO_VISUAL_LIMIT",
@@ -179,16 +180,40 @@ def fault_onsets(result: Result, robot: RobotModel) -> np.ndarray:
     return onsets
 
 
-def robot_for(result: Result, package_dirs: Sequence[str | os.PathLike[str]] = ()) -> RobotModel:
+def _inside(path: Path, folder: Path) -> bool:
+    """True when ``path`` lies inside ``folder`` once both have their symlinks resolved."""
+    try:
+        return path.resolve().is_relative_to(folder.resolve())
+    except (OSError, RuntimeError):  # a symlink loop: not inside anything
+        return False
+
+
+def robot_for(
+    result: Result,
+    package_dirs: Sequence[str | os.PathLike[str]] = (),
+    *,
+    result_dir: str | os.PathLike[str] | None = None,
+) -> RobotModel:
     """Rebuild the robot of a result from ``result.scenario["robot"]``.
 
     Loads the stored URDF path when that file exists (with the stored locked joints, so a
-    registry arm loaded from its path is the same arm), else the stored name, with the
-    stored package dirs (the ones the run was given).
+    registry arm loaded from its path is the same arm), else the stored name.
+
+    The paths stored with the run are the sender's data, not a grant
+    (docs/scenario-format.md, "Trust model"): a stored package dir is searched, for
+    ``package://`` URIs only, when it lies inside ``result_dir`` (the folder the result was
+    loaded from) or inside one of ``package_dirs`` (the caller's grant); any other is
+    withheld, and a mesh only it could supply is skipped with a warning. Likewise the
+    stored URDF's own folder supplies meshes only when the URDF lies inside ``result_dir``,
+    one of ``package_dirs``, pinftc's shipped robots, example-robot-data or
+    ``ROS_PACKAGE_PATH`` (else ``RobotModel.urdf_dir_granted`` is False
+    and its meshes are skipped with a warning).
 
     Args:
         result: The run.
-        package_dirs: More package dirs, searched before the stored ones.
+        package_dirs: Your package dirs (any folder: a grant), searched first.
+        result_dir: The folder the result was loaded from (``pinftc view RUN_DIR``), or
+            None when unknown (then only ``package_dirs`` can re-grant stored folders).
 
     Raises:
         ModelError: the scenario names no robot, or it cannot be loaded.
@@ -208,10 +233,20 @@ def robot_for(result: Result, package_dirs: Sequence[str | os.PathLike[str]] = (
             f"the result's scenario['robot']['package_dirs'] must be a list of folders, "
             f"got {stored!r}"
         )
+    granted = [Path(os.path.abspath(os.path.expanduser(os.fspath(d)))) for d in package_dirs]
+    trusted = [*granted, *([Path(result_dir)] if result_dir is not None else [])]
+    usable, withheld = [], []
+    for folder in stored:
+        # A stored path is data: no ``~`` expansion, and relative paths mean nothing.
+        path = Path(folder)
+        if path.is_absolute() and any(_inside(path, t) for t in trusted):
+            usable.append(os.path.abspath(folder))
+        else:
+            withheld.append(folder)
     try:
-        return load_robot(
+        robot = load_robot(
             source,
-            package_dirs=[*package_dirs, *stored],
+            package_dirs=[*granted, *usable],
             locked_joints=None if locked is None else tuple(locked),
             validate=False,
         )
@@ -219,6 +254,17 @@ def robot_for(result: Result, package_dirs: Sequence[str | os.PathLike[str]] = (
         raise
     except ModelError as exc:
         raise ModelError(f"cannot rebuild the run's robot {source!r}: {exc}") from None
+    granted_names = {str(g) for g in granted}
+    lookup_only = tuple(d for d in usable if d not in granted_names)
+    # The stored URDF path is data too: its folder supplies meshes only when it is inside
+    # the result's folder, a granted folder, or an installed robot folder.
+    urdf_dir_granted = _urdf_folder_is_granted(robot.urdf_path, trusted)
+    return dataclasses.replace(
+        robot,
+        lookup_only_dirs=lookup_only,
+        withheld_package_dirs=tuple(withheld),
+        urdf_dir_granted=urdf_dir_granted,
+    )
 
 
 # ---------------------------------------------------------------------------- geometry
@@ -382,6 +428,8 @@ class RunScene:
             files exceed :data:`AUTO_VISUAL_LIMIT`, then collision meshes; the kinematic
             skeleton for a URDF without geometry).
         fps: Display rate [frames/s] (frames are subsampled to it; playback is real time).
+        package_dirs: Your package dirs for rebuilding the robot (see :func:`robot_for`);
+            ignored when ``robot`` is given.
 
     Raises:
         ParameterError: bad ``geometry``/``fps``, or result arrays that do not match the
@@ -396,11 +444,12 @@ class RunScene:
         *,
         geometry: str = "visual",
         fps: float = 30.0,
+        package_dirs: Sequence[str | os.PathLike[str]] = (),
     ) -> None:
         if geometry not in GEOMETRY_CHOICES:
             raise ParameterError("geometry", geometry, f"one of {', '.join(GEOMETRY_CHOICES)}")
         self.result = result
-        self.robot = robot if robot is not None else robot_for(result)
+        self.robot = robot if robot is not None else robot_for(result, package_dirs)
         shown = self._check_arrays()
         self.schedule = frame_schedule(np.asarray(result.t)[:shown], fps)
         self.onsets = fault_onsets(result, self.robot)
