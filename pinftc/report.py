@@ -816,6 +816,169 @@ def _tuned_section(summary: ReproduceSummary) -> list[str]:
     return lines
 
 
+def _yes_no(x: float) -> str:
+    return "n/a" if not math.isfinite(x) else ("yes" if x else "no")
+
+
+def _detection_rows(summary: ReproduceSummary, exp: str) -> list[list[str]]:
+    rows = []
+    for key, record in summary.runs[exp].items():
+        det, m = record.result.detection, summary.metrics[exp][key]
+        if not det:
+            rows.append([f"`{key}`", "no detector", "", "", "", "", ""])
+            continue
+        delay = m.get("detection_delay", math.nan)
+        rows.append(
+            [
+                f"`{key}`",
+                _fmt(record.result.detected_at),
+                "never" if delay == math.inf else _fmt(delay),
+                _yes_no(m.get("false_alarm", math.nan)),
+                ", ".join(f"`{j}`" for j in record.result.isolated_joints) or "none",
+                _yes_no(m.get("isolation_correct", math.nan)),
+                _value([float(x) for x in det.get("threshold_used", [])]),
+            ]
+        )
+    return rows
+
+
+def _feasibility_lines(summary: ReproduceSummary, exp: str) -> list[str]:
+    from pinftc.feasibility import feasibility
+
+    first = next(iter(summary.runs[exp].values())).result
+    check = first.feasibility
+    if not check:
+        return ["Feasibility (S26): not computed for this run."]
+    verdict = "**feasible**" if check["feasible"] else "**infeasible**"
+    if check["worst_margin"] is None:
+        lines = [
+            f"Feasibility of the run as simulated (S26): {verdict}, with no effort limits "
+            "(saturation off) and no overriding fault there is no limit to fall short of.",
+            "",
+        ]
+    else:
+        names = list(check["margin"])
+        rows = [
+            [f"`{j}`", _fmt(check["margin"][j]), _fmt(check["margin_percent"][j])]
+            for j in names
+        ]
+        lines = [
+            f"Feasibility of the run as simulated (S26): {verdict}; worst joint "
+            f"`{check['worst_joint']}` at t = {_fmt(check['worst_time'])} s, margin "
+            f"{_fmt(check['worst_margin'])} N m ({_fmt(check['worst_margin_percent'])} % of "
+            "its limit). Per joint, the smallest margin μ_i over the run:",
+            "",
+            *_table(["joint", "margin [N m]", "margin [%]"], rows),
+            "",
+        ]
+    scenario = summary.scenarios[exp]
+    efforts = np.asarray(getattr(scenario.robot, "effort_limit", []), dtype=float)
+    if scenario.saturation is None and efforts.size and np.all(np.isfinite(efforts)):
+        import dataclasses
+
+        urdf = feasibility(dataclasses.replace(scenario, saturation="urdf"))
+        per_joint = ", ".join(
+            f"`{j}` {_fmt(float(m))} N m ({_fmt(float(p))} %)"
+            for j, m, p in zip(urdf.joint_names, urdf.margin, urdf.margin_percent, strict=True)
+        )
+        lines += [
+            "Had the actuators been clipped at the URDF effort limits (same reference, fault and "
+            f"disturbance bound), the check gives: {'feasible' if urdf.feasible else 'INFEASIBLE'}, "
+            f"worst joint `{urdf.worst_joint}` at t = {_fmt(urdf.worst_at)} s; margins "
+            f"{per_joint}.",
+            "",
+        ]
+    return lines
+
+
+def _isolation_note(summary: ReproduceSummary, exp: str) -> list[str]:
+    """Why isolation is partial or detection never came, where it happened."""
+    partial, never = [], []
+    for key, record in summary.runs[exp].items():
+        det = record.result.detection
+        faulty, isolated = set(det.get("faulty_joints", ())), set(record.result.isolated_joints)
+        if det and faulty and det.get("first_after_onset") is None:
+            result = record.result
+            after = result.t >= float(det["onset"])
+            peak = np.abs(np.asarray(result.residual)[after]).max(axis=0) if after.any() else []
+            never.append(
+                f"`{key}` (largest |r_i| after the onset {_value([float(x) for x in peak])} N m "
+                f"against thresholds {_value([float(x) for x in det['threshold_used']])} N m)"
+            )
+        elif det and isolated and isolated < faulty:
+            partial.append(f"`{key}`")
+    notes = []
+    if partial:
+        notes.append(
+            "For " + ", ".join(partial) + " the fault acts on more joints than were isolated: "
+            "isolation is taken at the first detection, when the ramped fault ω(t) (S3) has "
+            "pushed only the listed joints' residuals over their thresholds, so it counts as "
+            "not correct."
+        )
+    if never:
+        notes.append(
+            "Never detected: "
+            + "; ".join(never)
+            + ". The threshold scales with the fault-free residual, which carries all the "
+            "nominal model does not explain (model error, disturbance, a fast-switching "
+            "command), and this fault's torque deficit stays below it."
+        )
+    return [" ".join(notes), ""] if notes else []
+
+
+def _detection_section(summary: ReproduceSummary) -> list[str]:
+    """Fault detection (S25) and the feasibility check (S26) of every experiment."""
+    lines = ["## Fault detection and feasibility ((S25), (S26), docs/method.md section 10)", ""]
+    first = summary.runs[summary.experiments[0]][summary.controllers[0]].result
+    det = first.detection
+    if det:
+        gain = _value(det["gain"]) if not isinstance(det["gain"], list) else _value(
+            [float(x) for x in det["gain"]]
+        )
+        rule = (
+            f"threshold `auto`: {_fmt(det['multiple'])} × the largest |r_i| of a fault-free "
+            "run of the same scenario and controller, from the end of its initial transient "
+            "(its convergence time of e1, else 1 s), at least 1e-6 N m"
+            if det["threshold"] == "auto"
+            else f"threshold {_value(det['threshold'])} N m, armed from t = {_fmt(det['armed_from'])} s"
+        )
+        lines += [
+            "The paper's controllers are passive: they never say which actuator failed, or "
+            "when. Every run here carries the generalized-momentum observer (S25) on the "
+            f"nominal model (k_O = {gain} 1/s; {rule}; a detection is {det['dwell']} "
+            "consecutive samples over it). pinftc enables it for the reproduction because a "
+            "reviewer of a fault-tolerance paper asks whether the fault is visible at all and "
+            "how soon, and whether anything fires before it; the observer only reads the "
+            "logged measured state and the command sent, never feeds back, so every "
+            "tracking metric above is what it would be without it. Detection delay is from "
+            "the fault onset; false alarm: a detection before the onset; isolation correct: "
+            "the joints isolated at the first detection after the onset are exactly the "
+            "faulty ones.",
+            "",
+        ]
+    else:
+        lines += ["No detector was configured for these runs.", ""]
+    for exp in summary.experiments:
+        lines += [f"### `{exp}`", ""]
+        if det:
+            lines += _table(
+                [
+                    "run",
+                    "detected at [s]",
+                    "detection delay [s]",
+                    "false alarm",
+                    "isolated joints",
+                    "isolation correct",
+                    "threshold [N m]",
+                ],
+                _detection_rows(summary, exp),
+            )
+            lines.append("")
+            lines += _isolation_note(summary, exp)
+        lines += _feasibility_lines(summary, exp)
+    return lines
+
+
 def _figures(summary: ReproduceSummary) -> list[str]:
     from pinftc.reproduce import EXPERIMENTS
 
@@ -882,6 +1045,7 @@ def render_report(summary: ReproduceSummary) -> str:
         _table2(summary),
         _fair_section(summary),
         _tuned_section(summary),
+        _detection_section(summary),
         _scenario_section(summary),
         _controllers_section(summary),
         _interpretations(summary),

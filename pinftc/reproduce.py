@@ -33,6 +33,7 @@ from typing import Any
 from pinftc.controllers import CONTROLLERS, AFTSMCGains, Gains
 from pinftc.errors import ParameterError, UnknownControllerError, UnknownNameError
 from pinftc.faults import LossOfEffectiveness
+from pinftc.fdi import MomentumObserver
 from pinftc.output import default_output_dir, package_versions, staged_output
 from pinftc.result import Result, atomic_write_text
 from pinftc.scenario import Scenario, paper_scenario
@@ -41,6 +42,7 @@ from pinftc.tuning import FAIR, Budget, outcome_row, resolve_budget, trial_terms
 
 __all__ = [
     "COMPARED_CONTROLLERS",
+    "DETECTOR",
     "EXPERIMENTS",
     "FAIR_SUFFIX",
     "GAIN_SETS",
@@ -124,6 +126,13 @@ PAPER_TABLE2: dict[str, dict[str, float]] = {
     "peak_u2": {"aftsmc": 79.464, "ref25": 253.14, "ref27": 29.781},
 }
 """The paper's Table 2 as printed (docs/method.md section 8), for side-by-side reporting."""
+
+
+DETECTOR = MomentumObserver()
+"""The detector every reproduction run carries: the momentum observer (S25) with its
+defaults (k_O = 20 1/s, threshold "auto"). It reads the logged run and never feeds back
+into control, so the paper's numbers are the same with it; the report gives when and
+where it saw the fault (docs/method.md section 10)."""
 
 
 class UnknownExperimentError(UnknownNameError):
@@ -245,7 +254,7 @@ def _check_positive(name: str, value: float | None, *, allow_zero: bool = False)
 def experiment_scenario(
     experiment: Experiment, *, duration: float | None = None, fault_onset: float | None = None
 ) -> Scenario:
-    """The paper scenario for one experiment (docs/method.md section 7).
+    """The paper scenario for one experiment (docs/method.md section 7), with :data:`DETECTOR`.
 
     Args:
         experiment: Which experiment (sets the fault rate ι).
@@ -256,7 +265,9 @@ def experiment_scenario(
     Raises:
         ParameterError: ``duration`` is shorter than one integration step.
     """
-    scenario = paper_scenario(fault_rate=experiment.fault_rate)
+    scenario = dataclasses.replace(
+        paper_scenario(fault_rate=experiment.fault_rate), detector=DETECTOR
+    )
     changes: dict[str, Any] = {}
     if duration is not None:
         if not float(duration) >= scenario.step:
@@ -455,7 +466,7 @@ def reproduce(
             )
             fair_gains, fair = _fair_gains(
                 stage,
-                tuning_scenario,
+                dataclasses.replace(tuning_scenario, detector=None),  # trials need no detector
                 retune=retune,
                 trials=trials,
                 workers=workers,
