@@ -859,8 +859,7 @@ def _feasibility_lines(summary: ReproduceSummary, exp: str) -> list[str]:
     else:
         names = list(check["margin"])
         rows = [
-            [f"`{j}`", _fmt(check["margin"][j]), _fmt(check["margin_percent"][j])]
-            for j in names
+            [f"`{j}`", _fmt(check["margin"][j]), _fmt(check["margin_percent"][j])] for j in names
         ]
         lines = [
             f"Feasibility of the run as simulated (S26): {verdict}; worst joint "
@@ -883,7 +882,8 @@ def _feasibility_lines(summary: ReproduceSummary, exp: str) -> list[str]:
         )
         lines += [
             "Had the actuators been clipped at the URDF effort limits (same reference, fault and "
-            f"disturbance bound), the check gives: {'feasible' if urdf.feasible else 'INFEASIBLE'}, "
+            "disturbance bound), the check gives: "
+            f"{'feasible' if urdf.feasible else 'INFEASIBLE'}, "
             f"worst joint `{urdf.worst_joint}` at t = {_fmt(urdf.worst_at)} s; margins "
             f"{per_joint}.",
             "",
@@ -932,15 +932,18 @@ def _detection_section(summary: ReproduceSummary) -> list[str]:
     first = summary.runs[summary.experiments[0]][summary.controllers[0]].result
     det = first.detection
     if det:
-        gain = _value(det["gain"]) if not isinstance(det["gain"], list) else _value(
-            [float(x) for x in det["gain"]]
+        gain = (
+            _value(det["gain"])
+            if not isinstance(det["gain"], list)
+            else _value([float(x) for x in det["gain"]])
         )
         rule = (
             f"threshold `auto`: {_fmt(det['multiple'])} × the largest |r_i| of a fault-free "
             "run of the same scenario and controller, from the end of its initial transient "
             "(its convergence time of e1, else 1 s), at least 1e-6 N m"
             if det["threshold"] == "auto"
-            else f"threshold {_value(det['threshold'])} N m, armed from t = {_fmt(det['armed_from'])} s"
+            else f"threshold {_value(det['threshold'])} N m, armed from "
+            f"t = {_fmt(det['armed_from'])} s"
         )
         lines += [
             "The paper's controllers are passive: they never say which actuator failed, or "

@@ -175,9 +175,29 @@ def _json_value(x: float) -> float | None:
     return float(x) if math.isfinite(x) else None
 
 
+_DETECTION_COLUMNS = ("detected [s]", "delay [s]", "false alarm", "isolated")
+"""Columns :func:`format_table` adds when a run carries a detector (S25)."""
+
+
+def _detection_cells(o: RunOutcome) -> list[str]:
+    if not o.result.detection:
+        return ["-"] * len(_DETECTION_COLUMNS)
+    detected, delay = o.result.detected_at, o.metrics.get("detection_delay", math.nan)
+    alarm = o.metrics.get("false_alarm", math.nan)
+    return [
+        "-" if not math.isfinite(detected) else f"{detected:.4g}",
+        "never" if delay == math.inf else ("-" if not math.isfinite(delay) else f"{delay:.4g}"),
+        "-" if not math.isfinite(alarm) else ("yes" if alarm else "no"),
+        ",".join(o.result.isolated_joints) or "none",
+    ]
+
+
 def format_table(outcomes: Sequence[RunOutcome]) -> str:
-    """The comparison table printed after the runs."""
+    """The comparison table printed after the runs; detection columns when a run has a detector."""
+    detection = any(o.result.detection for o in outcomes)
     head = ["controller", "outcome", *(label for _, label in _TABLE_METRICS), "peak |tau| [N m]"]
+    if detection:
+        head += list(_DETECTION_COLUMNS)
     rows = [head]
     for o in outcomes:
         peak = max((v for k, v in o.metrics.items() if k.startswith("peak_u")), default=math.nan)
@@ -186,6 +206,8 @@ def format_table(outcomes: Sequence[RunOutcome]) -> str:
             x = o.metrics.get(key, math.nan)
             cells.append("-" if not math.isfinite(x) else f"{x:.4g}")
         cells.append(f"{peak:.4g}")
+        if detection:
+            cells += _detection_cells(o)
         rows.append(cells)
     widths = [max(len(r[i]) for r in rows) for i in range(len(head))]
     lines = ["  ".join(c.ljust(w) for c, w in zip(r, widths, strict=True)) for r in rows]
