@@ -1029,7 +1029,7 @@ def _files(summary: ReproduceSummary) -> list[str]:
     return [
         "## Files",
         "",
-        "* `metrics.json`: `{experiment: {controller: {metric: value}}}` (NaN as null)",
+        "* `metrics.json`: `{experiment: {controller: {metric: value}}}` (NaN and inf as null)",
         "* `scenario.json`: the resolved scenarios and every controller's gains",
         "* `versions.json`: package versions",
         "* `runs/<experiment>/<controller>.npz`: arrays t, q, v, a, q_ref, v_ref, a_ref, tau "

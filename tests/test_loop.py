@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import math
 import warnings
 from typing import Any, ClassVar
 
@@ -252,3 +253,76 @@ def test_joint_angles_for_continuous_joints(kinova) -> None:
     )
     with pytest.raises(ParameterError, match=r"q must be 9 finite numbers \(or 6 joint angles\)"):
         by_angles.step(1e-3, np.zeros(5), np.zeros(6))
+
+
+def _sampled_aftsmc_by_hand(scenario: pinftc.Scenario, gains: Any) -> dict[str, np.ndarray]:
+    """A hand-written ZOH + forward-Euler plant (step = T_c, with τ_d, no friction) driven by
+    DigitalController."""
+    assert scenario.friction is None
+    loop = DigitalController(
+        pinftc.AFTSMC(scenario.nominal, gains), scenario.reference, scenario.step,
+        torque_limit=scenario.torque_limits(),
+    )  # fmt: skip
+    faults = scenario.fault_model()
+    robot = scenario.robot
+    model, data = robot.model, robot.model.createData()
+    q, v, h = robot.configuration(scenario.q0), scenario.v0.copy(), scenario.step
+    limit = scenario.torque_limits()
+    rows: dict[str, list[np.ndarray]] = {"tau": [], "sent": [], "u_sw": [], "rho_hat": []}
+    for k in range(int(round(scenario.duration / h))):
+        t = k * h
+        tau, info = loop.step(t, q, v, diagnostics=True)
+        np.testing.assert_array_equal(tau, np.clip(info["tau_unclipped"], -limit, limit))
+        for name, value in (("tau", info["tau_unclipped"]), ("sent", tau),
+                            ("u_sw", info["u_sw"]), ("rho_hat", info["rho_hat"])):  # fmt: skip
+            rows[name].append(np.array(value, dtype=float))
+        total = faults.apply(t, q, v, tau) + scenario.disturbance(t, q, v)
+        acc = pin.aba(model, data, q, v, total)
+        q, v = q + h * v, v + h * acc
+    return {name: np.array(values) for name, values in rows.items()}
+
+
+def test_anti_windup_matches_the_simulator_sampled_mode_while_saturating(two_link) -> None:
+    """DigitalController's anti-windup (S27) against simulate()'s sampled mode, saturating.
+
+    The paper arm at limits [300, 60] N m (clipped in about half the samples: the initial
+    transient and the abrupt 30 % fault at 0.5 s), heuristic AFTSMC gains, 1 kHz. The
+    hand-written ZOH + Euler plant driven by the DigitalController and simulate()'s sampled
+    mode (Euler, step = T_c) are two implementations of the same discrete system, so the
+    commanded torques, u_sw and ρ̂ agree to round-off, clipped samples included, with and
+    without anti-windup. And the comparison is not vacuous: conditional integration leaves
+    every sample before the first clip unchanged and then holds u_sw (and ρ̂) where the
+    paper's law winds them up.
+    """
+    scenario = dataclasses.replace(
+        pinftc.paper_scenario(),
+        duration=1.0,
+        faults=(pinftc.LossOfEffectiveness(onset=0.5, rate=math.inf, kappa=0.3),),
+        saturation=[300.0, 60.0],
+        mode=pinftc.SampledMode(period=1e-3),
+        integrator="euler",
+        step=1e-3,
+    )
+    n = 1000
+    by_hand = {}
+    for mode in ("none", "conditional"):
+        gains = dataclasses.replace(
+            heuristic_gains(scenario.nominal, scenario.reference), anti_windup=mode
+        )
+        run = pinftc.simulate(scenario, "aftsmc", gains=gains)
+        duty = float(np.mean(run.saturated.any(axis=1)))
+        assert 0.2 < duty < 0.8, duty  # clips, and not always
+        hand = by_hand[mode] = _sampled_aftsmc_by_hand(scenario, gains)
+        scale = np.abs(run.tau[:n]).max(axis=0)
+        assert np.all(np.abs(hand["tau"] - run.tau[:n]) <= 1e-10 * scale)
+        np.testing.assert_allclose(hand["u_sw"], run.u_sw[:n], rtol=1e-10, atol=1e-10)
+        np.testing.assert_allclose(hand["rho_hat"][:, 0], run.rho_hat[:n], rtol=1e-10, atol=1e-12)
+        np.testing.assert_array_equal(run.saturated[:n], hand["sent"] != hand["tau"])
+    clipped = np.flatnonzero(np.any(by_hand["none"]["sent"] != by_hand["none"]["tau"], axis=1))
+    first = int(clipped[0])
+    for name in ("tau", "u_sw", "rho_hat"):  # the state at k is from before step k's clip
+        np.testing.assert_array_equal(
+            by_hand["none"][name][: first + 1], by_hand["conditional"][name][: first + 1]
+        )
+    assert np.abs(by_hand["conditional"]["u_sw"]).max() < np.abs(by_hand["none"]["u_sw"]).max()
+    assert by_hand["conditional"]["rho_hat"].max() < by_hand["none"]["rho_hat"].max()

@@ -91,10 +91,11 @@ def test_metrics_json_layout_and_values(full_run: tuple[Path, int, str]) -> None
         assert sorted(runs) == sorted([*COMPARED_CONTROLLERS, TUNED_KEY])
         for key, values in runs.items():
             assert set(values) >= METRIC_KEYS
-            # the same numbers as recomputed from the saved arrays (NaN written as null)
+            # the same numbers as recomputed from the saved arrays (NaN and inf, e.g. a
+            # detection_delay of a fault never detected, written as null: JSON has neither)
             recomputed = Result.load(out / "runs" / exp / key).metrics().values
             for metric, value in recomputed.items():
-                if math.isnan(value):
+                if not math.isfinite(value):
                     assert values[metric] is None, (exp, key, metric)
                 else:
                     assert values[metric] == pytest.approx(value, rel=1e-12), (exp, key, metric)
