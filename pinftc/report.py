@@ -990,6 +990,11 @@ def _figures(summary: ReproduceSummary) -> list[str]:
         return [*lines, "No figures were drawn.", ""]
     for path in summary.figures:
         name = path.rsplit("/", 1)[-1].removesuffix(".png")
+        if "-residual-" in name:  # the detector's residual of one run (S25)
+            exp, key = name.split("-residual-", 1)
+            caption = f"`{exp}`, `{key}`: detector residual |r_i| with its threshold (S25)"
+            lines += [f"![{caption}]({path})", "", f"*{caption}.*", ""]
+            continue
         exp, kind = name.rsplit("-", 1)
         figs = EXPERIMENTS[exp].paper_figures if exp in EXPERIMENTS else None
         number = ""
@@ -1033,7 +1038,8 @@ def _files(summary: ReproduceSummary) -> list[str]:
         "* `scenario.json`: the resolved scenarios and every controller's gains",
         "* `versions.json`: package versions",
         "* `runs/<experiment>/<controller>.npz`: arrays t, q, v, a, q_ref, v_ref, a_ref, tau "
-        "(commanded), tau_applied, saturated, e1, e2, controller_state, internal_*",
+        "(commanded), tau_applied, saturated, e1, e2, q_measured, v_measured, residual and "
+        "kappa_hat (the detector's, S25), controller_state, internal_*",
         "* `runs/<experiment>/<controller>.json`: metrics with definitions, scenario, gains",
         "* `figures/*.png`, `viewer/*.html`",
         "",

@@ -299,7 +299,8 @@ def test_same_inputs_give_byte_identical_files(tmp_path: Path) -> None:
     first = reproduce(tmp_path / "a", **options)  # type: ignore[arg-type]
     second = reproduce(tmp_path / "b", **options)  # type: ignore[arg-type]
     assert first.files == second.files
-    assert len(first.files) == 4 + 2 * 3 * 2 + 2 * 3 + 2 * 3  # ... + one playback page per run
+    # ... + one playback page and one detector residual figure (S25) per run
+    assert len(first.files) == 4 + 2 * 3 * 2 + 2 * 3 + 2 * 3 + 2 * 3
     for rel in first.files:
         assert (tmp_path / "a" / rel).read_bytes() == (tmp_path / "b" / rel).read_bytes(), rel
 
@@ -500,6 +501,9 @@ METRIC_UNITS = {
     "control_energy": "N^2 m^2 s",
     "chattering_index": "N m/s",
     "saturation_duty": "1",
+    "detection_delay": "s",
+    "false_alarm": "1",
+    "isolation_correct": "1",
 }
 
 
