@@ -13,7 +13,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import re
-import tomllib
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -24,6 +24,11 @@ from pinftc.controllers.aftsmc import ANTI_WINDUP
 from pinftc.faults import FAULT_KINDS
 from pinftc.fdi import MomentumObserver
 from pinftc.scenario_file import parse_scenario
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover - Python 3.10
+    import tomli as tomllib
 
 DOC = (Path(__file__).resolve().parent.parent / "docs" / "scenario-format.md").read_text()
 
