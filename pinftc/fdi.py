@@ -86,6 +86,7 @@ class ResidualObserver:
         self.data = nominal.model.createData()
         self.nv = nominal.nv
         self.gain = _gain_vector(gain, self.nv)
+        self._lower = np.tril_indices(self.nv, -1)
         self._t: float | None = None
         self._p0 = np.zeros(self.nv)
         self._integral = np.zeros(self.nv)
@@ -101,8 +102,8 @@ class ResidualObserver:
     def _terms(self, q: Array, v: Array, tau: Array) -> tuple[Array, Array]:
         """(p = M̂ q̇, τ + Ĉᵀ q̇ − Ĝ)."""
         model, data = self.model, self.data
-        mass = pin.crba(model, data, q)
-        mass = np.triu(mass) + np.triu(mass, 1).T
+        mass = pin.crba(model, data, q)  # upper triangle only: mirror it (np.triu is slow)
+        mass[self._lower] = mass.T[self._lower]
         coriolis = pin.computeCoriolisMatrix(model, data, q, v)
         gravity = pin.computeGeneralizedGravity(model, data, q)
         return mass @ v, np.asarray(tau, dtype=float) + coriolis.T @ v - gravity
