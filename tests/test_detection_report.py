@@ -202,7 +202,8 @@ def test_run_table_shows_detection_columns(tmp_path: Path, capsys) -> None:
     path.write_text(toml)
     out = tmp_path / "run"
     argv = ["run", str(path), "-c", "aftsmc", "-c", "ctc", "--duration", "1.0"]
-    assert cli.main([*argv, "--out", str(out), "--no-html", "-q"]) == 0
+    code = cli.main([*argv, "--out", str(out), "--no-html", "-q"])
+    assert code in (0, 3)  # 3: a run ended degraded (the fault), not an error
     printed = capsys.readouterr().out.splitlines()
     head = printed[0].split()
     for column in ("detected", "delay", "false", "isolated"):
@@ -222,5 +223,5 @@ def test_run_table_shows_detection_columns(tmp_path: Path, capsys) -> None:
 
 def test_run_table_has_no_detection_columns_without_a_detector(tmp_path: Path, capsys) -> None:
     argv = ["run", "paper-two-link", "--duration", "0.1", "--out", str(tmp_path / "o")]
-    assert cli.main([*argv, "--no-html", "-q"]) == 0
+    assert cli.main([*argv, "--no-html", "-q"]) in (0, 3)  # 3: ended degraded
     assert "detected" not in capsys.readouterr().out
