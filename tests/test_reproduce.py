@@ -91,10 +91,11 @@ def test_metrics_json_layout_and_values(full_run: tuple[Path, int, str]) -> None
         assert sorted(runs) == sorted([*COMPARED_CONTROLLERS, TUNED_KEY])
         for key, values in runs.items():
             assert set(values) >= METRIC_KEYS
-            # the same numbers as recomputed from the saved arrays (NaN written as null)
+            # the same numbers as recomputed from the saved arrays (NaN and inf, e.g. a
+            # detection_delay of a fault never detected, written as null: JSON has neither)
             recomputed = Result.load(out / "runs" / exp / key).metrics().values
             for metric, value in recomputed.items():
-                if math.isnan(value):
+                if not math.isfinite(value):
                     assert values[metric] is None, (exp, key, metric)
                 else:
                     assert values[metric] == pytest.approx(value, rel=1e-12), (exp, key, metric)
@@ -298,7 +299,8 @@ def test_same_inputs_give_byte_identical_files(tmp_path: Path) -> None:
     first = reproduce(tmp_path / "a", **options)  # type: ignore[arg-type]
     second = reproduce(tmp_path / "b", **options)  # type: ignore[arg-type]
     assert first.files == second.files
-    assert len(first.files) == 4 + 2 * 3 * 2 + 2 * 3 + 2 * 3  # ... + one playback page per run
+    # ... + one playback page and one detector residual figure (S25) per run
+    assert len(first.files) == 4 + 2 * 3 * 2 + 2 * 3 + 2 * 3 + 2 * 3
     for rel in first.files:
         assert (tmp_path / "a" / rel).read_bytes() == (tmp_path / "b" / rel).read_bytes(), rel
 
@@ -499,6 +501,9 @@ METRIC_UNITS = {
     "control_energy": "N^2 m^2 s",
     "chattering_index": "N m/s",
     "saturation_duty": "1",
+    "detection_delay": "s",
+    "false_alarm": "1",
+    "isolation_correct": "1",
 }
 
 
