@@ -26,12 +26,18 @@ from typing import Any
 
 from pinftc.controllers import Controller, Gains
 from pinftc.engine import StageKernels, run_lockstep
-from pinftc.errors import ParameterError
+from pinftc.errors import ParameterError, PinftcError
 from pinftc.result import Result
 from pinftc.scenario import Scenario
 from pinftc.simulator import _PreparedRun, _resolve_controller, simulate
 
-__all__ = ["DEFAULT_GROUP_SIZE", "BatchCompatibility", "batch_compatible", "simulate_batch"]
+__all__ = [
+    "DEFAULT_GROUP_SIZE",
+    "BatchCompatibility",
+    "batch_compatible",
+    "batch_groups",
+    "simulate_batch",
+]
 
 DEFAULT_GROUP_SIZE = 64
 """Runs advanced together at most. Past ~64 the batch calls gain little per run, while
@@ -87,6 +93,33 @@ def batch_compatible(
     if isinstance(run.compiled, StageKernels):
         return BatchCompatibility(True)
     return BatchCompatibility(False, run.compiled)
+
+
+def batch_groups(
+    runs: Iterable[tuple[Scenario, Controller] | None],
+) -> tuple[list[list[int]], list[int]]:
+    """How :func:`simulate_batch` would group these runs (the same rule, applied once).
+
+    Args:
+        runs: (scenario, controller built on its nominal) pairs, or None for a run that
+            could not be built. Consumed once; only one run per group is kept alive, so
+            a generator over many runs needs little memory.
+
+    Returns:
+        The groups (indices in input order, each group in input order) and the indices
+        of the runs that fall back to ``simulate`` (incompatible, None, or a controller
+        that does not fit its scenario).
+    """
+
+    def prepared() -> Iterator[_PreparedRun | None]:
+        for pair in runs:
+            try:
+                run = None if pair is None else _PreparedRun.build(*pair)
+            except PinftcError:  # simulate raises it again for this run alone
+                run = None
+            yield run
+
+    return _groups(prepared())
 
 
 def simulate_batch(
@@ -178,12 +211,12 @@ def _per_scenario(name: str, value: Any, count: int, single: tuple[type, ...]) -
     return list(value)
 
 
-def _groups(runs: Sequence[_PreparedRun]) -> tuple[list[list[int]], list[int]]:
+def _groups(runs: Iterable[_PreparedRun | None]) -> tuple[list[list[int]], list[int]]:
     """Indices of runs that can advance together (in input order), and the fallbacks."""
     groups: list[tuple[tuple[Any, ...], Any, Any, list[int]]] = []
     fallback: list[int] = []
     for i, run in enumerate(runs):
-        if not isinstance(run.compiled, StageKernels):
+        if run is None or not isinstance(run.compiled, StageKernels):
             fallback.append(i)
             continue
         key = (

@@ -8,6 +8,7 @@ way back to any run (``scenario(key)`` rebuilds it exactly).
 from __future__ import annotations
 
 import os
+import warnings
 from collections.abc import Callable, Generator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -18,9 +19,15 @@ from pinftc.campaign.runs import RobotCache, RunRecord, RunSpec, execute, resolv
 from pinftc.campaign.spec import CampaignSpec, load_campaign_spec, parse_campaign
 from pinftc.campaign.store import Store
 from pinftc.campaign.table import build_table, export_table
-from pinftc.errors import OutputError, ParameterError
+from pinftc.errors import OutputError, ParameterError, PinftcWarning
 
-__all__ = ["Campaign", "CampaignResult", "Progress"]
+__all__ = ["DEFAULT_GROUP_SIZE", "Campaign", "CampaignResult", "Progress", "group_tasks"]
+
+DEFAULT_GROUP_SIZE = 16
+"""Runs of one arm per task by default. A group's Results all exist until it ends (~16 MB
+per 10 s panda run at h = 5e-4 s, :mod:`pinftc.batch`): 16 keeps that near 256 MB per
+worker (one task at a time each), while tasks stay small enough to balance the workers and
+to lose little to an interruption; ``simulate_batch``'s own 64 is for one process alone."""
 
 Progress = Callable[[int, int, RunSpec, RunRecord], None]
 """Called after each committed run with (done, total, spec, record); done counts this run."""
@@ -72,7 +79,7 @@ class Campaign:
         *,
         executor: Executor | None = None,
         max_in_flight: int | None = None,
-        group_size: int = 1,
+        group_size: int | None = None,
         progress: Progress | None = None,
     ) -> CampaignResult:
         """Run what ``directory``'s store does not have yet; export the table.
@@ -81,7 +88,12 @@ class Campaign:
             directory: The campaign folder (made if missing; reused to resume).
             executor: Where to run (default: local worker processes, one per core).
             max_in_flight: Tasks submitted and not yet recorded (default 2 × workers).
-            group_size: Runs per task (a task carries a list of runs).
+            group_size: Most runs per task: runs that :func:`pinftc.batch.batch_groups` puts in
+                one group (one arm, law, integrator and step) go in tasks of up to this
+                many, run by :func:`pinftc.simulate_batch`; the others are one task each.
+                1 runs every run alone. Default: the file's ``[execution] group_size``,
+                else :data:`DEFAULT_GROUP_SIZE`. Every stored row is the same either way
+                (wall time aside).
             progress: Called after each committed run.
 
         Returns:
@@ -91,7 +103,9 @@ class Campaign:
             OutputError: the folder cannot be written or another campaign is writing it.
             KeyboardInterrupt: interrupted; every run finished so far is committed.
         """
-        if not (isinstance(group_size, int) and group_size >= 1):
+        if group_size is None:
+            group_size = self.spec.group_size or DEFAULT_GROUP_SIZE
+        if isinstance(group_size, bool) or not isinstance(group_size, int) or group_size < 1:
             raise ParameterError("group_size", group_size, "an integer >= 1")
         from pinftc.output import package_versions
 
@@ -113,9 +127,7 @@ class Campaign:
             done = len(runs) - len(todo)
             own = executor is None
             executor = executor or ProcessExecutor()
-            tasks: list[list[RunSpec]] = [
-                todo[i : i + group_size] for i in range(0, len(todo), group_size)
-            ]
+            tasks = group_tasks(todo, group_size)
             stream = cast(
                 Generator[tuple[list[RunSpec], Any], None, None],
                 executor.map_unordered(execute, tasks, max_in_flight=max_in_flight),
@@ -140,6 +152,44 @@ class Campaign:
         table = build_table(runs, rows, self.spec.axis_names())
         export_table(table, folder)
         return CampaignResult(folder, runs, table, rows, self.spec)
+
+
+def group_tasks(
+    runs: Sequence[RunSpec], group_size: int, *, load: RobotCache | None = None
+) -> list[list[RunSpec]]:
+    """The tasks of these runs: lockstep groups of up to ``group_size``, the rest alone.
+
+    The grouping is :func:`pinftc.batch.batch_groups`' (the rule ``simulate_batch`` applies), so
+    each grouped task advances as one batch in its worker. Tasks come in the order of their
+    first run; a run that cannot be built here is a task alone (its error is recorded
+    there).
+
+    Args:
+        runs: Resolved runs.
+        group_size: Most runs per task (1: every run alone, nothing is built here).
+        load: Robot loader for building the runs (default: a fresh cache).
+    """
+    if group_size <= 1 or len(runs) <= 1:
+        return [[r] for r in runs]
+    from pinftc.batch import batch_groups
+
+    cache = load if load is not None else RobotCache()
+
+    def built() -> Generator[Any, None, None]:
+        for run in runs:
+            try:
+                with warnings.catch_warnings():
+                    warnings.simplefilter("ignore", PinftcWarning)
+                    pair = run.build(cache)
+            except Exception:  # it fails again in its worker, which records why
+                pair = None
+            yield pair
+
+    groups, alone = batch_groups(built())
+    chunks = [g[i : i + group_size] for g in groups for i in range(0, len(g), group_size)]
+    chunks += [[i] for i in alone]
+    chunks.sort(key=lambda c: c[0])
+    return [[runs[i] for i in chunk] for chunk in chunks]
 
 
 def _records(task: Sequence[RunSpec], value: Any) -> list[RunRecord]:

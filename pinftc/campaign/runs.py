@@ -157,7 +157,8 @@ class RunRecord:
         key: The run's key.
         outcome: ``recovered``, ``degraded``, ``diverged`` or ``error``.
         metrics: ``Result.metrics().values`` (empty for an error).
-        wall_s: Wall time of rebuild + simulation in the worker [s].
+        wall_s: Wall time of rebuild + simulation in the worker [s] (a group's, shared
+            equally among its runs).
         final_error: Max position error over the judging window [rad] (NaN if none).
         t_recover: See :class:`pinftc.outcome.Outcome` [s].
         message: The exception (error) or divergence message.
@@ -252,37 +253,84 @@ def _one(spec: RunSpec) -> RunRecord:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", PinftcWarning)
             result = spec.simulate(_WORKER_ROBOTS)
+    except Exception as exc:  # any failure of one run is data, not a crash
+        return _error(spec, exc, time.perf_counter() - start)
+    return _record(spec, result, start, 1)
+
+
+def _error(spec: RunSpec, exc: Exception, wall_s: float) -> RunRecord:
+    return RunRecord(spec.key, "error", wall_s=wall_s, message=f"{type(exc).__name__}: {exc}")
+
+
+def _record(spec: RunSpec, result: Any, start: float, share: int) -> RunRecord:
+    """The record of a finished run; ``share`` runs split the wall time since ``start``."""
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", PinftcWarning)
             values = dict(result.metrics().values)
             outcome = result.outcome()
-    except Exception as exc:  # any failure of one run is data, not a crash
-        return RunRecord(
-            spec.key,
-            "error",
-            wall_s=time.perf_counter() - start,
-            message=f"{type(exc).__name__}: {exc}",
-        )
+    except Exception as exc:  # as in a run alone: this run's error, not the group's
+        return _error(spec, exc, (time.perf_counter() - start) / share)
     return RunRecord(
         spec.key,
         outcome.kind,
         metrics={k: float(v) for k, v in values.items()},
-        wall_s=time.perf_counter() - start,
+        wall_s=(time.perf_counter() - start) / share,
         final_error=outcome.final_error,
         t_recover=outcome.t_recover,
         message=outcome.message,
     )
 
 
+def _group(specs: Sequence[RunSpec]) -> list[RunRecord]:
+    """Several runs through :func:`pinftc.simulate_batch`, each recorded as if run alone.
+
+    A run that cannot be built is recorded as ``error`` on its own; if the batch itself
+    raises, every run is rerun alone, so a failing run never takes its group mates down.
+    """
+    from pinftc.batch import simulate_batch
+
+    start = time.perf_counter()
+    records: list[RunRecord | None] = [None] * len(specs)
+    built: list[tuple[int, Any, Any]] = []
+    for i, spec in enumerate(specs):
+        t0 = time.perf_counter()
+        try:
+            scenario, controller = spec.build(_WORKER_ROBOTS)
+        except Exception as exc:  # as spec.simulate would raise alone
+            records[i] = _error(spec, exc, time.perf_counter() - t0)
+        else:
+            built.append((i, scenario, controller))
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", PinftcWarning)
+            results = simulate_batch(
+                [s for _, s, _ in built], [c for *_, c in built], group_size=max(1, len(built))
+            )
+    except Exception:  # one member's failure: find it by running each alone
+        for i, *_ in built:
+            records[i] = _one(specs[i])
+    else:
+        for (i, *_), result in zip(built, results, strict=True):
+            records[i] = _record(specs[i], result, start, len(built))
+    return [r for r in records if r is not None]
+
+
 def execute(task: RunSpec | Sequence[RunSpec]) -> list[RunRecord]:
     """Run one spec or a group of specs in this process; one record per spec, in order.
 
     This is the task function handed to :meth:`Executor.map_unordered
-    <pinftc.campaign.executors.Executor.map_unordered>`. It never raises for a run's own
-    failure (the record says ``error``); robots are loaded once per process. Thread limits
-    are the executor's business (worker initializers), not this function's: run in the
-    caller's process it changes nothing there.
+    <pinftc.campaign.executors.Executor.map_unordered>`. A group goes through
+    :func:`pinftc.simulate_batch` (runs of one arm in lockstep, the others alone), each
+    record the one the run alone gives (wall time: the group's, shared equally). It
+    never raises for a run's own failure (the record says ``error``); robots are loaded
+    once per process. Thread limits are the executor's business (worker initializers),
+    not this function's: run in the caller's process it changes nothing there.
     """
     specs = [task] if isinstance(task, RunSpec) else list(task)
-    return [_one(s) for s in specs]
+    if len(specs) == 1:
+        return [_one(specs[0])]
+    return _group(specs)
 
 
 # --------------------------------------------------------------------------- resolution

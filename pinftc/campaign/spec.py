@@ -67,7 +67,16 @@ __all__ = [
     "shipped_campaigns",
 ]
 
-CAMPAIGN_KEYS = ("name", "description", "base", "controllers", "axes", "sampling", "criteria")
+CAMPAIGN_KEYS = (
+    "name",
+    "description",
+    "base",
+    "controllers",
+    "axes",
+    "sampling",
+    "criteria",
+    "execution",
+)
 """Campaign keys besides the base overrides."""
 
 OVERRIDE_KEYS = tuple(
@@ -182,6 +191,8 @@ class CampaignSpec:
         n: Number of points for random/sobol (None for grid).
         seed: Seed of random/sobol.
         criteria: The ``[criteria]`` table (applied over the base's).
+        group_size: ``[execution] group_size``: most runs of one arm per task, advanced
+            together by :func:`pinftc.simulate_batch` (None: the runner's default).
         source: The campaign file, if any.
         text: The file's text (kept in the store and the report).
     """
@@ -195,6 +206,7 @@ class CampaignSpec:
     n: int | None = None
     seed: int = 0
     criteria: dict[str, float] = field(default_factory=dict)
+    group_size: int | None = None
     description: str = ""
     source: Path | None = None
     text: str = ""
@@ -413,6 +425,7 @@ def parse_campaign(
             if a.is_range:
                 error(f"axes.{a.name}", "is a range; ranges need [sampling] random or sobol")
     criteria = _criteria(data.get("criteria", {}), error)
+    group_size = _execution(data.get("execution", {}), error)
     if base is not None and criteria:
         merged = dict(base.get("criteria") or {})
         merged.update(criteria)
@@ -436,6 +449,7 @@ def parse_campaign(
         n=n,
         seed=seed,
         criteria=criteria,
+        group_size=group_size,
         source=src,
         text=text or json.dumps(data, default=str),
     )
@@ -463,6 +477,23 @@ def _base(
         error("base", f"cannot read {str(path)!r}: {exc}")
         return None, None
     return doc, path
+
+
+def _execution(value: Any, error: Any) -> int | None:
+    """``[execution]``: how the runs are executed (never what they compute)."""
+    if not isinstance(value, Mapping):
+        error("execution", f"must be a table, got {value!r}")
+        return None
+    for key in value:
+        if key != "group_size":
+            error(f"execution.{key}", "is not a known key (execution keys: group_size)")
+    size = value.get("group_size")
+    if size is None:
+        return None
+    if isinstance(size, bool) or not isinstance(size, int) or size < 1:
+        error("execution.group_size", f"must be an integer >= 1, got {size!r}")
+        return None
+    return int(size)
 
 
 def _controllers(value: Any, base: Mapping[str, Any] | None, error: Any) -> tuple[str, ...]:

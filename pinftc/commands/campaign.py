@@ -57,7 +57,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="run on a dask.distributed scheduler (tcp://host:8786) or 'local' (LocalCluster)",
     )
     parser.add_argument(
-        "--max-in-flight", type=int, metavar="K", help="runs submitted at once (default 2 x N)"
+        "--max-in-flight",
+        type=int,
+        metavar="K",
+        help="tasks (a run or a group) submitted at once (default 2 x N)",
+    )
+    parser.add_argument(
+        "--group-size",
+        type=int,
+        metavar="G",
+        help="most runs of one arm per task, run in lockstep by simulate_batch (1: each run "
+        "alone; default: the file's [execution] group_size, else 16); rows are the same",
     )
     parser.add_argument("--no-report", action="store_true", help="skip report.md and figures")
     parser.add_argument("--quiet", "-q", action="store_true", help="no progress on stderr")
@@ -142,6 +152,9 @@ def run_campaign(args: argparse.Namespace, *, stream: TextIO | None = None) -> A
         raise ParameterError("--workers", args.workers, "an integer >= 1")
     if args.max_in_flight is not None and args.max_in_flight < 1:
         raise ParameterError("--max-in-flight", args.max_in_flight, "an integer >= 1")
+    group_size = args.group_size
+    if group_size is not None and group_size < 1:
+        raise ParameterError("--group-size", group_size, "an integer >= 1")
     campaign = Campaign.from_file(args.target)
     folder = Path(args.out or f"pinftc-campaign-{_slug(campaign.name)}")
     runs = campaign.runs()
@@ -159,7 +172,11 @@ def run_campaign(args: argparse.Namespace, *, stream: TextIO | None = None) -> A
     progress = _ProgressPrinter(len(runs), already, err, args.quiet)
     try:
         result = campaign.run(
-            folder, executor=executor, max_in_flight=args.max_in_flight, progress=progress
+            folder,
+            executor=executor,
+            max_in_flight=args.max_in_flight,
+            group_size=group_size,
+            progress=progress,
         )
     except BaseException:
         progress.close()
