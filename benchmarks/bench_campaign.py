@@ -7,8 +7,12 @@ drawn by a seeded Sobol sequence), AFTSMC with heuristic gains,
 * as a plain loop: ``default_scenario`` + ``heuristic_gains`` + ``simulate`` +
   ``metrics()`` + ``outcome()`` per run, in this process;
 * as a campaign with 1 local worker process, with 2, and on a Dask ``LocalCluster`` with 2
-  worker processes: file resolution, executor start, store commits and table export
-  included (cluster start-up reported apart).
+  worker processes, every run alone (``group_size=1``): file resolution, executor start,
+  store commits and table export included (cluster start-up reported apart);
+* as a campaign with 1 worker process and the default grouping (runs of one arm in tasks
+  of ``DEFAULT_GROUP_SIZE``, each one ``simulate_batch`` lockstep batch; issue 11), against
+  the 1-worker ungrouped row, grouping done in the coordinator included. Its rows equal the
+  ungrouped ones (checked, wall time aside).
 
 The campaign resolves to exactly the plain loop's scenarios (checked). Targets: campaign
 overhead <= 10 % per run over the plain loop (1 worker); 2 workers >= 1.7x the throughput
@@ -27,7 +31,8 @@ import time
 import warnings
 
 import pinftc
-from pinftc.campaign import Campaign, DaskExecutor, ProcessExecutor
+from pinftc.campaign import Campaign, CampaignResult, DaskExecutor, ProcessExecutor
+from pinftc.campaign.coordinator import DEFAULT_GROUP_SIZE
 
 PANDA_JOINTS = [f"panda_joint{i}" for i in range(1, 8)]
 
@@ -89,11 +94,19 @@ def check_same_runs(campaign: Campaign, duration: float) -> None:
             raise SystemExit(f"campaign run {run.key} differs from the plain loop's scenario")
 
 
-def timed_campaign(doc: dict, executor, folder: str) -> float:
+def timed_campaign(doc: dict, executor, folder: str, group_size: int = 1) -> float:
     start = time.perf_counter()
     campaign = Campaign.from_dict(doc)
-    campaign.run(folder, executor=executor)
+    campaign.run(folder, executor=executor, group_size=group_size)
     return time.perf_counter() - start
+
+
+def same_rows(a: str, b: str) -> bool:
+    rows = [CampaignResult.load(f).rows for f in (a, b)]
+    strip = [
+        {k: repr({f: v for f, v in r.items() if f != "wall_s"}) for k, r in x.items()} for x in rows
+    ]
+    return strip[0] == strip[1]
 
 
 def _start(executor: ProcessExecutor) -> float:
@@ -124,8 +137,15 @@ def main() -> None:
         with ProcessExecutor(1) as ex:
             boot1 = _start(ex)
             one = timed_campaign(doc, ex, os.path.join(tmp, "w1"))
+            grouped = timed_campaign(
+                doc, ex, os.path.join(tmp, "w1g"), group_size=DEFAULT_GROUP_SIZE
+            )
         overhead = f"overhead {100 * (one / plain - 1):+.1f} %; + {boot1:.1f} s worker start"
         rows.append(("campaign, 1 worker process", one, overhead))
+        if not same_rows(os.path.join(tmp, "w1"), os.path.join(tmp, "w1g")):
+            raise SystemExit("grouped campaign rows differ from the ungrouped ones")
+        note = f"throughput {one / grouped:.2f}x of ungrouped 1 worker; same rows"
+        rows.append((f"campaign, 1 worker, groups of {DEFAULT_GROUP_SIZE}", grouped, note))
         with ProcessExecutor(2) as ex:
             boot2 = _start(ex)
             two = timed_campaign(doc, ex, os.path.join(tmp, "w2"))
