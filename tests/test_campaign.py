@@ -444,7 +444,9 @@ def test_sigterm_then_sigkill_of_the_coordinator_then_resume(tmp_path: Path) -> 
     (tmp_path / "tiny.toml").write_text(f)
     out = tmp_path / "out"
     argv = [sys.executable, "-m", "pinftc.cli", "campaign", str(tmp_path / "tiny.toml"),
-            "--out", str(out), "--workers", "1", "--no-report", "-q"]  # fmt: skip
+            "--out", str(out), "--workers", "1", "--no-report", "-q",
+            "--group-size", "1"]  # fmt: skip
+    # (--group-size 1: one run per task, so the campaign is stoppable between runs)
     env = {**os.environ, "PYTHONPATH": str(REPO)}
     db = out / "campaign.sqlite"
     # SIGTERM: stop submitting, keep what finished, exit 143, leave no worker behind
