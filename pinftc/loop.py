@@ -28,17 +28,18 @@ import math
 import time
 import warnings
 from collections.abc import Sequence
-from typing import Literal, overload
+from typing import Any, Literal, NamedTuple, overload
 
 import numpy as np
 import pinocchio as pin
 
+from pinftc import _kernels
 from pinftc._validation import is_real
 from pinftc.controllers.base import Controller
 from pinftc.errors import ParameterError, PinftcWarning
 from pinftc.reference import Reference
 
-__all__ = ["PERIOD_TOLERANCE", "DigitalController"]
+__all__ = ["PERIOD_TOLERANCE", "DigitalController", "DigitalUpdate"]
 
 Array = np.ndarray
 
@@ -56,6 +57,30 @@ def _measurement(name: str, value: object, expected: str) -> Array:
         raise ParameterError(name, value, expected) from None
 
 
+class DigitalUpdate(NamedTuple):
+    """One control period's outcome (:meth:`DigitalController.update`).
+
+    Attributes:
+        tau: The command sent, clipped at the torque limit [N m].
+        tau_unclipped: The law's torque before clipping [N m].
+        clipped: Per joint, whether the command was clipped (anti-windup was applied, S27).
+        aux: The law's intermediate values (for its internals).
+        de2: ė2 estimate: filtered backward-difference q̈ minus q̈_d [rad/s²].
+        z: The internal state the torque was computed with (before the advance).
+        e1: Position error q ⊖ q_d [rad] (S4).
+        e2: Velocity error q̇ − q̇_d [rad/s] (S4).
+    """
+
+    tau: Array
+    tau_unclipped: Array
+    clipped: Array
+    aux: Any
+    de2: Array
+    z: Array
+    e1: Array
+    e2: Array
+
+
 class DigitalController:
     """A :class:`~pinftc.controllers.base.Controller` run at a fixed period, state carried.
 
@@ -67,6 +92,8 @@ class DigitalController:
             backward-difference acceleration (0: none); the filter update is
             ``a_f += T_c / (T_c + τ_f) (a_est − a_f)``.
         torque_limit: Per-joint |τ| limits [N m] applied to the output (None: none).
+        compiled: Evaluate the reference with its numba kernel where it has one (same
+            numbers to round-off; False: the reference object).
 
     Attributes:
         z: The controller's internal state, advanced once per :meth:`step`.
@@ -84,6 +111,7 @@ class DigitalController:
         *,
         acceleration_filter: float = 0.0,
         torque_limit: Sequence[float] | Array | None = None,
+        compiled: bool = True,
     ) -> None:
         if not (is_real(period) and math.isfinite(period) and period > 0):
             raise ParameterError("period", period, "a finite number > 0 [s]")
@@ -114,6 +142,11 @@ class DigitalController:
         self.acceleration_filter = float(acceleration_filter)
         self._model = controller.nominal.model
         self._euclidean = controller.nominal.is_euclidean
+        self._compiled_reference = None
+        if compiled and _kernels.NUMBA_ENABLED:
+            from pinftc.engine import lower_reference  # lazy: the engine is heavy
+
+            self._compiled_reference = lower_reference(reference, n)
         self.reset()
 
     def reset(self) -> None:
@@ -146,12 +179,22 @@ class DigitalController:
 
     def errors(self, t: float, q: Array, v: Array) -> tuple[Array, Array, Array]:
         """(e1, e2, q̈_d) at time t (S4): e1 = q ⊖ q_d, e2 = q̇ − q̇_d."""
-        qd, vd, ad = self.reference(t)
+        _, _, ad, e1, e2 = self.tracking(t, q, v)
+        return e1, e2, ad
+
+    def tracking(self, t: float, q: Array, v: Array) -> tuple[Array, Array, Array, Array, Array]:
+        """(q_d, q̇_d, q̈_d, e1, e2) at time t (S4), the reference by its kernel if it has one."""
+        if self._compiled_reference is not None:
+            out = np.empty((3, self.controller.n))
+            _kernels.reference_values(t, *self._compiled_reference, out)
+            qd, vd, ad = out
+        else:
+            qd, vd, ad = self.reference(t)
         if self._euclidean:
             e1 = q - qd
         else:
             e1 = pin.difference(self._model, self.controller.nominal.configuration(qd), q)
-        return e1, v - vd, ad
+        return qd, vd, ad, e1, v - vd
 
     @overload
     def step(
@@ -225,34 +268,56 @@ class DigitalController:
         if v.shape != (nv,) or not np.all(np.isfinite(v)):
             raise ParameterError("v", v.tolist(), f"{nv} finite numbers [rad/s]")
         interval = self._interval(float(t), dt)
-        a_est = np.zeros(nv) if self._v_prev is None else (v - self._v_prev) / interval
+        up = self.update(float(t), q, v, interval)
+        if not diagnostics:
+            return up.tau
+        info = dict(self.controller.internals(up.aux, up.de2, up.z))
+        for name, block in self.controller.state_layout.items():
+            info[name] = up.z[block].copy()
+        info.update(
+            e1=up.e1, e2=up.e2, acceleration=self._a_filtered.copy(), tau_unclipped=up.tau_unclipped
+        )
+        return up.tau, info
+
+    def update(self, t: float, q: Array, v: Array, interval: float) -> DigitalUpdate:
+        """The control period of :meth:`step` on checked measurements, without the checks.
+
+        The backward-difference q̈ estimate and its low-pass filter, the law's torque,
+        clipping, anti-windup where a joint was clipped (S27) and the forward-Euler advance
+        of z over ``interval``. Sampled-mode simulation (:mod:`pinftc.plants.sampled`) runs
+        its controller through this method.
+
+        Args:
+            t: Time of the measurement [s].
+            q: Measured configuration (length nq).
+            v: Measured joint velocities [rad/s] (length nv).
+            interval: The time this period stands for [s] (> 0).
+
+        Returns:
+            The period's outcome; ``self.z`` is advanced and the velocity kept.
+        """
+        a_est = np.zeros(v.shape[0]) if self._v_prev is None else (v - self._v_prev) / interval
         blend = interval / (interval + self.acceleration_filter)
         self._a_filtered = self._a_filtered + blend * (a_est - self._a_filtered)
         self._v_prev = v.copy()
-        self._t_prev = float(t)
-        e1, e2, ad = self.errors(t, q, v)
+        self._t_prev = t
+        _, _, ad, e1, e2 = self.tracking(t, q, v)
         z = self.z
         tau, aux = self.controller.torque(t, q, v, e1, e2, ad, z)
         de2 = self._a_filtered - ad
         zdot = self.controller.state_derivative(aux, de2, z)
         tau = np.asarray(tau, dtype=float)
-        clipped = (
+        sent = (
             tau
             if self.torque_limit is None
             else np.clip(tau, -self.torque_limit, self.torque_limit)
         )
-        over = clipped != tau
-        if over.any():  # anti-windup, as in the simulator (S27)
+        over = sent != tau
+        if over.any():  # anti-windup (S27)
             zdot = self.controller.saturation_feedback(zdot, aux, de2, z, tau, over)
         self.z = z + interval * zdot
         self.steps += 1
-        if not diagnostics:
-            return clipped
-        info = dict(self.controller.internals(aux, de2, z))
-        for name, block in self.controller.state_layout.items():
-            info[name] = z[block].copy()
-        info.update(e1=e1, e2=e2, acceleration=self._a_filtered.copy(), tau_unclipped=tau)
-        return clipped, info
+        return DigitalUpdate(sent, tau, over, aux, de2, z, e1, e2)
 
     def _interval(self, t: float, dt: float | None) -> float:
         """The interval this step stands for; checks that time advanced as expected."""

@@ -43,15 +43,17 @@ import pinocchio as pin
 from pinftc import _kernels
 from pinftc.controllers import Controller, Gains, make_controller
 from pinftc.disturbance import Disturbance
-from pinftc.engine import CompiledRun, StageKernels, lower_plant, lower_reference, run_lockstep
+from pinftc.engine import CompiledRun, StageKernels, lower_reference, run_lockstep
 from pinftc.engine import check_state as _check
 from pinftc.errors import DivergenceError, ParameterError
 from pinftc.faults import FaultModel
 from pinftc.fdi import THRESHOLD_FLOOR, MomentumObserver, detect
 from pinftc.feasibility import feasibility
 from pinftc.integrators import ButcherTableau, get_integrator, stage_sum
-from pinftc.plants import Plant
-from pinftc.result import ARRAY_FIELDS, Result
+from pinftc.plants import PinocchioPlant, Plant
+from pinftc.plants.sampled import SampleLog as _Log
+from pinftc.plants.sampled import sampled_fields
+from pinftc.result import Result
 from pinftc.scenario import SampledMode, Scenario
 
 __all__ = ["ProgressCallback", "simulate"]
@@ -63,69 +65,35 @@ ProgressCallback = Callable[[float], None]
 """Called with the completed fraction in [0, 1]."""
 
 
-@dataclass
-class _Log:
-    """Preallocated sample buffers (one row per step), named as the Result's arrays."""
-
-    arrays: dict[str, Array]
-    internals: dict[str, Array]
-
-    @classmethod
-    def allocate(cls, n_samples: int, nq: int, nv: int, nz: int, names: tuple[str, ...]) -> _Log:
-        widths = {"q": nq, "controller_state": nz}
-        arrays: dict[str, Array] = {
-            name: np.full((n_samples, widths.get(name, nv)), np.nan) for name in ARRAY_FIELDS
-        }
-        arrays["t"] = np.full(n_samples, np.nan)
-        arrays["q_measured"] = np.full((n_samples, nq), np.nan)
-        arrays["v_measured"] = np.full((n_samples, nv), np.nan)
-        arrays["saturated"] = np.zeros((n_samples, nv), dtype=bool)
-        return cls(
-            arrays=arrays, internals={name: np.full((n_samples, nv), np.nan) for name in names}
-        )
-
-    def record(self, row: int, internals: dict[str, Array], **values: Array | float | None) -> None:
-        """Write one sample; a value of None (no saturation info) leaves its default."""
-        for name, value in values.items():
-            if value is not None:
-                self.arrays[name][row] = value
-        for name, value in internals.items():
-            self.internals[name][row] = value
-
-    def truncated(self, count: int) -> dict[str, Any]:
-        out: dict[str, Any] = {k: v[:count].copy() for k, v in self.arrays.items()}
-        out["internals"] = {k: v[:count].copy() for k, v in self.internals.items()}
-        return out
-
-
 class _ClosedLoop:
     """The plant, its inputs and the controller, evaluated at one (t, q, q̇, z)."""
 
-    def __init__(self, scenario: Scenario, controller: Controller) -> None:
+    def __init__(
+        self, scenario: Scenario, controller: Controller, *, compiled: bool = True
+    ) -> None:
         robot = scenario.robot
         self.scenario = scenario
         self.controller = controller
         self.model = robot.model
-        self.data = robot.model.createData()
         self.nv = robot.nv
         self.euclidean = robot.is_euclidean
         self.robot = robot
         self.reference = scenario.reference
-        self.fault_model = scenario.fault_model()
-        self.has_faults = bool(self.fault_model.faults)
+        # The plant (S1, S2), the one sampled mode steps: its inputs hold the run's faults.
+        self.plant = PinocchioPlant(compiled=compiled)
+        self.plant.bind(scenario)
+        self.fault_model = self.plant.inputs.fault_model
         self.has_sensor_faults = self.fault_model.has_sensor_faults
         self.needs_commands = self.fault_model.needs_commands
         self.disturbance = cast(Disturbance, scenario.disturbance)  # None became NoDisturbance
         friction = scenario.friction
         self.friction = None if friction is None or friction.is_zero else friction
         self.limits = scenario.torque_limits()
-        # Kernel parameters of the reference and of the plant's inputs, where they exist;
-        # with numba on, the generic path calls one kernel instead of the objects' many
-        # small NumPy calls (without numba the kernels would be slow Python loops).
+        # Kernel parameters of the reference, where they exist; with numba on, the generic
+        # path calls one kernel instead of the object's many small NumPy calls (without
+        # numba the kernels would be slow Python loops). The plant inputs do the same.
         self.compiled_reference = lower_reference(self.reference, self.nv)
-        plant = lower_plant(self.fault_model, self.disturbance, self.friction, self.nv)
-        self.compiled_plant = None if isinstance(plant, str) else plant
-        self.use_kernels = _kernels.NUMBA_ENABLED
+        self.use_kernels = _kernels.NUMBA_ENABLED and compiled
 
     def errors(self, t: float, q: Array, v: Array) -> tuple[Array, Array, Array, Array, Array]:
         """(q_d, q̇_d, q̈_d, e1, e2) at time t (S4)."""
@@ -149,16 +117,7 @@ class _ClosedLoop:
 
     def forward_dynamics(self, t: float, q: Array, v: Array, tau: Array) -> tuple[Array, Array]:
         """(q̈, τ_a): q̈ = ABA(q, q̇, τ_a + τ_d − F(q̇)) with τ_a from the faults (S1, S2)."""
-        if self.use_kernels and self.compiled_plant is not None:
-            out = np.empty((2, self.nv))
-            _kernels.plant_torques(t, tau, v, self.compiled_plant, out)
-            tau_a, total = out
-            return pin.aba(self.model, self.data, q, v, total, _WORLD), tau_a
-        tau_a = self.fault_model.apply(t, q, v, tau) if self.has_faults else tau
-        total = tau_a + self.disturbance(t, q, v)
-        if self.friction is not None:
-            total = total - self.friction(v)
-        return pin.aba(self.model, self.data, q, v, total, _WORLD), tau_a
+        return self.plant.dynamics(t, q, v, tau)
 
     def integrate(self, q: Array, dq: Array) -> Array:
         """Return q ⊕ dq."""
@@ -298,19 +257,18 @@ def simulate(
             progress=progress,
         )
         count, failure, fields = outcome.count, outcome.failure, outcome.fields
+    elif isinstance(scenario.mode, SampledMode):  # the one sampled loop, on pinftc's plant
+        fields, failure = sampled_fields(
+            scenario, run.controller, PinocchioPlant(compiled=compiled), progress=progress,
+            compiled=compiled,
+        )  # fmt: skip
     else:
         ctrl = run.controller
         nq, nv, nz = scenario.robot.nq, scenario.robot.nv, ctrl.n_states
         log = _Log.allocate(run.n_steps + 1, nq, nv, nz, ctrl.internal_names)
-        if isinstance(scenario.mode, SampledMode):
-            count, failure = _run_sampled(
-                run.loop, scenario.mode, run.tableau, run.h, run.n_steps, run.q, run.y, log,
-                progress,
-            )  # fmt: skip
-        else:
-            count, failure = _run_continuous(
-                run.loop, run.tableau, run.h, run.n_steps, run.q, run.y, log, progress
-            )
+        count, failure = _run_continuous(
+            run.loop, run.tableau, run.h, run.n_steps, run.q, run.y, log, progress
+        )
         fields = log.truncated(count)
     result = run.result(fields, failure, raise_on_divergence)
     if scenario.detector is not None:
@@ -347,8 +305,7 @@ class _PreparedRun:
     @classmethod
     def build(cls, scenario: Scenario, ctrl: Controller, *, compiled: bool = True) -> _PreparedRun:
         """Prepare a run; ``compiled=False`` chooses the generic path (``simulate``'s flag)."""
-        loop = _ClosedLoop(scenario, ctrl)
-        loop.use_kernels = loop.use_kernels and compiled
+        loop = _ClosedLoop(scenario, ctrl, compiled=compiled)
         h = float(scenario.step)
         if not compiled:
             compiled_form: StageKernels | str = "compiled=False chooses the generic path"
@@ -564,104 +521,4 @@ def _run_continuous(
         if progress is not None and k % report_every == 0:
             progress(k / n_steps)
     evaluate(n_steps * h, q, y, n_steps)
-    return n_steps + 1, None
-
-
-def _run_sampled(
-    loop: _ClosedLoop,
-    mode: SampledMode,
-    tableau: Any,
-    h: float,
-    n_steps: int,
-    q: Array,
-    y: Array,
-    log: _Log,
-    progress: ProgressCallback | None,
-) -> tuple[int, tuple[float, int, str] | None]:
-    nv = loop.nv
-    ctrl = loop.controller
-    v = y[:nv].copy()
-    z = y[nv:].copy()
-    period = mode.period
-    ratio = max(1, int(round(period / h)))
-    rng = np.random.default_rng(mode.seed)
-    bound = loop.scenario.velocity_bound
-    a_tab, b_tab, c_tab = tableau.a, tableau.b, tableau.c
-    stages = tableau.stages
-    report_every = max(1, n_steps // 100)
-    v_meas_prev: Array | None = None
-    a_filtered = np.zeros(nv)
-    blend = period / (period + mode.acceleration_filter)
-    tau_hold = np.zeros(nv)
-    tau_raw = np.zeros(nv)
-    clipped: Array | None = None
-    internals: dict[str, Array] = {}
-
-    def plant(t: float, qs: Array, vs: Array) -> tuple[Array, Array]:
-        acc, tau_a = loop.forward_dynamics(t, qs, vs, tau_hold)
-        return np.concatenate((vs, acc)), tau_a
-
-    for k in range(n_steps + 1):
-        t = k * h
-        q_fault, v_fault = loop.measure(t, q, v, True)
-        if k % ratio == 0 and k < n_steps:
-            q_meas = (
-                q_fault
-                if mode.position_noise == 0
-                else loop.integrate(q_fault, rng.normal(0.0, mode.position_noise, nv))
-            )
-            v_meas = (
-                v_fault
-                if mode.velocity_noise == 0
-                else v_fault + rng.normal(0.0, mode.velocity_noise, nv)
-            )
-            a_est = np.zeros(nv) if v_meas_prev is None else (v_meas - v_meas_prev) / period
-            a_filtered = a_filtered + blend * (a_est - a_filtered)
-            v_meas_prev = v_meas
-            _, _, ad_m, e1_m, e2_m = loop.errors(t, q_meas, v_meas)
-            tau_raw, aux = ctrl.torque(t, q_meas, v_meas, e1_m, e2_m, ad_m, z)
-            tau_hold, clipped = loop.command(t, tau_raw, True)
-            de2 = a_filtered - ad_m
-            internals = ctrl.internals(aux, de2, z)
-            z_next = z + period * loop.state_derivative(aux, de2, z, tau_raw, clipped)
-        else:
-            z_next = z
-        qd, vd, ad, e1, e2 = loop.errors(t, q, v)
-        d0, tau_a = plant(t, q, v)
-        log.record(
-            k,
-            internals,
-            t=t,
-            q=q,
-            v=v,
-            q_measured=q_fault,
-            v_measured=v_fault,
-            a=d0[nv:],
-            q_ref=qd,
-            v_ref=vd,
-            a_ref=ad,
-            tau=tau_raw,
-            tau_applied=tau_a,
-            saturated=clipped,
-            e1=e1,
-            e2=e2,
-            controller_state=z,
-        )
-        if k == n_steps:
-            break
-        derivs: list[Array] = [d0] + [np.empty(0)] * (stages - 1)
-        for i in range(1, stages):
-            inc = stage_sum(a_tab[i], derivs, i)
-            derivs[i] = plant(t + c_tab[i] * h, loop.integrate(q, h * inc[:nv]), v + h * inc[nv:])[
-                0
-            ]
-        inc = stage_sum(b_tab, derivs, stages)
-        q = loop.integrate(q, h * inc[:nv])
-        v = v + h * inc[nv:]
-        z = z_next
-        bad = _check(v, np.concatenate((v, z)), bound)
-        if bad is not None:
-            return k + 1, ((k + 1) * h, bad[0], bad[1])
-        if progress is not None and k % report_every == 0:
-            progress(k / n_steps)
     return n_steps + 1, None

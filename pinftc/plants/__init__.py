@@ -44,27 +44,52 @@ PLANT_NAMES: tuple[str, ...] = ("mujoco", "pinocchio")
 class PlantInputs:
     """What reaches the joints from a held command τ: faults, disturbance, friction (S1, S2).
 
+    The one statement of the plant's input for every plant and both modes: with numba on
+    and every part compiled (loss of effectiveness and constant bias faults, sinusoidal or
+    no disturbance, friction) one kernel (:func:`pinftc._kernels.plant_torques`) does it;
+    otherwise the objects do, with the same arithmetic in the same order.
+
     Args:
         scenario: The run; its faults, disturbance and friction are used.
+        compiled: Use the kernel where the inputs have a compiled form (False: the objects).
+
+    Attributes:
+        fault_model: The run's faults; a run's loop records the held commands into it
+            (τ(T_k⁻) of lock-in-place and hard-over faults, S23) and reads its sensor
+            faults (S24).
     """
 
-    def __init__(self, scenario: Scenario) -> None:
+    def __init__(self, scenario: Scenario, *, compiled: bool = True) -> None:
+        from pinftc import _kernels  # lazy: the engine imports the controllers
+        from pinftc.engine import lower_plant
+
         self.fault_model = scenario.fault_model()
         self.has_faults = bool(self.fault_model.faults)
         self.disturbance = cast("Disturbance", scenario.disturbance)
         friction = scenario.friction
         self.friction = None if friction is None or friction.is_zero else friction
+        rows = None
+        if compiled and _kernels.NUMBA_ENABLED:
+            n = scenario.robot.nv
+            lowered = lower_plant(self.fault_model, self.disturbance, self.friction, n)
+            rows = None if isinstance(lowered, str) else lowered
+        self._rows = rows
+        self._kernel = _kernels.plant_torques
 
-    def actuator(self, t: float, q: Array, v: Array, tau: Array) -> Array:
-        """τ_a: the faulty actuators' torque for command τ at time t [s] (S2) [N m]."""
-        return self.fault_model.apply(t, q, v, tau) if self.has_faults else tau
+    def torques(self, t: float, q: Array, v: Array, tau: Array) -> tuple[Array, Array]:
+        """(τ_a, τ_a + τ_d − F(q̇)) for command τ at time t [s] (S1, S2) [N m].
 
-    def external(self, t: float, q: Array, v: Array) -> Array:
-        """τ_d − F(q̇): the joint torque that does not come from the actuators (S1) [N m]."""
-        out = self.disturbance(t, q, v)
+        τ_a is the faulty actuators' torque, the second the joint torque in total.
+        """
+        if self._rows is not None:
+            out = np.empty((2, tau.shape[0]))
+            self._kernel(t, tau, v, self._rows, out)
+            return out[0], out[1]
+        tau_a = self.fault_model.apply(t, q, v, tau) if self.has_faults else tau
+        total = tau_a + self.disturbance(t, q, v)
         if self.friction is not None:
-            out = out - self.friction(v)
-        return np.asarray(out, dtype=float)
+            total = total - self.friction(v)
+        return tau_a, np.asarray(total, dtype=float)
 
 
 class Plant(ABC):
@@ -82,13 +107,17 @@ class Plant(ABC):
     name: ClassVar[str]
 
     @abstractmethod
-    def start(self, scenario: Scenario, q: Array, v: Array) -> None:
+    def start(
+        self, scenario: Scenario, q: Array, v: Array, *, inputs: PlantInputs | None = None
+    ) -> None:
         """Bind to a scenario (robot, step, integrator, inputs) and set the state.
 
         Args:
             scenario: The run.
             q: Initial configuration (length nq, Pinocchio's convention).
             v: Initial joint velocities [rad/s] (length nv).
+            inputs: The run's plant inputs, shared with the loop that records the held
+                commands into their fault model (None: made from the scenario).
 
         Raises:
             ParameterError: the plant cannot simulate this scenario (says why).
@@ -123,21 +152,34 @@ class Plant(ABC):
 class PinocchioPlant(Plant):
     """pinftc's own plant: q̈ = ABA(q, q̇, τ_a + τ_d − F(q̇)) with the scenario's integrator.
 
-    It is the plant :func:`pinftc.simulate` uses by default (there on its own faster
-    code); through this interface it gives the same samples to round-off.
+    :func:`pinftc.simulate` runs sampled mode on it, and its continuous mode evaluates the
+    same :meth:`dynamics`.
+
+    Args:
+        compiled: Compute the plant inputs with their kernel where they have one
+            (:class:`PlantInputs`); False uses the Python objects (``simulate``'s flag).
     """
 
     name: ClassVar[str] = "pinocchio"
 
-    def start(self, scenario: Scenario, q: Array, v: Array) -> None:
-        """Bind to the scenario's robot, step and Butcher tableau."""
+    def __init__(self, *, compiled: bool = True) -> None:
+        self.compiled = compiled
+
+    def bind(self, scenario: Scenario, inputs: PlantInputs | None = None) -> None:
+        """Bind to the scenario's robot, step, Butcher tableau and inputs (no state)."""
         robot = scenario.robot
         self._model = robot.model
         self._data = robot.model.createData()
         self._euclidean = robot.is_euclidean
         self._tableau = get_integrator(scenario.integrator)
         self._h = float(scenario.step)
-        self._inputs = PlantInputs(scenario)
+        self.inputs = PlantInputs(scenario, compiled=self.compiled) if inputs is None else inputs
+
+    def start(
+        self, scenario: Scenario, q: Array, v: Array, *, inputs: PlantInputs | None = None
+    ) -> None:
+        """Bind to the scenario (:meth:`bind`) and set the state."""
+        self.bind(scenario, inputs)
         self._q = np.array(q, dtype=float)
         self._v = np.array(v, dtype=float)
         self._first: Array | None = None
@@ -152,19 +194,19 @@ class PinocchioPlant(Plant):
         """Joint velocities [rad/s]."""
         return self._v
 
-    def _acceleration(self, t: float, q: Array, v: Array, tau: Array) -> tuple[Array, Array]:
-        tau_a = self._inputs.actuator(t, q, v, tau)
-        total = tau_a + self._inputs.external(t, q, v)
-        # WORLD: the convention of simulate()'s own plant (and of abaInParallel).
+    def dynamics(self, t: float, q: Array, v: Array, tau: Array) -> tuple[Array, Array]:
+        """(q̈ [rad/s²], τ_a [N m]) at any state (q, q̇) and time t under command τ (S1, S2)."""
+        tau_a, total = self.inputs.torques(t, q, v, tau)
+        # WORLD: the convention of the compiled engine (abaInParallel), for equal numbers.
         acc = pin.aba(self._model, self._data, q, v, total, pin.Convention.WORLD)
-        return np.array(acc), tau_a
+        return np.array(acc), tau_a  # a copy: the next call overwrites the data's
 
     def _integrate(self, q: Array, dq: Array) -> Array:
         return q + dq if self._euclidean else np.array(pin.integrate(self._model, q, dq))
 
     def accelerate(self, t: float, tau: Array) -> tuple[Array, Array]:
         """(q̈, τ_a) at the current state; kept as the first stage of :meth:`advance`."""
-        acc, tau_a = self._acceleration(t, self._q, self._v, tau)
+        acc, tau_a = self.dynamics(t, self._q, self._v, tau)
         self._first = acc
         return acc, tau_a
 
@@ -178,7 +220,7 @@ class PinocchioPlant(Plant):
             inc = stage_sum(tab.a[i], derivs, i)
             qs = self._integrate(self._q, h * inc[:nv])
             vs = self._v + h * inc[nv:]
-            acc, _ = self._acceleration(t + tab.c[i] * h, qs, vs, tau)
+            acc, _ = self.dynamics(t + tab.c[i] * h, qs, vs, tau)
             derivs.append(np.concatenate((vs, acc)))
         inc = stage_sum(tab.b, derivs, tab.stages)
         self._q = self._integrate(self._q, h * inc[:nv])

@@ -630,7 +630,9 @@ class MuJoCoPlant(Plant):
             folder.cleanup()
 
     # -- running -----------------------------------------------------------------------
-    def start(self, scenario: Scenario, q: Array, v: Array) -> None:
+    def start(
+        self, scenario: Scenario, q: Array, v: Array, *, inputs: PlantInputs | None = None
+    ) -> None:
         """Build the model, set the state and install the control callback."""
         mj = self._mujoco
         robot = scenario.robot
@@ -639,7 +641,7 @@ class MuJoCoPlant(Plant):
             self.model = self.build(scenario)
             self.data = mj.MjData(self.model)
             self._robot = robot
-            self._inputs = PlantInputs(scenario)
+            self._inputs = PlantInputs(scenario) if inputs is None else inputs
             self._rk4 = scenario.integrator == "rk4"
             m = self.model
             joint_ids = [
@@ -685,8 +687,9 @@ class MuJoCoPlant(Plant):
             q = self._pinocchio_q(d.qpos)
             v = d.qvel[self._dofs]
             t = float(d.time)
-            d.ctrl[self._acts] = self._inputs.actuator(t, q, v, self._tau)
-            d.qfrc_applied[self._dofs] = self._inputs.external(t, q, v)
+            tau_a, total = self._inputs.torques(t, q, v, self._tau)
+            d.ctrl[self._acts] = tau_a
+            d.qfrc_applied[self._dofs] = total - tau_a  # τ_d − F(q̇)
         except Exception as exc:  # MuJoCo would only print it; re-raised after the call
             self._error = exc
             d.ctrl[:] = 0.0

@@ -12,6 +12,8 @@ step, as in every :class:`~pinftc.result.Result`.
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
@@ -19,13 +21,116 @@ import pinocchio as pin
 from pinftc.controllers.base import Controller
 from pinftc.engine import check_state
 from pinftc.errors import DivergenceError, ParameterError
-from pinftc.plants import Plant
+from pinftc.loop import DigitalController
+from pinftc.plants import Plant, PlantInputs
 from pinftc.result import ARRAY_FIELDS, Result
 from pinftc.scenario import SampledMode, Scenario
 
-__all__ = ["run_sampled"]
+__all__ = ["SampleLog", "run_sampled", "sampled_fields"]
 
 Array = np.ndarray
+Failure = tuple[float, int, str]
+"""How a run diverged: (time [s], joint index, reason)."""
+
+
+@dataclass
+class SampleLog:
+    """Preallocated sample buffers (one row per step), named as the Result's arrays."""
+
+    arrays: dict[str, Array]
+    internals: dict[str, Array]
+
+    @classmethod
+    def allocate(
+        cls, n_samples: int, nq: int, nv: int, nz: int, names: tuple[str, ...]
+    ) -> SampleLog:
+        """Buffers of ``n_samples`` rows (NaN; ``saturated`` False) for an arm and a law."""
+        widths = {"q": nq, "controller_state": nz}
+        arrays: dict[str, Array] = {
+            name: np.full((n_samples, widths.get(name, nv)), np.nan) for name in ARRAY_FIELDS
+        }
+        arrays["t"] = np.full(n_samples, np.nan)
+        arrays["q_measured"] = np.full((n_samples, nq), np.nan)
+        arrays["v_measured"] = np.full((n_samples, nv), np.nan)
+        arrays["saturated"] = np.zeros((n_samples, nv), dtype=bool)
+        return cls(
+            arrays=arrays, internals={name: np.full((n_samples, nv), np.nan) for name in names}
+        )
+
+    def record(self, row: int, internals: dict[str, Array], **values: Array | float | None) -> None:
+        """Write one sample; a value of None (no saturation info) leaves its default."""
+        for name, value in values.items():
+            if value is not None:
+                self.arrays[name][row] = value
+        for name, value in internals.items():
+            self.internals[name][row] = value
+
+    def truncated(self, count: int) -> dict[str, Any]:
+        """The first ``count`` rows as the Result's keyword arguments (copies)."""
+        out: dict[str, Any] = {k: v[:count].copy() for k, v in self.arrays.items()}
+        out["internals"] = {k: v[:count].copy() for k, v in self.internals.items()}
+        return out
+
+
+def _check_mode(scenario: Scenario, plant: Plant) -> SampledMode:
+    mode = scenario.mode
+    if not isinstance(mode, SampledMode):
+        raise ParameterError(
+            "scenario.mode",
+            mode,
+            f"a SampledMode for the {plant.name} plant (its controller runs every period T_c "
+            "with the torque held), e.g. dataclasses.replace(scenario, "
+            "mode=pinftc.SampledMode(period=1e-3))",
+        )
+    return mode
+
+
+def sampled_fields(
+    scenario: Scenario,
+    controller: Controller,
+    plant: Plant,
+    *,
+    progress: Callable[[float], None] | None = None,
+    compiled: bool = True,
+) -> tuple[dict[str, Any], Failure | None]:
+    """Run the sampled loop; the logged arrays (Result keyword arguments) and the failure.
+
+    The one sampled-mode loop: :func:`run_sampled` and :func:`pinftc.simulate` (whose
+    sampled mode runs it on a :class:`~pinftc.plants.PinocchioPlant`) build their results
+    from it.
+
+    Args:
+        scenario: The run; its mode must be a :class:`~pinftc.scenario.SampledMode`.
+        controller: Built on ``scenario.nominal``.
+        plant: The simulated arm; :meth:`~pinftc.plants.Plant.start` is called here.
+        progress: Optional callback with the completed fraction (not called with 1.0).
+        compiled: Use the numba kernels of the reference and the plant inputs where they
+            exist (same numbers to round-off).
+
+    Raises:
+        ParameterError: the scenario is in continuous mode, or the plant refuses it.
+    """
+    mode = _check_mode(scenario, plant)
+    robot = scenario.robot
+    n_steps = max(1, int(round(scenario.duration / float(scenario.step))))
+    log = SampleLog.allocate(
+        n_steps + 1, robot.nq, robot.nv, controller.n_states, controller.internal_names
+    )
+    digital = DigitalController(
+        controller,
+        scenario.reference,
+        mode.period,
+        acceleration_filter=mode.acceleration_filter,
+        torque_limit=scenario.torque_limits(),
+        compiled=compiled,
+    )
+    inputs = PlantInputs(scenario, compiled=compiled)
+    plant.start(scenario, robot.configuration(scenario.q0), scenario.v0.copy(), inputs=inputs)
+    try:
+        count, failure = _loop(scenario, mode, digital, plant, inputs, n_steps, log, progress)
+    finally:
+        plant.finish()
+    return log.truncated(count), failure
 
 
 def run_sampled(
@@ -52,40 +157,16 @@ def run_sampled(
         ParameterError: the scenario is in continuous mode, or the plant refuses it.
         DivergenceError: the state left its bounds (carries the partial result).
     """
-    mode = scenario.mode
-    if not isinstance(mode, SampledMode):
-        raise ParameterError(
-            "scenario.mode",
-            mode,
-            f"a SampledMode for the {plant.name} plant (its controller runs every period T_c "
-            "with the torque held), e.g. dataclasses.replace(scenario, "
-            "mode=pinftc.SampledMode(period=1e-3))",
-        )
+    _check_mode(scenario, plant)
     robot = scenario.robot
-    nq, nv, nz = robot.nq, robot.nv, controller.n_states
-    h = float(scenario.step)
-    n_steps = max(1, int(round(scenario.duration / h)))
-    widths = {"q": nq, "controller_state": nz}
-    log: dict[str, Array] = {
-        name: np.full((n_steps + 1, widths.get(name, nv)), np.nan) for name in ARRAY_FIELDS
-    }
-    log["t"] = np.full(n_steps + 1, np.nan)
-    log["saturated"] = np.zeros((n_steps + 1, nv), dtype=bool)
-    internals = {name: np.full((n_steps + 1, nv), np.nan) for name in controller.internal_names}
-    plant.start(scenario, robot.configuration(scenario.q0), scenario.v0.copy())
-    try:
-        count, failure = _loop(scenario, mode, controller, plant, n_steps, log, internals, progress)
-    finally:
-        plant.finish()
-    fault_onset = scenario.fault_model().first_onset
+    fields, failure = sampled_fields(scenario, controller, plant, progress=progress)
     result = Result(
-        **{name: values[:count].copy() for name, values in log.items()},
-        internals={name: values[:count].copy() for name, values in internals.items()},
+        **fields,
         state_layout={k: (s.start, s.stop) for k, s in controller.state_layout.items()},
         joint_names=robot.joint_names,
         controller=controller.describe(),
         scenario={**scenario.to_dict(), "plant": plant.describe()},
-        fault_onset=fault_onset,
+        fault_onset=scenario.fault_model().first_onset,
     )
     if failure is not None:
         time, joint, reason = failure
@@ -103,36 +184,32 @@ def run_sampled(
 def _loop(
     scenario: Scenario,
     mode: SampledMode,
-    ctrl: Controller,
+    digital: DigitalController,
     plant: Plant,
+    inputs: PlantInputs,
     n_steps: int,
-    log: dict[str, Array],
-    internals_log: dict[str, Array],
+    log: SampleLog,
     progress: Callable[[float], None] | None,
-) -> tuple[int, tuple[float, int, str] | None]:
+) -> tuple[int, Failure | None]:
     robot = scenario.robot
     model = robot.model
     nv = robot.nv
+    ctrl = digital.controller
     h = float(scenario.step)
     period = mode.period
     ratio = max(1, int(round(period / h)))
     rng = np.random.default_rng(mode.seed)
     bound = scenario.velocity_bound
-    limits = scenario.torque_limits()
-    blend = period / (period + mode.acceleration_filter)
+    faults = inputs.fault_model
+    sensing, recording = faults.has_sensor_faults, faults.needs_commands
     report_every = max(1, n_steps // 100)
-
-    def errors(t: float, q: Array, v: Array) -> tuple[Array, Array, Array, Array, Array]:
-        qd, vd, ad = scenario.reference(t)
-        e1 = q - qd if robot.is_euclidean else pin.difference(model, robot.configuration(qd), q)
-        return qd, vd, ad, e1, v - vd
 
     def integrate(q: Array, dq: Array) -> Array:
         return q + dq if robot.is_euclidean else np.array(pin.integrate(model, q, dq))
 
-    z = ctrl.initial_state()
-    v_meas_prev: Array | None = None
-    a_filtered = np.zeros(nv)
+    def difference(q0: Array, q1: Array) -> Array:
+        return q1 - q0 if robot.is_euclidean else np.array(pin.difference(model, q0, q1))
+
     tau_hold = np.zeros(nv)
     tau_raw = np.zeros(nv)
     clipped: Array | None = None
@@ -140,46 +217,53 @@ def _loop(
     for k in range(n_steps + 1):
         t = k * h
         q, v = plant.q, plant.v
+        # What the sensors report (S24), logged every step; noise only where sampled.
+        q_fault, v_fault = (
+            faults.measure(t, q, v, integrate, difference, sample=True) if sensing else (q, v)
+        )
+        z = digital.z
         if k % ratio == 0 and k < n_steps:
             q_meas = (
-                q
+                q_fault
                 if mode.position_noise == 0
-                else integrate(q, rng.normal(0.0, mode.position_noise, nv))
+                else integrate(q_fault, rng.normal(0.0, mode.position_noise, nv))
             )
-            v_meas = v if mode.velocity_noise == 0 else v + rng.normal(0.0, mode.velocity_noise, nv)
-            a_est = np.zeros(nv) if v_meas_prev is None else (v_meas - v_meas_prev) / period
-            a_filtered = a_filtered + blend * (a_est - a_filtered)
-            v_meas_prev = v_meas
-            _, _, ad_m, e1_m, e2_m = errors(t, q_meas, v_meas)
-            tau_raw, aux = ctrl.torque(t, q_meas, v_meas, e1_m, e2_m, ad_m, z)
-            if limits is None:
-                tau_hold, clipped = tau_raw, None
-            else:
-                tau_hold = np.clip(tau_raw, -limits, limits)
-                clipped = tau_hold != tau_raw
-            de2 = a_filtered - ad_m
-            internals = ctrl.internals(aux, de2, z)
-            z_next = z + period * ctrl.state_derivative(aux, de2, z)
-        else:
-            z_next = z
-        qd, vd, ad, e1, e2 = errors(t, q, v)
+            v_meas = (
+                v_fault
+                if mode.velocity_noise == 0
+                else v_fault + rng.normal(0.0, mode.velocity_noise, nv)
+            )
+            update = digital.update(t, q_meas, v_meas, period)
+            tau_raw, tau_hold, clipped = update.tau_unclipped, update.tau, update.clipped
+            if recording:  # τ(T_k⁻) of lock-in-place and hard-over faults (S23)
+                faults.record_command(t, tau_hold)
+            internals = ctrl.internals(update.aux, update.de2, update.z)
+        qd, vd, ad, e1, e2 = digital.tracking(t, q, v)
         acc, tau_a = plant.accelerate(t, tau_hold)
-        row = {
-            "t": t, "q": q, "v": v, "a": acc, "q_ref": qd, "v_ref": vd, "a_ref": ad,
-            "tau": tau_raw, "tau_applied": tau_a, "saturated": clipped, "e1": e1, "e2": e2,
-            "controller_state": z,
-        }  # fmt: skip
-        for name, value in row.items():
-            if value is not None:
-                log[name][k] = value
-        for name, value in internals.items():
-            internals_log[name][k] = value
+        log.record(
+            k,
+            internals,
+            t=t,
+            q=q,
+            v=v,
+            q_measured=q_fault,
+            v_measured=v_fault,
+            a=acc,
+            q_ref=qd,
+            v_ref=vd,
+            a_ref=ad,
+            tau=tau_raw,
+            tau_applied=tau_a,
+            saturated=clipped,
+            e1=e1,
+            e2=e2,
+            controller_state=z,
+        )
         if k == n_steps:
             break
         plant.advance(t, tau_hold)
-        z = z_next
         v_new = plant.v
-        bad = check_state(v_new, np.concatenate((v_new, z)), bound)
+        bad = check_state(v_new, np.concatenate((v_new, digital.z)), bound)
         if bad is not None:
             return k + 1, ((k + 1) * h, bad[0], bad[1])
         if progress is not None and k % report_every == 0:
