@@ -39,7 +39,7 @@ from pinftc.controllers.base import Controller
 from pinftc.errors import ParameterError, PinftcWarning
 from pinftc.reference import Reference
 
-__all__ = ["PERIOD_TOLERANCE", "DigitalController", "DigitalUpdate"]
+__all__ = ["PERIOD_TOLERANCE", "DigitalController", "DigitalUpdate", "Tracking"]
 
 Array = np.ndarray
 
@@ -55,6 +55,45 @@ def _measurement(name: str, value: object, expected: str) -> Array:
         return np.asarray(value, dtype=float)
     except (TypeError, ValueError):
         raise ParameterError(name, value, expected) from None
+
+
+class Tracking:
+    """The reference and the tracking errors at (t, q, q̇) (S4), for any arm.
+
+    With numba on and a reference that has a compiled form (sinusoidal, minimum-jerk,
+    hold) one kernel evaluates it instead of the object's many small NumPy calls.
+
+    Args:
+        reference: The desired trajectory (joint angles).
+        robot: The arm (its configuration space: ``model``, ``is_euclidean``,
+            ``configuration``).
+        compiled: Use the reference's kernel where it has one (False: the object).
+    """
+
+    def __init__(self, reference: Reference, robot: Any, *, compiled: bool = True) -> None:
+        self.reference = reference
+        self._robot = robot
+        self._n = robot.nv
+        self._compiled = None
+        if compiled and _kernels.NUMBA_ENABLED:
+            from pinftc.engine import lower_reference  # lazy: the engine is heavy
+
+            self._compiled = lower_reference(reference, self._n)
+
+    def __call__(self, t: float, q: Array, v: Array) -> tuple[Array, Array, Array, Array, Array]:
+        """(q_d, q̇_d, q̈_d, e1, e2) at time t [s]: e1 = q ⊖ q_d, e2 = q̇ − q̇_d (S4)."""
+        if self._compiled is not None:
+            out = np.empty((3, self._n))
+            _kernels.reference_values(t, *self._compiled, out)
+            qd, vd, ad = out
+        else:
+            qd, vd, ad = self.reference(t)
+        robot = self._robot
+        if robot.is_euclidean:
+            e1 = q - qd
+        else:
+            e1 = pin.difference(robot.model, robot.configuration(qd), q)
+        return qd, vd, ad, e1, v - vd
 
 
 class DigitalUpdate(NamedTuple):
@@ -97,6 +136,7 @@ class DigitalController:
 
     Attributes:
         z: The controller's internal state, advanced once per :meth:`step`.
+        tracking: The reference and tracking errors at (t, q, q̇) (:class:`Tracking`).
         steps: Number of calls since construction or :meth:`reset`.
 
     Raises:
@@ -140,13 +180,7 @@ class DigitalController:
         self.period = float(period)
         self.torque_limit = limit
         self.acceleration_filter = float(acceleration_filter)
-        self._model = controller.nominal.model
-        self._euclidean = controller.nominal.is_euclidean
-        self._compiled_reference = None
-        if compiled and _kernels.NUMBA_ENABLED:
-            from pinftc.engine import lower_reference  # lazy: the engine is heavy
-
-            self._compiled_reference = lower_reference(reference, n)
+        self.tracking = Tracking(reference, controller.nominal, compiled=compiled)
         self.reset()
 
     def reset(self) -> None:
@@ -181,20 +215,6 @@ class DigitalController:
         """(e1, e2, q̈_d) at time t (S4): e1 = q ⊖ q_d, e2 = q̇ − q̇_d."""
         _, _, ad, e1, e2 = self.tracking(t, q, v)
         return e1, e2, ad
-
-    def tracking(self, t: float, q: Array, v: Array) -> tuple[Array, Array, Array, Array, Array]:
-        """(q_d, q̇_d, q̈_d, e1, e2) at time t (S4), the reference by its kernel if it has one."""
-        if self._compiled_reference is not None:
-            out = np.empty((3, self.controller.n))
-            _kernels.reference_values(t, *self._compiled_reference, out)
-            qd, vd, ad = out
-        else:
-            qd, vd, ad = self.reference(t)
-        if self._euclidean:
-            e1 = q - qd
-        else:
-            e1 = pin.difference(self._model, self.controller.nominal.configuration(qd), q)
-        return qd, vd, ad, e1, v - vd
 
     @overload
     def step(

@@ -19,14 +19,19 @@ Two implementations of continuous mode give the same numbers (to round-off):
   it makes two Pinocchio calls (nominal RNEA, plant ABA) and three numba kernels
   (:mod:`pinftc._kernels`) that do everything else, including the log.
 * the *generic path* for everything else (user callables, other controllers, joints with
-  nq != nv, sampled mode), which calls the controller through its interface, and the
-  reference and plant-input objects too unless they have a compiled form
+  nq != nv), which calls the controller through its interface, and the reference
+  (:class:`pinftc.loop.Tracking`) and the plant inputs
+  (:meth:`pinftc.plants.PlantInputs.torques`) by their kernels where they have one
   (:func:`pinftc._kernels.reference_values`, :func:`pinftc._kernels.plant_torques`).
 
-``simulate(..., compiled=False)`` makes a run take the generic path with the Python objects
-(``PINFTC_DISABLE_NUMBA=1`` does so for every run). ``simulate(..., plant="mujoco")`` or a
-:class:`pinftc.plants.Plant` instance runs sampled mode on that plant instead
-(:mod:`pinftc.plants.sampled`).
+Sampled mode has one loop, :func:`pinftc.plants.sampled.sampled_fields`, on any
+:class:`pinftc.plants.Plant`: pinftc's own (:class:`pinftc.plants.PinocchioPlant`, whose
+:meth:`~pinftc.plants.PinocchioPlant.dynamics` continuous mode evaluates too) by default,
+MuJoCo for ``simulate(..., plant="mujoco")``, or a given instance; its controller update is
+:meth:`pinftc.DigitalController.update`.
+
+``simulate(..., compiled=False)`` makes a run use the Python objects instead of the kernels
+(``PINFTC_DISABLE_NUMBA=1`` does so for every run).
 """
 
 from __future__ import annotations
@@ -43,13 +48,14 @@ import pinocchio as pin
 from pinftc import _kernels
 from pinftc.controllers import Controller, Gains, make_controller
 from pinftc.disturbance import Disturbance
-from pinftc.engine import CompiledRun, StageKernels, lower_reference, run_lockstep
+from pinftc.engine import CompiledRun, StageKernels, run_lockstep
 from pinftc.engine import check_state as _check
 from pinftc.errors import DivergenceError, ParameterError
 from pinftc.faults import FaultModel
 from pinftc.fdi import THRESHOLD_FLOOR, MomentumObserver, detect
 from pinftc.feasibility import feasibility
 from pinftc.integrators import ButcherTableau, get_integrator, stage_sum
+from pinftc.loop import Tracking
 from pinftc.plants import PinocchioPlant, Plant
 from pinftc.plants.sampled import SampleLog as _Log
 from pinftc.plants.sampled import sampled_fields
@@ -89,25 +95,8 @@ class _ClosedLoop:
         friction = scenario.friction
         self.friction = None if friction is None or friction.is_zero else friction
         self.limits = scenario.torque_limits()
-        # Kernel parameters of the reference, where they exist; with numba on, the generic
-        # path calls one kernel instead of the object's many small NumPy calls (without
-        # numba the kernels would be slow Python loops). The plant inputs do the same.
-        self.compiled_reference = lower_reference(self.reference, self.nv)
-        self.use_kernels = _kernels.NUMBA_ENABLED and compiled
-
-    def errors(self, t: float, q: Array, v: Array) -> tuple[Array, Array, Array, Array, Array]:
-        """(q_d, q̇_d, q̈_d, e1, e2) at time t (S4)."""
-        if self.use_kernels and self.compiled_reference is not None:
-            out = np.empty((3, self.nv))
-            _kernels.reference_values(t, *self.compiled_reference, out)
-            qd, vd, ad = out
-        else:
-            qd, vd, ad = self.reference(t)
-        if self.euclidean:
-            e1 = q - qd
-        else:
-            e1 = pin.difference(self.model, self.robot.configuration(qd), q)
-        return qd, vd, ad, e1, v - vd
+        # (q_d, q̇_d, q̈_d, e1, e2) at (t, q, q̇) (S4), by the reference's kernel if it has one.
+        self.errors = Tracking(self.reference, robot, compiled=compiled)
 
     def saturate(self, tau: Array) -> tuple[Array, Array | None]:
         if self.limits is None:

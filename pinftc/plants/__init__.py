@@ -3,8 +3,8 @@
 A :class:`Plant` holds the arm's state (q, q̇) and advances it over one integration step h
 while the controller's command is held (zero-order hold, sampled mode). The scenario's
 actuator faults (S2, S3), disturbance τ_d and friction F(q̇) (S1) act on that held command
-at every integrator stage time: they are computed by :class:`PlantInputs`, the same
-objects :func:`pinftc.simulate` uses for its own plant.
+at every integrator stage time: they are computed by :meth:`PlantInputs.torques`, for every
+plant and for :func:`pinftc.simulate`'s continuous mode too.
 
 Two plants ship:
 

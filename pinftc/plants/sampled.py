@@ -4,9 +4,13 @@ Every controller period T_c the controller reads the plant's (q, q̇) (plus the 
 measurement noise), estimates q̈ by the backward difference of the measured velocity
 (optionally low-pass filtered), computes the torque, which is saturated and held
 (zero-order hold) over the T_c / h plant steps, and advances its state z by forward Euler
-over T_c. These are the rules of :func:`pinftc.simulate`'s sampled mode and of
-:class:`pinftc.DigitalController`; only the plant changes. One sample is stored per plant
-step, as in every :class:`~pinftc.result.Result`.
+over T_c, with anti-windup where the command was clipped (S27): the controller update is
+:meth:`pinftc.DigitalController.update`, the code a real robot's loop runs. Sensor faults
+(S24) act on what the controller reads; the held commands are recorded for lock-in-place
+and hard-over faults (S23); the plant's inputs are :class:`~pinftc.plants.PlantInputs`.
+This is the one sampled-mode loop: :func:`pinftc.simulate` runs its sampled mode here on a
+:class:`~pinftc.plants.PinocchioPlant`; only the plant changes. One sample is stored per
+plant step, as in every :class:`~pinftc.result.Result`.
 """
 
 from __future__ import annotations
