@@ -28,7 +28,8 @@ import math
 import time
 import warnings
 from collections.abc import Sequence
-from typing import Any, Literal, NamedTuple, overload
+from dataclasses import dataclass
+from typing import Any, Literal, overload
 
 import numpy as np
 import pinocchio as pin
@@ -96,7 +97,8 @@ class Tracking:
         return qd, vd, ad, e1, v - vd
 
 
-class DigitalUpdate(NamedTuple):
+@dataclass(frozen=True)
+class DigitalUpdate:
     """One control period's outcome (:meth:`DigitalController.update`).
 
     Attributes:
