@@ -216,13 +216,6 @@ def simulate(
         from pinftc.plants.sampled import run_sampled
 
         faults = scenario.fault_model()
-        if faults.has_sensor_faults or faults.needs_commands or ctrl.saturation_aware:
-            raise ParameterError(
-                "plant",
-                plant if isinstance(plant, str) else type(plant).__name__,
-                "the default 'pinocchio' plant for sensor faults, lock-in-place and hard-over "
-                "faults and anti-windup (S23, S24, S27): the other plants do not model them yet",
-            )
         result = run_sampled(
             scenario,
             ctrl,

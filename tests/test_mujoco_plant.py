@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import sys
+import warnings
 from pathlib import Path
 
 import mujoco
@@ -13,7 +14,7 @@ from scipy.integrate import solve_ivp
 
 import pinftc
 from pinftc.defaults import default_scenario, heuristic_gains
-from pinftc.errors import ModelError, ParameterError
+from pinftc.errors import ModelError, ParameterError, PinftcWarning
 from pinftc.plants import PinocchioPlant
 from pinftc.plants.mujoco import MIN_ROTATIONAL_INERTIA, MuJoCoPlant
 
@@ -406,3 +407,43 @@ def test_a_nested_run_in_the_same_thread_is_refused_not_deadlocked(tmp_path) -> 
     assert mujoco.get_mjcb_control() is None
     # The lock was released: a later run works.
     pinftc.simulate(scenario, pinftc.ZeroTorque(robot), plant="mujoco")
+
+
+def test_agrees_with_pinocchio_plant_under_lock_hard_over_sensor_fault_and_anti_windup() -> None:
+    """The one sampled loop on both plants: S23 faults, a sensor bias (S24), anti-windup (S27).
+
+    Lock-in-place and hard-over replay the held command recorded by the loop into the plant's
+    fault model; the sensor bias changes only what the controller reads. MuJoCo is a second
+    engine integrating the same ODE, so the two runs agree to round-off.
+    """
+    scenario = dataclasses.replace(
+        sampled_rk4(pinftc.paper_scenario(duration=2.0)),
+        saturation="urdf",
+        faults=(
+            pinftc.LockInPlace(joints=[1], onset=0.8, rate=float("inf")),
+            pinftc.HardOver(joints=[0], onset=1.5, rate=float("inf")),
+            pinftc.SensorBias(joints=[0], onset=0.3, bias=0.02),
+        ),
+    )
+    law = pinftc.make_controller("aftsmc", scenario.nominal, reference=scenario.reference)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", PinftcWarning)  # the paper's λ = 0.9
+        gains = dataclasses.replace(law.gains, anti_windup="conditional")
+    ctrl = pinftc.AFTSMC(scenario.nominal, gains)
+    assert ctrl.saturation_aware
+    reference = pinftc.simulate(scenario, ctrl, raise_on_divergence=False)
+    result = pinftc.simulate(scenario, ctrl, plant="mujoco", raise_on_divergence=False)
+    assert result.status == reference.status == "completed"
+    limits = scenario.torque_limits()
+    locked = reference.t > 0.8 + 1e-9
+    # The faults really act: joint 2 holds one torque, joint 1 sits at +τ̄ after 1.5 s.
+    assert np.ptp(reference.tau_applied[locked, 1]) == 0.0
+    assert reference.tau_applied[-1, 0] == pytest.approx(limits[0])
+    assert reference.saturated.any()
+    biased = reference.t > 0.3 + 1e-9
+    np.testing.assert_allclose(
+        (reference.q_measured - reference.q)[biased, 0], 0.02, rtol=0, atol=1e-12
+    )
+    np.testing.assert_allclose(result.tau_applied, reference.tau_applied, rtol=0, atol=1e-7)
+    assert np.abs(result.q - reference.q).max() <= 1e-9  # measured 1.4e-11
+    assert np.abs(result.q_measured - reference.q_measured).max() <= 1e-9
