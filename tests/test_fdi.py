@@ -229,7 +229,7 @@ def test_playback_page_marks_the_detection_on_the_isolated_joint(two_link, tmp_p
 
 
 def test_detector_and_feasibility_on_the_mujoco_plant(two_link):
-    """The detector runs over any plant's logged run; kinds that plant lacks are refused."""
+    """The detector runs over any plant's logged run, and lock-in-place works there too."""
     import mujoco  # noqa: F401
 
     fault = LossOfEffectiveness(joints=["joint1"], onset=0.3, rate=math.inf, kappa=0.3)
@@ -243,6 +243,14 @@ def test_detector_and_feasibility_on_the_mujoco_plant(two_link):
     assert result.isolated_joints == ("joint1",)
     assert 0 < result.metrics()["detection_delay"] < 0.02
     assert result.metrics()["false_alarm"] == 0.0
+    # Lock-in-place (S23) runs on MuJoCo too: the one sampled loop records the command
+    # into the plant's fault model, which holds the last command before the onset.
     locked = dataclasses.replace(scenario, faults=(pinftc.LockInPlace(onset=0.3),))
-    with pytest.raises(ParameterError, match="'pinocchio' plant for sensor faults, lock-in-place"):
-        pinftc.simulate(locked, "ctc", gains=CTC, plant="mujoco")
+    on_mujoco = pinftc.simulate(locked, "ctc", gains=CTC, plant="mujoco")
+    after = on_mujoco.t >= 0.3
+    held = on_mujoco.tau[np.flatnonzero(~after)[-1]]
+    np.testing.assert_array_equal(
+        on_mujoco.tau_applied[after], np.broadcast_to(held, (after.sum(), 2))
+    )
+    on_pinocchio = pinftc.simulate(locked, "ctc", gains=CTC)
+    np.testing.assert_allclose(on_mujoco.q, on_pinocchio.q, rtol=0, atol=1e-9)
