@@ -57,23 +57,25 @@ import hashlib
 import io
 import json
 import math
-import multiprocessing
 import os
 import warnings
 from collections.abc import Callable, Iterator, Mapping, Sequence
-from concurrent.futures import Executor, ProcessPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from pinftc.controllers import CONTROLLERS, AFTSMCGains, Gains
 from pinftc.errors import GainError, OutputError, ParameterError, PinftcWarning
+from pinftc.outcome import Criteria
 from pinftc.result import atomic_write_text
 from pinftc.scenario import Scenario
 from pinftc.scenario_file import ScenarioFile, load_scenario_file
 from pinftc.simulator import simulate
+
+if TYPE_CHECKING:
+    from pinftc.campaign.executors import Executor
 
 __all__ = [
     "CONSTRAINTS",
@@ -660,16 +662,6 @@ def _locked(out: Path) -> Iterator[None]:
         fh.close()
 
 
-@contextlib.contextmanager
-def _executor(workers: int) -> Iterator[Executor | None]:
-    if workers == 1:
-        yield None
-        return
-    method = "fork" if "fork" in multiprocessing.get_all_start_methods() else "spawn"
-    with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context(method)) as pool:
-        yield pool
-
-
 def tune(
     scenarios: ScenarioInput | Sequence[ScenarioInput],
     controller: str,
@@ -679,6 +671,8 @@ def tune(
     seed: int = 0,
     out: str | os.PathLike[str] | None = None,
     workers: int = 1,
+    dask: str | None = None,
+    executor: Executor | None = None,
     batch: int = DEFAULT_BATCH,
     start: Gains | None = None,
     figure: bool = True,
@@ -697,7 +691,12 @@ def tune(
         seed: Seed of the sampler.
         out: Output folder (``study.db`` is kept there and resumed); None: in memory, no
             files.
-        workers: Processes evaluating trials (1: in this process).
+        workers: Processes evaluating trials (1: in this process), through
+            :mod:`pinftc.campaign.executors`; with ``dask``, the LocalCluster's size.
+        dask: Run the trials on a ``dask.distributed`` scheduler at this address, or
+            ``"local"`` for a LocalCluster (:class:`~pinftc.campaign.DaskExecutor`).
+        executor: An executor to run the trials on (its owner closes it); overrides
+            ``workers`` and ``dask``. The trials are the same whatever runs them.
         batch: Trials asked before any is told; part of the seeded sequence.
         start: Starting gains (unsearched values, trial 0, default chattering cap);
             default the first scenario file's entry for ``controller``, else the class's
@@ -802,9 +801,12 @@ def tune(
             )
         baseline = [_unclean(r) for r in study.user_attrs["baseline"]]
         resolved = _resolve_budget(budget, scs, baseline)
+        if executor is None:
+            executor = stack.enter_context(_make_executor(workers, dask))
+        task = functools.partial(_evaluate_task, scs, controller)
         _search(
-            optuna, study, trials, distributions, base, evaluate, resolved,
-            seed, batch, workers, progress,
+            optuna, study, trials, distributions, base, task, resolved,
+            seed, batch, executor, progress,
         )  # fmt: skip
         result = _best(study, controller, base, resolved, seed, scs, baseline)
         result.command = command
@@ -812,6 +814,21 @@ def tune(
             result.out = target.resolve()
             result.files = _write_outputs(target, study, result, figure)
     return result
+
+
+def _make_executor(workers: int, dask: str | None) -> Executor:
+    from pinftc.campaign.executors import SerialExecutor, make_executor
+
+    if dask is None and workers == 1:
+        return SerialExecutor()  # no worker process to start for one trial at a time
+    return make_executor(workers, dask)
+
+
+def _evaluate_task(
+    scenarios: Sequence[Scenario], controller: str, task: tuple[int, Mapping[str, Any]]
+) -> list[dict[str, Any]]:
+    """:func:`evaluate_gains` of a ``(position in batch, gains)`` task (executor ``fn``)."""
+    return evaluate_gains(scenarios, controller, task[1])
 
 
 def _unclean(row: Mapping[str, Any]) -> dict[str, Any]:
@@ -824,20 +841,28 @@ def _search(
     trials: int,
     distributions: dict[str, Any],
     base: Gains,
-    evaluate: Callable[[dict[str, Any]], list[dict[str, Any]]],
+    evaluate: Callable[[tuple[int, dict[str, Any]]], list[dict[str, Any]]],
     budget: ResolvedBudget,
     seed: int,
     batch: int,
-    workers: int,
+    executor: Executor,
     progress: Callable[[str], None] | None,
 ) -> None:
     state = optuna.trial.TrialState
     start = base.to_dict()
 
     def run(batch_trials: list[Any]) -> None:
-        gain_sets = [{**start, **t.params} for t in batch_trials]
-        results = list(pool.map(evaluate, gain_sets)) if pool else list(map(evaluate, gain_sets))
-        for t, rows in zip(batch_trials, results, strict=True):
+        from pinftc.campaign.executors import TaskFailure
+
+        tasks = [(j, {**start, **t.params}) for j, t in enumerate(batch_trials)]
+        results: dict[int, list[dict[str, Any]]] = {}
+        # completion order from the executor; told below in trial order (the seeded sequence)
+        for (j, _), value in executor.map_unordered(evaluate, tasks, max_in_flight=len(tasks)):
+            if isinstance(value, TaskFailure):  # raised, or its worker died twice
+                value = [{"status": f"error: {value}"} for _ in budget.band]
+            results[j] = value
+        for j, t in enumerate(batch_trials):
+            rows = results[j]
             value, cons = trial_terms(rows, budget)
             # Optuna's Trial handle on a stored trial (also for trials a dead run left RUNNING)
             handle = optuna.trial.Trial(study, t._trial_id)
@@ -854,39 +879,38 @@ def _search(
                     + ("feasible" if feasible else "infeasible")
                 )
 
-    with _executor(workers) as pool:
-        # Trials a killed search left running: evaluated again with their stored params,
-        # in the batches they were asked in. A batch cut short between two asks is
-        # completed first, so the resumed sequence is the uninterrupted one.
-        stale = study.get_trials(deepcopy=False, states=(state.RUNNING,))
-        if stale:
-            everything = study.get_trials(deepcopy=False)
-            last = stale[-1].number
-            start_of_batch = last - last % batch
-            missing = start_of_batch + min(batch, trials - start_of_batch) - (last + 1)
-            if last == everything[-1].number:
-                for _ in range(max(missing, 0)):
-                    study.sampler = _sampler(optuna, seed, _next_number(study))
-                    asked = study.ask(distributions)
-                    stale.append(study._storage.get_trial(asked._trial_id))
-            for j, t in enumerate(stale):
-                if set(t.params) != set(distributions):  # killed while ask() stored them
-                    study.sampler = _sampler(optuna, seed, t.number)
-                    handle = optuna.trial.Trial(study, t._trial_id)
-                    for name, d in distributions.items():
-                        handle.suggest_float(name, d.low, d.high, log=d.log)
-                    stale[j] = study._storage.get_trial(t._trial_id)
-        for i in range(0, len(stale), batch):
-            run(stale[i : i + batch])
-        while True:
-            done = len(study.get_trials(deepcopy=False, states=(state.COMPLETE,)))
-            if done >= trials:
-                break
-            asked = []
-            for _ in range(min(batch, trials - done)):
+    # Trials a killed search left running: evaluated again with their stored params,
+    # in the batches they were asked in. A batch cut short between two asks is
+    # completed first, so the resumed sequence is the uninterrupted one.
+    stale = study.get_trials(deepcopy=False, states=(state.RUNNING,))
+    if stale:
+        everything = study.get_trials(deepcopy=False)
+        last = stale[-1].number
+        start_of_batch = last - last % batch
+        missing = start_of_batch + min(batch, trials - start_of_batch) - (last + 1)
+        if last == everything[-1].number:
+            for _ in range(max(missing, 0)):
                 study.sampler = _sampler(optuna, seed, _next_number(study))
-                asked.append(study.ask(distributions))
-            run([study._storage.get_trial(t._trial_id) for t in asked])
+                asked = study.ask(distributions)
+                stale.append(study._storage.get_trial(asked._trial_id))
+        for j, t in enumerate(stale):
+            if set(t.params) != set(distributions):  # killed while ask() stored them
+                study.sampler = _sampler(optuna, seed, t.number)
+                handle = optuna.trial.Trial(study, t._trial_id)
+                for name, d in distributions.items():
+                    handle.suggest_float(name, d.low, d.high, log=d.log)
+                stale[j] = study._storage.get_trial(t._trial_id)
+    for i in range(0, len(stale), batch):
+        run(stale[i : i + batch])
+    while True:
+        done = len(study.get_trials(deepcopy=False, states=(state.COMPLETE,)))
+        if done >= trials:
+            break
+        asked = []
+        for _ in range(min(batch, trials - done)):
+            study.sampler = _sampler(optuna, seed, _next_number(study))
+            asked.append(study.ask(distributions))
+        run([study._storage.get_trial(t._trial_id) for t in asked])
 
 
 def _next_number(study: Any) -> int:
