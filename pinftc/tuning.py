@@ -12,10 +12,13 @@ The procedure, stated once (the report and the shipped ``fair()`` presets cite i
   completes and (1) every peak commanded |τ_i| is at most the effort limit of joint i (the
   URDF's, unless given); (2) the chattering index (the commanded torque's total variation
   per second, docs/method.md) is at most a cap, by default 2 × that of the starting gains
-  on the same scenario; (3) the run *recovered*: after the first fault onset the position
-  error is back within the convergence band ``band_e1`` of the scenario's metrics and stays
-  there, i.e. max_i |e1_i| ≤ band over the last metrics window (:func:`recovery_time`
-  gives the time it takes); (4) e1 converged into that band before the fault.
+  on the same scenario; (3) the run's outcome is *recovered* by the campaigns' rule
+  (:meth:`pinftc.Result.outcome`, :mod:`pinftc.outcome`) with ``Criteria(band, hold)``,
+  band the convergence band ``band_e1`` of the scenario's metrics and hold its metrics
+  window: max_i |e1_i| ≤ band at every sample of the last ``hold`` seconds (a scenario
+  without a fault is judged on that final window too; :func:`recovery_time` gives the
+  time the error takes to return after the fault); (4) e1 converged into that band
+  before the fault.
 * **Objective** (lower is better): the geometric mean over the scenarios of
   ``t_c · max(ē, 1e-4 rad) / 1e-4 rad`` [s], with t_c the convergence time of e1 (floored
   at one integration step) and ē the largest |e1| from the fault onset to the end
@@ -32,7 +35,9 @@ The procedure, stated once (the report and the shipped ``fair()`` presets cite i
 * **Reproducibility**: trials are asked in batches of ``batch`` (default 2), each from a
   TPE sampler seeded with (``seed``, trial number), and told in order; the sequence of
   trials is therefore a function of the seed and the stored history only, the same for
-  any number of worker processes.
+  any executor (:mod:`pinftc.campaign.executors`: in this process, local worker
+  processes or a Dask cluster; results come back in completion order and are told in
+  trial order).
 * **Storage**: the study lives in ``DIR/study.db`` (Optuna's SQLite RDB storage). Every
   completed trial is committed when it is told; a search killed at any point resumes
   when rerun with the same arguments: trials left running by the dead process are
@@ -58,6 +63,7 @@ import io
 import json
 import math
 import os
+import sys
 import warnings
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -87,8 +93,10 @@ __all__ = [
     "FairProcedure",
     "ResolvedBudget",
     "TuneResult",
+    "campaign_scenarios",
     "evaluate_gains",
     "gains_snippet",
+    "is_campaign",
     "outcome_row",
     "pareto_mask",
     "recovery_time",
@@ -225,7 +233,7 @@ class ResolvedBudget:
         return (
             f"peak |tau_i| <= ({'; '.join(efforts)}) N m; chattering index <= "
             f"{join(self.chattering)} N m/s; recovered: max_i |e1_i| <= {join(self.band)} rad "
-            f"over the last {join(self.window)} s after the fault; e1 converged before it"
+            f"over the last {join(self.window)} s of the run; e1 converged before the fault"
         )
 
     def to_dict(self) -> dict[str, Any]:
@@ -391,8 +399,10 @@ def evaluate_gains(
 
     Returns:
         Per scenario: ``status`` (``"completed"``, ``"diverged"`` or ``"invalid gains: ..."``),
-        every metric of :meth:`pinftc.Result.metrics`, ``recovery_time`` [s] (NaN without a
-        fault), ``fault_onset``, ``step`` and ``duration`` [s].
+        every metric of :meth:`pinftc.Result.metrics`, ``outcome`` and ``final_error``
+        [rad] (:meth:`pinftc.Result.outcome` with the scenario's ``band_e1`` and metrics
+        window), ``recovery_time`` [s] (NaN without a fault), ``fault_onset``, ``step`` and
+        ``duration`` [s].
     """
     rows: list[dict[str, Any]] = []
     with warnings.catch_warnings():
@@ -415,9 +425,13 @@ def outcome_row(result: Any, scenario: Scenario) -> dict[str, Any]:
     onset = float(result.fault_onset)
     band = float(scenario.metrics.band_e1)
     faulted = math.isfinite(onset) and onset < float(result.t[-1])
+    # the campaign's rule (pinftc.outcome), judged over the scenario's metrics window
+    outcome = result.outcome(Criteria(band=band, hold=float(scenario.metrics.window)))
     return {
         "status": result.status,
         **values,
+        "outcome": outcome.kind,
+        "final_error": outcome.final_error,
         "recovery_time": recovery_time(result.t, result.e1, onset, band) if faulted else math.nan,
         "fault_onset": onset if faulted else math.nan,
         "step": float(scenario.step),
@@ -438,15 +452,15 @@ def trial_terms(
         (ln score, {constraint: value}) with the constraints of :data:`CONSTRAINTS`
         (feasible when every value is ≤ 0): effort max_s max_i peak_i / limit_i − 1,
         chattering max_s chattering_s / cap_s − 1, recovered max_s ē_s / band_s − 1 with ē
-        the post-fault error over the last window, converged the number of scenarios whose
-        e1 never converged before the fault.
+        the outcome's ``final_error`` (max_i |e1_i| over the last window; ≤ 0 exactly when
+        :func:`pinftc.outcome.judge` says recovered under that band), converged the
+        number of scenarios whose e1 never converged before the fault.
     """
     cons = dict.fromkeys(CONSTRAINTS, -math.inf)
     cons["converged"] = 0.0
     logs: list[float] = []
     for s, row in enumerate(rows):
-        needed = ("chattering_index", "post_fault_steady_state_error_e1")
-        if row.get("status") != "completed" or any(math.isnan(row[k]) for k in needed[:1]):
+        if row.get("status") != "completed" or math.isnan(row["chattering_index"]):
             return _FAILED_OBJECTIVE, dict.fromkeys(CONSTRAINTS, _VIOLATION)
         limits = budget.effort[s]
         peaks = [row[f"peak_u{i}"] for i in range(1, len(limits) + 1)]
@@ -456,9 +470,8 @@ def trial_terms(
         cons["chattering"] = max(
             cons["chattering"], row["chattering_index"] / budget.chattering[s] - 1
         )
-        post = row["post_fault_steady_state_error_e1"]
-        if math.isfinite(row["fault_onset"]):
-            cons["recovered"] = max(cons["recovered"], post / budget.band[s] - 1)
+        # Result.outcome's rule: recovered iff final_error <= band (pinftc.outcome)
+        cons["recovered"] = max(cons["recovered"], row["final_error"] / budget.band[s] - 1)
         tc = row["convergence_time_e1"]
         if not math.isfinite(tc):
             cons["converged"] += 1.0
@@ -467,8 +480,6 @@ def trial_terms(
         peak_after = row["post_fault_peak_e1"]
         factor = max(peak_after, E1_FLOOR) / E1_FLOOR if math.isfinite(peak_after) else 1.0
         logs.append(math.log(max(tc, row["step"])) + math.log(factor))
-    if cons["recovered"] == -math.inf:
-        cons["recovered"] = -1.0  # no scenario has a fault: nothing to recover from
     cons = {k: (v if math.isfinite(v) else _VIOLATION) for k, v in cons.items()}
     return float(np.mean(logs)), cons
 
@@ -611,6 +622,72 @@ def _load(item: ScenarioInput) -> tuple[Scenario, ScenarioFile | None]:
     return sf.scenario, sf
 
 
+def is_campaign(item: Any) -> bool:
+    """Whether ``item`` names a campaign file rather than a scenario file.
+
+    A shipped campaign's name, or a TOML file with a top-level ``base`` or ``axes`` (keys
+    no scenario file has).
+    """
+    if not isinstance(item, (str, os.PathLike)):
+        return False
+    from pinftc.campaign.spec import shipped_campaigns
+
+    if os.fspath(item) in shipped_campaigns():
+        return True
+    path = Path(item).expanduser()
+    if not path.is_file():
+        return False
+    if sys.version_info >= (3, 11):
+        import tomllib
+    else:  # pragma: no cover - exercised on Python 3.10 only
+        import tomli as tomllib
+
+    try:
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError):
+        return False  # the scenario loader reports what is wrong with it
+    return "base" in data or "axes" in data
+
+
+def campaign_scenarios(campaign: Any, controller: str) -> tuple[list[Scenario], Gains | None]:
+    """The scenarios a campaign file resolves to, for tuning ``controller`` over them.
+
+    Each resolved run's scenario (:func:`pinftc.campaign.runs.resolve_runs`) for
+    ``controller``, in the campaign's order, each once; when the campaign does not list
+    ``controller``, every distinct scenario of its runs.
+
+    Args:
+        campaign: A campaign file (path or shipped name) or a parsed
+            :class:`~pinftc.campaign.CampaignSpec`.
+        controller: The controller being tuned.
+
+    Returns:
+        (scenarios, the gains of the campaign's first run of ``controller`` or None).
+
+    Raises:
+        ScenarioError: the campaign file is invalid (every problem listed).
+    """
+    from pinftc.campaign.runs import RobotCache, canonical_json, resolve_runs
+    from pinftc.campaign.spec import CampaignSpec, load_campaign_spec
+    from pinftc.controllers import make_controller
+    from pinftc.scenario_dict import scenario_from_dict
+
+    spec = campaign if isinstance(campaign, CampaignSpec) else load_campaign_spec(campaign)
+    cache = RobotCache()
+    runs = resolve_runs(spec, load=cache)
+    own = [r for r in runs if r.controller == controller]
+    documents: dict[str, Mapping[str, Any]] = {}
+    for run in own or runs:
+        documents.setdefault(canonical_json(run.scenario), run.scenario)
+    scenarios = [scenario_from_dict(d, load=cache) for d in documents.values()]
+    gains = None
+    if own:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", PinftcWarning)  # a preset's own range notes
+            gains = make_controller(controller, scenarios[0].nominal, dict(own[0].gains)).gains
+    return scenarios, gains
+
+
 def _start_gains(controller: str, file: ScenarioFile | None) -> Gains:
     """The scenario file's gains for ``controller``, else the class default (AFTSMC: paper)."""
     if file is not None:
@@ -682,7 +759,9 @@ def tune(
     """Search a controller's gains under a budget (the procedure of the module docstring).
 
     Args:
-        scenarios: A scenario, a scenario file (path or shipped name) or a sequence of them.
+        scenarios: A scenario, a scenario file (path or shipped name), a campaign file
+            (path or shipped name: every scenario of its runs for ``controller``,
+            :func:`campaign_scenarios`) or a sequence of them.
         controller: A registered controller name.
         trials: Completed trials the study should hold (a resumed study only runs the
             missing ones; a larger number extends it).
@@ -732,7 +811,16 @@ def tune(
     )
     if not items:
         raise ParameterError("scenarios", scenarios, "at least one scenario")
-    loaded = [_load(item) for item in items]
+    loaded: list[tuple[Scenario, ScenarioFile | None]] = []
+    campaign_start: Gains | None = None
+    for item in items:
+        if is_campaign(item):
+            found, gains = campaign_scenarios(item, controller)
+            if not loaded:
+                campaign_start = gains  # a campaign given first: its gains start
+            loaded += [(sc, None) for sc in found]
+        else:
+            loaded.append(_load(item))
     scs = [sc for sc, _ in loaded]
     gains_type = CONTROLLERS[controller].gains_type
     space = dict(gains_type.search_space)
@@ -740,7 +828,12 @@ def tune(
         raise ParameterError(
             "controller", controller, "a controller whose gains declare a search space"
         )
-    base = start if start is not None else _start_gains(controller, loaded[0][1])
+    if start is not None:
+        base = start
+    elif campaign_start is not None:
+        base = campaign_start
+    else:
+        base = _start_gains(controller, loaded[0][1])
     if not isinstance(base, gains_type):
         raise GainError("start", base, f"a {gains_type.__name__}")
     budget = budget or Budget()

@@ -106,6 +106,7 @@ def _row(**kw: float) -> dict[str, float | str]:
         "peak_u2": 100.0,
         "chattering_index": 300.0,
         "post_fault_steady_state_error_e1": 0.002,
+        "final_error": 0.002,  # Result.outcome's, over the same last window
         "post_fault_peak_e1": 4e-4,
         "convergence_time_e1": 0.2,
         "fault_onset": 5.0,
@@ -331,3 +332,62 @@ def test_best_toml_keeps_non_numeric_gains_of_the_start(tiny: Path, tmp_path: Pa
     combined = tmp_path / "with-best.toml"
     combined.write_text(TINY + "\n" + snippet)
     assert pinftc.load_scenario_file(combined).controller("aftsmc").gains == result.gains
+
+
+# --------------------------------------------------------------------------- executors, campaigns
+@pytest.fixture
+def cluster():  # type: ignore[no-untyped-def]
+    import distributed
+
+    with distributed.LocalCluster(
+        n_workers=2,
+        threads_per_worker=1,
+        processes=True,
+        host="127.0.0.1",
+        dashboard_address=None,
+        silence_logs=40,
+    ) as local:
+        yield local
+
+
+def test_trials_on_a_dask_local_cluster_are_the_serial_search(
+    tiny: Path, tmp_path: Path, cluster
+) -> None:  # type: ignore[no-untyped-def]
+    serial = tuning.tune(tiny, "ctc", trials=4, seed=3, out=tmp_path / "s", figure=False)
+    on_dask = tuning.tune(
+        tiny, "ctc", trials=4, seed=3, out=tmp_path / "d", dask=cluster.scheduler_address,
+        figure=False,
+    )  # fmt: skip
+    assert _params(tmp_path / "d") == _params(tmp_path / "s")
+    assert (on_dask.trial, on_dask.gains, on_dask.score) == (
+        serial.trial,
+        serial.gains,
+        serial.score,
+    )
+
+
+def test_a_campaign_is_the_set_of_its_runs_scenarios(tiny: Path, tmp_path: Path) -> None:
+    from pinftc import cli
+
+    campaign = tmp_path / "tiny-campaign.toml"
+    campaign.write_text(
+        f'name = "tiny-kappa"\nbase = "{tiny}"\ncontrollers = ["ctc", "smc"]\n'
+        '[axes]\n"fault.kappa" = [0.3, 0.6]\n'
+    )
+    assert tuning.is_campaign(campaign) and not tuning.is_campaign(tiny)
+    out = tmp_path / "c"
+    argv = ["tune", str(campaign), "--controller", "ctc", "--trials", "3", "--seed", "1"]
+    assert cli.main([*argv, "--out", str(out), "--no-figure"]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert len(summary["metrics"]) == 2  # the two kappa levels, each once (not per controller)
+    # the same search as listing the two scenario files the campaign stands for
+    files = []
+    for kappa in ("0.3", "0.6"):
+        path = tmp_path / f"tiny-{kappa}.toml"
+        path.write_text(TINY.replace("kappa = 0.3", f"kappa = {kappa}"))
+        files.append(path)
+    listed = tuning.tune(files, "ctc", trials=3, seed=1, out=tmp_path / "f", figure=False)
+    assert _params(out) == _params(tmp_path / "f")
+    assert summary["gains"] == listed.gains.to_dict()
+    ones = [m["peak_u1"] for m in summary["metrics"]]
+    assert ones == pytest.approx([m["peak_u1"] for m in listed.metrics], rel=1e-12)

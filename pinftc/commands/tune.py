@@ -6,14 +6,16 @@ import argparse
 import shlex
 import sys
 from pathlib import Path
+from typing import Any
 
 HELP = "search a controller's gains under a torque/chattering budget (Optuna TPE, resumable)"
 DESCRIPTION = """\
 Search the gains a controller declares (log-scale ranges next to its gains class) on one
-scenario or several (the gains must then hold on all of them), with Optuna's TPE sampler,
+scenario or several, or on a campaign file's runs (the gains must then hold on all of
+them), with Optuna's TPE sampler,
 seeded. A trial is feasible when, in every scenario, peak |tau_i| stays within joint i's
 effort limit, the chattering index within a cap (default 2x the starting gains'), and the
-run recovers from the fault (|e1| back in the band over the last metrics window). Among
+run's outcome is recovered (|e1| in the band over the last metrics window). Among
 feasible trials the score, the geometric mean over scenarios of
 t_conv_e1 * max(post-fault peak |e1|, 1e-4 rad) / 1e-4 rad, is minimised. Writes
 DIR/best.toml (a [controllers.NAME] snippet for scenario files), DIR/pareto.png,
@@ -25,6 +27,7 @@ examples:
   pinftc tune paper-two-link --controller ref25 --out tune-ref25
   pinftc tune paper-two-link --controller aftsmc --trials 200 --workers 2 --out t
   pinftc tune a.toml b.toml --controller smc --budget chattering=2000 --out t
+  pinftc tune paper-faults --controller ref27 --dask local --workers 2 --out t   # a campaign
   pinftc tune panda-fault --controller ctc --budget effort=80,80,80,80,10,10,10 --out t
 """
 
@@ -34,8 +37,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "scenarios",
         nargs="+",
-        metavar="SCENARIO",
-        help="scenario file(s) or shipped name(s); several: the gains must hold on all",
+        metavar="SCENARIO|CAMPAIGN",
+        help="scenario file(s) or shipped name(s), or a campaign file (every scenario of its "
+        "runs for the controller); several: the gains must hold on all",
     )
     parser.add_argument("--controller", required=True, metavar="NAME", help="controller to tune")
     parser.add_argument("--out", required=True, metavar="DIR", help="output folder (resumed)")
@@ -52,7 +56,19 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "starting gains'), band=RAD (default: the scenario's band_e1); repeatable",
     )
     parser.add_argument(
-        "--workers", type=int, default=1, metavar="N", help="processes running trials (default 1)"
+        "--workers",
+        "-j",
+        type=int,
+        default=1,
+        metavar="N",
+        help="worker processes running trials (default 1: in this process); with --dask "
+        "local, the LocalCluster's size",
+    )
+    parser.add_argument(
+        "--dask",
+        metavar="ADDRESS",
+        help="run trials on a dask.distributed scheduler (tcp://host:8786) or 'local' "
+        "(a LocalCluster on 127.0.0.1), as pinftc campaign does",
     )
     parser.add_argument(
         "--duration", type=float, metavar="S", help="replace the scenarios' run length [s]"
@@ -62,11 +78,23 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def main(args: argparse.Namespace) -> int:
     """Run the search; print the best trial and where it went."""
+    from pinftc.errors import ParameterError
     from pinftc.scenario_file import load_scenario_file
-    from pinftc.tuning import Budget, tune
+    from pinftc.tuning import Budget, is_campaign, tune
 
     budget = Budget.parse(args.budget)
-    files = [load_scenario_file(s, duration=args.duration) for s in args.scenarios]
+    files: list[Any] = []
+    for item in args.scenarios:
+        if is_campaign(item):
+            if args.duration is not None:
+                raise ParameterError(
+                    "--duration",
+                    args.duration,
+                    "no --duration with a campaign (set it in the file)",
+                )
+            files.append(item)  # tune() resolves its runs
+        else:
+            files.append(load_scenario_file(item, duration=args.duration))
     command = "pinftc tune " + " ".join(shlex.quote(a) for a in sys.argv[2:])
     result = tune(
         files,
@@ -76,6 +104,7 @@ def main(args: argparse.Namespace) -> int:
         seed=args.seed,
         out=args.out,
         workers=args.workers,
+        dask=args.dask,
         figure=not args.no_figure,
         command=command,
         progress=lambda line: print(line, file=sys.stderr, flush=True),
