@@ -4,7 +4,9 @@ Each configuration runs a fresh search (in-memory storage, no figure) of ``--tri
 trials of one controller on ``paper_scenario()`` (10 s, h = 5e-4 s, BS3: one simulation of
 20,000 steps per trial), measured side by side in this run; the two configurations
 alternate ``--repeats`` times and the best time of each is kept (neighbours on a shared
-machine slow both alike). The sampled trials are the same for both worker counts (the
+machine slow both alike). Trials run through ``pinftc.campaign.executors``: in this
+process for 1 worker, a ``ProcessExecutor`` (started inside the timed search) for 2. The
+sampled trials are the same for both worker counts (the
 sequence depends on the seed and the batch size only), so they do the same work.
 
 Also checks that both searches found the same best trial. Usage::
