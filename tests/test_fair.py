@@ -101,8 +101,10 @@ def test_retune_searches_and_runs_what_it_found_and_names_the_winners(
         cons = summary.fair.constraints["paper"][name]
         peaks = np.max(np.abs(run.tau), axis=0)
         assert cons["effort"] == pytest.approx(np.max(peaks / [1500.0, 500.0]) - 1, rel=1e-12)
-        # the last window of the run, not reaching back before the fault onset
-        start = max(run.t[-1] - scenario.metrics.window, run.fault_onset)
+        # Result.outcome's rule: the whole last window of the run, which here (1.5 s run,
+        # 1 s window, onset 0.75 s) reaches back before the fault onset
+        start = run.t[-1] - scenario.metrics.window
+        assert start < run.fault_onset
         last = np.max(np.abs(run.e1[run.t >= start]))
         assert cons["recovered"] == pytest.approx(last / 0.01 - 1, rel=1e-12)
     report = (out / "report.md").read_text()
