@@ -617,10 +617,12 @@ class RobotModel:
         Not those that :func:`~pinftc.robot.package_dirs_for` adds.
 
         Stored with every result (``scenario["robot"]["package_dirs"]``) so that playback
-        finds the same meshes without being told again.
+        finds the same meshes without being told again. Withheld stored folders are
+        included (they are the run's data, passed on as data: never a grant).
         """
         automatic = set(package_dirs_for(self.urdf_path))
-        return tuple(d for d in self.package_dirs if d not in automatic)
+        given = [d for d in self.package_dirs if d not in automatic]
+        return tuple(dict.fromkeys([*given, *self.withheld_package_dirs]))
 
     @property
     def nq(self) -> int:

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 import numbers
+import os
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Literal, cast
@@ -302,12 +303,20 @@ class Scenario:
         }
 
     @classmethod
-    def from_dict(cls, data: Mapping[str, Any]) -> Scenario:
+    def from_dict(
+        cls,
+        data: Mapping[str, Any],
+        *,
+        package_dirs: Sequence[str | os.PathLike[str]] = (),
+        result_dir: str | os.PathLike[str] | None = None,
+    ) -> Scenario:
         """Rebuild a scenario from :meth:`to_dict` output (e.g. ``Result.scenario``).
 
         ``Scenario.from_dict(s.to_dict()).to_dict() == s.to_dict()`` and both simulate to
         bit-identical results. The robot is reloaded by its shipped name, else from its URDF
-        path and package dirs; nothing else is read and no code is run.
+        path; nothing else is read and no code is run. The recorded package dirs and URDF
+        folder are data, not grants: they serve meshes only inside ``result_dir`` or a
+        folder of ``package_dirs`` (see :func:`pinftc.scenario_dict.scenario_from_dict`).
 
         Raises:
             ScenarioError: a part is missing or malformed, or is a user callable (which a
@@ -315,7 +324,7 @@ class Scenario:
         """
         from pinftc.scenario_dict import scenario_from_dict  # it builds on this module
 
-        return scenario_from_dict(data)
+        return scenario_from_dict(data, package_dirs=package_dirs, result_dir=result_dir)
 
 
 def _time_grid_problems(duration: float, step: float, robot: RobotModel) -> list[str]:

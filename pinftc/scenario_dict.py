@@ -7,7 +7,11 @@ rebuilt as the same float arrays, and the robot is reloaded from the same file.
 Trust: a dict may come from a stranger's result file. Loading one reads only the URDF it
 names (and, for playback, its meshes) and never runs code: user callables (``callable``
 references and disturbances, ``custom`` faults, function-valued biases) are refused with
-the part named, since a dict carries only their label.
+the part named, since a dict carries only their label. The package dirs and URDF folder it
+records are data, not grants: they serve meshes only as :func:`pinftc.grants.stored_grants`
+allows (inside ``result_dir`` or a folder you pass as ``package_dirs``), the rule
+:func:`pinftc.viewer.scene.robot_for` applies to saved results (docs/scenario-format.md,
+"Trust model"). Only mesh lookup depends on it: the simulation is the same.
 
 A result's ``plant`` entry (runs on another plant, e.g. MuJoCo) is not part of the scenario
 and is ignored: pass ``plant=`` to :func:`~pinftc.simulate` again.
@@ -23,7 +27,8 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Callable, Mapping
+import os
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any, cast
 
@@ -33,6 +38,7 @@ from pinftc.disturbance import Disturbance, Friction, NoDisturbance, SinusoidalD
 from pinftc.errors import PinftcError, ScenarioError
 from pinftc.faults import FAULT_KINDS, Fault, fault_from_dict
 from pinftc.fdi import MomentumObserver
+from pinftc.grants import apply_stored_grants, stored_grants
 from pinftc.metrics import MetricsConfig
 from pinftc.outcome import Criteria
 from pinftc.reference import HoldReference, MinimumJerkReference, Reference, SinusoidalReference
@@ -99,24 +105,44 @@ def _named_source(entry: Mapping[str, Any]) -> str | None:
     return name if str(path.resolve()) == str(entry.get("urdf")) else None
 
 
-def robot_from_dict(entry: Any, *, load: RobotLoader = load_robot) -> RobotModel:
+def robot_from_dict(
+    entry: Any,
+    *,
+    load: RobotLoader = load_robot,
+    package_dirs: Sequence[str | os.PathLike[str]] = (),
+    result_dir: str | os.PathLike[str] | None = None,
+) -> RobotModel:
     """The plant described by a ``Scenario.to_dict()["robot"]`` entry.
 
     Loaded by registry name when the entry names a shipped or example-robot-data arm whose
-    file is the one recorded, else from the recorded URDF path and package dirs; then
-    checked against the recorded joints.
+    file is the one recorded, else from the recorded URDF path; then checked against the
+    recorded joints. The recorded package dirs and the URDF's folder serve meshes only as
+    :func:`pinftc.grants.stored_grants` allows.
+
+    Args:
+        entry: The ``robot`` entry.
+        load: Robot loader (campaign workers pass a caching one).
+        package_dirs: Your package dirs (any folder: a grant), searched first.
+        result_dir: The folder the dict was loaded from (a result or campaign folder):
+            recorded folders inside it serve ``package://`` lookup; None when unknown.
 
     Raises:
         ScenarioError: malformed entry, unloadable URDF, or a model whose joints changed.
     """
     problems = _Problems()
-    robot = _robot(entry, problems, load)
+    robot = _robot(entry, problems, load, package_dirs, result_dir)
     if problems or robot is None:
         raise ScenarioError(problems or ["robot: could not be rebuilt"])
     return robot
 
 
-def _robot(entry: Any, problems: _Problems, load: RobotLoader) -> RobotModel | None:
+def _robot(
+    entry: Any,
+    problems: _Problems,
+    load: RobotLoader,
+    package_dirs: Sequence[str | os.PathLike[str]] = (),
+    result_dir: str | os.PathLike[str] | None = None,
+) -> RobotModel | None:
     if not isinstance(entry, Mapping) or not isinstance(entry.get("urdf"), str):
         problems.add("robot", f"must be a table with a 'urdf' path, got {entry!r}")
         return None
@@ -133,13 +159,15 @@ def _robot(entry: Any, problems: _Problems, load: RobotLoader) -> RobotModel | N
         problems.add("robot.gravity", f"must be a number [m/s²], got {gravity!r}")
         return None
     source = _named_source(entry) or Path(entry["urdf"])
+    grants = stored_grants(dirs, package_dirs, result_dir)
     try:
-        robot = load(
-            source, package_dirs=tuple(dirs), locked_joints=tuple(locked), gravity=float(gravity)
+        loaded = load(
+            source, package_dirs=grants.search, locked_joints=tuple(locked), gravity=float(gravity)
         )
     except PinftcError as exc:
         problems.add("robot", str(exc))
         return None
+    robot = apply_stored_grants(loaded, grants)
     for key, have in (
         ("joints", list(robot.joint_names)),
         ("nq", robot.nq),
@@ -267,12 +295,21 @@ def _vector(path: str, value: Any, problems: _Problems) -> np.ndarray | None:
     return np.asarray(value, dtype=float)
 
 
-def scenario_from_dict(data: Any, *, load: RobotLoader = load_robot) -> Scenario:
+def scenario_from_dict(
+    data: Any,
+    *,
+    load: RobotLoader = load_robot,
+    package_dirs: Sequence[str | os.PathLike[str]] = (),
+    result_dir: str | os.PathLike[str] | None = None,
+) -> Scenario:
     """See :meth:`pinftc.scenario.Scenario.from_dict`.
 
     Args:
         data: A ``Scenario.to_dict()`` dict.
         load: Robot loader (campaign workers pass a caching one).
+        package_dirs: Your package dirs (grants) for the robot's meshes, searched first.
+        result_dir: The folder the dict was loaded from; recorded package dirs inside it
+            serve ``package://`` lookup (see :func:`robot_from_dict`). None: none serve.
 
     Raises:
         ScenarioError: every problem found, each with its path.
@@ -287,7 +324,7 @@ def scenario_from_dict(data: Any, *, load: RobotLoader = load_robot) -> Scenario
     if missing:
         problems.add("scenario", f"is missing {missing}")
         raise ScenarioError(problems)
-    robot = _robot(data["robot"], problems, load)
+    robot = _robot(data["robot"], problems, load, package_dirs, result_dir)
     nominal = _nominal(data.get("nominal", {}), robot, problems, load) if robot else None
     reference = _kind_table("reference", data["reference"], REFERENCE_KINDS, problems)
     q0 = _vector("q0", data["q0"], problems)

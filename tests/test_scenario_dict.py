@@ -139,8 +139,15 @@ def test_own_urdf_with_package_dirs_round_trips() -> None:
     arm = pinftc.load_robot(root / "my_arm_description/urdf/my_arm.urdf", package_dirs=[root])
     s = pinftc.default_scenario(arm, duration=0.2)
     again = _round_trip(s)
-    assert again.robot.package_dirs == s.robot.package_dirs
+    # The recorded dir is data, not a grant: withheld (still recorded) until re-granted.
+    assert str(root) not in again.robot.package_dirs
+    assert again.robot.withheld_package_dirs == (str(root),)
+    assert not again.robot.urdf_dir_granted
     _same_runs(s, again, "aftsmc", pinftc.heuristic_gains(s.nominal, s.reference))
+    granted = pinftc.Scenario.from_dict(s.to_dict(), package_dirs=[root])
+    assert granted.robot.package_dirs == s.robot.package_dirs
+    assert granted.robot.urdf_dir_granted and not granted.robot.withheld_package_dirs
+    assert granted.to_dict() == s.to_dict()
 
 
 @pytest.mark.parametrize(

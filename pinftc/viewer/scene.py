@@ -40,7 +40,8 @@ from meshcat.animation import Animation
 
 from pinftc.errors import ModelError, ParameterError, PinftcWarning, UnknownJointError
 from pinftc.result import Result
-from pinftc.robot import RobotModel, _urdf_folder_is_granted, load_robot
+from pinftc.grants import apply_stored_grants, stored_grants
+from pinftc.robot import RobotModel, load_robot
 
 __all__ = [
     "AUTO_VISUAL_LIMIT",
@@ -180,14 +181,6 @@ def fault_onsets(result: Result, robot: RobotModel) -> np.ndarray:
     return onsets
 
 
-def _inside(path: Path, folder: Path) -> bool:
-    """True when ``path`` lies inside ``folder`` once both have their symlinks resolved."""
-    try:
-        return path.resolve().is_relative_to(folder.resolve())
-    except (OSError, RuntimeError):  # a symlink loop: not inside anything
-        return False
-
-
 def robot_for(
     result: Result,
     package_dirs: Sequence[str | os.PathLike[str]] = (),
@@ -233,20 +226,11 @@ def robot_for(
             f"the result's scenario['robot']['package_dirs'] must be a list of folders, "
             f"got {stored!r}"
         )
-    granted = [Path(os.path.abspath(os.path.expanduser(os.fspath(d)))) for d in package_dirs]
-    trusted = [*granted, *([Path(result_dir)] if result_dir is not None else [])]
-    usable, withheld = [], []
-    for folder in stored:
-        # A stored path is data: no ``~`` expansion, and relative paths mean nothing.
-        path = Path(folder)
-        if path.is_absolute() and any(_inside(path, t) for t in trusted):
-            usable.append(os.path.abspath(folder))
-        else:
-            withheld.append(folder)
+    grants = stored_grants(stored, package_dirs, result_dir)
     try:
         robot = load_robot(
             source,
-            package_dirs=[*granted, *usable],
+            package_dirs=grants.search,
             locked_joints=None if locked is None else tuple(locked),
             validate=False,
         )
@@ -254,17 +238,7 @@ def robot_for(
         raise
     except ModelError as exc:
         raise ModelError(f"cannot rebuild the run's robot {source!r}: {exc}") from None
-    granted_names = {str(g) for g in granted}
-    lookup_only = tuple(d for d in usable if d not in granted_names)
-    # The stored URDF path is data too: its folder supplies meshes only when it is inside
-    # the result's folder, a granted folder, or an installed robot folder.
-    urdf_dir_granted = _urdf_folder_is_granted(robot.urdf_path, trusted)
-    return dataclasses.replace(
-        robot,
-        lookup_only_dirs=lookup_only,
-        withheld_package_dirs=tuple(withheld),
-        urdf_dir_granted=urdf_dir_granted,
-    )
+    return apply_stored_grants(robot, grants)
 
 
 # ---------------------------------------------------------------------------- geometry
