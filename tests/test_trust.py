@@ -641,3 +641,169 @@ def test_a_scenario_file_naming_a_local_urdf_does_not_embed_its_meshes(
     assert _secret_in((tmp_path / "y" / "viewer" / "aftsmc.html").read_text())
     (robots / "run.toml").write_text('duration = 0.05\n[robot]\nurdf = "arm.urdf"\n')
     assert load_scenario_file(robots / "run.toml").scenario.robot.urdf_dir_granted
+
+
+# --------------------------------------------------------------------------- 5: campaigns
+def _stranger_campaign(tmp_path: Path, mesh: str, package_dirs: list[str]) -> tuple[Path, str]:
+    """A campaign folder 'sent' by someone: its URDF and one stored run naming ``package_dirs``."""
+    from pinftc.campaign.runs import RunRecord, RunSpec
+    from pinftc.campaign.store import Store
+    from pinftc.defaults import default_scenario, heuristic_gains
+
+    sent = tmp_path / "sentcampaign"
+    Store(sent).close()  # the folder holds a store before anything else is put in it
+    (sent / "urdf").mkdir(parents=True)
+    robot = pinftc.load_robot(_mesh_urdf(sent / "urdf", mesh))
+    scenario = default_scenario(robot, duration=0.05)
+    data = scenario.to_dict()
+    data["robot"]["package_dirs"] = package_dirs
+    gains = heuristic_gains(scenario.nominal, scenario.reference).to_dict()
+    spec = RunSpec.make(data, "aftsmc", gains, {"fault.kappa": 0.5})
+    with Store(sent) as store:
+        store.add(spec, RunRecord(spec.key, "recovered"))
+        store.set_meta({"keys": [spec.key], "axes": ["fault.kappa"]})
+    return sent, spec.key
+
+
+@pytest.mark.parametrize("how", ["root-as-mesh-root", "package-lookup"])
+def test_a_campaign_folder_cannot_pull_local_files_into_a_replay(
+    tmp_path: Path, monkeypatch, capsys, how: str
+) -> None:
+    from pinftc.campaign.coordinator import CampaignResult
+
+    secret = _secret(tmp_path)
+    monkeypatch.setenv("HOME", str(tmp_path / "home"))
+    monkeypatch.delenv("ROS_PACKAGE_PATH", raising=False)
+    mesh, stored = {
+        "root-as-mesh-root": (str(secret), ["/"]),
+        "package-lookup": ("package://cad/secret.obj", [str(secret.parents[1])]),
+    }[how]
+    sent, key = _stranger_campaign(tmp_path, mesh, stored)
+    rebuilt = pinftc.Scenario.from_dict(CampaignResult.load(sent).run_spec(key).scenario)
+    assert rebuilt.robot.withheld_package_dirs == tuple(stored)
+    assert CampaignResult.load(sent).scenario(key).robot.withheld_package_dirs == tuple(stored)
+    out = tmp_path / "replay"
+    capsys.readouterr()
+    assert main(["campaign", "replay", str(sent), key, "--out", str(out), "-q"]) == 0
+    err = capsys.readouterr().err
+    assert re.search(r"warning.*link 'l1': mesh .*secret\.obj.*(skipped|outside)", err), err
+    assert not _secret_in((out / "viewer" / "aftsmc.html").read_text())
+    # Granted again by the user (--package-dir): then, and only then, the mesh is used.
+    grant = ["--package-dir", str(secret.parents[2])]
+    argv = ["campaign", "replay", str(sent), key, "--out", str(tmp_path / "granted"), "-q"]
+    assert main([*argv, *grant]) == 0
+    assert _secret_in((tmp_path / "granted" / "viewer" / "aftsmc.html").read_text())
+
+
+def test_campaign_base_with_python_is_refused_before_import(tmp_path: Path, capsys) -> None:
+    marker = tmp_path / "marker"
+    (tmp_path / "fns.py").write_text(EVIL_PY.format(marker=str(marker)))
+    (tmp_path / "base.toml").write_text(PLANTED_TOML.format(py="fns.py"))
+    (tmp_path / "c.toml").write_text(
+        'name = "c"\nbase = "base.toml"\n[axes]\n"fault.kappa" = [0.5]\n'
+    )
+    with pytest.raises(ScenarioError, match=r"disturbance.*Python"):
+        pinftc.Campaign.from_file(tmp_path / "c.toml")
+    assert main(["campaign", str(tmp_path / "c.toml"), "--out", str(tmp_path / "o"), "-q"]) == 2
+    assert "Python" in capsys.readouterr().err
+    assert not marker.exists() and not (tmp_path / "o").exists()
+
+
+def _axis_campaign(tmp_path: Path, axes: str) -> tuple[Path, Path]:
+    """``camp/c.toml``: a [base] table on ``camp/arm.urdf`` and ``axes``; and the marker."""
+    marker = tmp_path / "marker"
+    camp = tmp_path / "camp"
+    camp.mkdir()
+    (camp / "fns.py").write_text(EVIL_PY.format(marker=str(marker)))
+    (tmp_path / "outside").mkdir()
+    _mesh_urdf(tmp_path / "outside", "package://x/y.obj")
+    _mesh_urdf(camp, "package://x/y.obj")
+    (camp / "c.toml").write_text(
+        f'name = "c"\n[base]\nduration = 0.05\n[base.robot]\nurdf = "arm.urdf"\n[axes]\n{axes}\n'
+    )
+    return camp / "c.toml", marker
+
+
+@pytest.mark.parametrize(
+    ("axis", "axes", "hint"),
+    [
+        ("robot.package_dirs", '"robot.package_dirs" = [["/"]]', "--package-dir DIR"),
+        ("robot.package_dirs", '"robot.package_dirs" = [["../outside"]]', "--package-dir DIR"),
+        (
+            "disturbance",
+            '"disturbance.kind" = ["python"]\n"disturbance.function" = ["fns.py:evil"]',
+            'axes.disturbance.kind = "python"',  # each level is checked on its own
+        ),
+    ],
+)
+def test_campaign_axes_cannot_smuggle_paths_or_python(
+    tmp_path: Path, axis: str, axes: str, hint: str
+) -> None:
+    file, marker = _axis_campaign(tmp_path, axes)
+    with pytest.raises(ScenarioError) as info:
+        pinftc.Campaign.from_file(file).runs()
+    assert hint in str(info.value), str(info.value)
+    assert axis in str(info.value), str(info.value)
+    assert not marker.exists()
+
+
+def test_a_campaign_axis_over_an_outside_urdf_grants_nothing(tmp_path: Path) -> None:
+    """As in a scenario file, an outside URDF is read but its folder supplies no meshes."""
+    file, _ = _axis_campaign(tmp_path, '"robot.urdf" = ["../outside/arm.urdf"]')
+    runs = pinftc.Campaign.from_file(file).runs()
+    assert len(runs) == 1
+    robot = runs[0].build()[0].robot
+    assert robot.urdf_path == (tmp_path / "outside" / "arm.urdf").resolve()
+    assert not robot.urdf_dir_granted
+
+
+def test_a_corrupt_or_hostile_campaign_store_is_a_typed_error(tmp_path: Path, capsys) -> None:
+    import sqlite3
+
+    from pinftc.campaign.coordinator import CampaignResult
+    from pinftc.campaign.store import MAX_CELL_CHARS, STORE_NAME
+    from pinftc.errors import OutputError, PinftcError
+
+    def store(name: str) -> Path:
+        folder = tmp_path / name
+        folder.mkdir()
+        return folder
+
+    garbage = store("garbage")
+    (garbage / STORE_NAME).write_bytes(b"\x80\x04\x95 not sqlite, a pickle header" * 20)
+    schema = store("schema")
+    with sqlite3.connect(schema / STORE_NAME) as db:
+        db.execute("CREATE TABLE runs (key TEXT, payload BLOB)")
+        db.execute("INSERT INTO runs VALUES ('abc', x'80049500')")
+        db.execute("CREATE TABLE meta (name TEXT PRIMARY KEY, value TEXT NOT NULL)")
+        db.execute("""INSERT INTO meta VALUES ('keys', '["abc"]')""")
+    cells = {
+        "not-json": "cos(1)",
+        "pickle": sqlite3.Binary(b"\x80\x04\x95\x00\x00"),
+        "huge": "[" + "0," * (MAX_CELL_CHARS // 2) + "0]",
+        "not-a-table": "[1, 2]",
+    }
+    hostile = []
+    for name, cell in cells.items():
+        folder = store(name)
+        hostile.append(folder)
+        with sqlite3.connect(folder / STORE_NAME) as db:
+            db.executescript(
+                "CREATE TABLE runs (key TEXT PRIMARY KEY, controller TEXT NOT NULL, spec TEXT "
+                "NOT NULL, outcome TEXT NOT NULL, message TEXT NOT NULL, metrics TEXT NOT NULL, "
+                "final_error REAL, t_recover REAL, wall_s REAL, finished_at REAL NOT NULL);"
+                "CREATE TABLE meta (name TEXT PRIMARY KEY, value TEXT NOT NULL);"
+                """INSERT INTO meta VALUES ('keys', '["abc"]');"""
+            )
+            db.execute(
+                "INSERT INTO runs VALUES ('abc', 'aftsmc', ?, 'recovered', '', '{}', 0, 0, 0, 0)",
+                (cell,),
+            )
+    for folder in (garbage, schema, *hostile):
+        with pytest.raises(PinftcError) as info:
+            CampaignResult.load(folder)
+        assert isinstance(info.value, (OutputError, ScenarioError)), info.value
+        capsys.readouterr()
+        assert main(["campaign", "replay", str(folder), "abc", "-q"]) == 2, folder.name
+        err = capsys.readouterr().err
+        assert "Traceback" not in err and "pinftc" in err, err

@@ -255,11 +255,16 @@ class CampaignResult:
             raise OutputError(f"{what} in {self.directory} with key {key!r}")
         return found[0]
 
-    def scenario(self, key: str) -> Any:
-        """The run's :class:`~pinftc.scenario.Scenario`, rebuilt exactly (``from_dict``)."""
+    def scenario(self, key: str, *, package_dirs: Sequence[str | os.PathLike[str]] = ()) -> Any:
+        """The run's :class:`~pinftc.scenario.Scenario`, rebuilt exactly (``from_dict``).
+
+        Its stored package dirs serve meshes only inside :attr:`directory` or one of
+        ``package_dirs`` (your grants; docs/campaign-format.md, "Trust").
+        """
         from pinftc.scenario_dict import scenario_from_dict
 
-        return scenario_from_dict(self.run_spec(key).scenario)
+        spec = self.run_spec(key).scenario
+        return scenario_from_dict(spec, package_dirs=package_dirs, result_dir=self.directory)
 
     def simulate(self, key: str) -> Any:
         """Simulate the run again (same scenario, controller and gains)."""

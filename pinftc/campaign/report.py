@@ -16,6 +16,7 @@ from __future__ import annotations
 import io
 import json
 import math
+import os
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -161,32 +162,49 @@ def _index(levels: list[Any], value: Any) -> int:
     return next(i for i, v in enumerate(levels) if json.dumps(v, sort_keys=True) == text)
 
 
-def _playback(run: RunSpec, path: Path) -> str:
-    """Re-simulate ``run`` and record its playback page; a note on failure ("" if written)."""
+def _playback(
+    run: RunSpec, path: Path, package_dirs: Sequence[str | os.PathLike[str]], result_dir: Path
+) -> str:
+    """Re-simulate ``run`` and record its playback page; a note on failure ("" if written).
+
+    The page's meshes follow the stored-folder rule (:func:`pinftc.grants.stored_grants`):
+    the run's stored package dirs serve only inside ``result_dir`` or ``package_dirs``.
+    """
     from pinftc.commands.run import _record_html
+    from pinftc.viewer.scene import robot_for
 
     try:
         scenario, controller = run.build()
         from pinftc.simulator import simulate
 
         result = simulate(scenario, controller, raise_on_divergence=False)
+        robot = robot_for(result, package_dirs, result_dir=result_dir)
     except Exception as exc:  # the worst run may be one that fails
         return f"cannot replay {run.key}: {type(exc).__name__}: {exc}"
-    return _record_html(result, path, scenario.robot)
+    return _record_html(result, path, robot)
 
 
-def write_report(result: Any, *, html: bool = True) -> Path:
+def write_report(
+    result: Any, *, html: bool = True, package_dirs: Sequence[str | os.PathLike[str]] = ()
+) -> Path:
     """Write ``report.md`` and ``figures/`` into the campaign folder of ``result``.
 
     Args:
         result: A :class:`~pinftc.campaign.coordinator.CampaignResult`.
         html: Also write the playback pages (a re-simulation per controller).
+        package_dirs: Your grants for the pages' meshes. The runs' stored package dirs
+            serve only inside the campaign folder, these, or (for a campaign that ran here
+            from a file) the base scenario's folder tree, which the file's checks already
+            confined them to (docs/campaign-format.md, "Trust").
 
     Returns:
         The report's path.
     """
     folder = Path(result.directory)
     figures = folder / "figures"
+    spec = getattr(result, "spec", None)
+    own = [spec.base_source.parent] if spec is not None and spec.base_source else []
+    grants = [*package_dirs, *own]
     runs: list[RunSpec] = result.runs
     rows: dict[str, Any] = result.rows
     meta = result.meta
@@ -269,7 +287,7 @@ def write_report(result: Any, *, html: bool = True) -> Path:
             if not candidates:
                 continue
             page = figures / f"worst-{c}.html"
-            note = _playback(candidates[0], page)
+            note = _playback(candidates[0], page, grants, folder)
             lines.append(
                 f"- {c}: {note}" if note else f"- {c}: [`{candidates[0].key}`](figures/{page.name})"
             )

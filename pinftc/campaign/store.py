@@ -8,10 +8,15 @@ longer has are kept (they are simply not in its table); rows still valid are reu
 
 A second coordinator on the same folder is refused while the first holds its lock
 (``DIR/.campaign.lock``, an advisory ``flock`` released when the process dies).
+
+Trust: a campaign folder may come from someone else. Reading it decodes only JSON text and
+numbers (never pickle); a store with the wrong schema, a non-JSON or non-text cell, or a
+cell over :data:`MAX_CELL_CHARS` raises :class:`~pinftc.errors.OutputError` naming the row.
 """
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import os
@@ -24,7 +29,10 @@ from typing import Any
 from pinftc.campaign.runs import RunRecord, RunSpec
 from pinftc.errors import OutputError
 
-__all__ = ["STORE_NAME", "Store"]
+__all__ = ["MAX_CELL_CHARS", "STORE_NAME", "Store"]
+
+MAX_CELL_CHARS = 16 * 1024 * 1024
+"""Largest JSON cell read from a store [characters]; a run's spec is a few kB."""
 
 STORE_NAME = "campaign.sqlite"
 """The store's file name inside a campaign folder."""
@@ -48,6 +56,15 @@ CREATE TABLE IF NOT EXISTS meta (name TEXT PRIMARY KEY, value TEXT NOT NULL);
 
 def _num(x: float) -> float | None:
     return None if x is None or not math.isfinite(x) else float(x)
+
+
+def _stored_number(value: Any, what: str, folder: Path) -> float:
+    """A REAL cell: a number, or None for NaN/inf (see :func:`_num`)."""
+    if value is None:
+        return math.nan
+    if not isinstance(value, (int, float)) or isinstance(value, bool):
+        raise OutputError(f"{folder / STORE_NAME}: {what} must be a number, got {value!r:.80}")
+    return float(value)
 
 
 class Store:
@@ -169,38 +186,93 @@ class Store:
         return Store._Tx(self.db)
 
     # ------------------------------------------------------------------ reading
+    @contextlib.contextmanager
+    def _reading(self) -> Iterator[None]:
+        """SQLite errors while reading (a store of the wrong schema) as OutputError."""
+        try:
+            yield
+        except sqlite3.Error as exc:
+            raise OutputError(
+                f"{self.folder / STORE_NAME} is not a readable campaign store "
+                f"(wrong schema or corrupt: {exc})"
+            ) from None
+
+    def _json(self, cell: Any, size: Any, what: str) -> Any:
+        """Decode one JSON cell: text only, at most MAX_CELL_CHARS, valid JSON."""
+        if not isinstance(size, int) or size > MAX_CELL_CHARS:
+            raise OutputError(
+                f"{self.folder / STORE_NAME}: {what} is {size} characters, over the "
+                f"{MAX_CELL_CHARS} a campaign store holds (not a store pinftc wrote)"
+            )
+        if not isinstance(cell, str):
+            raise OutputError(
+                f"{self.folder / STORE_NAME}: {what} must be JSON text, got "
+                f"{type(cell).__name__} (not a store pinftc wrote)"
+            )
+        try:
+            return json.loads(cell)
+        except (ValueError, RecursionError) as exc:
+            raise OutputError(
+                f"{self.folder / STORE_NAME}: {what} is not valid JSON ({exc})"
+            ) from None
+
     def keys(self) -> set[str]:
         """Keys of every stored run."""
-        return {row[0] for row in self.db.execute("SELECT key FROM runs")}
+        with self._reading():
+            return {str(row[0]) for row in self.db.execute("SELECT key FROM runs")}
 
     def meta(self) -> dict[str, Any]:
         """Every meta value."""
-        return {n: json.loads(v) for n, v in self.db.execute("SELECT name, value FROM meta")}
+        query = "SELECT name, CASE WHEN length(value) <= ? THEN value END, length(value) FROM meta"
+        with self._reading():
+            cells = self.db.execute(query, (MAX_CELL_CHARS,)).fetchall()
+        return {str(n): self._json(v, size, f"meta value {n!r}") for n, v, size in cells}
 
     def __len__(self) -> int:
-        return int(self.db.execute("SELECT COUNT(*) FROM runs").fetchone()[0])
+        with self._reading():
+            return int(self.db.execute("SELECT COUNT(*) FROM runs").fetchone()[0])
 
     def rows(self, keys: Iterable[str] | None = None) -> Iterator[dict[str, Any]]:
-        """Stored runs as dicts (spec and metrics decoded; None metrics back to NaN)."""
+        """Stored runs as dicts (spec and metrics decoded; None metrics back to NaN).
+
+        Raises:
+            OutputError: the store is not one pinftc wrote (schema, cell type or size).
+        """
+        cap = MAX_CELL_CHARS
         query = (
-            "SELECT key, controller, spec, outcome, message, metrics, final_error, t_recover, "
-            "wall_s FROM runs"
+            "SELECT key, controller, CASE WHEN length(spec) <= ? THEN spec END, outcome, "
+            "message, CASE WHEN length(metrics) <= ? THEN metrics END, final_error, "
+            "t_recover, wall_s, length(spec), length(metrics) FROM runs ORDER BY finished_at"
         )
         wanted = None if keys is None else set(keys)
-        for row in self.db.execute(query + " ORDER BY finished_at"):
+        with self._reading():
+            found = self.db.execute(query, (cap, cap)).fetchall()
+        for row in found:
             if wanted is not None and row[0] not in wanted:
                 continue
-            metrics = {k: math.nan if v is None else v for k, v in json.loads(row[5]).items()}
+            raw = self._json(row[5], row[10], f"run {row[0]!r} metrics")
+            if not isinstance(raw, dict) or not all(
+                v is None or (isinstance(v, (int, float)) and not isinstance(v, bool))
+                for v in raw.values()
+            ):
+                raise OutputError(
+                    f"{self.folder / STORE_NAME}: run {row[0]!r} metrics must be a table of "
+                    f"numbers, got {str(raw)[:80]!r}"
+                )
+            columns = ((6, "final_error"), (7, "t_recover"), (8, "wall_s"))
+            numbers = [
+                _stored_number(row[i], f"run {row[0]!r} {n}", self.folder) for i, n in columns
+            ]
             yield {
                 "key": row[0],
                 "controller": row[1],
-                "spec": json.loads(row[2]),
+                "spec": self._json(row[2], row[9], f"run {row[0]!r} spec"),
                 "outcome": row[3],
                 "message": row[4],
-                "metrics": metrics,
-                "final_error": math.nan if row[6] is None else row[6],
-                "t_recover": math.nan if row[7] is None else row[7],
-                "wall_s": math.nan if row[8] is None else row[8],
+                "metrics": {k: math.nan if v is None else v for k, v in raw.items()},
+                "final_error": numbers[0],
+                "t_recover": numbers[1],
+                "wall_s": numbers[2],
             }
 
     def spec(self, key: str) -> RunSpec:
@@ -209,11 +281,19 @@ class Store:
         Raises:
             OutputError: no run, or several, match.
         """
-        rows = self.db.execute(
-            "SELECT key, spec FROM runs WHERE key LIKE ? ORDER BY key LIMIT 2",
-            (key.replace("%", "").replace("_", "") + "%",),
-        ).fetchall()
+        with self._reading():
+            rows = self.db.execute(
+                "SELECT key, CASE WHEN length(spec) <= ? THEN spec END, length(spec) FROM runs "
+                "WHERE key LIKE ? ORDER BY key LIMIT 2",
+                (MAX_CELL_CHARS, key.replace("%", "").replace("_", "") + "%"),
+            ).fetchall()
         if len(rows) != 1 or not key:
             what = "no run" if not rows else "several runs"
             raise OutputError(f"{what} in {self.folder} with key {key!r}")
-        return RunSpec.from_dict(json.loads(rows[0][1]))
+        data = self._json(rows[0][1], rows[0][2], f"run {rows[0][0]!r} spec")
+        if not isinstance(data, dict):
+            raise OutputError(
+                f"{self.folder / STORE_NAME}: run {rows[0][0]!r} spec must be a JSON table, "
+                f"got {type(data).__name__}"
+            )
+        return RunSpec.from_dict(data)

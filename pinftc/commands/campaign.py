@@ -69,6 +69,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="most runs of one arm per task, run in lockstep by simulate_batch (1: each run "
         "alone; default: the file's [execution] group_size, else 16); rows are the same",
     )
+    parser.add_argument(
+        "--package-dir",
+        action="append",
+        default=[],
+        metavar="DIR",
+        help="grant DIR for the playback pages' meshes (repeatable); the runs' stored "
+        "package dirs serve only inside the campaign folder or a granted DIR",
+    )
     parser.add_argument("--no-report", action="store_true", help="skip report.md and figures")
     parser.add_argument("--quiet", "-q", action="store_true", help="no progress on stderr")
     parser.add_argument("--force", action="store_true", help="replay: replace the run folder")
@@ -188,7 +196,7 @@ def run_campaign(args: argparse.Namespace, *, stream: TextIO | None = None) -> A
     if not args.no_report:
         from pinftc.campaign.report import write_report
 
-        write_report(result, html=args.html)
+        write_report(result, html=args.html, package_dirs=args.package_dir)
     return result
 
 
@@ -205,7 +213,9 @@ def replay(args: argparse.Namespace) -> Path:
     folder, key = Path(args.rest[0]), args.rest[1]
     with Store(folder, lock=False) as store:
         spec = store.spec(key)
-    scenario = scenario_from_dict(spec.scenario)
+    # The store is data (maybe someone else's): its stored package dirs serve meshes only
+    # inside DIR or a --package-dir you give (docs/campaign-format.md, "Trust").
+    scenario = scenario_from_dict(spec.scenario, package_dirs=args.package_dir, result_dir=folder)
     with warnings.catch_warnings():  # a preset's own range notes were given when it ran
         warnings.simplefilter("ignore", PinftcWarning)
         gains = CONTROLLERS[spec.controller].gains_type(**spec.gains)

@@ -22,7 +22,6 @@ Node layout under ``/meshcat/pinftc`` (three.js convention: meshcat puts an obje
 
 from __future__ import annotations
 
-import dataclasses
 import io
 import math
 import os
@@ -39,8 +38,8 @@ import pinocchio as pin
 from meshcat.animation import Animation
 
 from pinftc.errors import ModelError, ParameterError, PinftcWarning, UnknownJointError
-from pinftc.result import Result
 from pinftc.grants import apply_stored_grants, stored_grants
+from pinftc.result import Result
 from pinftc.robot import RobotModel, load_robot
 
 __all__ = [
