@@ -258,7 +258,7 @@ class CampaignResult:
     def scenario(self, key: str, *, package_dirs: Sequence[str | os.PathLike[str]] = ()) -> Any:
         """The run's :class:`~pinftc.scenario.Scenario`, rebuilt exactly (``from_dict``).
 
-        Its stored package dirs serve meshes only inside :attr:`directory` or one of
+        Its stored package dirs serve meshes only inside ``directory`` or one of
         ``package_dirs`` (your grants; docs/campaign-format.md, "Trust").
         """
         from pinftc.scenario_dict import scenario_from_dict
