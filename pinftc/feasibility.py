@@ -17,6 +17,13 @@ additive kinds (only float, lock-in-place and hard-over can then be infeasible),
 hard-over uses the URDF effort. Sensor faults (S24) do not change what the actuators can
 deliver and are ignored here.
 
+A user-defined fault (:class:`~pinftc.faults.CustomFault`, or a :class:`~pinftc.faults.Bias`
+given as a function) cannot be evaluated in advance. The check then says so instead of
+guessing: :attr:`Feasibility.unchecked` lists those faults with the reason,
+:attr:`Feasibility.checked` is False and :attr:`Feasibility.feasible` is ``None`` ("not
+checked") — unless a joint that no unevaluated fault touches is already infeasible, which
+is then reported as ``False``. Where every fault was evaluated ``feasible`` is a plain bool.
+
 Sampling: every ``max(step, duration / 4000)`` s plus each fault onset, and ``max|τ_d,i|``
 is the sinusoid's amplitude (exact) or, for other disturbances, the largest value sampled
 along the reference.
@@ -35,6 +42,7 @@ from pinftc.disturbance import Disturbance, NoDisturbance, SinusoidalDisturbance
 from pinftc.faults import (
     AdditiveFault,
     Bias,
+    CustomFault,
     Drift,
     Fault,
     HardOver,
@@ -59,7 +67,10 @@ class Feasibility:
     """The outcome of :func:`feasibility` (S26).
 
     Attributes:
-        feasible: True when every joint's margin stays >= 0 over the run.
+        feasible: True when every joint's margin stays >= 0 over the run; False when some
+            joint's margin goes negative (on a joint no unevaluated fault touches); None
+            ("not checked") when a fault could not be evaluated (see ``unchecked``) and no
+            joint is known to be infeasible. Always a bool when ``checked``.
         joint_names: Joints, in velocity order.
         margin: Per joint, min over the run of μ_i [N m] (inf: unlimited).
         margin_percent: ``margin`` as % of the effort limit τ̄_i (NaN where τ̄_i is inf).
@@ -68,9 +79,11 @@ class Feasibility:
         t: Sample times [s].
         margins: μ_i(t), shape (len(t), nv) [N m].
         required: τ_req(t), shape (len(t), nv) [N m].
+        unchecked: The faults left out of the margins, each as "<fault>: <reason>"
+            (empty: every fault was evaluated).
     """
 
-    feasible: bool
+    feasible: bool | None
     joint_names: tuple[str, ...]
     margin: Array
     margin_percent: Array
@@ -79,6 +92,12 @@ class Feasibility:
     t: Array
     margins: Array
     required: Array
+    unchecked: tuple[str, ...] = ()
+
+    @property
+    def checked(self) -> bool:
+        """True when every fault was evaluated (then ``feasible`` is a bool)."""
+        return not self.unchecked
 
     @property
     def worst_joint(self) -> str:
@@ -115,6 +134,8 @@ class Feasibility:
         pct = self.worst_margin_percent
         pct_text = "" if not math.isfinite(pct) else f" = {pct:+.1f} % of its limit"
         where = f"joint {self.worst_joint!r} at t = {self.worst_at:.3g} s"
+        if self.feasible is None:
+            return f"feasibility (S26): not checked: {'; '.join(self.unchecked)}"
         if self.feasible:
             if not math.isfinite(self.worst_margin):
                 return "feasibility (S26): feasible (no effort limits, no overriding fault)"
@@ -136,6 +157,8 @@ class Feasibility:
 
         return {
             "feasible": self.feasible,
+            "checked": self.checked,
+            "unchecked": list(self.unchecked),
             "worst_joint": self.worst_joint,
             "worst_time": num(self.worst_at),
             "worst_margin": num(self.worst_margin),
@@ -155,6 +178,20 @@ def _disturbance_bound(dist: Disturbance, times: Array, refs: list[tuple[Array, 
         return np.abs(np.asarray(dist.amplitude, dtype=float))
     values = [np.abs(dist(float(t), q, v)) for t, (q, v) in zip(times, refs, strict=True)]
     return np.max(values, axis=0)
+
+
+def _unevaluable(fault: Fault) -> str | None:
+    """Why the actuator torque of ``fault`` cannot be known in advance (None: it can)."""
+    if isinstance(fault, CustomFault):
+        return "a user-defined Python function, its torque is not known in advance"
+    if isinstance(fault, Bias) and callable(fault.bias):
+        return "a bias given as a function, its torque is not known in advance"
+    return None
+
+
+def _fault_name(fault: Fault) -> str:
+    label = getattr(fault, "label", None)
+    return f"{fault.kind} {label!r}" if isinstance(fault, CustomFault) else fault.kind
 
 
 def _inner(fault: Fault) -> Fault:
@@ -198,9 +235,17 @@ def feasibility(scenario: Scenario) -> Feasibility:
     kappa = np.zeros((times.size, nv))
     bias = np.zeros((times.size, nv))
     override = np.full((times.size, nv), np.nan)  # the held/forced torque, NaN: none
+    unchecked: list[str] = []
+    unknown = np.zeros(nv, dtype=bool)  # joints an unevaluated fault touches
     for fault, mask in zip(fault_model.faults, fault_model.masks, strict=True):
         inner = _inner(fault)
         if inner.acts_on == "sensor":
+            continue
+        reason = _unevaluable(inner)
+        if reason is not None:
+            if fault.onset <= duration:
+                unchecked.append(f"{_fault_name(inner)}: {reason}")
+                unknown |= mask > 0
             continue
         on = np.array([fault.active(float(t)) for t in times])
         if isinstance(inner, OverridingFault):
@@ -219,7 +264,7 @@ def feasibility(scenario: Scenario) -> Feasibility:
         omega = np.array([fault.omega(float(t)) for t in times]) * on
         if isinstance(inner, LossOfEffectiveness):
             kappa += omega[:, None] * mask * np.asarray(inner.kappa, dtype=float)
-        elif isinstance(inner, (Bias, Drift)) and not callable(getattr(inner, "bias", None)):
+        elif isinstance(inner, (Bias, Drift)):
             for row in np.flatnonzero(on).tolist():
                 psi = cast(AdditiveFault, inner).signature(
                     float(times[row]), refs[row][0], refs[row][1], required[row]
@@ -235,8 +280,12 @@ def feasibility(scenario: Scenario) -> Feasibility:
     with np.errstate(invalid="ignore", divide="ignore"):
         percent = np.where(np.isfinite(percent_base), 100.0 * margin / percent_base, np.nan)
     percent = np.where(np.isfinite(margin), percent, np.nan)
+    known_bad = bool(np.any((margin < 0) & ~unknown))
+    verdict: bool | None = bool(np.all(margin >= 0))
+    if unchecked and not known_bad:
+        verdict = None
     return Feasibility(
-        feasible=bool(np.all(margin >= 0)),
+        feasible=verdict,
         joint_names=robot.joint_names,
         margin=margin,
         margin_percent=percent,
@@ -245,4 +294,5 @@ def feasibility(scenario: Scenario) -> Feasibility:
         t=times,
         margins=margins,
         required=required,
+        unchecked=tuple(unchecked),
     )

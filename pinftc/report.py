@@ -849,6 +849,9 @@ def _feasibility_lines(summary: ReproduceSummary, exp: str) -> list[str]:
     check = first.feasibility
     if not check:
         return ["Feasibility (S26): not computed for this run."]
+    if check.get("feasible") is None:  # a fault the check cannot evaluate in advance
+        reasons = "; ".join(check.get("unchecked") or ["unknown"])
+        return [f"Feasibility of the run as simulated (S26): **not checked**: {reasons}.", ""]
     verdict = "**feasible**" if check["feasible"] else "**infeasible**"
     if check["worst_margin"] is None:
         lines = [
@@ -883,12 +886,18 @@ def _feasibility_lines(summary: ReproduceSummary, exp: str) -> list[str]:
         lines += [
             "Had the actuators been clipped at the URDF effort limits (same reference, fault and "
             "disturbance bound), the check gives: "
-            f"{'feasible' if urdf.feasible else 'INFEASIBLE'}, "
+            f"{_verdict(urdf.feasible)}, "
             f"worst joint `{urdf.worst_joint}` at t = {_fmt(urdf.worst_at)} s; margins "
             f"{per_joint}.",
             "",
         ]
     return lines
+
+
+def _verdict(feasible: bool | None) -> str:
+    if feasible is None:
+        return "not checked (a fault it cannot evaluate in advance)"
+    return "feasible" if feasible else "INFEASIBLE"
 
 
 def _isolation_note(summary: ReproduceSummary, exp: str) -> list[str]:

@@ -343,7 +343,7 @@ class _PreparedRun:
             name = scenario.robot.joint_names[joint]
             result.status = "diverged"
             result.message = f"diverged at t = {time:.6g} s on joint {name!r}: {reason}"
-            if not check.feasible:  # not the controller's failure (S26)
+            if check.feasible is False:  # not the controller's failure (S26)
                 result.message += f"; the scenario is infeasible: {check.summary()}"
             if raise_on_divergence:
                 raise DivergenceError(time, name, reason, result)
@@ -429,7 +429,9 @@ def _run_detector(
         "isolated_joints": list(found.isolated_joints),
         "onset": None if math.isinf(onset) else onset,
         "t_end": float(result.t[-1]),
-        "faulty_joints": [names[i] for i in np.flatnonzero(fault_model.faulty_joints())],
+        "faulty_joints": [  # faults with their onset inside the run only
+            names[i] for i in np.flatnonzero(fault_model.faulty_joints(float(result.t[-1])))
+        ],
     }
 
 

@@ -7,6 +7,7 @@ torque, which has the closed form (paper eq. 30) G = [r1 (m1 + m2) g + r2 m2 g, 
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -146,3 +147,53 @@ def test_pinftc_run_prints_the_check_and_saves_it(tmp_path, capsys):
     meta = json.loads((out / "runs" / "ctc.json").read_text())
     assert meta["feasibility"]["feasible"] is False
     assert meta["feasibility"]["worst_margin"] == pytest.approx(0.7 * 150 - G[0])
+
+
+def test_a_fault_it_cannot_evaluate_is_reported_not_checked(two_link):
+    """A Python-function fault or a bias given as a function: feasible is None, with why."""
+    from pinftc.faults import CustomFault
+
+    # Both would make joint 1 infeasible: |G_1 − (−100)| = 217.6 > 150 N m.
+    custom = CustomFault(
+        joints=[0],
+        onset=1.0,
+        rate=math.inf,
+        function=lambda t, q, v, tau: -100.0 + 0 * tau,
+        label="brake",
+    )
+    function_bias = Bias(joints=[0], onset=1.0, rate=math.inf, bias=lambda t: -100.0)
+    for fault in (custom, function_bias):
+        check = pinftc.feasibility(_scenario(two_link, [fault]))
+        assert check.feasible is None and not check.checked
+        assert len(check.unchecked) == 1 and "not known in advance" in check.unchecked[0]
+        assert check.summary().startswith("feasibility (S26): not checked: ")
+        data = check.to_dict()
+        assert data["feasible"] is None and data["checked"] is False
+        assert data["unchecked"] == list(check.unchecked)
+    assert "'brake'" in pinftc.feasibility(_scenario(two_link, [custom])).unchecked[0]
+    # Fully evaluated: a plain bool and checked.
+    plain = pinftc.feasibility(
+        _scenario(two_link, [Bias(joints=[0], onset=1.0, rate=math.inf, bias=-100.0)])
+    )
+    assert plain.feasible is False and plain.checked and plain.unchecked == ()
+    # A joint the unknown fault does not touch that is infeasible anyway stays False:
+    # joint 2 locked at 0 N m (float) needs G_2 = 9.8 N m.
+    mixed = pinftc.feasibility(_scenario(two_link, [custom, Float(joints=[1], onset=1.0)]))
+    assert mixed.feasible is False and not mixed.checked
+    assert mixed.margin[1] == pytest.approx(-G[1])
+    # A custom fault whose onset lies after the run is not part of it: checked.
+    late = pinftc.feasibility(_scenario(two_link, [dataclasses.replace(custom, onset=5.0)]))
+    assert late.checked and late.feasible is True
+
+
+def test_not_checked_reaches_the_result_and_the_run_line(two_link, tmp_path):
+    from pinftc.faults import CustomFault
+
+    fault = CustomFault(joints=[0], onset=0.1, rate=math.inf, function=lambda t, q, v, tau: 0 * tau)
+    result = pinftc.simulate(
+        _scenario(two_link, [fault], duration=0.2), "ctc", gains={"kp": 100.0, "kd": 20.0}
+    )
+    assert result.feasibility["feasible"] is None
+    assert result.feasibility["summary"].startswith("feasibility (S26): not checked: custom")
+    result.save(tmp_path / "r")
+    assert pinftc.Result.load(tmp_path / "r").feasibility["checked"] is False
