@@ -327,7 +327,9 @@ def detection_metrics(detection: Mapping[str, Any]) -> dict[str, float]:
     NaN without a fault in the run, inf if never detected. ``false_alarm``: a detection
     before the onset, or any detection without a fault (1.0 / 0.0). ``isolation_correct``:
     the isolated joints are exactly the faulty ones (1.0 / 0.0; without a fault: nothing
-    isolated). Booleans are 1.0/0.0 so they average over campaigns.
+    isolated). Only faults with their onset inside the run (``onset < t_end``) count, both
+    here and in the stored ``faulty_joints``. Booleans are 1.0/0.0 so they average over
+    campaigns.
     """
     onset = detection.get("onset")
     onset = math.inf if onset is None else float(onset)

@@ -254,3 +254,33 @@ def test_detector_and_feasibility_on_the_mujoco_plant(two_link):
     )
     on_pinocchio = pinftc.simulate(locked, "ctc", gains=CTC)
     np.testing.assert_allclose(on_mujoco.q, on_pinocchio.q, rtol=0, atol=1e-9)
+
+
+def test_a_fault_after_the_end_of_the_run_is_not_in_it(two_link):
+    """Only faults with their onset inside the run count as truly faulty (S25 metrics)."""
+    # A fault at 5 s in a 2 s run: no fault in the run at all.
+    late = LossOfEffectiveness(joints=["joint2"], onset=5.0, rate=math.inf, kappa=0.3)
+    quiet = pinftc.simulate(
+        _scenario(two_link, faults=[late], detector=MomentumObserver(), duration=2.0),
+        "ctc",
+        gains=CTC,
+    )
+    assert quiet.detection["faulty_joints"] == []
+    assert quiet.detected_at is None or math.isnan(quiet.detected_at)
+    metrics = quiet.metrics()
+    assert math.isnan(metrics["detection_delay"])
+    assert metrics["false_alarm"] == 0.0  # judged as a fault-free run: nothing detected
+    assert metrics["isolation_correct"] == 1.0  # documented: without a fault, nothing isolated
+    # The step fault on joint 1 at 0.5 s plus the late one on joint 2: isolation is judged
+    # against joint 1 alone.
+    step = LossOfEffectiveness(joints=["joint1"], onset=0.5, rate=math.inf, kappa=0.3)
+    both = pinftc.simulate(
+        _scenario(two_link, faults=[step, late], detector=MomentumObserver(), duration=2.0),
+        "ctc",
+        gains=CTC,
+    )
+    assert both.detection["faulty_joints"] == ["joint1"]
+    assert both.isolated_joints == ("joint1",)
+    assert both.metrics()["isolation_correct"] == 1.0
+    assert both.metrics()["false_alarm"] == 0.0
+    assert 0 < both.metrics()["detection_delay"] < 0.01
