@@ -16,7 +16,10 @@ hard-over takes by default, is the saturated command at the last *logged sample*
 ``t_k < T_k`` (the start of an integration step in continuous mode, the last control
 update before ``T_k`` in sampled mode); the simulator hands every logged command to
 :meth:`FaultModel.record_command`. With ``T_k`` at or before the first sample the first
-command is held.
+command is held. An :class:`Intermittent` overriding fault latches anew at each activation
+(a brake that engages now and then): each window holds the last logged command before
+*that* window's start, and an intermittent :class:`FrozenSensor` holds the reading of the
+first logged sample inside each window.
 
 Every kind is a frozen dataclass validated in its constructor; ``to_dict()`` carries
 ``kind`` and the constructor's keyword arguments, so :func:`fault_from_dict` (through
@@ -456,6 +459,7 @@ class FrozenSensor(SensorFault):
 
     The held values are those of the first logged sample at or after T_k (q(T_k) exactly
     when T_k lies on the step grid); integrator stages before that sample see live values.
+    Made :class:`Intermittent`, each activity window freezes anew at its first logged sample.
     """
 
     kind: ClassVar[str] = "frozen"
@@ -767,7 +771,9 @@ class FaultModel:
         """Note the saturated command of a logged sample (for τ(T_k⁻), see module doc)."""
         held = self._memory.setdefault("held", {})
         for i, f in enumerate(self.faults):
-            if isinstance(_inner(f), OverridingFault) and (t < f.onset or i not in held):
+            # Outside the fault's activity (before T_k, or between intermittent windows) the
+            # command is noted, so each activation holds the last command before it (S23).
+            if isinstance(_inner(f), OverridingFault) and (not f.active(t) or i not in held):
                 held[i] = np.array(tau, dtype=float)
 
     def apply(self, t: float, q: Array, v: Array, tau: Array) -> Array:
@@ -841,9 +847,12 @@ class FaultModel:
         if np.any(dq != 0.0):
             q_m = integrate(q, dq)
         for i, (f, m) in enumerate(zip(self.faults, self.masks, strict=True)):
-            if not (isinstance(_inner(f), FrozenSensor) and f.active(t)):
+            if not isinstance(_inner(f), FrozenSensor):
                 continue
             key = f"frozen{i}"
+            if not f.active(t):  # between intermittent windows: the next one latches anew
+                memory.pop(key, None)
+                continue
             if key not in memory and sample:
                 memory[key] = (np.array(q_m, dtype=float), np.array(v_m, dtype=float))
             if key in memory:

@@ -4,7 +4,8 @@ Along the reference the plant needs ``τ_req(t) = RNEA_true(q_d, q̇_d, q̈_d) +
 (the torque that makes it follow q_d exactly). After the faults (S23) the actuator of joint
 i can deliver ``(1 − Σκ_i ω(t)) τ + b_i(t)`` with ``|τ| ≤ τ̄_i`` for the additive kinds, 0
 for float, the held torque for lock-in-place (taken as ``τ_req(T_k)``, the torque needed at
-the onset) and ``σ_i τ̄_i`` for hard-over. The margin
+the onset, or at the start of each window of an intermittent one) and ``σ_i τ̄_i`` for
+hard-over. The margin
 
     μ_i(t) = (1 − Σκ_i ω(t)) τ̄_i − |τ_req,i(t) − b_i(t)| − max|τ_d,i|      (additive kinds)
     μ_i(t) = −|τ_req,i(t) − τ_held,i| − max|τ_d,i|                         (overriding kinds)
@@ -216,6 +217,13 @@ def feasibility(scenario: Scenario) -> Feasibility:
     grid = np.arange(0.0, duration + 0.5 * dt, dt)
     fault_model = scenario.fault_model()
     onsets = [f.onset for f in fault_model.faults if f.onset <= duration]
+    onsets += [  # intermittent windows' starts: each activation is sampled at its start
+        a
+        for f in fault_model.faults
+        if isinstance(f, Intermittent) and f.windows is not None
+        for a, _ in cast(tuple[tuple[float, float], ...], f.windows)
+        if f.onset <= a <= duration
+    ]
     times = np.unique(np.concatenate([grid, np.asarray(onsets, dtype=float)]))
     required = np.empty((times.size, nv))
     refs = []
@@ -249,17 +257,21 @@ def feasibility(scenario: Scenario) -> Feasibility:
             continue
         on = np.array([fault.active(float(t)) for t in times])
         if isinstance(inner, OverridingFault):
-            k0 = int(np.searchsorted(times, fault.onset))
-            held = required[min(k0, times.size - 1)]
-            if isinstance(inner, LockInPlace):
-                value = held
-            elif isinstance(inner, HardOver):
-                value = inner.override(held, effort)
-            else:  # float
-                value = np.zeros(nv)
-            rows = np.flatnonzero(on)
             cols = mask > 0
-            override[np.ix_(rows, cols)] = value[cols]  # later in the list wins (S23)
+            # Each activation (one for a plain fault, one per window for an intermittent
+            # one) holds the torque needed at its start (S23).
+            starts = np.flatnonzero(on & ~np.concatenate([[False], on[:-1]]))
+            ends = np.append(starts[1:], times.size)
+            for k0, k1 in zip(starts.tolist(), ends.tolist(), strict=True):
+                held = required[k0]
+                if isinstance(inner, LockInPlace):
+                    value = held
+                elif isinstance(inner, HardOver):
+                    value = inner.override(held, effort)
+                else:  # float
+                    value = np.zeros(nv)
+                rows = k0 + np.flatnonzero(on[k0:k1])
+                override[np.ix_(rows, cols)] = value[cols]  # later in the list wins (S23)
             continue
         omega = np.array([fault.omega(float(t)) for t in times]) * on
         if isinstance(inner, LossOfEffectiveness):

@@ -380,3 +380,38 @@ def test_sensor_bias_in_sampled_mode_reaches_the_digital_controller():
     after = result.t >= 0.3
     np.testing.assert_allclose(result.q_measured[after, 0] - result.q[after, 0], 0.02, atol=1e-15)
     assert result.e1[-1, 0] == pytest.approx(-0.02, abs=1e-3)  # e -> -b, up to the ZOH lag
+
+
+WINDOWS = [(0.2005, 0.35), (0.6005, 0.75)]  # onsets between samples, as ONSET
+
+
+def test_intermittent_lock_latches_anew_in_each_window(two_link):
+    """Each activation holds τ(t_a⁻), the last logged command before *that* window (S23)."""
+    inner = LockInPlace(joints=["joint2"], onset=0.1)
+    scenario, result = _run(two_link, [Intermittent(fault=inner, windows=WINDOWS)])
+    tau = _commanded(scenario, result)
+    held = []
+    for a, b in WINDOWS:
+        last = np.flatnonzero(result.t < a)[-1]  # the sample at a − 0.5 ms
+        inside = (result.t >= a) & (result.t < b)
+        np.testing.assert_array_equal(result.tau_applied[inside, 1], tau[last, 1])
+        np.testing.assert_array_equal(result.tau_applied[inside, 0], tau[inside, 0])
+        held.append(tau[last, 1])
+    outside = ~np.any([(result.t >= a) & (result.t < b) for a, b in WINDOWS], axis=0)
+    np.testing.assert_array_equal(result.tau_applied[outside], tau[outside])
+    assert abs(held[1] - held[0]) > 1.0  # the two windows really hold different torques
+
+
+def test_intermittent_frozen_sensor_freezes_anew_in_each_window(two_link):
+    inner = FrozenSensor(joints=["joint1"], onset=0.1)
+    scenario, result = _run(two_link, [Intermittent(fault=inner, windows=WINDOWS)])
+    readings = []
+    for a, b in WINDOWS:
+        inside = (result.t >= a) & (result.t < b)
+        k = int(np.flatnonzero(inside)[0])  # the first logged sample inside the window
+        np.testing.assert_array_equal(result.q_measured[inside, 0], result.q[k, 0])
+        np.testing.assert_array_equal(result.v_measured[inside, 0], result.v[k, 0])
+        readings.append(result.q[k, 0])
+    outside = ~np.any([(result.t >= a) & (result.t < b) for a, b in WINDOWS], axis=0)
+    np.testing.assert_array_equal(result.q_measured[outside], result.q[outside])
+    assert abs(readings[1] - readings[0]) > 0.01

@@ -197,3 +197,33 @@ def test_not_checked_reaches_the_result_and_the_run_line(two_link, tmp_path):
     assert result.feasibility["summary"].startswith("feasibility (S26): not checked: custom")
     result.save(tmp_path / "r")
     assert pinftc.Result.load(tmp_path / "r").feasibility["checked"] is False
+
+
+def test_intermittent_lock_holds_the_torque_needed_at_each_window_start(two_link):
+    """μ_2(t) = −|τ_req,2(t) − τ_req,2(t_a)| with t_a the start of t's own window (S23, S26)."""
+    from pinftc.faults import Intermittent
+
+    swing = pinftc.SinusoidalReference(
+        amplitude=[0.0, 0.5], frequency=[1.0, 1.0], offset=[0.0, 0.0]
+    )
+    windows = [(0.3, 0.6), (1.2, 1.5)]
+    lock = Intermittent(fault=LockInPlace(joints=[1], onset=0.1), windows=windows)
+    scenario = exact_model_scenario(
+        two_link, swing, q0=np.zeros(2), v0=np.zeros(2), duration=2.0, step=1e-3,
+        faults=(lock,), saturation=LIMITS,
+    )  # fmt: skip
+    check = pinftc.feasibility(scenario)
+    t, req = check.t, check.required
+    held = []
+    for a, b in windows:
+        k0 = int(np.flatnonzero(t == a)[0])  # the window start is a sample of the check
+        inside = (t >= a) & (t < b)
+        np.testing.assert_allclose(
+            check.margins[inside, 1], -np.abs(req[inside, 1] - req[k0, 1]), rtol=0, atol=1e-12
+        )
+        held.append(req[k0, 1])
+    assert abs(held[1] - held[0]) > 1.0  # the two windows need different torques
+    outside = ~np.any([(t >= a) & (t < b) for a, b in windows], axis=0)
+    np.testing.assert_allclose(
+        check.margins[outside, 1], LIMITS[1] - np.abs(req[outside, 1]), rtol=1e-12
+    )
