@@ -128,3 +128,34 @@ def test_xarm7_joint1_fault_at_mid_limits_is_not_a_windup_problem():
         assert result.saturated.any()
         assert np.abs(result.e1[post]).max() > 0.1  # measured 0.97 and 1.03 rad
     assert out["conditional"].rho_hat[-1] < out["none"].rho_hat[-1]  # measured 313 vs 381
+
+
+def test_the_sign_test_takes_the_mass_matrix_as_diagonal_on_a_coupled_arm(two_link):
+    """(S27) as implemented compares sign(u̇_sw,i) with sign(τ_i) (M̂ diagonal, documented).
+
+    The two-link arm (point masses m = (10, 1) kg at r = (1, 1) m) at q = 0 has the closed-form
+    M = [[(m1 + m2) r1² + m2 r2² + 2 m2 r1 r2, m2 r2² + m2 r1 r2], [·, m2 r2²]]
+    = [[14, 2], [2, 1]] kg m², strongly coupled. With u̇_sw = [1, −10] and τ = [200, −50],
+    both clipped, the diagonal test freezes both joints; the torque-level rate
+    M u̇_sw = [−6, −8] says only joint 2's integrator pushes its torque further into the
+    limit (joint 1's torque is being driven back by joint 2's integrator).
+    """
+    import pinocchio as pin
+
+    q = np.zeros(2)
+    mass = pin.crba(two_link.model, two_link.model.createData(), q)
+    mass = np.triu(mass) + np.triu(mass, 1).T
+    np.testing.assert_allclose(mass, [[14.0, 2.0], [2.0, 1.0]], rtol=1e-12)
+    ctrl = AFTSMC(two_link, _gains(AFTSMCGains.paper(), "conditional"))
+    w = de2 = np.zeros(2)
+    z = np.array([0.0, 0.0, 1.0])
+    zdot = np.array([1.0, -10.0, 0.5])
+    tau = np.array([200.0, -50.0])
+    out = ctrl.saturation_feedback(zdot, (w, np.zeros(2)), de2, z, tau, np.array([True, True]))
+    np.testing.assert_array_equal(out[:2], [0.0, 0.0])  # diagonal test: both frozen
+    torque_rate = mass @ zdot[:2]
+    np.testing.assert_allclose(torque_rate, [-6.0, -8.0], rtol=1e-12)
+    assert list(np.sign(torque_rate) * np.sign(tau) > 0) == [False, True]  # torque level: joint 2
+    # One joint clipped: only its own sign pair matters under the diagonal test.
+    only_1 = ctrl.saturation_feedback(zdot, (w, np.zeros(2)), de2, z, tau, np.array([True, False]))
+    np.testing.assert_array_equal(only_1[:2], [0.0, -10.0])

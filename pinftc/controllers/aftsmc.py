@@ -251,7 +251,9 @@ class AFTSMC(Controller):
 
         u̇_sw,i = 0 where joint i is clipped and sign(u̇_sw,i) sign(τ_i) > 0 (the
         integrator would push further into the limit; the sign of the acceleration-level
-        u̇_sw is compared with the torque's, i.e. M̂ is taken as diagonal for this test);
+        u̇_sw is compared with the torque's, i.e. M̂ is taken as diagonal for this test, a
+        documented approximation: on a strongly coupled arm sign((M̂ u̇_sw)_i) can differ,
+        see (S27), docs/method.md);
         ρ̂̇ = ‖s over the unclipped joints‖ / ι_a − l ρ̂.
         """
         if not self.saturation_aware:
