@@ -886,7 +886,7 @@ def _feasibility_lines(summary: ReproduceSummary, exp: str) -> list[str]:
         lines += [
             "Had the actuators been clipped at the URDF effort limits (same reference, fault and "
             "disturbance bound), the check gives: "
-            f"{_verdict(urdf.feasible)}, "
+            f"{_feasibility_verdict(urdf.feasible)}, "
             f"worst joint `{urdf.worst_joint}` at t = {_fmt(urdf.worst_at)} s; margins "
             f"{per_joint}.",
             "",
@@ -894,7 +894,7 @@ def _feasibility_lines(summary: ReproduceSummary, exp: str) -> list[str]:
     return lines
 
 
-def _verdict(feasible: bool | None) -> str:
+def _feasibility_verdict(feasible: bool | None) -> str:
     if feasible is None:
         return "not checked (a fault it cannot evaluate in advance)"
     return "feasible" if feasible else "INFEASIBLE"
