@@ -20,8 +20,8 @@ deliver and are ignored here.
 
 A user-defined fault (:class:`~pinftc.faults.CustomFault`, or a :class:`~pinftc.faults.Bias`
 given as a function) cannot be evaluated in advance. The check then says so instead of
-guessing: :attr:`Feasibility.unchecked` lists those faults with the reason,
-:attr:`Feasibility.checked` is False and :attr:`Feasibility.feasible` is ``None`` ("not
+guessing: ``Feasibility.unchecked`` lists those faults with the reason,
+``Feasibility.checked`` is False and ``Feasibility.feasible`` is ``None`` ("not
 checked") — unless a joint that no unevaluated fault touches is already infeasible, which
 is then reported as ``False``. Where every fault was evaluated ``feasible`` is a plain bool.
 
