@@ -80,6 +80,7 @@ from pinftc.integrators import INTEGRATORS, ButcherTableau
 from pinftc.loop import DigitalController
 from pinftc.metrics import METRIC_DEFINITIONS, Metrics, MetricsConfig, compute_metrics
 from pinftc.outcome import OUTCOMES, Criteria, Outcome
+from pinftc.paper import paper_scenario
 from pinftc.plants import PinocchioPlant, Plant
 from pinftc.reference import (
     CallableReference,
@@ -90,7 +91,7 @@ from pinftc.reference import (
 )
 from pinftc.result import Result
 from pinftc.robot import RobotModel, load_robot, robot_names
-from pinftc.scenario import SampledMode, Scenario, paper_scenario
+from pinftc.scenario import SampledMode, Scenario
 from pinftc.scenario_file import ScenarioFile, load_scenario_file
 from pinftc.simulator import simulate
 from pinftc.tuning import Budget, TuneResult, tune

@@ -51,6 +51,12 @@ from pinftc._validation import is_real
 from pinftc.controllers import CONTROLLERS, AFTSMCGains, Gains
 from pinftc.errors import ParameterError, PinftcWarning, UnknownControllerError
 from pinftc.faults import LossOfEffectiveness
+from pinftc.limits import (
+    angle_limits,
+    reference_limit_violations,
+    warn_initial_limits,
+    warn_reference_limits,
+)
 from pinftc.reference import Reference, SinusoidalReference
 from pinftc.robot import RobotModel, load_robot
 from pinftc.scenario import Scenario
@@ -100,26 +106,6 @@ PAPER_ARM = "two_link"
 """The catalog arm of the paper; a controller given by name gets the paper's gains on it."""
 
 _ANGLE_MARGIN = 0.05  # [rad] kept between the reference and a joint limit
-
-
-def angle_limits(robot: RobotModel) -> tuple[Array, Array]:
-    """Lower and upper joint-angle limits (length nv) [rad or m].
-
-    Continuous joints (nq = 2) and joints whose URDF limits are absent (both 0) or not
-    finite get ±inf.
-    """
-    model = robot.model
-    lower = np.full(robot.nv, -np.inf)
-    upper = np.full(robot.nv, np.inf)
-    lo_q, hi_q = robot.lower_position_limit, robot.upper_position_limit
-    for j in range(1, model.njoints):
-        if model.nqs[j] != 1:
-            continue
-        iq, iv = model.idx_qs[j], model.idx_vs[j]
-        lo, hi = float(lo_q[iq]), float(hi_q[iq])
-        if math.isfinite(lo) and math.isfinite(hi) and hi > lo:
-            lower[iv], upper[iv] = lo, hi
-    return lower, upper
 
 
 def home_posture(robot: RobotModel) -> Array:
@@ -368,52 +354,6 @@ def heuristic_gains(
     )
 
 
-def reference_limit_violations(
-    robot: RobotModel, reference: Reference, duration: float, step: float = 0.01
-) -> list[tuple[str, float, float, float, float]]:
-    """Joints whose reference leaves the joint limits, with the first time it does.
-
-    Args:
-        robot: The arm.
-        reference: The desired trajectory (joint angles).
-        duration: Checked horizon [s].
-        step: Sampling step of the check [s].
-
-    Returns:
-        One ``(joint, time [s], value, lower, upper)`` per offending joint.
-    """
-    lower, upper = angle_limits(robot)
-    if not (np.any(np.isfinite(lower)) or np.any(np.isfinite(upper))):
-        return []
-    times = np.linspace(0.0, duration, max(2, int(math.ceil(duration / step)) + 1))
-    qd = np.array([reference(float(t))[0] for t in times])
-    out = []
-    for i, name in enumerate(robot.joint_names):
-        bad = np.flatnonzero((qd[:, i] < lower[i]) | (qd[:, i] > upper[i]))
-        if bad.size:
-            k = int(bad[0])
-            out.append((name, float(times[k]), float(qd[k, i]), float(lower[i]), float(upper[i])))
-    return out
-
-
-def warn_initial_limits(robot: RobotModel, q0: Array) -> None:
-    """Emit a :class:`PinftcWarning` per joint whose initial angle is outside its limits.
-
-    A warning, not a refusal: the simulator does not model joint stops, so such a run is
-    well defined, but it is probably not what was meant (a posture of another arm, degrees
-    for radians).
-    """
-    lower, upper = angle_limits(robot)
-    q = np.asarray(q0, dtype=float)
-    for i in np.flatnonzero((q < lower) | (q > upper)):
-        warnings.warn(
-            f"q0 of joint {robot.joint_names[i]!r} = {q[i]:.4g} is outside its limits "
-            f"[{lower[i]:.4g}, {upper[i]:.4g}]",
-            PinftcWarning,
-            stacklevel=3,
-        )
-
-
 def controller_defaults(
     name: str,
     nominal: RobotModel,
@@ -452,17 +392,6 @@ def controller_defaults(
         return (heuristic or heuristic_gains)(nominal, reference), "heuristic"
     factory = getattr(cls.gains_type, "default", None)
     return (factory() if callable(factory) else cls.gains_type()), "default"
-
-
-def warn_reference_limits(robot: RobotModel, reference: Reference, duration: float) -> None:
-    """Emit a :class:`PinftcWarning` per joint whose reference leaves its limits (says when)."""
-    for joint, t, value, lo, hi in reference_limit_violations(robot, reference, duration):
-        warnings.warn(
-            f"reference leaves the limits of joint {joint!r} at t = {t:.3g} s "
-            f"(q_d = {value:.4g}, limits [{lo:.4g}, {hi:.4g}])",
-            PinftcWarning,
-            stacklevel=2,
-        )
 
 
 def gravity_load(robot: RobotModel, posture: Sequence[float] | Array, kappa: float = 0.3) -> float:

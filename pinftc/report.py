@@ -1,6 +1,6 @@
 """The Markdown report of ``pinftc reproduce``: the paper's Table 2 beside ours, read honestly.
 
-:func:`render_report` turns a :class:`pinftc.reproduce.ReproduceSummary` into
+:func:`render_report` turns a :class:`pinftc.paper.ReproduceSummary` into
 ``report.md``: what was run (scenario, every parameter), the interpretations of
 docs/method.md section 9 that apply, Table 2 side by side, every metric, a plain reading
 of where and why the numbers differ, the figures, and the metric definitions. The text is a function
@@ -15,16 +15,24 @@ import math
 import re
 from collections.abc import Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
-from pinftc.controllers import AFTSMCGains
+from pinftc.controllers import CONTROLLERS, AFTSMCGains
+from pinftc.feasibility import feasibility
 from pinftc.metrics import METRIC_DEFINITIONS, convergence_time
-
-if TYPE_CHECKING:
-    from pinftc.reproduce import ReproduceSummary
-    from pinftc.result import Result
+from pinftc.paper import (
+    EXPERIMENTS,
+    FAIR_SUFFIX,
+    PAPER_TABLE2,
+    TABLE2_METRICS,
+    TUNED_KEY,
+    ReproduceSummary,
+)
+from pinftc.result import Result
+from pinftc.robot import _shipped_urdf_dir
+from pinftc.tuning import E1_FLOOR
 
 __all__ = ["metric_unit", "render_report"]
 
@@ -163,7 +171,6 @@ def _scenario_section(summary: ReproduceSummary) -> list[str]:
     ]
     lines += _table(["", "value"], rows)
     lines += ["", "Experiments:", ""]
-    from pinftc.reproduce import EXPERIMENTS
 
     for exp in summary.experiments:
         e = EXPERIMENTS[exp]
@@ -241,7 +248,6 @@ def _interpretations(summary: ReproduceSummary) -> list[str]:
 
 
 def _table2(summary: ReproduceSummary) -> list[str]:
-    from pinftc.reproduce import PAPER_TABLE2, TABLE2_METRICS
 
     lines = ["## The paper's Table 2 next to ours", ""]
     exp = "paper" if "paper" in summary.experiments else summary.experiments[0]
@@ -323,9 +329,6 @@ def _winner(values: dict[str, float], metric: str, floor: float) -> str:
 
 
 def _fair_section(summary: ReproduceSummary) -> list[str]:
-    from pinftc.controllers import CONTROLLERS
-    from pinftc.reproduce import FAIR_SUFFIX
-    from pinftc.tuning import E1_FLOOR
 
     record = summary.fair
     if record is None:
@@ -486,7 +489,6 @@ def _tuned_changes(paper: dict[str, Any], tuned: dict[str, Any] | None) -> str:
 
 
 def _reading(summary: ReproduceSummary) -> list[str]:
-    from pinftc.reproduce import PAPER_TABLE2, TABLE2_METRICS, TUNED_KEY
 
     exp = "paper" if "paper" in summary.experiments else summary.experiments[0]
     metrics = summary.metrics[exp]
@@ -650,8 +652,6 @@ def _effort_limits(summary: ReproduceSummary, exp: str) -> list[str]:
 
 def _is_shipped_paper_arm(robot: Any) -> bool:
     """Whether ``robot`` was built from pinftc's own two-link URDF (the paper's arm)."""
-    from pinftc.robot import _shipped_urdf_dir
-
     path = getattr(robot, "urdf_path", None)
     if path is None:
         return False
@@ -791,7 +791,6 @@ def _change(values: list[float]) -> str:
 
 
 def _tuned_section(summary: ReproduceSummary) -> list[str]:
-    from pinftc.reproduce import TABLE2_METRICS, TUNED_KEY
 
     if TUNED_KEY not in summary.controllers:
         return []
@@ -843,7 +842,6 @@ def _detection_rows(summary: ReproduceSummary, exp: str) -> list[list[str]]:
 
 
 def _feasibility_lines(summary: ReproduceSummary, exp: str) -> list[str]:
-    from pinftc.feasibility import feasibility
 
     first = next(iter(summary.runs[exp].values())).result
     check = first.feasibility
@@ -983,7 +981,6 @@ def _detection_section(summary: ReproduceSummary) -> list[str]:
 
 
 def _figures(summary: ReproduceSummary) -> list[str]:
-    from pinftc.reproduce import EXPERIMENTS
 
     lines = ["## Figures", ""]
     if not summary.figures:

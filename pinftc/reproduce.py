@@ -1,7 +1,7 @@
 """Reproduce the paper's simulation study (docs/method.md sections 7–9): runs, figures, report.
 
 :func:`reproduce` runs the paper scenario (:func:`pinftc.paper_scenario`) for each
-experiment of :data:`EXPERIMENTS` under each controller, and writes one folder,
+experiment of :data:`~pinftc.paper.EXPERIMENTS` under each controller, and writes one folder,
 all-or-nothing (:func:`pinftc.output.staged_output`)::
 
     DIR/report.md                      the reading of the results (pinftc.report)
@@ -26,7 +26,6 @@ import json
 import math
 import os
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -35,10 +34,23 @@ from pinftc.errors import ParameterError, UnknownControllerError, UnknownNameErr
 from pinftc.faults import LossOfEffectiveness
 from pinftc.fdi import MomentumObserver
 from pinftc.output import default_output_dir, package_versions, staged_output
+from pinftc.paper import (
+    EXPERIMENTS,
+    FAIR_SUFFIX,
+    PAPER_TABLE2,
+    TABLE2_METRICS,
+    TUNED_KEY,
+    Experiment,
+    FairRecord,
+    ReproduceSummary,
+    RunRecord,
+    paper_scenario,
+)
+from pinftc.report import render_report
 from pinftc.result import Result, atomic_write_text
-from pinftc.scenario import Scenario, paper_scenario
+from pinftc.scenario import Scenario
 from pinftc.simulator import simulate
-from pinftc.tuning import FAIR, Budget, outcome_row, resolve_budget, trial_terms, tune
+from pinftc.tuning import FAIR, outcome_row, resolve_budget, trial_terms, tune
 
 __all__ = [
     "COMPARED_CONTROLLERS",
@@ -59,39 +71,6 @@ __all__ = [
 ]
 
 
-@dataclass(frozen=True)
-class Experiment:
-    """One of the paper's two simulation experiments (docs/method.md section 7).
-
-    Attributes:
-        name: Key on the command line and in ``metrics.json``.
-        fault_rate: Fault evolution rate ι [1/s] (S3).
-        title: One-line description for the report.
-        paper_figures: The paper's figure numbers for (tracking, errors, control).
-    """
-
-    name: str
-    fault_rate: float
-    title: str
-    paper_figures: tuple[int, int, int]
-
-
-EXPERIMENTS: dict[str, Experiment] = {
-    "paper": Experiment(
-        "paper",
-        1.0,
-        "the paper's experiment, fault rate ι = 1 1/s (our default; the paper gives none)",
-        (3, 4, 5),
-    ),
-    "fault-rate-x10": Experiment(
-        "fault-rate-x10",
-        10.0,
-        "fault rate increased ten-fold, ι = 10 1/s (Interpretation 6, docs/method.md)",
-        (6, 7, 8),
-    ),
-}
-"""The experiments :func:`reproduce` knows, by name."""
-
 COMPARED_CONTROLLERS: tuple[str, ...] = ("aftsmc", "ref25", "ref27")
 """The controllers of the paper's comparison, run by default."""
 
@@ -101,33 +80,6 @@ next to one with the paper's gains; ``fair`` adds a run of every controller of
 :data:`pinftc.tuning.FAIR` with its ``fair()`` gains (all tuned by the same search under
 one budget), as runs ``<controller>-fair``."""
 
-FAIR_SUFFIX = "-fair"
-"""Suffix of the run keys of ``gains="fair"`` (``"ref25-fair"``)."""
-
-TUNED_KEY = "aftsmc-tuned"
-"""Run key of AFTSMC with the tuned gains (``gains="tuned"``)."""
-
-TABLE2_METRICS: tuple[str, ...] = (
-    "convergence_time_e1",
-    "convergence_time_e2",
-    "steady_state_error_e1",
-    "steady_state_error_e2",
-    "peak_u1",
-    "peak_u2",
-)
-"""The metrics of the paper's Table 2, as our metric keys (docs/method.md section 8)."""
-
-PAPER_TABLE2: dict[str, dict[str, float]] = {
-    "convergence_time_e1": {"aftsmc": 0.143, "ref25": 0.378, "ref27": 0.512},
-    "convergence_time_e2": {"aftsmc": 0.814, "ref25": 1.039, "ref27": 1.181},
-    "steady_state_error_e1": {"aftsmc": 0.0036, "ref25": 0.0082, "ref27": 0.0080},
-    "steady_state_error_e2": {"aftsmc": 0.0375, "ref25": 0.0448, "ref27": 0.0579},
-    "peak_u1": {"aftsmc": 982.02, "ref25": 487.35, "ref27": 221.4},
-    "peak_u2": {"aftsmc": 79.464, "ref25": 253.14, "ref27": 29.781},
-}
-"""The paper's Table 2 as printed (docs/method.md section 8), for side-by-side reporting."""
-
-
 DETECTOR = MomentumObserver()
 """The detector every reproduction run carries: the momentum observer (S25) with its
 defaults (k_O = 20 1/s, threshold "auto"). It reads the logged run and never feeds back
@@ -136,88 +88,10 @@ where it saw the fault (docs/method.md section 10)."""
 
 
 class UnknownExperimentError(UnknownNameError):
-    """An experiment name is not one of :data:`EXPERIMENTS`."""
+    """An experiment name is not one of :data:`~pinftc.paper.EXPERIMENTS`."""
 
     def __init__(self, name: object, choices: Sequence[str]) -> None:
         super().__init__("experiment", name, choices)
-
-
-@dataclass
-class RunRecord:
-    """One simulated run of the reproduction.
-
-    Attributes:
-        experiment: Experiment name.
-        key: Run key (controller name, or :data:`TUNED_KEY`).
-        result: The simulated result.
-        files: Paths written for it, relative to the output folder.
-    """
-
-    experiment: str
-    key: str
-    result: Result
-    files: list[str] = field(default_factory=list)
-
-
-@dataclass
-class FairRecord:
-    """The fair comparison of ``gains="fair"``: the gains' origin, each run against the budget.
-
-    Attributes:
-        source: ``"presets"`` (the shipped ``fair()`` gains) or ``"retuned"`` (searched
-            in this run, ``DIR/tune/<controller>/``).
-        trials: Completed trials per controller.
-        seed: The search's seed.
-        budget: The budget (:data:`pinftc.tuning.FAIR`).
-        commands: Per controller, the ``pinftc tune`` command that regenerates its gains.
-        constraints: ``{experiment: {controller: {constraint: value}}}`` (≤ 0: met).
-        scores: ``{experiment: {controller: score [s]}}`` (the search's objective).
-        recovery: ``{experiment: {controller: recovery time after the fault [s]}}``.
-        budget_text: The budget in words, resolved on the first experiment.
-    """
-
-    source: str
-    trials: int
-    seed: int
-    budget: Budget
-    commands: dict[str, str]
-    constraints: dict[str, dict[str, dict[str, float]]] = field(default_factory=dict)
-    scores: dict[str, dict[str, float]] = field(default_factory=dict)
-    recovery: dict[str, dict[str, float]] = field(default_factory=dict)
-    budget_text: str = ""
-
-
-@dataclass
-class ReproduceSummary:
-    """What :func:`reproduce` did.
-
-    Attributes:
-        out: The output folder.
-        experiments: Experiment names, in run order.
-        controllers: Run keys, in run order.
-        gains: ``"paper"`` or ``"tuned"``.
-        metrics: ``{experiment: {key: {metric: value}}}`` (NaN where undefined).
-        runs: Every run, ``runs[experiment][key]``.
-        scenarios: The scenario of each experiment.
-        figures: Figure paths, relative to ``out``.
-        viewer_files: Playback pages, relative to ``out``.
-        viewer_note: Why there are no playback pages, or "" when there are.
-        files: Every file written, relative to ``out``, sorted.
-        fair: The fair comparison (``gains="fair"``), else None.
-    """
-
-    out: Path
-    experiments: list[str]
-    controllers: list[str]
-    gains: str
-    metrics: dict[str, dict[str, dict[str, float]]]
-    runs: dict[str, dict[str, RunRecord]]
-    scenarios: dict[str, Scenario]
-    figures: list[str]
-    viewer_files: list[str]
-    viewer_note: str
-    files: list[str]
-    fair: FairRecord | None = None
 
 
 ProgressCallback = Callable[[str, float], None]
@@ -404,13 +278,13 @@ def reproduce(
             current directory. Must not exist or be empty, unless ``force``.
         force: Replace an existing non-empty folder.
         gains: ``"paper"`` (AFTSMC with the paper's gains), ``"tuned"`` (also AFTSMC with
-            :meth:`AFTSMCGains.tuned`, as run :data:`TUNED_KEY`, right after AFTSMC with
-            the paper's gains, which then runs even if ``controllers`` leaves it out) or
+            :meth:`AFTSMCGains.tuned`, as run :data:`~pinftc.paper.TUNED_KEY`, right after
+            AFTSMC with the paper's gains, which then runs even if ``controllers`` leaves it out) or
             ``"fair"`` (also every controller of :data:`pinftc.tuning.FAIR` with its
             ``fair()`` gains, as runs ``<controller>-fair``, and the fair-comparison table).
         duration: Run length [s]; default the paper's 10 s.
         fault_onset: Fault onset [s]; default the paper's 5 s.
-        experiments: Names from :data:`EXPERIMENTS`; default all of them.
+        experiments: Names from :data:`~pinftc.paper.EXPERIMENTS`; default all of them.
         controllers: Registered controller names; default :data:`COMPARED_CONTROLLERS`.
         html: Write ``viewer/<experiment>-<controller>.html`` for every run (needs
             :mod:`pinftc.viewer`; skipped with a note in the report when it is absent).
@@ -574,9 +448,7 @@ def reproduce(
             files=[],
             fair=fair,
         )
-        from pinftc import report
-
-        atomic_write_text(stage / "report.md", report.render_report(summary))
+        atomic_write_text(stage / "report.md", render_report(summary))
         summary.files = sorted(str(p.relative_to(stage)) for p in stage.rglob("*") if p.is_file())
     report_progress("done", 1.0)
     return summary

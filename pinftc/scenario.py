@@ -22,12 +22,13 @@ from pinftc.errors import PinftcError, ScenarioError
 from pinftc.faults import Fault, FaultModel
 from pinftc.fdi import MomentumObserver
 from pinftc.integrators import INTEGRATORS
+from pinftc.limits import warn_initial_limits, warn_reference_limits
 from pinftc.metrics import MetricsConfig
 from pinftc.outcome import Criteria
 from pinftc.reference import HoldReference, Reference
 from pinftc.robot import RobotModel
 
-__all__ = ["MAX_LOG_BYTES", "SampledMode", "Scenario", "paper_scenario"]
+__all__ = ["MAX_LOG_BYTES", "SampledMode", "Scenario"]
 
 Array = np.ndarray
 
@@ -143,9 +144,6 @@ class Scenario:
         problems = self.problems()
         if problems:
             raise ScenarioError(problems)
-        # defaults builds on this module
-        from pinftc.defaults import warn_initial_limits, warn_reference_limits
-
         warn_reference_limits(self.robot, self.reference, self.duration)
         warn_initial_limits(self.robot, self.q0)
 
@@ -379,39 +377,3 @@ def _reference_problems(reference: Reference, nv: int) -> list[str]:
         if arr is None or arr.shape != (nv,) or not np.all(np.isfinite(arr)):
             out.append(f"reference: {label}(0) must be {nv} finite numbers, got {value!r}")
     return out
-
-
-def paper_scenario(
-    *,
-    fault_rate: float = 1.0,
-    duration: float = 10.0,
-    step: float = 5e-4,
-    nominal_scale: float = 0.98,
-) -> Scenario:
-    """The paper's experiment (SPEC section 7), read from ``scenarios/paper-two-link.toml``.
-
-    Two-link arm (true masses 10, 1 kg; nominal ×0.98), q(0) = [0.5, 0.5], q̇(0) = 0,
-    q_d = [sin 2t, cos 3t], τ_d = [2 sin πt, 4 sin πt], loss of effectiveness κ = 0.3 on both
-    joints from T_k = 5 s at rate ι, BS3 with h = 5e-4 s for 10 s.
-
-    Args:
-        fault_rate: ι [1/s]; 1 for the paper's first experiment, 10 for Figures 6–8.
-        duration: T [s] (shorter for quick tests).
-        step: h [s].
-        nominal_scale: Nominal-to-true inertia ratio.
-    """
-    import dataclasses
-
-    from pinftc.scenario_file import load_scenario_file  # lazy: it imports this module
-
-    base = load_scenario_file("paper-two-link").scenario
-    return dataclasses.replace(
-        base,
-        nominal=base.robot.scaled(nominal_scale),
-        faults=tuple(dataclasses.replace(f, rate=fault_rate) for f in base.faults),
-        duration=duration,
-        step=step,
-        name="paper-two-link"
-        if fault_rate == 1.0
-        else f"paper-two-link (fault rate {fault_rate:g})",
-    )
