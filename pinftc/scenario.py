@@ -201,20 +201,8 @@ class Scenario:
             except PinftcError as exc:
                 out.append(f"faults: {exc}")
         if self.detector is not None:
-            if not isinstance(self.detector, MomentumObserver):
-                out.append(f"detector must be a MomentumObserver or None, got {self.detector!r}")
-            else:
-                try:
-                    self.detector.check(nv)
-                except PinftcError as exc:
-                    out.append(f"detector: {exc}")
-        if not isinstance(self.disturbance, Disturbance):
-            out.append(f"disturbance must be a Disturbance or None, got {self.disturbance!r}")
-        else:
-            try:
-                self.disturbance.check(nv)
-            except PinftcError as exc:
-                out.append(f"disturbance: {exc}")
+            out += _part_problems("detector", self.detector, MomentumObserver, nv)
+        out += _part_problems("disturbance", self.disturbance, Disturbance, nv)
         if self.friction is not None and np.asarray(self.friction.viscous).shape != (nv,):
             out.append(f"friction must have {nv} entries")
         if self.saturation is not None and not (
@@ -377,3 +365,14 @@ def _reference_problems(reference: Reference, nv: int) -> list[str]:
         if arr is None or arr.shape != (nv,) or not np.all(np.isfinite(arr)):
             out.append(f"reference: {label}(0) must be {nv} finite numbers, got {value!r}")
     return out
+
+
+def _part_problems(name: str, part: Any, kind: type[Any], nv: int) -> list[str]:
+    """Problems of a part that checks itself against the arm's size (``part.check(nv)``)."""
+    if not isinstance(part, kind):
+        return [f"{name} must be a {kind.__name__} or None, got {part!r}"]
+    try:
+        part.check(nv)
+    except PinftcError as exc:
+        return [f"{name}: {exc}"]
+    return []
