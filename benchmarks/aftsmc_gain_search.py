@@ -12,7 +12,7 @@ the grid's 1465 simulations found a slightly better point than TPE's 100.
 Run: ``python benchmarks/aftsmc_gain_search.py [out.json]`` (two worker processes; last
 run: 1021 points, 1465 simulations of 10 s, about 4 minutes on two cores).
 
-Everything not searched stays at the paper's values, λ = 0.9, k = 10, and the SPEC
+Everything not searched stays at the paper's values, λ = 0.9, k = 10, and the docs/method.md
 defaults η = 0.5, ι_a = 1, ρ̂(0) = 0. The two experiments are the paper's:
 ``paper_scenario(fault_rate=1)`` (ι = 1, scored) and ``paper_scenario(fault_rate=10)``
 (ι = 10, acceptance only). The paper's gains (:meth:`AFTSMCGains.paper`) are run once in

@@ -1,7 +1,7 @@
 """Speed of pinftc's AFTSMC and simulator against a minimal hand-written loop (issue 2).
 
 Prints one table, everything measured side by side in this run, for the two-link arm
-(paper scenario, SPEC section 7) and the 7-dof panda (an equivalent scenario: sinusoidal
+(paper scenario, docs/method.md §7) and the 7-dof panda (an equivalent scenario: sinusoidal
 reference about the ready posture, same h = 5e-4 s, 10 s, BS3, loss of effectiveness
 from 5 s):
 

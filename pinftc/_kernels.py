@@ -193,7 +193,7 @@ def _aftsmc_joint(
 
 @_jit
 def _fault_evolution(t: float, onset: float, rate: float) -> float:
-    """ω(t) of SPEC S3 (same as :func:`pinftc.faults.fault_evolution`)."""
+    """ω(t) of S3 (same as :func:`pinftc.faults.fault_evolution`)."""
     if t < onset:
         return 0.0
     if math.isinf(rate):
@@ -260,7 +260,7 @@ def sig(x: np.ndarray, p: np.ndarray | float) -> np.ndarray:
 def practical_sliding_function(
     e: np.ndarray, lam: np.ndarray, k: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
-    """φ(e) and φ'(e) in nonsingular form (SPEC S5, S6).
+    """φ(e) and φ'(e) in nonsingular form (S5, S6).
 
     φ(e) = k e tanhc(k|e|^λ), φ'(e) = k[(1−λ) tanhc(k|e|^λ) + λ sech²(k|e|^λ)],
     with tanhc(x) = tanh(x)/x and tanhc(0) = 1, so φ(0) = 0 and φ'(0) = k exactly.
@@ -333,7 +333,7 @@ def aftsmc_state_derivative(
         z: Controller state ``[u_sw (n), ρ̂]``, shape ``(..., n + 1)``.
         epsilon: ε, shape ``(n,)``.
         inv_iota_a: 1/ι_a.
-        leakage: l >= 0 (SPEC section 9, item 4).
+        leakage: l >= 0 (Interpretation 4).
         out: Written: ż = [u̇_sw, ρ̂̇], C-contiguous of shape ``z.shape``.
     """
     n = epsilon.shape[0]

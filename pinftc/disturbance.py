@@ -1,4 +1,4 @@
-"""External disturbance torques τ_d(t) and joint friction F(q̇) (SPEC S1)."""
+"""External disturbance torques τ_d(t) and joint friction F(q̇) (S1)."""
 
 from __future__ import annotations
 
@@ -125,7 +125,7 @@ class CallableDisturbance(Disturbance):
 
 @dataclass(frozen=True)
 class Friction:
-    """Joint friction F(q̇) = F_v ∘ q̇ + F_c ∘ tanh(q̇ / v_s) (SPEC S1).
+    """Joint friction F(q̇) = F_v ∘ q̇ + F_c ∘ tanh(q̇ / v_s) (S1).
 
     Attributes:
         viscous: F_v [N m s/rad], per joint.

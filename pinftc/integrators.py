@@ -1,4 +1,4 @@
-"""Fixed-step explicit Runge–Kutta tableaus (SPEC section 7)."""
+"""Fixed-step explicit Runge–Kutta tableaus (docs/method.md §7)."""
 
 from __future__ import annotations
 
@@ -37,7 +37,7 @@ class ButcherTableau:
 
 INTEGRATORS: dict[str, ButcherTableau] = {
     "euler": ButcherTableau("euler", np.zeros((1, 1)), np.array([1.0]), np.array([0.0]), 1),
-    # Bogacki–Shampine 3 (MATLAB/Simulink "ode3"), SPEC section 7.
+    # Bogacki–Shampine 3 (MATLAB/Simulink "ode3"), docs/method.md §7.
     "bs3": ButcherTableau(
         "bs3",
         np.array([[0.0, 0.0, 0.0], [0.5, 0.0, 0.0], [0.0, 0.75, 0.0]]),

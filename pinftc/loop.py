@@ -3,7 +3,7 @@
 On hardware nothing integrates the controller for you: every period T_c the loop reads
 (q, q̇) from the encoders, asks for a torque, and sends it to the drives, which hold it
 until the next period (zero-order hold). :class:`DigitalController` is that discrete-time
-controller (SPEC section 3, "Sampled mode"): it keeps the internal state z (the AFTSMC's
+controller (docs/method.md §3, "Sampled mode"): it keeps the internal state z (the AFTSMC's
 u_sw and ρ̂) and the previous measured velocity between calls, estimates q̈ by the
 backward difference ``(q̇_k − q̇_{k−1}) / T_c`` (optionally low-pass filtered), and advances
 z by forward Euler over T_c. Given the same measurements it computes exactly the torques

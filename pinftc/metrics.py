@@ -1,4 +1,4 @@
-"""Tracking and control metrics (SPEC section 8), with their definitions kept beside them."""
+"""Tracking and control metrics (docs/method.md §8), with their definitions kept beside them."""
 
 from __future__ import annotations
 
@@ -62,7 +62,7 @@ METRIC_DEFINITIONS: dict[str, str] = {
 
 @dataclass(frozen=True)
 class MetricsConfig:
-    """Parameters of the metrics (SPEC section 8 defaults).
+    """Parameters of the metrics (docs/method.md §8 defaults).
 
     Attributes:
         band_e1: Convergence band of e1 [rad].
@@ -115,7 +115,7 @@ def _json_float(x: float) -> float | None:
 
 
 def convergence_time(t: Array, err: Array, band: float, t_end: float) -> float:
-    """Earliest sample time after which ``max_i |err_i| <= band`` until ``t_end`` (SPEC 8).
+    """Earliest sample time after which ``max_i |err_i| <= band`` until ``t_end`` (method §8).
 
     Args:
         t: Sample times, shape (N,).
@@ -157,7 +157,7 @@ def compute_metrics(
     saturated: Array | None = None,
     config: MetricsConfig | None = None,
 ) -> Metrics:
-    """All metrics of SPEC section 8 from sampled arrays.
+    """All metrics of docs/method.md §8 from sampled arrays.
 
     Args:
         t: Sample times [s], shape (N,).

@@ -1,4 +1,4 @@
-"""Reference trajectories q_d(t), q̇_d(t), q̈_d(t), given analytically (SPEC S4).
+"""Reference trajectories q_d(t), q̇_d(t), q̈_d(t), given analytically (S4).
 
 References are expressed in joint angles/positions (length nv). For joints whose
 configuration is not an angle (continuous joints, nq = 2) the simulator maps q_d to a

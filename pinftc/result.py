@@ -147,7 +147,7 @@ class Result:
         return self.state("u_sw")
 
     def metrics(self, config: MetricsConfig | None = None) -> Metrics:
-        """SPEC section 8 metrics; parameters default to the scenario's."""
+        """docs/method.md §8 metrics; parameters default to the scenario's."""
         if config is None:
             params = self.scenario.get("metrics") or {}
             config = MetricsConfig(**params) if params else MetricsConfig()

@@ -1,4 +1,4 @@
-"""Robot models: any URDF through Pinocchio, plus the plant-vs-nominal split (SPEC S1).
+"""Robot models: any URDF through Pinocchio, plus the plant-vs-nominal split (S1).
 
 A :class:`RobotModel` wraps a ``pinocchio.Model`` of a fixed-base serial arm together with
 where it came from (URDF path, package dirs, locked joints), so the same arm can be rebuilt
@@ -733,7 +733,7 @@ class RobotModel:
     def scaled(self, factor: float) -> RobotModel:
         """The same arm with every link's mass and rotational inertia times ``factor``.
 
-        This is the paper's nominal model (SPEC S1, "Model uncertainty": 0.98).
+        This is the paper's nominal model (S1, "Model uncertainty": 0.98).
 
         Raises:
             ParameterError: ``factor`` is not a number in [1e-6, 1e6]. The bound is a

@@ -1,4 +1,4 @@
-"""A scenario: everything about a run except the controller (SPEC sections 1, 7, 8).
+"""A scenario: everything about a run except the controller (docs/method.md §§1, 7, 8).
 
 Plant and nominal models, reference, initial state, faults, disturbance, friction,
 duration, integrator and step, continuous or sampled mode, saturation and metric
@@ -44,7 +44,7 @@ refused before anything is allocated (a 1e6 s run at h = 1e-6 s would need petab
 
 @dataclass(frozen=True)
 class SampledMode:
-    """A digital controller: period T_c, zero-order hold, q̈ by backward difference (SPEC 3).
+    """A digital controller: period T_c, zero-order hold, q̈ by backward difference (method §3).
 
     Attributes:
         period: T_c [s]; a whole multiple of the integration step.
@@ -100,7 +100,7 @@ class Scenario:
         mode: ``"continuous"`` or a :class:`SampledMode`.
         saturation: None, ``"urdf"`` (effort limits) or a per-joint limit [N m].
         velocity_bound: Divergence bound on max |q̇_i| [rad/s].
-        metrics: Metric parameters (SPEC 8).
+        metrics: Metric parameters (docs/method.md §8).
         name: Label for reports.
         detector: Fault detection and isolation beside the controller (S25), e.g.
             :class:`pinftc.fdi.MomentumObserver`; None (default) for none.

@@ -1,6 +1,6 @@
 """Independent truths shared by several test modules (no code shared with pinftc).
 
-* :func:`closed_form`: M, C q̇, G of the two-link arm (SPEC section 7, paper eq. 30), and
+* :func:`closed_form`: M, C q̇, G of the two-link arm (docs/method.md §7, paper eq. 30), and
   :func:`tip_position`, :func:`elbow_position`, its point masses' positions;
 * :class:`Direct`, :func:`direct_command`, :func:`direct_zdot`: the AFTSMC (S5–S13) written
   out term by term, in matrix form (CRBA, nonLinearEffects, a solve) and acceleration form;
@@ -27,7 +27,7 @@ G0 = 9.8
 def closed_form(
     q: np.ndarray, v: np.ndarray, m1: float, m2: float, g: float = G0
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """M(q), C(q, q̇) q̇ and G(q) of SPEC section 7 (signs restored)."""
+    """M(q), C(q, q̇) q̇ and G(q) of docs/method.md §7 (signs restored)."""
     a22 = R2**2 * m2
     a12 = a22 + R1 * R2 * m2 * np.cos(q[1])
     a11 = R1**2 * (m1 + m2) + 2 * a12 - a22
@@ -157,7 +157,7 @@ DE0 = np.array([-1.0, 0.5])
 PAPER_REF = pinftc.SinusoidalReference(
     amplitude=[1.0, 1.0], frequency=[2.0, 3.0], phase=[0.0, math.pi / 2]
 )
-"""The paper's two-link reference q_d = (sin 2t, cos 3t) (SPEC section 7)."""
+"""The paper's two-link reference q_d = (sin 2t, cos 3t) (docs/method.md §7)."""
 
 
 def analytic_error(t: np.ndarray, e0: np.ndarray, de0: np.ndarray, kp, kd) -> np.ndarray:

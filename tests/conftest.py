@@ -24,7 +24,7 @@ REPO = Path(__file__).resolve().parents[1]
 
 @pytest.fixture(scope="session")
 def two_link() -> RobotModel:
-    """The paper's planar arm (SPEC section 7), g = 9.8 m/s²."""
+    """The paper's planar arm (docs/method.md §7), g = 9.8 m/s²."""
     return pinftc.load_robot("two_link")
 
 

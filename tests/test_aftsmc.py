@@ -1,4 +1,4 @@
-"""The proposed AFTSMC (SPEC S5–S13) against a direct, independent implementation.
+"""The proposed AFTSMC (S5–S13) against a direct, independent implementation.
 
 The reference path (tests/_truths.py) uses the textbook forms: φ from
 sign(e)|e|^{1−λ} tanh(k|e|^λ), φ' by its closed form (S6), M̂ from CRBA, Ĉq̇ + Ĝ from
@@ -100,7 +100,7 @@ def test_state_derivative_and_internals(robot_fixture, request, rng):
 
 
 def test_adaptation_signs_and_leakage(two_link):
-    """u̇_sw opposes s; ρ̂ only grows without leakage; leakage pulls it down (SPEC 9, item 4)."""
+    """u̇_sw opposes s; ρ̂ only grows without leakage; leakage pulls it down (Interpretation 4)."""
     nominal = two_link.scaled(0.98)
     zeros = np.zeros(2)
     for leakage in (0.0, 2.0):
@@ -171,7 +171,7 @@ def test_state_layout_and_initial_state(two_link):
 
 
 def test_paper_preset_and_spec_defaults():
-    """SPEC section 3: α = 0.02, β = 200, λ = 0.9, k = 10, c1 = 0.1, c2 = 0.01, ε = 1;
+    """docs/method.md §3: α = 0.02, β = 200, λ = 0.9, k = 10, c1 = 0.1, c2 = 0.01, ε = 1;
     our defaults η = 0.5, ι_a = 1, ρ̂_0 = 0. The preset must not warn about λ = 0.9."""
     with warnings.catch_warnings():
         warnings.simplefilter("error", PinftcWarning)
@@ -233,7 +233,7 @@ def test_scalar_only_gains():
 
 
 def test_lambda_outside_one_two_warns_but_works(two_link):
-    """SPEC 9, item 1: accept λ ∈ (0, 2), warn outside (1, 2)."""
+    """Interpretation 1: accept λ ∈ (0, 2), warn outside (1, 2)."""
     with pytest.warns(PinftcWarning, match="outside"):
         AFTSMCGains(lam=0.9)
     with pytest.warns(PinftcWarning):

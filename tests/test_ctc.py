@@ -4,7 +4,7 @@ With nominal = plant, no fault, no disturbance and no friction, the closed-loop 
 ë1 + K_d ė1 + K_p e1 = 0 exactly (S21), per joint. Its solution from e1(0), ė1(0) is
 written out in tests/_truths.py; the simulated e1(t) must match it to the integrator's
 accuracy, and the global error must shrink with the step at the integrator's order
-(SPEC section 7).
+(docs/method.md §7).
 """
 
 from __future__ import annotations
@@ -82,7 +82,7 @@ def test_kinova_continuous_joints_follow_the_analytic_error(kinova):
 
 
 def test_ctc_torque_is_rnea_of_the_pd_acceleration(two_link):
-    """(S21) τ = M̂(q̈_d − K_d e2 − K_p e1) + Ĉq̇ + Ĝ, checked with the closed form of SPEC 7."""
+    """(S21) τ = M̂(q̈_d − K_d e2 − K_p e1) + Ĉq̇ + Ĝ, checked with the closed form of method §7."""
     nominal = two_link.scaled(0.98)
     ctrl = ComputedTorque(nominal, ComputedTorqueGains(kp=KP, kd=KD))
     q, v = np.array([0.2, 1.1]), np.array([-0.7, 0.4])

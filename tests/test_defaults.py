@@ -42,7 +42,7 @@ TRACKING_TOLERANCE = 1e-3
 
 
 def _two_link_closed_form(q: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """SPEC section 7 (paper eq. 30): M(q) and C(q, q̇) q̇ + G(q) of the two-link arm."""
+    """docs/method.md §7 (paper eq. 30): M(q) and C(q, q̇) q̇ + G(q) of the two-link arm."""
     mass, coriolis, gravity = closed_form(q, v, 10.0, 1.0)
     return mass, coriolis + gravity
 
@@ -163,7 +163,7 @@ def test_heuristic_gains_give_the_designed_linear_rate(panda) -> None:
     assert dphi == pytest.approx(k, rel=1e-9)
     rate = (gains.alpha * e + gains.beta * phi) / e
     assert rate == pytest.approx(omega, rel=1e-6)
-    assert 1 < gains.lam < 2 and 0 < gains.eta < 1  # the proof's ranges (SPEC 9, items 1-2)
+    assert 1 < gains.lam < 2 and 0 < gains.eta < 1  # the proof's ranges (Interpretations 1-2)
 
 
 def test_bandwidth_follows_the_effort_headroom(panda) -> None:

@@ -1,4 +1,4 @@
-"""Disturbance torques τ_d and friction F(q̇) (SPEC S1)."""
+"""Disturbance torques τ_d and friction F(q̇) (S1)."""
 
 from __future__ import annotations
 
@@ -17,7 +17,7 @@ V = np.array([-0.5, 2.0])
 
 
 def test_paper_disturbance():
-    """SPEC 7: τ_d = [2 sin(πt), 4 sin(πt)]."""
+    """docs/method.md §7: τ_d = [2 sin(πt), 4 sin(πt)]."""
     dist = pinftc.paper_scenario(duration=1.0).disturbance
     for t in np.linspace(0, 10, 41):
         np.testing.assert_allclose(
@@ -78,7 +78,7 @@ def test_bad_friction(kwargs, match):
 
 
 def test_friction_and_disturbance_enter_the_plant(two_link):
-    """The plant obeys M q̈ + C q̇ + G + F(q̇) = τ_a + τ_d (S1) with the closed form of SPEC 7."""
+    """The plant obeys M q̈ + C q̇ + G + F(q̇) = τ_a + τ_d (S1) with the closed form of method §7."""
     q0, v0 = np.array([0.4, -0.3]), np.array([1.5, -2.0])
     friction = Friction(viscous=[0.7, 0.2], coulomb=[1.0, 0.5], smoothing_velocity=0.05)
     disturbance = CallableDisturbance(lambda t, q, v: np.array([3.0 + t, -2.0]) * (1 + q @ v))

@@ -43,7 +43,7 @@ BUILD = ["-m", "sphinx", "-W", "--keep-going", "-b", "html"]
 # Files that must explain the method without outside files. The lead extends this to
 # every file of the package, README, docs and examples once the remaining citations are
 # replaced (CHECK_EVERY_FILE = True); until then, the files this branch owns.
-CHECK_EVERY_FILE = False
+CHECK_EVERY_FILE = True
 OWNED = [
     "README.md",
     "docs/method.md",

@@ -1,4 +1,4 @@
-"""Actuator faults (SPEC S2, S3): τ_a = τ + Σ_k ω_k(t) ∘ ψ_k, ω = 1 − exp(−ι (t − T_k))."""
+"""Actuator faults (S2, S3): τ_a = τ + Σ_k ω_k(t) ∘ ψ_k, ω = 1 − exp(−ι (t − T_k))."""
 
 from __future__ import annotations
 
@@ -61,7 +61,7 @@ def test_loss_of_effectiveness_per_joint_kappa_by_index(two_link):
 
 
 def test_paper_fault(two_link):
-    """SPEC 7: κ = 0.3 on both joints from T_k = 5 s, ι = 1 s⁻¹."""
+    """docs/method.md §7: κ = 0.3 on both joints from T_k = 5 s, ι = 1 s⁻¹."""
     (fault,) = pinftc.paper_scenario(duration=1.0).faults
     model = FaultModel.build(two_link, [fault])
     tau = np.array([100.0, -50.0])

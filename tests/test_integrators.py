@@ -1,4 +1,4 @@
-"""Butcher tableaus (SPEC section 7) against the Runge–Kutta order conditions."""
+"""Butcher tableaus (docs/method.md §7) against the Runge–Kutta order conditions."""
 
 from __future__ import annotations
 
@@ -23,7 +23,7 @@ def test_registry():
 
 
 def test_bs3_coefficients_are_the_specs():
-    """SPEC 7: c = [0, 1/2, 3/4], b = [2/9, 1/3, 4/9], a21 = 1/2, a32 = 3/4."""
+    """docs/method.md §7: c = [0, 1/2, 3/4], b = [2/9, 1/3, 4/9], a21 = 1/2, a32 = 3/4."""
     tab = get_integrator("bs3")
     np.testing.assert_array_equal(tab.c, [0.0, 0.5, 0.75])
     np.testing.assert_allclose(tab.b, [2 / 9, 1 / 3, 4 / 9], rtol=1e-16)

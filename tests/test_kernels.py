@@ -1,4 +1,4 @@
-"""The practical sliding function φ and its derivative (SPEC S5, S6), nonsingular forms.
+"""The practical sliding function φ and its derivative (S5, S6), nonsingular forms.
 
 Independent truth: the singular textbook form φ(e) = sign(e)|e|^{1−λ} tanh(k|e|^λ) for
 e ≠ 0, evaluated directly here, and central finite differences of it for φ'.
@@ -87,7 +87,7 @@ def test_per_joint_parameters_and_batch_axis():
 
 
 def test_sig():
-    """sig^p(x) = sign(x)|x|^p with sign(0) = 0 (SPEC notation)."""
+    """sig^p(x) = sign(x)|x|^p with sign(0) = 0 (docs/method.md notation)."""
     x = np.array([-8.0, -0.25, 0.0, 0.25, 8.0])
     np.testing.assert_allclose(
         _kernels.sig(x, 1 / 3), [-2.0, -(0.25 ** (1 / 3)), 0, 0.25 ** (1 / 3), 2.0]

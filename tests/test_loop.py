@@ -1,4 +1,4 @@
-"""DigitalController (pinftc.loop): the sampled-mode controller of SPEC section 3, step by step."""
+"""DigitalController (pinftc.loop): the sampled-mode controller of method §3, step by step."""
 
 from __future__ import annotations
 
@@ -79,7 +79,7 @@ def test_state_is_carried_between_calls_and_reset(panda) -> None:
 def test_matches_the_simulator_sampled_mode(kinova) -> None:
     """A hand-written ZOH + Euler plant driven by DigitalController gives simulate()'s torques.
 
-    Two separate implementations of SPEC section 3's sampled mode, on an arm with nq != nv
+    Two separate implementations of docs/method.md §3's sampled mode, on an arm with nq != nv
     and a fault acting (onset 0.1 s).
     """
     scenario = default_scenario(kinova, duration=0.3, fault_onset=0.1)

@@ -1,4 +1,4 @@
-"""Metrics (SPEC section 8) on synthetic signals whose answers are known in closed form."""
+"""Metrics (docs/method.md §8) on synthetic signals whose answers are known in closed form."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Ref. [25] reconstruction (SPEC S14–S16): presets, validation, the law against its matrix form."""
+"""Ref. [25] reconstruction (S14–S16): presets, validation, the law against its matrix form."""
 
 from __future__ import annotations
 

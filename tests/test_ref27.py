@@ -1,4 +1,4 @@
-"""Ref. [27] reconstruction (SPEC S17–S20): presets, validation, law, T = 0, state w."""
+"""Ref. [27] reconstruction (S17–S20): presets, validation, law, T = 0, state w."""
 
 from __future__ import annotations
 

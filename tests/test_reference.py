@@ -1,4 +1,4 @@
-"""Reference trajectories (SPEC S4): analytic q_d, q̇_d, q̈_d checked by finite differences."""
+"""Reference trajectories (S4): analytic q_d, q̇_d, q̈_d checked by finite differences."""
 
 from __future__ import annotations
 
@@ -24,7 +24,7 @@ def check_derivatives(ref, times):
 
 
 def test_paper_reference_is_sin2t_cos3t():
-    """SPEC 7: q_d = [sin 2t, cos 3t]."""
+    """docs/method.md §7: q_d = [sin 2t, cos 3t]."""
     ref = pinftc.paper_scenario(duration=1.0).reference
     for t in np.linspace(0, 10, 23):
         qd, vd, ad = ref(t)

@@ -44,7 +44,7 @@ def problems_of(tmp_path: Path, text: str) -> list[str]:
 
 # --------------------------------------------------------------------------- shipped files
 def test_paper_file_is_the_spec_scenario() -> None:
-    """Built by hand from SPEC section 7's numbers, independently of the file."""
+    """Built by hand from docs/method.md §7's numbers, independently of the file."""
     robot = pinftc.load_robot("two_link")
     expected = pinftc.Scenario(
         robot=robot,

@@ -17,7 +17,7 @@ from pinftc.errors import DivergenceError, ParameterError, UnknownControllerErro
 
 @pytest.fixture(scope="module")
 def paper_run():
-    """The full 10 s paper scenario with the paper's gains (SPEC 7), BS3, h = 5e-4."""
+    """The full 10 s paper scenario with the paper's gains (docs/method.md §7), BS3, h = 5e-4."""
     return pinftc.simulate(pinftc.paper_scenario(), "aftsmc")
 
 
@@ -40,7 +40,7 @@ def test_paper_scenario_is_finite_and_complete(paper_run):
 
 
 def test_paper_scenario_tracks_before_the_fault(paper_run):
-    """Paper gains: |e1| < 0.01 rad over [4, 5) s (SPEC 8 steady-state window)."""
+    """Paper gains: |e1| < 0.01 rad over [4, 5) s (docs/method.md §8 steady-state window)."""
     r = paper_run
     pre = window(r, 4.0, 5.0)
     assert np.abs(r.e1[pre]).max() < 0.01
@@ -108,7 +108,7 @@ def short_paper(duration=2.0, **changes):
 
 
 def test_sampled_mode_tracks():
-    """Sampled mode (SPEC 3): T_c = 1e-3 s with ZOH and a backward-difference q̈."""
+    """Sampled mode (docs/method.md §3): T_c = 1e-3 s with ZOH and a backward-difference q̈."""
     scenario = short_paper(duration=2.0, mode=pinftc.SampledMode(period=1e-3))
     r = pinftc.simulate(scenario, "aftsmc", gains=AFTSMCGains.tuned())
     assert r.status == "completed" and len(r) == 4001
@@ -242,7 +242,7 @@ def test_absurd_gains_diverge_with_an_error():
 )  # dynamics test, posture arbitrary
 @pytest.mark.parametrize("controller", ["ctc", "aftsmc"])
 def test_kinova_with_continuous_joints_simulates(kinova, controller):
-    """nq = 9 != nv = 6: configurations move with pinocchio.integrate (SPEC S1, S4)."""
+    """nq = 9 != nv = 6: configurations move with pinocchio.integrate (S1, S4)."""
     n = kinova.nv
     ref = pinftc.SinusoidalReference(
         amplitude=np.full(n, 0.3), frequency=np.linspace(1.0, 2.0, n), offset=np.full(n, 0.5)
@@ -383,7 +383,7 @@ def r_nominal():
 
 
 def test_sampled_mode_states_advance_by_forward_euler_with_backward_difference_acceleration():
-    """Sampled mode (SPEC 3): q̈ ≈ (q̇_k − q̇_{k−1}) / T_c enters s; z += T_c ż (S11, S12)."""
+    """Sampled mode (method §3): q̈ ≈ (q̇_k − q̇_{k−1}) / T_c enters s; z += T_c ż (S11, S12)."""
     period, step = 1e-3, 5e-4
     scenario = short_paper(duration=0.3, mode=pinftc.SampledMode(period=period))
     gains = AFTSMCGains.tuned()

@@ -1,4 +1,4 @@
-"""Boundary-layer SMC (SPEC S22): validation, and the sliding variable's closed-form reaching."""
+"""Boundary-layer SMC (S22): validation, and the sliding variable's closed-form reaching."""
 
 from __future__ import annotations
 

@@ -1,7 +1,7 @@
-"""The shipped two-link URDF against the closed form of SPEC section 7 (paper eq. 30).
+"""The shipped two-link URDF against the closed form of docs/method.md §7 (paper eq. 30).
 
 Independent truth: the closed-form M, C, G of the planar arm with point masses at the link
-tips, written out from the SPEC in tests/_truths.py, compared with Pinocchio's CRBA,
+tips, written out from docs/method.md in tests/_truths.py, compared with Pinocchio's CRBA,
 nonLinearEffects and computeGeneralizedGravity on the URDF (S1) at many random states.
 """
 
@@ -48,7 +48,7 @@ def test_two_link_shape_and_gravity(two_link):
 
 
 def test_mass_coriolis_gravity_match_closed_form(two_link, rng):
-    """M = crba, C q̇ = nle − G, G = computeGeneralizedGravity (S1; SPEC section 7)."""
+    """M = crba, C q̇ = nle − G, G = computeGeneralizedGravity (S1; docs/method.md §7)."""
     for q, v in random_states(rng):
         assert_terms_match_closed_form(two_link, q, v, 10.0, 1.0)
 
@@ -73,7 +73,7 @@ def test_gravity_is_measured_from_horizontal(two_link):
 
 
 def test_nominal_scaled_model_matches_closed_form(two_link, rng):
-    """SPEC S1 'Model uncertainty': nominal = 0.98 × inertias, i.e. m1 = 9.8, m2 = 0.98."""
+    """S1 'Model uncertainty': nominal = 0.98 × inertias, i.e. m1 = 9.8, m2 = 0.98."""
     nominal = two_link.scaled(0.98)
     assert nominal.inertia_scale == pytest.approx(0.98)
     masses = [nominal.model.inertias[j].mass for j in (1, 2)]
@@ -108,7 +108,7 @@ def test_panda_mass_matrix_symmetric_positive_definite(panda, rng):
 
 
 def test_nominal_from_a_second_urdf_keeps_the_plants_kinematics(two_link, rng):
-    """SPEC S1: a second URDF's inertias (12 kg, 1.5 kg) on the plant's kinematics (r1 = 1 m;
+    """S1: a second URDF's inertias (12 kg, 1.5 kg) on the plant's kinematics (r1 = 1 m;
     the second file places joint 2 at 1.2 m, which must not leak into the nominal model)."""
     from pathlib import Path
 

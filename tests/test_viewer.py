@@ -1,8 +1,8 @@
 """Recorded meshcat playback (pinftc.viewer.record_html / RunScene / SceneRecorder).
 
 The recorded animation is checked against the two-link arm's closed-form forward kinematics
-(SPEC section 7: planar arm, r1 = r2 = 1 m, joint axes -y, q measured from the horizontal),
-not against the viewer's own output; fault colouring against the fault list (SPEC S2-S3).
+(docs/method.md §7: planar arm, r1 = r2 = 1 m, joint axes -y, q measured from the horizontal),
+not against the viewer's own output; fault colouring against the fault list (S2-S3).
 """
 
 from __future__ import annotations
@@ -413,7 +413,7 @@ def test_urdf_without_geometry_is_drawn_as_its_skeleton(tmp_path):
 
 
 def test_fault_ring_circles_the_joint_axis(two_link_recording):
-    """The marker is a torus (axis z in three.js) turned onto joint 2's axis, -y (SPEC 7)."""
+    """The marker is a torus (axis z in three.js) turned onto joint 2's axis, -y (method §7)."""
     res, _, commands = two_link_recording
     (ring,) = [c for c in commands if c["type"] == "set_object" and "/fault/" in c["path"]]
     assert ring["object"]["geometries"][0]["type"] == "TorusGeometry"

@@ -5,7 +5,7 @@ A controller is a pure function of its inputs and of an explicit internal state 
 attributes while evaluating: the simulator integrates ``z`` with the plant (continuous
 mode) or advances it by forward Euler at each control period (sampled mode).
 
-One evaluation is two calls, because the sliding manifolds of SPEC S9 need the joint
+One evaluation is two calls, because the sliding manifolds of S9 need the joint
 acceleration, which only exists once the torque has been applied:
 
 1. ``tau, aux = controller.torque(t, q, v, e1, e2, a_d, z)``: commanded torque, plus
@@ -151,7 +151,7 @@ class Controller(ABC):
     internal_names: ClassVar[tuple[str, ...]] = ()
     """Names of the diagnostics :meth:`internals` returns (e.g. ``("sigma", "s")``)."""
     reconstruction: ClassVar[bool] = False
-    """True for controllers reconstructed from an incomplete description (SPEC 9, item 8)."""
+    """True for controllers reconstructed from an incomplete description (Interpretation 8)."""
 
     def __init__(self, nominal: RobotModel, gains: Gains) -> None:
         if not isinstance(nominal, RobotModel):

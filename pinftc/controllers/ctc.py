@@ -1,4 +1,4 @@
-"""Computed-torque control (SPEC S21), the classical baseline and the simulator's check."""
+"""Computed-torque control (S21), the classical baseline and the simulator's check."""
 
 from __future__ import annotations
 

@@ -1,8 +1,8 @@
 """Comparison controller "Ref. [25]": nonsingular fast terminal SMC with a fixed-time reaching law.
 
-A **reconstruction** (SPEC section 9, item 8): the paper gives this controller's manifold
-and law (SPEC S14–S16) but neither its parameters nor its bibliography. The defaults
-below are the SPEC's: they satisfy the stated conditions and are stable on the paper
+A **reconstruction** (Interpretation 8): the paper gives this controller's manifold
+and law (S14–S16) but neither its parameters nor its bibliography. The defaults
+below are pinftc's: they satisfy the stated conditions and are stable on the paper
 scenario; they are not the original work's values.
 """
 
@@ -88,7 +88,7 @@ class NFTSMFixedTimeGains(Gains):
 
     @classmethod
     def default(cls) -> NFTSMFixedTimeGains:
-        """The SPEC section 4 preset (not the original work's values, which are unknown)."""
+        """The docs/method.md §4 preset (not the original work's values, which are unknown)."""
         return cls()
 
     @classmethod
@@ -134,7 +134,7 @@ class NFTSMFixedTime(Controller):
 
     Args:
         nominal: The controller's model (M̂, Ĉ, Ĝ).
-        gains: Gains; default the SPEC preset (:meth:`NFTSMFixedTimeGains.default`).
+        gains: Gains; default pinftc preset (:meth:`NFTSMFixedTimeGains.default`).
 
     Raises:
         GainError: a gain vector does not have one entry per joint.

@@ -1,8 +1,8 @@
 """Comparison controller "Ref. [27]": fixed-time sliding manifold with super-twisting.
 
-A **reconstruction** (SPEC section 9, item 8): the paper gives this controller's manifold
-and law (SPEC S17–S20) but neither its parameters nor its bibliography. The defaults
-below are the SPEC's, not the original work's values.
+A **reconstruction** (Interpretation 8): the paper gives this controller's manifold
+and law (S17–S20) but neither its parameters nor its bibliography. The defaults
+below are pinftc's, not the original work's values.
 """
 
 from __future__ import annotations
@@ -75,7 +75,7 @@ class FixedTimeSuperTwistingGains(Gains):
 
     @classmethod
     def default(cls) -> FixedTimeSuperTwistingGains:
-        """The SPEC section 5 preset (not the original work's values, which are unknown)."""
+        """The docs/method.md §5 preset (not the original work's values, which are unknown)."""
         return cls()
 
     @classmethod
@@ -119,7 +119,7 @@ class FixedTimeSuperTwisting(Controller):
 
     Args:
         nominal: The controller's model (M̂, Ĉ, Ĝ).
-        gains: Gains; default the SPEC preset (:meth:`FixedTimeSuperTwistingGains.default`).
+        gains: Gains; default pinftc preset (:meth:`FixedTimeSuperTwistingGains.default`).
 
     Raises:
         GainError: a gain vector does not have one entry per joint.

@@ -1,4 +1,4 @@
-"""Boundary-layer sliding-mode control (SPEC S22), a classical baseline."""
+"""Boundary-layer sliding-mode control (S22), a classical baseline."""
 
 from __future__ import annotations
 
@@ -20,7 +20,7 @@ __all__ = ["BoundaryLayerSMC", "BoundaryLayerSMCGains"]
 class BoundaryLayerSMCGains(Gains):
     """Gains of boundary-layer SMC (S22); vectors per joint, scalars broadcast.
 
-    The SPEC gives no values; the defaults put the sliding-surface pole at 10 rad/s and a
+    docs/method.md gives no values; the defaults put the sliding-surface pole at 10 rad/s and a
     switching gain large enough to dominate the paper scenario's disturbance seen through
     the nominal model (|M̂⁻¹ τ_d| of a few rad/s²), with a thin boundary layer.
 

@@ -234,7 +234,7 @@ def record_html(
     The page shows the robot (visual or collision meshes; the two-link arm's cylinders and
     spheres), a translucent green ghost at the reference posture q_d(t), and the fault
     onset: each faulty joint's link turns red and an orange ring appears around the joint
-    from its fault's onset on (SPEC S2-S3). It opens from disk with no network and no
+    from its fault's onset on (S2-S3). It opens from disk with no network and no
     server; meshcat's player (play/pause/scrub) is in the top-right panel.
 
     Args:

@@ -163,7 +163,7 @@ def fault_onsets(result: Result, robot: RobotModel) -> np.ndarray:
     """Per-joint fault onset [s] (inf for healthy joints), length nv.
 
     A joint is faulty from the earliest onset among the faults that act on it
-    (``result.scenario["faults"][i]["joints"]``, None meaning all joints; SPEC S2-S3).
+    (``result.scenario["faults"][i]["joints"]``, None meaning all joints; S2-S3).
 
     Raises:
         UnknownJointError: a fault names a joint the robot does not have.

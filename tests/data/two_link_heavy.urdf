@@ -1,6 +1,6 @@
 <?xml version="1.0"?>
 <!--
-  The planar two-link arm of Wang & Wang (Symmetry 2025, 17(9), 1547), SPEC section 7.
+  The planar two-link arm of Wang & Wang (Symmetry 2025, 17(9), 1547), docs/method.md §7.
   Point masses at the link tips: m1 = 10 kg, m2 = 1 kg, r1 = r2 = 1 m.
   The arm moves in the x-z plane; q is measured from the horizontal (x axis), positive
   upwards, so the joint axes are -y. Gravity (paper: 9.8 m/s^2) is set by pinftc.
