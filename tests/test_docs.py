@@ -61,6 +61,7 @@ OWNED = [
     "examples/custom_urdf.py",
     "examples/panda_fault_tolerance.py",
     "examples/mujoco_plant.py",
+    "examples/fault_campaign.py",
 ]
 OUTSIDE_CITATION = re.compile(r"\bSPEC\b|SPEC\.md|(?i:shared folder)|/work/shared")
 

@@ -17,6 +17,10 @@ CASES = {
     "panda_fault_tolerance.py": ("0.6", [r"^aftsmc\s+\S+\s+\S+\s+0\.0%$", r"^ctc\s"]),
     "custom_urdf.py": ("0.4", [r"nq = 4, nv = 3", r"visual meshes: \['box\.stl'\]", "completed"]),
     "control_loop.py": ("0.3", [r"300 control periods at 1000 Hz", r"rho_hat = "]),
+    "fault_campaign.py": (
+        "0.4",
+        [r"^18 runs: 3 joint sets", r"^aftsmc\s+\d+", r"report: report\.md and 2 figures"],
+    ),
     "mujoco_plant.py": (
         "0.3",
         [
