@@ -254,9 +254,14 @@ def test_serial_run_records_errors_resumes_and_keeps_valid_rows(tmp_path: Path) 
         *metric_names,
         "outcome",
         "wall_s",
+        "feasible",
+        "feasibility_joint",
+        "feasibility_margin",
+        "feasibility_margin_pct",
     ]
     errors = table[table.outcome == "error"]
     assert len(errors) == 8 and set(errors.robot) == {str(doomed)}
+    assert errors.feasible.isna().all() and errors.feasibility_margin.isna().all()
     assert all("cannot parse URDF" in result.rows[k]["message"] for k in errors.key)
     assert errors[metric_names].isna().all().all()
     ok = table[table.outcome != "error"]
@@ -534,3 +539,115 @@ def test_store_one_writer_and_no_duplicates(tmp_path: Path) -> None:
         assert store.spec(spec.key[:6]) == spec
     with Store(tmp_path / "c") as again:  # the lock went with the first writer
         assert again.keys() == {spec.key}
+
+
+FEASIBILITY = """\
+name = "feasibility"
+duration = 0.5
+step = 1e-3
+controllers = ["aftsmc", "ctc"]
+saturation = "urdf"
+[base]
+robot = {{ urdf = "{urdf}" }}
+initial = {{ q = [0.05, 0.0] }}
+reference = {{ kind = "sinusoid", amplitude = [0.1, 0.1], frequency = [2.0, 3.0] }}
+faults = [{{ kind = "loss_of_effectiveness", joints = ["joint1"], onset = 0.1, kappa = 0.5 }}]
+[base.controllers.aftsmc]
+preset = "paper"
+[axes]
+"fault.kind" = ["loss_of_effectiveness", "float"]   # float on joint1 under gravity: infeasible
+[criteria]
+band = 0.05
+hold = 0.2
+"""
+
+
+def test_feasibility_columns_match_the_check_and_the_report_marks_infeasible_runs(
+    tmp_path: Path,
+) -> None:
+    from pinftc.campaign.report import INFEASIBLE_NOTE, write_report
+    from pinftc.campaign.table import FEASIBILITY_COLUMNS
+
+    f = tmp_path / "feasibility.toml"
+    f.write_text(FEASIBILITY.format(urdf=TWO_LINK))
+    campaign = Campaign.from_file(f)
+    verdicts = {}
+    for run in campaign.runs():  # the check alone, before any run: one level is infeasible
+        scenario, _ = run.build()
+        verdicts[run.key] = pinftc.feasibility(scenario).feasible
+    assert sorted(verdicts.values()) == [False, False, True, True]
+    result = campaign.run(tmp_path / "out", executor=SerialExecutor())
+    table = result.table
+    assert list(table.columns[-4:]) == list(FEASIBILITY_COLUMNS)
+    for exported in (pd.read_parquet(tmp_path / "out" / "runs.parquet"), table):
+        for row in exported.itertuples(index=False):
+            check = pinftc.feasibility(result.scenario(row.key)).to_dict()
+            assert bool(row.feasible) is check["feasible"] is verdicts[row.key]
+            assert row.feasibility_joint == check["worst_joint"]
+            assert row.feasibility_margin == check["worst_margin"]
+            assert row.feasibility_margin_pct == check["worst_margin_percent"]
+    csv = pd.read_csv(tmp_path / "out" / "runs.csv")
+    assert list(csv["feasible"]) == list(table["feasible"])
+    infeasible = set(table.loc[~table["feasible"].astype(bool), "key"])
+    assert len(infeasible) == 2
+    assert set(table.loc[table["key"].isin(infeasible), "outcome"]) <= {"degraded", "diverged"}
+
+    text = write_report(result, html=False).read_text()
+    worst = text.split("## The 10 worst runs")[1].split("\n## ")[0]
+    rows = [line for line in worst.splitlines() if line.startswith("| `")]
+    assert len(rows) == 4
+    for line in rows:
+        key = line.split("`")[1]
+        assert (INFEASIBLE_NOTE in line) is (key in infeasible), line
+    recovery = text.split("## Recovery rate")[1].split("\n## ")[0]
+    for c in ("aftsmc", "ctc"):
+        (line,) = [x for x in recovery.splitlines() if x.startswith(f"| {c} |")]
+        assert line.split(" | ")[-1].endswith("; 1 infeasible) |")  # the float column
+        assert "infeasible" not in line.split(" | ")[1]  # loss of effectiveness: feasible
+    assert "they are not controller failures" in recovery
+
+
+def test_store_without_feasibility_columns_is_a_clear_error(tmp_path: Path) -> None:
+    from pinftc.campaign.store import STORE_NAME, Store
+
+    folder = tmp_path / "old"
+    folder.mkdir()
+    db = sqlite3.connect(folder / STORE_NAME)
+    db.execute(
+        "CREATE TABLE runs (key TEXT PRIMARY KEY, controller TEXT NOT NULL, spec TEXT NOT NULL, "
+        "outcome TEXT NOT NULL, message TEXT NOT NULL, metrics TEXT NOT NULL, final_error REAL, "
+        "t_recover REAL, wall_s REAL, finished_at REAL NOT NULL)"
+    )
+    db.commit()
+    db.close()
+    for lock in (False, True):
+        with pytest.raises(pinftc.OutputError, match="no column feasible, feasibility_joint"):
+            Store(folder, lock=lock)
+    with pytest.raises(pinftc.OutputError, match="older pinftc"):
+        CampaignResult.load(folder)
+
+
+def test_store_refuses_a_bad_feasible_cell(tmp_path: Path) -> None:
+    from pinftc.campaign.runs import RunRecord, RunSpec
+    from pinftc.campaign.store import Store
+
+    spec = RunSpec.make({"name": "x"}, "ctc", {"kp": 1.0}, {"fault.kappa": 0.1})
+    with Store(tmp_path / "c") as store:
+        store.add(
+            spec,
+            RunRecord(
+                spec.key,
+                "degraded",
+                {},
+                1.0,
+                feasible=False,
+                feasibility_joint="joint1",
+                feasibility_margin=-2.0,
+            ),
+        )
+        (row,) = store.rows()
+        assert row["feasible"] is False and row["feasibility_joint"] == "joint1"
+        assert row["feasibility_margin"] == -2.0 and np.isnan(row["feasibility_margin_pct"])
+        store.db.execute("UPDATE runs SET feasible = 2")
+        with pytest.raises(pinftc.OutputError, match="feasible must be 0, 1 or NULL"):
+            list(store.rows())

@@ -6,6 +6,10 @@ case over the other axes, cells outside the band marked); the 10 worst runs with
 replay command; a 3-D playback page of the worst run per controller; the campaign file and
 package versions. Axes with one level are not plotted.
 
+Runs whose scenario the torque-feasibility check ((S26), :mod:`pinftc.feasibility`) found
+infeasible are counted apart in the recovery table and marked in the worst-runs list: no
+controller can hold such a reference, so their failures are not controller failures.
+
 The error plotted is each run's ``final_error``: max_i max |e1_i| over the judging window
 (the last ``criteria.hold`` seconds, :mod:`pinftc.outcome`), the quantity the band is
 compared against.
@@ -27,9 +31,20 @@ from pinftc.campaign.runs import RunSpec
 from pinftc.outcome import OUTCOMES
 from pinftc.result import atomic_write_bytes, atomic_write_text
 
-__all__ = ["fault_kind", "heatmap_axes", "worst_runs", "write_report"]
+__all__ = ["INFEASIBLE_NOTE", "fault_kind", "heatmap_axes", "worst_runs", "write_report"]
 
 _SEVERITY = {kind: i for i, kind in enumerate(OUTCOMES)}
+_FAILURES = ("degraded", "diverged")
+
+INFEASIBLE_NOTE = "infeasible: no controller can hold it"
+"""How the report marks a run whose scenario the check (S26) found infeasible."""
+
+
+def _margin(row: Any) -> str:
+    """The worst joint and margin of an infeasible run's row."""
+    margin, pct = row.get("feasibility_margin", math.nan), row.get("feasibility_margin_pct")
+    text = f"joint {row.get('feasibility_joint', '?')} margin {margin:.3g} N m"
+    return text + (f", {pct:.3g} %" if pct is not None and math.isfinite(pct) else "")
 
 
 def fault_kind(run: RunSpec) -> str:
@@ -244,8 +259,26 @@ def write_report(
                 if r.controller == c and fault_kind(r) == k and r.key in rows
             ]
             rec = mine.count("recovered")
-            cells.append(f"{rec}/{len(mine)} ({100 * rec / len(mine):.0f} %)" if mine else "-")
+            infeasible = sum(
+                1
+                for r in runs
+                if r.controller == c
+                and fault_kind(r) == k
+                and r.key in rows
+                and rows[r.key]["outcome"] in _FAILURES
+                and rows[r.key].get("feasible") is False
+            )
+            note = f"; {infeasible} infeasible" if infeasible else ""
+            cells.append(
+                f"{rec}/{len(mine)} ({100 * rec / len(mine):.0f} %{note})" if mine else "-"
+            )
         lines.append(f"| {c} | " + " | ".join(cells) + " |")
+    lines += [
+        "",
+        "n infeasible: of the failed (degraded or diverged) runs, those whose scenario the "
+        "torque-feasibility check (S26) found infeasible; no controller can hold them, so "
+        "they are not controller failures.",
+    ]
 
     plotted = heatmap_axes(runs, axes)
     lines += ["", "## Post-fault error", ""]
@@ -275,6 +308,8 @@ def write_report(
         levels = "; ".join(f"{k} = {_label(v)}" for k, v in r.levels.items())
         err = row["final_error"]
         note = f" ({row['message']})" if row["message"] else ""
+        if row.get("feasible") is False:
+            note += f" — {INFEASIBLE_NOTE} ({_margin(row)})"
         lines.append(
             f"| `{r.key}` | {r.controller} | {levels} | {row['outcome']}{note} | "
             f"{err:.3g} | `pinftc campaign replay {folder} {r.key}` |"

@@ -162,6 +162,11 @@ class RunRecord:
         final_error: Max position error over the judging window [rad] (NaN if none).
         t_recover: See :class:`pinftc.outcome.Outcome` [s].
         message: The exception (error) or divergence message.
+        feasible: The torque-feasibility verdict of the scenario ((S26),
+            :mod:`pinftc.feasibility`): True, False, or None (not checked, or an error run).
+        feasibility_joint: The joint with the smallest margin ("" if none).
+        feasibility_margin: Its worst margin [N m] (NaN if unbounded or not computed).
+        feasibility_margin_pct: That margin as a percentage of its limit (NaN likewise).
     """
 
     key: str
@@ -171,6 +176,10 @@ class RunRecord:
     final_error: float = math.nan
     t_recover: float = math.nan
     message: str = ""
+    feasible: bool | None = None
+    feasibility_joint: str = ""
+    feasibility_margin: float = math.nan
+    feasibility_margin_pct: float = math.nan
 
 
 class RobotCache:
@@ -271,6 +280,12 @@ def _record(spec: RunSpec, result: Any, start: float, share: int) -> RunRecord:
             outcome = result.outcome()
     except Exception as exc:  # as in a run alone: this run's error, not the group's
         return _error(spec, exc, (time.perf_counter() - start) / share)
+    feas = dict(getattr(result, "feasibility", None) or {})
+    verdict = feas.get("feasible")
+
+    def num(x: Any) -> float:
+        return float(x) if isinstance(x, (int, float)) and not isinstance(x, bool) else math.nan
+
     return RunRecord(
         spec.key,
         outcome.kind,
@@ -279,6 +294,10 @@ def _record(spec: RunSpec, result: Any, start: float, share: int) -> RunRecord:
         final_error=outcome.final_error,
         t_recover=outcome.t_recover,
         message=outcome.message,
+        feasible=verdict if isinstance(verdict, bool) else None,
+        feasibility_joint=str(feas.get("worst_joint") or ""),
+        feasibility_margin=num(feas.get("worst_margin")),
+        feasibility_margin_pct=num(feas.get("worst_margin_percent")),
     )
 
 

@@ -37,6 +37,13 @@ MAX_CELL_CHARS = 16 * 1024 * 1024
 STORE_NAME = "campaign.sqlite"
 """The store's file name inside a campaign folder."""
 
+_FEASIBILITY_COLUMNS = (
+    "feasible",
+    "feasibility_joint",
+    "feasibility_margin",
+    "feasibility_margin_pct",
+)
+
 _SCHEMA = """
 CREATE TABLE IF NOT EXISTS runs (
     key TEXT PRIMARY KEY,
@@ -48,7 +55,11 @@ CREATE TABLE IF NOT EXISTS runs (
     final_error REAL,
     t_recover REAL,
     wall_s REAL,
-    finished_at REAL NOT NULL
+    finished_at REAL NOT NULL,
+    feasible INTEGER,
+    feasibility_joint TEXT NOT NULL,
+    feasibility_margin REAL,
+    feasibility_margin_pct REAL
 );
 CREATE TABLE IF NOT EXISTS meta (name TEXT PRIMARY KEY, value TEXT NOT NULL);
 """
@@ -101,6 +112,7 @@ class Store:
             self.db.execute("PRAGMA synchronous=FULL")
             self.db.execute("PRAGMA busy_timeout=10000")
             self.db.executescript(_SCHEMA)
+            self._check_columns()
         except OutputError:
             self.close()
             raise
@@ -112,6 +124,16 @@ class Store:
             raise OutputError(
                 f"cannot write the campaign folder {self.folder}: {exc.strerror or exc}"
             ) from None
+
+    def _check_columns(self) -> None:
+        """A store from before the feasibility columns: OutputError, not a SQLite error later."""
+        have = {str(row[1]) for row in self.db.execute("PRAGMA table_info(runs)")}
+        missing = [c for c in _FEASIBILITY_COLUMNS if c not in have]
+        if missing:
+            raise OutputError(
+                f"{self.folder / STORE_NAME} was written by an older pinftc (its runs table "
+                f"has no column {', '.join(missing)}); rerun the campaign into a new folder"
+            )
 
     def _take_lock(self) -> None:
         import fcntl
@@ -148,7 +170,7 @@ class Store:
         metrics = {k: _num(v) for k, v in record.metrics.items()}
         with self._transaction():
             cursor = self.db.execute(
-                "INSERT OR IGNORE INTO runs VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+                "INSERT OR IGNORE INTO runs VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
                 (
                     spec.key,
                     spec.controller,
@@ -160,6 +182,10 @@ class Store:
                     _num(record.t_recover),
                     _num(record.wall_s),
                     time.time(),
+                    None if record.feasible is None else int(record.feasible),
+                    record.feasibility_joint,
+                    _num(record.feasibility_margin),
+                    _num(record.feasibility_margin_pct),
                 ),
             )
         return cursor.rowcount == 1
@@ -242,7 +268,8 @@ class Store:
         query = (
             "SELECT key, controller, CASE WHEN length(spec) <= ? THEN spec END, outcome, "
             "message, CASE WHEN length(metrics) <= ? THEN metrics END, final_error, "
-            "t_recover, wall_s, length(spec), length(metrics) FROM runs ORDER BY finished_at"
+            "t_recover, wall_s, length(spec), length(metrics), feasible, feasibility_joint, "
+            "feasibility_margin, feasibility_margin_pct FROM runs ORDER BY finished_at"
         )
         wanted = None if keys is None else set(keys)
         with self._reading():
@@ -259,7 +286,13 @@ class Store:
                     f"{self.folder / STORE_NAME}: run {row[0]!r} metrics must be a table of "
                     f"numbers, got {str(raw)[:80]!r}"
                 )
-            columns = ((6, "final_error"), (7, "t_recover"), (8, "wall_s"))
+            columns = (
+                (6, "final_error"),
+                (7, "t_recover"),
+                (8, "wall_s"),
+                (13, "feasibility_margin"),
+                (14, "feasibility_margin_pct"),
+            )
             numbers = [
                 _stored_number(row[i], f"run {row[0]!r} {n}", self.folder) for i, n in columns
             ]
@@ -273,7 +306,29 @@ class Store:
                 "final_error": numbers[0],
                 "t_recover": numbers[1],
                 "wall_s": numbers[2],
+                "feasible": self._verdict(row[11], row[0]),
+                "feasibility_joint": self._text(row[12], f"run {row[0]!r} feasibility_joint"),
+                "feasibility_margin": numbers[3],
+                "feasibility_margin_pct": numbers[4],
             }
+
+    def _verdict(self, cell: Any, key: str) -> bool | None:
+        """The ``feasible`` cell: 1, 0 or NULL (not checked)."""
+        if cell is None:
+            return None
+        if cell not in (0, 1) or isinstance(cell, (float, bool)):
+            raise OutputError(
+                f"{self.folder / STORE_NAME}: run {key!r} feasible must be 0, 1 or NULL, "
+                f"got {cell!r:.80}"
+            )
+        return bool(cell)
+
+    def _text(self, cell: Any, what: str) -> str:
+        if not isinstance(cell, str) or len(cell) > 1000:
+            raise OutputError(
+                f"{self.folder / STORE_NAME}: {what} must be a short text, got {cell!r:.80}"
+            )
+        return cell
 
     def spec(self, key: str) -> RunSpec:
         """The run spec stored under ``key`` (a unique prefix is enough).

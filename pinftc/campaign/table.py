@@ -5,7 +5,10 @@ Columns, in order: ``key``, ``controller``, one column per axis named exactly as
 level such as a joint list is JSON text like ``["joint1"]``, names such as ``all`` stay
 plain text), every metric named exactly as the keys of ``Result.metrics().values`` (NaN
 where undefined, or for an ``error`` run; arms with fewer joints have no ``peak_u7``),
-``outcome`` and ``wall_s``.
+``outcome``, ``wall_s``, then the scenario's torque-feasibility check ((S26),
+:mod:`pinftc.feasibility`): ``feasible`` (True, False, or empty/None = not checked),
+``feasibility_joint`` (the joint with the smallest margin), ``feasibility_margin`` (its worst
+margin [N m], NaN if unbounded) and ``feasibility_margin_pct`` (that margin in % of its limit).
 """
 
 from __future__ import annotations
@@ -23,7 +26,15 @@ from pinftc.campaign.runs import RunSpec
 from pinftc.campaign.spec import describe_level
 from pinftc.errors import OutputError, PinftcError
 
-__all__ = ["TABLE_FILES", "build_table", "export_table", "require_pandas"]
+__all__ = ["FEASIBILITY_COLUMNS", "TABLE_FILES", "build_table", "export_table", "require_pandas"]
+
+FEASIBILITY_COLUMNS = (
+    "feasible",
+    "feasibility_joint",
+    "feasibility_margin",
+    "feasibility_margin_pct",
+)
+"""The table's feasibility columns ((S26), :mod:`pinftc.feasibility`), last, in this order."""
 
 TABLE_FILES = ("runs.parquet", "runs.csv")
 """What :func:`export_table` writes."""
@@ -69,6 +80,10 @@ def build_table(
             record[m] = float(row["metrics"].get(m, math.nan))
         record["outcome"] = row["outcome"]
         record["wall_s"] = float(row["wall_s"])
+        record["feasible"] = row["feasible"]
+        record["feasibility_joint"] = row["feasibility_joint"]
+        record["feasibility_margin"] = float(row["feasibility_margin"])
+        record["feasibility_margin_pct"] = float(row["feasibility_margin_pct"])
         records.append(record)
     for axis in axis_columns:  # one type per column: mixed numbers and names become text
         values = [r[axis] for r in records]
@@ -76,7 +91,10 @@ def build_table(
             for r in records:
                 r[axis] = r[axis] if isinstance(r[axis], str) else json.dumps(r[axis])
     columns = ["key", "controller", *axis_columns, *metric_names, "outcome", "wall_s"]
-    return pd.DataFrame.from_records(records, columns=columns)
+    columns += list(FEASIBILITY_COLUMNS)
+    table = pd.DataFrame.from_records(records, columns=columns)
+    table["feasible"] = table["feasible"].astype("boolean")  # nullable: None = not checked
+    return table
 
 
 def export_table(table: Any, folder: str | os.PathLike[str]) -> list[Path]:
