@@ -5,7 +5,7 @@ reviewer's question instead: across which joints and severities does it hold? Th
 takes the paper's two-link arm (docs/method.md section 7) and sweeps a loss of
 effectiveness (S2, S3) over the faulty joint set and its severity κ, for the proposed
 AFTSMC and computed torque (S21), each with its default gains. Every run gets an outcome
-from stated criteria (``recovered``: max |e1| within 0.01 rad over the last second of the
+from stated criteria (``recovered``: ``max |e1|`` within 0.01 rad over the last second of the
 run), and the campaign folder (``--out``) keeps every finished run in SQLite, so rerunning
 the script with the same ``--out`` resumes instead of starting over. The command line does
 the same with ``pinftc campaign FILE --out DIR`` (docs/campaign-format.md).
