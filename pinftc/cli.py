@@ -19,6 +19,7 @@ from types import FrameType
 from typing import TextIO
 
 from pinftc.errors import PinftcError, PinftcWarning
+from pinftc.output import Terminated, request_termination
 
 __all__ = ["COMMANDS", "build_parser", "main"]
 
@@ -100,7 +101,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         devnull = os.open(os.devnull, os.O_WRONLY)
         os.dup2(devnull, sys.stdout.fileno())
         return 141
-    except _Terminated:
+    except Terminated:
         print(f"pinftc {args.command}: terminated", file=sys.stderr)
         return 143
     finally:
@@ -126,12 +127,9 @@ def _warning_printer(command: str, fallback: Callable[..., None]) -> Callable[..
     return show
 
 
-class _Terminated(BaseException):
-    """Raised from the SIGTERM handler (a BaseException, like KeyboardInterrupt)."""
-
-
 def _terminate(signum: int, frame: FrameType | None) -> None:
-    raise _Terminated
+    request_termination()  # in case numba swallows the exception below (see output.py)
+    raise Terminated
 
 
 if __name__ == "__main__":

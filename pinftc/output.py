@@ -24,7 +24,30 @@ try:
 except ImportError:  # pragma: no cover - not POSIX: the final rename still decides
     fcntl = None  # type: ignore[assignment]
 
-__all__ = ["default_output_dir", "package_versions", "staged_output"]
+__all__ = [
+    "Terminated",
+    "default_output_dir",
+    "package_versions",
+    "request_termination",
+    "staged_output",
+]
+
+
+class Terminated(BaseException):
+    """Raised when SIGTERM asked the command to stop (a BaseException, like KeyboardInterrupt)."""
+
+
+_termination = {"requested": False}
+
+
+def request_termination() -> None:
+    """Note a SIGTERM, so no staged output is installed afterwards.
+
+    The CLI's handler also raises :class:`Terminated`, but a signal that lands while numba
+    compiles a kernel is swallowed there and the run goes on; the note makes
+    :func:`staged_output` discard the results instead of installing them.
+    """
+    _termination["requested"] = True
 
 
 def default_output_dir(prefix: str) -> Path:
@@ -146,6 +169,9 @@ def staged_output(target: str | os.PathLike[str], *, force: bool = False) -> Ite
                     f"written to {target}"
                 ) from exc
             raise
+        if _termination["requested"]:
+            shutil.rmtree(staging, ignore_errors=True)
+            raise Terminated
         try:
             _install(staging, target, force)
         finally:
