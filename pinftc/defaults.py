@@ -300,17 +300,11 @@ def acceleration_demand(
     Returns:
         ``(max_t D_i, max_t Σ_j |d/dt (M⁻¹)_ij τ_j|)`` per joint [rad/s², rad/s³].
     """
-    data = robot.model.createData()
     times = np.linspace(0.0, horizon, samples)
+    qd, vd, ad = reference.sample(times)
+    tau = robot.inverse_dynamics(qd, vd, ad)
     # parts[k, i, j] = (M⁻¹)_ij τ_j: what losing joint j's torque takes from joint i.
-    parts = np.empty((samples, robot.nv, robot.nv))
-    for k, t in enumerate(times):
-        qd, vd, ad = reference(float(t))
-        q = robot.configuration(qd)
-        tau = pin.rnea(robot.model, data, q, vd, ad)
-        mass = pin.crba(robot.model, data, q)
-        mass = np.triu(mass) + np.triu(mass, 1).T
-        parts[k] = np.linalg.inv(mass) * tau[None, :]
+    parts = robot.mass_matrix_inverse(qd) * tau[:, None, :]
     # Summing |parts| over j bounds the loss from any subset of faulty joints.
     peak = np.max(np.sum(np.abs(parts), axis=2), axis=0)
     rate = np.max(np.sum(np.abs(np.diff(parts, axis=0)), axis=2), axis=0) / (times[1] - times[0])

@@ -37,7 +37,6 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
-import pinocchio as pin
 
 from pinftc.disturbance import Disturbance, NoDisturbance, SinusoidalDisturbance
 from pinftc.faults import (
@@ -172,13 +171,52 @@ class Feasibility:
         }
 
 
-def _disturbance_bound(dist: Disturbance, times: Array, refs: list[tuple[Array, Array]]) -> Array:
+def _disturbance_bound(dist: Disturbance, times: Array, configurations: Array, v: Array) -> Array:
+    """max_t |τ_d,i| along the reference: the amplitude of a sinusoid, else the sampled max."""
     if type(dist) is NoDisturbance:
-        return np.zeros(len(refs[0][1]))
+        return np.zeros(v.shape[1])
     if type(dist) is SinusoidalDisturbance:
         return np.abs(np.asarray(dist.amplitude, dtype=float))
-    values = [np.abs(dist(float(t), q, v)) for t, (q, v) in zip(times, refs, strict=True)]
+    values = [
+        np.abs(dist(float(t), q, w)) for t, q, w in zip(times, configurations, v, strict=True)
+    ]
     return np.max(values, axis=0)
+
+
+def _active(fault: Fault, times: Array) -> Array:
+    """fault.active(t) at every time, (T,) booleans (vectorised for the plain onset rule)."""
+    if type(fault).active is Fault.active:
+        return times >= fault.onset
+    return np.array([fault.active(float(t)) for t in times], dtype=bool)
+
+
+def _omega(fault: Fault, times: Array) -> Array:
+    """fault.omega(t) at every time, (T,) (vectorised for the plain ω of S3)."""
+    if type(fault).omega is Fault.omega:
+        after = times >= fault.onset
+        if math.isinf(fault.rate):
+            return after.astype(float)
+        return np.where(after, -np.expm1(-fault.rate * (times - fault.onset)), 0.0)
+    return np.array([fault.omega(float(t)) for t in times])
+
+
+def _signatures(
+    fault: AdditiveFault, times: Array, configurations: Array, v: Array, tau: Array
+) -> Array:
+    """ψ at the given samples, (R, nv): vectorised for Bias and Drift, else one call each."""
+    rows = tau.shape
+    if type(fault) is Bias and not callable(fault.bias):
+        return np.broadcast_to(np.asarray(fault.bias, dtype=float), rows)
+    if type(fault) is Drift:
+        cap = np.asarray(fault.cap, dtype=float)
+        slope = np.asarray(fault.slope, dtype=float)
+        return np.broadcast_to(np.clip(slope * (times[:, None] - fault.onset), -cap, cap), rows)
+    return np.array(
+        [
+            fault.signature(float(t), q, w, u)
+            for t, q, w, u in zip(times, configurations, v, tau, strict=True)
+        ]
+    ).reshape(rows)
 
 
 def _unevaluable(fault: Fault) -> str | None:
@@ -210,7 +248,6 @@ def feasibility(scenario: Scenario) -> Feasibility:
         A :class:`Feasibility`.
     """
     robot = scenario.robot
-    model, data = robot.model, robot.model.createData()
     nv = robot.nv
     duration = float(scenario.duration)
     dt = max(float(scenario.step), duration / _MAX_SAMPLES)
@@ -225,18 +262,14 @@ def feasibility(scenario: Scenario) -> Feasibility:
         if f.onset <= a <= duration
     ]
     times = np.unique(np.concatenate([grid, np.asarray(onsets, dtype=float)]))
-    required = np.empty((times.size, nv))
-    refs = []
+    qd, vd, ad = scenario.reference.sample(times)
+    required = robot.inverse_dynamics(qd, vd, ad)
     friction = scenario.friction
-    for k, t in enumerate(times):
-        qd, vd, ad = scenario.reference(float(t))
-        q = robot.configuration(qd)
-        tau = pin.rnea(model, data, q, vd, ad)
-        if friction is not None and not friction.is_zero:
-            tau = tau + friction(vd)
-        required[k] = tau
-        refs.append((q, np.asarray(vd, dtype=float)))
-    d_max = _disturbance_bound(cast(Disturbance, scenario.disturbance), times, refs)
+    if friction is not None and not friction.is_zero:
+        required = required + friction(vd)
+    # Configurations (nq per sample) for the user functions that take q.
+    configurations = qd if robot.is_euclidean else np.stack([robot.configuration(a) for a in qd])
+    d_max = _disturbance_bound(cast(Disturbance, scenario.disturbance), times, configurations, vd)
     sat = scenario.torque_limits()
     limits = np.full(nv, np.inf) if sat is None else np.asarray(sat, dtype=float)
     effort = fault_model.limits  # hard-over: the saturation limit, else the URDF effort
@@ -255,7 +288,7 @@ def feasibility(scenario: Scenario) -> Feasibility:
                 unchecked.append(f"{_fault_name(inner)}: {reason}")
                 unknown |= mask > 0
             continue
-        on = np.array([fault.active(float(t)) for t in times])
+        on = _active(fault, times)
         if isinstance(inner, OverridingFault):
             cols = mask > 0
             # Each activation (one for a plain fault, one per window for an intermittent
@@ -273,15 +306,19 @@ def feasibility(scenario: Scenario) -> Feasibility:
                 rows = k0 + np.flatnonzero(on[k0:k1])
                 override[np.ix_(rows, cols)] = value[cols]  # later in the list wins (S23)
             continue
-        omega = np.array([fault.omega(float(t)) for t in times]) * on
+        omega = _omega(fault, times) * on
         if isinstance(inner, LossOfEffectiveness):
             kappa += omega[:, None] * mask * np.asarray(inner.kappa, dtype=float)
         elif isinstance(inner, (Bias, Drift)):
-            for row in np.flatnonzero(on).tolist():
-                psi = cast(AdditiveFault, inner).signature(
-                    float(times[row]), refs[row][0], refs[row][1], required[row]
-                )
-                bias[row] += omega[row] * mask * psi
+            rows = np.flatnonzero(on)
+            psi = _signatures(
+                cast(AdditiveFault, inner),
+                times[rows],
+                configurations[rows],
+                vd[rows],
+                required[rows],
+            )
+            bias[rows] += omega[rows, None] * mask * psi
     with np.errstate(invalid="ignore"):
         additive = (1.0 - kappa) * limits - np.abs(required - bias) - d_max
         overridden = -np.abs(required - override) - d_max

@@ -43,6 +43,20 @@ class Reference(ABC):
     def to_dict(self) -> dict[str, Any]:
         """A JSON-serialisable description."""
 
+    def sample(self, times: ArrayLike) -> tuple[Array, Array, Array]:
+        """q_d, q̇_d, q̈_d at every time of ``times`` [s], each of shape (len(times), n).
+
+        The built-in references evaluate their formulas on the whole grid at once (the
+        same arithmetic as :meth:`__call__`); others call it once per time.
+        """
+        grid = np.asarray(times, dtype=float).reshape(-1)
+        values = [self(float(t)) for t in grid]
+        if not values:
+            empty = np.zeros((0, self.n))
+            return empty, empty.copy(), empty.copy()
+        q, v, a = (np.stack([np.asarray(row[i], dtype=float) for row in values]) for i in range(3))
+        return q, v, a
+
 
 @dataclass(frozen=True)
 class SinusoidalReference(Reference):
@@ -79,6 +93,10 @@ class SinusoidalReference(Reference):
         s = np.sin(arg)
         c = np.cos(arg)
         return cast(Array, self.offset) + amp * s, amp * w * c, -amp * w * w * s
+
+    def sample(self, times: ArrayLike) -> tuple[Array, Array, Array]:
+        """See :meth:`Reference.sample`."""
+        return self(np.asarray(times, dtype=float).reshape(-1, 1))  # type: ignore[arg-type]
 
     def to_dict(self) -> dict[str, Any]:
         """See :meth:`Reference.to_dict`."""
@@ -131,6 +149,18 @@ class MinimumJerkReference(Reference):
         delta = cast(Array, self.goal) - start
         return start + delta * p, delta * dp, delta * ddp
 
+    def sample(self, times: ArrayLike) -> tuple[Array, Array, Array]:
+        """See :meth:`Reference.sample`."""
+        grid = np.asarray(times, dtype=float).reshape(-1, 1)
+        tau = np.clip((grid - self.t_start) / self.duration, 0.0, 1.0)
+        p = tau**3 * (10 - 15 * tau + 6 * tau**2)
+        inside = (tau > 0.0) & (tau < 1.0)
+        dp = np.where(inside, 30 * tau**2 * (1 - tau) ** 2 / self.duration, 0.0)
+        ddp = np.where(inside, 60 * tau * (1 - tau) * (1 - 2 * tau) / self.duration**2, 0.0)
+        start = cast(Array, self.start)
+        delta = cast(Array, self.goal) - start
+        return start + delta * p, delta * dp, delta * ddp
+
     def to_dict(self) -> dict[str, Any]:
         """See :meth:`Reference.to_dict`."""
         return {
@@ -169,6 +199,12 @@ class HoldReference(Reference):
         """See :meth:`Reference.__call__`."""
         zero = np.zeros(self.n)
         return np.array(self.position, dtype=float), zero, zero.copy()
+
+    def sample(self, times: ArrayLike) -> tuple[Array, Array, Array]:
+        """See :meth:`Reference.sample`."""
+        count = np.asarray(times, dtype=float).size
+        zero = np.zeros((count, self.n))
+        return np.tile(np.asarray(self.position, dtype=float), (count, 1)), zero, zero.copy()
 
     def to_dict(self) -> dict[str, Any]:
         """See :meth:`Reference.to_dict`."""

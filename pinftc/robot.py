@@ -730,6 +730,50 @@ class RobotModel:
             return np.array(q, dtype=float)
         return np.array(pin.difference(self.model, pin.neutral(self.model), q))
 
+    def inverse_dynamics(self, angles: np.ndarray, v: np.ndarray, a: np.ndarray) -> np.ndarray:
+        """RNEA τ = M(q) q̈ + C(q, q̇) q̇ + G(q) at many samples (S1), (T, nv) [N m].
+
+        One ``pinocchio.rneaInParallel`` call (one thread) over the samples, the same
+        algorithm as ``pinocchio.rnea`` sample by sample.
+
+        Args:
+            angles: Joint angles/positions, (T, nv) [rad] (see :meth:`configuration`).
+            v: q̇, (T, nv) [rad/s].
+            a: q̈, (T, nv) [rad/s²].
+        """
+        q = self._configurations(angles)
+        v, a = (
+            np.asfortranarray(np.asarray(x, dtype=float).reshape(-1, self.nv).T) for x in (v, a)
+        )
+        out = np.zeros((self.nv, q.shape[1]), order="F")
+        if q.shape[1]:
+            pin.rneaInParallel(1, pin.ModelPool(self.model, 1), q, v, a, out)
+        return np.ascontiguousarray(out.T)
+
+    def mass_matrix_inverse(self, angles: np.ndarray) -> np.ndarray:
+        """M(q)⁻¹ at many samples (S1), (T, nv, nv): CRBA per sample, then one stacked inverse.
+
+        Args:
+            angles: Joint angles/positions, (T, nv) [rad].
+        """
+        q = self._configurations(angles)
+        data = self.model.createData()
+        mass = np.empty((q.shape[1], self.nv, self.nv))
+        for k in range(q.shape[1]):
+            mass[k] = pin.crba(self.model, data, q[:, k])  # upper triangle filled
+        mass = np.triu(mass) + np.swapaxes(np.triu(mass, 1), 1, 2)
+        return np.linalg.inv(mass)
+
+    def _configurations(self, angles: np.ndarray) -> np.ndarray:
+        """Configurations of (T, nv) angles as the (nq, T) column-major batch Pinocchio takes."""
+        grid = np.asarray(angles, dtype=float)
+        if grid.ndim != 2 or grid.shape[1] != self.nv:
+            raise ParameterError("angles", grid.shape, f"an array of shape (samples, {self.nv})")
+        if not self.is_euclidean:
+            grid = np.stack([self.configuration(row) for row in grid]) if len(grid) else grid
+            grid = grid.reshape(-1, self.nq)
+        return np.asfortranarray(grid.T)
+
     def scaled(self, factor: float) -> RobotModel:
         """The same arm with every link's mass and rotational inertia times ``factor``.
 

@@ -227,3 +227,30 @@ def test_intermittent_lock_holds_the_torque_needed_at_each_window_start(two_link
     np.testing.assert_allclose(
         check.margins[outside, 1], LIMITS[1] - np.abs(req[outside, 1]), rtol=1e-12
     )
+
+
+def test_drift_margin_is_the_limit_minus_gravity_less_the_clipped_ramp(two_link):
+    """Drift b(t) = clip(r (t − T), −cap, cap) on joint 1: μ = τ̄ − |G − b(t)| (S23, S26)."""
+    from pinftc.faults import Drift
+
+    fault = Drift(joints=[0], onset=0.5, slope=-20.0, cap=25.0)
+    check = pinftc.feasibility(_scenario(two_link, [fault], duration=2.0))
+    b = np.where(check.t >= 0.5, np.clip(-20.0 * (check.t - 0.5), -25.0, 25.0), 0.0)
+    np.testing.assert_allclose(check.margins[:, 0], LIMITS[0] - np.abs(G[0] - b), atol=1e-9)
+    assert check.margin[0] == pytest.approx(150 - (G[0] + 25.0), abs=1e-9)  # 7.4 N m left
+    assert check.feasible
+
+
+def test_a_user_disturbance_is_bounded_by_its_sampled_maximum(two_link):
+    """Other disturbances: max |τ_d| over the samples, called with each sample's (t, q, q̇)."""
+    seen = []
+
+    def push(t, q, v):
+        seen.append((t, np.array(q), np.array(v)))
+        return np.array([5.0 * math.sin(2.0 * t), 0.0])
+
+    dist = pinftc.CallableDisturbance(push, label="push")
+    check = pinftc.feasibility(_scenario(two_link, [], disturbance=dist))
+    assert len(seen) == check.t.size and all(np.all(q == 0) and np.all(v == 0) for _, q, v in seen)
+    bound = np.max(np.abs(5.0 * np.sin(2.0 * check.t)))
+    np.testing.assert_allclose(check.margin, LIMITS - G - [bound, 0.0], atol=1e-9)

@@ -96,3 +96,24 @@ def test_reference_joint_count_must_match_the_robot(two_link):
             q0=scenario.q0,
             v0=scenario.v0,
         )
+
+
+@pytest.mark.parametrize(
+    "ref",
+    [
+        SinusoidalReference(amplitude=[1.0, 0.5, 0.2], frequency=[2.0, 3.0, 0.7], phase=[0, 1, 2]),
+        MinimumJerkReference(start=[0.0, 1.0], goal=[1.0, -1.0], duration=1.5, t_start=0.4),
+        pinftc.HoldReference(position=[0.3, -0.2]),
+        CallableReference(lambda t: (np.array([t * t]), np.array([2 * t]), np.array([2.0])), n=1),
+    ],
+    ids=["sinusoid", "min_jerk", "hold", "callable"],
+)
+def test_sample_is_the_reference_at_every_time(ref):
+    """sample(times) stacks ref(t) for every t (before, inside and after a motion)."""
+    times = np.linspace(0.0, 3.0, 61)
+    got = ref.sample(times)
+    for which in range(3):
+        want = np.stack([ref(float(t))[which] for t in times])
+        assert got[which].shape == (times.size, ref.n)
+        np.testing.assert_allclose(got[which], want, rtol=1e-15, atol=1e-15)
+    assert all(part.shape == (0, ref.n) for part in ref.sample(np.zeros(0)))
