@@ -239,12 +239,26 @@ def _plant_joint(t: float, j: int, tau: float, v: float, rows: np.ndarray) -> tu
             applied = applied + (omega * rows[r + 3, j]) * psi
     total = applied
     if rows[_P_DISTURBED, j] != 0.0:
-        r = _P_DISTURBANCE
-        total = total + rows[r, j] * math.sin(rows[r + 1, j] * t + rows[r + 2, j])
+        total = total + _disturbance_joint(t, j, rows)
     if rows[_P_RUBBING, j] != 0.0:
-        r = _P_FRICTION
-        total = total - (rows[r, j] * v + rows[r + 1, j] * math.tanh(v / rows[r + 2, j]))
+        total = total - _friction_joint(j, v, rows)
     return applied, total
+
+
+@_jit
+def _disturbance_joint(t: float, j: int, rows: np.ndarray) -> float:
+    """τ_d of joint j at t (S1): the sinusoid, 0.0 without a disturbance."""
+    if rows[_P_DISTURBED, j] == 0.0:
+        return 0.0
+    r = _P_DISTURBANCE
+    return rows[r, j] * math.sin(rows[r + 1, j] * t + rows[r + 2, j])
+
+
+@_jit
+def _friction_joint(j: int, v: float, rows: np.ndarray) -> float:
+    """F of joint j at q̇_j = v (S1)."""
+    r = _P_FRICTION
+    return rows[r, j] * v + rows[r + 1, j] * math.tanh(v / rows[r + 2, j])
 
 
 # ------------------------------------------------------- array kernels (Controller API)
@@ -408,6 +422,8 @@ def stage_command(
     members: np.ndarray,
     law: int,
     params: np.ndarray,
+    groups: np.ndarray,
+    table: np.ndarray,
 ) -> None:
     """Stage state, reference, errors and the law's acceleration command.
 
@@ -429,13 +445,24 @@ def stage_command(
         members: Run (index in ``params``) of each position, (m,) integers.
         law: :data:`LAW_CTC` or :data:`LAW_AFTSMC` (one law per batch).
         params: Every run's parameter matrix, (B, P, n) (:data:`PARAM_ROWS`).
+        groups: (2, B) integers: row 0, the first run with the same reference as run b
+            (row 1: the same disturbance); time functions are evaluated once per group.
+        table: (B, 4, n) scratch: rows 0-2 get q_d, q̇_d, q̈_d of each reference group.
     """
     batch, nx = x.shape
     n = io.shape[2]
+    for b in range(groups.shape[1]):
+        if groups[0, b] == b:
+            rows = params[b]
+            ref = rows[_P_REFERENCE : _P_REFERENCE + 4]
+            ref_kind = int(rows[_P_REFERENCE_KIND, 0])
+            for j in range(n):
+                table[b, 0, j], table[b, 1, j], table[b, 2, j] = _reference_joint(
+                    ref_kind, ref, j, t
+                )
     for p in range(batch):
         rows = params[members[p]]
-        ref = rows[_P_REFERENCE : _P_REFERENCE + 4]
-        ref_kind = int(rows[_P_REFERENCE_KIND, 0])
+        values = table[groups[0, members[p]]]
         for c in range(nx):
             inc = 0.0
             for j in range(stage):
@@ -443,7 +470,7 @@ def stage_command(
                     inc += a_row[j] * derivs[j, p, c]
             ws[p, c] = x[p, c] + h * inc if stage > 0 else x[p, c]
         for j in range(n):
-            qd, vd, ad = _reference_joint(ref_kind, ref, j, t)
+            qd, vd, ad = values[0, j], values[1, j], values[2, j]
             e1 = ws[p, j] - qd
             e2 = ws[p, n + j] - vd
             ws[p, nx + _QD * n + j] = qd
@@ -470,7 +497,7 @@ def stage_command(
 @_jit
 def plant_input(
     t: float, tau: np.ndarray, ws: np.ndarray, io: np.ndarray, members: np.ndarray,
-    params: np.ndarray,
+    params: np.ndarray, groups: np.ndarray, table: np.ndarray,
 ) -> None:  # fmt: skip
     """Saturation, actuator faults (S2, S3), disturbance and friction (S1).
 
@@ -486,13 +513,21 @@ def plant_input(
         io: Pinocchio's inputs and outputs (see :func:`stage_command`).
         members: Run of each position, (m,).
         params: Every run's parameter matrix, (B, P, n) (:data:`PARAM_ROWS`).
+        groups: See :func:`stage_command` (row 1: disturbance groups).
+        table: See :func:`stage_command`; row 3 gets each disturbance group's τ_d(t).
     """
     batch = ws.shape[0]
     n = io.shape[2]
     tau2 = tau.reshape((batch, n))
     nx = ws.shape[1] - 12 * n
+    for b in range(groups.shape[1]):
+        if groups[1, b] == b:
+            rows = params[b]
+            for j in range(n):
+                table[b, 3, j] = _disturbance_joint(t, j, rows)
     for p in range(batch):
         rows = params[members[p]]
+        disturbance = table[groups[1, members[p]], 3]
         for j in range(n):
             command = tau2[p, j]
             clipped = command
@@ -505,9 +540,25 @@ def plant_input(
                 ws[p, nx + _SAT * n + j] = 1.0 if clipped != command else 0.0
             else:
                 ws[p, nx + _SAT * n + j] = 0.0
-            applied, total = _plant_joint(t, j, clipped, ws[p, n + j], rows)
             ws[p, nx + _TAU * n + j] = command
-            ws[p, nx + _TAUA * n + j] = applied
+            ws[p, nx + _TAUA * n + j] = clipped
+            ws[p, nx + _TOTAL * n + j] = clipped  # kept for ψ = −κ sat(τ) below
+        # Faults in order, each ω once (T_k and ι are the same on every joint).
+        for f in range((rows.shape[0] - _P_FAULTS) // FAULT_ROWS):
+            r = _P_FAULTS + FAULT_ROWS * f
+            omega = _fault_evolution(t, rows[r + 1, 0], rows[r + 2, 0])
+            if omega != 0.0:
+                for j in range(n):
+                    value = rows[r + 4, j]
+                    clipped = ws[p, nx + _TOTAL * n + j]
+                    psi = -value * clipped if rows[r, j] == 0.0 else value
+                    ws[p, nx + _TAUA * n + j] += (omega * rows[r + 3, j]) * psi
+        for j in range(n):
+            total = ws[p, nx + _TAUA * n + j]
+            if rows[_P_DISTURBED, j] != 0.0:
+                total = total + disturbance[j]
+            if rows[_P_RUBBING, j] != 0.0:
+                total = total - _friction_joint(j, ws[p, n + j], rows)
             ws[p, nx + _TOTAL * n + j] = total
             io[2, p, j] = total
 

@@ -253,6 +253,24 @@ def _stack(runs: Sequence[CompiledRun], n: int) -> Array:
     return params
 
 
+def _time_function_groups(params: Array) -> Array:
+    """Each run's reference group (row 0) and disturbance group (row 1), (2, B) integers.
+
+    A group is named by its first run; runs with the same parameter rows share it, so the
+    kernels evaluate each reference and disturbance once per stage, not once per run.
+    """
+    blocks = (
+        slice(_ROW["ref0"], _ROW["ref_kind"] + 1),
+        slice(_ROW["disturbed"], _ROW["dist_phase"] + 1),
+    )
+    groups = np.empty((2, params.shape[0]), dtype=np.int64)
+    for i, block in enumerate(blocks):
+        first: dict[bytes, int] = {}
+        for b in range(params.shape[0]):
+            groups[i, b] = first.setdefault(params[b, block].tobytes(), b)
+    return groups
+
+
 def run_lockstep(
     runs: Sequence[CompiledRun],
     plant: pin.Model,
@@ -292,20 +310,23 @@ def run_lockstep(
             raise ParameterError("runs", run.kernels.law, "one law and state size for a batch")
     law = runs[0].kernels.law
     params = _stack(runs, n)
+    groups = _time_function_groups(params)
+    table = np.zeros((len(runs), 4, n))
     bounds = params[:, _ROW["bound"], 0]
     count = len(runs)
     stages = tableau.stages
     width = 1 + len(_kernels.LOG_BLOCKS) * n + nz + len(internal_names) * n
     n_steps = np.array([r.n_steps for r in runs], dtype=np.int64)
     max_steps = int(n_steps.max())
-    buffers: list[Array | None] = [np.full((r.n_steps + 1, width), np.nan) for r in runs]
+    # Every row up to a run's last sample is written whole; the rest is never read.
+    buffers: list[Array | None] = [np.empty((r.n_steps + 1, width)) for r in runs]
     direct = count == 1  # the kernels log straight into the run's own buffer
     if direct:
         chunk = max_steps + 1
         log = cast(Array, buffers[0]).reshape(chunk, 1, width)
     else:
         chunk = max(16, min(max_steps + 1, LOG_CHUNK_BYTES // (8 * width * count)))
-        log = np.full((chunk, count, width), np.nan)
+        log = np.empty((chunk, count, width))
     counts = [0] * count
     failures: list[tuple[float, int, str] | None] = [None] * count
 
@@ -340,15 +361,17 @@ def run_lockstep(
     report_every = max(1, max_steps // 100)
 
     def evaluate(stage: int, t: float, row: int) -> None:
-        stage_command(stage, t, h, x, derivs, a_tab[stage], ws, io, members, law, params)
+        stage_command(
+            stage, t, h, x, derivs, a_tab[stage], ws, io, members, law, params, groups, table
+        )
         if single:
             q1, v1, u1 = io_1
             tau = rnea(nominal, nominal_data, q1, v1, u1)
-            plant_input(t, tau, ws, io, members, params)
+            plant_input(t, tau, ws, io, members, params, groups, table)
             acc = aba(plant, plant_data, q1, v1, u1, _WORLD)
         else:
             rnea_batch(threads, nominal_pool, io_t[0], io_t[1], io_t[2], io_t[3])
-            plant_input(t, io[3], ws, io, members, params)
+            plant_input(t, io[3], ws, io, members, params, groups, table)
             aba_batch(threads, plant_pool, io_t[0], io_t[1], io_t[2], io_t[3])
             acc = io[3]
         stage_derivative(stage, acc, ws, derivs, members, law, params, log, row, t)
@@ -414,20 +437,24 @@ def run_lockstep(
         outcomes.append(
             Outcome(counts[b], failures[b], log_fields(buffer[: counts[b]], n, nz, internal_names))
         )
-        buffers[b] = None  # free each run's log once its arrays are copied out
+        buffers[b] = None  # the Result's arrays (views) now own the log
     return outcomes
 
 
 def log_fields(log: Array, n: int, nz: int, internal_names: tuple[str, ...]) -> dict[str, Any]:
-    """Split a run's log matrix (samples, width) into the Result's arrays (copies)."""
+    """Split a run's log matrix (samples, width) into the Result's arrays.
+
+    The arrays are views of ``log`` (column blocks: each row of one is contiguous), so the
+    log is not copied again; ``t`` and ``saturated`` are new arrays.
+    """
     names = (*ARRAY_FIELDS, *internal_names)
     widths = (1, *(n,) * len(_kernels.LOG_BLOCKS), nz, *(n,) * len(internal_names))
     fields: dict[str, Any] = {}
     start = 0
     for name, width in zip(names, widths, strict=True):
-        fields[name] = log[:, start : start + width].copy()
+        fields[name] = log[:, start : start + width]
         start += width
-    fields["t"] = fields["t"][:, 0]
+    fields["t"] = fields["t"][:, 0].copy()
     fields["saturated"] = fields["saturated"] != 0.0
     fields["internals"] = {name: fields.pop(name) for name in internal_names}
     return fields

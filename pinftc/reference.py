@@ -47,7 +47,7 @@ class Reference(ABC):
         """q_d, q̇_d, q̈_d at every time of ``times`` [s], each of shape (len(times), n).
 
         The built-in references evaluate their formulas on the whole grid at once (the
-        same arithmetic as :meth:`__call__`); others call it once per time.
+        same arithmetic as calling the reference); others are called once per time.
         """
         grid = np.asarray(times, dtype=float).reshape(-1)
         values = [self(float(t)) for t in grid]

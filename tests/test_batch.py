@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 from _truths import direct_command, direct_zdot, random_aftsmc_gains
 
-from pinftc import _kernels
+from pinftc import _kernels, engine
 from pinftc.disturbance import Friction, SinusoidalDisturbance
 from pinftc.faults import Bias, FaultModel, LossOfEffectiveness
 from pinftc.integrators import INTEGRATORS
@@ -107,6 +107,11 @@ class StageFixture:
             (2, batch, 1 + len(_kernels.LOG_BLOCKS) * n + self.nz + n_int * n), np.nan
         )
 
+    def shared(self):
+        """The kernels' (groups, table) for the current parameter rows (as run_lockstep)."""
+        groups = engine._time_function_groups(self.params)
+        return groups, np.full((self.params.shape[0], 4, self.n), np.nan)
+
     def block(self, name):
         start = self.nx + _kernels.WS_BLOCKS.index(name) * self.n
         return self.ws[:, start : start + self.n]
@@ -140,15 +145,18 @@ def test_stage_command_rows(rng, law):
     n, stage, t = f.n, 2, 0.7
     runs = f.law_rows.shape[0]
     refs = []
-    for b in range(runs):  # both reference kinds in one batch
-        ref, kind, rows = random_reference(rng, ("sinusoid", "min_jerk")[b % 2], n)
+    drawn = [random_reference(rng, ("sinusoid", "min_jerk")[b % 2], n) for b in range(runs - 1)]
+    drawn.append(drawn[-1])  # both reference kinds in one batch, the last two runs share one
+    for b, (ref, kind, rows) in enumerate(drawn):
         refs.append(ref)
         f.set_row(b, "ref_kind", kind)
         for i, row in enumerate(rows):
             f.set_row(b, f"ref{i}", row)
     a_row = np.ascontiguousarray(f.tableau.a[stage])
+    groups, table = f.shared()
+    assert groups[0, runs - 1] == runs - 2 and list(groups[0, : runs - 1]) == list(range(runs - 1))
     _kernels.stage_command(
-        stage, t, f.h, f.x, f.derivs, a_row, f.ws, f.io, f.members, law, f.params
+        stage, t, f.h, f.x, f.derivs, a_row, f.ws, f.io, f.members, law, f.params, groups, table
     )
     xs = f.x + f.h * np.einsum("j,jbc->bc", a_row[:stage], f.derivs[:stage])
     np.testing.assert_allclose(f.ws[:, : f.nx], xs, rtol=1e-14, atol=1e-14)
@@ -178,8 +186,9 @@ def test_stage_zero_copies_the_state(rng):
     f.set_row(slice(None), "ref0", 1.0)
     f.set_row(slice(None), "ref1", 1.0)
     _kernels.stage_command(
-        0, 0.0, f.h, f.x, f.derivs, np.zeros(3), f.ws, f.io, f.members, f.law, f.params
-    )
+        0, 0.0, f.h, f.x, f.derivs, np.zeros(3), f.ws, f.io, f.members, f.law, f.params,
+        *f.shared(),
+    )  # fmt: skip
     np.testing.assert_array_equal(f.ws[:, : f.nx], f.x)
 
 
@@ -247,7 +256,7 @@ def test_plant_input_rows_match_the_fault_and_disturbance_objects(rng, two_link)
             f.set_row(b, "viscous", fr.viscous)
             f.set_row(b, "coulomb", fr.coulomb)
             f.set_row(b, "smoothing", fr.smoothing_velocity)
-    _kernels.plant_input(t, tau, f.ws, f.io, f.members, f.params)
+    _kernels.plant_input(t, tau, f.ws, f.io, f.members, f.params, *f.shared())
     for p, b in enumerate(f.members):
         q, v = f.x[p, :n], f.x[p, n : 2 * n]
         lim = limits_per_run[b]
