@@ -86,6 +86,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     # SIGTERM unwinds like Ctrl-C, so staged output folders are cleaned up.
     previous = signal.signal(signal.SIGTERM, _terminate)
+    previous_alarm = signal.getsignal(signal.SIGALRM)
     try:
         with warnings.catch_warnings():
             warnings.showwarning = _warning_printer(args.command, warnings.showwarning)
@@ -106,6 +107,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 143
     finally:
         signal.signal(signal.SIGTERM, previous)
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        signal.signal(signal.SIGALRM, previous_alarm)
 
 
 def _warning_printer(command: str, fallback: Callable[..., None]) -> Callable[..., None]:
@@ -128,8 +131,24 @@ def _warning_printer(command: str, fallback: Callable[..., None]) -> Callable[..
 
 
 def _terminate(signum: int, frame: FrameType | None) -> None:
-    request_termination()  # in case numba swallows the exception below (see output.py)
+    request_termination()  # staged output is discarded whatever happens next
+    if _inside_compiler(frame):
+        # An exception raised inside numba/llvmlite (e.g. in a ctypes callback while a kernel
+        # compiles) is swallowed and printed as a traceback: retry shortly, outside it.
+        signal.signal(signal.SIGALRM, _terminate)
+        signal.setitimer(signal.ITIMER_REAL, 0.05)
+        return
     raise Terminated
+
+
+def _inside_compiler(frame: FrameType | None) -> bool:
+    """Whether ``frame`` or a caller runs numba's or llvmlite's own Python code."""
+    while frame is not None:
+        path = frame.f_code.co_filename
+        if f"{os.sep}numba{os.sep}" in path or f"{os.sep}llvmlite{os.sep}" in path:
+            return True
+        frame = frame.f_back
+    return False
 
 
 if __name__ == "__main__":

@@ -25,6 +25,7 @@ except ImportError:  # pragma: no cover - not POSIX: the final rename still deci
     fcntl = None  # type: ignore[assignment]
 
 __all__ = [
+    "MARKER",
     "Terminated",
     "default_output_dir",
     "package_versions",
@@ -61,6 +62,18 @@ def default_output_dir(prefix: str) -> Path:
     return candidate
 
 
+MARKER = ".pinftc-output"
+"""The file every output folder pinftc writes holds; ``force`` replaces only such folders."""
+
+
+def _not_ours(target: Path) -> OutputError:
+    return OutputError(
+        f"output folder {target} exists, is not empty and was not written by pinftc (it has "
+        f"no {MARKER} file), so --force will not replace it: choose another --out, or move "
+        "or delete that folder yourself"
+    )
+
+
 def _check_target(target: Path, force: bool) -> None:
     if target.parent == target:
         raise OutputError(f"output folder {target} is the file system root; give a new folder")
@@ -77,11 +90,14 @@ def _check_target(target: Path, force: bool) -> None:
     if target.exists():
         if not target.is_dir():
             raise OutputError(f"output path {target} exists and is not a folder")
-        if any(target.iterdir()) and not force:
-            raise OutputError(
-                f"output folder {target} exists and is not empty; "
-                "choose another --out or pass --force"
-            )
+        if any(target.iterdir()):
+            if not force:
+                raise OutputError(
+                    f"output folder {target} exists and is not empty; "
+                    "choose another --out or pass --force"
+                )
+            if not (target / MARKER).is_file():
+                raise _not_ours(target)
     parent = target.parent
     probe = parent
     while not probe.exists():
@@ -150,18 +166,24 @@ def staged_output(target: str | os.PathLike[str], *, force: bool = False) -> Ite
         target.parent.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise OutputError(f"cannot create output folder {target}: {exc.strerror or exc}") from None
+    marker = f"written by pinftc {package_versions()['pinftc']}\n"
     with _claim(target):
-        try:
-            staging = Path(tempfile.mkdtemp(prefix=f".{target.name}.partial-", dir=target.parent))
-            staging.chmod(0o777 & ~_umask())  # mkdtemp makes it private: a normal folder's mode
-        except OSError as exc:
-            raise OutputError(
-                f"cannot create output folder {target}: {exc.strerror or exc}"
-            ) from None
-        try:
+        staging: Path | None = None
+        try:  # from the first byte on disk, so an interruption anywhere leaves nothing
+            try:
+                staging = Path(
+                    tempfile.mkdtemp(prefix=f".{target.name}.partial-", dir=target.parent)
+                )
+                staging.chmod(0o777 & ~_umask())  # mkdtemp makes it private: a normal mode
+                (staging / MARKER).write_text(marker, encoding="utf-8")
+            except OSError as exc:
+                raise OutputError(
+                    f"cannot create output folder {target}: {exc.strerror or exc}"
+                ) from None
             yield staging
         except BaseException as exc:
-            shutil.rmtree(staging, ignore_errors=True)
+            if staging is not None:
+                shutil.rmtree(staging, ignore_errors=True)
             if isinstance(exc, OSError) and not isinstance(exc, (OutputError, BrokenPipeError)):
                 what = f" {exc.filename}" if exc.filename else ""
                 raise OutputError(
@@ -203,6 +225,8 @@ def _install_error(exc: OSError, target: Path) -> OutputError:
 
 def _swap(staging: Path, target: Path) -> None:
     """Move the old folder aside, the new one in, and the old one back on failure."""
+    if not (target / MARKER).is_file():  # filled by someone else while this run worked
+        raise _not_ours(target)
     aside = Path(tempfile.mkdtemp(prefix=f".{target.name}.old-", dir=target.parent)) / "old"
     try:
         os.rename(target, aside)

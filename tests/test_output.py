@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 from pinftc.errors import OutputError
-from pinftc.output import default_output_dir, package_versions, staged_output
+from pinftc.output import MARKER, default_output_dir, package_versions, staged_output
 
 
 def test_success_renames_the_staging_folder_with_a_normal_mode(tmp_path: Path) -> None:
@@ -33,15 +33,30 @@ def test_failure_leaves_nothing(tmp_path: Path) -> None:
 
 def test_non_empty_folder_is_refused_unless_forced(tmp_path: Path) -> None:
     target = tmp_path / "run"
-    target.mkdir()
-    (target / "old.txt").write_text("old")
+    with staged_output(target) as stage:
+        (stage / "old.txt").write_text("old")
+    assert sorted(p.name for p in target.iterdir()) == [MARKER, "old.txt"]
     with pytest.raises(OutputError, match="not empty.*--force"), staged_output(target):
         pass
     assert (target / "old.txt").exists()
     with staged_output(target, force=True) as stage:
         (stage / "new.txt").write_text("new")
-    assert sorted(p.name for p in target.iterdir()) == ["new.txt"]
+    assert sorted(p.name for p in target.iterdir()) == [MARKER, "new.txt"]
     assert sorted(p.name for p in tmp_path.iterdir()) == ["run"]
+
+
+def test_force_never_replaces_a_folder_pinftc_did_not_write(tmp_path: Path) -> None:
+    """A mistyped --out (a home or project folder) with --force loses nothing."""
+    home = tmp_path / "home"
+    home.mkdir()
+    (home / "thesis.tex").write_text("years of work")
+    with (
+        pytest.raises(OutputError, match=r"not written by pinftc.*\.pinftc-output"),
+        staged_output(home, force=True),
+    ):
+        raise AssertionError("the block must not run")
+    assert sorted(p.name for p in home.iterdir()) == ["thesis.tex"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["home"]
 
 
 def test_parent_that_is_a_file_is_named(tmp_path: Path) -> None:
@@ -124,6 +139,7 @@ def test_a_failed_force_swap_puts_the_old_folder_back(tmp_path: Path, monkeypatc
     target = tmp_path / "run"
     target.mkdir()
     (target / "old.txt").write_text("old")
+    (target / MARKER).write_text("written by pinftc\n")
     real_rename, real_replace = os.rename, os.replace
 
     def failing(src, dst, *args, **kwargs):
@@ -143,7 +159,7 @@ def test_a_failed_force_swap_puts_the_old_folder_back(tmp_path: Path, monkeypatc
         staged_output(target, force=True) as stage,
     ):
         (stage / "new.txt").write_text("new")
-    assert sorted(p.name for p in target.iterdir()) == ["old.txt"]
+    assert sorted(p.name for p in target.iterdir()) == [MARKER, "old.txt"]
     assert (target / "old.txt").read_text() == "old"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["run"]
 

@@ -300,7 +300,9 @@ def test_same_inputs_give_byte_identical_files(tmp_path: Path) -> None:
     second = reproduce(tmp_path / "b", **options)  # type: ignore[arg-type]
     assert first.files == second.files
     # ... + one playback page and one detector residual figure (S25) per run
-    assert len(first.files) == 4 + 2 * 3 * 2 + 2 * 3 + 2 * 3 + 2 * 3
+    # (the first 1: the .pinftc-output marker that lets --force replace the folder)
+    assert len(first.files) == 1 + 4 + 2 * 3 * 2 + 2 * 3 + 2 * 3 + 2 * 3
+    assert ".pinftc-output" in first.files
     for rel in first.files:
         assert (tmp_path / "a" / rel).read_bytes() == (tmp_path / "b" / rel).read_bytes(), rel
 
@@ -366,9 +368,17 @@ def test_non_empty_folder_is_refused_unless_forced(
     assert len(err.strip().splitlines()) == 1 and "not empty" in err and "--force" in err
     assert sorted(p.name for p in out.iterdir()) == ["precious.txt"]
     assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]  # no staging left behind
+    # --force replaces only a folder pinftc wrote: not this one
+    code, err = run_cli(["--out", str(out), "--force", *QUICK], capsys)
+    assert code == 2 and "was not written by pinftc" in err and ".pinftc-output" in err
+    assert sorted(p.name for p in out.iterdir()) == ["precious.txt"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]
+    (out / "precious.txt").unlink()
+    assert run_cli(["--out", str(out), *QUICK], capsys)[0] == 0  # empty: no --force needed
+    (out / "report.md").write_text("stale")
     code, _ = run_cli(["--out", str(out), "--force", *QUICK], capsys)
     assert code == 0
-    assert not (out / "precious.txt").exists()
+    assert (out / "report.md").read_text() != "stale"
     assert (out / "report.md").is_file() and (out / "runs" / "paper" / "ctc.npz").is_file()
     assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]
 

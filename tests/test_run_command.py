@@ -32,6 +32,7 @@ def test_paper_file_under_two_controllers(tmp_path: Path, capsys) -> None:
     assert "aftsmc" in printed and "ctc" in printed and str(out) in printed
     files = sorted(str(p.relative_to(out)) for p in out.rglob("*") if p.is_file())
     assert files == [
+        ".pinftc-output",  # the marker that lets --force replace this folder later
         "metrics.json",
         "runs/aftsmc.json",
         "runs/aftsmc.npz",
