@@ -8,7 +8,6 @@ parameters. :func:`paper_scenario` builds the paper's experiment.
 from __future__ import annotations
 
 import math
-import numbers
 import os
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -16,6 +15,7 @@ from typing import Any, Literal, cast
 
 import numpy as np
 
+from pinftc._scenario_decode import build_scenario
 from pinftc._validation import is_real
 from pinftc.disturbance import Disturbance, Friction, NoDisturbance
 from pinftc.errors import PinftcError, ScenarioError
@@ -27,6 +27,7 @@ from pinftc.metrics import MetricsConfig
 from pinftc.outcome import Criteria
 from pinftc.reference import HoldReference, Reference
 from pinftc.robot import RobotModel
+from pinftc.sampled_mode import SampledMode
 
 __all__ = ["MAX_LOG_BYTES", "SampledMode", "Scenario"]
 
@@ -40,43 +41,6 @@ samples of about ``8 (13 nv + nq + 2)`` bytes each (time, state, reference, torq
 errors, the controller state and its internals); a scenario whose log would be larger is
 refused before anything is allocated (a 1e6 s run at h = 1e-6 s would need petabytes).
 """
-
-
-@dataclass(frozen=True)
-class SampledMode:
-    """A digital controller: period T_c, zero-order hold, q̈ by backward difference (method §3).
-
-    Attributes:
-        period: T_c [s]; a whole multiple of the integration step.
-        acceleration_filter: Time constant of a first-order low-pass on the backward
-            difference [s] (0: unfiltered).
-        position_noise: Std of Gaussian noise on measured q [rad].
-        velocity_noise: Std of Gaussian noise on measured q̇ [rad/s].
-        seed: Seed of the noise generator (runs are reproducible).
-    """
-
-    period: float = 1e-3
-    acceleration_filter: float = 0.0
-    position_noise: float = 0.0
-    velocity_noise: float = 0.0
-    seed: int = 0
-
-    def problems(self, step: float) -> list[str]:
-        """Every invalid field, as messages."""
-        out = []
-        if not (is_real(self.period) and math.isfinite(self.period) and self.period > 0):
-            out.append(f"mode.period must be > 0 [s], got {self.period!r}")
-        elif step > 0 and abs(self.period / step - round(self.period / step)) > 1e-9:
-            out.append(
-                f"mode.period must be a whole multiple of the step {step:g} s, got {self.period:g}"
-            )
-        for name in ("acceleration_filter", "position_noise", "velocity_noise"):
-            value = getattr(self, name)
-            if not (is_real(value) and math.isfinite(value) and value >= 0):
-                out.append(f"mode.{name} must be >= 0, got {value!r}")
-        if not (isinstance(self.seed, numbers.Integral) and self.seed >= 0):
-            out.append(f"mode.seed must be an integer >= 0, got {self.seed!r}")
-        return out
 
 
 @dataclass(frozen=True)
@@ -308,9 +272,7 @@ class Scenario:
             ScenarioError: a part is missing or malformed, or is a user callable (which a
                 dict cannot carry), each named with its path.
         """
-        from pinftc.scenario_dict import scenario_from_dict  # it builds on this module
-
-        return scenario_from_dict(data, package_dirs=package_dirs, result_dir=result_dir)
+        return build_scenario(cls, data, package_dirs=package_dirs, result_dir=result_dir)
 
 
 def _time_grid_problems(duration: float, step: float, robot: RobotModel) -> list[str]:

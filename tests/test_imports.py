@@ -16,9 +16,6 @@ PACKAGE_DIR = Path(pinftc.__file__).parent
 
 # Circles known and allowed for now, each to be removed when its owner's branch lands.
 ALLOWED: set[frozenset[str]] = {
-    # scenario.from_dict delegates to scenario_dict, which builds Scenario objects; it
-    # is being edited on another branch (trust3). To be removed.
-    frozenset({"pinftc.scenario", "pinftc.scenario_dict"}),
     # make_controller(gains=None) asks defaults.controller_defaults, and defaults needs
     # the controller registry. To be removed (registry into its own module).
     frozenset({"pinftc.controllers", "pinftc.defaults"}),

@@ -54,6 +54,7 @@ def _isort_key(name: str) -> tuple[int, str]:
         "pinftc.controllers",
         "pinftc.outcome",
         "pinftc.scenario_dict",
+        "pinftc.sampled_mode",
         "pinftc.campaign",
         "pinftc.campaign.spec",
         "pinftc.campaign.runs",
