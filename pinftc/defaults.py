@@ -48,7 +48,9 @@ import numpy as np
 import pinocchio as pin
 
 from pinftc._validation import is_real
-from pinftc.controllers import CONTROLLERS, AFTSMCGains, Gains
+from pinftc.controllers.aftsmc import AFTSMCGains
+from pinftc.controllers.base import Gains
+from pinftc.controllers.registry import CONTROLLERS
 from pinftc.errors import ParameterError, PinftcWarning, UnknownControllerError
 from pinftc.faults import LossOfEffectiveness
 from pinftc.limits import (

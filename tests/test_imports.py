@@ -16,9 +16,6 @@ PACKAGE_DIR = Path(pinftc.__file__).parent
 
 # Circles known and allowed for now, each to be removed when its owner's branch lands.
 ALLOWED: set[frozenset[str]] = {
-    # make_controller(gains=None) asks defaults.controller_defaults, and defaults needs
-    # the controller registry. To be removed (registry into its own module).
-    frozenset({"pinftc.controllers", "pinftc.defaults"}),
     # make_plant("mujoco") imports the MuJoCo plant, which subclasses Plant from the
     # package; plants/ is being edited on another branch (sampled). To be removed.
     frozenset({"pinftc.plants", "pinftc.plants.mujoco"}),

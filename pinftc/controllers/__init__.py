@@ -10,7 +10,9 @@ from pinftc.controllers.ctc import ComputedTorque, ComputedTorqueGains
 from pinftc.controllers.open_loop import OpenLoop, ZeroTorque
 from pinftc.controllers.ref25 import NFTSMFixedTime, NFTSMFixedTimeGains
 from pinftc.controllers.ref27 import FixedTimeSuperTwisting, FixedTimeSuperTwistingGains
+from pinftc.controllers.registry import CONTROLLERS
 from pinftc.controllers.smc import BoundaryLayerSMC, BoundaryLayerSMCGains
+from pinftc.defaults import controller_defaults
 from pinftc.errors import GainError, ParameterError, UnknownControllerError
 from pinftc.robot import RobotModel
 
@@ -36,15 +38,6 @@ __all__ = [
     "ZeroTorque",
     "make_controller",
 ]
-
-CONTROLLERS: dict[str, type[Controller]] = {
-    AFTSMC.name: AFTSMC,
-    ComputedTorque.name: ComputedTorque,
-    NFTSMFixedTime.name: NFTSMFixedTime,
-    FixedTimeSuperTwisting.name: FixedTimeSuperTwisting,
-    BoundaryLayerSMC.name: BoundaryLayerSMC,
-}
-"""Controller classes by registry name."""
 
 
 def make_controller(
@@ -76,8 +69,6 @@ def make_controller(
         raise UnknownControllerError(name, CONTROLLERS) from None
     _check_nominal(nominal)
     if gains is None:
-        from pinftc.defaults import controller_defaults  # defaults imports this package
-
         gains = controller_defaults(name, nominal, reference)[0]
     elif isinstance(gains, dict):
         gains_cls = cls.gains_type
