@@ -16,9 +16,6 @@ PACKAGE_DIR = Path(pinftc.__file__).parent
 
 # Circles known and allowed for now, each to be removed when its owner's branch lands.
 ALLOWED: set[frozenset[str]] = {
-    # make_plant("mujoco") imports the MuJoCo plant, which subclasses Plant from the
-    # package; plants/ is being edited on another branch (sampled). To be removed.
-    frozenset({"pinftc.plants", "pinftc.plants.mujoco"}),
     # spec.problems asks runs.level_problems, runs applies spec.apply_point; both are
     # being edited on other branches (trust3, batch2). To be removed.
     frozenset({"pinftc.campaign.runs", "pinftc.campaign.spec"}),

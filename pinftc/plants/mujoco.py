@@ -51,7 +51,7 @@ import pinocchio as pin
 
 from pinftc.errors import ModelError, ParameterError, PinftcError
 from pinftc.mjcf import check_files
-from pinftc.plants import Plant, PlantInputs
+from pinftc.plants.base import Plant, PlantInputs
 from pinftc.result import atomic_write_text
 
 if TYPE_CHECKING:

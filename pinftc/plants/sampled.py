@@ -26,7 +26,7 @@ from pinftc.controllers.base import Controller
 from pinftc.engine import check_state
 from pinftc.errors import DivergenceError, ParameterError
 from pinftc.loop import DigitalController
-from pinftc.plants import Plant, PlantInputs
+from pinftc.plants.base import Plant, PlantInputs
 from pinftc.result import ARRAY_FIELDS, Result
 from pinftc.scenario import SampledMode, Scenario
 
