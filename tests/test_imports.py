@@ -2,7 +2,8 @@
 
 The graph is built from the source (AST) of every module, so an import hidden inside a
 function to dodge a circle counts like one at the top. Only imports of optional heavy
-third-party packages are lazy by design, and those are not pinftc modules.
+third-party packages are lazy by design, and those are not pinftc modules. No circle is
+allowed, not even for now: a module must not import one that imports it.
 """
 
 from __future__ import annotations
@@ -13,13 +14,6 @@ from pathlib import Path
 import pinftc
 
 PACKAGE_DIR = Path(pinftc.__file__).parent
-
-# Circles known and allowed for now, each to be removed when its owner's branch lands.
-ALLOWED: set[frozenset[str]] = {
-    # spec.problems asks runs.level_problems, runs applies spec.apply_point; both are
-    # being edited on other branches (trust3, batch2). To be removed.
-    frozenset({"pinftc.campaign.runs", "pinftc.campaign.spec"}),
-}
 
 
 def _module_name(path: Path) -> str:
@@ -97,12 +91,6 @@ def cycles(graph: dict[str, set[str]]) -> list[list[str]]:
     return sorted(out)
 
 
-def _without_allowed(graph: dict[str, set[str]]) -> dict[str, set[str]]:
-    return {
-        a: {b for b in targets if frozenset({a, b}) not in ALLOWED} for a, targets in graph.items()
-    }
-
-
 def test_the_graph_sees_lazy_and_relative_imports() -> None:
     graph = import_graph()
     # report imports paper at the top; plants imports its MuJoCo plant inside a function.
@@ -118,15 +106,7 @@ def test_cycle_finder_finds_a_planted_circle() -> None:
 
 
 def test_no_import_circles_among_pinftc_modules() -> None:
-    found = cycles(_without_allowed(import_graph()))
+    found = cycles(import_graph())
     assert not found, "import circles among pinftc modules: " + "; ".join(
         " <-> ".join(c) for c in found
     )
-
-
-def test_every_allowed_circle_still_exists() -> None:
-    """An allowed circle that is gone must leave ALLOWED, so it cannot come back silently."""
-    graph = import_graph()
-    for pair in ALLOWED:
-        a, b = sorted(pair)
-        assert b in graph[a] and a in graph[b], f"{a} <-> {b} is no circle now: drop it"

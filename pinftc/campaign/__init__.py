@@ -5,8 +5,9 @@ Data flows one way, one module per stage: :mod:`~pinftc.campaign.spec` (campaign
 :mod:`~pinftc.campaign.executors` (serial, local processes, Dask) →
 :mod:`~pinftc.campaign.store` (SQLite, one row per finished run) →
 :mod:`~pinftc.campaign.table` (``runs.parquet``/``runs.csv``) →
-:mod:`~pinftc.campaign.report` (``report.md`` + figures). The format is documented in
-``docs/campaign-format.md``.
+:mod:`~pinftc.campaign.report` (``report.md`` + figures); below the first two,
+:mod:`~pinftc.campaign.caches` loads each robot and computes each arm's heuristic gains
+once. The format is documented in ``docs/campaign-format.md``.
 """
 
 from pinftc.campaign.coordinator import Campaign, CampaignResult

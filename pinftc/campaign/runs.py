@@ -14,11 +14,9 @@ never raises itself.
 
 from __future__ import annotations
 
-import dataclasses
 import hashlib
 import json
 import math
-import os
 import time
 import warnings
 from collections.abc import Callable, Mapping, Sequence
@@ -26,8 +24,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
+from pinftc.campaign.caches import HeuristicCache, RobotCache, canonical_json
+from pinftc.campaign.spec import apply_point, level_problems, offset_q0, scenario_parser
 from pinftc.errors import PinftcError, PinftcWarning, ScenarioError
 from pinftc.robot import RobotModel, load_robot
 
@@ -46,11 +44,6 @@ __all__ = [
 
 KEY_LENGTH = 16
 """Hex digits of a run key (64 bits of SHA-256)."""
-
-
-def canonical_json(value: Any) -> str:
-    """JSON with sorted keys and no whitespace; floats by ``repr`` (exact); NaN refused."""
-    return json.dumps(value, sort_keys=True, separators=(",", ":"), allow_nan=False)
 
 
 def run_key(scenario: Mapping[str, Any], controller: str, gains: Mapping[str, Any]) -> str:
@@ -182,76 +175,6 @@ class RunRecord:
     feasibility_margin_pct: float = math.nan
 
 
-class RobotCache:
-    """A :func:`~pinftc.robot.load_robot` that loads each distinct robot once.
-
-    Robot models are immutable, so one loaded arm serves every run that names it (per
-    process: workers keep one cache each).
-    """
-
-    def __init__(self) -> None:
-        self._robots: dict[str, RobotModel] = {}
-
-    def __call__(self, source: Any, **kwargs: Any) -> RobotModel:
-        """``load_robot(source, **kwargs)``, cached by its arguments."""
-        key = canonical_json(
-            {
-                "source": [type(source).__name__, os.fspath(source)],
-                **{k: _plain(v) for k, v in kwargs.items()},
-            }
-        )
-        robot = self._robots.get(key)
-        if robot is None:
-            robot = self._robots[key] = load_robot(source, **kwargs)
-        return robot
-
-    @property
-    def size(self) -> int:
-        """Number of distinct robots loaded."""
-        return len(self._robots)
-
-
-class HeuristicCache:
-    """:func:`~pinftc.defaults.heuristic_gains`, computed once per distinct arm and reference.
-
-    Only for one campaign's resolution, where arms come from one :class:`RobotCache`: the
-    key is the nominal model's provenance (URDF, locked joints, gravity, inertia scale) plus
-    the reference and heuristic parameters.
-    """
-
-    def __init__(self) -> None:
-        self._gains: dict[str, Any] = {}
-
-    def __call__(self, nominal: RobotModel, reference: Any = None, heuristic: Any = None) -> Any:
-        """``heuristic_gains(nominal, reference, heuristic)``, cached."""
-        from pinftc.defaults import heuristic_gains
-
-        key = canonical_json(
-            {
-                "nominal": [
-                    nominal.name,
-                    str(nominal.urdf_path),
-                    list(nominal.locked_joints),
-                    nominal.gravity,
-                    nominal.inertia_scale,
-                ],
-                "reference": None if reference is None else reference.to_dict(),
-                "heuristic": None if heuristic is None else dataclasses.asdict(heuristic),
-            }
-        )
-        if key not in self._gains:
-            self._gains[key] = heuristic_gains(nominal, reference, heuristic)
-        return self._gains[key]
-
-
-def _plain(value: Any) -> Any:
-    if isinstance(value, (str, int, float, bool)) or value is None:
-        return value
-    if isinstance(value, os.PathLike):
-        return os.fspath(value)
-    return [_plain(v) for v in value]
-
-
 _WORKER_ROBOTS = RobotCache()
 """The robot cache of this process (each worker process has its own)."""
 
@@ -368,14 +291,13 @@ def resolve_runs(spec: Any, *, load: Callable[..., RobotModel] | None = None) ->
     Raises:
         ScenarioError: every problem, each with the axis and level (or ``base``) it is in.
     """
-    from pinftc.campaign.spec import apply_point
     from pinftc.scenario_file import default_controller_choice
 
     load = load if load is not None else RobotCache()
     heuristic = HeuristicCache()
     base_dir = spec.base_source.parent if spec.base_source is not None else Path.cwd()
     notes: dict[str, warnings.WarningMessage] = {}
-    parse = _parser(spec, load, heuristic, notes)
+    parse = scenario_parser(spec, load, heuristic, notes)
     problems = level_problems(spec, load=load, parse=parse)
     if problems:
         raise ScenarioError(problems, source=None if spec.source is None else str(spec.source))
@@ -386,7 +308,7 @@ def resolve_runs(spec: Any, *, load: Callable[..., RobotModel] | None = None) ->
         try:
             doc, offset = apply_point(spec.base, point, base_dir)
             sf = parse(doc)
-            scenario = sf.scenario if offset is None else _offset(sf.scenario, offset)
+            scenario = sf.scenario if offset is None else offset_q0(sf.scenario, offset)
             scenario_dict = scenario.to_dict()
             for controller in controllers:
                 own = [c for c in sf.controllers if c.name == controller]
@@ -406,80 +328,3 @@ def resolve_runs(spec: Any, *, load: Callable[..., RobotModel] | None = None) ->
     for w in notes.values():  # once each, not once per run
         warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
     return list(runs.values())
-
-
-def _parser(
-    spec: Any, load: Any, heuristic: Any, notes: dict[str, warnings.WarningMessage]
-) -> Callable[[dict[str, Any]], Any]:
-    """parse_scenario against the spec's base folder, collecting warnings (once each)."""
-    from pinftc.scenario_file import parse_scenario
-
-    def parse(doc: dict[str, Any]) -> Any:
-        with warnings.catch_warnings(record=True) as caught:
-            warnings.simplefilter("always")
-            sf = parse_scenario(doc, source=spec.base_source, load=load, heuristic=heuristic)
-        for w in caught:
-            notes.setdefault(str(w.message), w)
-        return sf
-
-    return parse
-
-
-def level_problems(
-    spec: Any,
-    *,
-    load: Callable[..., RobotModel] | None = None,
-    parse: Callable[[dict[str, Any]], Any] | None = None,
-) -> list[str]:
-    """Problems of the base and of each axis level, all of them.
-
-    Each level is applied together with the first level of every other axis (so that axes
-    that go together, such as ``fault.kind`` and ``fault.bias``, are checked together), or
-    alone on the base when that reference point itself has problems.
-
-    Args:
-        spec: A campaign spec (its base and axes are used).
-        load: Robot loader.
-        parse: Document parser (default: the scenario-file parser, warnings dropped).
-    """
-    from pinftc.campaign.spec import apply_point, level_problem
-
-    if parse is None:
-        parse = _parser(spec, load if load is not None else RobotCache(), HeuristicCache(), {})
-    base_dir = spec.base_source.parent if spec.base_source is not None else Path.cwd()
-    problems: list[str] = []
-    try:
-        parse(spec.base)
-    except ScenarioError as exc:
-        return [f"base: {p}" for p in exc.problems]  # every level would repeat them
-    discrete = [a for a in spec.axes if a.name != "controller" and not a.is_range]
-    reference = {a.name: a.levels[0] for a in discrete}
-    try:
-        doc, offset = apply_point(spec.base, reference, base_dir)
-        sf = parse(doc)
-        if offset is not None:
-            _offset(sf.scenario, offset)
-    except (PinftcError, KeyError, IndexError):
-        reference = {}
-    for axis in discrete:
-        for level in axis.levels:
-            try:
-                doc, offset = apply_point(spec.base, {**reference, axis.name: level}, base_dir)
-                sf = parse(doc)
-                if offset is not None:
-                    _offset(sf.scenario, offset)
-            except (PinftcError, KeyError, IndexError) as exc:
-                problems += [p for p in level_problem(axis.name, level, exc) if p not in problems]
-    return problems
-
-
-def _offset(scenario: Any, offset: Any) -> Any:
-    """The scenario with ``offset`` added to q0 (validated by the Scenario constructor)."""
-    q0 = np.asarray(scenario.q0, dtype=float)
-    try:
-        delta = np.broadcast_to(np.asarray(offset, dtype=float), q0.shape)
-    except ValueError:
-        raise ScenarioError(
-            [f"q0_offset must be one number or {q0.size} (one per joint), got {offset!r}"]
-        ) from None
-    return dataclasses.replace(scenario, q0=q0 + delta)

@@ -26,6 +26,7 @@ using ``kind = "python"`` is refused, as campaign runs are rebuilt from data in 
 from __future__ import annotations
 
 import copy
+import dataclasses
 import itertools
 import json
 import math
@@ -33,7 +34,7 @@ import os
 import re
 import sys
 import warnings
-from collections.abc import Iterator, Mapping
+from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -41,10 +42,11 @@ from typing import Any
 
 import numpy as np
 
+from pinftc.campaign.caches import HeuristicCache, RobotCache
 from pinftc.controllers import CONTROLLERS
 from pinftc.errors import PinftcError, ScenarioError
-from pinftc.robot import robot_names
-from pinftc.scenario_file import TOP_LEVEL_KEYS, shipped_scenarios
+from pinftc.robot import RobotModel, robot_names
+from pinftc.scenario_file import TOP_LEVEL_KEYS, parse_scenario, shipped_scenarios
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -60,9 +62,12 @@ __all__ = [
     "apply_point",
     "describe_level",
     "level_problem",
+    "level_problems",
     "load_campaign_spec",
+    "offset_q0",
     "parse_campaign",
     "resolve_campaign_path",
+    "scenario_parser",
     "shipped_campaign_dir",
     "shipped_campaigns",
 ]
@@ -432,8 +437,6 @@ def parse_campaign(
         base["criteria"] = merged
     if problems and base is not None and not any(p.startswith("base ") for p in problems):
         # Report bad axis levels together with the file's other problems.
-        from pinftc.campaign.runs import level_problems
-
         partial = CampaignSpec(name, base, base_source, controllers, axes, source=src)
         problems += level_problems(partial)
     if problems or base is None:
@@ -617,3 +620,93 @@ def level_problem(axis: str, value: Any, exc: PinftcError | KeyError | IndexErro
         return [f"{head}: {p}" for p in exc.problems]
     text = exc.args[0] if isinstance(exc, (KeyError, IndexError)) and exc.args else str(exc)
     return [f"{head}: {text}"]
+
+
+def scenario_parser(
+    spec: Any, load: Any, heuristic: Any, notes: dict[str, warnings.WarningMessage]
+) -> Callable[[dict[str, Any]], Any]:
+    """:func:`~pinftc.scenario_file.parse_scenario` against the spec's base folder.
+
+    Args:
+        spec: A campaign spec (its ``base_source`` is used).
+        load: Robot loader.
+        heuristic: Replaces :func:`pinftc.defaults.heuristic_gains` (a cached one).
+        notes: Collects the parser's warnings, once each (by message).
+
+    Returns:
+        ``parse(doc)``: the :class:`~pinftc.scenario_file.ScenarioFile` of a document.
+    """
+
+    def parse(doc: dict[str, Any]) -> Any:
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            sf = parse_scenario(doc, source=spec.base_source, load=load, heuristic=heuristic)
+        for w in caught:
+            notes.setdefault(str(w.message), w)
+        return sf
+
+    return parse
+
+
+def level_problems(
+    spec: Any,
+    *,
+    load: Callable[..., RobotModel] | None = None,
+    parse: Callable[[dict[str, Any]], Any] | None = None,
+) -> list[str]:
+    """Problems of the base and of each axis level, all of them.
+
+    Each level is applied together with the first level of every other axis (so that axes
+    that go together, such as ``fault.kind`` and ``fault.bias``, are checked together), or
+    alone on the base when that reference point itself has problems.
+
+    Args:
+        spec: A campaign spec (its base and axes are used).
+        load: Robot loader.
+        parse: Document parser (default: the scenario-file parser, warnings dropped).
+    """
+    if parse is None:
+        loader = load if load is not None else RobotCache()
+        parse = scenario_parser(spec, loader, HeuristicCache(), {})
+    base_dir = spec.base_source.parent if spec.base_source is not None else Path.cwd()
+    problems: list[str] = []
+    try:
+        parse(spec.base)
+    except ScenarioError as exc:
+        return [f"base: {p}" for p in exc.problems]  # every level would repeat them
+    discrete = [a for a in spec.axes if a.name != "controller" and not a.is_range]
+    reference = {a.name: a.levels[0] for a in discrete}
+    try:
+        doc, offset = apply_point(spec.base, reference, base_dir)
+        sf = parse(doc)
+        if offset is not None:
+            offset_q0(sf.scenario, offset)
+    except (PinftcError, KeyError, IndexError):
+        reference = {}
+    for axis in discrete:
+        for level in axis.levels:
+            try:
+                doc, offset = apply_point(spec.base, {**reference, axis.name: level}, base_dir)
+                sf = parse(doc)
+                if offset is not None:
+                    offset_q0(sf.scenario, offset)
+            except (PinftcError, KeyError, IndexError) as exc:
+                problems += [p for p in level_problem(axis.name, level, exc) if p not in problems]
+    return problems
+
+
+def offset_q0(scenario: Any, offset: Any) -> Any:
+    """The scenario with ``offset`` added to q0 (the ``q0_offset`` axis).
+
+    Raises:
+        ScenarioError: ``offset`` is neither one number nor one per joint (the constructor
+            validates the new q0).
+    """
+    q0 = np.asarray(scenario.q0, dtype=float)
+    try:
+        delta = np.broadcast_to(np.asarray(offset, dtype=float), q0.shape)
+    except ValueError:
+        raise ScenarioError(
+            [f"q0_offset must be one number or {q0.size} (one per joint), got {offset!r}"]
+        ) from None
+    return dataclasses.replace(scenario, q0=q0 + delta)
