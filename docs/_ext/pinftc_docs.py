@@ -86,6 +86,7 @@ EXTERNAL = (
     "datetime",
     "threading",
     "subprocess",
+    "warnings",
     "dask",
     "distributed",
     "pandas",

@@ -37,7 +37,6 @@ __all__ = [
     "RunSpec",
     "canonical_json",
     "execute",
-    "level_problems",
     "resolve_runs",
     "run_key",
 ]
