@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import math
 import os
+import types
 from collections.abc import Callable
 from typing import Any, TypeVar
 
@@ -88,6 +89,33 @@ def _jit(func: F) -> F:
 
     # cache=True: compiled once per machine (~seconds), then loaded from __pycache__.
     return numba.njit(cache=True, fastmath=False, nogil=True)(func)  # type: ignore[return-value]
+
+
+def _threaded(kernel: F) -> F:
+    """The same kernel compiled with ``parallel=True``.
+
+    Its ``prange`` loop over the positions of the batch is split over numba's threads; the
+    positions are independent, so each gets the same numbers as from ``kernel``.
+    """
+    if not NUMBA_ENABLED:
+        return kernel
+    import numba
+
+    serial = kernel.py_func  # type: ignore[attr-defined]
+    # A copy under its own name: numba's cache files are named by the function, and the
+    # serial build's entry would otherwise be loaded for this one.
+    func = types.FunctionType(
+        serial.__code__, serial.__globals__, f"{serial.__name__}_threaded", serial.__defaults__
+    )
+    func.__qualname__ = f"{serial.__qualname__}_threaded"
+    func.__doc__ = serial.__doc__
+    return numba.njit(cache=True, fastmath=False, nogil=True, parallel=True)(func)  # type: ignore[return-value]
+
+
+if NUMBA_ENABLED:
+    from numba import prange
+else:
+    prange = range  # type: ignore[misc]  # plain Python: a prange loop is a range loop
 
 
 # Law codes of the stage kernels.
@@ -460,7 +488,7 @@ def stage_command(
                 table[b, 0, j], table[b, 1, j], table[b, 2, j] = _reference_joint(
                     ref_kind, ref, j, t
                 )
-    for p in range(batch):
+    for p in prange(batch):
         rows = params[members[p]]
         values = table[groups[0, members[p]]]
         for c in range(nx):
@@ -525,7 +553,7 @@ def plant_input(
             rows = params[b]
             for j in range(n):
                 table[b, 3, j] = _disturbance_joint(t, j, rows)
-    for p in range(batch):
+    for p in prange(batch):
         rows = params[members[p]]
         disturbance = table[groups[1, members[p]], 3]
         for j in range(n):
@@ -597,7 +625,7 @@ def stage_derivative(
     n = params.shape[2]
     nz = nx - 2 * n
     acc2 = acc.reshape((batch, n))
-    for p in range(batch):
+    for p in prange(batch):
         rows = params[members[p]]
         norm2 = 0.0
         for j in range(n):
@@ -655,7 +683,7 @@ def step_update(
     batch, nx = x.shape
     n = params.shape[2]
     count = 0
-    for p in range(batch):
+    for p in prange(batch):
         bound = params[members[p], _P_BOUND, 0]
         ok = True
         for c in range(nx):
@@ -683,3 +711,13 @@ def out_of_bounds(x: np.ndarray, n: int, bounds: np.ndarray) -> np.ndarray:
     finite = np.isfinite(x[:, n:]).all(axis=1)
     inside = (np.abs(x[:, n : 2 * n]) <= bounds[:, None]).all(axis=1)
     return ~(finite & inside)
+
+
+stage_command_threaded = _threaded(stage_command)
+""":func:`stage_command` over numba's threads (``numba.set_num_threads``)."""
+plant_input_threaded = _threaded(plant_input)
+""":func:`plant_input` over numba's threads."""
+stage_derivative_threaded = _threaded(stage_derivative)
+""":func:`stage_derivative` over numba's threads."""
+step_update_threaded = _threaded(step_update)
+""":func:`step_update` over numba's threads."""

@@ -253,6 +253,16 @@ def _stack(runs: Sequence[CompiledRun], n: int) -> Array:
     return params
 
 
+def _set_numba_threads(threads: int) -> int:
+    """Use ``threads`` of numba's threads (at most its pool's size); returns the former count."""
+    import numba
+
+    former = int(numba.get_num_threads())
+    pool = int(numba.config.NUMBA_NUM_THREADS)  # type: ignore[attr-defined]
+    numba.set_num_threads(max(1, min(int(threads), pool)))
+    return former
+
+
 def _time_function_groups(params: Array) -> Array:
     """Each run's reference group (row 0) and disturbance group (row 1), (2, B) integers.
 
@@ -351,8 +361,21 @@ def run_lockstep(
     nominal_pool = pin.ModelPool(nominal, threads) if count > 1 else None
     plant_pool = pin.ModelPool(plant, threads) if count > 1 else None
     nominal_data, plant_data = nominal.createData(), plant.createData()
-    stage_command, plant_input = _kernels.stage_command, _kernels.plant_input
-    stage_derivative, step_update = _kernels.stage_derivative, _kernels.step_update
+    serial = (
+        _kernels.stage_command,
+        _kernels.plant_input,
+        _kernels.stage_derivative,
+        _kernels.step_update,
+    )
+    threaded = serial
+    if threads > 1:  # numba's threads for the kernels, as Pinocchio's for its calls
+        threaded = (
+            _kernels.stage_command_threaded,
+            _kernels.plant_input_threaded,
+            _kernels.stage_derivative_threaded,
+            _kernels.step_update_threaded,
+        )
+    kernels = serial if single else threaded
     a_tab = [np.ascontiguousarray(row, dtype=float) for row in tableau.a]
     b_tab = np.ascontiguousarray(tableau.b, dtype=float)
     c_tab = [float(c) for c in tableau.c]
@@ -361,6 +384,7 @@ def run_lockstep(
     report_every = max(1, max_steps // 100)
 
     def evaluate(stage: int, t: float, row: int) -> None:
+        stage_command, plant_input, stage_derivative, _ = kernels
         stage_command(
             stage, t, h, x, derivs, a_tab[stage], ws, io, members, law, params, groups, table
         )
@@ -389,9 +413,10 @@ def run_lockstep(
 
         Returns the next step at which a remaining run ends (-1 when none is left).
         """
-        nonlocal members, x, single
+        nonlocal members, x, single, kernels
         members = members[mask]
         single = members.size == 1
+        kernels = serial if single else threaded
         x = np.ascontiguousarray(x[mask])
         kept = derivs[:, mask]
         allocate(members.size)
@@ -399,38 +424,43 @@ def run_lockstep(
         return int(n_steps[members].min()) if members.size else -1
 
     next_end = int(n_steps.min())
-
-    for k in range(max_steps + 1):
-        t = k * h
-        if k - first == chunk:
-            flush(k)
-            first = k
-        evaluate(0, t, k - first)
-        if k == next_end:  # some runs wrote their last sample
-            ending = n_steps[members] == k
-            flush(k + 1)
-            first = k + 1
-            for b in members[ending]:
-                counts[b] = k + 1
-            next_end = keep(~ending)
-            if members.size == 0:
-                break
-        for i in range(1, stages):
-            evaluate(i, t + c_tab[i] * h, -1)
-        if step_update(h, x, derivs, b_tab, members, params):
-            flush(k + 1)
-            first = k + 1
-            diverged = _kernels.out_of_bounds(x, n, bounds[members])
-            for p in np.flatnonzero(diverged):
-                b = int(members[p])
-                found = check_state(x[p, n : 2 * n], x[p, n:], float(bounds[b]))
-                joint, reason = found if found is not None else (0, "non-finite state")
-                counts[b], failures[b] = k + 1, ((k + 1) * h, joint, reason)
-            next_end = keep(~diverged)
-            if members.size == 0:
-                break
-        if progress is not None and k % report_every == 0:
-            progress(k / max_steps)
+    threaded_kernels = threads > 1 and _kernels.NUMBA_ENABLED
+    restore = _set_numba_threads(threads) if threaded_kernels else None
+    try:
+        for k in range(max_steps + 1):
+            t = k * h
+            if k - first == chunk:
+                flush(k)
+                first = k
+            evaluate(0, t, k - first)
+            if k == next_end:  # some runs wrote their last sample
+                ending = n_steps[members] == k
+                flush(k + 1)
+                first = k + 1
+                for b in members[ending]:
+                    counts[b] = k + 1
+                next_end = keep(~ending)
+                if members.size == 0:
+                    break
+            for i in range(1, stages):
+                evaluate(i, t + c_tab[i] * h, -1)
+            if kernels[3](h, x, derivs, b_tab, members, params):
+                flush(k + 1)
+                first = k + 1
+                diverged = _kernels.out_of_bounds(x, n, bounds[members])
+                for p in np.flatnonzero(diverged):
+                    b = int(members[p])
+                    found = check_state(x[p, n : 2 * n], x[p, n:], float(bounds[b]))
+                    joint, reason = found if found is not None else (0, "non-finite state")
+                    counts[b], failures[b] = k + 1, ((k + 1) * h, joint, reason)
+                next_end = keep(~diverged)
+                if members.size == 0:
+                    break
+            if progress is not None and k % report_every == 0:
+                progress(k / max_steps)
+    finally:
+        if restore is not None:
+            _set_numba_threads(restore)
     outcomes = []
     for b in range(count):
         buffer = cast(Array, buffers[b])

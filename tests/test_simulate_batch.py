@@ -152,13 +152,16 @@ def test_panda_batch_equals_single_runs(panda, controller):
     assert {r.status for r in results} == {"completed"}
     for scenario, result in zip(scenarios, results, strict=True):
         assert_equal_runs(result, simulate(scenario, controller))
+    for got, want in zip(simulate_batch(scenarios, controller, threads=2), results, strict=True):
+        assert_equal_runs(got, want, rtol=0)  # bit for bit on 2 threads too
 
 
-def test_a_diverging_member_gets_its_partial_result_and_leaves_the_others_alone():
+@pytest.mark.parametrize("threads", [1, 2])  # 2: Pinocchio's and the kernels' threads
+def test_a_diverging_member_gets_its_partial_result_and_leaves_the_others_alone(threads):
     scenarios = two_link_batch()
     diverging = dataclasses.replace(scenarios[0], velocity_bound=2.0)
     batch = [scenarios[1], diverging, scenarios[2], scenarios[3]]
-    results = simulate_batch(batch)
+    results = simulate_batch(batch, threads=threads)
     assert [r.status for r in results] == ["completed", "diverged", "completed", "completed"]
     alone = simulate(diverging, raise_on_divergence=False)
     assert alone.status == "diverged" and len(alone) < 0.3 / 5e-4
