@@ -11,6 +11,7 @@ from collections.abc import Iterable, Sequence
 from typing import Any
 
 __all__ = [
+    "ClusterLostError",
     "DivergenceError",
     "GainError",
     "InvalidInertiaError",
@@ -225,6 +226,13 @@ class UserFunctionError(PinftcError):
 
 class OutputError(PinftcError, OSError):
     """An output folder exists and is not empty, or cannot be written."""
+
+
+class ClusterLostError(PinftcError):
+    """The cluster running the tasks is gone: no worker left for too long, or no scheduler.
+
+    Not a task's fault: what finished is kept, and rerunning (with workers back) resumes.
+    """
 
 
 def _short(value: Any, limit: int = 80) -> str:

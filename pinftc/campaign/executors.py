@@ -25,6 +25,11 @@ list) when ``fn`` takes one, as :func:`pinftc.campaign.runs.execute` does.
   once, alone; a task whose worker dies again then is a ``TaskFailure``.
 - :class:`DaskExecutor`: a ``dask.distributed`` scheduler at an address, or a
   ``LocalCluster`` it starts (``address="local"``; processes, one thread each, 127.0.0.1).
+  A lost worker is Dask's business: the scheduler runs its tasks again on the others (a
+  task whose workers died ``distributed.scheduler.allowed-failures`` + 1 times, 4 by
+  default, is a ``TaskFailure("KilledWorker", ...)``). With no worker at all for
+  ``worker_timeout`` seconds, or the scheduler lost, it raises
+  :class:`~pinftc.errors.ClusterLostError` rather than wait forever.
 
 Campaigns (:class:`pinftc.Campaign`) and any other fan-out (gain tuning, batches) use them
 through this interface only.
@@ -33,17 +38,21 @@ through this interface only.
 from __future__ import annotations
 
 import concurrent.futures as cf
+import contextlib
+import logging
 import multiprocessing
 import os
 import signal
+import time
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
 from typing import Any
 
-from pinftc.errors import ParameterError, PinftcError
+from pinftc.errors import ClusterLostError, ParameterError, PinftcError
 
 __all__ = [
+    "DEFAULT_WORKER_TIMEOUT",
     "THREAD_VARIABLES",
     "DaskExecutor",
     "Executor",
@@ -64,6 +73,12 @@ THREAD_VARIABLES = (
     "NUMBA_NUM_THREADS",
 )
 """Environment variables that size BLAS/OpenMP/numba thread pools; workers get 1 each."""
+
+DEFAULT_WORKER_TIMEOUT = 60.0
+"""Seconds a Dask campaign waits with no worker connected before it stops (exit 1, rows
+kept): long enough for a nanny to restart a crashed worker or a cluster to scale up."""
+
+_CANCELLED = "the connection to the scheduler was lost (or it cancelled the tasks)"
 
 _INSTALL_HINT = "pip install 'pinftc[cluster]' (or: pip install 'dask[distributed]')"
 
@@ -296,13 +311,30 @@ class DaskExecutor(Executor):
         workers: LocalCluster size (default: the machine's cores); ignored for an address
             (the cluster's own thread count is used).
         timeout: Seconds to wait for the scheduler.
+        worker_timeout: Seconds with no worker connected (all lost, or none yet) after
+            which :meth:`map_unordered` gives up with
+            :class:`~pinftc.errors.ClusterLostError` [s]; workers that join meanwhile (a
+            nanny's restart, a scaled cluster) resume the work.
 
     Raises:
         PinftcError: dask.distributed is not installed (with the install command), or the
             scheduler cannot be reached.
+        ParameterError: ``worker_timeout`` is not a finite number > 0.
     """
 
-    def __init__(self, address: str, workers: int | None = None, timeout: float = 30.0) -> None:
+    def __init__(
+        self,
+        address: str,
+        workers: int | None = None,
+        timeout: float = 30.0,
+        worker_timeout: float = DEFAULT_WORKER_TIMEOUT,
+    ) -> None:
+        if (
+            isinstance(worker_timeout, bool)
+            or not isinstance(worker_timeout, (int, float))
+            or not 0 < worker_timeout < float("inf")
+        ):
+            raise ParameterError("worker_timeout", worker_timeout, "a finite number > 0 [s]")
         try:
             import distributed
         except ImportError:
@@ -310,6 +342,9 @@ class DaskExecutor(Executor):
                 f"--dask needs dask.distributed, which is not installed: {_INSTALL_HINT}"
             ) from None
         self.address = address
+        self.worker_timeout = float(worker_timeout)
+        self._poll = min(1.0, self.worker_timeout / 4)  # liveness checks while nothing ends [s]
+        self._alone_since: float | None = None  # monotonic time since which no worker is seen
         self._cluster: Any = None
         try:
             if address == "local":
@@ -330,8 +365,9 @@ class DaskExecutor(Executor):
             raise PinftcError(f"cannot reach the Dask scheduler at {address!r}: {exc}") from None
         threads = self.client.nthreads()
         self.workers = max(1, sum(threads.values())) if threads else (workers or 1)
-        # Workers rebuild robots from URDF paths and package dirs; limit their threads.
-        self.client.run(limit_threads)
+        # Workers rebuild robots from URDF paths and package dirs; limit their threads,
+        # also in workers that join later (a nanny's restart after a crash, a scaled cluster).
+        self.client.register_worker_callbacks(limit_threads)
 
     def describe(self) -> str:
         """See :meth:`Executor.describe`."""
@@ -341,59 +377,128 @@ class DaskExecutor(Executor):
     def map_unordered(
         self, fn: Callable[[Any], Any], tasks: Iterable[Any], *, max_in_flight: int | None = None
     ) -> Iterator[tuple[Any, Any]]:
-        """See :class:`Executor`."""
-        from distributed import as_completed
+        """See :class:`Executor`.
+
+        Raises:
+            ClusterLostError: no worker for ``worker_timeout`` seconds, or the scheduler is
+                lost; the tasks not yet yielded are cancelled.
+        """
+        from distributed import wait
 
         bound = self._bound(max_in_flight)
         source = iter(tasks)
         pending: dict[Any, Any] = {}
-        completed = as_completed()
+        self._alone_since = None
 
-        def submit_one() -> bool:
-            try:
-                task = next(source)
-            except StopIteration:
-                return False
-            future = self.client.submit(fn, task, pure=False)
-            pending[future] = task
-            completed.add(future)
-            return True
+        def fill() -> None:
+            while len(pending) < bound:
+                try:
+                    task = next(source)
+                except StopIteration:
+                    return
+                pending[self.client.submit(fn, task, pure=False)] = task
 
         try:
-            while len(pending) < bound and submit_one():
-                pass
-            for future in completed:
-                task = pending.pop(future)
-                if future.status == "finished":
-                    value: Any = future.result()
-                else:
-                    exc = future.exception()
-                    value = TaskFailure(type(exc).__name__, str(exc))
-                future.release()
-                yield task, value
-                while len(pending) < bound and submit_one():
-                    pass
+            fill()
+            while pending:
+                try:
+                    wait(list(pending), timeout=self._poll, return_when="FIRST_COMPLETED")
+                except TimeoutError:
+                    self._check_workers(len(pending))
+                    continue
+                except cf.CancelledError:  # the client lost the scheduler (or it restarted)
+                    raise self._lost(len(pending), _CANCELLED) from None
+                # "lost" (its result died with a worker: Dask computes it again) stays pending
+                for future in [f for f in pending if f.status in ("finished", "error")]:
+                    value = self._value(future, len(pending))
+                    task = pending.pop(future)
+                    future.release()
+                    yield task, value
+                fill()
         finally:
             for future in pending:
                 future.cancel()
+
+    def _value(self, future: Any, in_flight: int) -> Any:
+        """The task's value or TaskFailure; waits (bounded) while a lost result is recomputed."""
+        while True:
+            if future.status == "error":
+                exc = future.exception()
+                return TaskFailure(type(exc).__name__, str(exc))
+            try:
+                return future.result(timeout=self._poll)
+            except TimeoutError:
+                if future.status == "error":
+                    continue  # the task itself raised TimeoutError
+                self._check_workers(in_flight)  # its worker died after finishing: recomputed
+            except cf.CancelledError:
+                raise self._lost(in_flight, _CANCELLED) from None
+            except Exception as exc:  # the recomputed task raised
+                return TaskFailure(type(exc).__name__, str(exc))
+
+    def _check_workers(self, in_flight: int) -> None:
+        """Raise ClusterLostError after ``worker_timeout`` s without any worker thread."""
+        if self.client.status in ("closing", "closed"):
+            raise self._lost(in_flight, "the client lost the scheduler")
+        try:
+            threads = sum(self.client.nthreads().values())
+        except Exception:  # scheduler unreachable: the client reconnects or closes
+            threads = 0
+        now = time.monotonic()
+        if threads:
+            self._alone_since = None
+        elif self._alone_since is None:
+            self._alone_since = now
+        elif now - self._alone_since >= self.worker_timeout:
+            raise self._lost(
+                in_flight, f"no worker has been connected for {self.worker_timeout:g} s"
+            )
+
+    def _lost(self, in_flight: int, why: str) -> ClusterLostError:
+        return ClusterLostError(
+            f"the Dask cluster at {self.address} is lost: {why}; {in_flight} task(s) in "
+            "flight were not recorded. Start workers (or the scheduler) and rerun to resume"
+        )
 
     def close(self) -> None:
         """Close the client (and the LocalCluster it started)."""
         client = getattr(self, "client", None)
         if client is not None:
-            client.close()
+            if client.status == "running":
+                client.close()
+            else:  # reconnecting to a lost scheduler: closing cancels that, which Dask
+                with _quiet("distributed.client"):  # logs as an error with a traceback
+                    client.close()
             self.client = None  # type: ignore[assignment]
         if self._cluster is not None:
             self._cluster.close()
             self._cluster = None
 
 
-def make_executor(workers: int | None = None, dask: str | None = None) -> Executor:
+@contextlib.contextmanager
+def _quiet(logger: str) -> Iterator[None]:
+    """Silence one logger for a while (restored after)."""
+    log = logging.getLogger(logger)
+    level = log.level
+    log.setLevel(logging.CRITICAL + 1)
+    try:
+        yield
+    finally:
+        log.setLevel(level)
+
+
+def make_executor(
+    workers: int | None = None,
+    dask: str | None = None,
+    worker_timeout: float = DEFAULT_WORKER_TIMEOUT,
+) -> Executor:
     """The executor for the CLI options: ``--dask ADDRESS|local``, else local processes.
+
+    ``worker_timeout`` is :class:`DaskExecutor`'s (ignored without Dask).
 
     ``workers=1`` without Dask still uses one worker process (the coordinator stays free to
     record and report); use :class:`SerialExecutor` for in-process runs.
     """
     if dask is not None:
-        return DaskExecutor(dask, workers)
+        return DaskExecutor(dask, workers, worker_timeout=worker_timeout)
     return ProcessExecutor(workers)

@@ -16,7 +16,8 @@ import warnings
 from pathlib import Path
 from typing import Any, TextIO
 
-from pinftc.errors import ParameterError, PinftcWarning
+from pinftc.campaign.executors import DEFAULT_WORKER_TIMEOUT
+from pinftc.errors import ClusterLostError, ParameterError, PinftcWarning
 
 HELP = "run a fault-tolerance campaign (faults x joints x severities x controllers), resumable"
 DESCRIPTION = (
@@ -34,8 +35,10 @@ EPILOG = """examples:
   pinftc campaign replay faults 1cb30470020ee606     # one run: arrays, figures, 3-D page
 A shipped campaign name always means the shipped file; write ./NAME for a file of yours.
 
-exit codes: 0 every run recorded (whatever the outcomes: they are data), 2 bad campaign
-file or options, 130/143 interrupted (finished runs are kept: rerun to resume)
+exit codes: 0 every run recorded (whatever the outcomes: they are data), 1 stopped before
+that because the Dask cluster was lost (no worker for --worker-timeout seconds, or no
+scheduler), 2 bad campaign file or options, 130/143 interrupted (finished runs are kept in
+every case: rerun to resume)
 """
 
 
@@ -55,6 +58,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--dask",
         metavar="ADDRESS",
         help="run on a dask.distributed scheduler (tcp://host:8786) or 'local' (LocalCluster)",
+    )
+    parser.add_argument(
+        "--worker-timeout",
+        type=float,
+        default=DEFAULT_WORKER_TIMEOUT,
+        metavar="S",
+        help="with --dask: stop (exit 1, finished runs kept) after S seconds with no worker "
+        f"connected (default {DEFAULT_WORKER_TIMEOUT:g}); a lost worker's runs go to the others",
     )
     parser.add_argument(
         "--max-in-flight",
@@ -171,7 +182,9 @@ def run_campaign(args: argparse.Namespace, *, stream: TextIO | None = None) -> A
         with Store(folder, lock=False) as store:
             present = store.keys()
         already = sum(1 for r in runs if r.key in present)
-    executor = make_executor(args.workers, args.dask)
+    if not 0 < args.worker_timeout < float("inf"):
+        raise ParameterError("--worker-timeout", args.worker_timeout, "a number of seconds > 0")
+    executor = make_executor(args.workers, args.dask, args.worker_timeout)
     if not args.quiet:
         err.write(
             f"pinftc campaign: {campaign.name}: {len(runs)} runs, {already} already in "
@@ -240,7 +253,11 @@ def main(args: argparse.Namespace) -> int:
     if args.target == "replay":
         replay(args)
         return 0
-    result = run_campaign(args)
+    try:
+        result = run_campaign(args)
+    except ClusterLostError as exc:  # not a bad file (2): the runs are fine, the cluster went
+        print(f"pinftc campaign: error: {exc}", file=sys.stderr)
+        return 1
     counts = ", ".join(f"{n} {k}" for k, n in sorted(result.counts().items()))
     print(f"{len(result.rows)} runs recorded ({counts})")
     print(f"campaign folder: {result.directory.resolve()}")
