@@ -247,6 +247,12 @@ class Store:
         with self._reading():
             return {str(row[0]) for row in self.db.execute("SELECT key FROM runs")}
 
+    def outcomes(self) -> dict[str, str]:
+        """Every stored run's outcome, by key (cheap: no JSON decoded)."""
+        with self._reading():
+            found = self.db.execute("SELECT key, outcome FROM runs").fetchall()
+        return {str(k): str(o) for k, o in found}
+
     def meta(self) -> dict[str, Any]:
         """Every meta value."""
         query = "SELECT name, CASE WHEN length(value) <= ? THEN value END, length(value) FROM meta"

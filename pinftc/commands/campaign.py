@@ -10,6 +10,8 @@ The campaign folder::
 from __future__ import annotations
 
 import argparse
+import os
+import re
 import sys
 import time
 import warnings
@@ -100,12 +102,18 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 class _ProgressPrinter:
-    """Runs done / failed / ETA: a tqdm bar on a terminal, plain lines otherwise."""
+    """Runs done / failed / ETA: a tqdm bar on a terminal, plain lines otherwise.
 
-    def __init__(self, total: int, already: int, stream: TextIO, quiet: bool) -> None:
+    Both count the runs already in the store (a resumed campaign starts at them, its
+    failures included); the ETA is from this session's rate.
+    """
+
+    def __init__(
+        self, total: int, already: int, stream: TextIO, quiet: bool, failed: int = 0
+    ) -> None:
         self.stream = stream
         self.quiet = quiet
-        self.failed = 0
+        self.failed = failed
         self.start = time.monotonic()
         self.already = already
         self.last_line = 0.0
@@ -116,15 +124,28 @@ class _ProgressPrinter:
             except ImportError:
                 tqdm = None
             if tqdm is not None:
+                # A terminal that reports no size (a bare pty, some CI runners) makes
+                # tqdm hide the bar (it counts -1 rows): give it 80 x 24 there.
+                columns, lines = _terminal_size(stream)
+                sized = columns > 0 and lines > 0
                 self.bar = tqdm(
-                    total=total, initial=already, unit="run", file=stream, dynamic_ncols=True
+                    total=total,
+                    initial=already,
+                    unit="run",
+                    file=stream,
+                    dynamic_ncols=sized,
+                    ncols=None if sized else columns or 80,
+                    nrows=None if sized else lines or 24,
+                    postfix={"failed": self.failed},
                 )
 
     def __call__(self, done: int, total: int, spec: Any, record: Any) -> None:
         if record.outcome == "error":
             self.failed += 1
             if not self.quiet:
-                line = f"pinftc campaign: run {spec.key} failed: {record.message}"
+                # one line per failure (a message may have several): the log stays greppable
+                message = re.sub(r"\s*\n\s*", " ", record.message.strip())
+                line = f"pinftc campaign: run {spec.key} failed: {message}"
                 if self.bar is not None:
                     self.bar.write(line)
                 else:
@@ -132,8 +153,9 @@ class _ProgressPrinter:
         if self.quiet:
             return
         if self.bar is not None:
-            self.bar.update(1)
+            # the count first, so the redraw that update() may do shows this run's failure
             self.bar.set_postfix(failed=self.failed, refresh=False)
+            self.bar.update(1)
             return
         now = time.monotonic()
         if now - self.last_line < 5.0 and done != total:
@@ -152,9 +174,16 @@ class _ProgressPrinter:
             self.bar.close()
 
 
-def _slug(text: str) -> str:
-    import re
+def _terminal_size(stream: TextIO) -> tuple[int, int]:
+    """(columns, lines) of the terminal ``stream`` writes to; 0 where it reports none."""
+    try:
+        size = os.get_terminal_size(stream.fileno())
+    except (AttributeError, OSError, ValueError):
+        return 0, 0
+    return size.columns, size.lines
 
+
+def _slug(text: str) -> str:
     return re.sub(r"[^A-Za-z0-9_.-]+", "-", text).strip("-") or "campaign"
 
 
@@ -177,11 +206,12 @@ def run_campaign(args: argparse.Namespace, *, stream: TextIO | None = None) -> A
     campaign = Campaign.from_file(args.target)
     folder = Path(args.out or f"pinftc-campaign-{_slug(campaign.name)}")
     runs = campaign.runs()
-    already = 0
+    already = failed = 0
     if (folder / "campaign.sqlite").is_file():
         with Store(folder, lock=False) as store:
-            present = store.keys()
+            present = store.outcomes()
         already = sum(1 for r in runs if r.key in present)
+        failed = sum(1 for r in runs if present.get(r.key) == "error")
     if not 0 < args.worker_timeout < float("inf"):
         raise ParameterError("--worker-timeout", args.worker_timeout, "a number of seconds > 0")
     executor = make_executor(args.workers, args.dask, args.worker_timeout)
@@ -190,7 +220,7 @@ def run_campaign(args: argparse.Namespace, *, stream: TextIO | None = None) -> A
             f"pinftc campaign: {campaign.name}: {len(runs)} runs, {already} already in "
             f"{folder}; {executor.describe()}\n"
         )
-    progress = _ProgressPrinter(len(runs), already, err, args.quiet)
+    progress = _ProgressPrinter(len(runs), already, err, args.quiet, failed)
     try:
         result = campaign.run(
             folder,
