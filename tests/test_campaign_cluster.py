@@ -26,7 +26,8 @@ import numpy as np
 import pytest
 
 import pinftc
-from pinftc.campaign import CampaignResult
+from pinftc.campaign import CampaignResult, DaskExecutor, TaskFailure
+from pinftc.cli import main
 
 REPO = Path(__file__).resolve().parent.parent
 TWO_LINK = REPO / "urdf" / "two_link.urdf"
@@ -60,10 +61,15 @@ def _free_port() -> int:
 
 
 class Cluster:
-    """A scheduler and worker processes (each in its own process group) on 127.0.0.1."""
+    """A scheduler and worker processes (each in its own process group) on 127.0.0.1.
 
-    def __init__(self, folder: Path) -> None:
+    Their ``PYTHONPATH`` has this folder too, so tasks may be functions of this module;
+    ``config`` is Dask configuration for all of them (``DASK_...`` variables).
+    """
+
+    def __init__(self, folder: Path, config: dict[str, str] | None = None) -> None:
         self.folder = folder
+        self.env = {**ENV, "PYTHONPATH": f"{REPO}{os.pathsep}{REPO / 'tests'}", **(config or {})}
         self.port = _free_port()
         self.address = f"tcp://127.0.0.1:{self.port}"
         self.scheduler = self._start(
@@ -75,7 +81,7 @@ class Cluster:
     def _start(self, argv: list[str]) -> subprocess.Popen:
         return subprocess.Popen(
             argv,
-            env=ENV,
+            env=self.env,
             cwd=self.folder,
             stdout=subprocess.DEVNULL,
             stderr=subprocess.DEVNULL,
@@ -275,3 +281,48 @@ def test_a_lost_scheduler_stops_with_a_clear_error(tmp_path: Path, cluster: Clus
     assert "connection to the scheduler was lost" in stderr and "Traceback" not in stderr
     partial, _ = _check_store(db)
     assert 2 <= partial < RUNS
+
+
+def _die_at_two(task: int) -> int:
+    """Kill this worker process for task 2; the others take a while (so share its worker)."""
+    if task == 2:
+        os.kill(os.getpid(), signal.SIGKILL)
+    time.sleep(0.3)
+    return task
+
+
+def test_a_task_that_kills_its_workers_fails_alone(tmp_path: Path) -> None:
+    # Dask gives up on a task after its workers died twice here (allowed-failures = 1),
+    # counting every task that was on them. With every task sent to the one worker at once
+    # (saturation inf), tasks 3, 4, 5 are on it both times task 2 kills it, so Dask gives
+    # up on them too: they are innocent, run again alone, and succeed; task 2 alone fails.
+    config = {
+        "DASK_DISTRIBUTED__SCHEDULER__ALLOWED_FAILURES": "1",
+        "DASK_DISTRIBUTED__SCHEDULER__WORKER_SATURATION": "inf",
+    }
+    cluster = Cluster(tmp_path, config)
+    try:
+        cluster.add_workers(1)  # with its nanny, which restarts a killed worker process
+        with DaskExecutor(cluster.address, worker_timeout=30) as ex:
+            got = dict(ex.map_unordered(_die_at_two, range(6), max_in_flight=6))
+            assert sorted(got) == list(range(6))
+            assert isinstance(got[2], TaskFailure) and got[2].error == "KilledWorker", got[2]
+            assert {t: v for t, v in got.items() if t != 2} == {t: t for t in range(6) if t != 2}
+            # the restarted worker process got the one-thread limits too (numba's and BLIS's:
+            # a nanny sets only OMP/MKL/OpenBLAS ones itself)
+            ex.client.wait_for_workers(1, timeout=60)
+            for name in ("NUMBA_NUM_THREADS", "BLIS_NUM_THREADS"):
+                assert set(ex.client.run(os.getenv, name).values()) == {"1"}, name
+    finally:
+        cluster.close()
+
+
+def test_bad_worker_timeout(tmp_path: Path) -> None:
+    f = tmp_path / "c.toml"
+    f.write_text(CAMPAIGN)
+    for bad in ("0", "-1", "nan", "inf"):
+        argv = ["campaign", str(f), "--out", str(tmp_path / "o"), "--dask", "local"]
+        assert main([*argv, "--worker-timeout", bad]) == 2
+    assert not (tmp_path / "o").exists()
+    with pytest.raises(pinftc.ParameterError, match="worker_timeout"):
+        DaskExecutor("tcp://127.0.0.1:1", worker_timeout=0)

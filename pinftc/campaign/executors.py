@@ -25,9 +25,10 @@ list) when ``fn`` takes one, as :func:`pinftc.campaign.runs.execute` does.
   once, alone; a task whose worker dies again then is a ``TaskFailure``.
 - :class:`DaskExecutor`: a ``dask.distributed`` scheduler at an address, or a
   ``LocalCluster`` it starts (``address="local"``; processes, one thread each, 127.0.0.1).
-  A lost worker is Dask's business: the scheduler runs its tasks again on the others (a
-  task whose workers died ``distributed.scheduler.allowed-failures`` + 1 times, 4 by
-  default, is a ``TaskFailure("KilledWorker", ...)``). With no worker at all for
+  A lost worker is Dask's business: the scheduler runs its tasks again on the others. A
+  task Dask gives up on (its workers died ``distributed.scheduler.allowed-failures`` + 1
+  times, 4 by default: every task on a dying worker counts) runs again alone, once; if
+  Dask gives up on it again it is a ``TaskFailure("KilledWorker", ...)``. With no worker at all for
   ``worker_timeout`` seconds, or the scheduler lost, it raises
   :class:`~pinftc.errors.ClusterLostError` rather than wait forever.
 
@@ -387,16 +388,24 @@ class DaskExecutor(Executor):
 
         bound = self._bound(max_in_flight)
         source = iter(tasks)
-        pending: dict[Any, Any] = {}
+        pending: dict[Any, tuple[Any, int]] = {}  # future -> (task, tries)
+        retry: list[Any] = []  # tasks Dask gave up on (KilledWorker) with others beside them
         self._alone_since = None
 
         def fill() -> None:
             while len(pending) < bound:
+                if any(tries for _, tries in pending.values()):
+                    return  # a suspect runs alone
+                if retry:
+                    if not pending:
+                        task = retry.pop()
+                        pending[self.client.submit(fn, task, pure=False)] = (task, 1)
+                    return
                 try:
                     task = next(source)
                 except StopIteration:
                     return
-                pending[self.client.submit(fn, task, pure=False)] = task
+                pending[self.client.submit(fn, task, pure=False)] = (task, 0)
 
         try:
             fill()
@@ -411,8 +420,17 @@ class DaskExecutor(Executor):
                 # "lost" (its result died with a worker: Dask computes it again) stays pending
                 for future in [f for f in pending if f.status in ("finished", "error")]:
                     value = self._value(future, len(pending))
-                    task = pending.pop(future)
+                    task, tries = pending.pop(future)
                     future.release()
+                    if (
+                        isinstance(value, TaskFailure)
+                        and value.error == "KilledWorker"
+                        and not tries
+                    ):
+                        # Every task on a dying worker counts a death: an innocent one beside
+                        # a task that kills its workers can run out too. Once more, alone.
+                        retry.append(task)
+                        continue
                     yield task, value
                 fill()
         finally:
