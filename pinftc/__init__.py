@@ -38,6 +38,7 @@ from pinftc.disturbance import (
     SinusoidalDisturbance,
 )
 from pinftc.errors import (
+    ClusterLostError,
     DivergenceError,
     GainError,
     InvalidInertiaError,
@@ -115,6 +116,7 @@ __all__ = [
     "CallableReference",
     "Campaign",
     "CampaignResult",
+    "ClusterLostError",
     "ComputedTorque",
     "ComputedTorqueGains",
     "Controller",

@@ -101,6 +101,9 @@ class Campaign:
 
         Raises:
             OutputError: the folder cannot be written or another campaign is writing it.
+            ClusterLostError: the executor's cluster is gone (a Dask one with no worker for
+                its ``worker_timeout``, or no scheduler); every run finished so far is
+                committed.
             KeyboardInterrupt: interrupted; every run finished so far is committed.
         """
         if group_size is None:
