@@ -10,13 +10,16 @@ The campaign folder::
 from __future__ import annotations
 
 import argparse
+import os
+import re
 import sys
 import time
 import warnings
 from pathlib import Path
 from typing import Any, TextIO
 
-from pinftc.errors import ParameterError, PinftcWarning
+from pinftc.campaign.executors import DEFAULT_WORKER_TIMEOUT
+from pinftc.errors import ClusterLostError, ParameterError, PinftcWarning
 
 HELP = "run a fault-tolerance campaign (faults x joints x severities x controllers), resumable"
 DESCRIPTION = (
@@ -34,8 +37,10 @@ EPILOG = """examples:
   pinftc campaign replay faults 1cb30470020ee606     # one run: arrays, figures, 3-D page
 A shipped campaign name always means the shipped file; write ./NAME for a file of yours.
 
-exit codes: 0 every run recorded (whatever the outcomes: they are data), 2 bad campaign
-file or options, 130/143 interrupted (finished runs are kept: rerun to resume)
+exit codes: 0 every run recorded (whatever the outcomes: they are data), 1 stopped before
+that because the Dask cluster was lost (no worker for --worker-timeout seconds, or no
+scheduler), 2 bad campaign file or options, 130/143 interrupted (finished runs are kept in
+every case: rerun to resume)
 """
 
 
@@ -55,6 +60,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--dask",
         metavar="ADDRESS",
         help="run on a dask.distributed scheduler (tcp://host:8786) or 'local' (LocalCluster)",
+    )
+    parser.add_argument(
+        "--worker-timeout",
+        type=float,
+        default=DEFAULT_WORKER_TIMEOUT,
+        metavar="S",
+        help="with --dask: stop (exit 1, finished runs kept) after S seconds with no worker "
+        f"connected (default {DEFAULT_WORKER_TIMEOUT:g}); a lost worker's runs go to the others",
     )
     parser.add_argument(
         "--max-in-flight",
@@ -89,12 +102,18 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 class _ProgressPrinter:
-    """Runs done / failed / ETA: a tqdm bar on a terminal, plain lines otherwise."""
+    """Runs done / failed / ETA: a tqdm bar on a terminal, plain lines otherwise.
 
-    def __init__(self, total: int, already: int, stream: TextIO, quiet: bool) -> None:
+    Both count the runs already in the store (a resumed campaign starts at them, its
+    failures included); the ETA is from this session's rate.
+    """
+
+    def __init__(
+        self, total: int, already: int, stream: TextIO, quiet: bool, failed: int = 0
+    ) -> None:
         self.stream = stream
         self.quiet = quiet
-        self.failed = 0
+        self.failed = failed
         self.start = time.monotonic()
         self.already = already
         self.last_line = 0.0
@@ -105,15 +124,28 @@ class _ProgressPrinter:
             except ImportError:
                 tqdm = None
             if tqdm is not None:
+                # A terminal that reports no size (a bare pty, some CI runners) makes
+                # tqdm hide the bar (it counts -1 rows): give it 80 x 24 there.
+                columns, lines = _terminal_size(stream)
+                sized = columns > 0 and lines > 0
                 self.bar = tqdm(
-                    total=total, initial=already, unit="run", file=stream, dynamic_ncols=True
+                    total=total,
+                    initial=already,
+                    unit="run",
+                    file=stream,
+                    dynamic_ncols=sized,
+                    ncols=None if sized else columns or 80,
+                    nrows=None if sized else lines or 24,
+                    postfix={"failed": self.failed},
                 )
 
     def __call__(self, done: int, total: int, spec: Any, record: Any) -> None:
         if record.outcome == "error":
             self.failed += 1
             if not self.quiet:
-                line = f"pinftc campaign: run {spec.key} failed: {record.message}"
+                # one line per failure (a message may have several): the log stays greppable
+                message = re.sub(r"\s*\n\s*", " ", record.message.strip())
+                line = f"pinftc campaign: run {spec.key} failed: {message}"
                 if self.bar is not None:
                     self.bar.write(line)
                 else:
@@ -121,8 +153,9 @@ class _ProgressPrinter:
         if self.quiet:
             return
         if self.bar is not None:
-            self.bar.update(1)
+            # the count first, so the redraw that update() may do shows this run's failure
             self.bar.set_postfix(failed=self.failed, refresh=False)
+            self.bar.update(1)
             return
         now = time.monotonic()
         if now - self.last_line < 5.0 and done != total:
@@ -141,9 +174,16 @@ class _ProgressPrinter:
             self.bar.close()
 
 
-def _slug(text: str) -> str:
-    import re
+def _terminal_size(stream: TextIO) -> tuple[int, int]:
+    """(columns, lines) of the terminal ``stream`` writes to; 0 where it reports none."""
+    try:
+        size = os.get_terminal_size(stream.fileno())
+    except (AttributeError, OSError, ValueError):
+        return 0, 0
+    return size.columns, size.lines
 
+
+def _slug(text: str) -> str:
     return re.sub(r"[^A-Za-z0-9_.-]+", "-", text).strip("-") or "campaign"
 
 
@@ -166,18 +206,21 @@ def run_campaign(args: argparse.Namespace, *, stream: TextIO | None = None) -> A
     campaign = Campaign.from_file(args.target)
     folder = Path(args.out or f"pinftc-campaign-{_slug(campaign.name)}")
     runs = campaign.runs()
-    already = 0
+    already = failed = 0
     if (folder / "campaign.sqlite").is_file():
         with Store(folder, lock=False) as store:
-            present = store.keys()
+            present = store.outcomes()
         already = sum(1 for r in runs if r.key in present)
-    executor = make_executor(args.workers, args.dask)
+        failed = sum(1 for r in runs if present.get(r.key) == "error")
+    if not 0 < args.worker_timeout < float("inf"):
+        raise ParameterError("--worker-timeout", args.worker_timeout, "a number of seconds > 0")
+    executor = make_executor(args.workers, args.dask, args.worker_timeout)
     if not args.quiet:
         err.write(
             f"pinftc campaign: {campaign.name}: {len(runs)} runs, {already} already in "
             f"{folder}; {executor.describe()}\n"
         )
-    progress = _ProgressPrinter(len(runs), already, err, args.quiet)
+    progress = _ProgressPrinter(len(runs), already, err, args.quiet, failed)
     try:
         result = campaign.run(
             folder,
@@ -240,7 +283,11 @@ def main(args: argparse.Namespace) -> int:
     if args.target == "replay":
         replay(args)
         return 0
-    result = run_campaign(args)
+    try:
+        result = run_campaign(args)
+    except ClusterLostError as exc:  # not a bad file (2): the runs are fine, the cluster went
+        print(f"pinftc campaign: error: {exc}", file=sys.stderr)
+        return 1
     counts = ", ".join(f"{n} {k}" for k, n in sorted(result.counts().items()))
     print(f"{len(result.rows)} runs recorded ({counts})")
     print(f"campaign folder: {result.directory.resolve()}")
