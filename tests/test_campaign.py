@@ -478,6 +478,7 @@ def test_sigterm_then_sigkill_of_the_coordinator_then_resume(tmp_path: Path) -> 
     result = CampaignResult.load(out)
     assert len(result.table) == 12 and result.complete
     for key, row in result.rows.items():
+        assert row["outcome"] != "error", row["message"]  # a stop is not the run's failure
         spec = result.run_spec(key)
         fresh = pinftc.simulate(result.scenario(key), spec.controller, gains=dict(spec.gains))
         _metrics_equal(row["metrics"], fresh.metrics().values)
