@@ -328,15 +328,16 @@ def run_lockstep(
     width = 1 + len(_kernels.LOG_BLOCKS) * n + nz + len(internal_names) * n
     n_steps = np.array([r.n_steps for r in runs], dtype=np.int64)
     max_steps = int(n_steps.max())
-    # Every row up to a run's last sample is written whole; the rest is never read.
-    buffers: list[Array | None] = [np.empty((r.n_steps + 1, width)) for r in runs]
+    # Filled up front: first touches of fresh pages are far slower inside the kernels'
+    # strided writes and the chunk copies than in one fill (measured: 30x for the copies).
+    buffers: list[Array | None] = [np.full((r.n_steps + 1, width), np.nan) for r in runs]
     direct = count == 1  # the kernels log straight into the run's own buffer
     if direct:
         chunk = max_steps + 1
         log = cast(Array, buffers[0]).reshape(chunk, 1, width)
     else:
         chunk = max(16, min(max_steps + 1, LOG_CHUNK_BYTES // (8 * width * count)))
-        log = np.empty((chunk, count, width))
+        log = np.full((chunk, count, width), np.nan)
     counts = [0] * count
     failures: list[tuple[float, int, str] | None] = [None] * count
 
