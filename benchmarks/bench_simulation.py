@@ -190,9 +190,11 @@ def aftsmc_loop_eval_us(scenario: pinftc.Scenario, calls: int, blocks: int) -> f
         pin.rnea,
     )
     law = _kernels.LAW_AFTSMC
+    groups = np.zeros((2, 1), dtype=np.int64)  # one run: its own reference group
+    table = np.zeros((1, 4, n))
 
     def evaluate() -> object:
-        stage_command(0, 0.1, STEP, x, derivs, a_row, ws, io, members, law, params)
+        stage_command(0, 0.1, STEP, x, derivs, a_row, ws, io, members, law, params, groups, table)
         tau = rnea(model, data, q_stage, v_stage, a_cmd)
         stage_derivative(0, acc, ws, derivs, members, law, params, log, 0, 0.1)
         return tau
