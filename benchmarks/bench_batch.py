@@ -13,7 +13,9 @@ Prints two tables, everything measured side by side in this run.
    table 1 some runs of the generated chain diverge, which would shorten them).
 
 Targets (issue 11): at B >= 64 with 1 thread, simulate_batch within 1.3x of the 1-thread
-floor; with 2 threads, >= 3.5x the throughput of one simulate process.
+floor; with 2 threads, >= 3.5x the throughput of one simulate process. The last two columns
+run the same batch under computed torque (1 thread), whose law has no transcendental
+functions, to show how much of the gap is the AFTSMC law's own arithmetic.
 
 ``simulate`` calls are timed on at most ``--loop`` scenarios of each batch (their cost does
 not depend on B). Results are dropped as soon as timed, but a batch's results all exist at
@@ -159,6 +161,7 @@ def main(argv: list[str] | None = None) -> int:
     panda = pinftc.load_robot("panda")
     warm = [scenario_for(panda, i, 0.01) for i in range(3)]
     pinftc.simulate_batch(warm)
+    pinftc.simulate_batch(warm, "ctc")
     pinftc.simulate_batch(warm, threads=2)
     pinftc.simulate(warm[0])
 
@@ -171,9 +174,12 @@ def main(argv: list[str] | None = None) -> int:
     header = (
         f"{'B':>5} {'batch 1t':>10} {'batch 2t':>10} {'simulate':>10} | "
         f"{'batch 1t':>9} {'batch 2t':>9} {'simulate':>9} {'floor 1t':>9} {'floor 2t':>9} | "
-        f"{'1t/floor':>8} {'2t vs sim':>9}"
+        f"{'1t/floor':>8} {'2t vs sim':>9} | {'CTC 1t':>7} {'/floor':>7}"
     )
-    print(f"{'':>5} {'wall per scenario [s]':^32} | {'per scenario-stage [µs]':^49} |")
+    print(
+        f"{'':>5} {'wall per scenario [s]':^32} | {'per scenario-stage [µs]':^49} |"
+        f"{'':>19} | {'[µs]':>7}"
+    )
     print(header)
     print("-" * len(header))
     for batch in BATCHES if args.table != "2" else ():
@@ -184,16 +190,19 @@ def main(argv: list[str] | None = None) -> int:
         two = per_scenario_s(
             partial(pinftc.simulate_batch, scenarios, threads=2, group_size=batch), batch, repeats
         )
+        ctc = per_scenario_s(
+            partial(pinftc.simulate_batch, scenarios, "ctc", group_size=batch), batch, repeats
+        )
         sample = [(s, "aftsmc") for s in scenarios[: min(batch, loop_cap)]]
         single = per_scenario_s(partial(simulate_each, sample), len(sample), repeats)
         reps = max(20, 20000 // batch)
         floor1 = floor_us(panda.model, batch, 1, reps, repeats)
         floor2 = floor_us(panda.model, batch, 2, reps, repeats)
-        us = [x / stage_count * 1e6 for x in (one, two, single)]
+        us = [x / stage_count * 1e6 for x in (one, two, single, ctc)]
         print(
             f"{batch:>5} {one:>10.4f} {two:>10.4f} {single:>10.4f} | "
             f"{us[0]:>9.2f} {us[1]:>9.2f} {us[2]:>9.2f} {floor1:>9.2f} {floor2:>9.2f} | "
-            f"{us[0] / floor1:>7.2f}x {single / two:>8.2f}x"
+            f"{us[0] / floor1:>7.2f}x {single / two:>8.2f}x | {us[3]:>7.2f} {us[3] / floor1:>6.2f}x"
         )
         del scenarios, sample
     print(
