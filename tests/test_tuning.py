@@ -391,3 +391,20 @@ def test_a_campaign_is_the_set_of_its_runs_scenarios(tiny: Path, tmp_path: Path)
     assert summary["gains"] == listed.gains.to_dict()
     ones = [m["peak_u1"] for m in summary["metrics"]]
     assert ones == pytest.approx([m["peak_u1"] for m in listed.metrics], rel=1e-12)
+
+
+def test_a_lost_cluster_exits_1_with_one_line(
+    tiny: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys
+) -> None:
+    """As `pinftc campaign`: a lost Dask cluster is not bad input (2), it is exit 1."""
+    from pinftc import cli
+    from pinftc.errors import ClusterLostError
+
+    def lost(*args, **kwargs):
+        raise ClusterLostError("no Dask worker for 60 s; the finished trials are kept")
+
+    monkeypatch.setattr(tuning, "tune", lost)
+    argv = ["tune", str(tiny), "--controller", "ctc", "--out", str(tmp_path / "o")]
+    assert cli.main([*argv, "--dask", "tcp://127.0.0.1:1"]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == ["pinftc tune: error: no Dask worker for 60 s; the finished trials are kept"]

@@ -21,7 +21,8 @@ t_conv_e1 * max(post-fault peak |e1|, 1e-4 rad) / 1e-4 rad, is minimised. Writes
 DIR/best.toml (a [controllers.NAME] snippet for scenario files), DIR/pareto.png,
 DIR/trials.csv, DIR/summary.json and the study DIR/study.db: rerunning the same command
 resumes a search that was interrupted, and a larger --trials extends it. Exits 0 even when
-no trial meets the budget (best.toml then says INFEASIBLE)."""
+no trial meets the budget (best.toml then says INFEASIBLE); 1 when the Dask cluster is lost
+(no worker for too long, or no scheduler: the finished trials are kept, rerun to resume)."""
 EPILOG = """\
 examples:
   pinftc tune paper-two-link --controller ref25 --out tune-ref25
@@ -78,7 +79,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def main(args: argparse.Namespace) -> int:
     """Run the search; print the best trial and where it went."""
-    from pinftc.errors import ParameterError
+    from pinftc.errors import ClusterLostError, ParameterError
     from pinftc.scenario_file import load_scenario_file
     from pinftc.tuning import Budget, is_campaign, tune
 
@@ -96,19 +97,23 @@ def main(args: argparse.Namespace) -> int:
         else:
             files.append(load_scenario_file(item, duration=args.duration))
     command = "pinftc tune " + " ".join(shlex.quote(a) for a in sys.argv[2:])
-    result = tune(
-        files,
-        args.controller,
-        trials=args.trials,
-        budget=budget,
-        seed=args.seed,
-        out=args.out,
-        workers=args.workers,
-        dask=args.dask,
-        figure=not args.no_figure,
-        command=command,
-        progress=lambda line: print(line, file=sys.stderr, flush=True),
-    )
+    try:
+        result = tune(
+            files,
+            args.controller,
+            trials=args.trials,
+            budget=budget,
+            seed=args.seed,
+            out=args.out,
+            workers=args.workers,
+            dask=args.dask,
+            figure=not args.no_figure,
+            command=command,
+            progress=lambda line: print(line, file=sys.stderr, flush=True),
+        )
+    except ClusterLostError as exc:  # not bad input (2): the cluster went away
+        print(f"pinftc tune: error: {exc}", file=sys.stderr)
+        return 1
     verdict = (
         f"feasible ({result.n_feasible} of {result.trials} trials meet the budget)"
         if result.feasible
