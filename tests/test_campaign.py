@@ -510,6 +510,14 @@ def test_cli_report_and_replay(tmp_path: Path, capsys) -> None:
     }
     assert report.count("pinftc campaign replay") == 8
     result = CampaignResult.load(out)
+    failed = result.table["outcome"].isin(["degraded", "diverged"])
+    assert not (failed & ~result.table["feasible"].astype(bool)).any()  # none infeasible
+    recovery = report.split("## Recovery rate")[1].split("\n## ")[0]
+    if failed.any():
+        assert "No failed (degraded or diverged) run is infeasible" in recovery
+    else:
+        assert "No run failed (degraded or diverged)." in recovery
+    assert "not controller failures" not in recovery
     key = result.table.key.iloc[0]
     assert main(["campaign", "replay", str(out), key[:8], "--out", str(tmp_path / "r")]) == 0
     controller = result.run_spec(key).controller

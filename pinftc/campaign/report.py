@@ -273,12 +273,24 @@ def write_report(
                 f"{rec}/{len(mine)} ({100 * rec / len(mine):.0f} %{note})" if mine else "-"
             )
         lines.append(f"| {c} | " + " | ".join(cells) + " |")
-    lines += [
-        "",
-        "n infeasible: of the failed (degraded or diverged) runs, those whose scenario the "
-        "torque-feasibility check (S26) found infeasible; no controller can hold them, so "
-        "they are not controller failures.",
-    ]
+    failed = [rows[r.key] for r in runs if r.key in rows and rows[r.key]["outcome"] in _FAILURES]
+    if not failed:
+        note = "No run failed (degraded or diverged)."
+    elif any(row.get("feasible") is False for row in failed):
+        note = (
+            "'n infeasible' in a cell: of its failed (degraded or diverged) runs, those whose "
+            "scenario the torque-feasibility check (S26) found infeasible; no controller can "
+            "hold them, so they are not controller failures."
+        )
+    else:
+        unchecked = sum(1 for row in failed if row.get("feasible") is None)
+        note = (
+            "No failed (degraded or diverged) run is infeasible by the torque-feasibility "
+            "check (S26)"
+            + (f" ({unchecked} could not be checked)" if unchecked else "")
+            + ": these failures are the controllers'."
+        )
+    lines += ["", note]
 
     plotted = heatmap_axes(runs, axes)
     lines += ["", "## Post-fault error", ""]
