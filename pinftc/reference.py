@@ -49,13 +49,23 @@ class Reference(ABC):
         The built-in references evaluate their formulas on the whole grid at once (the
         same arithmetic as calling the reference); others are called once per time.
         """
-        grid = np.asarray(times, dtype=float).reshape(-1)
-        values = [self(float(t)) for t in grid]
-        if not values:
-            empty = np.zeros((0, self.n))
-            return empty, empty.copy(), empty.copy()
-        q, v, a = (np.stack([np.asarray(row[i], dtype=float) for row in values]) for i in range(3))
-        return q, v, a
+        return _sample_by_calls(self, times)
+
+
+def _sample_by_calls(ref: Reference, times: ArrayLike) -> tuple[Array, Array, Array]:
+    """``ref(t)`` at every time, stacked: (len(times), n) each."""
+    grid = np.asarray(times, dtype=float).reshape(-1)
+    values = [ref(float(t)) for t in grid]
+    if not values:
+        empty = np.zeros((0, ref.n))
+        return empty, empty.copy(), empty.copy()
+    q, v, a = (np.stack([np.asarray(row[i], dtype=float) for row in values]) for i in range(3))
+    return q, v, a
+
+
+def _overrides_call(ref: Reference, cls: type) -> bool:
+    """Whether ``ref``'s class replaces ``cls.__call__`` (then its formula is not ``cls``'s)."""
+    return type(ref).__call__ is not cls.__call__
 
 
 @dataclass(frozen=True)
@@ -96,6 +106,8 @@ class SinusoidalReference(Reference):
 
     def sample(self, times: ArrayLike) -> tuple[Array, Array, Array]:
         """See :meth:`Reference.sample`."""
+        if _overrides_call(self, SinusoidalReference):
+            return _sample_by_calls(self, times)
         return self(np.asarray(times, dtype=float).reshape(-1, 1))  # type: ignore[arg-type]
 
     def to_dict(self) -> dict[str, Any]:
@@ -151,6 +163,8 @@ class MinimumJerkReference(Reference):
 
     def sample(self, times: ArrayLike) -> tuple[Array, Array, Array]:
         """See :meth:`Reference.sample`."""
+        if _overrides_call(self, MinimumJerkReference):
+            return _sample_by_calls(self, times)
         grid = np.asarray(times, dtype=float).reshape(-1, 1)
         tau = np.clip((grid - self.t_start) / self.duration, 0.0, 1.0)
         p = tau**3 * (10 - 15 * tau + 6 * tau**2)
@@ -202,6 +216,8 @@ class HoldReference(Reference):
 
     def sample(self, times: ArrayLike) -> tuple[Array, Array, Array]:
         """See :meth:`Reference.sample`."""
+        if _overrides_call(self, HoldReference):
+            return _sample_by_calls(self, times)
         count = np.asarray(times, dtype=float).size
         zero = np.zeros((count, self.n))
         return np.tile(np.asarray(self.position, dtype=float), (count, 1)), zero, zero.copy()

@@ -117,3 +117,17 @@ def test_sample_is_the_reference_at_every_time(ref):
         assert got[which].shape == (times.size, ref.n)
         np.testing.assert_allclose(got[which], want, rtol=1e-15, atol=1e-15)
     assert all(part.shape == (0, ref.n) for part in ref.sample(np.zeros(0)))
+
+
+def test_sample_of_a_subclass_with_its_own_formula_calls_it():
+    """A subclass overriding __call__ is sampled through it, not the parent's formula."""
+
+    class Shifted(SinusoidalReference):
+        def __call__(self, t):
+            q, v, a = super().__call__(t)
+            return q + 1.0, v, a
+
+    ref = Shifted(amplitude=[1.0, 0.5], frequency=[2.0, 3.0])
+    times = np.linspace(0.0, 1.0, 11)
+    q, _, _ = ref.sample(times)
+    np.testing.assert_array_equal(q, np.stack([ref(float(t))[0] for t in times]))
