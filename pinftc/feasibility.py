@@ -38,7 +38,7 @@ from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 
-from pinftc.disturbance import Disturbance, NoDisturbance, SinusoidalDisturbance
+from pinftc.disturbance import Disturbance, Friction, NoDisturbance, SinusoidalDisturbance
 from pinftc.faults import (
     AdditiveFault,
     Bias,
@@ -266,7 +266,10 @@ def feasibility(scenario: Scenario) -> Feasibility:
     required = robot.inverse_dynamics(qd, vd, ad)
     friction = scenario.friction
     if friction is not None and not friction.is_zero:
-        required = required + friction(vd)
+        if type(friction) is Friction:  # its formula is element-wise: the whole grid at once
+            required = required + friction(vd)
+        else:  # a subclass may expect one sample (nv,) at a time
+            required = required + np.array([friction(row) for row in vd]).reshape(vd.shape)
     # Configurations (nq per sample) for the user functions that take q.
     configurations = qd if robot.is_euclidean else np.stack([robot.configuration(a) for a in qd])
     d_max = _disturbance_bound(cast(Disturbance, scenario.disturbance), times, configurations, vd)

@@ -254,3 +254,31 @@ def test_a_user_disturbance_is_bounded_by_its_sampled_maximum(two_link):
     assert len(seen) == check.t.size and all(np.all(q == 0) and np.all(v == 0) for _, q, v in seen)
     bound = np.max(np.abs(5.0 * np.sin(2.0 * check.t)))
     np.testing.assert_allclose(check.margin, LIMITS - G - [bound, 0.0], atol=1e-9)
+
+
+def test_friction_adds_its_torque_along_the_reference(two_link):
+    """τ_req gains F(q̇_d) = F_v q̇_d + F_c tanh(q̇_d / v_s) at every sample (S1, S26);
+    a Friction subclass is called one sample at a time."""
+    moving = pinftc.SinusoidalReference(amplitude=[0.5, 0.3], frequency=[2.0, 3.0])
+    base = exact_model_scenario(
+        two_link, moving, q0=np.zeros(2), v0=np.zeros(2), duration=1.0, step=1e-3,
+        saturation=LIMITS,
+    )  # fmt: skip
+    friction = pinftc.Friction(viscous=[2.0, 1.0], coulomb=[3.0, 0.5], smoothing_velocity=0.05)
+
+    class PerSample(pinftc.Friction):
+        def __call__(self, v):
+            if np.shape(v) != (2,):
+                raise AssertionError("called with the whole grid")
+            return super().__call__(v)
+
+    plain = pinftc.feasibility(base)
+    _, vd, _ = moving.sample(plain.t)
+    expected = (
+        2 * np.array([2.0, 1.0]) * 0
+        + np.array([2.0, 1.0]) * vd
+        + np.array([3.0, 0.5]) * np.tanh(vd / 0.05)
+    )
+    for model in (friction, PerSample([2.0, 1.0], [3.0, 0.5], 0.05)):
+        check = pinftc.feasibility(dataclasses.replace(base, friction=model))
+        np.testing.assert_allclose(check.required - plain.required, expected, atol=1e-9)
