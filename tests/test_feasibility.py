@@ -274,11 +274,7 @@ def test_friction_adds_its_torque_along_the_reference(two_link):
 
     plain = pinftc.feasibility(base)
     _, vd, _ = moving.sample(plain.t)
-    expected = (
-        2 * np.array([2.0, 1.0]) * 0
-        + np.array([2.0, 1.0]) * vd
-        + np.array([3.0, 0.5]) * np.tanh(vd / 0.05)
-    )
+    expected = np.array([2.0, 1.0]) * vd + np.array([3.0, 0.5]) * np.tanh(vd / 0.05)
     for model in (friction, PerSample([2.0, 1.0], [3.0, 0.5], 0.05)):
         check = pinftc.feasibility(dataclasses.replace(base, friction=model))
         np.testing.assert_allclose(check.required - plain.required, expected, atol=1e-9)
