@@ -142,8 +142,11 @@ def simulate_batch(
         scenarios: The experiments.
         controllers: One registered name or controller for all, or one per scenario.
         gains: Gains for controllers given by name: one for all, or one per scenario.
-        threads: Threads of Pinocchio's parallel calls in each group. The default 1 suits
-            one process per core (campaign workers); more use OpenMP threads in-process.
+        threads: Threads of Pinocchio's parallel calls and of the compiled law (numba's
+            threads, at most its pool size) in each group; the numbers do not depend on
+            it. The default 1 suits one process per core (campaign workers); more use
+            OpenMP threads in-process (on a busy machine set ``OMP_WAIT_POLICY=PASSIVE``
+            before starting Python, or spinning threads slow everything down).
         group_size: Most runs advanced together.
         progress: Called with the completed fraction of runs.
 
