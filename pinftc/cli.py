@@ -16,7 +16,7 @@ import sys
 import warnings
 from collections.abc import Callable, Sequence
 from types import FrameType
-from typing import TextIO
+from typing import Any, TextIO
 
 from pinftc.errors import PinftcError, PinftcWarning
 from pinftc.output import Terminated, request_termination
@@ -86,7 +86,6 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     # SIGTERM unwinds like Ctrl-C, so staged output folders are cleaned up.
     previous = signal.signal(signal.SIGTERM, _terminate)
-    previous_alarm = signal.getsignal(signal.SIGALRM)
     try:
         with warnings.catch_warnings():
             warnings.showwarning = _warning_printer(args.command, warnings.showwarning)
@@ -106,9 +105,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"pinftc {args.command}: terminated", file=sys.stderr)
         return 143
     finally:
+        _disarm_retry()
         signal.signal(signal.SIGTERM, previous)
-        signal.setitimer(signal.ITIMER_REAL, 0)
-        signal.signal(signal.SIGALRM, previous_alarm)
 
 
 def _warning_printer(command: str, fallback: Callable[..., None]) -> Callable[..., None]:
@@ -130,22 +128,51 @@ def _warning_printer(command: str, fallback: Callable[..., None]) -> Callable[..
     return show
 
 
+_retry: dict[str, Any] = {"armed": False, "handler": None}
+"""The SIGALRM retry of :func:`_terminate`: whether armed, and the handler it replaced."""
+
+
 def _terminate(signum: int, frame: FrameType | None) -> None:
     request_termination()  # staged output is discarded whatever happens next
     if _inside_compiler(frame):
         # An exception raised inside numba/llvmlite (e.g. in a ctypes callback while a kernel
         # compiles) is swallowed and printed as a traceback: retry shortly, outside it.
-        signal.signal(signal.SIGALRM, _terminate)
+        if not _retry["armed"]:
+            _retry["handler"] = signal.getsignal(signal.SIGALRM)
+            _retry["armed"] = True
+            signal.signal(signal.SIGALRM, _terminate)
         signal.setitimer(signal.ITIMER_REAL, 0.05)
         return
+    _disarm_retry()
     raise Terminated
+
+
+def _disarm_retry() -> None:
+    """Stop a pending retry and give SIGALRM back (a caller's own timer is never touched)."""
+    if not _retry["armed"]:
+        return
+    signal.setitimer(signal.ITIMER_REAL, 0)
+    handler = _retry["handler"]
+    signal.signal(signal.SIGALRM, handler if handler is not None else signal.SIG_DFL)
+    _retry["armed"] = False
+
+
+def _compiler_dirs() -> tuple[str, ...]:
+    """The package folders of numba and llvmlite (those imported), each ending in a separator."""
+    dirs = []
+    for name in ("numba", "llvmlite"):
+        module = sys.modules.get(name)
+        location = getattr(module, "__file__", None)
+        if location:
+            dirs.append(os.path.join(os.path.dirname(os.path.realpath(location)), ""))
+    return tuple(dirs)
 
 
 def _inside_compiler(frame: FrameType | None) -> bool:
     """Whether ``frame`` or a caller runs numba's or llvmlite's own Python code."""
-    while frame is not None:
-        path = frame.f_code.co_filename
-        if f"{os.sep}numba{os.sep}" in path or f"{os.sep}llvmlite{os.sep}" in path:
+    dirs = _compiler_dirs()
+    while frame is not None and dirs:
+        if os.path.realpath(frame.f_code.co_filename).startswith(dirs):
             return True
         frame = frame.f_back
     return False

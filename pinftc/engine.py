@@ -465,9 +465,10 @@ def run_lockstep(
     outcomes = []
     for b in range(count):
         buffer = cast(Array, buffers[b])
-        outcomes.append(
-            Outcome(counts[b], failures[b], log_fields(buffer[: counts[b]], n, nz, internal_names))
-        )
+        kept = buffer[: counts[b]]
+        if counts[b] < buffer.shape[0]:  # ended early: do not keep the unused rows alive
+            kept = kept.copy()
+        outcomes.append(Outcome(counts[b], failures[b], log_fields(kept, n, nz, internal_names)))
         buffers[b] = None  # the Result's arrays (views) now own the log
     return outcomes
 

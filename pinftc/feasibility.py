@@ -196,7 +196,10 @@ def _omega(fault: Fault, times: Array) -> Array:
         after = times >= fault.onset
         if math.isinf(fault.rate):
             return after.astype(float)
-        return np.where(after, -np.expm1(-fault.rate * (times - fault.onset)), 0.0)
+        out = np.zeros(times.size)
+        # math.expm1, as the simulation's ω (S3); only after the onset (no overflow before)
+        out[after] = [-math.expm1(-fault.rate * (t - fault.onset)) for t in times[after]]
+        return out
     return np.array([fault.omega(float(t)) for t in times])
 
 

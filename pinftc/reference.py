@@ -46,8 +46,9 @@ class Reference(ABC):
     def sample(self, times: ArrayLike) -> tuple[Array, Array, Array]:
         """q_d, q̇_d, q̈_d at every time of ``times`` [s], each of shape (len(times), n).
 
-        The built-in references evaluate their formulas on the whole grid at once (the
-        same arithmetic as calling the reference); others are called once per time.
+        The built-in references evaluate their formulas on the whole grid at once (the same
+        formulas as calling the reference, equal to it to round-off); others, and
+        subclasses that override the call, are called once per time.
         """
         return _sample_by_calls(self, times)
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -75,3 +76,34 @@ def test_sigterm_leaves_no_partial_output(tmp_path) -> None:
     assert proc.returncode == 143
     assert "terminated" in err and "Traceback" not in err
     assert list(tmp_path.iterdir()) == []
+
+
+def test_the_compiler_check_matches_only_numba_and_llvmlite_themselves() -> None:
+    """pinftc living under a folder named numba (a conda env) is not numba's own code."""
+    import numba
+
+    def frame_of(filename: str):
+        namespace: dict = {}
+        exec(compile("import sys\nframe = sys._getframe()", filename, "exec"), namespace)
+        return namespace["frame"]
+
+    assert not cli._inside_compiler(frame_of("/opt/conda/envs/numba/lib/pinftc/engine.py"))
+    assert not cli._inside_compiler(frame_of("/home/me/llvmlite/pinftc/cli.py"))
+    own = str(Path(numba.__file__).resolve().parent / "core" / "dispatcher.py")
+    assert cli._inside_compiler(frame_of(own))
+
+
+def test_main_leaves_the_callers_alarm_alone(capsys) -> None:
+    import signal
+
+    fired = []
+    previous = signal.signal(signal.SIGALRM, lambda *_: fired.append(True))
+    try:
+        signal.setitimer(signal.ITIMER_REAL, 30.0)
+        assert cli.main(["robots"]) == 0
+        remaining, _ = signal.getitimer(signal.ITIMER_REAL)
+        assert 0 < remaining <= 30.0 and signal.getsignal(signal.SIGALRM) is not cli._terminate
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        signal.signal(signal.SIGALRM, previous)
+    assert not fired

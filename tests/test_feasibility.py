@@ -278,3 +278,11 @@ def test_friction_adds_its_torque_along_the_reference(two_link):
     for model in (friction, PerSample([2.0, 1.0], [3.0, 0.5], 0.05)):
         check = pinftc.feasibility(dataclasses.replace(base, friction=model))
         np.testing.assert_allclose(check.required - plain.required, expected, atol=1e-9)
+
+
+def test_a_fast_ramp_long_before_its_onset_raises_no_overflow(two_link):
+    """ω(t) is only evaluated after the onset: e^(ι (T − t)) would overflow before it."""
+    fault = LossOfEffectiveness(joints=[0], onset=5.0, rate=200.0, kappa=0.2)
+    check = pinftc.feasibility(_scenario(two_link, [fault], duration=6.0))  # warnings: errors
+    omega = np.where(check.t >= 5.0, -np.expm1(-200.0 * np.maximum(check.t - 5.0, 0.0)), 0.0)
+    np.testing.assert_allclose(check.margins[:, 0], (1 - 0.2 * omega) * 150 - G[0], atol=1e-9)

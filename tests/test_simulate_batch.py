@@ -268,3 +268,15 @@ def test_regulation_runs_hold_reference_are_batched_bit_equal_to_the_hold() -> N
             )
         np.testing.assert_array_equal(result.q_ref, np.broadcast_to(scenario.q0, result.q.shape))
         np.testing.assert_array_equal(result.v_ref, 0.0)
+
+
+def test_a_run_that_ends_early_keeps_only_its_samples(two_link):
+    """The Result's arrays are views of the run's log: of its written rows only."""
+    base = two_link_batch()[0]
+    diverging = dataclasses.replace(base, velocity_bound=2.0)
+    result = simulate(diverging, raise_on_divergence=False)
+    assert result.status == "diverged" and len(result) < round(base.duration / base.step)
+    owner = result.q
+    while owner.base is not None:
+        owner = owner.base
+    assert owner.shape[0] == len(result)
