@@ -274,7 +274,7 @@ def feasibility(scenario: Scenario) -> Feasibility:
         else:  # a subclass may expect one sample (nv,) at a time
             required = required + np.array([friction(row) for row in vd]).reshape(vd.shape)
     # Configurations (nq per sample) for the user functions that take q.
-    configurations = qd if robot.is_euclidean else np.stack([robot.configuration(a) for a in qd])
+    configurations = robot.configurations(qd)
     d_max = _disturbance_bound(cast(Disturbance, scenario.disturbance), times, configurations, vd)
     sat = scenario.torque_limits()
     limits = np.full(nv, np.inf) if sat is None else np.asarray(sat, dtype=float)

@@ -764,15 +764,18 @@ class RobotModel:
         mass = np.triu(mass) + np.swapaxes(np.triu(mass, 1), 1, 2)
         return np.linalg.inv(mass)
 
-    def _configurations(self, angles: np.ndarray) -> np.ndarray:
-        """Configurations of (T, nv) angles as the (nq, T) column-major batch Pinocchio takes."""
+    def configurations(self, angles: np.ndarray) -> np.ndarray:
+        """:meth:`configuration` of every row of (T, nv) angles, (T, nq)."""
         grid = np.asarray(angles, dtype=float)
         if grid.ndim != 2 or grid.shape[1] != self.nv:
             raise ParameterError("angles", grid.shape, f"an array of shape (samples, {self.nv})")
-        if not self.is_euclidean:
-            grid = np.stack([self.configuration(row) for row in grid]) if len(grid) else grid
-            grid = grid.reshape(-1, self.nq)
-        return np.asfortranarray(grid.T)
+        if self.is_euclidean:
+            return grid
+        return np.array([self.configuration(row) for row in grid]).reshape(-1, self.nq)
+
+    def _configurations(self, angles: np.ndarray) -> np.ndarray:
+        """:meth:`configurations` as the (nq, T) column-major batch Pinocchio takes."""
+        return np.asfortranarray(self.configurations(angles).T)
 
     def scaled(self, factor: float) -> RobotModel:
         """The same arm with every link's mass and rotational inertia times ``factor``.

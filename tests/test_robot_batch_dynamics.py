@@ -30,3 +30,14 @@ def test_batch_dynamics_equal_pinocchio_per_sample(name, request):
 def test_batch_dynamics_reject_a_wrong_shape(panda):
     with pytest.raises(ParameterError, match=r"shape \(samples, 7\)"):
         panda.inverse_dynamics(np.zeros((3, 6)), np.zeros((3, 6)), np.zeros((3, 6)))
+
+
+def test_configurations_are_configuration_row_by_row(kinova, panda):
+    rng = np.random.default_rng(4)
+    for robot in (kinova, panda):
+        angles = rng.uniform(-3, 3, (5, robot.nv))
+        got = robot.configurations(angles)
+        assert got.shape == (5, robot.nq)
+        for row, want in zip(got, angles, strict=True):
+            np.testing.assert_array_equal(row, robot.configuration(want))
+        assert robot.configurations(angles[:0]).shape == (0, robot.nq)
