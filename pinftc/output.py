@@ -166,7 +166,7 @@ def staged_output(target: str | os.PathLike[str], *, force: bool = False) -> Ite
         target.parent.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise OutputError(f"cannot create output folder {target}: {exc.strerror or exc}") from None
-    marker = f"written by pinftc {package_versions()['pinftc']}\n"
+    marker = f"written by pinftc {_version('pinftc')}\n"
     with _claim(target):
         staging: Path | None = None
         try:  # from the first byte on disk, so an interruption anywhere leaves nothing
@@ -261,8 +261,12 @@ def package_versions() -> dict[str, str]:
     """Versions of pinftc, Python and the libraries behind a run (written beside results)."""
     out = {"python": platform.python_version()}
     for dist in ("pinftc", "pin", "numpy", "numba", "example-robot-data", "meshcat", "matplotlib"):
-        try:
-            out[dist] = importlib.metadata.version(dist)
-        except importlib.metadata.PackageNotFoundError:
-            out[dist] = "not installed"
+        out[dist] = _version(dist)
     return out
+
+
+def _version(dist: str) -> str:
+    try:
+        return importlib.metadata.version(dist)
+    except importlib.metadata.PackageNotFoundError:
+        return "not installed"
