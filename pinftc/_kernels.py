@@ -252,40 +252,25 @@ def _reference_joint(kind: int, rows: np.ndarray, j: int, t: float) -> tuple[flo
 
 
 @_jit
-def _plant_run(
-    t: float, clipped: np.ndarray, v: np.ndarray, rows: np.ndarray, disturbance: np.ndarray,
-    applied: np.ndarray, total: np.ndarray,
-) -> None:  # fmt: skip
-    """τ_a and τ_a + τ_d − F of one run: faults (S2, S3) on τ, disturbance and friction (S1).
+def _plant_joint(t: float, j: int, tau: float, v: float, rows: np.ndarray) -> tuple[float, float]:
+    """(τ_a, τ_a + τ_d − F) of joint j: faults (S2, S3) on τ, disturbance and friction (S1).
 
-    Args:
-        t: Time [s].
-        clipped: The (saturated) command τ, (n,); may be the same array as ``total``.
-        v: q̇, (n,).
-        rows: The run's parameter matrix (see :data:`PARAM_ROWS`).
-        disturbance: τ_d(t), (n,) (read where the run is disturbed); may be ``total``.
-        applied: Written: τ_a = τ + Σ_k ω_k(t) m_k ∘ ψ_k, (n,).
-        total: Written: τ_a + τ_d − F(q̇), (n,).
+    ``rows`` is one run's parameter matrix (see :data:`PARAM_ROWS`).
     """
-    n = clipped.shape[0]
-    for j in range(n):
-        applied[j] = clipped[j]
-    # Faults in order, each ω once (T_k and ι are the same on every joint).
+    applied = tau
     for f in range((rows.shape[0] - _P_FAULTS) // FAULT_ROWS):
         r = _P_FAULTS + FAULT_ROWS * f
-        omega = _fault_evolution(t, rows[r + 1, 0], rows[r + 2, 0])
+        omega = _fault_evolution(t, rows[r + 1, j], rows[r + 2, j])
         if omega != 0.0:
-            for j in range(n):
-                value = rows[r + 4, j]
-                psi = -value * clipped[j] if rows[r, j] == 0.0 else value
-                applied[j] = applied[j] + (omega * rows[r + 3, j]) * psi
-    for j in range(n):
-        out = applied[j]
-        if rows[_P_DISTURBED, j] != 0.0:
-            out = out + disturbance[j]
-        if rows[_P_RUBBING, j] != 0.0:
-            out = out - _friction_joint(j, v[j], rows)
-        total[j] = out
+            value = rows[r + 4, j]
+            psi = -value * tau if rows[r, j] == 0.0 else value
+            applied = applied + (omega * rows[r + 3, j]) * psi
+    total = applied
+    if rows[_P_DISTURBED, j] != 0.0:
+        total = total + _disturbance_joint(t, j, rows)
+    if rows[_P_RUBBING, j] != 0.0:
+        total = total - _friction_joint(j, v, rows)
+    return applied, total
 
 
 @_jit
@@ -440,8 +425,7 @@ def plant_torques(
     parameter matrix is ``rows`` (:data:`PARAM_ROWS`; the law and reference rows unused).
     """
     for j in range(tau.shape[0]):
-        out[1, j] = _disturbance_joint(t, j, rows)
-    _plant_run(t, tau, v, rows, out[1], out[0], out[1])
+        out[0, j], out[1, j] = _plant_joint(t, j, tau[j], v[j], rows)
 
 
 # ---------------------------------------------------------- closed-loop stage kernels
@@ -585,12 +569,26 @@ def plant_input(
             else:
                 ws[p, nx + _SAT * n + j] = 0.0
             ws[p, nx + _TAU * n + j] = command
-            ws[p, nx + _TOTAL * n + j] = clipped  # _plant_run overwrites it with the total
-        total = ws[p, nx + _TOTAL * n : nx + (_TOTAL + 1) * n]
-        applied = ws[p, nx + _TAUA * n : nx + (_TAUA + 1) * n]
-        _plant_run(t, total, ws[p, n : 2 * n], rows, disturbance, applied, total)
+            ws[p, nx + _TAUA * n + j] = clipped
+            ws[p, nx + _TOTAL * n + j] = clipped  # kept for ψ = −κ sat(τ) below
+        # Faults in order, each ω once (T_k and ι are the same on every joint).
+        for f in range((rows.shape[0] - _P_FAULTS) // FAULT_ROWS):
+            r = _P_FAULTS + FAULT_ROWS * f
+            omega = _fault_evolution(t, rows[r + 1, 0], rows[r + 2, 0])
+            if omega != 0.0:
+                for j in range(n):
+                    value = rows[r + 4, j]
+                    clipped = ws[p, nx + _TOTAL * n + j]
+                    psi = -value * clipped if rows[r, j] == 0.0 else value
+                    ws[p, nx + _TAUA * n + j] += (omega * rows[r + 3, j]) * psi
         for j in range(n):
-            io[2, p, j] = total[j]
+            total = ws[p, nx + _TAUA * n + j]
+            if rows[_P_DISTURBED, j] != 0.0:
+                total = total + disturbance[j]
+            if rows[_P_RUBBING, j] != 0.0:
+                total = total - _friction_joint(j, ws[p, n + j], rows)
+            ws[p, nx + _TOTAL * n + j] = total
+            io[2, p, j] = total
 
 
 @_jit
