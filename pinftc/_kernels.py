@@ -188,6 +188,39 @@ def _sign(x: float) -> float:
 
 
 @_jit
+def _phi_argument(e1: float, lam: float, k: float) -> float:
+    """The argument x = k|e1|^λ of tanh in φ (S5)."""
+    return k * abs(e1) ** lam
+
+
+@_jit
+def _sliding_variable(
+    e1: float, e2: float, x: float, alpha: float, beta: float, lam: float, k: float
+) -> tuple[float, float]:
+    """(σ, α + βφ'(e1)) from x = :func:`_phi_argument` (S5–S7)."""
+    # φ and φ' in nonsingular form (S5, S6): tanhc(x) = tanh(x)/x, tanhc(0) = 1.
+    th = math.tanh(x)
+    tanhc = th / x if x > _TINY else 1.0 - x * x / 3.0
+    phi = k * e1 * tanhc
+    dphi = k * ((1.0 - lam) * tanhc + lam * (1.0 - th * th))
+    return e2 + alpha * e1 + beta * phi, alpha + beta * dphi
+
+
+@_jit
+def _manifold_terms(
+    e2: float, sigma: float, at: float, gain: float, c1: float, c2: float, eta: float
+) -> float:
+    """The manifold terms w = (α + βφ') e2 + c1 atan σ + c2 ν sig^η(atan σ), ν = 1 + σ² (S9).
+
+    ``at`` = atan σ, ``gain`` = α + βφ' (:func:`_sliding_variable`).
+    """
+    # √ for the default η = 0.5: ~10x cheaper than pow, and correctly rounded (glibc's pow
+    # is 1 ulp off on ~0.1 % of arguments).
+    power = math.sqrt(abs(at)) if eta == 0.5 else abs(at) ** eta
+    return gain * e2 + c1 * at + c2 * (1.0 + sigma * sigma) * (_sign(at) * power)
+
+
+@_jit
 def _aftsmc_joint(
     e1: float,
     e2: float,
@@ -201,21 +234,13 @@ def _aftsmc_joint(
     c2: float,
     eta: float,
 ) -> tuple[float, float, float]:
-    """One joint of the AFTSMC command: (a_cmd, w, σ), see :func:`aftsmc_command`."""
-    # φ and φ' in nonsingular form (S5, S6): tanhc(x) = tanh(x)/x, tanhc(0) = 1.
-    x = k * abs(e1) ** lam
-    th = math.tanh(x)
-    tanhc = th / x if x > _TINY else 1.0 - x * x / 3.0
-    phi = k * e1 * tanhc
-    dphi = k * ((1.0 - lam) * tanhc + lam * (1.0 - th * th))
-    sigma = e2 + alpha * e1 + beta * phi  # (S7)
-    at = math.atan(sigma)
-    # (S9) without ė2: w = (α + βφ') e2 + c1 atan σ + c2 ν sig^η(atan σ), ν = 1 + σ².
-    w = (
-        (alpha + beta * dphi) * e2
-        + c1 * at
-        + c2 * (1.0 + sigma * sigma) * (_sign(at) * abs(at) ** eta)
-    )
+    """One joint of the AFTSMC command: (a_cmd, w, σ), see :func:`aftsmc_command`.
+
+    The stage kernel runs the same three steps in phases over the joints instead.
+    """
+    x = _phi_argument(e1, lam, k)
+    sigma, gain = _sliding_variable(e1, e2, x, alpha, beta, lam, k)
+    w = _manifold_terms(e2, sigma, math.atan(sigma), gain, c1, c2, eta)
     return a_d - w + u_sw, w, sigma
 
 
@@ -497,29 +522,41 @@ def stage_command(
                 if a_row[j] != 0.0:
                     inc += a_row[j] * derivs[j, p, c]
             ws[p, c] = x[p, c] + h * inc if stage > 0 else x[p, c]
+        e1, e2, ad = nx + _E1 * n, nx + _E2 * n, nx + _AD * n  # ws columns of the blocks
+        a_cmd, w, sigma = nx + _ACMD * n, nx + _W * n, nx + _SIGMA * n
         for j in range(n):
-            qd, vd, ad = values[0, j], values[1, j], values[2, j]
-            e1 = ws[p, j] - qd
-            e2 = ws[p, n + j] - vd
-            ws[p, nx + _QD * n + j] = qd
-            ws[p, nx + _VD * n + j] = vd
-            ws[p, nx + _AD * n + j] = ad
-            ws[p, nx + _E1 * n + j] = e1
-            ws[p, nx + _E2 * n + j] = e2
-            if law == LAW_AFTSMC:
-                a_cmd, w, sigma = _aftsmc_joint(
-                    e1, e2, ad, ws[p, 2 * n + j],
-                    rows[0, j], rows[1, j], rows[2, j], rows[3, j], rows[4, j], rows[5, j],
-                    rows[6, j],
-                )  # fmt: skip
-                ws[p, nx + _W * n + j] = w
-                ws[p, nx + _SIGMA * n + j] = sigma
-            else:  # computed torque
-                a_cmd = ad - rows[1, j] * e2 - rows[0, j] * e1
-            ws[p, nx + _ACMD * n + j] = a_cmd
+            ws[p, nx + _QD * n + j] = values[0, j]
+            ws[p, nx + _VD * n + j] = values[1, j]
+            ws[p, ad + j] = values[2, j]
+            ws[p, e1 + j] = ws[p, j] - values[0, j]
+            ws[p, e2 + j] = ws[p, n + j] - values[1, j]
             io[0, p, j] = ws[p, j]
             io[1, p, j] = ws[p, n + j]
-            io[2, p, j] = a_cmd
+            if law != LAW_AFTSMC:  # computed torque
+                ws[p, a_cmd + j] = (
+                    values[2, j] - rows[1, j] * ws[p, e2 + j] - rows[0, j] * ws[p, e1 + j]
+                )
+                io[2, p, j] = ws[p, a_cmd + j]
+        if law == LAW_AFTSMC:
+            # The steps of _aftsmc_joint in phases over the joints: the libm calls of one
+            # phase are independent, so they overlap in the CPU (measured: 0.71 -> 0.41 µs
+            # per panda run and stage). w holds x, then atan σ, then w; a_cmd holds α + βφ'.
+            for j in range(n):
+                ws[p, w + j] = _phi_argument(ws[p, e1 + j], rows[2, j], rows[3, j])
+            for j in range(n):
+                ws[p, sigma + j], ws[p, a_cmd + j] = _sliding_variable(
+                    ws[p, e1 + j], ws[p, e2 + j], ws[p, w + j],
+                    rows[0, j], rows[1, j], rows[2, j], rows[3, j],
+                )  # fmt: skip
+            for j in range(n):
+                ws[p, w + j] = math.atan(ws[p, sigma + j])
+            for j in range(n):
+                ws[p, w + j] = _manifold_terms(
+                    ws[p, e2 + j], ws[p, sigma + j], ws[p, w + j], ws[p, a_cmd + j],
+                    rows[4, j], rows[5, j], rows[6, j],
+                )  # fmt: skip
+                ws[p, a_cmd + j] = ws[p, ad + j] - ws[p, w + j] + ws[p, 2 * n + j]  # u_sw = z_j
+                io[2, p, j] = ws[p, a_cmd + j]
 
 
 @_jit

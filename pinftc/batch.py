@@ -15,6 +15,10 @@ reference, initial state, faults, disturbance, friction, saturation, velocity bo
 duration) is its own parameter row. :func:`pinftc.simulate` runs its compiled path through
 the same engine as a batch of one, so each run's Result is the one ``simulate`` gives
 (bit for bit, whichever group it lands in). Other runs fall back to ``simulate``.
+
+What depends only on the arm and the reference is computed once per call, not per run:
+the default gains of a controller given by name (heuristic gains, sized from the
+reference) and the reference's inverse dynamics in the feasibility check (S26).
 """
 
 from __future__ import annotations
@@ -25,8 +29,11 @@ from dataclasses import dataclass
 from typing import Any
 
 from pinftc.controllers import Controller, Gains
+from pinftc.defaults import controller_defaults
 from pinftc.engine import StageKernels, run_lockstep
 from pinftc.errors import ParameterError, PinftcError
+from pinftc.feasibility import ReferenceTorques
+from pinftc.reference import parameter_key
 from pinftc.result import Result
 from pinftc.scenario import Scenario
 from pinftc.simulator import _PreparedRun, _resolve_controller, simulate
@@ -169,10 +176,12 @@ def simulate_batch(
             raise ParameterError(f"scenarios[{i}]", scenario, "a Scenario")
     ctrls = _per_scenario("controllers", controllers, len(scenarios), (str, Controller))
     gain_list = _per_scenario("gains", gains, len(scenarios), (Gains, dict, type(None)))
+    defaults = _DefaultGains()
     runs = [
-        _PreparedRun.build(s, _resolve_controller(s, c, g))
+        _PreparedRun.build(s, _resolve_controller(s, c, g, defaults))
         for s, c, g in zip(scenarios, ctrls, gain_list, strict=True)
     ]
+    reference_torques = ReferenceTorques()  # the feasibility checks' shared part
     results: list[Result | None] = [None] * len(runs)
     done = 0
 
@@ -197,12 +206,40 @@ def simulate_batch(
                 threads=int(threads),
             )
             for i, outcome in zip(chunk, outcomes, strict=True):
-                results[i] = runs[i].result(outcome.fields, outcome.failure, False)
+                results[i] = runs[i].result(
+                    outcome.fields, outcome.failure, False, reference_torques
+                )
             report(len(chunk))
     for i in fallback:
         results[i] = simulate(scenarios[i], runs[i].controller, raise_on_divergence=False)
         report(1)
     return [r for r in results if r is not None]
+
+
+class _DefaultGains:
+    """The gains of controllers given by name, computed once per arm and reference.
+
+    :func:`~pinftc.defaults.controller_defaults` depends on the nominal model (Pinocchio's
+    model equality), the name it was loaded by (the paper's arm, home postures) and the
+    reference (heuristic gains); references without a
+    :func:`~pinftc.reference.parameter_key` are not shared.
+    """
+
+    def __init__(self) -> None:
+        self._entries: list[tuple[tuple[str, str | None, str], Any, Gains]] = []
+
+    def __call__(self, name: str, scenario: Scenario) -> Gains:
+        nominal, reference = scenario.nominal, scenario.reference
+        ref_key = parameter_key(reference)
+        key = (name, nominal.catalog_name, ref_key or "")
+        if ref_key is not None:
+            for entry_key, model, gains in self._entries:
+                if entry_key == key and model == nominal.model:
+                    return gains
+        gains = controller_defaults(name, nominal, reference)[0]
+        if ref_key is not None:
+            self._entries.append((key, nominal.model, gains))
+        return gains
 
 
 def _per_scenario(name: str, value: Any, count: int, single: tuple[type, ...]) -> list[Any]:

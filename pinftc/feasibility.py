@@ -51,11 +51,14 @@ from pinftc.faults import (
     LossOfEffectiveness,
     OverridingFault,
 )
+from pinftc.reference import parameter_key
 
 if TYPE_CHECKING:
+    from pinftc.reference import Reference
+    from pinftc.robot import RobotModel
     from pinftc.scenario import Scenario
 
-__all__ = ["Feasibility", "feasibility"]
+__all__ = ["Feasibility", "ReferenceTorques", "feasibility"]
 
 Array = np.ndarray
 
@@ -240,12 +243,52 @@ def _inner(fault: Fault) -> Fault:
     return fault.inner if isinstance(fault, Intermittent) else fault
 
 
-def feasibility(scenario: Scenario) -> Feasibility:
+class ReferenceTorques:
+    """The reference and its inverse dynamics on a time grid, computed once per arm.
+
+    :func:`feasibility` of many runs on one arm and one reference (a batch, whose runs
+    differ in faults or gains) shares them: the key is the plant model (Pinocchio's model
+    equality), the reference's :func:`~pinftc.reference.parameter_key` and the grid.
+    References without a key are sampled every time.
+    """
+
+    def __init__(self) -> None:
+        self._entries: list[tuple[Any, str, Array, tuple[Array, Array, Array, Array]]] = []
+
+    def __call__(
+        self, robot: RobotModel, reference: Reference, times: Array
+    ) -> tuple[Array, Array, Array, Array]:
+        """(q_d, q̇_d, q̈_d, RNEA(q_d, q̇_d, q̈_d)) at ``times``, each (len(times), nv)."""
+        key = parameter_key(reference)
+        if key is not None:
+            for model, entry_key, grid, values in self._entries:
+                if entry_key == key and np.array_equal(grid, times) and model == robot.model:
+                    return values
+        values = _reference_torques(robot, reference, times)
+        if key is not None:
+            for array in values:
+                array.setflags(write=False)  # shared by every run that gets it
+            self._entries.append((robot.model, key, times.copy(), values))
+        return values
+
+
+def _reference_torques(
+    robot: RobotModel, reference: Reference, times: Array
+) -> tuple[Array, Array, Array, Array]:
+    qd, vd, ad = reference.sample(times)
+    return qd, vd, ad, robot.inverse_dynamics(qd, vd, ad)
+
+
+def feasibility(
+    scenario: Scenario, reference_torques: ReferenceTorques | None = None
+) -> Feasibility:
     """The torque-feasibility check of (S26) for ``scenario`` (see the module docstring).
 
     Args:
         scenario: The run to check (plant, reference, faults, disturbance, friction,
             saturation).
+        reference_torques: Shares the reference's inverse dynamics between calls
+            (:func:`pinftc.simulate_batch` passes one per batch); default: computed here.
 
     Returns:
         A :class:`Feasibility`.
@@ -264,9 +307,19 @@ def feasibility(scenario: Scenario) -> Feasibility:
         for a, _ in cast(tuple[tuple[float, float], ...], f.windows)
         if f.onset <= a <= duration
     ]
-    times = np.unique(np.concatenate([grid, np.asarray(onsets, dtype=float)]))
-    qd, vd, ad = scenario.reference.sample(times)
-    required = robot.inverse_dynamics(qd, vd, ad)
+    # The grid, shared between runs, and the onsets off it, this run's own; in time order.
+    extra = np.setdiff1d(np.asarray(onsets, dtype=float), grid)
+    qd, vd, ad, required = (reference_torques or _reference_torques)(
+        robot, scenario.reference, grid
+    )
+    times = grid
+    if extra.size:
+        more = _reference_torques(robot, scenario.reference, extra)
+        order = np.argsort(np.concatenate((grid, extra)), kind="stable")
+        times = np.concatenate((grid, extra))[order]
+        qd, vd, ad, required = (
+            np.concatenate((a, b))[order] for a, b in zip((qd, vd, ad, required), more, strict=True)
+        )
     friction = scenario.friction
     if friction is not None and not friction.is_zero:
         if type(friction) is Friction:  # its formula is element-wise: the whole grid at once

@@ -7,6 +7,7 @@ configuration with ``RobotModel.configuration`` and errors use ``pinocchio.diffe
 
 from __future__ import annotations
 
+import json
 from abc import ABC, abstractmethod
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -24,6 +25,7 @@ __all__ = [
     "MinimumJerkReference",
     "Reference",
     "SinusoidalReference",
+    "parameter_key",
 ]
 
 Array = np.ndarray
@@ -254,3 +256,15 @@ class CallableReference(Reference):
     def to_dict(self) -> dict[str, Any]:
         """See :meth:`Reference.to_dict`."""
         return {"kind": "callable", "function": self.label, "n": self.n}
+
+
+def parameter_key(ref: Reference) -> str | None:
+    """A string equal for two references exactly when they are the same trajectory.
+
+    Defined for the built-in analytic references (their type and every parameter, floats
+    exact); None for the others, such as a callable, whose description names only its label.
+    Used to compute what depends only on the reference once for many runs.
+    """
+    if type(ref) not in (SinusoidalReference, MinimumJerkReference, HoldReference):
+        return None
+    return json.dumps([type(ref).__name__, ref.to_dict()], sort_keys=True, allow_nan=True)

@@ -46,14 +46,14 @@ import numpy as np
 import pinocchio as pin
 
 from pinftc import _kernels
-from pinftc.controllers import Controller, Gains, make_controller
+from pinftc.controllers import CONTROLLERS, Controller, Gains, make_controller
 from pinftc.disturbance import Disturbance
 from pinftc.engine import CompiledRun, StageKernels, run_lockstep
 from pinftc.engine import check_state as _check
 from pinftc.errors import DivergenceError, ParameterError
 from pinftc.faults import FaultModel
 from pinftc.fdi import THRESHOLD_FLOOR, MomentumObserver, detect
-from pinftc.feasibility import feasibility
+from pinftc.feasibility import ReferenceTorques, feasibility
 from pinftc.integrators import ButcherTableau, get_integrator, stage_sum
 from pinftc.loop import Tracking
 from pinftc.plants import PinocchioPlant, Plant
@@ -144,8 +144,12 @@ class _ClosedLoop:
 
 
 def _resolve_controller(
-    scenario: Scenario, controller: str | Controller, gains: Gains | dict[str, Any] | None
+    scenario: Scenario,
+    controller: str | Controller,
+    gains: Gains | dict[str, Any] | None,
+    defaults: Callable[[str, Scenario], Gains] | None = None,
 ) -> Controller:
+    """The controller of a run; ``defaults(name, scenario)`` gives a named one's gains."""
     if isinstance(controller, Controller):
         if gains is not None:
             raise ParameterError("gains", gains, "None when a Controller instance is given")
@@ -160,6 +164,8 @@ def _resolve_controller(
         raise ParameterError(
             "controller", controller, "a registered name ('aftsmc', ...) or a Controller"
         )
+    if gains is None and defaults is not None and controller in CONTROLLERS:
+        gains = defaults(controller, scenario)
     # Same per-arm defaults as pinftc run and scenario files (defaults.controller_defaults).
     return make_controller(controller, scenario.nominal, gains, reference=scenario.reference)
 
@@ -321,8 +327,11 @@ class _PreparedRun:
         fields: dict[str, Any],
         failure: tuple[float, int, str] | None,
         raise_on_divergence: bool,
+        reference_torques: ReferenceTorques | None = None,
     ) -> Result:
         """The Result of this run from its logged arrays and how it ended.
+
+        ``reference_torques`` shares the feasibility check's inverse dynamics between runs.
 
         Raises:
             DivergenceError: it diverged and ``raise_on_divergence`` is set.
@@ -336,7 +345,7 @@ class _PreparedRun:
             scenario=scenario.to_dict(),
             fault_onset=self.loop.fault_model.first_onset,
         )
-        check = feasibility(scenario)
+        check = feasibility(scenario, reference_torques)
         result.feasibility = check.to_dict()
         if failure is not None:
             time, joint, reason = failure

@@ -180,6 +180,52 @@ def test_stage_command_rows(rng, law):
     np.testing.assert_array_equal(f.io[2], f.block("a_cmd"))
 
 
+def test_phased_law_equals_the_array_kernel_bit_for_bit(rng):
+    """The stage kernel's law in phases over the joints is _aftsmc_joint's arithmetic.
+
+    With η = 0.5 on some joints (the √ path) and other η on the rest; independent truth:
+    the NumPy form of (S5)-(S9) with np.power.
+    """
+    f = StageFixture(rng, n=7, batch=5)
+    for b, g in enumerate(f.g):
+        g["eta"][::2] = 0.5
+        f.params[b, : f.law_rows.shape[1]] = _kernels.aftsmc_law_rows(
+            gain_matrix(g), g["epsilon"], 1 / g["iota_a"], g["leakage"]
+        )
+    f.x[0, 1] = f.params[f.members[0], _kernels.PARAM_ROWS.index("ref3"), 1]  # e1 = 0 there
+    groups, table = f.shared()
+    _kernels.stage_command(
+        0, 0.3, f.h, f.x, f.derivs, np.zeros(3), f.ws, f.io, f.members, f.law, f.params,
+        groups, table,
+    )  # fmt: skip
+    n = f.n
+    for p, b in enumerate(f.members):
+        e1, e2, ad = f.block("e1")[p], f.block("e2")[p], f.block("ad")[p]
+        z = f.x[p : p + 1, 2 * n :]
+        out = np.full((3, 1, n), np.nan)
+        _kernels.aftsmc_command(e1[None], e2[None], ad[None], z, gain_matrix(f.g[b]), out)
+        for name, got in zip(("a_cmd", "w", "sigma"), out[:, 0], strict=True):
+            np.testing.assert_array_equal(f.block(name)[p], got)
+        expected = direct_command(f.g[b], e1, e2, ad, z[0, :n])
+        for name, want in zip(("a_cmd", "w", "sigma"), expected, strict=True):
+            np.testing.assert_allclose(f.block(name)[p], want, rtol=1e-12, atol=1e-12)
+    assert f.block("e1")[0, 1] == 0.0
+
+
+def test_eta_one_half_is_the_correctly_rounded_square_root():
+    """sig^0.5 is sign·√|x| (IEEE: correctly rounded), within 1 ulp of libm's pow."""
+    rng = np.random.default_rng(3)
+    at = np.concatenate(
+        (rng.uniform(-math.pi / 2, math.pi / 2, 10**5), 10.0 ** rng.uniform(-300, 0, 1000))
+    )
+    terms = np.array([_kernels._manifold_terms(0.0, 0.0, a, 0.0, 0.0, 1.0, 0.5) for a in at])
+    np.testing.assert_array_equal(terms, np.sign(at) * np.sqrt(np.abs(at)))
+    power = np.array([math.copysign(abs(a) ** 0.5, a) for a in at])  # CPython: libm pow
+    np.testing.assert_array_max_ulp(terms, power, maxulp=1)
+    other = np.array([_kernels._manifold_terms(0.0, 0.0, a, 0.0, 0.0, 1.0, 0.7) for a in at[:99]])
+    np.testing.assert_array_equal(other, [math.copysign(abs(a) ** 0.7, a) for a in at[:99]])
+
+
 def test_stage_zero_copies_the_state(rng):
     f = StageFixture(rng)
     f.derivs[:] = np.nan  # stage 0 must not read any derivative

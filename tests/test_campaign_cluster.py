@@ -278,7 +278,8 @@ def test_a_lost_scheduler_stops_with_a_clear_error(tmp_path: Path, cluster: Clus
             proc.kill()
             proc.wait()
     assert proc.returncode == 1, stderr
-    assert "connection to the scheduler was lost" in stderr and "Traceback" not in stderr
+    assert "connection to the scheduler was lost" in stderr, stderr
+    assert "Traceback" not in stderr, stderr
     partial, _ = _check_store(db)
     assert 2 <= partial < RUNS
 

@@ -11,6 +11,7 @@ import dataclasses
 import math
 
 import numpy as np
+import pinocchio as pin
 import pytest
 from _truths import exact_model_scenario
 
@@ -286,3 +287,72 @@ def test_a_fast_ramp_long_before_its_onset_raises_no_overflow(two_link):
     check = pinftc.feasibility(_scenario(two_link, [fault], duration=6.0))  # warnings: errors
     omega = np.where(check.t >= 5.0, -np.expm1(-200.0 * np.maximum(check.t - 5.0, 0.0)), 0.0)
     np.testing.assert_allclose(check.margins[:, 0], (1 - 0.2 * omega) * 150 - G[0], atol=1e-9)
+
+
+def _swing(amplitude=0.5):
+    return pinftc.SinusoidalReference(
+        amplitude=[0.3, amplitude], frequency=[1.0, 2.0], offset=[0.1, -0.2]
+    )
+
+
+def _swing_scenario(two_link, reference, onset):
+    fault = LossOfEffectiveness(joints=[1], onset=onset, rate=5.0, kappa=0.4)
+    return exact_model_scenario(
+        two_link, reference, q0=np.zeros(2), v0=np.zeros(2), duration=2.0, step=1e-3,
+        faults=(fault,), saturation=LIMITS,
+    )  # fmt: skip
+
+
+def _counting_inverse_dynamics(monkeypatch):
+    calls = []
+    original = pinftc.RobotModel.inverse_dynamics
+
+    def counted(self, qd, vd, ad):
+        calls.append(len(qd))
+        return original(self, qd, vd, ad)
+
+    monkeypatch.setattr(pinftc.RobotModel, "inverse_dynamics", counted)
+    return calls
+
+
+def test_shared_reference_torques_give_the_same_check(two_link, monkeypatch):
+    """A batch's shared grid torques change no number, also with onsets off the grid."""
+    from pinftc.feasibility import ReferenceTorques
+
+    onsets = [0.5, 0.12345, 1.0 + 1e-9, 1.7]  # on the 1 ms grid, off it, just off it, on it
+    alone = [pinftc.feasibility(_swing_scenario(two_link, _swing(), T)) for T in onsets]
+    calls = _counting_inverse_dynamics(monkeypatch)
+    shared = ReferenceTorques()
+    # Equal references built anew each time, as a campaign's scenarios have them.
+    batch = [pinftc.feasibility(_swing_scenario(two_link, _swing(), T), shared) for T in onsets]
+    assert calls[0] == 2001  # the grid once; then only the onsets off it, one sample each
+    assert calls[1:] == [1, 1]
+    for one, other, onset in zip(alone, batch, onsets, strict=True):
+        for name in ("t", "required", "margins"):
+            np.testing.assert_array_equal(getattr(one, name), getattr(other, name))
+        assert one.to_dict() == other.to_dict()
+        assert onset in other.t and np.all(np.diff(other.t) > 0)
+    # Independent truth at an onset off the grid: Pinocchio's RNEA at that one time.
+    k = int(np.flatnonzero(batch[1].t == 0.12345)[0])
+    qd, vd, ad = _swing()(0.12345)
+    expected = pin.rnea(two_link.model, two_link.model.createData(), qd, vd, ad)
+    np.testing.assert_allclose(batch[1].required[k], expected, rtol=1e-14, atol=1e-12)
+
+
+def test_reference_torques_are_not_shared_between_different_references(two_link, monkeypatch):
+    from pinftc.feasibility import ReferenceTorques
+
+    calls = _counting_inverse_dynamics(monkeypatch)
+    shared = ReferenceTorques()
+    first = pinftc.feasibility(_swing_scenario(two_link, _swing(0.5), 0.5), shared)
+    other = pinftc.feasibility(_swing_scenario(two_link, _swing(0.6), 0.5), shared)
+    assert calls == [2001, 2001]
+    assert not np.array_equal(first.required, other.required)
+    # A callable's description names only its label: two callables are never shared.
+    callables = [
+        pinftc.CallableReference(function=lambda t, a=a: _swing(a)(t), n=2) for a in (0.5, 0.6)
+    ]
+    checks = [pinftc.feasibility(_swing_scenario(two_link, r, 0.5), shared) for r in callables]
+    assert calls == [2001] * 4
+    np.testing.assert_array_equal(checks[0].required, first.required)
+    np.testing.assert_array_equal(checks[1].required, other.required)

@@ -280,3 +280,41 @@ def test_a_run_that_ends_early_keeps_only_its_samples(two_link):
     while owner.base is not None:
         owner = owner.base
     assert owner.shape[0] == len(result)
+
+
+def test_default_gains_are_computed_once_per_arm_and_reference(panda, monkeypatch):
+    """Heuristic gains depend on the nominal arm and the reference only: a batch of runs
+    differing in faults sizes them once per distinct (arm, reference), as each run alone."""
+    import pinftc.batch
+
+    calls = []
+    original = pinftc.batch.controller_defaults
+
+    def counted(name, nominal, reference=None, **kwargs):
+        calls.append(name)
+        return original(name, nominal, reference, **kwargs)
+
+    monkeypatch.setattr(pinftc.batch, "controller_defaults", counted)
+    n, centre = panda.nv, home_posture(panda)
+
+    def scenario(i, amplitude):
+        return Scenario(
+            robot=panda,
+            nominal=panda.scaled(0.98),  # a new, equal nominal model each time
+            reference=SinusoidalReference(
+                amplitude=np.full(n, amplitude), frequency=np.ones(n), offset=centre
+            ),
+            q0=centre,
+            v0=np.zeros(n),
+            duration=0.02,
+            faults=(LossOfEffectiveness(kappa=0.1 * i, onset=0.01, joints=[i]),),
+        )
+
+    scenarios = [scenario(i, 0.3) for i in range(3)] + [scenario(i, 0.5) for i in range(2)]
+    results = simulate_batch(scenarios)
+    assert calls == ["aftsmc", "aftsmc"]  # one per reference
+    gains = [r.controller["gains"] for r in results]
+    assert gains[0] == gains[1] == gains[2] and gains[3] == gains[4]
+    assert gains[0]["epsilon"] != gains[3]["epsilon"]  # ε is sized from the reference
+    for s, r in zip(scenarios, results, strict=True):
+        assert r.controller == simulate(s).controller

@@ -347,6 +347,7 @@ class DaskExecutor(Executor):
         self._poll = min(1.0, self.worker_timeout / 4)  # liveness checks while nothing ends [s]
         self._alone_since: float | None = None  # monotonic time since which no worker is seen
         self._cluster: Any = None
+        self._dask_log_level: int | None = None  # distributed's own, restored on close
         try:
             if address == "local":
                 n = (os.cpu_count() or 1) if workers is None else workers
@@ -360,6 +361,9 @@ class DaskExecutor(Executor):
                 )
                 self.client = distributed.Client(self._cluster, timeout=timeout)
             else:
+                # Dask logs at INFO, some with tracebacks ("Batched Comm Closed" when the
+                # scheduler goes away), over the progress output; pinftc reports the loss.
+                self._dask_log_level = _raise_level("distributed", logging.WARNING)
                 self.client = distributed.Client(address, timeout=timeout)
         except (OSError, TimeoutError) as exc:
             self.close()
@@ -491,6 +495,17 @@ class DaskExecutor(Executor):
         if self._cluster is not None:
             self._cluster.close()
             self._cluster = None
+        if self._dask_log_level is not None:
+            logging.getLogger("distributed").setLevel(self._dask_log_level)
+            self._dask_log_level = None
+
+
+def _raise_level(logger: str, level: int) -> int:
+    """Set ``logger`` to at least ``level``; returns its former level."""
+    log = logging.getLogger(logger)
+    former = log.level
+    log.setLevel(max(level, log.getEffectiveLevel()))
+    return former
 
 
 @contextlib.contextmanager
