@@ -4,8 +4,8 @@ Why compiled: a law of ~25 element-wise operations on 2..7-vectors costs ~0.3-0.
 NumPy call, so NumPy code is dominated by call overhead. Each kernel here is a plain loop
 over joints (no temporaries), and one call does what would be tens of NumPy calls.
 
-Two families, sharing the same scalar cores (e.g. the AFTSMC law of one joint) so both
-give the same numbers:
+Two families, sharing the same scalar cores (e.g. the three steps of the AFTSMC law of one
+joint, which the stage kernel runs in phases over the joints) so both give the same numbers:
 
 * array kernels behind the :class:`~pinftc.controllers.base.Controller` interface
   (:func:`aftsmc_command`, :func:`aftsmc_state_derivative`), accepting any leading batch

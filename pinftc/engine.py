@@ -54,8 +54,11 @@ __all__ = [
 
 Array = np.ndarray
 
-LOG_CHUNK_BYTES = 32 * 2**20
-"""Size of the log buffer the kernels write a batch into before it is copied per run."""
+LOG_CHUNK_BYTES = 2**20
+"""Size of the log buffer the kernels write a batch into before it is copied per run.
+
+Small enough to stay in a core's L2 cache between the kernels' writes and the copy
+(measured at B = 64 on the panda: 32 MiB 3.24-3.31 µs per scenario-stage, 1 MiB 3.16)."""
 
 _WORLD = pin.Convention.WORLD  # abaInParallel's convention; pin.aba defaults to LOCAL
 
@@ -281,6 +284,23 @@ def _time_function_groups(params: Array) -> Array:
     return groups
 
 
+_PAGE_DOUBLES = 4096 // 8
+
+
+def _touched(shape: tuple[int, int]) -> Array:
+    """An uninitialised array whose memory pages have all been touched once, in order.
+
+    First touches of fresh pages cost more inside the chunk copies than in one pass up
+    front (much more on some virtual machines); writing one value per 4 KiB page makes
+    that pass without writing the whole array twice. Panda, B = 64, warm memory, per
+    scenario-stage: a full NaN fill 3.18-3.21 µs, this 3.14-3.16, no pass 3.12-3.13.
+    Only the rows a run reaches are written and kept.
+    """
+    array = np.empty(shape)
+    array.reshape(-1)[::_PAGE_DOUBLES] = np.nan
+    return array
+
+
 def run_lockstep(
     runs: Sequence[CompiledRun],
     plant: pin.Model,
@@ -328,9 +348,7 @@ def run_lockstep(
     width = 1 + len(_kernels.LOG_BLOCKS) * n + nz + len(internal_names) * n
     n_steps = np.array([r.n_steps for r in runs], dtype=np.int64)
     max_steps = int(n_steps.max())
-    # Filled up front: first touches of fresh pages are far slower inside the kernels'
-    # strided writes and the chunk copies than in one fill (measured: 30x for the copies).
-    buffers: list[Array | None] = [np.full((r.n_steps + 1, width), np.nan) for r in runs]
+    buffers: list[Array | None] = [_touched((r.n_steps + 1, width)) for r in runs]
     direct = count == 1  # the kernels log straight into the run's own buffer
     if direct:
         chunk = max_steps + 1
