@@ -56,8 +56,8 @@ class Result:
         fault_onset: First fault onset [s] (inf if none).
         status: ``"completed"`` or ``"diverged"``.
         message: Why a run stopped early (empty otherwise).
-        q_measured: What the controller read of q (S24), (N, nq); equal to ``q`` without
-            sensor faults (the default when not given).
+        q_measured: What the controller read of q (S24), (N, nq). Not given (no sensor
+            faults): a read-only view of ``q`` itself, not a copy.
         v_measured: Likewise for q̇, (N, nv).
         residual: Fault-detection residual r (S25), (N, nv) [N m]; None without a detector.
         kappa_hat: Loss-of-effectiveness estimate κ̂ (S25), (N, nv); None without one.
@@ -96,10 +96,12 @@ class Result:
     detection: dict[str, Any] = field(default_factory=dict, repr=False)
 
     def __post_init__(self) -> None:
+        # Without sensor faults the controller read the state itself: views, as copies
+        # would double the memory of q and q̇ (read-only: writing one must not edit q).
         if self.q_measured is None:
-            self.q_measured = np.array(self.q, copy=True)
+            self.q_measured = _read_only_view(self.q)
         if self.v_measured is None:
-            self.v_measured = np.array(self.v, copy=True)
+            self.v_measured = _read_only_view(self.v)
 
     def __repr__(self) -> str:
         # The arrays are long: summarise them instead of printing every sample.
@@ -374,3 +376,9 @@ def atomic_write_bytes(path: Path, payload: bytes) -> None:
 def atomic_write_text(path: Path, text: str) -> None:
     """Text variant of :func:`atomic_write_bytes` (UTF-8)."""
     atomic_write_bytes(path, text.encode("utf-8"))
+
+
+def _read_only_view(array: Array) -> Array:
+    view = np.asarray(array).view()
+    view.flags.writeable = False
+    return view

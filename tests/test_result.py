@@ -50,6 +50,16 @@ def test_result_shapes(short_result):
         r.state("w")
 
 
+def test_measurements_without_sensor_faults_are_read_only_views_of_the_state(short_result):
+    r = short_result
+    for measured, state in ((r.q_measured, r.q), (r.v_measured, r.v)):
+        assert np.shares_memory(measured, state) and measured.shape == state.shape
+        np.testing.assert_array_equal(measured, state)
+        with pytest.raises(ValueError, match="read-only"):
+            measured[0, 0] = 1.0
+    assert r.q.flags.writeable  # the state itself stays the caller's to edit
+
+
 def test_save_load_round_trip(short_result, tmp_path):
     r = short_result
     npz, meta = r.save(tmp_path / "run")
