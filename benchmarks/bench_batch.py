@@ -17,16 +17,22 @@ floor; with 2 threads, >= 3.5x the throughput of one simulate process. The last 
 run the same batch under computed torque (1 thread), whose law has no transcendental
 functions, to show how much of the gap is the AFTSMC law's own arithmetic.
 
+Every number is the best of ``--repeats`` rounds in which each measurement of a row runs
+once (interleaved, so that a ratio's two sides see the same load on a shared machine).
+Freed memory is kept in the process and each B's memory touched once before its rounds
+(:func:`keep_freed_memory`): the rounds measure a long-running worker's steady state, not
+this VM's first touches of fresh pages.
 ``simulate`` calls are timed on at most ``--loop`` scenarios of each batch (their cost does
 not depend on B). Results are dropped as soon as timed, but a batch's results all exist at
 once: ~16 MB per 10 s panda run, ~4 GB at B = 256 (``--quick`` runs 1 s: ~0.4 GB). Usage::
 
-    python benchmarks/bench_batch.py [--quick]
+    python benchmarks/bench_batch.py [--quick] [--repeats N]
 """
 
 from __future__ import annotations
 
 import argparse
+import ctypes
 import dataclasses
 import gc
 import math
@@ -144,6 +150,49 @@ def per_scenario_s(run: Callable[[], list[pinftc.Result]], count: int, repeats: 
     return best / count
 
 
+def batch_of(
+    scenarios: list[pinftc.Scenario], threads: int, controller: str = "aftsmc"
+) -> list[pinftc.Result]:
+    """The whole list as one simulate_batch group."""
+    return pinftc.simulate_batch(scenarios, controller, threads=threads, group_size=len(scenarios))
+
+
+def interleaved(measures: dict[str, Callable[[], float]], repeats: int) -> dict[str, float]:
+    """The best of ``repeats`` rounds of every measurement, one of each per round.
+
+    Interleaved so that the ratios between them see the same load on a shared machine.
+    """
+    best = dict.fromkeys(measures, math.inf)
+    for _ in range(repeats):
+        for name, measure in measures.items():
+            best[name] = min(best[name], measure())
+    return best
+
+
+def keep_freed_memory() -> bool:
+    """Make glibc keep freed memory for reuse (blocks up to 32 MiB from its heap, no trim).
+
+    On this machine (a Firecracker VM) pages the process gets from the system cost up to
+    ~30 µs each on first touch, and glibc returns large freed blocks to the system, so
+    whether a round pays them is luck; a long-running worker reuses its memory. Returns
+    False where there is no glibc (nothing changes then).
+    """
+    try:
+        libc = ctypes.CDLL("libc.so.6")
+    except OSError:
+        return False
+    m_trim_threshold, m_mmap_threshold = -1, -3
+    return bool(libc.mallopt(m_mmap_threshold, 32 * 2**20)) and bool(
+        libc.mallopt(m_trim_threshold, -1)  # (size_t) -1: never trim
+    )
+
+
+def reserve(nbytes: int) -> None:
+    """Touch ``nbytes`` of heap once, in 16 MiB blocks, and free them (kept for reuse)."""
+    blocks = [np.ones(2**21) for _ in range(max(1, -(-nbytes // 2**24)))]
+    del blocks
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="1 s runs instead of 10 s")
@@ -151,12 +200,16 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--table", choices=("1", "2", "both"), default="both", help="which table to measure"
     )
+    parser.add_argument(
+        "--repeats", type=int, default=None, help="interleaved rounds (default 2, quick 1)"
+    )
     args = parser.parse_args(argv)
     duration = 1.0 if args.quick else 10.0
-    repeats = 1 if args.quick else 2
+    repeats = args.repeats or (1 if args.quick else 2)
     loop_cap = args.loop or (2 if args.quick else 4)
     stage_count = STAGES * round(duration / STEP)
     load_before = os.getloadavg()[0]
+    kept = keep_freed_memory()
 
     panda = pinftc.load_robot("panda")
     warm = [scenario_for(panda, i, 0.01) for i in range(3)]
@@ -169,7 +222,8 @@ def main(argv: list[str] | None = None) -> int:
         f"pinftc {pinftc.__version__}, pinocchio {pin.__version__}, {os.cpu_count()} cores; "
         f"panda, AFTSMC, BS3, h = {STEP:g} s, {duration:g} s per run "
         f"({'quick' if args.quick else 'full'}); simulate timed on <= {loop_cap} runs per B; "
-        f"every time the best of {repeats}"
+        f"every time the best of {repeats} interleaved rounds; freed memory "
+        f"{'kept for reuse (glibc)' if kept else 'as the allocator does'}"
     )
     header = (
         f"{'B':>5} {'batch 1t':>10} {'batch 2t':>10} {'simulate':>10} | "
@@ -184,20 +238,22 @@ def main(argv: list[str] | None = None) -> int:
     print("-" * len(header))
     for batch in BATCHES if args.table != "2" else ():
         scenarios = [scenario_for(panda, i, duration) for i in range(batch)]
-        one = per_scenario_s(
-            partial(pinftc.simulate_batch, scenarios, group_size=batch), batch, repeats
-        )
-        two = per_scenario_s(
-            partial(pinftc.simulate_batch, scenarios, threads=2, group_size=batch), batch, repeats
-        )
-        ctc = per_scenario_s(
-            partial(pinftc.simulate_batch, scenarios, "ctc", group_size=batch), batch, repeats
-        )
+        reserve(batch * 8 * 100 * (stage_count // STAGES + 1) + 2**26)  # logs + the rest
         sample = [(s, "aftsmc") for s in scenarios[: min(batch, loop_cap)]]
-        single = per_scenario_s(partial(simulate_each, sample), len(sample), repeats)
         reps = max(20, 20000 // batch)
-        floor1 = floor_us(panda.model, batch, 1, reps, repeats)
-        floor2 = floor_us(panda.model, batch, 2, reps, repeats)
+        best = interleaved(
+            {
+                "one": partial(per_scenario_s, partial(batch_of, scenarios, 1), batch, 1),
+                "two": partial(per_scenario_s, partial(batch_of, scenarios, 2), batch, 1),
+                "ctc": partial(per_scenario_s, partial(batch_of, scenarios, 1, "ctc"), batch, 1),
+                "single": partial(per_scenario_s, partial(simulate_each, sample), len(sample), 1),
+                "floor1": partial(floor_us, panda.model, batch, 1, reps, 1),
+                "floor2": partial(floor_us, panda.model, batch, 2, reps, 1),
+            },
+            repeats,
+        )
+        one, two, ctc, single = best["one"], best["two"], best["ctc"], best["single"]
+        floor1, floor2 = best["floor1"], best["floor2"]
         us = [x / stage_count * 1e6 for x in (one, two, single, ctc)]
         print(
             f"{batch:>5} {one:>10.4f} {two:>10.4f} {single:>10.4f} | "
@@ -230,10 +286,18 @@ def main(argv: list[str] | None = None) -> int:
             ]
             ctrls = ["aftsmc"] * batch
             pinftc.simulate(scenario_for(arm, 0, 0.01))
-            per = per_scenario_s(partial(pinftc.simulate_batch, scenarios, ctrls), batch, repeats)
             pairs = list(zip(scenarios, ctrls, strict=True))[:loop_cap]
-            single = per_scenario_s(partial(simulate_each, pairs), len(pairs), repeats)
-            floor = floor_us(arm.model, batch, 1, 300, repeats)
+            best = interleaved(
+                {
+                    "per": partial(
+                        per_scenario_s, partial(pinftc.simulate_batch, scenarios, ctrls), batch, 1
+                    ),
+                    "single": partial(per_scenario_s, partial(simulate_each, pairs), len(pairs), 1),
+                    "floor": partial(floor_us, arm.model, batch, 1, 300, 1),
+                },
+                repeats,
+            )
+            per, single, floor = best["per"], best["single"], best["floor"]
             per_us, single_us = per / stage_count * 1e6, single / stage_count * 1e6
             print(
                 f"{arm.name:>10} {arm.nv:>3} {per_us:>8.2f} {floor:>8.2f} {single_us:>9.2f} "

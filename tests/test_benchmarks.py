@@ -57,6 +57,14 @@ def test_batch_bench_pieces_run(tmp_path: Path) -> None:
     results = pinftc.simulate_batch(scenarios, threads=2)
     assert [r.status for r in results] == ["completed"] * 3
     assert 0 < bench.floor_us(panda.model, 4, 1, 2, 1) < math.inf
+    assert [r.status for r in bench.batch_of(scenarios, 1, "ctc")] == ["completed"] * 3
+    bench.reserve(2**20)
+    rounds = iter([3.0, 1.0, 2.0, 5.0, 4.0, 6.0])
+    # one of each per round: a, b, a, b, a, b
+    assert bench.interleaved({"a": rounds.__next__, "b": rounds.__next__}, 3) == {
+        "a": 2.0,
+        "b": 1.0,
+    }
     chain = pinftc.load_robot(str(bench.chain_urdf(tmp_path / "chain.urdf", n=20)))
     assert chain.nv == 20
 
