@@ -353,6 +353,8 @@ def feasibility(
             # Each activation (one for a plain fault, one per window for an intermittent
             # one) holds the torque needed at its start (S23).
             starts = np.flatnonzero(on & ~np.concatenate([[False], on[:-1]]))
+            if not starts.size:  # never active within the run
+                continue
             ends = np.append(starts[1:], times.size)
             for k0, k1 in zip(starts.tolist(), ends.tolist(), strict=True):
                 held = required[k0]

@@ -151,6 +151,9 @@ class MinimumJerkReference(Reference):
         if not (is_real(self.duration) and np.isfinite(self.duration) and self.duration > 0):
             raise ParameterError("duration", self.duration, "a finite number > 0 [s]")
         check_finite("t_start", self.t_start)
+        # Plain floats (a NumPy scalar has the same value): to_dict() stays JSON.
+        object.__setattr__(self, "duration", float(self.duration))
+        object.__setattr__(self, "t_start", float(self.t_start))
         object.__setattr__(self, "n", n)
 
     def __call__(self, t: float) -> tuple[Array, Array, Array]:
@@ -267,4 +270,7 @@ def parameter_key(ref: Reference) -> str | None:
     """
     if type(ref) not in (SinusoidalReference, MinimumJerkReference, HoldReference):
         return None
-    return json.dumps([type(ref).__name__, ref.to_dict()], sort_keys=True, allow_nan=True)
+    try:
+        return json.dumps([type(ref).__name__, ref.to_dict()], sort_keys=True, allow_nan=True)
+    except (TypeError, ValueError):  # a value JSON cannot write: not shared, still correct
+        return None

@@ -327,3 +327,40 @@ def test_bad_worker_timeout(tmp_path: Path) -> None:
     assert not (tmp_path / "o").exists()
     with pytest.raises(pinftc.ParameterError, match="worker_timeout"):
         DaskExecutor("tcp://127.0.0.1:1", worker_timeout=0)
+
+
+@pytest.mark.parametrize("address", ["bogus://x:1", "tcp://[::1", "inproc://nothing"])
+def test_a_malformed_address_is_a_parameter_error_and_leaves_dask_logging_as_it_was(
+    address: str,
+) -> None:
+    import logging
+
+    import distributed  # noqa: F401  # configures its logger on import
+
+    from pinftc.errors import ParameterError
+
+    log = logging.getLogger("distributed")
+    before = log.level
+    with pytest.raises((ParameterError, pinftc.PinftcError)) as info:
+        DaskExecutor(address, timeout=1.0)
+    assert address in str(info.value)
+    assert log.level == before
+
+
+def test_dask_logging_is_restored_when_the_last_remote_client_closes() -> None:
+    """Executors closed in any order: the level before the first one comes back."""
+    import logging
+
+    import distributed  # noqa: F401  # configures its logger on import
+
+    from pinftc.campaign import executors
+
+    log = logging.getLogger("distributed")
+    before = log.level
+    executors._hold_dask_logs()
+    executors._hold_dask_logs()
+    assert log.getEffectiveLevel() >= logging.WARNING
+    executors._release_dask_logs()  # the first opened closes first
+    assert log.getEffectiveLevel() >= logging.WARNING
+    executors._release_dask_logs()
+    assert log.level == before

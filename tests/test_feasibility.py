@@ -356,3 +356,17 @@ def test_reference_torques_are_not_shared_between_different_references(two_link,
     assert calls == [2001] * 4
     np.testing.assert_array_equal(checks[0].required, first.required)
     np.testing.assert_array_equal(checks[1].required, other.required)
+
+
+@pytest.mark.parametrize("which", ["onset after the end", "every window before the onset"])
+def test_an_overriding_fault_never_active_in_the_run_leaves_the_healthy_margins(two_link, which):
+    from pinftc.faults import Intermittent
+
+    if which == "onset after the end":
+        fault = LockInPlace(joints=[0], onset=5.0)
+    else:
+        fault = Intermittent(fault=HardOver(joints=[0], onset=1.5), windows=[(0.2, 0.4)])
+    check = pinftc.feasibility(_scenario(two_link, [fault]))
+    healthy = pinftc.feasibility(_scenario(two_link, []))
+    np.testing.assert_array_equal(check.margins, healthy.margins)
+    assert check.feasible is True

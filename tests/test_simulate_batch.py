@@ -318,3 +318,25 @@ def test_default_gains_are_computed_once_per_arm_and_reference(panda, monkeypatc
     assert gains[0]["epsilon"] != gains[3]["epsilon"]  # ε is sized from the reference
     for s, r in zip(scenarios, results, strict=True):
         assert r.controller == simulate(s).controller
+
+
+def test_numpy_scalar_reference_fields_batch_as_plain_floats():
+    """A minimum-jerk duration or start time given as a NumPy scalar (JSON cannot write it)."""
+    import json
+
+    base = pinftc.paper_scenario(duration=0.05)
+    scenarios = [
+        dataclasses.replace(
+            base,
+            reference=MinimumJerkReference(
+                start=[0.0, 0.0], goal=[1.0, 0.5], duration=duration, t_start=t_start
+            ),
+        )
+        for duration, t_start in ((np.int64(1), np.float32(0.01)), (1.0, float(np.float32(0.01))))
+    ]
+    first, second = (s.reference for s in scenarios)
+    assert type(first.duration) is float and type(first.t_start) is float
+    assert json.dumps(first.to_dict()) == json.dumps(second.to_dict())  # the same values
+    results = simulate_batch(scenarios)
+    for scenario, result in zip(scenarios, results, strict=True):
+        assert_equal_runs(result, simulate(scenario), rtol=0)

@@ -320,7 +320,8 @@ class DaskExecutor(Executor):
     Raises:
         PinftcError: dask.distributed is not installed (with the install command), or the
             scheduler cannot be reached.
-        ParameterError: ``worker_timeout`` is not a finite number > 0.
+        ParameterError: ``worker_timeout`` is not a finite number > 0, or ``address`` is
+            not one Dask can parse.
     """
 
     def __init__(
@@ -347,7 +348,7 @@ class DaskExecutor(Executor):
         self._poll = min(1.0, self.worker_timeout / 4)  # liveness checks while nothing ends [s]
         self._alone_since: float | None = None  # monotonic time since which no worker is seen
         self._cluster: Any = None
-        self._dask_log_level: int | None = None  # distributed's own, restored on close
+        self._holds_logs = False  # distributed's log level raised, until close
         try:
             if address == "local":
                 n = (os.cpu_count() or 1) if workers is None else workers
@@ -363,16 +364,25 @@ class DaskExecutor(Executor):
             else:
                 # Dask logs at INFO, some with tracebacks ("Batched Comm Closed" when the
                 # scheduler goes away), over the progress output; pinftc reports the loss.
-                self._dask_log_level = _raise_level("distributed", logging.WARNING)
-                self.client = distributed.Client(address, timeout=timeout)
+                _hold_dask_logs()
+                self._holds_logs = True
+                try:
+                    self.client = distributed.Client(address, timeout=timeout)
+                except ValueError as exc:  # not an address Dask can parse
+                    raise ParameterError(
+                        "dask", address, f"a scheduler address such as tcp://host:8786 ({exc})"
+                    ) from None
+            threads = self.client.nthreads()
+            self.workers = max(1, sum(threads.values())) if threads else (workers or 1)
+            # Workers rebuild robots from URDF paths and package dirs; limit their threads,
+            # also in workers that join later (a nanny's restart, a scaled cluster).
+            self.client.register_worker_callbacks(limit_threads)
         except (OSError, TimeoutError) as exc:
             self.close()
             raise PinftcError(f"cannot reach the Dask scheduler at {address!r}: {exc}") from None
-        threads = self.client.nthreads()
-        self.workers = max(1, sum(threads.values())) if threads else (workers or 1)
-        # Workers rebuild robots from URDF paths and package dirs; limit their threads,
-        # also in workers that join later (a nanny's restart after a crash, a scaled cluster).
-        self.client.register_worker_callbacks(limit_threads)
+        except BaseException:
+            self.close()  # the client, the cluster and distributed's log level
+            raise
 
     def describe(self) -> str:
         """See :meth:`Executor.describe`."""
@@ -484,28 +494,41 @@ class DaskExecutor(Executor):
 
     def close(self) -> None:
         """Close the client (and the LocalCluster it started)."""
-        client = getattr(self, "client", None)
-        if client is not None:
-            if client.status == "running":
-                client.close()
-            else:  # reconnecting to a lost scheduler: closing cancels that, which Dask
-                with _quiet("distributed.client"):  # logs as an error with a traceback
+        try:
+            client = getattr(self, "client", None)
+            if client is not None:
+                self.client = None  # type: ignore[assignment]
+                if client.status == "running":
                     client.close()
-            self.client = None  # type: ignore[assignment]
-        if self._cluster is not None:
-            self._cluster.close()
-            self._cluster = None
-        if self._dask_log_level is not None:
-            logging.getLogger("distributed").setLevel(self._dask_log_level)
-            self._dask_log_level = None
+                else:  # reconnecting to a lost scheduler: closing cancels that, which Dask
+                    with _quiet("distributed.client"):  # logs as an error with a traceback
+                        client.close()
+            if self._cluster is not None:
+                cluster, self._cluster = self._cluster, None
+                cluster.close()
+        finally:
+            if self._holds_logs:
+                self._holds_logs = False
+                _release_dask_logs()
 
 
-def _raise_level(logger: str, level: int) -> int:
-    """Set ``logger`` to at least ``level``; returns its former level."""
-    log = logging.getLogger(logger)
-    former = log.level
-    log.setLevel(max(level, log.getEffectiveLevel()))
-    return former
+_DASK_LOGS = {"holders": 0, "former": logging.NOTSET}  # remote clients alive; level before
+
+
+def _hold_dask_logs() -> None:
+    """Raise the ``distributed`` logger to WARNING while any remote client lives."""
+    if _DASK_LOGS["holders"] == 0:
+        log = logging.getLogger("distributed")
+        _DASK_LOGS["former"] = log.level
+        log.setLevel(max(logging.WARNING, log.getEffectiveLevel()))
+    _DASK_LOGS["holders"] += 1
+
+
+def _release_dask_logs() -> None:
+    """Undo one :func:`_hold_dask_logs`; the last one restores the former level."""
+    _DASK_LOGS["holders"] -= 1
+    if _DASK_LOGS["holders"] == 0:
+        logging.getLogger("distributed").setLevel(_DASK_LOGS["former"])
 
 
 @contextlib.contextmanager
