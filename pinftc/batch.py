@@ -33,7 +33,7 @@ from pinftc.defaults import controller_defaults
 from pinftc.engine import StageKernels, run_lockstep
 from pinftc.errors import ParameterError, PinftcError
 from pinftc.feasibility import ReferenceTorques
-from pinftc.reference import parameter_key
+from pinftc.reference import SharedPerReference
 from pinftc.result import Result
 from pinftc.scenario import Scenario
 from pinftc.simulator import _PreparedRun, _resolve_controller, simulate
@@ -219,26 +219,22 @@ def simulate_batch(
 class _DefaultGains:
     """The gains of controllers given by name, computed once per arm and reference.
 
-    :func:`~pinftc.defaults.controller_defaults` depends on the nominal model (Pinocchio's
-    model equality), the name it was loaded by (the paper's arm, home postures) and the
-    reference (heuristic gains); references without a
-    :func:`~pinftc.reference.parameter_key` are not shared.
+    :func:`~pinftc.defaults.controller_defaults` depends on the nominal model, the name it
+    was loaded by (the paper's arm, home postures) and the reference (heuristic gains):
+    shared with :class:`~pinftc.reference.SharedPerReference`.
     """
 
     def __init__(self) -> None:
-        self._entries: list[tuple[tuple[str, str | None, str], Any, Gains]] = []
+        self._shared = SharedPerReference()
 
     def __call__(self, name: str, scenario: Scenario) -> Gains:
         nominal, reference = scenario.nominal, scenario.reference
-        ref_key = parameter_key(reference)
-        key = (name, nominal.catalog_name, ref_key or "")
-        if ref_key is not None:
-            for entry_key, model, gains in self._entries:
-                if entry_key == key and model == nominal.model:
-                    return gains
-        gains = controller_defaults(name, nominal, reference)[0]
-        if ref_key is not None:
-            self._entries.append((key, nominal.model, gains))
+        gains: Gains = self._shared.get(
+            reference,
+            nominal.model,
+            (name, nominal.catalog_name),
+            lambda: controller_defaults(name, nominal, reference)[0],
+        )
         return gains
 
 

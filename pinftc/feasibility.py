@@ -51,7 +51,7 @@ from pinftc.faults import (
     LossOfEffectiveness,
     OverridingFault,
 )
-from pinftc.reference import parameter_key
+from pinftc.reference import SharedPerReference
 
 if TYPE_CHECKING:
     from pinftc.reference import Reference
@@ -247,29 +247,28 @@ class ReferenceTorques:
     """The reference and its inverse dynamics on a time grid, computed once per arm.
 
     :func:`feasibility` of many runs on one arm and one reference (a batch, whose runs
-    differ in faults or gains) shares them: the key is the plant model (Pinocchio's model
-    equality), the reference's :func:`~pinftc.reference.parameter_key` and the grid.
-    References without a key are sampled every time.
+    differ in faults or gains) shares them (:class:`~pinftc.reference.SharedPerReference`:
+    the plant model, the reference and the grid). References without a
+    :func:`~pinftc.reference.parameter_key` are sampled every time.
     """
 
     def __init__(self) -> None:
-        self._entries: list[tuple[Any, str, Array, tuple[Array, Array, Array, Array]]] = []
+        self._shared = SharedPerReference()
 
     def __call__(
         self, robot: RobotModel, reference: Reference, times: Array
     ) -> tuple[Array, Array, Array, Array]:
         """(q_d, q̇_d, q̈_d, RNEA(q_d, q̇_d, q̈_d)) at ``times``, each (len(times), nv)."""
-        key = parameter_key(reference)
-        if key is not None:
-            for model, entry_key, grid, values in self._entries:
-                if entry_key == key and np.array_equal(grid, times) and model == robot.model:
-                    return values
-        values = _reference_torques(robot, reference, times)
-        if key is not None:
+
+        def compute() -> tuple[Array, Array, Array, Array]:
+            values = _reference_torques(robot, reference, times)
             for array in values:
                 array.setflags(write=False)  # shared by every run that gets it
-            self._entries.append((robot.model, key, times.copy(), values))
-        return values
+            return values
+
+        grid = np.asarray(times, dtype=float)
+        values = self._shared.get(reference, robot.model, grid.tobytes(), compute)
+        return cast(tuple[Array, Array, Array, Array], values)
 
 
 def _reference_torques(

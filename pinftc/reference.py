@@ -24,6 +24,7 @@ __all__ = [
     "HoldReference",
     "MinimumJerkReference",
     "Reference",
+    "SharedPerReference",
     "SinusoidalReference",
     "parameter_key",
 ]
@@ -274,3 +275,28 @@ def parameter_key(ref: Reference) -> str | None:
         return json.dumps([type(ref).__name__, ref.to_dict()], sort_keys=True, allow_nan=True)
     except (TypeError, ValueError):  # a value JSON cannot write: not shared, still correct
         return None
+
+
+class SharedPerReference:
+    """Values that depend only on a reference and an arm, computed once for many runs.
+
+    An entry is found by the reference's :func:`parameter_key`, a further key of the
+    caller's, and the model's equality (``pinocchio.Model.__eq__``); for a reference
+    without a key the value is computed every time. Keep one for a batch of runs, not for
+    longer: entries hold their values for the instance's life.
+    """
+
+    def __init__(self) -> None:
+        self._entries: list[tuple[str, Any, Any, Any]] = []
+
+    def get(self, reference: Any, model: Any, key: Any, compute: Callable[[], Any]) -> Any:
+        """The value for (``reference``, ``model``, ``key``), from ``compute()`` the first time."""
+        ref_key = parameter_key(reference)
+        if ref_key is None:
+            return compute()
+        for entry_ref, entry_key, entry_model, value in self._entries:
+            if entry_ref == ref_key and entry_key == key and entry_model == model:
+                return value
+        value = compute()
+        self._entries.append((ref_key, key, model, value))
+        return value
