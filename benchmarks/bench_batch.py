@@ -85,15 +85,15 @@ def scenario_for(robot: pinftc.RobotModel, index: int, duration: float) -> pinft
     joint = robot.joint_names[index % n]
     onset = duration * (0.3 + 0.1 * (index % 5))
     if index % 2 == 0:
-        fault: pinftc.Fault = pinftc.LossOfEffectiveness(
+        fault: pinftc.Fault = pinftc.faults.LossOfEffectiveness(
             kappa=0.2 + 0.05 * (index % 7), onset=onset, rate=1.0 + index % 3, joints=[joint]
         )
     else:
-        fault = pinftc.Bias(bias=1.0 + index % 4, onset=onset, rate=math.inf, joints=[joint])
+        fault = pinftc.faults.Bias(bias=1.0 + index % 4, onset=onset, rate=math.inf, joints=[joint])
     return pinftc.Scenario(
         robot=robot,
         nominal=robot.scaled(0.98),
-        reference=pinftc.SinusoidalReference(
+        reference=pinftc.references.SinusoidalReference(
             amplitude=np.full(n, 0.3),
             frequency=np.linspace(1.0, 2.0, n),
             phase=np.zeros(n),
@@ -105,7 +105,9 @@ def scenario_for(robot: pinftc.RobotModel, index: int, duration: float) -> pinft
         step=STEP,
         integrator="bs3",
         faults=(fault,),
-        disturbance=pinftc.SinusoidalDisturbance(amplitude=np.full(n, 1.0), frequency=math.pi),
+        disturbance=pinftc.disturbances.SinusoidalDisturbance(
+            amplitude=np.full(n, 1.0), frequency=math.pi
+        ),
         name=f"{robot.name}-{index}",
     )
 

@@ -31,7 +31,7 @@ import sys, time
 import numpy as np
 import pinftc
 robot = pinftc.load_robot("two_link")
-ref = pinftc.SinusoidalReference(amplitude=[0.5, 0.5], frequency=[2.0, 3.0])
+ref = pinftc.references.SinusoidalReference(amplitude=[0.5, 0.5], frequency=[2.0, 3.0])
 loop = pinftc.DigitalController(pinftc.AFTSMC(robot, pinftc.AFTSMCGains.tuned()), ref, 1e-3)
 warm = loop.warmup() if sys.argv[1] == "warm" else 0.0
 start = time.perf_counter()

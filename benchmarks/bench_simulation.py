@@ -57,7 +57,7 @@ def panda_scenario() -> pinftc.Scenario:
     robot = pinftc.load_robot("panda")
     n = robot.nv
     centre = home_posture(robot)  # inside the joint limits (neutral is not, for joint 4)
-    reference = pinftc.SinusoidalReference(
+    reference = pinftc.references.SinusoidalReference(
         amplitude=np.full(n, 0.3),
         frequency=np.linspace(1.0, 2.0, n),
         phase=np.zeros(n),
@@ -72,8 +72,10 @@ def panda_scenario() -> pinftc.Scenario:
         duration=DURATION,
         step=STEP,
         integrator="bs3",
-        faults=(pinftc.LossOfEffectiveness(kappa=0.3, onset=5.0, rate=1.0),),
-        disturbance=pinftc.SinusoidalDisturbance(amplitude=np.full(n, 1.0), frequency=math.pi),
+        faults=(pinftc.faults.LossOfEffectiveness(kappa=0.3, onset=5.0, rate=1.0),),
+        disturbance=pinftc.disturbances.SinusoidalDisturbance(
+            amplitude=np.full(n, 1.0), frequency=math.pi
+        ),
         name="panda-sinusoid",
     )
 
@@ -209,7 +211,7 @@ def through_generic_path(scenario: pinftc.Scenario) -> pinftc.Scenario:
     interface), as it does for user callables, other controllers and nq != nv.
     """
     ref = scenario.reference
-    wrapped = pinftc.CallableReference(ref.__call__, ref.n)
+    wrapped = pinftc.references.CallableReference(ref.__call__, ref.n)
     return dataclasses.replace(scenario, reference=wrapped)
 
 
@@ -266,7 +268,9 @@ t3 = time.perf_counter()
 pinftc.simulate(scenario, "aftsmc")
 t4 = time.perf_counter()
 ref = scenario.reference
-generic = dataclasses.replace(scenario, reference=pinftc.CallableReference(ref.__call__, ref.n))
+generic = dataclasses.replace(
+    scenario, reference=pinftc.references.CallableReference(ref.__call__, ref.n)
+)
 pinftc.simulate(generic, "aftsmc")
 t5 = time.perf_counter()
 print(json.dumps({"import": t1 - t0, "first": t3 - t2, "second": t4 - t3, "generic": t5 - t4}))

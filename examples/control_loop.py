@@ -37,8 +37,8 @@ class SimulatedRobot:
         self.q = q0.copy()
         self.v = v0.copy()
         self.t = 0.0
-        self.fault = pinftc.FaultModel.build(
-            robot, [pinftc.LossOfEffectiveness(joints=["shoulder_lift_joint"], onset=onset)]
+        self.fault = pinftc.faults.FaultModel.build(
+            robot, [pinftc.faults.LossOfEffectiveness(joints=["shoulder_lift_joint"], onset=onset)]
         )
         self.rng = np.random.default_rng(0)
 

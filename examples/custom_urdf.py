@@ -48,8 +48,10 @@ def main() -> None:
         v0=vd0,
         duration=args.duration,
         step=1e-3,
-        faults=(pinftc.LossOfEffectiveness(joints=["elbow"], onset=onset, kappa=0.3),),
-        disturbance=pinftc.SinusoidalDisturbance(amplitude=[0.5, 1.0, 0.5], frequency=2.0),
+        faults=(pinftc.faults.LossOfEffectiveness(joints=["elbow"], onset=onset, kappa=0.3),),
+        disturbance=pinftc.disturbances.SinusoidalDisturbance(
+            amplitude=[0.5, 1.0, 0.5], frequency=2.0
+        ),
         saturation="urdf",
         name="my-arm",
     )

@@ -40,7 +40,9 @@ def main() -> None:
 
     controllers = {
         "aftsmc": pinftc.AFTSMC(scenario.nominal, gains),
-        "ctc": pinftc.ComputedTorque(scenario.nominal, pinftc.ComputedTorqueGains(kp=400, kd=40)),
+        "ctc": pinftc.controllers.ComputedTorque(
+            scenario.nominal, pinftc.controllers.ComputedTorqueGains(kp=400, kd=40)
+        ),
     }
     print(
         f"\n{'controller':10s} {'max|e1| before fault':>22s} {'max|e1| after fault':>21s} "

@@ -11,11 +11,14 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from pinftc.result import Result
 from pinftc.scenario import Scenario
 from pinftc.scenario_file import load_scenario_file
-from pinftc.tuning import Budget
+
+if TYPE_CHECKING:
+    from pinftc.tuning import Budget  # lazy: the tuning stack is heavy
 
 __all__ = [
     "EXPERIMENTS",

@@ -154,7 +154,7 @@ KP = np.array([100.0, 64.0])
 KD = np.array([8.0, 20.0])  # joint 1 under-damped, joint 2 over-damped
 E0 = np.array([0.3, -0.2])
 DE0 = np.array([-1.0, 0.5])
-PAPER_REF = pinftc.SinusoidalReference(
+PAPER_REF = pinftc.references.SinusoidalReference(
     amplitude=[1.0, 1.0], frequency=[2.0, 3.0], phase=[0.0, math.pi / 2]
 )
 """The paper's two-link reference q_d = (sin 2t, cos 3t) (docs/method.md §7)."""

@@ -251,7 +251,7 @@ def test_gain_lengths_are_checked_against_the_robot(two_link, panda):
     ctrl = AFTSMC(panda, AFTSMCGains(lam=1.5, alpha=[1.0]))  # length 1 broadcasts
     assert ctrl.n == 7
     with pytest.raises(GainError, match="AFTSMCGains"):
-        AFTSMC(two_link, pinftc.ComputedTorqueGains())
+        AFTSMC(two_link, pinftc.controllers.ComputedTorqueGains())
 
 
 def test_make_controller_by_name(two_link):
@@ -290,7 +290,7 @@ def test_exact_model_closed_loop_reduces_to_the_sliding_odes(two_link):
     ė1 = σ − α e1 − β φ(e1) (S7). Both are integrated here independently.
     """
     gains = AFTSMCGains(alpha=1.0, beta=2.0, lam=1.5, k=3.0, c1=4.0, c2=1.0, eta=0.5, epsilon=1e-9)
-    ref = pinftc.SinusoidalReference(
+    ref = pinftc.references.SinusoidalReference(
         amplitude=[1.0, 1.0], frequency=[2.0, 3.0], phase=[0, np.pi / 2]
     )
     qd0, vd0, _ = ref(0.0)

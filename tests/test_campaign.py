@@ -138,7 +138,7 @@ def test_bad_campaign_file_reports_every_problem_at_once(tmp_path: Path) -> None
             """
         )
     )
-    with pytest.raises(pinftc.ScenarioError) as exc:
+    with pytest.raises(pinftc.errors.ScenarioError) as exc:
         Campaign.from_file(f)
     text = "\n".join(exc.value.problems)
     for expected in (
@@ -164,7 +164,7 @@ def test_python_in_the_base_is_refused(tmp_path: Path) -> None:
     )
     f = tmp_path / "c.toml"
     f.write_text(f'name = "c"\nbase = "{base}"\n')
-    with pytest.raises(pinftc.ScenarioError, match="uses Python"):
+    with pytest.raises(pinftc.errors.ScenarioError, match="uses Python"):
         Campaign.from_file(f)
     assert "PINFTC_PWNED" not in os.environ
 
@@ -218,7 +218,7 @@ def test_axes_for_other_fields_and_sampling(tmp_path: Path) -> None:
         offset = np.broadcast_to(r.levels["q0_offset"], (2,))
         assert d["q0"] == (np.array([0.05, 0.0]) + offset).tolist()
     f.write_text(f.read_text().replace('method = "sobol"', 'method = "grid"'))
-    with pytest.raises(pinftc.ScenarioError) as exc:
+    with pytest.raises(pinftc.errors.ScenarioError) as exc:
         Campaign.from_file(f)
     assert "ranges need [sampling] random or sobol" in str(exc.value)
     assert "sampling.n is only used with method random or sobol" in str(exc.value)
@@ -538,7 +538,7 @@ def test_store_one_writer_and_no_duplicates(tmp_path: Path) -> None:
 
     spec = RunSpec.make({"name": "x"}, "ctc", {"kp": 1.0}, {"fault.kappa": 0.1})
     with Store(tmp_path / "c") as store:
-        with pytest.raises(pinftc.OutputError, match="another campaign"):
+        with pytest.raises(pinftc.errors.OutputError, match="another campaign"):
             Store(tmp_path / "c")
         assert store.add(spec, RunRecord(spec.key, "recovered", {"rms_e1": float("nan")}, 1.0))
         assert not store.add(spec, RunRecord(spec.key, "degraded", {}, 2.0))  # key present
@@ -630,9 +630,11 @@ def test_store_without_feasibility_columns_is_a_clear_error(tmp_path: Path) -> N
     db.commit()
     db.close()
     for lock in (False, True):
-        with pytest.raises(pinftc.OutputError, match="no column feasible, feasibility_joint"):
+        with pytest.raises(
+            pinftc.errors.OutputError, match="no column feasible, feasibility_joint"
+        ):
             Store(folder, lock=lock)
-    with pytest.raises(pinftc.OutputError, match="older pinftc"):
+    with pytest.raises(pinftc.errors.OutputError, match="older pinftc"):
         CampaignResult.load(folder)
 
 
@@ -658,5 +660,5 @@ def test_store_refuses_a_bad_feasible_cell(tmp_path: Path) -> None:
         assert row["feasible"] is False and row["feasibility_joint"] == "joint1"
         assert row["feasibility_margin"] == -2.0 and np.isnan(row["feasibility_margin_pct"])
         store.db.execute("UPDATE runs SET feasible = 2")
-        with pytest.raises(pinftc.OutputError, match="feasible must be 0, 1 or NULL"):
+        with pytest.raises(pinftc.errors.OutputError, match="feasible must be 0, 1 or NULL"):
             list(store.rows())

@@ -325,7 +325,7 @@ def test_bad_worker_timeout(tmp_path: Path) -> None:
         argv = ["campaign", str(f), "--out", str(tmp_path / "o"), "--dask", "local"]
         assert main([*argv, "--worker-timeout", bad]) == 2
     assert not (tmp_path / "o").exists()
-    with pytest.raises(pinftc.ParameterError, match="worker_timeout"):
+    with pytest.raises(pinftc.errors.ParameterError, match="worker_timeout"):
         DaskExecutor("tcp://127.0.0.1:1", worker_timeout=0)
 
 

@@ -16,19 +16,12 @@ import numpy as np
 import pytest
 
 import pinftc
-from pinftc import (
-    Bias,
-    CallableReference,
-    Friction,
-    LossOfEffectiveness,
-    MinimumJerkReference,
-    Scenario,
-    SinusoidalDisturbance,
-    SinusoidalReference,
-    simulate,
-)
+from pinftc import Scenario, simulate
 from pinftc.controllers import AFTSMCGains, make_controller
 from pinftc.defaults import home_posture
+from pinftc.disturbances import Friction, SinusoidalDisturbance
+from pinftc.faults import Bias, LossOfEffectiveness
+from pinftc.references import CallableReference, MinimumJerkReference, SinusoidalReference
 from pinftc.simulator import _ClosedLoop, _StageKernels
 
 

@@ -60,7 +60,7 @@ def test_global_error_converges_at_the_integrators_order(two_link, integrator, o
 def test_panda_follows_the_analytic_error(panda):
     n = panda.nv
     mid = 0.5 * (panda.lower_position_limit + panda.upper_position_limit)
-    ref = pinftc.SinusoidalReference(
+    ref = pinftc.references.SinusoidalReference(
         amplitude=np.full(n, 0.3), frequency=np.linspace(1.0, 2.5, n), offset=mid
     )
     kp, kd = np.full(n, 50.0), np.full(n, 15.0)
@@ -72,7 +72,7 @@ def test_panda_follows_the_analytic_error(panda):
 def test_kinova_continuous_joints_follow_the_analytic_error(kinova):
     """nq = 9 != nv = 6: e1 = difference(q_d, q), q moved with pinocchio.integrate (S4)."""
     n = kinova.nv
-    ref = pinftc.SinusoidalReference(
+    ref = pinftc.references.SinusoidalReference(
         amplitude=np.full(n, 0.4), frequency=np.linspace(1.0, 2.0, n), offset=np.full(n, 3.0)
     )  # crosses ±π on the continuous joints: the angle wraps, the error must not
     kp, kd = np.full(n, 60.0), np.full(n, 18.0)

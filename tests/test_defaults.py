@@ -130,7 +130,9 @@ def test_available_acceleration_matches_the_two_link_closed_form(two_link) -> No
 
 
 def test_acceleration_demand_matches_the_two_link_closed_form(two_link) -> None:
-    ref = pinftc.SinusoidalReference(amplitude=[0.3, 0.2], frequency=[1.0, 1.5], offset=[0.4, 0.8])
+    ref = pinftc.references.SinusoidalReference(
+        amplitude=[0.3, 0.2], frequency=[1.0, 1.5], offset=[0.4, 0.8]
+    )
     samples = 201
     peak, rate = acceleration_demand(two_link, ref, horizon=5.0, samples=samples)
     t = np.linspace(0.0, 5.0, samples)
@@ -192,7 +194,7 @@ def test_reference_leaving_a_limit_warns_with_the_time(panda) -> None:
     home = home_posture(panda)
     upper = angle_limits(panda)[1][3]  # panda_joint4: -0.0698 rad
     amp, omega = 2.4, 1.0
-    ref = pinftc.SinusoidalReference(
+    ref = pinftc.references.SinusoidalReference(
         amplitude=np.where(np.arange(7) == 3, amp, 0.0), frequency=omega, offset=home
     )
     crossing = math.asin((upper - home[3]) / amp) / omega  # analytic first crossing
@@ -292,7 +294,7 @@ def test_default_scenario_settings(kinova) -> None:
     assert scenario.nominal.inertia_scale == pytest.approx(0.95)
     assert scenario.saturation == "urdf"
     (fault,) = scenario.faults
-    assert isinstance(fault, pinftc.LossOfEffectiveness)
+    assert isinstance(fault, pinftc.faults.LossOfEffectiveness)
     assert fault.onset == 2.0 and fault.joints is None and float(fault.kappa) == 0.3
     qd0, vd0, _ = scenario.reference(0.0)
     assert scenario.q0 == pytest.approx(qd0) and scenario.v0 == pytest.approx(vd0)
@@ -320,7 +322,7 @@ def test_an_infeasible_home_is_moved_to_a_feasible_one() -> None:
     assert gravity_load(arm, home_posture(arm), kappa=0.0) == pytest.approx(0.97, abs=0.01)
     plain = dataclasses.replace(
         default_scenario(arm, duration=4.0, fault_kappa=0.0),
-        faults=(pinftc.LossOfEffectiveness(onset=2.0, kappa=0.3),),
+        faults=(pinftc.faults.LossOfEffectiveness(onset=2.0, kappa=0.3),),
     )
     assert not pinftc.feasibility(plain).feasible
     moved = feasible_home(arm)

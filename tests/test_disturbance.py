@@ -85,7 +85,7 @@ def test_friction_and_disturbance_enter_the_plant(two_link):
     scenario = pinftc.Scenario(
         robot=two_link,
         nominal=two_link.scaled(0.9),
-        reference=pinftc.SinusoidalReference(amplitude=[0.2, 0.1], frequency=[1.0, 2.0]),
+        reference=pinftc.references.SinusoidalReference(amplitude=[0.2, 0.1], frequency=[1.0, 2.0]),
         q0=q0,
         v0=v0,
         duration=0.01,

@@ -72,37 +72,41 @@ def _scenario(**changes):
 
 
 BAD_INPUTS = {
-    "disturbance amplitude text": lambda: pinftc.SinusoidalDisturbance(amplitude=["a", 1]),
-    "reference amplitude text": lambda: pinftc.SinusoidalReference(amplitude=["x"], frequency=[1]),
-    "kappa text": lambda: pinftc.LossOfEffectiveness(kappa="big"),
-    "onset text": lambda: pinftc.LossOfEffectiveness(onset="soon"),
-    "rate text": lambda: pinftc.LossOfEffectiveness(rate="fast"),
-    "rate None": lambda: pinftc.LossOfEffectiveness(rate=None),
-    "bias text": lambda: pinftc.Bias(bias="x"),
+    "disturbance amplitude text": lambda: pinftc.disturbances.SinusoidalDisturbance(
+        amplitude=["a", 1]
+    ),
+    "reference amplitude text": lambda: pinftc.references.SinusoidalReference(
+        amplitude=["x"], frequency=[1]
+    ),
+    "kappa text": lambda: pinftc.faults.LossOfEffectiveness(kappa="big"),
+    "onset text": lambda: pinftc.faults.LossOfEffectiveness(onset="soon"),
+    "rate text": lambda: pinftc.faults.LossOfEffectiveness(rate="fast"),
+    "rate None": lambda: pinftc.faults.LossOfEffectiveness(rate=None),
+    "bias text": lambda: pinftc.faults.Bias(bias="x"),
     "aftsmc gain text": lambda: pinftc.AFTSMCGains(alpha="x"),
-    "ctc gain text": lambda: pinftc.ComputedTorqueGains(kp="x"),
-    "friction text": lambda: pinftc.Friction(viscous=["x"], coulomb=[0]),
-    "friction smoothing text": lambda: pinftc.Friction(
+    "ctc gain text": lambda: pinftc.controllers.ComputedTorqueGains(kp="x"),
+    "friction text": lambda: pinftc.disturbances.Friction(viscous=["x"], coulomb=[0]),
+    "friction smoothing text": lambda: pinftc.disturbances.Friction(
         viscous=[1], coulomb=[0], smoothing_velocity="x"
     ),
-    "min-jerk duration text": lambda: pinftc.MinimumJerkReference(
+    "min-jerk duration text": lambda: pinftc.references.MinimumJerkReference(
         start=[0], goal=[1], duration="x"
     ),
-    "metrics window text": lambda: pinftc.MetricsConfig(window="1"),
+    "metrics window text": lambda: pinftc.analysis.MetricsConfig(window="1"),
     "q0 text": lambda: _scenario(q0=["a", "b"]),
     "duration text": lambda: _scenario(duration="10"),
     "saturation text list": lambda: _scenario(saturation=["a", 1]),
     "fault not a Fault": lambda: _scenario(faults=("x",)),
     "friction wrong length": lambda: _scenario(
-        friction=pinftc.Friction(viscous=[1, 1, 1], coulomb=[0, 0, 0])
+        friction=pinftc.disturbances.Friction(viscous=[1, 1, 1], coulomb=[0, 0, 0])
     ),
     "sampled period text": lambda: _scenario(mode=pinftc.SampledMode(period="x")),
     "sampled negative seed": lambda: _scenario(mode=pinftc.SampledMode(seed=-1)),
     "callable reference wrong size": lambda: _scenario(
-        reference=pinftc.CallableReference(lambda t: ([0] * 3, [0] * 3, [0] * 3), n=2)
+        reference=pinftc.references.CallableReference(lambda t: ([0] * 3, [0] * 3, [0] * 3), n=2)
     ),
     "callable reference raising": lambda: _scenario(
-        reference=pinftc.CallableReference(lambda t: 1 / 0, n=2)
+        reference=pinftc.references.CallableReference(lambda t: 1 / 0, n=2)
     ),
     "robot None": lambda: pinftc.load_robot(None),
     "robot folder": lambda: pinftc.load_robot("/"),
@@ -113,15 +117,17 @@ BAD_INPUTS = {
     "scale text": lambda: BASE.robot.scaled("x"),
     "controller not a name": lambda: pinftc.simulate(BASE, 3),
     "gains of another controller": lambda: pinftc.simulate(
-        BASE, "aftsmc", gains=pinftc.ComputedTorqueGains()
+        BASE, "aftsmc", gains=pinftc.controllers.ComputedTorqueGains()
     ),
     "gains as a list": lambda: pinftc.make_controller("ctc", BASE.nominal, [1, 2]),
     "timed bias of the wrong size": lambda: pinftc.simulate(
-        _scenario(faults=(pinftc.Bias(bias=lambda t: [t, t, t], rate=math.inf),)), "ctc"
+        _scenario(faults=(pinftc.faults.Bias(bias=lambda t: [t, t, t], rate=math.inf),)), "ctc"
     ),
     "custom fault of the wrong size": lambda: pinftc.simulate(
         _scenario(
-            faults=(pinftc.CustomFault(function=lambda t, q, v, tau: [1, 2, 3], label="bad"),)
+            faults=(
+                pinftc.faults.CustomFault(function=lambda t, q, v, tau: [1, 2, 3], label="bad"),
+            )
         ),
         "ctc",
     ),

@@ -17,7 +17,7 @@ from pinftc import tuning
 from pinftc.errors import ParameterError
 
 
-def _fair(name: str) -> pinftc.Gains:
+def _fair(name: str) -> pinftc.controllers.Gains:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", pinftc.PinftcWarning)
         return pinftc.CONTROLLERS[name].gains_type.fair()  # type: ignore[attr-defined]

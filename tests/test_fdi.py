@@ -23,7 +23,9 @@ from pinftc.fdi import MomentumObserver, ResidualObserver
 from pinftc.scenario_file import parse_scenario
 
 POSE = np.array([0.3, 0.2])
-HOLD = pinftc.SinusoidalReference(amplitude=[0.0, 0.0], frequency=[1.0, 1.0], offset=POSE)
+HOLD = pinftc.references.SinusoidalReference(
+    amplitude=[0.0, 0.0], frequency=[1.0, 1.0], offset=POSE
+)
 CTC = {"kp": 100.0, "kd": 20.0}
 
 
@@ -44,7 +46,7 @@ def _scenario(two_link, *, faults=(), disturbance=None, detector=None, duration=
 def test_residual_is_the_low_pass_of_the_disturbance_and_no_fault_is_detected(two_link):
     """τ_d = A sin(ωt): r = A k/(k²+ω²) (k sin ωt − ω cos ωt + ω e^{−kt}), below A always."""
     amp, omega, k = np.array([2.0, 4.0]), math.pi, 20.0
-    disturbance = pinftc.SinusoidalDisturbance(amplitude=amp, frequency=omega)
+    disturbance = pinftc.disturbances.SinusoidalDisturbance(amplitude=amp, frequency=omega)
     detector = MomentumObserver(gain=k, threshold=(1.05 * amp).tolist())
     result = pinftc.simulate(
         _scenario(two_link, disturbance=disturbance, detector=detector), "ctc", gains=CTC
@@ -62,7 +64,7 @@ def test_residual_is_the_low_pass_of_the_disturbance_and_no_fault_is_detected(tw
 
 
 def test_auto_threshold_without_a_fault_never_detects(two_link):
-    disturbance = pinftc.SinusoidalDisturbance(amplitude=[2.0, 4.0], frequency=math.pi)
+    disturbance = pinftc.disturbances.SinusoidalDisturbance(amplitude=[2.0, 4.0], frequency=math.pi)
     scenario = _scenario(two_link, disturbance=disturbance, detector=MomentumObserver())
     result = pinftc.simulate(scenario, "ctc", gains=CTC)
     calibration = result.detection["calibration"]
@@ -245,7 +247,7 @@ def test_detector_and_feasibility_on_the_mujoco_plant(two_link):
     assert result.metrics()["false_alarm"] == 0.0
     # Lock-in-place (S23) runs on MuJoCo too: the one sampled loop records the command
     # into the plant's fault model, which holds the last command before the onset.
-    locked = dataclasses.replace(scenario, faults=(pinftc.LockInPlace(onset=0.3),))
+    locked = dataclasses.replace(scenario, faults=(pinftc.faults.LockInPlace(onset=0.3),))
     on_mujoco = pinftc.simulate(locked, "ctc", gains=CTC, plant="mujoco")
     after = on_mujoco.t >= 0.3
     held = on_mujoco.tau[np.flatnonzero(~after)[-1]]

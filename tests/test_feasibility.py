@@ -20,7 +20,9 @@ from pinftc.faults import Bias, Float, HardOver, LockInPlace, LossOfEffectivenes
 
 G = np.array([11 * 9.8 + 9.8, 9.8])  # [N m]
 LIMITS = np.array([150.0, 20.0])  # [N m]
-HOLD = pinftc.SinusoidalReference(amplitude=[0.0, 0.0], frequency=[1.0, 1.0], offset=[0.0, 0.0])
+HOLD = pinftc.references.SinusoidalReference(
+    amplitude=[0.0, 0.0], frequency=[1.0, 1.0], offset=[0.0, 0.0]
+)
 
 
 def _scenario(two_link, faults, *, saturation=LIMITS, disturbance=None, duration=2.0):
@@ -55,7 +57,7 @@ def test_healthy_margin_is_the_limit_minus_gravity(two_link):
          0.8 * 150 - G[0]),
         # ... − max|τ_d|
         ([LossOfEffectiveness(joints=[0], onset=1.0, rate=math.inf, kappa=0.2)],
-         pinftc.SinusoidalDisturbance(amplitude=[2.0, 4.0], frequency=math.pi), 0,
+         pinftc.disturbances.SinusoidalDisturbance(amplitude=[2.0, 4.0], frequency=math.pi), 0,
          0.8 * 150 - G[0] - 2.0),
         # bias: (1 − κ) τ̄ − |G − b|
         ([LossOfEffectiveness(joints=[0], onset=1.0, rate=math.inf, kappa=0.3),
@@ -204,7 +206,7 @@ def test_intermittent_lock_holds_the_torque_needed_at_each_window_start(two_link
     """μ_2(t) = −|τ_req,2(t) − τ_req,2(t_a)| with t_a the start of t's own window (S23, S26)."""
     from pinftc.faults import Intermittent
 
-    swing = pinftc.SinusoidalReference(
+    swing = pinftc.references.SinusoidalReference(
         amplitude=[0.0, 0.5], frequency=[1.0, 1.0], offset=[0.0, 0.0]
     )
     windows = [(0.3, 0.6), (1.2, 1.5)]
@@ -250,7 +252,7 @@ def test_a_user_disturbance_is_bounded_by_its_sampled_maximum(two_link):
         seen.append((t, np.array(q), np.array(v)))
         return np.array([5.0 * math.sin(2.0 * t), 0.0])
 
-    dist = pinftc.CallableDisturbance(push, label="push")
+    dist = pinftc.disturbances.CallableDisturbance(push, label="push")
     check = pinftc.feasibility(_scenario(two_link, [], disturbance=dist))
     assert len(seen) == check.t.size and all(np.all(q == 0) and np.all(v == 0) for _, q, v in seen)
     bound = np.max(np.abs(5.0 * np.sin(2.0 * check.t)))
@@ -260,14 +262,16 @@ def test_a_user_disturbance_is_bounded_by_its_sampled_maximum(two_link):
 def test_friction_adds_its_torque_along_the_reference(two_link):
     """τ_req gains F(q̇_d) = F_v q̇_d + F_c tanh(q̇_d / v_s) at every sample (S1, S26);
     a Friction subclass is called one sample at a time."""
-    moving = pinftc.SinusoidalReference(amplitude=[0.5, 0.3], frequency=[2.0, 3.0])
+    moving = pinftc.references.SinusoidalReference(amplitude=[0.5, 0.3], frequency=[2.0, 3.0])
     base = exact_model_scenario(
         two_link, moving, q0=np.zeros(2), v0=np.zeros(2), duration=1.0, step=1e-3,
         saturation=LIMITS,
     )  # fmt: skip
-    friction = pinftc.Friction(viscous=[2.0, 1.0], coulomb=[3.0, 0.5], smoothing_velocity=0.05)
+    friction = pinftc.disturbances.Friction(
+        viscous=[2.0, 1.0], coulomb=[3.0, 0.5], smoothing_velocity=0.05
+    )
 
-    class PerSample(pinftc.Friction):
+    class PerSample(pinftc.disturbances.Friction):
         def __call__(self, v):
             if np.shape(v) != (2,):
                 raise AssertionError("called with the whole grid")
@@ -290,7 +294,7 @@ def test_a_fast_ramp_long_before_its_onset_raises_no_overflow(two_link):
 
 
 def _swing(amplitude=0.5):
-    return pinftc.SinusoidalReference(
+    return pinftc.references.SinusoidalReference(
         amplitude=[0.3, amplitude], frequency=[1.0, 2.0], offset=[0.1, -0.2]
     )
 
@@ -350,7 +354,8 @@ def test_reference_torques_are_not_shared_between_different_references(two_link,
     assert not np.array_equal(first.required, other.required)
     # A callable's description names only its label: two callables are never shared.
     callables = [
-        pinftc.CallableReference(function=lambda t, a=a: _swing(a)(t), n=2) for a in (0.5, 0.6)
+        pinftc.references.CallableReference(function=lambda t, a=a: _swing(a)(t), n=2)
+        for a in (0.5, 0.6)
     ]
     checks = [pinftc.feasibility(_swing_scenario(two_link, r, 0.5), shared) for r in callables]
     assert calls == [2001] * 4

@@ -74,7 +74,7 @@ def test_explicit_visual_geometry_is_refused_when_too_large(tmp_path: Path) -> N
 
     robot = pinftc.load_robot(many_visuals_urdf(tmp_path, MAX_GEOMETRY_ELEMENTS + 1))
     result = pinftc.simulate(default_scenario(robot, duration=0.05), "aftsmc")
-    with pytest.raises(pinftc.ModelError, match="geometry='auto'"):
+    with pytest.raises(pinftc.errors.ModelError, match="geometry='auto'"):
         record_html(result, tmp_path / "p.html", robot=robot, geometry="visual")
     assert not (tmp_path / "p.html").exists()
 

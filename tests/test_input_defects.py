@@ -141,12 +141,12 @@ def test_duration_not_a_multiple_of_the_step_is_refused(tmp_path):
 def test_losses_of_effectiveness_summing_past_one_on_a_joint_are_refused(two_link):
     """S23: sum of the kappas active on one joint <= 1 (else the actuator reverses)."""
     base = pinftc.paper_scenario(duration=0.1)
-    loe = pinftc.LossOfEffectiveness
+    loe = pinftc.faults.LossOfEffectiveness
     two = (loe(kappa=0.6, joints=["joint1"]), loe(kappa=[0.6, 0.1], onset=0.05))
     with pytest.raises(ScenarioError, match=r"joint 'joint1'.*<= 1.*got 1\.2"):
         dataclasses.replace(base, faults=two)
     with pytest.raises(ParameterError, match="joint1"):
-        pinftc.FaultModel.build(two_link, two)
+        pinftc.faults.FaultModel.build(two_link, two)
     # exactly 1 is allowed (a dead actuator), and other joints do not add up
     fine = (
         loe(kappa=0.5, joints=["joint1"]),
@@ -296,7 +296,7 @@ TYPED_ERRORS = {
     "metrics=None": (lambda p: _scenario(metrics=None), ScenarioError, "metrics"),
     "name=5": (lambda p: _scenario(name=5), ScenarioError, "name must be a string, got 5"),
     "joints=[True]": (
-        lambda p: pinftc.LossOfEffectiveness(joints=[True]),
+        lambda p: pinftc.faults.LossOfEffectiveness(joints=[True]),
         ParameterError,
         "True",
     ),

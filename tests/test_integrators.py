@@ -14,7 +14,7 @@ from pinftc.integrators import INTEGRATORS, get_integrator
 
 def test_registry():
     assert set(INTEGRATORS) == {"euler", "bs3", "rk4"}
-    assert pinftc.INTEGRATORS is INTEGRATORS
+    assert pinftc.integrators.INTEGRATORS is INTEGRATORS
     assert {name: tab.order for name, tab in INTEGRATORS.items()} == {
         "euler": 1,
         "bs3": 3,

@@ -38,8 +38,8 @@ class AccelerationIntegrator(Controller):
         return de2
 
 
-def constant_reference(n: int) -> pinftc.SinusoidalReference:
-    return pinftc.SinusoidalReference(amplitude=np.zeros(n), frequency=np.ones(n))
+def constant_reference(n: int) -> pinftc.references.SinusoidalReference:
+    return pinftc.references.SinusoidalReference(amplitude=np.zeros(n), frequency=np.ones(n))
 
 
 @pytest.mark.parametrize("tau_f", [0.0, 4e-3])
@@ -107,11 +107,15 @@ def test_matches_the_simulator_sampled_mode(kinova) -> None:
 
 def test_tracks_at_1khz_through_a_fault(two_link) -> None:
     """The paper arm with its tuned gains, a 1 kHz loop and a 30 % fault at 1 s."""
-    ref = pinftc.SinusoidalReference(amplitude=[0.5, 0.5], frequency=[2.0, 3.0], offset=[0, 0])
+    ref = pinftc.references.SinusoidalReference(
+        amplitude=[0.5, 0.5], frequency=[2.0, 3.0], offset=[0, 0]
+    )
     loop = DigitalController(
         pinftc.AFTSMC(two_link.scaled(0.98), pinftc.AFTSMCGains.tuned()), ref, 1e-3
     )
-    faults = pinftc.FaultModel.build(two_link, [pinftc.LossOfEffectiveness(onset=1.0, rate=10)])
+    faults = pinftc.faults.FaultModel.build(
+        two_link, [pinftc.faults.LossOfEffectiveness(onset=1.0, rate=10)]
+    )
     data = two_link.model.createData()
     q, v = ref(0.0)[0].copy(), ref(0.0)[1].copy()
     worst = 0.0
@@ -297,7 +301,7 @@ def test_anti_windup_matches_the_simulator_sampled_mode_while_saturating(two_lin
     scenario = dataclasses.replace(
         pinftc.paper_scenario(),
         duration=1.0,
-        faults=(pinftc.LossOfEffectiveness(onset=0.5, rate=math.inf, kappa=0.3),),
+        faults=(pinftc.faults.LossOfEffectiveness(onset=0.5, rate=math.inf, kappa=0.3),),
         saturation=[300.0, 60.0],
         mode=pinftc.SampledMode(period=1e-3),
         integrator="euler",

@@ -150,7 +150,7 @@ def test_playback_from_mjcf_meshes(tmp_path) -> None:
         robot=robot, nominal=robot, reference=None, q0=[0.2], v0=[0.0], duration=0.2,
         step=1e-3, integrator="rk4",
     )  # fmt: skip
-    result = pinftc.simulate(scenario, pinftc.ZeroTorque(robot))
+    result = pinftc.simulate(scenario, pinftc.controllers.ZeroTorque(robot))
     out = record_html(result, tmp_path / "play.html")
     text = Path(out).read_text(encoding="utf-8")
     assert "<html" in text.lower() and len(text) > 10_000
@@ -188,8 +188,8 @@ def test_locked_joint_of_an_mjcf_arm_in_both_plants() -> None:
         robot=robot, nominal=robot, reference=None, q0=[0.3, 0.2], v0=[0.0, 0.0],
         duration=1.0, step=1e-3, integrator="rk4", mode=pinftc.SampledMode(period=1e-3),
     )  # fmt: skip
-    reference = pinftc.simulate(scenario, pinftc.ZeroTorque(robot))
-    result = pinftc.simulate(scenario, pinftc.ZeroTorque(robot), plant="mujoco")
+    reference = pinftc.simulate(scenario, pinftc.controllers.ZeroTorque(robot))
+    result = pinftc.simulate(scenario, pinftc.controllers.ZeroTorque(robot), plant="mujoco")
     assert np.ptp(reference.q[:, 0]) > 1.0  # it swings
     assert np.abs(result.q - reference.q).max() <= 1e-9
     assert (
@@ -229,8 +229,8 @@ def test_mujoco_only_physics_is_removed_and_listed_unless_kept(tmp_path) -> None
         v0=np.zeros(3), duration=0.5, step=1e-3, integrator="rk4",
         mode=pinftc.SampledMode(period=1e-3),
     )  # fmt: skip
-    reference = pinftc.simulate(scenario, pinftc.ZeroTorque(robot))
-    result = pinftc.simulate(scenario, pinftc.ZeroTorque(robot), plant="mujoco")
+    reference = pinftc.simulate(scenario, pinftc.controllers.ZeroTorque(robot))
+    result = pinftc.simulate(scenario, pinftc.controllers.ZeroTorque(robot), plant="mujoco")
     assert np.abs(result.q - reference.q).max() <= 1e-9
     removed = [n for n in result.scenario["plant"]["notes"] if "physics removed" in n]
     for item in ("joint shoulder: stiffness 50.0", "body link2: gravcomp 1.0",
@@ -238,7 +238,7 @@ def test_mujoco_only_physics_is_removed_and_listed_unless_kept(tmp_path) -> None
                  "equality constraint lock", "tendon coupling"):  # fmt: skip
         assert sum(item in n for n in removed) == 1, item
     kept = pinftc.simulate(
-        scenario, pinftc.ZeroTorque(robot), plant=MuJoCoPlant(keep_mujoco_physics=True)
+        scenario, pinftc.controllers.ZeroTorque(robot), plant=MuJoCoPlant(keep_mujoco_physics=True)
     )
     assert np.abs(kept.q - reference.q).max() > 0.1
     notes = kept.scenario["plant"]["notes"]
@@ -308,7 +308,7 @@ def test_saturation_urdf_on_the_mjcf_arm_uses_its_motor_limits(tmp_path, capsys)
     scenario = dataclasses.replace(
         default_scenario(robot, duration=0.05), saturation="urdf", step=5e-4,
         mode=pinftc.SampledMode(period=1e-3), integrator="rk4",
-        faults=(pinftc.Bias(bias=[5.0, 5.0, 3.0], onset=0.0, rate=float("inf")),),
+        faults=(pinftc.faults.Bias(bias=[5.0, 5.0, 3.0], onset=0.0, rate=float("inf")),),
     )  # fmt: skip
     np.testing.assert_array_equal(scenario.torque_limits(), [60.0, 30.0, 1.0])
     gains = heuristic_gains(scenario.nominal, scenario.reference)

@@ -108,7 +108,7 @@ def test_agrees_with_pinocchio_plant_panda_and_kinova(panda, kinova) -> None:
 def test_driver_with_pinocchio_plant_equals_simulate(two_link) -> None:
     """The Plant interface with pinftc's plant reproduces simulate()'s own sampled mode."""
     scenario = sampled_rk4(pinftc.paper_scenario(duration=1.0))
-    scenario = dataclasses.replace(scenario, faults=(pinftc.LossOfEffectiveness(onset=0.5),))
+    scenario = dataclasses.replace(scenario, faults=(pinftc.faults.LossOfEffectiveness(onset=0.5),))
     reference = pinftc.simulate(scenario, "aftsmc")
     result = pinftc.simulate(scenario, "aftsmc", plant=PinocchioPlant())
     np.testing.assert_allclose(result.q, reference.q, rtol=0, atol=1e-12)
@@ -125,7 +125,7 @@ def test_damping_and_armature_match_the_closed_form(tmp_path) -> None:
     robot = one_joint_robot(tmp_path, "0 0 1")
     tau, b, a = 1.5, 0.8, 0.12
     scenario = open_loop_scenario(robot, duration=2.0, step=1e-3)
-    ctrl = pinftc.OpenLoop(robot, [tau])
+    ctrl = pinftc.controllers.OpenLoop(robot, [tau])
     plant = MuJoCoPlant(damping=[b], armature=[a], directory=tmp_path)
     damped = pinftc.simulate(scenario, ctrl, plant=plant)
     rigid = pinftc.simulate(scenario, ctrl)
@@ -154,7 +154,7 @@ def test_damped_pendulum_matches_an_independent_integration(tmp_path) -> None:
     a = 0.05
     scenario = open_loop_scenario(robot, duration=3.0, step=5e-4, q0=0.4)
     plant = MuJoCoPlant(damping="model", armature=a, directory=tmp_path)
-    result = pinftc.simulate(scenario, pinftc.ZeroTorque(robot), plant=plant)
+    result = pinftc.simulate(scenario, pinftc.controllers.ZeroTorque(robot), plant=plant)
     g, b = robot.gravity, 0.25  # the URDF's <dynamics damping>
 
     def rhs(_t, x):
@@ -166,7 +166,7 @@ def test_damped_pendulum_matches_an_independent_integration(tmp_path) -> None:
     truth = solve_ivp(rhs, (0, 3.0), [0.4, 0.0], method="DOP853", rtol=1e-12, atol=1e-12,
                       t_eval=result.t)  # fmt: skip
     np.testing.assert_allclose(result.q[:, 0], truth.y[0], rtol=0, atol=1e-9)
-    undamped = pinftc.simulate(scenario, pinftc.ZeroTorque(robot))
+    undamped = pinftc.simulate(scenario, pinftc.controllers.ZeroTorque(robot))
     assert np.abs(undamped.q[:, 0] - truth.y[0]).max() > 0.1  # the terms matter
 
 
@@ -175,7 +175,7 @@ def test_mujoco_euler_is_semi_implicit_closed_form(tmp_path) -> None:
     robot = one_joint_robot(tmp_path, "0 0 1")
     tau, h = 2.0, 1e-3
     scenario = open_loop_scenario(robot, duration=0.5, step=h, integrator="euler")
-    ctrl = pinftc.OpenLoop(robot, [tau])
+    ctrl = pinftc.controllers.OpenLoop(robot, [tau])
     mj = pinftc.simulate(scenario, ctrl, plant="mujoco")
     explicit = pinftc.simulate(scenario, ctrl)
     alpha = tau / AXIS_INERTIA
@@ -248,10 +248,10 @@ def test_user_function_error_in_a_stage_is_raised_and_the_callback_restored(tmp_
 
     scenario = dataclasses.replace(
         open_loop_scenario(robot, duration=0.1, step=1e-3),
-        disturbance=pinftc.CallableDisturbance(failing),
+        disturbance=pinftc.disturbances.CallableDisturbance(failing),
     )
     with pytest.raises(ValueError, match="disturbance failed"):
-        pinftc.simulate(scenario, pinftc.ZeroTorque(robot), plant="mujoco")
+        pinftc.simulate(scenario, pinftc.controllers.ZeroTorque(robot), plant="mujoco")
     assert mujoco.get_mjcb_control() is None
 
 
@@ -288,9 +288,11 @@ def test_contacts_stop_the_link_on_the_base(tmp_path) -> None:
     path.write_text(TAPPER_URDF, encoding="utf-8")
     robot = pinftc.load_robot(path)
     scenario = open_loop_scenario(robot, duration=3.0, step=1e-3)
-    free = pinftc.simulate(scenario, pinftc.ZeroTorque(robot), plant=MuJoCoPlant(damping=1.0))
+    free = pinftc.simulate(
+        scenario, pinftc.controllers.ZeroTorque(robot), plant=MuJoCoPlant(damping=1.0)
+    )
     plant = MuJoCoPlant(damping=1.0, contacts=True, directory=tmp_path)
-    stopped = pinftc.simulate(scenario, pinftc.ZeroTorque(robot), plant=plant)
+    stopped = pinftc.simulate(scenario, pinftc.controllers.ZeroTorque(robot), plant=plant)
     assert free.q[:, 0].max() > 2.0  # without contacts it swings through the box
     # Soft contact: at rest the sphere sinks in by 4e-5 m (1.5e-4 rad measured).
     assert stopped.q[-1, 0] == pytest.approx(np.pi / 6, abs=1e-3)
@@ -303,10 +305,10 @@ def test_friction_loss_holds_below_and_slides_above_its_level(tmp_path) -> None:
     robot = one_joint_robot(tmp_path, "0 0 1")
     scenario = open_loop_scenario(robot, duration=1.0, step=1e-3)
     plant = MuJoCoPlant(frictionloss=1.0)
-    sliding = pinftc.simulate(scenario, pinftc.OpenLoop(robot, [1.5]), plant=plant)
+    sliding = pinftc.simulate(scenario, pinftc.controllers.OpenLoop(robot, [1.5]), plant=plant)
     expected = (1.5 - 1.0) * sliding.t**2 / (2 * AXIS_INERTIA)
     np.testing.assert_allclose(sliding.q[:, 0], expected, rtol=0, atol=1e-9)
-    held = pinftc.simulate(scenario, pinftc.OpenLoop(robot, [0.5]), plant=plant)
+    held = pinftc.simulate(scenario, pinftc.controllers.OpenLoop(robot, [0.5]), plant=plant)
     # MuJoCo's friction loss is a soft constraint: a held joint creeps (7.7e-4 rad in 1 s
     # measured), against 0.37 rad without it.
     assert np.abs(held.q[:, 0]).max() < 2e-3
@@ -340,11 +342,13 @@ def test_disturbance_acts_at_every_rk4_stage_closed_form(tmp_path) -> None:
     """
     robot = one_joint_robot(tmp_path, "0 0 1")
     amplitude, omega = 3.0, 40.0
-    disturbance = pinftc.SinusoidalDisturbance(amplitude=[amplitude], frequency=[omega])
+    disturbance = pinftc.disturbances.SinusoidalDisturbance(
+        amplitude=[amplitude], frequency=[omega]
+    )
     scenario = dataclasses.replace(
         open_loop_scenario(robot, duration=1.0, step=1e-3), disturbance=disturbance
     )
-    result = pinftc.simulate(scenario, pinftc.ZeroTorque(robot), plant="mujoco")
+    result = pinftc.simulate(scenario, pinftc.controllers.ZeroTorque(robot), plant="mujoco")
     t = result.t
     expected = amplitude / (AXIS_INERTIA * omega**2) * (omega * t - np.sin(omega * t))
     np.testing.assert_allclose(result.q[:, 0], expected, rtol=0, atol=1e-9)
@@ -359,7 +363,7 @@ def test_agrees_with_pinocchio_plant_under_bias_and_saturation() -> None:
     scenario = dataclasses.replace(
         sampled_rk4(pinftc.paper_scenario(duration=0.2)),
         saturation="urdf",
-        faults=(pinftc.Bias(bias=[400.0, 100.0], onset=0.0, rate=float("inf")),),
+        faults=(pinftc.faults.Bias(bias=[400.0, 100.0], onset=0.0, rate=float("inf")),),
     )
     reference = pinftc.simulate(scenario, "aftsmc", raise_on_divergence=False)
     result = pinftc.simulate(scenario, "aftsmc", plant="mujoco", raise_on_divergence=False)
@@ -395,18 +399,20 @@ def test_a_nested_run_in_the_same_thread_is_refused_not_deadlocked(tmp_path) -> 
     def disturbance(t, q, v):
         if not nested:
             try:
-                pinftc.simulate(scenario, pinftc.ZeroTorque(robot), plant="mujoco")
+                pinftc.simulate(scenario, pinftc.controllers.ZeroTorque(robot), plant="mujoco")
             except pinftc.PinftcError as exc:
                 nested.append(exc)
         return np.zeros(1)
 
-    outer = dataclasses.replace(scenario, disturbance=pinftc.CallableDisturbance(disturbance))
-    result = pinftc.simulate(outer, pinftc.ZeroTorque(robot), plant="mujoco")
+    outer = dataclasses.replace(
+        scenario, disturbance=pinftc.disturbances.CallableDisturbance(disturbance)
+    )
+    result = pinftc.simulate(outer, pinftc.controllers.ZeroTorque(robot), plant="mujoco")
     assert result.status == "completed"
     assert len(nested) == 1 and "already running" in str(nested[0])
     assert mujoco.get_mjcb_control() is None
     # The lock was released: a later run works.
-    pinftc.simulate(scenario, pinftc.ZeroTorque(robot), plant="mujoco")
+    pinftc.simulate(scenario, pinftc.controllers.ZeroTorque(robot), plant="mujoco")
 
 
 def test_agrees_with_pinocchio_plant_under_lock_hard_over_sensor_fault_and_anti_windup() -> None:
@@ -420,9 +426,9 @@ def test_agrees_with_pinocchio_plant_under_lock_hard_over_sensor_fault_and_anti_
         sampled_rk4(pinftc.paper_scenario(duration=2.0)),
         saturation="urdf",
         faults=(
-            pinftc.LockInPlace(joints=[1], onset=0.8, rate=float("inf")),
-            pinftc.HardOver(joints=[0], onset=1.5, rate=float("inf")),
-            pinftc.SensorBias(joints=[0], onset=0.3, bias=0.02),
+            pinftc.faults.LockInPlace(joints=[1], onset=0.8, rate=float("inf")),
+            pinftc.faults.HardOver(joints=[0], onset=1.5, rate=float("inf")),
+            pinftc.faults.SensorBias(joints=[0], onset=0.3, bias=0.02),
         ),
     )
     law = pinftc.make_controller("aftsmc", scenario.nominal, reference=scenario.reference)

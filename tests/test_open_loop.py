@@ -48,8 +48,8 @@ def free_scenario(robot, **kw) -> pinftc.Scenario:
 def test_open_loop_torque_profile_closed_form(spinner) -> None:
     """τ(t) = sin t on a continuous joint (nq = 2, nv = 1): θ(t) = (t − sin t) / I."""
     scenario = free_scenario(spinner, q0=np.array([0.3]))
-    assert isinstance(scenario.reference, pinftc.HoldReference)
-    result = pinftc.simulate(scenario, pinftc.OpenLoop(spinner, lambda t: [np.sin(t)]))
+    assert isinstance(scenario.reference, pinftc.references.HoldReference)
+    result = pinftc.simulate(scenario, pinftc.controllers.OpenLoop(spinner, lambda t: [np.sin(t)]))
     theta = 0.3 + (result.t - np.sin(result.t)) / 0.4
     angles = np.array([spinner.angles(q)[0] for q in result.q])
     np.testing.assert_allclose(angles, theta, rtol=0, atol=1e-10)
@@ -62,7 +62,7 @@ def test_open_loop_torque_profile_closed_form(spinner) -> None:
 def test_zero_torque_conserves_energy(two_link) -> None:
     """The paper arm released from rest: kinetic + potential energy stays constant."""
     scenario = free_scenario(two_link, q0=np.array([0.5, -0.3]), step=2e-4, duration=1.0)
-    result = pinftc.simulate(scenario, pinftc.ZeroTorque(two_link))
+    result = pinftc.simulate(scenario, pinftc.controllers.ZeroTorque(two_link))
     model, data = two_link.model, two_link.model.createData()
     energy = [
         pin.computeKineticEnergy(model, data, q, v) + pin.computePotentialEnergy(model, data, q)
@@ -75,10 +75,10 @@ def test_zero_torque_conserves_energy(two_link) -> None:
 
 def test_open_loop_bad_torque(spinner) -> None:
     with pytest.raises(ParameterError, match="torque must be 1 finite numbers"):
-        pinftc.OpenLoop(spinner, [1.0, 2.0])
+        pinftc.controllers.OpenLoop(spinner, [1.0, 2.0])
     scenario = free_scenario(spinner, duration=0.01)
     with pytest.raises(UserFunctionError, match="expected 1 finite"):
-        pinftc.simulate(scenario, pinftc.OpenLoop(spinner, lambda t: [np.nan]))
+        pinftc.simulate(scenario, pinftc.controllers.OpenLoop(spinner, lambda t: [np.nan]))
 
 
 def test_compiled_false_takes_the_generic_path(monkeypatch, two_link) -> None:

@@ -62,7 +62,7 @@ def test_diverged_and_non_finite() -> None:
 
 @pytest.mark.parametrize("bad", [0.0, -1.0, math.nan, math.inf, True, "0.01"])
 def test_criteria_are_validated(bad) -> None:
-    with pytest.raises(pinftc.ParameterError, match="criteria.band"):
+    with pytest.raises(pinftc.errors.ParameterError, match="criteria.band"):
         Criteria(band=bad)
 
 
@@ -112,7 +112,7 @@ def test_pinftc_run_exit_codes(tmp_path: Path, capsys, band, no_fail, rc) -> Non
 def test_bad_criteria_table_is_reported(tmp_path: Path) -> None:
     f = tmp_path / "s.toml"
     f.write_text(SCENARIO.format(band=-1).replace("hold = 0.2", "hold = 0.2\nwindow = 3"))
-    with pytest.raises(pinftc.ScenarioError) as exc:
+    with pytest.raises(pinftc.errors.ScenarioError) as exc:
         pinftc.load_scenario_file(f)
     text = str(exc.value)
     assert "criteria.band must be > 0" in text and "criteria.window is not a known key" in text

@@ -43,6 +43,10 @@ def _isort_key(name: str) -> tuple[int, str]:
         "pinftc",
         "pinftc.errors",
         "pinftc.faults",
+        "pinftc.references",
+        "pinftc.disturbances",
+        "pinftc.detection",
+        "pinftc.analysis",
         "pinftc.disturbance",
         "pinftc.reference",
         "pinftc.robot",
@@ -87,7 +91,7 @@ def test_version():
 def test_public_errors_derive_from_pinftc_error():
     from pinftc import errors
 
-    exported = [getattr(pinftc, n) for n in pinftc.__all__]
+    exported = [getattr(errors, n) for n in errors.__all__]
     classes = [obj for obj in exported if isinstance(obj, type) and issubclass(obj, BaseException)]
     module_classes = [
         obj
@@ -103,6 +107,79 @@ def test_public_errors_derive_from_pinftc_error():
             assert issubclass(cls, UserWarning)
         else:
             assert issubclass(cls, pinftc.PinftcError), cls
+
+
+def test_the_public_face_is_small():
+    """At most 40 top-level names (issue 20): the verbs and a first script's types."""
+    assert len(pinftc.__all__) <= 40
+    for name in ("simulate", "simulate_batch", "load_robot", "Scenario", "Result", "Campaign"):
+        assert name in pinftc.__all__
+
+
+def test_heavy_stacks_load_lazily():
+    """``import pinftc`` loads no campaign, tuning, table, plot, cluster or MuJoCo stack."""
+    heavy = ("optuna", "distributed", "dask", "pandas", "pyarrow", "matplotlib", "mujoco")
+    code = (
+        "import sys, json, pinftc; "
+        f"print(json.dumps(sorted({{m.split('.')[0] for m in sys.modules}} & set({heavy!r})))); "
+        "print(json.dumps(sorted(m for m in sys.modules "
+        "if m.startswith(('pinftc.campaign', 'pinftc.tuning', 'scipy.')) "
+        "and not m.startswith(('scipy._', 'scipy.version')))))"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, check=True, cwd=REPO
+    ).stdout.splitlines()
+    assert json.loads(out[0]) == []
+    # numba imports the top-level scipy package to check its version (scipy/__init__ and
+    # its private helpers); no scipy subpackage more
+    assert json.loads(out[1]) == []
+    lazy = subprocess.run(
+        [
+            sys.executable,
+            "-c",
+            "import sys, pinftc; pinftc.Campaign; pinftc.tune; "
+            "print('pinftc.campaign' in sys.modules, 'pinftc.tuning' in sys.modules)",
+        ],
+        capture_output=True,
+        text=True,
+        check=True,
+        cwd=REPO,
+    ).stdout.split()
+    assert lazy == ["True", "True"]
+
+
+def test_names_off_the_top_level_warn_with_their_home():
+    """Every name that left the top level still resolves, to its home's object, with a
+    DeprecationWarning naming that home."""
+    import importlib
+
+    assert len(pinftc._MOVED) >= 60
+    for name, home in pinftc._MOVED.items():
+        assert name not in pinftc.__all__
+        with pytest.warns(DeprecationWarning, match=rf"use {home}\.{name}\b"):
+            value = getattr(pinftc, name)
+        assert value is getattr(importlib.import_module(home), name)
+    with pytest.raises(AttributeError, match="NoSuchName"):
+        pinftc.NoSuchName  # noqa: B018
+
+
+def test_namespaces_are_attributes():
+    for name in (
+        "faults",
+        "errors",
+        "controllers",
+        "references",
+        "disturbances",
+        "detection",
+        "analysis",
+        "plants",
+        "integrators",
+    ):
+        module = getattr(pinftc, name)
+        assert module.__name__ == f"pinftc.{name}"
+        assert module.__all__
+        for attr in module.__all__:
+            assert hasattr(module, attr), f"pinftc.{name}.{attr}"
 
 
 def test_wheel_ships_the_urdf_and_py_typed(installed_wheel):

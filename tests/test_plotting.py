@@ -14,7 +14,8 @@ import numpy as np
 import pytest
 
 import pinftc
-from pinftc import ParameterError, Result
+from pinftc import Result
+from pinftc.errors import ParameterError
 from pinftc.plotting import (
     CONTROLLER_COLOURS,
     FIGURE_KINDS,

@@ -10,7 +10,8 @@ import pytest
 from _truths import sig
 
 import pinftc
-from pinftc import GainError, NFTSMFixedTime, NFTSMFixedTimeGains
+from pinftc.controllers import NFTSMFixedTime, NFTSMFixedTimeGains
+from pinftc.errors import GainError
 from pinftc.robot import RobotModel
 
 

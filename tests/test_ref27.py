@@ -10,7 +10,8 @@ import pytest
 from _truths import sig
 
 import pinftc
-from pinftc import FixedTimeSuperTwisting, FixedTimeSuperTwistingGains, GainError
+from pinftc.controllers import FixedTimeSuperTwisting, FixedTimeSuperTwistingGains
+from pinftc.errors import GainError
 from pinftc.robot import RobotModel
 
 
@@ -136,7 +137,7 @@ def test_gain_vector_length_and_type(two_link: RobotModel) -> None:
     with pytest.raises(GainError, match="length 2"):
         FixedTimeSuperTwisting(two_link, FixedTimeSuperTwistingGains(k_i=[1.0, 2.0, 3.0]))
     with pytest.raises(GainError, match="FixedTimeSuperTwistingGains"):
-        FixedTimeSuperTwisting(two_link, pinftc.NFTSMFixedTimeGains())  # type: ignore[arg-type]
+        FixedTimeSuperTwisting(two_link, pinftc.controllers.NFTSMFixedTimeGains())  # type: ignore[arg-type]
 
 
 def test_state_layout_and_initial_state(two_link: RobotModel) -> None:

@@ -88,7 +88,7 @@ def test_reference_shapes_are_validated():
 
 def test_reference_joint_count_must_match_the_robot(two_link):
     scenario = pinftc.paper_scenario(duration=1.0)
-    with pytest.raises(pinftc.ScenarioError, match="reference must have 2 joints"):
+    with pytest.raises(pinftc.errors.ScenarioError, match="reference must have 2 joints"):
         pinftc.Scenario(
             robot=two_link,
             nominal=two_link,
@@ -103,7 +103,7 @@ def test_reference_joint_count_must_match_the_robot(two_link):
     [
         SinusoidalReference(amplitude=[1.0, 0.5, 0.2], frequency=[2.0, 3.0, 0.7], phase=[0, 1, 2]),
         MinimumJerkReference(start=[0.0, 1.0], goal=[1.0, -1.0], duration=1.5, t_start=0.4),
-        pinftc.HoldReference(position=[0.3, -0.2]),
+        pinftc.references.HoldReference(position=[0.3, -0.2]),
         CallableReference(lambda t: (np.array([t * t]), np.array([2 * t]), np.array([2.0])), n=1),
     ],
     ids=["sinusoid", "min_jerk", "hold", "callable"],

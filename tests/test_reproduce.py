@@ -17,7 +17,8 @@ import pytest
 from _truths import PAPER_REF, Direct
 
 import pinftc
-from pinftc import OutputError, PinftcError, Result, cli
+from pinftc import PinftcError, Result, cli
+from pinftc.errors import OutputError
 from pinftc.metrics import METRIC_DEFINITIONS
 from pinftc.reproduce import (
     COMPARED_CONTROLLERS,

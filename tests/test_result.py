@@ -27,7 +27,7 @@ def strict_json(text):
 def short_result():
     scenario = dataclasses.replace(
         pinftc.paper_scenario(duration=0.6),
-        faults=(pinftc.LossOfEffectiveness(kappa=0.3, onset=0.3, rate=1.0),),
+        faults=(pinftc.faults.LossOfEffectiveness(kappa=0.3, onset=0.3, rate=1.0),),
         saturation="urdf",
     )
     return pinftc.simulate(scenario, "aftsmc", gains=pinftc.AFTSMCGains.tuned())
@@ -111,7 +111,7 @@ def test_abrupt_fault_and_no_fault_results_save_as_valid_json(tmp_path):
     """ι = inf (abrupt fault, S3) and T_end = inf (no fault) are not JSON numbers."""
     base = pinftc.paper_scenario(duration=0.05)
     abrupt = dataclasses.replace(
-        base, faults=(pinftc.LossOfEffectiveness(kappa=0.3, onset=0.02, rate=math.inf),)
+        base, faults=(pinftc.faults.LossOfEffectiveness(kappa=0.3, onset=0.02, rate=math.inf),)
     )
     r = pinftc.simulate(abrupt, "ctc")
     _, meta = r.save(tmp_path / "abrupt")
@@ -172,18 +172,20 @@ def test_every_scenario_feature_describes_itself_as_valid_json(two_link):
     scenario = pinftc.Scenario(
         robot=two_link,
         nominal=two_link.scaled(0.9),
-        reference=pinftc.MinimumJerkReference(start=[0.0, 0.0], goal=[1.0, -1.0], duration=0.5),
+        reference=pinftc.references.MinimumJerkReference(
+            start=[0.0, 0.0], goal=[1.0, -1.0], duration=0.5
+        ),
         q0=[0.0, 0.0],
         v0=[0.0, 0.0],
         duration=0.01,
         step=1e-3,
         integrator="euler",
         faults=(
-            pinftc.Bias(bias=lambda t: [t, t], onset=0.0, rate=math.inf),
-            pinftc.CustomFault(function=lambda t, q, v, tau: 0 * tau, label="none"),
+            pinftc.faults.Bias(bias=lambda t: [t, t], onset=0.0, rate=math.inf),
+            pinftc.faults.CustomFault(function=lambda t, q, v, tau: 0 * tau, label="none"),
         ),
-        disturbance=pinftc.CallableDisturbance(lambda t, q, v: 0 * v, label="zero"),
-        friction=pinftc.Friction(viscous=[0.1, 0.1], coulomb=[0.0, 0.0]),
+        disturbance=pinftc.disturbances.CallableDisturbance(lambda t, q, v: 0 * v, label="zero"),
+        friction=pinftc.disturbances.Friction(viscous=[0.1, 0.1], coulomb=[0.0, 0.0]),
         mode=pinftc.SampledMode(period=2e-3, velocity_noise=1e-4, seed=5),
         saturation=[1e3, 1e3],
         name="everything",

@@ -136,7 +136,7 @@ def test_two_link_visual_geometry_does_not_change_dynamics(two_link):
 def test_ros_package_path_is_respected(monkeypatch):
     urdf = DATA / "mesh_arm.urdf"
     monkeypatch.delenv("ROS_PACKAGE_PATH", raising=False)
-    with pytest.raises(pinftc.MeshNotFoundError) as info:
+    with pytest.raises(pinftc.errors.MeshNotFoundError) as info:
         pinftc.load_robot(urdf).load_geometry("visual")
     assert info.value.uri == "package://pinftc_test_description/meshes/tetra.stl"
     assert info.value.link in str(info.value) and "ROS_PACKAGE_PATH" in str(info.value)
@@ -285,7 +285,7 @@ def test_parser_noise_is_captured_not_printed():
         "import pinftc, sys\n"
         "try:\n"
         f"    pinftc.load_robot({str(DATA / 'no_limits.urdf')!r})\n"
-        "except pinftc.URDFParseError as exc:\n"
+        "except pinftc.errors.URDFParseError as exc:\n"
         "    print(exc.reason)\n"
     )
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)

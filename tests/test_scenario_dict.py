@@ -51,15 +51,19 @@ def test_every_part_round_trips() -> None:
     s = dataclasses.replace(
         base,
         faults=(
-            pinftc.LossOfEffectiveness(joints=["joint1"], onset=0.05, rate=math.inf, kappa=0.4),
-            pinftc.Bias(joints=[1], onset=0.1, rate=3.0, bias=[0.5, -0.25]),
+            pinftc.faults.LossOfEffectiveness(
+                joints=["joint1"], onset=0.05, rate=math.inf, kappa=0.4
+            ),
+            pinftc.faults.Bias(joints=[1], onset=0.1, rate=3.0, bias=[0.5, -0.25]),
         ),
-        friction=pinftc.Friction(np.array([0.1, 0.2]), np.array([0.3, 0.0]), 0.05),
+        friction=pinftc.disturbances.Friction(np.array([0.1, 0.2]), np.array([0.3, 0.0]), 0.05),
         mode=pinftc.SampledMode(period=1e-3, position_noise=1e-5, velocity_noise=1e-4, seed=3),
         saturation=np.array([50.0, np.inf]),
-        reference=pinftc.MinimumJerkReference(start=[0.5, 0.5], goal=[0.2, 0.9], duration=0.1),
+        reference=pinftc.references.MinimumJerkReference(
+            start=[0.5, 0.5], goal=[0.2, 0.9], duration=0.1
+        ),
         criteria=pinftc.Criteria(band=0.02, hold=0.05),
-        metrics=pinftc.MetricsConfig(band_e1=0.02, window=0.05),
+        metrics=pinftc.analysis.MetricsConfig(band_e1=0.02, window=0.05),
         nominal=robot.scaled(0.9),
         step=1e-3,
     )
@@ -70,19 +74,26 @@ def test_user_callables_are_refused_naming_the_part() -> None:
     base = pinftc.paper_scenario(duration=0.2)
     cases = {
         "faults[0]": dataclasses.replace(
-            base, faults=(pinftc.CustomFault(function=lambda t, q, v, tau: 0 * tau),)
+            base, faults=(pinftc.faults.CustomFault(function=lambda t, q, v, tau: 0 * tau),)
         ),
-        "faults[0].bias": dataclasses.replace(base, faults=(pinftc.Bias(bias=lambda t: 1.0),)),
+        "faults[0].bias": dataclasses.replace(
+            base, faults=(pinftc.faults.Bias(bias=lambda t: 1.0),)
+        ),
         "disturbance": dataclasses.replace(
-            base, disturbance=pinftc.CallableDisturbance(lambda t, q, v: 0 * v, label="mine")
+            base,
+            disturbance=pinftc.disturbances.CallableDisturbance(
+                lambda t, q, v: 0 * v, label="mine"
+            ),
         ),
         "reference": dataclasses.replace(
             base,
-            reference=pinftc.CallableReference(lambda t: base.reference(t), n=2, label="m:f"),
+            reference=pinftc.references.CallableReference(
+                lambda t: base.reference(t), n=2, label="m:f"
+            ),
         ),
     }
     for part, scenario in cases.items():
-        with pytest.raises(pinftc.ScenarioError, match="user function") as exc:
+        with pytest.raises(pinftc.errors.ScenarioError, match="user function") as exc:
             pinftc.Scenario.from_dict(scenario.to_dict())
         assert any(p.startswith(part + ":") for p in exc.value.problems), exc.value.problems
 
@@ -93,12 +104,12 @@ def test_malformed_dicts_report_every_problem() -> None:
     d["faults"][0]["kind"] = "meltdown"
     d["metrics"]["bogus"] = 1
     d["mode"] = {"kind": "sampled", "period": -1.0}
-    with pytest.raises(pinftc.ScenarioError) as exc:
+    with pytest.raises(pinftc.errors.ScenarioError) as exc:
         pinftc.Scenario.from_dict(d)
     text = "\n".join(exc.value.problems)
     for part in ("q0:", "faults[0].kind:", "metrics:", "mode.period"):
         assert part in text, text
-    with pytest.raises(pinftc.ScenarioError, match="mapping"):
+    with pytest.raises(pinftc.errors.ScenarioError, match="mapping"):
         pinftc.Scenario.from_dict([1, 2])  # type: ignore[arg-type]
 
 
@@ -107,10 +118,10 @@ def test_changed_urdf_is_detected(tmp_path) -> None:
     d = s.to_dict()
     d["robot"]["name"] = "other"  # not a registry name: loaded from the recorded path
     d["robot"]["joints"] = ["a", "b"]
-    with pytest.raises(pinftc.ScenarioError, match="the file changed"):
+    with pytest.raises(pinftc.errors.ScenarioError, match="the file changed"):
         pinftc.Scenario.from_dict(d)
     d["robot"]["urdf"] = str(tmp_path / "missing.urdf")
-    with pytest.raises(pinftc.ScenarioError, match="does not exist"):
+    with pytest.raises(pinftc.errors.ScenarioError, match="does not exist"):
         pinftc.Scenario.from_dict(d)
 
 
@@ -126,7 +137,7 @@ def test_loading_reads_only_the_named_urdf(tmp_path, monkeypatch) -> None:
 
 def test_hold_reference_and_a_plant_entry_round_trip() -> None:
     base = pinftc.paper_scenario(duration=0.2)
-    s = dataclasses.replace(base, reference=pinftc.HoldReference(base.q0))
+    s = dataclasses.replace(base, reference=pinftc.references.HoldReference(base.q0))
     again = _round_trip(s)
     _same_runs(s, again, "ctc", None)
     d = s.to_dict()

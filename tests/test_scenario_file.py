@@ -49,7 +49,7 @@ def test_paper_file_is_the_spec_scenario() -> None:
     expected = pinftc.Scenario(
         robot=robot,
         nominal=robot.scaled(0.98),
-        reference=pinftc.SinusoidalReference(
+        reference=pinftc.references.SinusoidalReference(
             amplitude=[1.0, 1.0], frequency=[2.0, 3.0], phase=[0.0, math.pi / 2]
         ),
         q0=[0.5, 0.5],
@@ -57,8 +57,10 @@ def test_paper_file_is_the_spec_scenario() -> None:
         duration=10.0,
         step=5e-4,
         integrator="bs3",
-        faults=(pinftc.LossOfEffectiveness(kappa=0.3, onset=5.0, rate=1.0),),
-        disturbance=pinftc.SinusoidalDisturbance(amplitude=[2.0, 4.0], frequency=math.pi),
+        faults=(pinftc.faults.LossOfEffectiveness(kappa=0.3, onset=5.0, rate=1.0),),
+        disturbance=pinftc.disturbances.SinusoidalDisturbance(
+            amplitude=[2.0, 4.0], frequency=math.pi
+        ),
         name="paper-two-link",
     )
     sf = load_scenario_file("paper-two-link")
@@ -100,7 +102,7 @@ def test_ur5_sampled_file_contents() -> None:
     s = load_scenario_file("ur5-sampled").scenario
     assert isinstance(s.mode, pinftc.SampledMode)
     assert s.mode.period == 1e-3 and s.mode.seed == 7 and s.mode.position_noise == 1e-5
-    assert isinstance(s.reference, pinftc.MinimumJerkReference)
+    assert isinstance(s.reference, pinftc.references.MinimumJerkReference)
     assert s.faults[0].rate == math.inf
 
 
@@ -207,14 +209,14 @@ def test_every_section(tmp_path: Path) -> None:
     assert s.disturbance(np.pi / 2, s.q0, s.v0) == pytest.approx([0, 0, 0.5])
     assert s.friction.coulomb == pytest.approx([0.2] * 3)
     bias, custom = s.faults
-    assert isinstance(bias, pinftc.Bias) and bias.rate == math.inf and bias.joints == [2]
-    assert isinstance(custom, pinftc.CustomFault) and custom.label == "user_fns.py:psi"
+    assert isinstance(bias, pinftc.faults.Bias) and bias.rate == math.inf and bias.joints == [2]
+    assert isinstance(custom, pinftc.faults.CustomFault) and custom.label == "user_fns.py:psi"
     assert s.mode.acceleration_filter == 2e-3 and s.mode.seed == 3
     assert s.metrics.band_e1 == 0.02 and s.metrics.window == 0.5 and s.metrics.band_e2 == 0.05
     aftsmc, ctc = sf.controllers
     assert np.max(aftsmc.gains.c1) <= 20.0 and aftsmc.gains.leakage == 0.5
     assert aftsmc.preset == "heuristic+overrides"
-    assert ctc.gains.to_dict() == pinftc.ComputedTorqueGains().to_dict()
+    assert ctc.gains.to_dict() == pinftc.controllers.ComputedTorqueGains().to_dict()
     result = pinftc.simulate(s, aftsmc.build(s.nominal))  # and the whole thing runs
     assert result.status == "completed"
     d = sf.to_dict()
@@ -240,7 +242,7 @@ def test_python_reference_entry_point(tmp_path: Path) -> None:
     s = load_scenario_file(
         write(tmp_path, text.replace("FUNC", "wave")), allow_python=True
     ).scenario
-    assert isinstance(s.reference, pinftc.CallableReference)
+    assert isinstance(s.reference, pinftc.references.CallableReference)
     assert s.reference(1.0)[0] == pytest.approx([0.1 * np.sin(1.0), 0.5, 0.8])
     problems = problems_of(tmp_path, text.replace("FUNC", "wrong"))
     assert problems == [

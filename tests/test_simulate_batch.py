@@ -19,24 +19,14 @@ import pytest
 
 import pinftc
 import pinftc.engine
-from pinftc import (
-    Bias,
-    CallableReference,
-    Friction,
-    LossOfEffectiveness,
-    MinimumJerkReference,
-    SampledMode,
-    Scenario,
-    SinusoidalDisturbance,
-    SinusoidalReference,
-    batch_compatible,
-    simulate,
-    simulate_batch,
-)
+from pinftc import SampledMode, Scenario, batch_compatible, simulate, simulate_batch
 from pinftc.batch import _groups
 from pinftc.controllers import AFTSMCGains, ComputedTorqueGains
 from pinftc.defaults import home_posture
+from pinftc.disturbances import Friction, SinusoidalDisturbance
 from pinftc.errors import ParameterError
+from pinftc.faults import Bias, LossOfEffectiveness
+from pinftc.references import CallableReference, MinimumJerkReference, SinusoidalReference
 from pinftc.simulator import _PreparedRun, _resolve_controller
 
 
@@ -249,7 +239,7 @@ def test_regulation_runs_hold_reference_are_batched_bit_equal_to_the_hold() -> N
         dataclasses.replace(base, reference=None, q0=np.array([-0.3, 1.1]), v0=np.array([1.0, 0])),
     ]
     hold = runs[1].reference
-    assert type(hold) is pinftc.HoldReference
+    assert type(hold) is pinftc.references.HoldReference
     kind, rows = pinftc.engine.lower_reference(hold, 2)
     out = np.empty((3, 2))
     for t in np.linspace(0.0, 50.0, 1001):

@@ -244,7 +244,7 @@ def test_absurd_gains_diverge_with_an_error():
 def test_kinova_with_continuous_joints_simulates(kinova, controller):
     """nq = 9 != nv = 6: configurations move with pinocchio.integrate (S1, S4)."""
     n = kinova.nv
-    ref = pinftc.SinusoidalReference(
+    ref = pinftc.references.SinusoidalReference(
         amplitude=np.full(n, 0.3), frequency=np.linspace(1.0, 2.0, n), offset=np.full(n, 0.5)
     )
     qd0, vd0, _ = ref(0.0)
@@ -256,7 +256,7 @@ def test_kinova_with_continuous_joints_simulates(kinova, controller):
         v0=vd0,
         duration=1.0,
         step=5e-4,
-        faults=[pinftc.LossOfEffectiveness(kappa=0.3, onset=0.5, rate=10.0)],
+        faults=[pinftc.faults.LossOfEffectiveness(kappa=0.3, onset=0.5, rate=10.0)],
     )
     gains = AFTSMCGains.tuned() if controller == "aftsmc" else None
     r = pinftc.simulate(scenario, controller, gains=gains)
@@ -323,7 +323,7 @@ def test_progress_is_reported_monotonically_up_to_one():
 def test_step_not_dividing_duration():
     """A duration that is not a whole number of steps is refused (it would end early);
     one that is gives the stored times exactly k h, ending at the duration."""
-    with pytest.raises(pinftc.ScenarioError, match="whole multiple of the step"):
+    with pytest.raises(pinftc.errors.ScenarioError, match="whole multiple of the step"):
         short_paper(duration=0.0107, step=1e-3)
     r = pinftc.simulate(short_paper(duration=0.011, step=1e-3), "ctc")
     assert len(r) == 12
@@ -344,19 +344,22 @@ def test_step_not_dividing_duration():
         ({"mode": pinftc.SampledMode(period=1e-3, velocity_noise=-1.0)}, "velocity_noise"),
         ({"saturation": [10.0, -1.0]}, "saturation must be 2 limits > 0"),
         ({"saturation": "effort"}, "saturation must be None, 'urdf'"),
-        ({"disturbance": pinftc.SinusoidalDisturbance(amplitude=[1.0, 2.0, 3.0])}, "disturbance"),
+        (
+            {"disturbance": pinftc.disturbances.SinusoidalDisturbance(amplitude=[1.0, 2.0, 3.0])},
+            "disturbance",
+        ),
     ],
 )
 def test_scenario_validation_lists_the_problem(changes, problem):
     base = pinftc.paper_scenario(duration=0.1)
-    with pytest.raises(pinftc.ScenarioError) as info:
+    with pytest.raises(pinftc.errors.ScenarioError) as info:
         dataclasses.replace(base, **changes)
     assert any(problem in p for p in info.value.problems), info.value.problems
 
 
 def test_scenario_lists_every_problem_at_once():
     base = pinftc.paper_scenario(duration=0.1)
-    with pytest.raises(pinftc.ScenarioError) as info:
+    with pytest.raises(pinftc.errors.ScenarioError) as info:
         dataclasses.replace(base, q0=[0.0], duration=-1.0, integrator="ode45")
     assert len(info.value.problems) == 3
     assert "3 problem(s)" in str(info.value)
@@ -364,7 +367,7 @@ def test_scenario_lists_every_problem_at_once():
 
 def test_nominal_must_have_the_plants_joints(panda):
     base = pinftc.paper_scenario(duration=0.1)
-    with pytest.raises(pinftc.ScenarioError, match="nominal"):
+    with pytest.raises(pinftc.errors.ScenarioError, match="nominal"):
         dataclasses.replace(base, nominal=panda)
 
 
@@ -416,7 +419,7 @@ def test_sampled_ctc_converges_to_the_analytic_error_at_first_order(two_link, in
             mode=pinftc.SampledMode(period=period),
         )
         r = pinftc.simulate(
-            scenario, ComputedTorque(two_link, pinftc.ComputedTorqueGains(kp=KP, kd=KD))
+            scenario, ComputedTorque(two_link, pinftc.controllers.ComputedTorqueGains(kp=KP, kd=KD))
         )
         errors.append(np.abs(r.e1 - analytic_error(r.t, E0, DE0, KP, KD)).max())
     assert errors[0] < 5e-3
@@ -463,7 +466,7 @@ def test_paper_scenario_matches_spec_section_7():
     assert (s.duration, s.step, s.integrator) == (10.0, 5e-4, "bs3")
     assert s.mode == "continuous" and s.saturation is None and s.friction is None
     (fault,) = s.faults
-    assert isinstance(fault, pinftc.LossOfEffectiveness)
+    assert isinstance(fault, pinftc.faults.LossOfEffectiveness)
     assert (fault.kappa, fault.onset, fault.rate, fault.joints) == (0.3, 5.0, 1.0, None)
     t = 0.7
     np.testing.assert_allclose(s.reference(t)[0], [math.sin(2 * t), math.cos(3 * t)])
@@ -476,7 +479,7 @@ def test_paper_scenario_matches_spec_section_7():
 
 def test_sampled_mode_fault_acts_on_the_held_torque():
     """ZOH: τ is held between control instants while ω(t) keeps evolving (S2, S3)."""
-    fault = pinftc.LossOfEffectiveness(kappa=0.4, onset=0.1, rate=20.0)
+    fault = pinftc.faults.LossOfEffectiveness(kappa=0.4, onset=0.1, rate=20.0)
     scenario = short_paper(duration=0.3, faults=(fault,), mode=pinftc.SampledMode(period=2e-3))
     r = pinftc.simulate(scenario, "aftsmc", gains=AFTSMCGains.tuned())
     omega = np.where(r.t < 0.1, 0.0, 1.0 - np.exp(-20.0 * (r.t - 0.1)))
@@ -505,7 +508,9 @@ def _energy(robot, q, v):
 def test_free_two_link_conserves_the_closed_form_energy(two_link):
     """τ = 0, no friction: E = ½ q̇ᵀM q̇ + g(m1 r1 sin q1 + m2 (r1 sin q1 + r2 sin(q1+q2)))."""
     scenario = dataclasses.replace(
-        pinftc.paper_scenario(duration=2.0), faults=(), disturbance=pinftc.NoDisturbance()
+        pinftc.paper_scenario(duration=2.0),
+        faults=(),
+        disturbance=pinftc.disturbances.NoDisturbance(),
     )
     scenario = dataclasses.replace(scenario, integrator="rk4", step=1e-3, v0=np.array([1.0, -2.0]))
     r = pinftc.simulate(scenario, ZeroTorque(scenario.nominal, _Gains()))
@@ -525,7 +530,7 @@ def test_free_two_link_conserves_the_closed_form_energy(two_link):
 def test_free_kinova_conserves_energy_and_friction_dissipates_it(kinova):
     """nq != nv: the plant integration on the manifold (pinocchio.integrate) conserves E."""
     n = kinova.nv
-    ref = pinftc.SinusoidalReference(amplitude=np.zeros(n), frequency=np.ones(n))
+    ref = pinftc.references.SinusoidalReference(amplitude=np.zeros(n), frequency=np.ones(n))
     base = pinftc.Scenario(
         robot=kinova,
         nominal=kinova,
@@ -540,7 +545,7 @@ def test_free_kinova_conserves_energy_and_friction_dissipates_it(kinova):
     energy = np.array([_energy(kinova, q, v) for q, v in zip(free.q, free.v, strict=True)])
     assert np.abs(energy - energy[0]).max() < 1e-7 * (1 + abs(energy[0]))  # measured 6e-7
     damped = dataclasses.replace(
-        base, friction=pinftc.Friction(viscous=np.full(n, 0.05), coulomb=np.zeros(n))
+        base, friction=pinftc.disturbances.Friction(viscous=np.full(n, 0.05), coulomb=np.zeros(n))
     )
     r = pinftc.simulate(damped, ZeroTorque(kinova, _Gains()))
     energy = np.array([_energy(kinova, q, v) for q, v in zip(r.q, r.v, strict=True)])

@@ -10,7 +10,8 @@ import pytest
 from _truths import PAPER_REF, exact_scenario
 
 import pinftc
-from pinftc import BoundaryLayerSMC, BoundaryLayerSMCGains, GainError
+from pinftc.controllers import BoundaryLayerSMC, BoundaryLayerSMCGains
+from pinftc.errors import GainError
 from pinftc.robot import RobotModel
 
 

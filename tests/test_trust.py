@@ -317,7 +317,7 @@ def test_the_readme_own_urdf_run_replays_when_its_package_dir_is_granted_again(
 def test_view_package_dir_is_searched_first(tmp_path: Path, monkeypatch, capsys) -> None:
     monkeypatch.delenv("ROS_PACKAGE_PATH", raising=False)
     sf_robot = pinftc.load_robot(MY_ARM)  # no package dir: its meshes are not found...
-    with pytest.raises(pinftc.MeshNotFoundError):
+    with pytest.raises(pinftc.errors.MeshNotFoundError):
         sf_robot.load_geometry("visual")
     from pinftc.defaults import default_scenario
 
@@ -567,17 +567,17 @@ def test_mjcf_nested_includes_may_not_name_outside_files(tmp_path: Path, nested:
         .replace("SECRET", str(secret))
     )
     arm = _mjcf_model(tmp_path, nested)
-    with pytest.raises(pinftc.ModelError, match="outside the model's folder"):
+    with pytest.raises(pinftc.errors.ModelError, match="outside the model's folder"):
         pinftc.load_robot(arm)
     from pinftc.mjcf import check_files
 
-    with pytest.raises(pinftc.ModelError, match="outside the model's folder"):
+    with pytest.raises(pinftc.errors.ModelError, match="outside the model's folder"):
         check_files(arm)  # what the MuJoCo plant calls before MuJoCo reads the file
 
 
 def test_mjcf_include_cycles_are_refused(tmp_path: Path) -> None:
     arm = _mjcf_model(tmp_path, '<include file="parts/assets.xml"/>')
-    with pytest.raises(pinftc.ModelError, match="cycle"):
+    with pytest.raises(pinftc.errors.ModelError, match="cycle"):
         pinftc.load_robot(arm)
 
 

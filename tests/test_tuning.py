@@ -156,8 +156,8 @@ def test_every_controller_declares_a_valid_search_space_its_gains_accept() -> No
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore", pinftc.PinftcWarning)  # AFTSMC's λ = 0.9
                 cls.gains_type(**{k: getattr(r, corner) for k, r in space.items()})
-    with pytest.raises(pinftc.GainError):
-        pinftc.SearchRange(0.0, 1.0)
+    with pytest.raises(pinftc.errors.GainError):
+        pinftc.controllers.SearchRange(0.0, 1.0)
 
 
 # --------------------------------------------------------------------------- searches
@@ -180,7 +180,7 @@ def test_search_is_seeded_the_same_for_any_worker_count_and_meets_its_budget(
     result = pinftc.simulate(sf.scenario, "smc", gains=one.gains)
     tau, t, e1 = result.tau, result.t, result.e1
     assert np.all(np.max(np.abs(tau), axis=0) <= np.array([1500.0, 500.0]))
-    base = pinftc.simulate(sf.scenario, "smc", gains=pinftc.BoundaryLayerSMCGains())
+    base = pinftc.simulate(sf.scenario, "smc", gains=pinftc.controllers.BoundaryLayerSMCGains())
     chat = np.max(np.sum(np.abs(np.diff(tau, axis=0)), axis=0)) / (t[-1] - t[0])
     base_chat = np.max(np.sum(np.abs(np.diff(base.tau, axis=0)), axis=0)) / (t[-1] - t[0])
     assert chat <= 2.0 * base_chat
@@ -276,7 +276,7 @@ def test_resume_after_a_kill_between_the_asks_of_a_batch_is_the_uninterrupted_se
 ) -> None:
     import optuna
 
-    space = pinftc.ComputedTorqueGains.search_space
+    space = pinftc.controllers.ComputedTorqueGains.search_space
     dists = {
         k: optuna.distributions.FloatDistribution(r.low, r.high, log=r.log)
         for k, r in space.items()
