@@ -39,8 +39,12 @@ from typing import Any, TypeVar
 import numpy as np
 
 __all__ = [
+    "LAWS",
     "LAW_AFTSMC",
     "LAW_CTC",
+    "LAW_REF25",
+    "LAW_REF27",
+    "LAW_SMC",
     "FAULT_ROWS",
     "LAW_ROWS",
     "LOG_BLOCKS",
@@ -58,8 +62,10 @@ __all__ = [
     "practical_sliding_function",
     "reference_values",
     "sig",
+    "sign_gain",
     "stage_command",
     "stage_derivative",
+    "static_law_command",
     "step_update",
 ]
 
@@ -123,6 +129,16 @@ LAW_CTC = 0
 """Computed torque (S21): law parameter rows K_p, K_d."""
 LAW_AFTSMC = 1
 """AFTSMC (S5–S13): rows α, β, λ, k, c1, c2, η, ε, 1/ι_a, l (see :func:`aftsmc_law_rows`)."""
+LAW_SMC = 2
+"""Boundary-layer SMC (S22): rows Λ, K, 1/Φ."""
+LAW_REF25 = 3
+"""Ref. [25] reconstruction (S14–S16): rows k1, k2, α0, λ0, λ1, λ2, λ3, m1, m2, m0,
+k5 + k6, 1/(k2 λ0), k1 α0, and 1 in the last law row (the torque-level term)."""
+LAW_REF27 = 4
+"""Ref. [27] reconstruction (S17–S20): rows k1, α0, k2^−γ0, 1/γ0, k_p, k_r, λ1, λ2, m1,
+m2, T_min, 1 − 1/γ0, k1 α0, γ0 k2^γ0, k_i."""
+LAWS = (LAW_CTC, LAW_AFTSMC, LAW_SMC, LAW_REF25, LAW_REF27)
+"""Every law code."""
 
 # Reference codes of the stage kernels.
 REF_SINUSOID = 0
@@ -134,8 +150,9 @@ WS_BLOCKS = ("qd", "vd", "ad", "e1", "e2", "a_cmd", "w", "sigma", "tau", "tau_a"
 """Per-joint blocks of the stage workspace, after the stage state (n columns each)."""
 _QD, _VD, _AD, _E1, _E2, _ACMD, _W, _SIGMA, _TAU, _TAUA, _SAT, _TOTAL = range(12)
 
-LAW_ROWS = 10
-"""Rows reserved for the law's parameters (AFTSMC uses 10, computed torque 2)."""
+LAW_ROWS = 16
+"""Rows reserved for the law's parameters (Ref. [27] uses 15, AFTSMC 10, computed torque 2);
+the last is 1 where the law adds a torque-level term after the nominal RNEA (Ref. [25])."""
 FAULT_ROWS = 5
 """Rows per fault in a parameter matrix: kind (0 loss of effectiveness, 1 bias), T_k, ι,
 mask, κ or b (the scalars broadcast over the joints)."""
@@ -156,6 +173,7 @@ _P_DISTURBED = PARAM_ROWS.index("disturbed")
 _P_DISTURBANCE = PARAM_ROWS.index("dist_amplitude")
 _P_RUBBING = PARAM_ROWS.index("rubbing")
 _P_FRICTION = PARAM_ROWS.index("viscous")
+_P_OFFSET = LAW_ROWS - 1  # law row: 1 where the law adds a torque-level term (Ref. [25])
 _P_FAULTS = len(PARAM_ROWS)
 
 LOG_BLOCKS = (
@@ -242,6 +260,88 @@ def _aftsmc_joint(
     sigma, gain = _sliding_variable(e1, e2, x, alpha, beta, lam, k)
     w = _manifold_terms(e2, sigma, math.atan(sigma), gain, c1, c2, eta)
     return a_d - w + u_sw, w, sigma
+
+
+@_jit
+def _sig(x: float, p: float) -> float:
+    """sig^p(x) = sign(x)|x|^p of one value (as :func:`pinftc.controllers.base.sig`)."""
+    return _sign(x) * abs(x) ** p
+
+
+@_jit
+def _smc_joint(
+    e1: float, e2: float, a_d: float, lam: float, k: float, inv_phi: float
+) -> tuple[float, float]:
+    """One joint of the boundary-layer SMC (S22): (a_cmd, s), s = e2 + Λ e1.
+
+    a_cmd = q̈_d − Λ e2 − K sat(s/Φ); τ = RNEA_nominal(q, q̇, a_cmd).
+    """
+    s = e2 + lam * e1
+    ratio = s * inv_phi
+    if ratio > 1.0:
+        ratio = 1.0
+    elif ratio < -1.0:
+        ratio = -1.0
+    return a_d - lam * e2 - k * ratio, s
+
+
+@_jit
+def _ref25_joint(e1: float, e2: float, a_d: float, rows: np.ndarray, j: int) -> tuple[float, float]:
+    """One joint of the Ref. [25] law (S14–S16): (a_cmd, s); rows as :data:`LAW_REF25`.
+
+    s = e1 + k1 sig^α0(e1) + k2 sig^λ0(e2) (S14); r = Σ λ_i sig^{m_i}(s) with m3 = 1 where
+    |s| >= 1, else m0 (S15); a_cmd = q̈_d − (1/(k2 λ0)) (1 + k1 α0 |e1|^{α0−1})
+    sig^{2−λ0}(e2) − r, and τ = RNEA_nominal(q, q̇, a_cmd) − (k5 + k6) sign(s) (S16).
+    """
+    k1, k2, alpha0, lambda0 = rows[0, j], rows[1, j], rows[2, j], rows[3, j]
+    s = e1 + k1 * _sig(e1, alpha0) + k2 * _sig(e2, lambda0)
+    m3 = 1.0 if abs(s) >= 1.0 else rows[9, j]
+    reaching = rows[4, j] * _sig(s, rows[7, j]) + rows[5, j] * _sig(s, rows[8, j])
+    reaching = reaching + rows[6, j] * _sig(s, m3)
+    gain = 1.0 + rows[12, j] * abs(e1) ** (alpha0 - 1.0)
+    return a_d - rows[11, j] * gain * _sig(e2, 2.0 - lambda0) - reaching, s
+
+
+@_jit
+def _ref27_joint(
+    e1: float, e2: float, a_d: float, w: float, rows: np.ndarray, j: int
+) -> tuple[float, float, float]:
+    """One joint of the Ref. [27] law (S17–S20): (a_cmd, T, s); rows as :data:`LAW_REF27`.
+
+    T = e2 + k1 sig^α0(e1), s = e1 + k2^−γ0 sig^{1/γ0}(T) (S17); u_stw = k_p sig^½(s) + w
+    (S18); a_cmd = q̈_d − k1 α0 |e1|^{α0−1} e2 − γ0 k2^γ0 max(|T|, T_min)^{1−1/γ0} e2 − u_stw
+    − k_r sign(s) − λ1 sig^{m1}(s) − λ2 sig^{m2}(s) (S19, S20).
+    """
+    big_t = e2 + rows[0, j] * _sig(e1, rows[1, j])
+    s = e1 + rows[2, j] * _sig(big_t, rows[3, j])
+    u_stw = rows[4, j] * (_sign(s) * math.sqrt(abs(s))) + w  # NumPy's x ** 0.5 is √x
+    magnitude = abs(big_t)
+    regularised = (rows[10, j] if magnitude < rows[10, j] else magnitude) ** rows[11, j]
+    a_cmd = a_d - rows[12, j] * abs(e1) ** (rows[1, j] - 1.0) * e2
+    a_cmd = a_cmd - rows[13, j] * regularised * e2
+    a_cmd = a_cmd - u_stw - rows[5, j] * _sign(s)
+    a_cmd = a_cmd - rows[6, j] * _sig(s, rows[8, j]) - rows[7, j] * _sig(s, rows[9, j])
+    return a_cmd, big_t, s
+
+
+@_jit
+def _static_law_joint(
+    law: int, rows: np.ndarray, j: int, e1: float, e2: float, a_d: float, w: float
+) -> tuple[float, float, float]:
+    """(a_cmd, T, s) of joint j for the laws whose command needs no ż.
+
+    Computed torque (S21), SMC (S22), Ref. [25] (S16) and Ref. [27] (S19; w its integral
+    state). T is Ref. [27]'s (else 0) and s the law's sliding variable (0 for computed torque).
+    """
+    if law == LAW_CTC:
+        return a_d - rows[1, j] * e2 - rows[0, j] * e1, 0.0, 0.0
+    if law == LAW_SMC:
+        a_cmd, s = _smc_joint(e1, e2, a_d, rows[0, j], rows[1, j], rows[2, j])
+        return a_cmd, 0.0, s
+    if law == LAW_REF25:
+        a_cmd, s = _ref25_joint(e1, e2, a_d, rows, j)
+        return a_cmd, 0.0, s
+    return _ref27_joint(e1, e2, a_d, w, rows, j)
 
 
 @_jit
@@ -418,6 +518,54 @@ def aftsmc_state_derivative(
         f_zdot[row * (n + 1) + n] = math.sqrt(norm2) * inv_iota_a - leakage * rho
 
 
+@_jit
+def static_law_command(
+    law: int,
+    e1: np.ndarray,
+    e2: np.ndarray,
+    a_d: np.ndarray,
+    z: np.ndarray,
+    rows: np.ndarray,
+    out: np.ndarray,
+) -> None:
+    """Acceleration command of computed torque, SMC, Ref. [25] or Ref. [27], and their terms.
+
+    The same scalar cores as the stage kernels (:func:`stage_command`), behind the
+    :class:`~pinftc.controllers.base.Controller` interface.
+
+    Args:
+        law: :data:`LAW_CTC`, :data:`LAW_SMC`, :data:`LAW_REF25` or :data:`LAW_REF27`.
+        e1: Position error (S4), shape ``(..., n)``.
+        e2: Velocity error (S4), shape ``(..., n)``.
+        a_d: q̈_d, shape ``(..., n)``.
+        z: Controller state, shape ``(..., n)`` for Ref. [27] (w), else unused.
+        rows: The law's parameter rows, shape ``(rows, n)``.
+        out: Written: a_cmd, T, s stacked, C-contiguous of shape ``(3, *e1.shape)``.
+    """
+    n = rows.shape[1]
+    f_e1 = np.ascontiguousarray(e1).reshape(-1)
+    f_e2 = np.ascontiguousarray(e2).reshape(-1)
+    f_ad = np.ascontiguousarray(a_d).reshape(-1)
+    f_z = np.ascontiguousarray(z).reshape(-1)
+    f_out = out.reshape((3, f_e1.size))
+    for i in range(f_e1.size):
+        j = i % n
+        w = f_z[i] if law == LAW_REF27 else 0.0
+        f_out[0, i], f_out[1, i], f_out[2, i] = _static_law_joint(
+            law, rows, j, f_e1[i], f_e2[i], f_ad[i], w
+        )
+
+
+@_jit
+def sign_gain(gain: np.ndarray, s: np.ndarray, out: np.ndarray) -> None:
+    """Write gain ∘ sign(s) over the last axis (Ref. [25]'s torque term, Ref. [27]'s ẇ)."""
+    n = gain.shape[0]
+    f_s = np.ascontiguousarray(s).reshape(-1)
+    f_out = out.reshape(-1)
+    for i in range(f_s.size):
+        f_out[i] = gain[i % n] * _sign(f_s[i])
+
+
 def aftsmc_law_rows(
     gain_rows: np.ndarray, epsilon: np.ndarray, inv_iota_a: float, leakage: float
 ) -> np.ndarray:
@@ -532,10 +680,11 @@ def stage_command(
             ws[p, e2 + j] = ws[p, n + j] - values[1, j]
             io[0, p, j] = ws[p, j]
             io[1, p, j] = ws[p, n + j]
-            if law != LAW_AFTSMC:  # computed torque
-                ws[p, a_cmd + j] = (
-                    values[2, j] - rows[1, j] * ws[p, e2 + j] - rows[0, j] * ws[p, e1 + j]
-                )
+            if law != LAW_AFTSMC:  # a law whose command needs no ż; w keeps T, sigma s
+                ws[p, a_cmd + j], ws[p, w + j], ws[p, sigma + j] = _static_law_joint(
+                    law, rows, j, ws[p, e1 + j], ws[p, e2 + j], values[2, j],
+                    ws[p, 2 * n + j] if law == LAW_REF27 else 0.0,
+                )  # fmt: skip
                 io[2, p, j] = ws[p, a_cmd + j]
         if law == LAW_AFTSMC:
             # The steps of _aftsmc_joint in phases over the joints: the libm calls of one
@@ -595,6 +744,8 @@ def plant_input(
         disturbance = table[groups[1, members[p]], 3]
         for j in range(n):
             command = tau2[p, j]
+            if rows[_P_OFFSET, j] != 0.0:  # Ref. [25]: τ = RNEA(...) − (k5 + k6) sign(s)
+                command = command - rows[10, j] * _sign(ws[p, nx + _SIGMA * n + j])
             clipped = command
             if rows[_P_SATURATED, j] != 0.0:
                 lim = rows[_P_LIMITS, j]
@@ -677,6 +828,14 @@ def stage_derivative(
                 if row >= 0:
                     log[row, p, 1 + 11 * n + nz + j] = ws[p, nx + _SIGMA * n + j]
                     log[row, p, 1 + 11 * n + nz + n + j] = s
+            elif law == LAW_REF27:  # ẇ = k_i sign(s) (S18); internals T, s
+                s = ws[p, nx + _SIGMA * n + j]
+                derivs[stage, p, 2 * n + j] = rows[14, j] * _sign(s)
+                if row >= 0:
+                    log[row, p, 1 + 11 * n + nz + j] = ws[p, nx + _W * n + j]
+                    log[row, p, 1 + 11 * n + nz + n + j] = s
+            elif law != LAW_CTC and row >= 0:  # SMC, Ref. [25]: internal s
+                log[row, p, 1 + 11 * n + nz + j] = ws[p, nx + _SIGMA * n + j]
         if law == LAW_AFTSMC:
             rho = ws[p, 3 * n]
             derivs[stage, p, 3 * n] = math.sqrt(norm2) * rows[8, 0] - rows[9, 0] * rho

@@ -31,8 +31,6 @@ import numpy as np
 import pinocchio as pin
 
 from pinftc import _kernels
-from pinftc._validation import as_joint_vector
-from pinftc.controllers import AFTSMC, ComputedTorque, ComputedTorqueGains, Controller
 from pinftc.disturbance import Disturbance, Friction, NoDisturbance, SinusoidalDisturbance
 from pinftc.errors import ParameterError
 from pinftc.faults import Bias, FaultModel, LossOfEffectiveness
@@ -71,7 +69,7 @@ class StageKernels:
     """One run lowered to the compiled stage kernels (_kernels).
 
     Attributes:
-        law: Law code (:data:`~pinftc._kernels.LAW_AFTSMC`, :data:`~pinftc._kernels.LAW_CTC`).
+        law: Law code (:data:`~pinftc._kernels.LAWS`).
         params: The run's parameter matrix, (P, n) (:data:`~pinftc._kernels.PARAM_ROWS`).
     """
 
@@ -98,17 +96,15 @@ class StageKernels:
         # Parts that only the generic path implements, where the installed pinftc has them.
         if getattr(loop.fault_model, "has_sensor_faults", False):
             return "sensor faults run on the generic path"
-        if getattr(loop.controller, "saturation_aware", False):
-            return "the controller's anti-windup runs on the generic path"
         reference = lower_reference(loop.reference, loop.nv)
         if reference is None:
             return f"the reference ({type(loop.reference).__name__}) has no compiled form"
         params = lower_plant(loop.fault_model, loop.disturbance, loop.friction, loop.nv)
         if isinstance(params, str):
             return params
-        law = _lower_law(loop.controller, loop.nv)
-        if law is None:
-            return f"the controller ({type(loop.controller).__name__}) has no compiled form"
+        law = loop.controller.lower()
+        if isinstance(law, str):
+            return law
         code, law_rows = law
         params[: law_rows.shape[0]] = law_rows
         params[_ROW["ref0"] : _ROW["ref0"] + 4] = reference[1]
@@ -118,17 +114,6 @@ class StageKernels:
             params[_ROW["saturated"]] = 1.0
             params[_ROW["limit"]] = np.asarray(loop.limits, dtype=float)
         return cls(code, params)
-
-
-def _lower_law(ctrl: Controller, n: int) -> tuple[int, Array] | None:
-    """(law code, parameter rows) of the built-in laws, else None."""
-    if type(ctrl) is AFTSMC:
-        return _kernels.LAW_AFTSMC, np.ascontiguousarray(ctrl.law_rows(), dtype=float)
-    if type(ctrl) is ComputedTorque:
-        gains = cast(ComputedTorqueGains, ctrl.gains)
-        rows = np.array([as_joint_vector("kp", gains.kp, n), as_joint_vector("kd", gains.kd, n)])
-        return _kernels.LAW_CTC, rows
-    return None
 
 
 def lower_reference(ref: Any, n: int) -> tuple[int, Array] | None:

@@ -66,7 +66,7 @@ THRESHOLD_FLOOR = 1e-6
 """Smallest automatic threshold [N m]."""
 
 DETECTION_METRICS: tuple[str, ...] = ("detection_delay", "false_alarm", "isolation_correct")
-"""The metrics a run with a detector adds (definitions in :data:`pinftc.metrics.METRIC_DEFINITIONS`)."""
+"""The metrics a run with a detector adds (see :data:`pinftc.metrics.METRIC_DEFINITIONS`)."""
 
 
 class ResidualObserver:

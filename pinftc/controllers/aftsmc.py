@@ -272,6 +272,18 @@ class AFTSMC(Controller):
         w, sigma = aux
         return {"sigma": sigma, "s": de2 + w}
 
+    def lower(self) -> tuple[int, Array] | str:
+        """(:data:`pinftc._kernels.LAW_AFTSMC`, :meth:`law_rows`); see :meth:`Controller.lower`.
+
+        Conditional anti-windup (S27) has no compiled form yet.
+        """
+        reason = self._not_exactly(AFTSMC)
+        if reason is not None:
+            return reason
+        if self.saturation_aware:
+            return "the controller's anti-windup runs on the generic path"
+        return _kernels.LAW_AFTSMC, np.ascontiguousarray(self.law_rows(), dtype=float)
+
     def law_rows(self) -> Array:
         """The gains as the parameter rows of the simulator's compiled stage kernels.
 

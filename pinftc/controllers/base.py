@@ -234,6 +234,27 @@ class Controller(ABC):
         """Diagnostics named by :attr:`internal_names` (each length n)."""
         return {}
 
+    def lower(self) -> tuple[int, Array] | str:
+        """The law's compiled form, or why it has none.
+
+        Returns:
+            (law code, parameter rows of shape (r, n)) for the simulator's stage kernels
+            (:data:`pinftc._kernels.LAWS`, :data:`pinftc._kernels.LAW_ROWS`), or a message
+            saying why the run takes the generic path. The built-in laws give theirs;
+            any other controller, a subclass of a built-in included (its overrides are
+            not the kernels'), runs on the generic path.
+        """
+        return f"the controller ({type(self).__name__}) has no compiled form"
+
+    def _not_exactly(self, owner: type) -> str | None:
+        """Why a subclass of ``owner`` is not lowered as ``owner``, else None."""
+        if type(self) is owner:
+            return None
+        return (
+            f"the controller ({type(self).__name__}) subclasses {owner.__name__}: "
+            "its overrides run on the generic path"
+        )
+
     def describe(self) -> dict[str, Any]:
         """Name, label, gains and whether it is a reconstruction (for reports)."""
         return {

@@ -5,6 +5,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, ClassVar
 
+import numpy as np
+
+from pinftc import _kernels
 from pinftc.controllers.base import Array, Controller, Gains, SearchRange, Vector
 from pinftc.errors import GainError
 
@@ -76,9 +79,16 @@ class ComputedTorque(Controller):
         super().__init__(nominal, gains)
         self._kp = self._gain_vector("kp")
         self._kd = self._gain_vector("kd")
+        self._rows = np.array([self._kp, self._kd])  # the law's rows (S21)
 
     def torque(
         self, t: float, q: Array, v: Array, e1: Array, e2: Array, a_d: Array, z: Array
     ) -> tuple[Array, Any]:
         """See :meth:`Controller.torque`."""
-        return self._rnea(q, v, a_d - self._kd * e2 - self._kp * e1), None
+        out = np.empty((3, *np.shape(e1)))
+        _kernels.static_law_command(_kernels.LAW_CTC, e1, e2, a_d, z, self._rows, out)
+        return self._rnea(q, v, out[0]), None
+
+    def lower(self) -> tuple[int, Array] | str:
+        """(:data:`pinftc._kernels.LAW_CTC`, rows K_p, K_d); see :meth:`Controller.lower`."""
+        return self._not_exactly(ComputedTorque) or (_kernels.LAW_CTC, self._rows.copy())

@@ -13,6 +13,7 @@ from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 
+from pinftc import _kernels
 from pinftc.controllers.base import Array, Controller, Gains, SearchRange, Vector, gain_array, sig
 from pinftc.errors import GainError
 
@@ -159,6 +160,13 @@ class NFTSMFixedTime(Controller):
         self._k56 = vec("k5") + vec("k6")
         self._inv_k2_lambda0 = 1.0 / (self._k2 * self._lambda0)
         self._k1_alpha0 = self._k1 * self._alpha0
+        # The law's rows (S14–S16, pinftc._kernels.LAW_REF25); the last: the torque-level term.
+        self._rows = np.zeros((_kernels.LAW_ROWS, self.n))
+        self._rows[:13] = [
+            self._k1, self._k2, self._alpha0, self._lambda0, *self._lambdas,
+            self._m1, self._m2, self._m0, self._k56, self._inv_k2_lambda0, self._k1_alpha0,
+        ]  # fmt: skip
+        self._rows[-1] = 1.0
 
     def sliding_variable(self, e1: Array, e2: Array) -> Array:
         """Sliding variable s = e1 + k1 sig^α0(e1) + k2 sig^λ0(e2) (S14)."""
@@ -174,12 +182,16 @@ class NFTSMFixedTime(Controller):
         self, t: float, q: Array, v: Array, e1: Array, e2: Array, a_d: Array, z: Array
     ) -> tuple[Array, Any]:
         """τ (S16) from one nominal RNEA; aux = s (S14)."""
-        s = self.sliding_variable(e1, e2)
-        gain = 1.0 + self._k1_alpha0 * np.abs(e1) ** (self._alpha0 - 1.0)
-        a_cmd = (
-            a_d - self._inv_k2_lambda0 * gain * sig(e2, 2.0 - self._lambda0) - self.reaching_law(s)
-        )
-        return self._rnea(q, v, a_cmd) - self._k56 * np.sign(s), s
+        out = np.empty((3, *np.shape(e1)))
+        _kernels.static_law_command(_kernels.LAW_REF25, e1, e2, a_d, z, self._rows, out)
+        s = out[2]
+        term = np.empty(s.shape)
+        _kernels.sign_gain(self._k56, s, term)
+        return self._rnea(q, v, out[0]) - term, s
+
+    def lower(self) -> tuple[int, Array] | str:
+        """(:data:`pinftc._kernels.LAW_REF25`, its rows); see :meth:`Controller.lower`."""
+        return self._not_exactly(NFTSMFixedTime) or (_kernels.LAW_REF25, self._rows.copy())
 
     def internals(self, aux: Any, de2: Array, z: Array) -> dict[str, Array]:
         """The sliding variable s (S14)."""

@@ -12,6 +12,7 @@ from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 
+from pinftc import _kernels
 from pinftc.controllers.base import Array, Controller, Gains, SearchRange, Vector, sig
 from pinftc.errors import GainError
 
@@ -150,6 +151,13 @@ class FixedTimeSuperTwisting(Controller):
         self._gamma0_k2_gamma0 = self._gamma0 * self._k2**self._gamma0
         self._inv_gamma0 = 1.0 / self._gamma0
         self._t_exponent = 1.0 - self._inv_gamma0
+        self._rows = np.array(  # the law's rows (S17–S20, pinftc._kernels.LAW_REF27)
+            [
+                self._k1, self._alpha0, self._k2_neg_gamma0, self._inv_gamma0, self._k_p,
+                self._k_r, self._lambda1, self._lambda2, self._m1, self._m2, self._t_min,
+                self._t_exponent, self._k1_alpha0, self._gamma0_k2_gamma0, self._k_i,
+            ]
+        )  # fmt: skip
 
     @property
     def n_states(self) -> int:
@@ -171,23 +179,22 @@ class FixedTimeSuperTwisting(Controller):
         self, t: float, q: Array, v: Array, e1: Array, e2: Array, a_d: Array, z: Array
     ) -> tuple[Array, Any]:
         """τ = RNEA_nominal(q, q̇, a_cmd) (S19, S20); aux = (T, s)."""
-        big_t, s = self.manifold(e1, e2)
-        u_stw = self._k_p * sig(s, 0.5) + z  # (S18)
-        regularised = np.maximum(np.abs(big_t), self._t_min) ** self._t_exponent
-        a_cmd = (
-            a_d
-            - self._k1_alpha0 * np.abs(e1) ** (self._alpha0 - 1.0) * e2
-            - self._gamma0_k2_gamma0 * regularised * e2
-            - u_stw
-            - self._k_r * np.sign(s)
-            - self._lambda1 * sig(s, self._m1)
-            - self._lambda2 * sig(s, self._m2)
-        )
-        return self._rnea(q, v, a_cmd), (big_t, s)
+        out = np.empty((3, *np.shape(e1)))
+        _kernels.static_law_command(_kernels.LAW_REF27, e1, e2, a_d, z, self._rows, out)
+        return self._rnea(q, v, out[0]), (out[1], out[2])
 
     def state_derivative(self, aux: Any, de2: Array, z: Array) -> Array:
         """ẇ = k_i sign(s) (S18)."""
-        return self._k_i * np.sign(aux[1])
+        out = np.empty(np.shape(aux[1]))
+        _kernels.sign_gain(self._k_i, aux[1], out)
+        return out
+
+    def lower(self) -> tuple[int, Array] | str:
+        """(:data:`pinftc._kernels.LAW_REF27`, its rows); see :meth:`Controller.lower`."""
+        return self._not_exactly(FixedTimeSuperTwisting) or (
+            _kernels.LAW_REF27,
+            self._rows.copy(),
+        )
 
     def internals(self, aux: Any, de2: Array, z: Array) -> dict[str, Array]:
         """T and s (S17)."""

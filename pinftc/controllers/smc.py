@@ -7,6 +7,7 @@ from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 
+from pinftc import _kernels
 from pinftc.controllers.base import Array, Controller, Gains, SearchRange, Vector
 from pinftc.errors import GainError
 
@@ -88,14 +89,19 @@ class BoundaryLayerSMC(Controller):
         self._lam = self._gain_vector("lam")
         self._k = self._gain_vector("k")
         self._inv_phi = 1.0 / self._gain_vector("phi")
+        self._rows = np.array([self._lam, self._k, self._inv_phi])  # the law's rows (S22)
 
     def torque(
         self, t: float, q: Array, v: Array, e1: Array, e2: Array, a_d: Array, z: Array
     ) -> tuple[Array, Any]:
         """See :meth:`Controller.torque`; aux = s."""
-        s = e2 + self._lam * e1
-        a_cmd = a_d - self._lam * e2 - self._k * np.clip(s * self._inv_phi, -1.0, 1.0)
-        return self._rnea(q, v, a_cmd), s
+        out = np.empty((3, *np.shape(e1)))
+        _kernels.static_law_command(_kernels.LAW_SMC, e1, e2, a_d, z, self._rows, out)
+        return self._rnea(q, v, out[0]), out[2]
+
+    def lower(self) -> tuple[int, Array] | str:
+        """(:data:`pinftc._kernels.LAW_SMC`, rows Λ, K, 1/Φ); see :meth:`Controller.lower`."""
+        return self._not_exactly(BoundaryLayerSMC) or (_kernels.LAW_SMC, self._rows.copy())
 
     def internals(self, aux: Any, de2: Array, z: Array) -> dict[str, Array]:
         """The sliding variable s (S22)."""
