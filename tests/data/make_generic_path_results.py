@@ -1,21 +1,31 @@
-"""Store the generic path's results of the laws the compiled engine learns (issue 19).
+"""Store the generic path's results of the parts the compiled engine learns (issue 19).
 
-Run once on the code *before* the compiled laws (commit named in the file), so the
-matrix test compares the compiled path against results it did not produce:
+Run once on the code *before* each part was compiled (commit named in the file), so the
+matrix tests compare the compiled path against results it did not produce:
 
     python tests/data/make_generic_path_results.py tests/data/generic_path_results.npz
+    python tests/data/make_generic_path_results.py tests/data/generic_fault_results.npz faults
 """
 
 from __future__ import annotations
 
 import dataclasses
+import math
 import subprocess
 import sys
 
 import numpy as np
 
 import pinftc
-from pinftc.faults import Bias, LossOfEffectiveness
+from pinftc.faults import (
+    Bias,
+    Drift,
+    Float,
+    HardOver,
+    Intermittent,
+    LockInPlace,
+    LossOfEffectiveness,
+)
 
 CONTROLLERS = ("aftsmc", "ctc", "smc", "ref25", "ref27")
 EVERY = 50  # keep every 50th sample (and the last)
@@ -35,12 +45,61 @@ def cases() -> dict[str, tuple[pinftc.Scenario, str]]:
     return out
 
 
-def main(path: str) -> None:
+def fault_cases() -> dict[str, tuple[pinftc.Scenario, str]]:
+    """Name -> (scenario, controller name): every actuator fault kind, alone and combined."""
+    paper = pinftc.paper_scenario(duration=2.0)
+    kinds = {
+        "drift": (Drift(slope=[40.0, -10.0], onset=0.7),),
+        "drift-cap": (Drift(slope=200.0, cap=[30.0, 5.0], onset=0.7, joints=[1, 0]),),
+        "lock": (LockInPlace(onset=1.0, joints=[0]),),
+        "float": (Float(onset=1.0, joints=[1]),),
+        "hard-over": (HardOver(onset=1.3),),
+        "hard-over-minus": (HardOver(onset=1.3, sign=-1, joints=[1]),),
+        "periodic-loe": (
+            Intermittent(fault=LossOfEffectiveness(kappa=0.6, onset=0.5, rate=20.0), period=0.3,
+                         duty=0.4),
+        ),
+        "windows-lock": (
+            Intermittent(
+                fault=LockInPlace(onset=0.4, joints=[0]), windows=[(0.6, 0.9), (1.2, 1.25)]
+            ),
+        ),
+        "windows-hard-over": (
+            Intermittent(fault=HardOver(onset=0.2, joints=[1]), windows=[(0.5, 0.51), (1.5, 1.7)]),
+        ),
+        "periodic-bias": (
+            Intermittent(fault=Bias(bias=15.0, onset=0.3, rate=math.inf), period=0.25, duty=0.5),
+        ),
+        "loe-lock": (LossOfEffectiveness(kappa=0.5, onset=0.5), LockInPlace(onset=1.0, joints=[1])),
+        "lock-then-float": (LockInPlace(onset=0.8), Float(onset=1.1, joints=[0])),
+        "float-then-drift": (Float(onset=0.9, joints=[0]), Drift(slope=5.0, onset=0.4)),
+    }  # fmt: skip
+    out = {}
+    for name, faults in kinds.items():
+        for controller in ("aftsmc", "ctc"):
+            out[f"two_link-{name}-{controller}"] = (
+                dataclasses.replace(paper, faults=faults),
+                controller,
+            )
+    panda = pinftc.default_scenario("panda", duration=0.5, fault_onset=0.25, step=5e-4)
+    out["panda-lock-aftsmc"] = (
+        dataclasses.replace(panda, faults=(LockInPlace(onset=0.2, joints=[1, 3]),)),
+        "aftsmc",
+    )
+    out["panda-hard-over-ref25"] = (
+        dataclasses.replace(panda, faults=(HardOver(onset=0.3, joints=[6]),)),
+        "ref25",
+    )
+    return out
+
+
+def main(path: str, which: str = "laws") -> None:
     commit = subprocess.run(
         ["git", "rev-parse", "HEAD"], capture_output=True, text=True, check=True
     ).stdout.strip()
     arrays: dict[str, np.ndarray] = {"commit": np.array(commit)}
-    for key, (scenario, controller) in cases().items():
+    chosen = cases() if which == "laws" else fault_cases()
+    for key, (scenario, controller) in chosen.items():
         result = pinftc.simulate(scenario, controller, compiled=False)
         keep = np.unique(np.r_[np.arange(0, result.t.size, EVERY), result.t.size - 1])
         for field in ("t", "q", "v", "tau", "tau_applied", "controller_state"):
@@ -50,4 +109,4 @@ def main(path: str) -> None:
 
 
 if __name__ == "__main__":
-    main(sys.argv[1])
+    main(*sys.argv[1:])
