@@ -45,7 +45,17 @@ __all__ = [
     "LAW_REF25",
     "LAW_REF27",
     "LAW_SMC",
+    "CHI_ALWAYS",
+    "CHI_PERIODIC",
+    "CHI_WINDOWS",
+    "FAULT_BIAS",
+    "FAULT_DRIFT",
+    "FAULT_FLOAT",
+    "FAULT_HARD_OVER",
+    "FAULT_LOCK",
+    "FAULT_LOSS",
     "FAULT_ROWS",
+    "MAX_WINDOWS",
     "LAW_ROWS",
     "LOG_BLOCKS",
     "PARAM_ROWS",
@@ -153,9 +163,21 @@ _QD, _VD, _AD, _E1, _E2, _ACMD, _W, _SIGMA, _TAU, _TAUA, _SAT, _TOTAL = range(12
 LAW_ROWS = 16
 """Rows reserved for the law's parameters (Ref. [27] uses 15, AFTSMC 10, computed torque 2);
 the last is 1 where the law adds a torque-level term after the nominal RNEA (Ref. [25])."""
-FAULT_ROWS = 5
-"""Rows per fault in a parameter matrix: kind (0 loss of effectiveness, 1 bias), T_k, ι,
-mask, κ or b (the scalars broadcast over the joints)."""
+FAULT_ROWS = 20
+"""Rows per fault in a parameter matrix (scalars broadcast over the joints): 0 kind
+(:data:`FAULT_LOSS` ...), 1 T_k, 2 ι, 3 mask, 4 κ, b, the drift's slope r or hard-over's σ
+(0: the sign of τ(T_k⁻)), 5 the drift's cap b_max or hard-over's τ̄, 6 τ(T_k⁻) and 7 whether
+it is latched (written by :func:`plant_input` at logged samples), 8 χ (:data:`CHI_ALWAYS`,
+:data:`CHI_PERIODIC`, :data:`CHI_WINDOWS`), 9 the period P or the number of windows,
+10 the duty d, 12 + 2 i and 13 + 2 i window i's [t_a, t_b) (S23)."""
+FAULT_LOSS, FAULT_BIAS, FAULT_DRIFT = 0, 1, 2
+"""Additive kinds (S2, S23): ψ = −κ ∘ τ; ψ = b; ψ = clip(r (t − T_k), −b_max, b_max)."""
+FAULT_LOCK, FAULT_FLOAT, FAULT_HARD_OVER = 3, 4, 5
+"""Overriding kinds (S23): τ_a = τ(T_k⁻); τ_a = 0; τ_a = σ τ̄."""
+CHI_ALWAYS, CHI_PERIODIC, CHI_WINDOWS = 0, 1, 2
+"""χ(t) of an intermittent fault (S23): 1; (t − T_k) mod P < d P; t in a window."""
+MAX_WINDOWS = 4
+"""Windows an intermittent fault's compiled form holds."""
 PARAM_ROWS = (
     *(f"law{i}" for i in range(LAW_ROWS)),
     "ref0", "ref1", "ref2", "ref3", "ref_kind", "bound", "saturated", "limit",
@@ -355,6 +377,56 @@ def _fault_evolution(t: float, onset: float, rate: float) -> float:
 
 
 @_jit
+def _fault_active(t: float, rows: np.ndarray, r: int) -> bool:
+    """Whether the fault at row r acts at t: t >= T_k and χ(t) = 1 (S23)."""
+    onset = rows[r + 1, 0]
+    if not t >= onset:
+        return False
+    chi = rows[r + 8, 0]
+    if chi == CHI_ALWAYS:
+        return True
+    if chi == CHI_PERIODIC:
+        period = rows[r + 9, 0]
+        return np.fmod(t - onset, period) < rows[r + 10, 0] * period  # fmod is exact
+    for i in range(int(rows[r + 9, 0])):
+        if rows[r + 12 + 2 * i, 0] <= t < rows[r + 13 + 2 * i, 0]:
+            return True
+    return False
+
+
+@_jit
+def _fault_signature(t: float, rows: np.ndarray, r: int, j: int, tau: float) -> float:
+    """ψ of joint j of an additive fault for the (saturated) command τ (S2, S23)."""
+    kind = rows[r, j]
+    value = rows[r + 4, j]
+    if kind == FAULT_LOSS:
+        return -value * tau
+    if kind == FAULT_BIAS:
+        return value
+    drift = value * (t - rows[r + 1, j])  # FAULT_DRIFT
+    cap = rows[r + 5, j]
+    if drift < -cap:
+        drift = -cap
+    if drift > cap:
+        drift = cap
+    return drift
+
+
+@_jit
+def _fault_override(rows: np.ndarray, r: int, j: int) -> float:
+    """τ_a of joint j under an overriding fault (S23), from its latched τ(T_k⁻)."""
+    kind = rows[r, j]
+    if kind == FAULT_LOCK:
+        return rows[r + 6, j]
+    if kind == FAULT_FLOAT:
+        return 0.0
+    sign = rows[r + 4, j]  # FAULT_HARD_OVER
+    if sign == 0.0:
+        sign = -1.0 if rows[r + 6, j] < 0 else 1.0
+    return sign * rows[r + 5, j]
+
+
+@_jit
 def _reference_joint(kind: int, rows: np.ndarray, j: int, t: float) -> tuple[float, float, float]:
     """(q_d, q̇_d, q̈_d) of joint j at t (the S4 reference).
 
@@ -385,11 +457,11 @@ def _plant_joint(t: float, j: int, tau: float, v: float, rows: np.ndarray) -> tu
     applied = tau
     for f in range((rows.shape[0] - _P_FAULTS) // FAULT_ROWS):
         r = _P_FAULTS + FAULT_ROWS * f
+        if not _fault_active(t, rows, r):
+            continue
         omega = _fault_evolution(t, rows[r + 1, j], rows[r + 2, j])
         if omega != 0.0:
-            value = rows[r + 4, j]
-            psi = -value * tau if rows[r, j] == 0.0 else value
-            applied = applied + (omega * rows[r + 3, j]) * psi
+            applied = applied + (omega * rows[r + 3, j]) * _fault_signature(t, rows, r, j, tau)
     total = applied
     if rows[_P_DISTURBED, j] != 0.0:
         total = total + _disturbance_joint(t, j, rows)
@@ -711,14 +783,16 @@ def stage_command(
 @_jit
 def plant_input(
     t: float, tau: np.ndarray, ws: np.ndarray, io: np.ndarray, members: np.ndarray,
-    params: np.ndarray, groups: np.ndarray, table: np.ndarray,
+    params: np.ndarray, groups: np.ndarray, table: np.ndarray, sample: bool,
 ) -> None:  # fmt: skip
     """Saturation, actuator faults (S2, S3), disturbance and friction (S1).
 
     Writes into ``ws``: the command τ, the applied torque τ_a = sat(τ) + Σ_k ω_k(t) m_k ∘ ψ_k
-    (ψ = −κ ∘ sat(τ) for loss of effectiveness, ψ = b for a bias), the saturation flags,
-    and the total joint torque τ_a + τ_d(t) − F(q̇) that enters forward dynamics, also into
-    ``io[2]`` for Pinocchio's ABA.
+    over the active additive faults (:data:`FAULT_LOSS`, ...), then replaced on the joints
+    of each active overriding fault in list order (S23), the saturation flags, and the
+    total joint torque τ_a + τ_d(t) − F(q̇) that enters forward dynamics, also into
+    ``io[2]`` for Pinocchio's ABA. At a logged sample an overriding fault that is not
+    active (or not yet latched) latches sat(τ) as its τ(T_k⁻) in its parameter rows.
 
     Args:
         t: Stage time [s].
@@ -729,6 +803,7 @@ def plant_input(
         params: Every run's parameter matrix, (B, P, n) (:data:`PARAM_ROWS`).
         groups: See :func:`stage_command` (row 1: disturbance groups).
         table: See :func:`stage_command`; row 3 gets each disturbance group's τ_d(t).
+        sample: Whether ``t`` is a logged sample (the start of a step, stage 0).
     """
     batch = ws.shape[0]
     n = io.shape[2]
@@ -759,16 +834,35 @@ def plant_input(
             ws[p, nx + _TAU * n + j] = command
             ws[p, nx + _TAUA * n + j] = clipped
             ws[p, nx + _TOTAL * n + j] = clipped  # kept for ψ = −κ sat(τ) below
-        # Faults in order, each ω once (T_k and ι are the same on every joint).
-        for f in range((rows.shape[0] - _P_FAULTS) // FAULT_ROWS):
+        # Additive faults in order, each ω once (T_k and ι are the same on every joint).
+        n_faults = (rows.shape[0] - _P_FAULTS) // FAULT_ROWS
+        overriding = False
+        for f in range(n_faults):
             r = _P_FAULTS + FAULT_ROWS * f
+            if rows[r, 0] >= FAULT_LOCK:
+                overriding = True
+                continue
+            if not _fault_active(t, rows, r):
+                continue
             omega = _fault_evolution(t, rows[r + 1, 0], rows[r + 2, 0])
             if omega != 0.0:
                 for j in range(n):
-                    value = rows[r + 4, j]
-                    clipped = ws[p, nx + _TOTAL * n + j]
-                    psi = -value * clipped if rows[r, j] == 0.0 else value
+                    psi = _fault_signature(t, rows, r, j, ws[p, nx + _TOTAL * n + j])
                     ws[p, nx + _TAUA * n + j] += (omega * rows[r + 3, j]) * psi
+        if overriding:  # then the overriding ones, the later winning (S23)
+            for f in range(n_faults):
+                r = _P_FAULTS + FAULT_ROWS * f
+                if rows[r, 0] < FAULT_LOCK:
+                    continue
+                active = _fault_active(t, rows, r)
+                if sample and (not active or rows[r + 7, 0] == 0.0):
+                    for j in range(n):  # τ(T_k⁻): the saturated command of this sample
+                        rows[r + 6, j] = ws[p, nx + _TOTAL * n + j]
+                        rows[r + 7, j] = 1.0
+                if active:
+                    for j in range(n):
+                        if rows[r + 3, j] > 0.0:
+                            ws[p, nx + _TAUA * n + j] = _fault_override(rows, r, j)
         for j in range(n):
             total = ws[p, nx + _TAUA * n + j]
             if rows[_P_DISTURBED, j] != 0.0:

@@ -33,7 +33,7 @@ import pinocchio as pin
 from pinftc import _kernels
 from pinftc.disturbance import Disturbance, Friction, NoDisturbance, SinusoidalDisturbance
 from pinftc.errors import ParameterError
-from pinftc.faults import Bias, FaultModel, LossOfEffectiveness
+from pinftc.faults import FaultModel
 from pinftc.integrators import ButcherTableau
 from pinftc.reference import HoldReference, MinimumJerkReference, SinusoidalReference
 from pinftc.result import ARRAY_FIELDS
@@ -134,27 +134,30 @@ def lower_reference(ref: Any, n: int) -> tuple[int, Array] | None:
 
 
 def lower_plant(
-    fault_model: FaultModel, disturbance: Disturbance, friction: Friction | None, n: int
+    fault_model: FaultModel,
+    disturbance: Disturbance,
+    friction: Friction | None,
+    n: int,
+    *,
+    overriding: bool = True,
 ) -> Array | str:
     """A parameter matrix (P, n) with the plant's rows filled: faults, disturbance, friction.
 
     The law, reference, bound and saturation rows are left zero (no saturation). Returns
     why not as a message when some part has no compiled form. ``friction`` is None for
-    none (also for zero friction).
+    none (also for zero friction). ``overriding=False`` refuses the overriding fault kinds
+    (for :func:`pinftc._kernels.plant_torques`, which keeps no τ(T_k⁻)).
     """
     faults = fault_model.faults
     params = np.zeros((len(_kernels.PARAM_ROWS) + _kernels.FAULT_ROWS * len(faults), n))
     for i, (fault, mask) in enumerate(zip(faults, fault_model.masks, strict=True)):
-        if type(fault) is LossOfEffectiveness:
-            kind, value = 0.0, np.broadcast_to(np.asarray(fault.kappa, dtype=float), (n,))
-        elif type(fault) is Bias and not callable(fault.bias):
-            kind, value = 1.0, np.broadcast_to(np.asarray(fault.bias, dtype=float), (n,))
-        else:
-            what = "a callable bias" if type(fault) is Bias else type(fault).__name__
-            return f"fault {i} ({what}) has no compiled form"
+        rows = fault.lower(mask, fault_model.limits)
+        if isinstance(rows, str):
+            return f"fault {i} ({rows})"
+        if not overriding and rows[0, 0] >= _kernels.FAULT_LOCK:
+            return f"fault {i} ({fault.kind}) overrides the command"
         r = len(_kernels.PARAM_ROWS) + _kernels.FAULT_ROWS * i
-        params[r : r + 3] = np.array([[kind], [fault.onset], [fault.rate]])  # broadcast
-        params[r + 3], params[r + 4] = mask, value
+        params[r : r + _kernels.FAULT_ROWS] = rows
     if type(disturbance) is SinusoidalDisturbance:
         params[_ROW["disturbed"]] = 1.0
         r = _ROW["dist_amplitude"]
@@ -395,11 +398,11 @@ def run_lockstep(
         if single:
             q1, v1, u1 = io_1
             tau = rnea(nominal, nominal_data, q1, v1, u1)
-            plant_input(t, tau, ws, io, members, params, groups, table)
+            plant_input(t, tau, ws, io, members, params, groups, table, row >= 0)
             acc = aba(plant, plant_data, q1, v1, u1, _WORLD)
         else:
             rnea_batch(threads, nominal_pool, io_t[0], io_t[1], io_t[2], io_t[3])
-            plant_input(t, io[3], ws, io, members, params, groups, table)
+            plant_input(t, io[3], ws, io, members, params, groups, table, row >= 0)
             aba_batch(threads, plant_pool, io_t[0], io_t[1], io_t[2], io_t[3])
             acc = io[3]
         stage_derivative(stage, acc, ws, derivs, members, law, params, log, row, t)

@@ -36,6 +36,7 @@ from typing import TYPE_CHECKING, Any, ClassVar, cast
 
 import numpy as np
 
+from pinftc import _kernels
 from pinftc._validation import as_float_array, as_joint_vector, check_finite, check_range, is_real
 from pinftc.errors import ParameterError
 
@@ -160,6 +161,33 @@ class Fault(ABC):
     def check_joints(self, nv: int) -> None:  # noqa: B027 (optional hook, default no-op)
         """Check per-joint parameter lengths once nv is known (ParameterError)."""
 
+    def lower(self, mask: Array, limits: Array) -> Array | str:
+        """The fault's compiled form, or why it has none.
+
+        Args:
+            mask: Its joint mask (length nv, :meth:`mask`).
+            limits: τ̄ per joint [N m] (:attr:`FaultModel.limits`).
+
+        Returns:
+            Its rows of the stage kernels' parameter matrix, shape
+            (:data:`pinftc._kernels.FAULT_ROWS`, nv), or a message. A subclass of a built-in
+            kind (whose overrides are not the kernels') has none.
+        """
+        return f"{type(self).__name__} has no compiled form"
+
+    def _rows(
+        self, owner: type, code: int, mask: Array, value: Any = 0.0, second: Any = 0.0
+    ) -> Array | str:
+        """Rows of kind ``code`` with ψ's value and second parameter (see ``FAULT_ROWS``)."""
+        if type(self) is not owner:
+            return f"{type(self).__name__} subclasses {owner.__name__}: it runs on the generic path"
+        n = mask.shape[0]
+        rows = np.zeros((_kernels.FAULT_ROWS, n))
+        rows[0], rows[1], rows[2], rows[3] = code, self.onset, self.rate, mask
+        rows[4] = np.broadcast_to(np.asarray(value, dtype=float), (n,))
+        rows[5] = np.broadcast_to(np.asarray(second, dtype=float), (n,))
+        return rows
+
     @abstractmethod
     def to_dict(self) -> dict[str, Any]:
         """``kind`` plus every constructor argument, JSON-serialisable."""
@@ -211,6 +239,10 @@ class LossOfEffectiveness(AdditiveFault):
         """ψ = −κ ∘ τ."""
         return -np.asarray(self.kappa, dtype=float) * tau
 
+    def lower(self, mask: Array, limits: Array) -> Array | str:
+        """ψ = −κ ∘ τ (:data:`pinftc._kernels.FAULT_LOSS`); see :meth:`Fault.lower`."""
+        return self._rows(LossOfEffectiveness, _kernels.FAULT_LOSS, mask, self.kappa)
+
     def to_dict(self) -> dict[str, Any]:
         """See :meth:`Fault.to_dict`."""
         return {**self._base_dict(), "kappa": _vector_dict(self.kappa)}
@@ -245,6 +277,12 @@ class Bias(AdditiveFault):
         if b.ndim != 0 and b.shape != tau.shape:
             raise ParameterError("bias", b, f"a scalar or an array of shape {tau.shape} [N m]")
         return np.broadcast_to(b, tau.shape)
+
+    def lower(self, mask: Array, limits: Array) -> Array | str:
+        """ψ = b (:data:`pinftc._kernels.FAULT_BIAS`); none for b(t) (a user function)."""
+        if callable(self.bias):
+            return "a callable bias has no compiled form"
+        return self._rows(Bias, _kernels.FAULT_BIAS, mask, self.bias)
 
     def to_dict(self) -> dict[str, Any]:
         """See :meth:`Fault.to_dict` (a callable bias is written by name only)."""
@@ -293,6 +331,10 @@ class Drift(AdditiveFault):
         cap = np.asarray(self.cap, dtype=float)
         value = np.clip(np.asarray(self.slope, dtype=float) * (t - self.onset), -cap, cap)
         return np.broadcast_to(value, tau.shape)
+
+    def lower(self, mask: Array, limits: Array) -> Array | str:
+        """ψ = clip(r (t − T_k), ±b_max) (:data:`pinftc._kernels.FAULT_DRIFT`)."""
+        return self._rows(Drift, _kernels.FAULT_DRIFT, mask, self.slope, self.cap)
 
     def to_dict(self) -> dict[str, Any]:
         """See :meth:`Fault.to_dict` (an infinite cap is written "inf")."""
@@ -363,6 +405,10 @@ class LockInPlace(OverridingFault):
         """τ_a = τ(T_k⁻)."""
         return held
 
+    def lower(self, mask: Array, limits: Array) -> Array | str:
+        """τ_a = τ(T_k⁻) (:data:`pinftc._kernels.FAULT_LOCK`); see :meth:`Fault.lower`."""
+        return self._rows(LockInPlace, _kernels.FAULT_LOCK, mask)
+
     def to_dict(self) -> dict[str, Any]:
         """See :meth:`Fault.to_dict`."""
         return self._base_dict()
@@ -377,6 +423,10 @@ class Float(OverridingFault):
     def override(self, held: Array, limits: Array) -> Array:
         """τ_a = 0."""
         return np.zeros_like(held)
+
+    def lower(self, mask: Array, limits: Array) -> Array | str:
+        """τ_a = 0 (:data:`pinftc._kernels.FAULT_FLOAT`); see :meth:`Fault.lower`."""
+        return self._rows(Float, _kernels.FAULT_FLOAT, mask)
 
     def to_dict(self) -> dict[str, Any]:
         """See :meth:`Fault.to_dict`."""
@@ -404,6 +454,11 @@ class HardOver(OverridingFault):
         """τ_a = σ τ̄."""
         sign = np.where(held < 0, -1.0, 1.0) if self.sign is None else float(self.sign)
         return sign * limits
+
+    def lower(self, mask: Array, limits: Array) -> Array | str:
+        """τ_a = σ τ̄ (:data:`pinftc._kernels.FAULT_HARD_OVER`; σ = 0: the sign of τ(T_k⁻))."""
+        sign = 0.0 if self.sign is None else float(self.sign)
+        return self._rows(HardOver, _kernels.FAULT_HARD_OVER, mask, sign, limits)
 
     def to_dict(self) -> dict[str, Any]:
         """See :meth:`Fault.to_dict`."""
@@ -594,6 +649,27 @@ class Intermittent(Fault):
     def check_joints(self, nv: int) -> None:
         """The inner fault's check."""
         self.inner.check_joints(nv)
+
+    def lower(self, mask: Array, limits: Array) -> Array | str:
+        """The inner fault's rows with χ's (S23); see :meth:`Fault.lower`.
+
+        Up to :data:`pinftc._kernels.MAX_WINDOWS` windows have a compiled form.
+        """
+        if type(self) is not Intermittent:
+            return f"{type(self).__name__} subclasses Intermittent: it runs on the generic path"
+        rows = self.inner.lower(mask, limits)
+        if isinstance(rows, str):
+            return rows
+        if self.windows is None:
+            rows[8], rows[9], rows[10] = _kernels.CHI_PERIODIC, self.period, self.duty
+            return rows
+        windows = cast(tuple[tuple[float, float], ...], self.windows)
+        if len(windows) > _kernels.MAX_WINDOWS:
+            return f"more than {_kernels.MAX_WINDOWS} intermittent windows have no compiled form"
+        rows[8], rows[9] = _kernels.CHI_WINDOWS, len(windows)
+        for i, (start, end) in enumerate(windows):
+            rows[12 + 2 * i], rows[13 + 2 * i] = start, end
+        return rows
 
     def to_dict(self) -> dict[str, Any]:
         """``kind``, the inner fault's dict and χ's parameters."""

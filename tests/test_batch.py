@@ -302,7 +302,7 @@ def test_plant_input_rows_match_the_fault_and_disturbance_objects(rng, two_link)
             f.set_row(b, "viscous", fr.viscous)
             f.set_row(b, "coulomb", fr.coulomb)
             f.set_row(b, "smoothing", fr.smoothing_velocity)
-    _kernels.plant_input(t, tau, f.ws, f.io, f.members, f.params, *f.shared())
+    _kernels.plant_input(t, tau, f.ws, f.io, f.members, f.params, *f.shared(), True)
     for p, b in enumerate(f.members):
         q, v = f.x[p, :n], f.x[p, n : 2 * n]
         lim = limits_per_run[b]

@@ -34,7 +34,7 @@ def _doc(urdf: Path = TWO_LINK, **extra: Any) -> dict[str, Any]:
         "name": "grouped",
         "duration": 0.4,
         "step": 1e-3,
-        "controllers": ["aftsmc", "ctc", "smc"],  # smc has no compiled form
+        "controllers": ["aftsmc", "ctc", "smc"],
         "base": {
             "robot": {"urdf": str(urdf)},
             "initial": {"q": [0.05, 0.0]},
@@ -42,7 +42,7 @@ def _doc(urdf: Path = TWO_LINK, **extra: Any) -> dict[str, Any]:
             "faults": [LOE, BIAS],
         },
         "axes": {
-            "fault.kind": ["loss_of_effectiveness", "lock_in_place"],  # lock: no compiled form
+            "fault.kind": ["loss_of_effectiveness", "frozen"],  # a sensor: no compiled form
             "fault.onset": [0.1, 0.2],
             "velocity_bound": [1e4, 0.2],  # 0.2 rad/s < the reference speed: diverge
             "nominal.scale": [1.0, 0.95],  # two nominal models: two groups per law
@@ -89,8 +89,9 @@ def test_grouped_campaign_stores_the_rows_of_the_single_run_path(
     alone = campaign.run(tmp_path / "g1", executor=SerialExecutor(), group_size=1)
     assert batches.sizes == []  # group_size 1: every run through simulate alone
     grouped = campaign.run(tmp_path / "g8", executor=SerialExecutor(), group_size=8)
-    # compatible: {aftsmc, ctc} x 2 nominals = 4 groups of (loss, bias) x 2 onsets x 2 bounds
-    assert sorted(batches.sizes) == [4, 4, 4, 4]
+    # compatible: {aftsmc, ctc, smc} x 2 nominals = 6 groups of (loss, bias) x 2 onsets x 2
+    # bounds
+    assert sorted(batches.sizes) == [4] * 6
     outcomes = set(alone.table.outcome)
     assert {"diverged", "recovered"} <= outcomes, outcomes
     columns = [c for c in alone.table.columns if c != "wall_s"]
@@ -98,13 +99,13 @@ def test_grouped_campaign_stores_the_rows_of_the_single_run_path(
     assert _stored(alone) == _stored(grouped)
     # the coordinator's tasks: batch_groups' groups cut at group_size, the rest alone
     tasks = group_tasks(runs, 3)
-    assert sorted(len(t) for t in tasks if len(t) > 1) == [3, 3, 3, 3]
-    assert sum(len(t) == 1 for t in tasks) == 48 - 12
+    assert sorted(len(t) for t in tasks if len(t) > 1) == [3] * 6
+    assert sum(len(t) == 1 for t in tasks) == 48 - 18
     assert sorted(r.key for t in tasks for r in t) == sorted(r.key for r in runs)
     for task in tasks:
         if len(task) > 1:
             assert len({(r.controller, r.levels["nominal.scale"]) for r in task}) == 1
-            assert all(r.scenario["faults"][0]["kind"] != "lock_in_place" for r in task)
+            assert all(r.scenario["faults"][0]["kind"] != "frozen" for r in task)
 
 
 def test_a_group_with_incompatible_and_failing_members(
@@ -116,11 +117,11 @@ def test_a_group_with_incompatible_and_failing_members(
     bad = Campaign.from_dict(_doc(doomed)).runs()
     doomed.write_text("<robot name='broken'><link name=")  # its runs raise when built
     by = {(r.controller, r.levels["fault.kind"], r.levels["velocity_bound"]): r for r in good}
-    lock, loe = "lock_in_place", "loss_of_effectiveness"
+    frozen, loe = "frozen", "loss_of_effectiveness"
     task = [
         by["aftsmc", loe, 1e4],
-        by["smc", loe, 1e4],  # incompatible controller
-        by["aftsmc", lock, 1e4],  # incompatible fault
+        by["smc", loe, 1e4],  # another law: a lockstep group of its own
+        by["aftsmc", frozen, 1e4],  # incompatible fault
         bad[0],  # raises inside the group
         by["aftsmc", loe, 0.2],  # diverges
         by["ctc", loe, 1e4],  # another law: another lockstep group
@@ -130,7 +131,7 @@ def test_a_group_with_incompatible_and_failing_members(
     assert "cannot parse URDF" in singles[3].message
     batches = _CountBatches(monkeypatch)
     records = execute(task)
-    assert sorted(batches.sizes) == [1, 2]  # (aftsmc x 2), (ctc); the rest alone
+    assert sorted(batches.sizes) == [1, 1, 2]  # (aftsmc x 2), (smc), (ctc); the rest alone
     assert [r.key for r in records] == [s.key for s in task]
     assert all(_same_record(a, b) for a, b in zip(records, singles, strict=True))
     # the batch raising as a whole: each member is rerun alone, none is lost

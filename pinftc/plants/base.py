@@ -52,7 +52,9 @@ class PlantInputs:
         rows = None
         if compiled and _kernels.NUMBA_ENABLED:
             n = scenario.robot.nv
-            lowered = lower_plant(self.fault_model, self.disturbance, self.friction, n)
+            lowered = lower_plant(
+                self.fault_model, self.disturbance, self.friction, n, overriding=False
+            )
             rows = None if isinstance(lowered, str) else lowered
         self._rows = rows
         self._kernel = _kernels.plant_torques
