@@ -117,8 +117,30 @@ def test_readme_gives_the_one_build_command() -> None:
     extras = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"][
         "optional-dependencies"
     ]
-    # CI installs only the test extra: it must bring everything the docs build needs.
-    assert set(extras["docs"]) <= set(extras["test"])
+    # The gallery runs a campaign (a pandas table) and the MuJoCo plant: the docs extra
+    # alone must install them (it once lacked pandas, hidden by CI's test extra).
+    docs = _resolved_extra("docs", extras)
+    assert {"pandas", "pyarrow", "mujoco", "sphinx", "sphinx-gallery"} <= docs, docs
+    # and CI builds the site from the docs extra alone, in a venv of its own
+    ci = (ROOT / ".ci" / "run").read_text(encoding="utf-8")
+    venv_at = ci.index("python -m venv")
+    assert ci.index('python -m pip install --quiet ".[docs]"', venv_at) < ci.index(
+        '".[test]"'
+    )
+    assert "python -m sphinx -W --keep-going -q -b html docs docs/_build/html" in ci
+
+
+def _resolved_extra(name: str, extras: dict[str, list[str]]) -> set[str]:
+    """Distribution names an extra installs, its ``pinftc[...]`` references followed."""
+    out: set[str] = set()
+    for requirement in extras[name]:
+        nested = re.fullmatch(r"pinftc\[([^\]]+)\]", requirement.strip())
+        if nested:
+            for extra in nested.group(1).split(","):
+                out |= _resolved_extra(extra.strip(), extras)
+        else:
+            out.add(re.split(r"[<>=!~;\[ ]", requirement, maxsplit=1)[0].lower())
+    return out
 
 
 # ------------------------------------------------------------------------- the build
