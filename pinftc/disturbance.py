@@ -40,6 +40,16 @@ class Disturbance(ABC):
     def check(self, nv: int) -> None:  # noqa: B027 (optional hook)
         """Raise :class:`ParameterError` if this disturbance does not fit ``nv`` joints."""
 
+    def lower(self, n: int) -> Array | None | str:
+        """The disturbance's compiled form, or why it has none.
+
+        Returns:
+            Rows amplitude, frequency, phase (3, n) of the stage kernels' sinusoid, None for
+            no disturbance, or a message (a user function, or a subclass that replaces the
+            call, has none).
+        """
+        return f"the disturbance ({type(self).__name__}) has no compiled form"
+
 
 @dataclass(frozen=True)
 class NoDisturbance(Disturbance):
@@ -48,6 +58,12 @@ class NoDisturbance(Disturbance):
     def __call__(self, t: float, q: Array, v: Array) -> Array:
         """Zero torque."""
         return np.zeros_like(v)
+
+    def lower(self, n: int) -> Array | None | str:
+        """None: no rows (see :meth:`Disturbance.lower`)."""
+        if type(self).__call__ is not NoDisturbance.__call__:
+            return f"the disturbance ({type(self).__name__}) replaces τ_d = 0"
+        return None
 
     def to_dict(self) -> dict[str, Any]:
         """See :meth:`Disturbance.to_dict`."""
@@ -91,6 +107,13 @@ class SinusoidalDisturbance(Disturbance):
         """See :meth:`Disturbance.check`."""
         if np.asarray(self.amplitude).size != nv:
             raise ParameterError("disturbance amplitude", self.amplitude, f"length {nv}")
+
+    def lower(self, n: int) -> Array | None | str:
+        """Rows amplitude, frequency, phase (see :meth:`Disturbance.lower`)."""
+        if type(self).__call__ is not SinusoidalDisturbance.__call__:
+            return f"the disturbance ({type(self).__name__}) replaces the sinusoid's formula"
+        rows = (self.amplitude, self.frequency, self.phase)
+        return np.array([np.broadcast_to(np.asarray(r, dtype=float), (n,)) for r in rows])
 
     def to_dict(self) -> dict[str, Any]:
         """See :meth:`Disturbance.to_dict`."""
@@ -165,6 +188,13 @@ class Friction:
     def __call__(self, v: Array) -> Array:
         """F(q̇) [N m]."""
         return self.viscous * v + self.coulomb * np.tanh(v / self.smoothing_velocity)
+
+    def lower(self) -> Array | str:
+        """Rows F_v, F_c, v_s (3, n) of the stage kernels, or why not (a subclass's call)."""
+        if type(self).__call__ is not Friction.__call__:
+            return f"the friction ({type(self).__name__}) replaces (S1)'s formula"
+        n = self.viscous.shape[0]
+        return np.array([self.viscous, self.coulomb, np.full(n, self.smoothing_velocity)])
 
     def to_dict(self) -> dict[str, Any]:
         """A JSON-serialisable description."""

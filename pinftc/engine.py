@@ -31,11 +31,10 @@ import numpy as np
 import pinocchio as pin
 
 from pinftc import _kernels
-from pinftc.disturbance import Disturbance, Friction, NoDisturbance, SinusoidalDisturbance
+from pinftc.disturbance import Disturbance, Friction
 from pinftc.errors import ParameterError
 from pinftc.faults import FaultModel
 from pinftc.integrators import ButcherTableau
-from pinftc.reference import HoldReference, MinimumJerkReference, SinusoidalReference
 from pinftc.result import ARRAY_FIELDS
 
 __all__ = [
@@ -96,9 +95,9 @@ class StageKernels:
         # Parts that only the generic path implements, where the installed pinftc has them.
         if getattr(loop.fault_model, "has_sensor_faults", False):
             return "sensor faults run on the generic path"
-        reference = lower_reference(loop.reference, loop.nv)
-        if reference is None:
-            return f"the reference ({type(loop.reference).__name__}) has no compiled form"
+        reference = loop.reference.lower()
+        if isinstance(reference, str):
+            return reference
         params = lower_plant(loop.fault_model, loop.disturbance, loop.friction, loop.nv)
         if isinstance(params, str):
             return params
@@ -117,20 +116,12 @@ class StageKernels:
 
 
 def lower_reference(ref: Any, n: int) -> tuple[int, Array] | None:
-    """(reference code, parameter rows) for :func:`_kernels.reference_values`, else None."""
-    if type(ref) is SinusoidalReference:
-        rows = [ref.amplitude, ref.frequency, ref.phase, ref.offset]
-        return _kernels.REF_SINUSOID, np.array(rows, dtype=float)
-    if type(ref) is MinimumJerkReference:
-        rows = [ref.start, ref.goal, np.full(n, ref.duration), np.full(n, ref.t_start)]
-        return _kernels.REF_MINIMUM_JERK, np.array(rows, dtype=float)
-    if type(ref) is HoldReference:
-        # A zero-amplitude sinusoid about the held angles: q_d = offset + 0 sin(...) = offset
-        # and q̇_d = q̈_d = 0 exactly (to the sign of zero), as HoldReference gives.
-        zero = np.zeros(n)
-        rows = [zero, zero, zero, np.broadcast_to(ref.position, (n,))]
-        return _kernels.REF_SINUSOID, np.array(rows, dtype=float)
-    return None
+    """(reference code, parameter rows) for :func:`_kernels.reference_values`, else None.
+
+    The reference lowers itself (:meth:`pinftc.reference.Reference.lower`).
+    """
+    lowered = ref.lower() if callable(getattr(ref, "lower", None)) else "no compiled form"
+    return None if isinstance(lowered, str) else lowered
 
 
 def lower_plant(
@@ -158,23 +149,18 @@ def lower_plant(
             return f"fault {i} ({fault.kind}) overrides the command"
         r = len(_kernels.PARAM_ROWS) + _kernels.FAULT_ROWS * i
         params[r : r + _kernels.FAULT_ROWS] = rows
-    if type(disturbance) is SinusoidalDisturbance:
+    sinusoid = disturbance.lower(n)
+    if isinstance(sinusoid, str):
+        return sinusoid
+    if sinusoid is not None:
         params[_ROW["disturbed"]] = 1.0
-        r = _ROW["dist_amplitude"]
-        params[r], params[r + 1], params[r + 2] = (
-            disturbance.amplitude,
-            disturbance.frequency,
-            disturbance.phase,
-        )
-    elif type(disturbance) is not NoDisturbance:
-        return f"the disturbance ({type(disturbance).__name__}) has no compiled form"
-    if type(friction) is Friction:
+        params[_ROW["dist_amplitude"] : _ROW["dist_amplitude"] + 3] = sinusoid
+    if friction is not None:
+        rows = friction.lower()
+        if isinstance(rows, str):
+            return rows
         params[_ROW["rubbing"]] = 1.0
-        r = _ROW["viscous"]
-        params[r], params[r + 1] = friction.viscous, friction.coulomb
-        params[r + 2] = friction.smoothing_velocity
-    elif friction is not None:
-        return f"the friction ({type(friction).__name__}) has no compiled form"
+        params[_ROW["viscous"] : _ROW["viscous"] + 3] = rows
     return params
 
 

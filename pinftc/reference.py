@@ -16,6 +16,7 @@ from typing import Any, cast
 import numpy as np
 from numpy.typing import ArrayLike
 
+from pinftc import _kernels
 from pinftc._validation import as_float_array, as_joint_vector, check_finite, common_length, is_real
 from pinftc.errors import ParameterError
 
@@ -45,6 +46,16 @@ class Reference(ABC):
     @abstractmethod
     def to_dict(self) -> dict[str, Any]:
         """A JSON-serialisable description."""
+
+    def lower(self) -> tuple[int, Array] | str:
+        """The reference's compiled form, or why it has none.
+
+        Returns:
+            (reference code, its 4 parameter rows of shape (4, n)) for the stage kernels
+            (:data:`pinftc._kernels.REF_SINUSOID`, ...), or a message. A user function, or a
+            subclass that replaces the call, has none.
+        """
+        return f"the reference ({type(self).__name__}) has no compiled form"
 
     def sample(self, times: ArrayLike) -> tuple[Array, Array, Array]:
         """q_d, q̇_d, q̈_d at every time of ``times`` [s], each of shape (len(times), n).
@@ -114,6 +125,13 @@ class SinusoidalReference(Reference):
             return _sample_by_calls(self, times)
         return self(np.asarray(times, dtype=float).reshape(-1, 1))  # type: ignore[arg-type]
 
+    def lower(self) -> tuple[int, Array] | str:
+        """(:data:`pinftc._kernels.REF_SINUSOID`, rows amplitude, frequency, phase, offset)."""
+        if _overrides_call(self, SinusoidalReference):
+            return f"the reference ({type(self).__name__}) replaces the sinusoid's formula"
+        rows = [self.amplitude, self.frequency, self.phase, self.offset]
+        return _kernels.REF_SINUSOID, np.array(rows, dtype=float)
+
     def to_dict(self) -> dict[str, Any]:
         """See :meth:`Reference.to_dict`."""
         return {
@@ -182,6 +200,14 @@ class MinimumJerkReference(Reference):
         delta = cast(Array, self.goal) - start
         return start + delta * p, delta * dp, delta * ddp
 
+    def lower(self) -> tuple[int, Array] | str:
+        """(:data:`pinftc._kernels.REF_MINIMUM_JERK`, rows start, goal, duration, t_start)."""
+        if _overrides_call(self, MinimumJerkReference):
+            return f"the reference ({type(self).__name__}) replaces the minimum-jerk formula"
+        n = self.n
+        rows = [self.start, self.goal, np.full(n, self.duration), np.full(n, self.t_start)]
+        return _kernels.REF_MINIMUM_JERK, np.array(rows, dtype=float)
+
     def to_dict(self) -> dict[str, Any]:
         """See :meth:`Reference.to_dict`."""
         return {
@@ -228,6 +254,18 @@ class HoldReference(Reference):
         count = np.asarray(times, dtype=float).size
         zero = np.zeros((count, self.n))
         return np.tile(np.asarray(self.position, dtype=float), (count, 1)), zero, zero.copy()
+
+    def lower(self) -> tuple[int, Array] | str:
+        """A zero-amplitude sinusoid about the held angles (:data:`pinftc._kernels.REF_SINUSOID`).
+
+        q_d = offset + 0 sin(...) = offset and q̇_d = q̈_d = 0 exactly (to the sign of zero),
+        as the call gives.
+        """
+        if _overrides_call(self, HoldReference):
+            return f"the reference ({type(self).__name__}) replaces the hold's formula"
+        zero = np.zeros(self.n)
+        rows = [zero, zero, zero, np.broadcast_to(self.position, (self.n,))]
+        return _kernels.REF_SINUSOID, np.array(rows, dtype=float)
 
     def to_dict(self) -> dict[str, Any]:
         """See :meth:`Reference.to_dict`."""
