@@ -5,6 +5,7 @@ matrix tests compare the compiled path against results it did not produce:
 
     python tests/data/make_generic_path_results.py tests/data/generic_path_results.npz
     python tests/data/make_generic_path_results.py tests/data/generic_fault_results.npz faults
+    python tests/data/make_generic_path_results.py tests/data/generic_sensor_results.npz sensors
 """
 
 from __future__ import annotations
@@ -21,10 +22,13 @@ from pinftc.faults import (
     Bias,
     Drift,
     Float,
+    FrozenSensor,
     HardOver,
     Intermittent,
     LockInPlace,
     LossOfEffectiveness,
+    SensorBias,
+    SensorNoise,
 )
 
 CONTROLLERS = ("aftsmc", "ctc", "smc", "ref25", "ref27")
@@ -93,16 +97,58 @@ def fault_cases() -> dict[str, tuple[pinftc.Scenario, str]]:
     return out
 
 
+def sensor_cases() -> dict[str, tuple[pinftc.Scenario, str]]:
+    """Name -> (scenario, controller name): every sensor fault kind, alone and combined."""
+    paper = pinftc.paper_scenario(duration=2.0)
+    kinds = {
+        "bias": (SensorBias(bias=[0.02, -0.01], velocity_bias=0.05, onset=0.6),),
+        "frozen": (FrozenSensor(onset=1.0003, joints=[1]),),
+        "noise": (SensorNoise(std=1e-3, velocity_std=1e-2, seed=11, onset=0.3),),
+        "windows-frozen": (
+            Intermittent(fault=FrozenSensor(onset=0.2), windows=[(0.5, 0.55), (1.0, 1.02)]),
+        ),
+        "periodic-bias": (
+            Intermittent(fault=SensorBias(bias=0.01, onset=0.1, joints=[0]), period=0.2,
+                         duty=0.3),
+        ),
+        "bias-noise": (
+            SensorBias(bias=0.01, onset=0.2),
+            SensorNoise(std=5e-4, velocity_std=0.0, seed=3, onset=0.0, joints=[1]),
+        ),
+        "noise-frozen": (
+            SensorNoise(std=1e-3, velocity_std=1e-3, seed=5, onset=0.4),
+            FrozenSensor(onset=1.2, joints=[0]),
+        ),
+        "loe-bias": (LossOfEffectiveness(kappa=0.4, onset=0.5), SensorBias(bias=-0.02, onset=1.0)),
+    }  # fmt: skip
+    out = {}
+    for name, faults in kinds.items():
+        for controller in ("aftsmc", "ctc", "ref27"):
+            out[f"two_link-{name}-{controller}"] = (
+                dataclasses.replace(paper, faults=faults),
+                controller,
+            )
+    panda = pinftc.default_scenario("panda", duration=0.5, fault_onset=0.25, step=5e-4)
+    out["panda-noise-aftsmc"] = (
+        dataclasses.replace(panda, faults=(SensorNoise(std=1e-4, velocity_std=1e-3, seed=1),)),
+        "aftsmc",
+    )
+    return out
+
+
 def main(path: str, which: str = "laws") -> None:
     commit = subprocess.run(
         ["git", "rev-parse", "HEAD"], capture_output=True, text=True, check=True
     ).stdout.strip()
     arrays: dict[str, np.ndarray] = {"commit": np.array(commit)}
-    chosen = cases() if which == "laws" else fault_cases()
+    chosen = {"laws": cases, "faults": fault_cases, "sensors": sensor_cases}[which]()
     for key, (scenario, controller) in chosen.items():
         result = pinftc.simulate(scenario, controller, compiled=False)
         keep = np.unique(np.r_[np.arange(0, result.t.size, EVERY), result.t.size - 1])
-        for field in ("t", "q", "v", "tau", "tau_applied", "controller_state"):
+        fields = ("t", "q", "v", "tau", "tau_applied", "controller_state")
+        if which == "sensors":
+            fields = (*fields, "q_measured", "v_measured")
+        for field in fields:
             arrays[f"{key}/{field}"] = np.asarray(getattr(result, field))[keep]
         print(key, result.status, result.t.size)
     np.savez_compressed(path, **arrays)
