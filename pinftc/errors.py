@@ -42,17 +42,19 @@ class ModelError(PinftcError):
 
 
 class URDFParseError(ModelError):
-    """A URDF could not be parsed.
+    """A robot model file (URDF, or MJCF: ``.xml``, ``.mjcf``) could not be parsed.
 
     Attributes:
-        path: The URDF file.
+        path: The model file.
         reason: The parser's own message (captured from Pinocchio's C-level stderr).
     """
 
     def __init__(self, path: str, reason: str) -> None:
         self.path = path
         self.reason = reason.strip() or "the parser gave no reason"
-        super().__init__(f"cannot parse URDF {path!r}: {self.reason}")
+        # The suffixes of pinftc.mjcf.MJCF_SUFFIXES: name the format the file is read as.
+        kind = "MJCF" if str(path).lower().endswith((".xml", ".mjcf")) else "URDF"
+        super().__init__(f"cannot parse {kind} {path!r}: {self.reason}")
 
 
 class InvalidInertiaError(ModelError):

@@ -10,7 +10,16 @@ import numpy as np
 
 from pinftc.errors import ParameterError
 
-__all__ = ["METRIC_DEFINITIONS", "Metrics", "MetricsConfig", "compute_metrics", "convergence_time"]
+__all__ = [
+    "METRIC_DEFINITIONS",
+    "Metrics",
+    "MetricsConfig",
+    "compute_metrics",
+    "convergence_time",
+    "metric_from_json",
+    "metric_to_json",
+    "metrics_from_json",
+]
 
 Array = np.ndarray
 
@@ -101,17 +110,62 @@ class Metrics:
         return self.values[key]
 
     def to_dict(self) -> dict[str, Any]:
-        """JSON-serialisable form (NaN becomes None)."""
+        """JSON-serialisable form, values written by :func:`metric_to_json` (NaN: null)."""
         return {
-            "values": {k: _json_float(v) for k, v in self.values.items()},
-            "per_joint": {k: [_json_float(x) for x in v] for k, v in self.per_joint.items()},
-            "parameters": {**asdict(self.config), "t_end": _json_float(self.t_end)},
+            "values": {k: metric_to_json(v) for k, v in self.values.items()},
+            "per_joint": {k: [metric_to_json(x) for x in v] for k, v in self.per_joint.items()},
+            "parameters": {**asdict(self.config), "t_end": metric_to_json(self.t_end)},
             "definitions": dict(METRIC_DEFINITIONS),
         }
 
 
-def _json_float(x: float) -> float | None:
-    return None if not math.isfinite(x) else float(x)
+def metric_to_json(x: float) -> float | str | None:
+    """A metric value as JSON can hold it: a number, ``"inf"`` / ``"-inf"``, or null.
+
+    JSON has neither NaN nor infinity, and the two mean different things here: NaN is
+    *undefined* (never converged, no fault in the run) and is written as null; inf is a
+    value (``detection_delay`` of a fault never detected) and is written as the string
+    ``"inf"``. :func:`metric_from_json` reads both back.
+    """
+    x = float(x)
+    if math.isnan(x):
+        return None
+    if math.isinf(x):
+        return "inf" if x > 0 else "-inf"
+    return x
+
+
+def metric_from_json(value: Any) -> float:
+    """The inverse of :func:`metric_to_json`: null is NaN, ``"inf"`` / ``"-inf"`` ±inf.
+
+    Raises:
+        ParameterError: ``value`` is none of a number, null, ``"inf"`` or ``"-inf"``.
+    """
+    if value is None:
+        return math.nan
+    if isinstance(value, str) and value in ("inf", "-inf"):
+        return math.inf if value == "inf" else -math.inf
+    if isinstance(value, (int, float)) and not isinstance(value, bool):
+        return float(value)
+    raise ParameterError("metric value", value, 'a number, null (NaN), "inf" or "-inf"')
+
+
+def metrics_from_json(data: Any) -> Any:
+    """A parsed ``metrics.json`` (any nesting of objects) with every value a float.
+
+    ``{experiment: {controller: {metric: value}}}`` (``pinftc reproduce``) and
+    ``{controller: {metric: value}}`` (``pinftc run``) both round-trip:
+    ``metrics_from_json(json.loads(text))`` gives the floats that were written, NaN and
+    inf included.
+
+    Raises:
+        ParameterError: a leaf is not a value :func:`metric_to_json` writes.
+    """
+    if isinstance(data, dict):
+        return {k: metrics_from_json(v) for k, v in data.items()}
+    if isinstance(data, list):
+        return [metrics_from_json(v) for v in data]
+    return metric_from_json(data)
 
 
 def convergence_time(t: Array, err: Array, band: float, t_end: float) -> float:

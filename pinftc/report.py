@@ -82,6 +82,11 @@ def _fmt(x: float | None) -> str:
     return f"{x:.4g}"
 
 
+def _metric(x: float | None) -> str:
+    """A metric value: "never" for inf (a fault never detected), "n/a" for NaN (undefined)."""
+    return "never" if x == math.inf else _fmt(x)
+
+
 def _ratio(ours: float, paper: float) -> str:
     if not (math.isfinite(ours) and math.isfinite(paper)) or paper == 0:
         return "n/a"
@@ -264,8 +269,8 @@ def _table2(summary: ReproduceSummary) -> list[str]:
         row = [_METRIC_TITLES[metric]]
         for key in compared:
             paper, ours = PAPER_TABLE2[metric][key], metrics[key].get(metric, math.nan)
-            row += [f"{paper:g}", _fmt(ours), _ratio(ours, paper)]  # the paper's as printed
-        row += [_fmt(metrics[k].get(metric, math.nan)) for k in extra]
+            row += [f"{paper:g}", _metric(ours), _ratio(ours, paper)]  # the paper's as printed
+        row += [_metric(metrics[k].get(metric, math.nan)) for k in extra]
         rows.append(row)
     lines += [
         f"Our values are from experiment `{exp}`. The paper's Table 2 is printed with the "
@@ -426,7 +431,7 @@ def _all_metrics(summary: ReproduceSummary) -> list[str]:
         keys = list(metrics)
         names = list(next(iter(metrics.values())))
         lines += [f"### `{exp}`", ""]
-        rows = [[f"`{m}`", metric_unit(m), *[_fmt(metrics[k][m]) for k in keys]] for m in names]
+        rows = [[f"`{m}`", metric_unit(m), *[_metric(metrics[k][m]) for k in keys]] for m in names]
         lines += _table(["metric", "unit", *[f"`{k}`" for k in keys]], rows)
         status = [
             f"`{k}`: {summary.runs[exp][k].result.message}"
@@ -805,7 +810,7 @@ def _tuned_section(summary: ReproduceSummary) -> list[str]:
         rows = []
         for m in names:
             values = [metrics[k].get(m, math.nan) for k in keys]
-            rows.append([f"`{m}`", metric_unit(m), *[_fmt(v) for v in values], _change(values)])
+            rows.append([f"`{m}`", metric_unit(m), *[_metric(v) for v in values], _change(values)])
         lines += [
             f"Experiment `{exp}`, every metric (lower is better for all of them):",
             "",
@@ -1029,7 +1034,9 @@ def _definitions(summary: ReproduceSummary) -> list[str]:
         "",
         f"Parameters: band_e1 = {params.band_e1:g} rad, band_e2 = {params.band_e2:g} rad/s, "
         f"window = {params.window:g} s. NaN (n/a, `null` in metrics.json) means undefined: "
-        "never converged, an empty window, or (post-fault metrics) no fault in the run.",
+        "never converged, an empty window, or (post-fault metrics) no fault in the run; "
+        'inf ("never", `"inf"` in metrics.json) is a detection delay of a fault never '
+        "detected.",
         "",
     ]
     lines += [f"* `{k}`: {v}" for k, v in METRIC_DEFINITIONS.items()]
@@ -1040,7 +1047,8 @@ def _files(summary: ReproduceSummary) -> list[str]:
     return [
         "## Files",
         "",
-        "* `metrics.json`: `{experiment: {controller: {metric: value}}}` (NaN and inf as null)",
+        "* `metrics.json`: `{experiment: {controller: {metric: value}}}` (NaN as null, inf "
+        'as "inf"; `pinftc.metrics.metrics_from_json` reads it back)',
         "* `scenario.json`: the resolved scenarios and every controller's gains",
         "* `versions.json`: package versions",
         "* `runs/<experiment>/<controller>.npz`: arrays t, q, v, a, q_ref, v_ref, a_ref, tau "

@@ -5,7 +5,8 @@ experiment of :data:`~pinftc.paper.EXPERIMENTS` under each controller, and write
 all-or-nothing (:func:`pinftc.output.staged_output`)::
 
     DIR/report.md                      the reading of the results (pinftc.report)
-    DIR/metrics.json                   {experiment: {controller: {metric: value}}}
+    DIR/metrics.json                   {experiment: {controller: {metric: value}}}, NaN: null,
+                                       inf: "inf" (pinftc.metrics.metrics_from_json reads it)
     DIR/scenario.json                  resolved scenarios and every controller's gains
     DIR/versions.json                  package versions
     DIR/runs/<experiment>/<ctrl>.npz   arrays (t, q, v, tau, tau_applied, e1, e2, ...)
@@ -33,6 +34,7 @@ from pinftc.controllers import CONTROLLERS, AFTSMCGains, Gains
 from pinftc.errors import ParameterError, UnknownControllerError, UnknownNameError
 from pinftc.faults import LossOfEffectiveness
 from pinftc.fdi import MomentumObserver
+from pinftc.metrics import metric_to_json
 from pinftc.output import default_output_dir, package_versions, staged_output
 from pinftc.paper import (
     EXPERIMENTS,
@@ -245,11 +247,11 @@ def _record_viewer(result: Result, path: Path, scenario: Scenario) -> bool:
 
 
 def _json_metrics(metrics: dict[str, dict[str, dict[str, float]]]) -> str:
-    def clean(x: float) -> float | None:
-        return float(x) if math.isfinite(x) else None
-
+    # NaN (undefined) as null, inf (never detected) as "inf": pinftc.metrics.metric_to_json
     payload = {
-        exp: {key: {m: clean(v) for m, v in values.items()} for key, values in runs.items()}
+        exp: {
+            key: {m: metric_to_json(v) for m, v in values.items()} for key, values in runs.items()
+        }
         for exp, runs in metrics.items()
     }
     return json.dumps(payload, indent=2, allow_nan=False) + "\n"

@@ -948,7 +948,7 @@ class RobotModel:
 def load_robot(
     source: str | os.PathLike[str],
     *,
-    package_dirs: Sequence[str | os.PathLike[str]] = (),
+    package_dirs: Sequence[str | os.PathLike[str]] | None = (),
     locked_joints: Sequence[str] | None = None,
     gravity: float | None = None,
     validate: bool = True,
@@ -959,7 +959,8 @@ def load_robot(
         source: A URDF path, an MJCF path (``.xml`` / ``.mjcf``, MuJoCo's format, through
             ``pinocchio.buildModelFromMJCF``), a shipped arm's name (``"two_link"``,
             ``"three_link_mjcf"``) or an example-robot-data arm (see :func:`robot_names`).
-        package_dirs: Extra folders for ``package://`` URIs (searched first).
+        package_dirs: Extra folders for ``package://`` URIs (searched first); None for
+            none, like the default.
         locked_joints: Joints to lock at their neutral position. For named robots the
             default locks the gripper (e.g. panda's fingers, giving 7 dof).
         gravity: Gravity magnitude [m/s²], acting along −z. Default: the robot's own
@@ -984,6 +985,8 @@ def load_robot(
             an unlocked mimic joint, or lower > upper position limits.
         ParameterError: ``package_dirs``, ``locked_joints`` or ``gravity`` is malformed.
     """
+    if package_dirs is None:  # like locked_joints=None: the default (no extra folders)
+        package_dirs = ()
     if isinstance(package_dirs, (str, os.PathLike)) or not (
         isinstance(package_dirs, Sequence)
         and all(isinstance(d, (str, os.PathLike)) for d in package_dirs)

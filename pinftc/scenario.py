@@ -148,7 +148,14 @@ class Scenario:
             valid = ", ".join(sorted(INTEGRATORS))
             out.append(f"integrator must be one of {valid}, got {self.integrator!r}")
         if isinstance(self.mode, SampledMode):
-            out += self.mode.problems(self.step)
+            mode_problems = self.mode.problems(self.step)
+            out += mode_problems
+            if not mode_problems and times_ok and self.mode.period >= self.duration:
+                # The controller would update once, at t = 0, and hold that torque to the end.
+                out.append(
+                    f"mode.period must be < duration ({self.duration:g} s): the controller "
+                    f"would update only once, at t = 0; got {self.mode.period:g}"
+                )
         elif self.mode != "continuous":
             out.append(f"mode must be 'continuous' or a SampledMode, got {self.mode!r}")
         for i, fault in enumerate(self.faults):

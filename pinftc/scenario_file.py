@@ -171,7 +171,7 @@ def load_scenario_file(
     Args:
         path: The name of a shipped scenario (``"paper-two-link"``; always the shipped
             file), else a path to a ``.toml`` file.
-        robot: Replace the file's ``[robot]`` table by this robot name or URDF path
+        robot: Replace the file's ``[robot]`` table by this robot name or URDF or MJCF path
             (relative to the current folder).
         package_dirs: Package dirs for the robot (``robot``'s or the file's), searched
             before the file's own ``robot.package_dirs``. Yours may be any folder (a grant);
@@ -199,7 +199,9 @@ def load_scenario_file(
         raise ScenarioError([f"not valid TOML: {exc}"], source=str(file)) from None
     if robot is not None:
         # Paths given on the command line are relative to the current folder.
-        is_path = robot.lower().endswith(".urdf") or "/" in robot or os.sep in robot
+        is_path = (
+            robot.lower().endswith((".urdf", ".xml", ".mjcf")) or "/" in robot or os.sep in robot
+        )
         data["robot"] = (
             {"urdf": str(Path(robot).expanduser().resolve())} if is_path else {"name": robot}
         )
@@ -211,7 +213,7 @@ def load_scenario_file(
         raise ScenarioError([f"validate must be True, False or None, got {validate!r}"])
     if robot is not None:
         # The file's name and description are about its own arm: say which arm runs now.
-        arm = Path(robot).stem if robot.lower().endswith(".urdf") else robot
+        arm = Path(robot).stem if robot.lower().endswith((".urdf", ".xml", ".mjcf")) else robot
         name = data.get("name", file.stem)
         if isinstance(name, str):
             data["name"] = f"{name}-{arm}"

@@ -91,12 +91,14 @@ def test_metrics_json_layout_and_values(full_run: tuple[Path, int, str]) -> None
         assert sorted(runs) == sorted([*COMPARED_CONTROLLERS, TUNED_KEY])
         for key, values in runs.items():
             assert set(values) >= METRIC_KEYS
-            # the same numbers as recomputed from the saved arrays (NaN and inf, e.g. a
-            # detection_delay of a fault never detected, written as null: JSON has neither)
+            # the same numbers as recomputed from the saved arrays (JSON has neither NaN nor
+            # inf: undefined is null, a detection_delay of a fault never detected "inf")
             recomputed = Result.load(out / "runs" / exp / key).metrics().values
             for metric, value in recomputed.items():
-                if not math.isfinite(value):
+                if math.isnan(value):
                     assert values[metric] is None, (exp, key, metric)
+                elif math.isinf(value):
+                    assert values[metric] == ("inf" if value > 0 else "-inf"), (exp, key, metric)
                 else:
                     assert values[metric] == pytest.approx(value, rel=1e-12), (exp, key, metric)
     # the fault at 0.2 s is inside the run: a post-fault window exists
@@ -167,7 +169,7 @@ def test_tuned_table_has_every_metric_with_the_right_verdict(
             (row,) = [ln for ln in block.splitlines() if ln.startswith(f"| `{metric}` |")][:1]
             verdict = row.rstrip(" |").rsplit("| ", 1)[1]
             a, b = paper[metric], ours[metric]
-            if a is None or b is None:
+            if a is None or b is None or isinstance(a, str) or isinstance(b, str):  # NaN, inf
                 assert verdict == "n/a", (exp, metric)
             elif b < a:
                 assert verdict.startswith("better"), (exp, metric, row)

@@ -3,7 +3,7 @@
 The folder has the layout of ``pinftc reproduce``, written all-or-nothing
 (:func:`pinftc.output.staged_output`)::
 
-    DIR/metrics.json            {controller: {metric: value}}
+    DIR/metrics.json            {controller: {metric: value}} (NaN: null, inf: "inf")
     DIR/scenario.json           the resolved scenario and every controller's gains
     DIR/versions.json           package versions
     DIR/runs/<ctrl>.npz         arrays (t, q, v, tau, tau_applied, e1, e2, ...)
@@ -88,7 +88,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="controller to run (repeat to compare); default: those in the file, else aftsmc",
     )
     parser.add_argument(
-        "--robot", metavar="NAME", help="robot name or URDF path (replaces the file's [robot])"
+        "--robot",
+        metavar="NAME",
+        help="robot name, or path to a URDF or MJCF (.xml) file (replaces the file's [robot])",
     )
     parser.add_argument(
         "--package-dir",
@@ -171,8 +173,10 @@ def _slug(text: str) -> str:
     return re.sub(r"[^A-Za-z0-9_.-]+", "-", text).strip("-") or "run"
 
 
-def _json_value(x: float) -> float | None:
-    return float(x) if math.isfinite(x) else None
+def _json_value(x: float) -> float | str | None:
+    from pinftc.metrics import metric_to_json
+
+    return metric_to_json(x)
 
 
 _DETECTION_COLUMNS = ("detected [s]", "delay [s]", "false alarm", "isolated")
@@ -192,20 +196,40 @@ def _detection_cells(o: RunOutcome) -> list[str]:
     ]
 
 
+_PEAK_COLUMNS = ("peak |tau| cmd [N m]", "peak |tau| applied [N m]")
+"""The commanded peak (the controller's output, before saturation) and the applied one."""
+
+
+def peak_torques(outcome: RunOutcome) -> tuple[float, float]:
+    """(commanded, applied) peak torque of a run over all joints and samples [N m].
+
+    Commanded: the ``peak_u{i}`` metrics, max |τ_i| of the controller's output, which may
+    exceed a saturation limit. Applied: max |τ_a,i| of the torque reaching the joints,
+    after saturation and fault (S2); NaN for a run with no samples.
+    """
+    import numpy as np  # lazy, like the other heavy imports of the commands
+
+    commanded = max(
+        (v for k, v in outcome.metrics.items() if k.startswith("peak_u")), default=math.nan
+    )
+    applied = np.asarray(outcome.result.tau_applied, dtype=float)
+    finite = applied[np.isfinite(applied)]
+    return commanded, float(np.max(np.abs(finite))) if finite.size else math.nan
+
+
 def format_table(outcomes: Sequence[RunOutcome]) -> str:
     """The comparison table printed after the runs; detection columns when a run has a detector."""
     detection = any(o.result.detection for o in outcomes)
-    head = ["controller", "outcome", *(label for _, label in _TABLE_METRICS), "peak |tau| [N m]"]
+    head = ["controller", "outcome", *(label for _, label in _TABLE_METRICS), *_PEAK_COLUMNS]
     if detection:
         head += list(_DETECTION_COLUMNS)
     rows = [head]
     for o in outcomes:
-        peak = max((v for k, v in o.metrics.items() if k.startswith("peak_u")), default=math.nan)
         cells = [o.controller, o.result.outcome().kind]
         for key, _ in _TABLE_METRICS:
             x = o.metrics.get(key, math.nan)
             cells.append("-" if not math.isfinite(x) else f"{x:.4g}")
-        cells.append(f"{peak:.4g}")
+        cells += [f"{x:.4g}" for x in peak_torques(o)]
         if detection:
             cells += _detection_cells(o)
         rows.append(cells)
@@ -355,7 +379,9 @@ def write_run_folder(
         metrics = {
             o.controller: {k: _json_value(v) for k, v in o.metrics.items()} for o in outcomes
         }
-        atomic_write_text(stage / "metrics.json", json.dumps(metrics, indent=2) + "\n")
+        atomic_write_text(
+            stage / "metrics.json", json.dumps(metrics, indent=2, allow_nan=False) + "\n"
+        )
         atomic_write_text(
             stage / "scenario.json", json.dumps(sf.to_dict(), indent=2, allow_nan=False) + "\n"
         )
