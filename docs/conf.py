@@ -13,6 +13,7 @@ well on GitHub too. Every generated page comes from ``_ext/pinftc_docs.py``.
 
 from __future__ import annotations
 
+import logging
 import os
 import sys
 from pathlib import Path
@@ -24,6 +25,10 @@ sys.path.insert(0, str(DOCS.parent))  # the checkout's pinftc, not another insta
 import pinftc_docs  # noqa: E402
 
 import pinftc  # noqa: E402
+
+# The examples run during the build; pinftc's INFO records (the MuJoCo plant's notes, also
+# kept in result.scenario["plant"]["notes"]) are not build output. Warnings still show.
+logging.getLogger("pinftc").setLevel(logging.WARNING)
 
 pinftc_docs.generate()
 

@@ -116,7 +116,8 @@ def run_labels(results: Mapping[str, Result]) -> dict[str, str]:
     """Legend labels of runs: the controllers' labels, with the gain set when AFTSMC runs twice.
 
     With both ``aftsmc`` and ``aftsmc-tuned`` present they read "AFTSMC (paper gains)" and
-    "AFTSMC (tuned gains)".
+    "AFTSMC (tuned gains)". Runs whose controllers share a label (one controller on several
+    plants, say) are told apart by their keys: "AFTSMC (proposed), mujoco".
     """
     both = "aftsmc" in results and "aftsmc-tuned" in results
     labels: dict[str, str] = {}
@@ -126,7 +127,8 @@ def run_labels(results: Mapping[str, Result]) -> dict[str, str]:
             gains = "tuned" if key == "aftsmc-tuned" else "paper"
             label = f"{label.split(' (', 1)[0]} ({gains} gains)"
         labels[key] = label
-    return labels
+    shared = {label for label in labels.values() if list(labels.values()).count(label) > 1}
+    return {k: f"{v}, {k}" if v in shared else v for k, v in labels.items()}
 
 
 def run_label(key: str, result: Result) -> str:

@@ -99,6 +99,7 @@ __all__ = [
     "is_campaign",
     "outcome_row",
     "pareto_mask",
+    "pareto_points",
     "recovery_time",
     "resolve_budget",
     "trial_terms",
@@ -1093,7 +1094,7 @@ def _write_outputs(out: Path, study: Any, result: TuneResult, figure: bool) -> l
         f"{result.trial}, controller {result.controller} on {', '.join(result.scenarios)}",
         f"budget: {result.budget.describe()}",
         f"score (geometric mean of t_conv_e1 * max(post-fault peak |e1|, {E1_FLOOR:g} rad) / "
-        f"{E1_FLOOR:g} rad): {result.score:.6g} s",
+        f"{E1_FLOOR:g} rad, t_conv_e1 floored at the step h): {result.score:.6g} s",
         verdict,
     ]
     if result.command:
@@ -1125,14 +1126,39 @@ def _write_outputs(out: Path, study: Any, result: TuneResult, figure: bool) -> l
     return sorted(files)
 
 
+def pareto_points(done: Sequence[Any], budget: ResolvedBudget) -> np.ndarray:
+    """The coordinates of each trial in ``pareto.png``, shape (len(done), 3).
+
+    (worst convergence time of e1 [s], worst chattering [N m/s], worst peak / limit), the
+    convergence time floored at the integration step h as in the score (a run inside the
+    band from its first sample has t_conv = 0, which a log axis cannot show).
+    """
+    pts = np.array([_trial_points(t, budget) for t in done], dtype=float).reshape(-1, 3)
+    steps = [max(float(r.get("step") or 0.0) for r in t.user_attrs["metrics"]) for t in done]
+    pts[:, 0] = np.maximum(pts[:, 0], steps)
+    return pts
+
+
 def _pareto_figure(path: Path, done: Sequence[Any], result: TuneResult) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+
+    fig = _draw_pareto(plt, done, result)
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=110, metadata={"Software": None})
+    plt.close(fig)
+    from pinftc.result import atomic_write_bytes
+
+    atomic_write_bytes(path, buf.getvalue())
+
+
+def _draw_pareto(plt: Any, done: Sequence[Any], result: TuneResult) -> Any:
+    """The three panels of ``pareto.png`` (every trial with finite coordinates in each)."""
     from matplotlib.ticker import NullFormatter
 
-    pts = np.array([_trial_points(t, result.budget) for t in done])
+    pts = pareto_points(done, result.budget)
     qualified = np.array(
         [t.constraints["recovered"] <= 0 and t.constraints["converged"] <= 0 for t in done]
     )
@@ -1142,7 +1168,11 @@ def _pareto_figure(path: Path, done: Sequence[Any], result: TuneResult) -> None:
     if np.any(ok):
         front[np.flatnonzero(ok)] = pareto_mask(pts[ok])
     best = [t.number for t in done].index(result.trial)
-    labels = ("convergence time e1 [s]", "chattering index [N m/s]", "peak |tau_i| / effort limit")
+    labels = (
+        "convergence time e1 [s] (floored at the step h)",
+        "chattering index [N m/s]",
+        "peak |tau_i| / effort limit",
+    )
     caps = (None, max(result.budget.chattering), 1.0)
     fig, axes = plt.subplots(1, 3, figsize=(13, 4.2))
     for ax, (a, b) in zip(axes, ((0, 1), (0, 2), (1, 2)), strict=True):
@@ -1173,9 +1203,4 @@ def _pareto_figure(path: Path, done: Sequence[Any], result: TuneResult) -> None:
         fontsize=10,
     )
     fig.tight_layout()
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=110, metadata={"Software": None})
-    plt.close(fig)
-    from pinftc.result import atomic_write_bytes
-
-    atomic_write_bytes(path, buf.getvalue())
+    return fig

@@ -142,3 +142,122 @@ def test_report_metric_cells_say_never_for_inf_and_na_for_nan() -> None:
 
     assert _metric(math.inf) == "never" and _metric(math.nan) == "n/a"
     assert _metric(0.5) == "0.5"
+
+
+# --------------------------------------------------------------------------- point 16
+def test_runs_sharing_a_controller_get_distinct_legend_labels() -> None:
+    from types import SimpleNamespace
+
+    from pinftc.plotting import run_labels
+
+    same = {"label": "AFTSMC (proposed)"}
+    runs = {
+        k: SimpleNamespace(controller=same) for k in ("pinocchio", "mujoco", "mujoco + damping")
+    }
+    labels = run_labels(runs)  # type: ignore[arg-type]
+    assert labels == {
+        "pinocchio": "AFTSMC (proposed), pinocchio",
+        "mujoco": "AFTSMC (proposed), mujoco",
+        "mujoco + damping": "AFTSMC (proposed), mujoco + damping",
+    }
+    # distinct controllers keep their own labels
+    other = {"aftsmc": SimpleNamespace(controller=same),
+             "ctc": SimpleNamespace(controller={"label": "computed torque"})}  # fmt: skip
+    assert run_labels(other) == {"aftsmc": "AFTSMC (proposed)", "ctc": "computed torque"}  # type: ignore[arg-type]
+
+
+def test_campaign_heatmap_of_one_long_joint_list_lays_out(tmp_path: Path) -> None:
+    import warnings
+    from types import SimpleNamespace
+
+    from pinftc.campaign.report import _heatmap
+
+    level = ["panda_joint1", "panda_joint2", "panda_joint3"]
+    runs = [SimpleNamespace(controller="aftsmc", key="k", levels={"fault.joints": level})]
+    rows = {"k": {"final_error": 1e-3, "outcome": "recovered"}}
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # "constrained_layout not applied" was a UserWarning
+        path = _heatmap(runs, rows, ["fault.joints"], "aftsmc", 0.01, tmp_path / "h.png")  # type: ignore[arg-type]
+    assert path is not None and path.read_bytes()[:4] == b"\x89PNG"
+
+
+def test_docs_build_keeps_pinftc_info_records_out(monkeypatch: pytest.MonkeyPatch) -> None:
+    import logging
+    import runpy
+    import sys
+    from types import SimpleNamespace
+
+    conf = Path(__file__).resolve().parents[1] / "docs" / "conf.py"
+    fake = SimpleNamespace(generate=lambda: None, GALLERY_SRC=Path("gallery"))
+    monkeypatch.setitem(sys.modules, "pinftc_docs", fake)
+    monkeypatch.setattr(sys, "path", list(sys.path))
+    monkeypatch.setenv("MPLBACKEND", "Agg")  # conf.py sets a default
+    logger = logging.getLogger("pinftc")
+    before = logger.level
+    try:
+        runpy.run_path(str(conf))
+        assert not logging.getLogger("pinftc.plants.mujoco").isEnabledFor(logging.INFO)
+        assert logging.getLogger("pinftc.plants.mujoco").isEnabledFor(logging.WARNING)
+    finally:
+        logger.setLevel(before)
+
+
+# --------------------------------------------------------------------------- point 15
+def _fake_trial(number: int, t_conv: float) -> object:
+    from types import SimpleNamespace
+
+    row = {"convergence_time_e1": t_conv, "chattering_index": 10.0 + number,
+           "peak_u1": 1.0 + number, "peak_u2": 2.0, "step": 1e-3}  # fmt: skip
+    return SimpleNamespace(
+        number=number,
+        user_attrs={"metrics": [row]},
+        constraints={"recovered": -1.0, "converged": 0.0},
+    )
+
+
+def test_pareto_plot_shows_trials_that_converge_at_once_at_the_step() -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from types import SimpleNamespace
+
+    import matplotlib.pyplot as plt
+
+    from pinftc import tuning
+
+    # 13 of 15 trials inside the band from the first sample: t_conv = 0 (the case)
+    done = [_fake_trial(i, 0.0 if i < 13 else 0.5 + i) for i in range(15)]
+    budget = SimpleNamespace(effort=[[20.0, 20.0]], chattering=[100.0], band=[0.01])
+    result = SimpleNamespace(budget=budget, trial=3, controller="aftsmc", trials=15, seed=0,
+                             feasible=True)  # fmt: skip
+    pts = tuning.pareto_points(done, budget)
+    assert pts[:13, 0].tolist() == [1e-3] * 13  # floored at the step h, as the score is
+    assert pts[13:, 0].tolist() == [13.5, 14.5]
+    fig = tuning._draw_pareto(plt, done, result)  # type: ignore[arg-type]
+    try:
+        for ax in fig.axes:
+            xy = np.concatenate([c.get_offsets() for c in ax.collections if len(c.get_offsets())])
+            assert np.all(xy > 0)  # nothing a log axis drops
+            shown = {tuple(p) for p in np.asarray(xy).tolist()}
+            # every trial is drawn (the best one twice: its own point and the star)
+            assert len(shown) == len({tuple(p) for p in pts[:, list(_panel(ax))].tolist()})
+    finally:
+        plt.close(fig)
+
+
+def _panel(ax: object) -> tuple[int, int]:
+    names = ("convergence time", "chattering", "peak")
+    x = next(i for i, n in enumerate(names) if ax.get_xlabel().startswith(n))  # type: ignore[attr-defined]
+    y = next(i for i, n in enumerate(names) if ax.get_ylabel().startswith(n))  # type: ignore[attr-defined]
+    return x, y
+
+
+def test_best_toml_says_the_convergence_time_is_floored_at_the_step(tmp_path: Path) -> None:
+    from pinftc import tuning
+
+    path = tmp_path / "short.toml"
+    path.write_text('duration = 0.3\n[robot]\nname = "two_link"\n[[faults]]\nonset = 0.15\n'
+                    'kind = "loss_of_effectiveness"\n')  # fmt: skip
+    tuning.tune(path, "ctc", trials=2, seed=1, out=tmp_path / "o", figure=False)
+    text = (tmp_path / "o" / "best.toml").read_text()
+    assert "t_conv_e1 floored at the step h)" in text

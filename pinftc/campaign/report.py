@@ -120,7 +120,13 @@ def _heatmap(
         if math.isfinite(err) or math.isinf(err):
             grid[i, j] = err if np.isnan(grid[i, j]) else max(grid[i, j], err)
     finite = grid[np.isfinite(grid)]
-    fig = Figure(figsize=(1.6 + 0.9 * len(xs), 1.4 + 0.45 * len(ys)), dpi=110, layout="constrained")
+    # Room for the longest y label (a joint list): else constrained layout collapses the axes.
+    label_width = 0.08 * max((len(_label(v)) for v in ys), default=0)
+    fig = Figure(
+        figsize=(1.6 + label_width + 0.9 * len(xs), 1.4 + 0.45 * len(ys)),
+        dpi=110,
+        layout="constrained",
+    )
     FigureCanvasAgg(fig)
     ax = fig.subplots()
     low = min(float(finite.min()) if finite.size else band, band) * 0.5
