@@ -89,6 +89,7 @@ from pinftc.reference import (
     MinimumJerkReference,
     Reference,
     SinusoidalReference,
+    TableReference,
 )
 from pinftc.result import Result
 from pinftc.robot import RobotModel, load_robot, robot_names
@@ -174,6 +175,7 @@ __all__ = [
     "SensorNoise",
     "SinusoidalDisturbance",
     "SinusoidalReference",
+    "TableReference",
     "TuneResult",
     "URDFParseError",
     "UnknownControllerError",

@@ -24,7 +24,13 @@ from pinftc.fdi import MomentumObserver
 from pinftc.grants import apply_stored_grants, stored_grants
 from pinftc.metrics import MetricsConfig
 from pinftc.outcome import Criteria
-from pinftc.reference import HoldReference, MinimumJerkReference, Reference, SinusoidalReference
+from pinftc.reference import (
+    HoldReference,
+    MinimumJerkReference,
+    Reference,
+    SinusoidalReference,
+    TableReference,
+)
 from pinftc.robot import EXAMPLE_ROBOTS, SHIPPED_ROBOTS, RobotModel, load_robot
 from pinftc.sampled_mode import SampledMode
 
@@ -37,6 +43,7 @@ REFERENCE_KINDS: dict[str, type[Reference]] = {
     "sinusoid": SinusoidalReference,
     "min_jerk": MinimumJerkReference,
     "hold": HoldReference,
+    "table": TableReference,  # the samples themselves: no file is read
 }
 DISTURBANCE_KINDS: dict[str, type[Disturbance]] = {
     "none": NoDisturbance,

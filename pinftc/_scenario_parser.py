@@ -46,6 +46,7 @@ from pinftc.errors import (
 from pinftc.faults import FAULT_KINDS, Bias, CustomFault, Fault, LossOfEffectiveness
 from pinftc.fdi import MomentumObserver
 from pinftc.integrators import INTEGRATORS
+from pinftc.limits import angle_limits
 from pinftc.metrics import MetricsConfig
 from pinftc.outcome import Criteria
 from pinftc.reference import (
@@ -53,6 +54,7 @@ from pinftc.reference import (
     MinimumJerkReference,
     Reference,
     SinusoidalReference,
+    TableReference,
 )
 from pinftc.robot import RobotModel, _urdf_folder_is_granted, load_robot
 from pinftc.scenario import SampledMode, Scenario
@@ -594,9 +596,11 @@ class _Parser:
             self.error("reference", f"must be a table, got {_fmt(value)}")
             return None
         kind = value.get("kind", "default")
-        kinds = ("default", "sinusoid", "min_jerk", "python")
+        kinds = ("default", "sinusoid", "min_jerk", "table", "python")
         if self.string("reference.kind", kind, kinds) is None:
             return None
+        if kind == "table":
+            return self.table_reference(value, robot, n)
         if kind == "default":
             t = self.table("reference", value, ("kind", "amplitude", "base_frequency", "home"))
             if t is None:
@@ -691,6 +695,72 @@ class _Parser:
                 )
                 return None
         return reference
+
+    def table_reference(
+        self, value: Mapping[str, Any], robot: RobotModel | None, n: int | None
+    ) -> Reference | None:
+        """``kind = "table"``: a spline through a CSV/NPZ file's samples (S4), limits checked."""
+        keys = ("kind", "file", "boundary", "start_velocity", "end_velocity")
+        t = self.table("reference", value, keys, ("file",))
+        if t is None or "file" not in t or any(k not in keys for k in t):
+            return None
+        boundary = self.string(
+            "reference.boundary", t.get("boundary", "clamped"), ("clamped", "natural")
+        )
+        if boundary is None:
+            return None
+        ends: list[Any] = []
+        for key in ("start_velocity", "end_velocity"):
+            if boundary == "natural":
+                if key in t:
+                    self.error(f"reference.{key}", "is only used with boundary = 'clamped'")
+                    return None
+                ends.append(None)
+                continue
+            arr = self.vector(f"reference.{key}", t.get(key, 0.0), n, unit=" [rad/s]")
+            if arr is None:
+                return None
+            ends.append(arr)
+        file = self.granted_file("reference.file", t["file"])
+        if file is None or robot is None:
+            return None
+        reference = self.build(
+            "reference.file",
+            lambda: TableReference.from_file(
+                file, joint_names=robot.joint_names, start_velocity=ends[0], end_velocity=ends[1]
+            ),
+        )
+        if reference is None:
+            return None
+        lower, upper = angle_limits(robot)
+        problems = reference.limit_problems(
+            robot.joint_names, lower, upper, np.asarray(robot.velocity_limit, dtype=float)
+        )
+        for problem in problems:
+            self.error("reference.file", f"{str(t['file'])!r}: {problem}")
+        return None if problems else cast(Reference, reference)
+
+    def granted_file(self, path: str, value: Any) -> Path | None:
+        """A data file the scenario file names: inside its folder tree or a folder you granted."""
+        file = self.path_value(path, value)
+        if file is None:
+            return None
+        if not file.is_file():
+            self.error(path, f"file {str(file)!r} does not exist")
+            return None
+        grants = [self.base_dir, *map(Path, self.granted_package_dirs)]
+        if not any(file.resolve().is_relative_to(g.resolve()) for g in grants):
+            self.error(
+                path,
+                f"= {str(value)!r} resolves to {str(file.resolve())!r}, outside the scenario "
+                f"file's folder {str(self.base_dir.resolve())!r}; files named in a scenario "
+                "file must lie inside its folder tree (a file someone sent you must not read "
+                "your files); to grant access to that folder, pass it yourself: "
+                "--package-dir DIR on the command line, or "
+                "load_scenario_file(..., package_dirs=[DIR]) in code",
+            )
+            return None
+        return file
 
     def initial(
         self, value: Any, robot: RobotModel | None, reference: Reference | None, n: int | None

@@ -534,9 +534,10 @@ def comparison_figures(
         for kind in FIGURE_KINDS:
             fig = comparison_figure(kind, results, title=title, joint_names=joint_names)
             written.append(_save(fig, folder / f"{prefix}-{kind}.png"))
+        labels = run_labels(results)  # the legends' labels, so the titles tell runs apart
         for key, result in results.items():  # runs with a fault detector (S25)
             if result.residual is not None:
-                fig = residual_figure(result, title=f"{run_label(key, result)} {title}".strip())
+                fig = residual_figure(result, title=f"{labels[key]} {title}".strip())
                 written.append(_save(fig, folder / f"{prefix}-residual-{key}.png"))
     return written
 

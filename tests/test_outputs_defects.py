@@ -192,14 +192,18 @@ def test_docs_build_keeps_pinftc_info_records_out(monkeypatch: pytest.MonkeyPatc
     monkeypatch.setitem(sys.modules, "pinftc_docs", fake)
     monkeypatch.setattr(sys, "path", list(sys.path))
     monkeypatch.setenv("MPLBACKEND", "Agg")  # conf.py sets a default
-    logger = logging.getLogger("pinftc")
-    before = logger.level
+    logger, root = logging.getLogger("pinftc"), logging.getLogger()
+    before = logger.level, root.level
     try:
+        # whatever the build's logging setup lets through (here: everything from INFO up)
+        root.setLevel(logging.INFO)
+        assert logging.getLogger("pinftc.plants.mujoco").isEnabledFor(logging.INFO)
         runpy.run_path(str(conf))
         assert not logging.getLogger("pinftc.plants.mujoco").isEnabledFor(logging.INFO)
         assert logging.getLogger("pinftc.plants.mujoco").isEnabledFor(logging.WARNING)
     finally:
-        logger.setLevel(before)
+        logger.setLevel(before[0])
+        root.setLevel(before[1])
 
 
 # --------------------------------------------------------------------------- point 15
@@ -261,3 +265,36 @@ def test_best_toml_says_the_convergence_time_is_floored_at_the_step(tmp_path: Pa
     tuning.tune(path, "ctc", trials=2, seed=1, out=tmp_path / "o", figure=False)
     text = (tmp_path / "o" / "best.toml").read_text()
     assert "t_conv_e1 floored at the step h)" in text
+
+
+# --------------------------------------------------------------------------- point 10
+def test_run_says_what_a_file_leaves_out_and_what_the_default_scenario_adds(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from pinftc.cli import main
+
+    only = tmp_path / "only.toml"
+    only.write_text('duration = 0.1\n[robot]\nname = "two_link"\n')
+    assert main(["run", str(only), "--out", str(tmp_path / "a"), "--no-html"]) == 0
+    err = capsys.readouterr().err
+    assert (
+        "pinftc run: note: only.toml: no [[faults]]: the run is fault-free; saturation = none: "
+        "torques are not clipped (a scenario file has only the faults and limits it writes"
+    ) in err
+    sf = pinftc.load_scenario_file(only)  # the rule itself: nothing that was not written
+    assert sf.scenario.faults == () and sf.scenario.saturation is None
+    argv = ["run", "--robot", "two_link", "--duration", "0.1", "--out", str(tmp_path / "b")]
+    assert main([*argv, "--no-html"]) == 0
+    err = capsys.readouterr().err
+    assert "pinftc run: note: default scenario for two_link: 1 fault(s) (onset 0.05 s)" in err
+    assert "and URDF torque limits" in err and "a scenario file has only what it writes" in err
+    # a file that writes its fault and limits gets no note; --quiet prints none
+    full = tmp_path / "full.toml"
+    full.write_text(
+        'duration = 0.1\nsaturation = "urdf"\n[robot]\nname = "two_link"\n'
+        '[[faults]]\nkind = "bias"\nbias = 1.0\nonset = 0.05\n'
+    )
+    assert main(["run", str(full), "--out", str(tmp_path / "c"), "--no-html"]) == 0
+    assert "note:" not in capsys.readouterr().err
+    assert main(["run", str(only), "--out", str(tmp_path / "d"), "--no-html", "-q"]) == 0
+    assert "note:" not in capsys.readouterr().err

@@ -299,12 +299,46 @@ def _load(args: argparse.Namespace) -> Any:
     )
 
 
+def scenario_notes(sf: Any, *, from_file: bool) -> list[str]:
+    """What a run has and has not, said before it starts (docs/scenario-format.md, "Defaults").
+
+    One rule: a scenario file has the faults and torque limits it writes, none otherwise
+    (the reference, initial state, nominal model and gains take the arm's defaults);
+    ``pinftc run --robot ARM`` without a file runs the default scenario, which has a fault
+    and the URDF limits. The notes name what the file left out, or what the default added.
+    """
+    scenario = sf.scenario
+    if not from_file:
+        onsets = ", ".join(f"{f.onset:g}" for f in scenario.faults)
+        parts = [f"{len(scenario.faults)} fault(s) (onset {onsets} s)" if onsets else "no fault"]
+        parts.append("URDF torque limits" if scenario.saturation == "urdf" else "no torque limits")
+        return [
+            f"default scenario for {scenario.robot.name}: {' and '.join(parts)} "
+            f"({sf.description.split(': ', 1)[-1]}); a scenario file has only what it writes"
+        ]
+    missing = []
+    if not scenario.faults:
+        missing.append("no [[faults]]: the run is fault-free")
+    if scenario.saturation is None:
+        missing.append("saturation = none: torques are not clipped")
+    if not missing:
+        return []
+    name = sf.source.name if sf.source is not None else scenario.name
+    return [
+        f"{name}: {'; '.join(missing)} (a scenario file has only the faults and limits it "
+        "writes; pinftc run --robot ARM without a file adds a fault and the URDF limits)"
+    ]
+
+
 def run(args: argparse.Namespace, *, stream: TextIO | None = None) -> tuple[Path, list[RunOutcome]]:
     """Do the work of ``pinftc run``; return the run folder and the outcomes."""
     from pinftc.output import default_output_dir
 
     err = stream if stream is not None else sys.stderr
     sf = _load(args)
+    if not args.quiet:
+        for note in scenario_notes(sf, from_file=args.scenario is not None):
+            err.write(f"pinftc run: note: {note}\n")
     scenario = sf.scenario
     names = list(dict.fromkeys(args.controller or [c.name for c in sf.controllers]))
     choices = [sf.controller(n) for n in names]  # unknown names raise, listing valid ones
