@@ -6,6 +6,7 @@ from pinftc.reference import (
     MinimumJerkReference,
     Reference,
     SinusoidalReference,
+    TableReference,
 )
 
 __all__ = [
@@ -14,4 +15,5 @@ __all__ = [
     "MinimumJerkReference",
     "Reference",
     "SinusoidalReference",
+    "TableReference",
 ]

@@ -124,9 +124,7 @@ def test_readme_gives_the_one_build_command() -> None:
     # and CI builds the site from the docs extra alone, in a venv of its own
     ci = (ROOT / ".ci" / "run").read_text(encoding="utf-8")
     venv_at = ci.index("python -m venv")
-    assert ci.index('python -m pip install --quiet ".[docs]"', venv_at) < ci.index(
-        '".[test]"'
-    )
+    assert ci.index('python -m pip install --quiet ".[docs]"', venv_at) < ci.index('".[test]"')
     assert "python -m sphinx -W --keep-going -q -b html docs docs/_build/html" in ci
 
 

@@ -3,7 +3,7 @@
 The folder has the layout of ``pinftc reproduce``, written all-or-nothing
 (:func:`pinftc.output.staged_output`)::
 
-    DIR/metrics.json            {controller: {metric: value}}
+    DIR/metrics.json            {controller: {metric: value}} (NaN: null, inf: "inf")
     DIR/scenario.json           the resolved scenario and every controller's gains
     DIR/versions.json           package versions
     DIR/runs/<ctrl>.npz         arrays (t, q, v, tau, tau_applied, e1, e2, ...)
@@ -88,7 +88,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="controller to run (repeat to compare); default: those in the file, else aftsmc",
     )
     parser.add_argument(
-        "--robot", metavar="NAME", help="robot name or URDF path (replaces the file's [robot])"
+        "--robot",
+        metavar="NAME",
+        help="robot name, or path to a URDF or MJCF (.xml) file (replaces the file's [robot])",
     )
     parser.add_argument(
         "--package-dir",
@@ -171,8 +173,10 @@ def _slug(text: str) -> str:
     return re.sub(r"[^A-Za-z0-9_.-]+", "-", text).strip("-") or "run"
 
 
-def _json_value(x: float) -> float | None:
-    return float(x) if math.isfinite(x) else None
+def _json_value(x: float) -> float | str | None:
+    from pinftc.metrics import metric_to_json
+
+    return metric_to_json(x)
 
 
 _DETECTION_COLUMNS = ("detected [s]", "delay [s]", "false alarm", "isolated")
@@ -192,20 +196,40 @@ def _detection_cells(o: RunOutcome) -> list[str]:
     ]
 
 
+_PEAK_COLUMNS = ("peak |tau| cmd [N m]", "peak |tau| applied [N m]")
+"""The commanded peak (the controller's output, before saturation) and the applied one."""
+
+
+def peak_torques(outcome: RunOutcome) -> tuple[float, float]:
+    """(commanded, applied) peak torque of a run over all joints and samples [N m].
+
+    Commanded: the ``peak_u{i}`` metrics, max |τ_i| of the controller's output, which may
+    exceed a saturation limit. Applied: max |τ_a,i| of the torque reaching the joints,
+    after saturation and fault (S2); NaN for a run with no samples.
+    """
+    import numpy as np  # lazy, like the other heavy imports of the commands
+
+    commanded = max(
+        (v for k, v in outcome.metrics.items() if k.startswith("peak_u")), default=math.nan
+    )
+    applied = np.asarray(outcome.result.tau_applied, dtype=float)
+    finite = applied[np.isfinite(applied)]
+    return commanded, float(np.max(np.abs(finite))) if finite.size else math.nan
+
+
 def format_table(outcomes: Sequence[RunOutcome]) -> str:
     """The comparison table printed after the runs; detection columns when a run has a detector."""
     detection = any(o.result.detection for o in outcomes)
-    head = ["controller", "outcome", *(label for _, label in _TABLE_METRICS), "peak |tau| [N m]"]
+    head = ["controller", "outcome", *(label for _, label in _TABLE_METRICS), *_PEAK_COLUMNS]
     if detection:
         head += list(_DETECTION_COLUMNS)
     rows = [head]
     for o in outcomes:
-        peak = max((v for k, v in o.metrics.items() if k.startswith("peak_u")), default=math.nan)
         cells = [o.controller, o.result.outcome().kind]
         for key, _ in _TABLE_METRICS:
             x = o.metrics.get(key, math.nan)
             cells.append("-" if not math.isfinite(x) else f"{x:.4g}")
-        cells.append(f"{peak:.4g}")
+        cells += [f"{x:.4g}" for x in peak_torques(o)]
         if detection:
             cells += _detection_cells(o)
         rows.append(cells)
@@ -275,12 +299,46 @@ def _load(args: argparse.Namespace) -> Any:
     )
 
 
+def scenario_notes(sf: Any, *, from_file: bool) -> list[str]:
+    """What a run has and has not, said before it starts (docs/scenario-format.md, "Defaults").
+
+    One rule: a scenario file has the faults and torque limits it writes, none otherwise
+    (the reference, initial state, nominal model and gains take the arm's defaults);
+    ``pinftc run --robot ARM`` without a file runs the default scenario, which has a fault
+    and the URDF limits. The notes name what the file left out, or what the default added.
+    """
+    scenario = sf.scenario
+    if not from_file:
+        onsets = ", ".join(f"{f.onset:g}" for f in scenario.faults)
+        parts = [f"{len(scenario.faults)} fault(s) (onset {onsets} s)" if onsets else "no fault"]
+        parts.append("URDF torque limits" if scenario.saturation == "urdf" else "no torque limits")
+        return [
+            f"default scenario for {scenario.robot.name}: {' and '.join(parts)} "
+            f"({sf.description.split(': ', 1)[-1]}); a scenario file has only what it writes"
+        ]
+    missing = []
+    if not scenario.faults:
+        missing.append("no [[faults]]: the run is fault-free")
+    if scenario.saturation is None:
+        missing.append("saturation = none: torques are not clipped")
+    if not missing:
+        return []
+    name = sf.source.name if sf.source is not None else scenario.name
+    return [
+        f"{name}: {'; '.join(missing)} (a scenario file has only the faults and limits it "
+        "writes; pinftc run --robot ARM without a file adds a fault and the URDF limits)"
+    ]
+
+
 def run(args: argparse.Namespace, *, stream: TextIO | None = None) -> tuple[Path, list[RunOutcome]]:
     """Do the work of ``pinftc run``; return the run folder and the outcomes."""
     from pinftc.output import default_output_dir
 
     err = stream if stream is not None else sys.stderr
     sf = _load(args)
+    if not args.quiet:
+        for note in scenario_notes(sf, from_file=args.scenario is not None):
+            err.write(f"pinftc run: note: {note}\n")
     scenario = sf.scenario
     names = list(dict.fromkeys(args.controller or [c.name for c in sf.controllers]))
     choices = [sf.controller(n) for n in names]  # unknown names raise, listing valid ones
@@ -355,7 +413,9 @@ def write_run_folder(
         metrics = {
             o.controller: {k: _json_value(v) for k, v in o.metrics.items()} for o in outcomes
         }
-        atomic_write_text(stage / "metrics.json", json.dumps(metrics, indent=2) + "\n")
+        atomic_write_text(
+            stage / "metrics.json", json.dumps(metrics, indent=2, allow_nan=False) + "\n"
+        )
         atomic_write_text(
             stage / "scenario.json", json.dumps(sf.to_dict(), indent=2, allow_nan=False) + "\n"
         )
