@@ -174,12 +174,14 @@ def aftsmc_loop_eval_us(scenario: pinftc.Scenario, calls: int, blocks: int) -> f
     derivs = np.zeros((3, 1, nx))
     a_row = np.zeros(3)
     ws = np.zeros((1, nx + len(_kernels.WS_BLOCKS) * n))
-    io = np.zeros((4, 1, n))
+    io = np.zeros((6, 1, n))
+    noise = np.zeros((1, 1, 2, n))  # no sensor noise
     members = np.zeros(1, dtype=np.int64)
     log = np.zeros((1, 1, 1 + len(_kernels.LOG_BLOCKS) * n + nz + 2 * n))
     # One run's parameter matrix (the reference rows and code; the law rows).
     params = np.zeros((1, len(_kernels.PARAM_ROWS), n))
-    params[0, : _kernels.LAW_ROWS] = ctrl.law_rows()
+    rows = ctrl.law_rows()
+    params[0, : rows.shape[0]] = rows
     ref0 = _kernels.PARAM_ROWS.index("ref0")
     params[0, ref0 : ref0 + 4] = [ref.amplitude, ref.frequency, ref.phase, ref.offset]
     params[0, _kernels.PARAM_ROWS.index("ref_kind")] = _kernels.REF_SINUSOID
@@ -196,7 +198,9 @@ def aftsmc_loop_eval_us(scenario: pinftc.Scenario, calls: int, blocks: int) -> f
     table = np.zeros((1, 4, n))
 
     def evaluate() -> object:
-        stage_command(0, 0.1, STEP, x, derivs, a_row, ws, io, members, law, params, groups, table)
+        stage_command(
+            0, 0.1, STEP, x, derivs, a_row, ws, io, members, law, params, groups, table, noise, 0
+        )
         tau = rnea(model, data, q_stage, v_stage, a_cmd)
         stage_derivative(0, acc, ws, derivs, members, law, params, log, 0, 0.1)
         return tau

@@ -51,10 +51,13 @@ __all__ = [
     "FAULT_BIAS",
     "FAULT_DRIFT",
     "FAULT_FLOAT",
+    "FAULT_FROZEN",
     "FAULT_HARD_OVER",
     "FAULT_LOCK",
     "FAULT_LOSS",
+    "FAULT_NOISE",
     "FAULT_ROWS",
+    "FAULT_SENSOR_BIAS",
     "MAX_WINDOWS",
     "LAW_ROWS",
     "LOG_BLOCKS",
@@ -156,9 +159,15 @@ REF_SINUSOID = 0
 REF_MINIMUM_JERK = 1
 """Rows start, goal, duration, t_start (the two scalars broadcast)."""
 
-WS_BLOCKS = ("qd", "vd", "ad", "e1", "e2", "a_cmd", "w", "sigma", "tau", "tau_a", "sat", "total")
-"""Per-joint blocks of the stage workspace, after the stage state (n columns each)."""
+WS_BLOCKS = (
+    "qd", "vd", "ad", "e1", "e2", "a_cmd", "w", "sigma", "tau", "tau_a", "sat", "total",
+    "q_m", "v_m", "e1_m", "e2_m",
+)  # fmt: skip
+"""Per-joint blocks of the stage workspace, after the stage state (n columns each); the
+last four are what the controller reads (S24) and its errors."""
 _QD, _VD, _AD, _E1, _E2, _ACMD, _W, _SIGMA, _TAU, _TAUA, _SAT, _TOTAL = range(12)
+_QM, _VM, _E1M, _E2M = range(12, 16)
+_WS = len(WS_BLOCKS)
 
 LAW_ROWS = 16
 """Rows reserved for the law's parameters (Ref. [27] uses 15, AFTSMC 10, computed torque 2);
@@ -174,6 +183,9 @@ FAULT_LOSS, FAULT_BIAS, FAULT_DRIFT = 0, 1, 2
 """Additive kinds (S2, S23): ψ = −κ ∘ τ; ψ = b; ψ = clip(r (t − T_k), −b_max, b_max)."""
 FAULT_LOCK, FAULT_FLOAT, FAULT_HARD_OVER = 3, 4, 5
 """Overriding kinds (S23): τ_a = τ(T_k⁻); τ_a = 0; τ_a = σ τ̄."""
+FAULT_SENSOR_BIAS, FAULT_FROZEN, FAULT_NOISE = 6, 7, 8
+"""Sensor kinds (S24): rows 4, 5 b_q, b_v; held q, q̇ in rows 6, 11 (7: latched); rows 4, 5
+σ_q, σ_v (the draws come from the run's noise table)."""
 CHI_ALWAYS, CHI_PERIODIC, CHI_WINDOWS = 0, 1, 2
 """χ(t) of an intermittent fault (S23): 1; (t − T_k) mod P < d P; t in a window."""
 MAX_WINDOWS = 4
@@ -182,7 +194,7 @@ PARAM_ROWS = (
     *(f"law{i}" for i in range(LAW_ROWS)),
     "ref0", "ref1", "ref2", "ref3", "ref_kind", "bound", "saturated", "limit",
     "disturbed", "dist_amplitude", "dist_frequency", "dist_phase",
-    "rubbing", "viscous", "coulomb", "smoothing",
+    "rubbing", "viscous", "coulomb", "smoothing", "sensed",
 )  # fmt: skip
 """One run's parameter matrix of the stage kernels, (P, n): these rows (flags and scalars
 broadcast over the joints), then :data:`FAULT_ROWS` rows per fault."""
@@ -195,6 +207,7 @@ _P_DISTURBED = PARAM_ROWS.index("disturbed")
 _P_DISTURBANCE = PARAM_ROWS.index("dist_amplitude")
 _P_RUBBING = PARAM_ROWS.index("rubbing")
 _P_FRICTION = PARAM_ROWS.index("viscous")
+_P_SENSED = PARAM_ROWS.index("sensed")  # 1: the run has sensor faults (S24)
 _P_OFFSET = LAW_ROWS - 1  # law row: 1 where the law adds a torque-level term (Ref. [25])
 _P_FAULTS = len(PARAM_ROWS)
 
@@ -683,6 +696,66 @@ def plant_torques(
 
 
 @_jit
+def _measure(
+    t: float, at_sample: bool, p: int, b: int, n: int, nx: int, rows: np.ndarray,
+    ws: np.ndarray, noise: np.ndarray, sample: int,
+) -> None:  # fmt: skip
+    """q_m, q̇_m and their errors into ws (S24), as :meth:`pinftc.faults.FaultModel.measure`.
+
+    Biases and noise draws add, in fault order, to dq and q̇ (q_m = q + dq when some dq is
+    not 0); then each active frozen sensor holds its joints at the values it latched at its
+    first logged sample (``at_sample``), q_m through q_m + (q_held − q_m) as the plant's
+    difference and integrate do; an inactive one forgets them.
+    """
+    qm, vm = nx + _QM * n, nx + _VM * n
+    dq = ws[p, nx + _E1M * n : nx + _E1M * n + n]  # scratch until the errors are written
+    for j in range(n):
+        dq[j] = 0.0
+    n_faults = (rows.shape[0] - _P_FAULTS) // FAULT_ROWS
+    for f in range(n_faults):
+        r = _P_FAULTS + FAULT_ROWS * f
+        kind = rows[r, 0]
+        if (kind != FAULT_SENSOR_BIAS and kind != FAULT_NOISE) or not _fault_active(t, rows, r):
+            continue
+        for j in range(n):
+            mask = rows[r + 3, j]
+            if kind == FAULT_SENSOR_BIAS:
+                dq[j] = dq[j] + mask * rows[r + 4, j]
+                ws[p, vm + j] = ws[p, vm + j] + mask * rows[r + 5, j]
+            else:
+                dq[j] = dq[j] + mask * noise[b, sample, 0, j]
+                ws[p, vm + j] = ws[p, vm + j] + mask * noise[b, sample, 1, j]
+    moved = False
+    for j in range(n):
+        moved = moved or dq[j] != 0.0
+    if moved:
+        for j in range(n):
+            ws[p, qm + j] = ws[p, j] + dq[j]
+    for f in range(n_faults):
+        r = _P_FAULTS + FAULT_ROWS * f
+        if rows[r, 0] != FAULT_FROZEN:
+            continue
+        if not _fault_active(t, rows, r):
+            rows[r + 7, 0] = 0.0  # between windows: the next one latches anew
+            continue
+        if rows[r + 7, 0] == 0.0 and at_sample:
+            rows[r + 7, 0] = 1.0
+            for j in range(n):
+                rows[r + 6, j] = ws[p, qm + j]
+                rows[r + 11, j] = ws[p, vm + j]
+        if rows[r + 7, 0] != 0.0:
+            for j in range(n):
+                on = rows[r + 3, j] > 0.0
+                if on:
+                    ws[p, vm + j] = rows[r + 11, j]
+                step = rows[r + 6, j] - ws[p, qm + j] if on else 0.0
+                ws[p, qm + j] = ws[p, qm + j] + step
+    for j in range(n):
+        ws[p, nx + _E1M * n + j] = ws[p, qm + j] - ws[p, nx + _QD * n + j]
+        ws[p, nx + _E2M * n + j] = ws[p, vm + j] - ws[p, nx + _VD * n + j]
+
+
+@_jit
 def stage_command(
     stage: int,
     t: float,
@@ -697,14 +770,18 @@ def stage_command(
     params: np.ndarray,
     groups: np.ndarray,
     table: np.ndarray,
+    noise: np.ndarray,
+    sample: int,
 ) -> None:
-    """Stage state, reference, errors and the law's acceleration command.
+    """Stage state, reference, errors, what the controller reads and the law's command.
 
     Writes into ``ws``: the stage state ``x + h Σ_{j<stage} a_j D_j`` (first nx columns),
     q_d, q̇_d, q̈_d at ``t`` (S4 reference), e1 = q − q_d, e2 = q̇ − q̇_d (S4), and the
     acceleration command whose nominal RNEA is the torque: q̈_d − K_d e2 − K_p e1 (S21) or
     q̈_d − w + u_sw (S13) with w and σ (S7, S9) kept for :func:`stage_derivative`. Writes the
-    stage q, q̇ and the command into ``io[0]``, ``io[1]``, ``io[2]`` for Pinocchio.
+    measured q, q̇ (S24: the true ones without sensor faults) and the command into ``io[0]``,
+    ``io[1]``, ``io[2]`` for the nominal RNEA, the true stage q, q̇ into ``io[4]``, ``io[5]``
+    for the plant's ABA.
 
     Args:
         stage: Stage index i of the Runge–Kutta method.
@@ -713,14 +790,18 @@ def stage_command(
         x: States at the start of the step, (m, nx).
         derivs: Stage derivatives, (stages, m, nx); rows < ``stage`` are used.
         a_row: Row i of the Butcher matrix.
-        ws: Stage workspace, (m, nx + 12 n), written.
-        io: Pinocchio's inputs and outputs, (4, m, n): q, q̇, command/total torque, τ/q̈.
+        ws: Stage workspace, (m, nx + len(WS_BLOCKS) n), written.
+        io: Pinocchio's inputs and outputs, (6, m, n): measured q, q̇, command/total torque,
+            τ/q̈, true q, q̇.
         members: Run (index in ``params``) of each position, (m,) integers.
         law: :data:`LAW_CTC` or :data:`LAW_AFTSMC` (one law per batch).
         params: Every run's parameter matrix, (B, P, n) (:data:`PARAM_ROWS`).
         groups: (2, B) integers: row 0, the first run with the same reference as run b
             (row 1: the same disturbance); time functions are evaluated once per group.
         table: (B, 4, n) scratch: rows 0-2 get q_d, q̇_d, q̈_d of each reference group.
+        noise: (B, S, 2, n): run b's sensor-noise draws n_q, n_v at sample k (S24; S = 1 of
+            zeros when no run has noise).
+        sample: The step index k whose noise draws the stage uses (held over its stages).
     """
     batch, nx = x.shape
     n = io.shape[2]
@@ -750,8 +831,16 @@ def stage_command(
             ws[p, ad + j] = values[2, j]
             ws[p, e1 + j] = ws[p, j] - values[0, j]
             ws[p, e2 + j] = ws[p, n + j] - values[1, j]
-            io[0, p, j] = ws[p, j]
-            io[1, p, j] = ws[p, n + j]
+            io[4, p, j] = ws[p, j]
+            io[5, p, j] = ws[p, n + j]
+            ws[p, nx + _QM * n + j] = ws[p, j]
+            ws[p, nx + _VM * n + j] = ws[p, n + j]
+        if rows[_P_SENSED, 0] != 0.0:  # the controller reads q_m, q̇_m (S24)
+            _measure(t, stage == 0, p, members[p], n, nx, rows, ws, noise, sample)
+            e1, e2 = nx + _E1M * n, nx + _E2M * n
+        for j in range(n):
+            io[0, p, j] = ws[p, nx + _QM * n + j]
+            io[1, p, j] = ws[p, nx + _VM * n + j]
             if law != LAW_AFTSMC:  # a law whose command needs no ż; w keeps T, sigma s
                 ws[p, a_cmd + j], ws[p, w + j], ws[p, sigma + j] = _static_law_joint(
                     law, rows, j, ws[p, e1 + j], ws[p, e2 + j], values[2, j],
@@ -808,7 +897,7 @@ def plant_input(
     batch = ws.shape[0]
     n = io.shape[2]
     tau2 = tau.reshape((batch, n))
-    nx = ws.shape[1] - 12 * n
+    nx = ws.shape[1] - _WS * n
     for b in range(groups.shape[1]):
         if groups[1, b] == b:
             rows = params[b]
@@ -839,6 +928,8 @@ def plant_input(
         overriding = False
         for f in range(n_faults):
             r = _P_FAULTS + FAULT_ROWS * f
+            if rows[r, 0] >= FAULT_SENSOR_BIAS:  # acts on the measurement (S24)
+                continue
             if rows[r, 0] >= FAULT_LOCK:
                 overriding = True
                 continue
@@ -852,7 +943,7 @@ def plant_input(
         if overriding:  # then the overriding ones, the later winning (S23)
             for f in range(n_faults):
                 r = _P_FAULTS + FAULT_ROWS * f
-                if rows[r, 0] < FAULT_LOCK:
+                if rows[r, 0] < FAULT_LOCK or rows[r, 0] >= FAULT_SENSOR_BIAS:
                     continue
                 active = _fault_active(t, rows, r)
                 if sample and (not active or rows[r + 7, 0] == 0.0):
@@ -899,7 +990,8 @@ def stage_derivative(
         members: Run of each position, (m,).
         law: Law code.
         params: Every run's parameter matrix, (B, P, n) (:data:`PARAM_ROWS`).
-        log: Sample log, (samples, m, 1 + 11 n + nz + n_internals n), by position.
+        log: Sample log, (samples, m, 1 + 11 n + nz + n_internals n [+ 2 n for q_m, q̇_m]),
+            by position.
         row: Log row to write, or −1.
         t: Time of the sample [s].
     """
@@ -907,6 +999,8 @@ def stage_derivative(
     n = params.shape[2]
     nz = nx - 2 * n
     acc2 = acc.reshape((batch, n))
+    internals = 2 if law in (LAW_AFTSMC, LAW_REF27) else (0 if law == LAW_CTC else 1)
+    measured = 1 + 11 * n + nz + internals * n  # column of q_m in a log row that has it
     for p in prange(batch):
         rows = params[members[p]]
         norm2 = 0.0
@@ -950,6 +1044,10 @@ def stage_derivative(
                 out[1 + 10 * n + j] = ws[p, nx + _E2 * n + j]
             for c in range(nz):
                 out[1 + 11 * n + c] = ws[p, 2 * n + c]
+            if out.shape[0] > measured:  # a batch with sensor faults logs q_m, q̇_m (S24)
+                for j in range(n):
+                    out[measured + j] = ws[p, nx + _QM * n + j]
+                    out[measured + n + j] = ws[p, nx + _VM * n + j]
 
 
 @_jit

@@ -33,9 +33,9 @@ import pinocchio as pin
 from pinftc import _kernels
 from pinftc.disturbance import Disturbance, Friction
 from pinftc.errors import ParameterError
-from pinftc.faults import FaultModel
+from pinftc.faults import FaultModel, Intermittent, SensorNoise
 from pinftc.integrators import ButcherTableau
-from pinftc.result import ARRAY_FIELDS
+from pinftc.result import ARRAY_FIELDS, MEASURED_FIELDS
 
 __all__ = [
     "LOG_CHUNK_BYTES",
@@ -70,10 +70,13 @@ class StageKernels:
     Attributes:
         law: Law code (:data:`~pinftc._kernels.LAWS`).
         params: The run's parameter matrix, (P, n) (:data:`~pinftc._kernels.PARAM_ROWS`).
+        noise: Its sensor-noise fault (:class:`~pinftc.faults.SensorNoise`), whose draws
+            the engine tables, or None.
     """
 
     law: int
     params: Array
+    noise: Any = None
 
     @classmethod
     def lower(cls, loop: Any) -> StageKernels | None:
@@ -92,9 +95,6 @@ class StageKernels:
         """
         if not loop.euclidean:
             return "the arm has joints with nq != nv (continuous joints)"
-        # Parts that only the generic path implements, where the installed pinftc has them.
-        if getattr(loop.fault_model, "has_sensor_faults", False):
-            return "sensor faults run on the generic path"
         reference = loop.reference.lower()
         if isinstance(reference, str):
             return reference
@@ -112,7 +112,10 @@ class StageKernels:
         if loop.limits is not None:
             params[_ROW["saturated"]] = 1.0
             params[_ROW["limit"]] = np.asarray(loop.limits, dtype=float)
-        return cls(code, params)
+        noisy = [f for f in loop.fault_model.faults if isinstance(_inner(f), SensorNoise)]
+        if len(noisy) > 1:
+            return "more than one sensor-noise fault has no compiled form"
+        return cls(code, params, _inner(noisy[0]) if noisy else None)
 
 
 def lower_reference(ref: Any, n: int) -> tuple[int, Array] | None:
@@ -149,6 +152,8 @@ def lower_plant(
             return f"fault {i} ({fault.kind}) overrides the command"
         r = len(_kernels.PARAM_ROWS) + _kernels.FAULT_ROWS * i
         params[r : r + _kernels.FAULT_ROWS] = rows
+        if rows[0, 0] >= _kernels.FAULT_SENSOR_BIAS:
+            params[_ROW["sensed"]] = 1.0
     sinusoid = disturbance.lower(n)
     if isinstance(sinusoid, str):
         return sinusoid
@@ -228,6 +233,21 @@ def _stack(runs: Sequence[CompiledRun], n: int) -> Array:
         rows = run.kernels.params
         params[b, : rows.shape[0]] = rows
     return params
+
+
+def _inner(fault: Any) -> Any:
+    return fault.inner if isinstance(fault, Intermittent) else fault
+
+
+def _noise_table(runs: Sequence[CompiledRun], n: int) -> Array:
+    """Each run's sensor-noise draws at its samples, (B, S, 2, n) (zeros where none)."""
+    noisy = [r.kernels.noise is not None for r in runs]
+    samples = max((r.n_steps + 1 for r, on in zip(runs, noisy, strict=True) if on), default=1)
+    table = np.zeros((len(runs), samples, 2, n))
+    for b, run in enumerate(runs):
+        if noisy[b]:
+            table[b, : run.n_steps + 1] = run.kernels.noise.draws(run.n_steps + 1, n)
+    return table
 
 
 def _set_numba_threads(threads: int) -> int:
@@ -319,7 +339,10 @@ def run_lockstep(
     bounds = params[:, _ROW["bound"], 0]
     count = len(runs)
     stages = tableau.stages
-    width = 1 + len(_kernels.LOG_BLOCKS) * n + nz + len(internal_names) * n
+    sensed = params[:, _ROW["sensed"], 0] != 0.0
+    measured = bool(sensed.any())  # the log keeps q_m, q̇_m too (S24)
+    width = 1 + len(_kernels.LOG_BLOCKS) * n + nz + len(internal_names) * n + 2 * n * measured
+    noise = _noise_table(runs, n)
     n_steps = np.array([r.n_steps for r in runs], dtype=np.int64)
     max_steps = int(n_steps.max())
     buffers: list[Array | None] = [_touched((r.n_steps + 1, width)) for r in runs]
@@ -344,9 +367,9 @@ def run_lockstep(
         nonlocal derivs, ws, io, io_t, io_1
         derivs = np.zeros((stages, m, nx))
         ws = np.zeros((m, nx + len(_kernels.WS_BLOCKS) * n))
-        io = np.zeros((4, m, n))
-        io_t = tuple(io[i].T for i in range(4))
-        io_1 = tuple(io[i, 0] for i in range(3)) if m else ()
+        io = np.zeros((6, m, n))
+        io_t = tuple(io[i].T for i in range(6))
+        io_1 = tuple(io[i, 0] for i in (0, 1, 2, 4, 5)) if m else ()
 
     allocate(count)
     single = count == 1  # one position left: Pinocchio's plain calls (same numbers)
@@ -376,20 +399,22 @@ def run_lockstep(
     rnea_batch, aba_batch = pin.rneaInParallel, pin.abaInParallel
     report_every = max(1, max_steps // 100)
 
-    def evaluate(stage: int, t: float, row: int) -> None:
+    def evaluate(stage: int, t: float, row: int, k: int) -> None:
         stage_command, plant_input, stage_derivative, _ = kernels
         stage_command(
-            stage, t, h, x, derivs, a_tab[stage], ws, io, members, law, params, groups, table
-        )
+            stage, t, h, x, derivs, a_tab[stage], ws, io, members, law, params, groups, table,
+            noise, k,
+        )  # fmt: skip
+        # The nominal RNEA at what the controller reads, the plant's ABA at the true state.
         if single:
-            q1, v1, u1 = io_1
-            tau = rnea(nominal, nominal_data, q1, v1, u1)
+            q_m, v_m, u1, q1, v1 = io_1
+            tau = rnea(nominal, nominal_data, q_m, v_m, u1)
             plant_input(t, tau, ws, io, members, params, groups, table, row >= 0)
             acc = aba(plant, plant_data, q1, v1, u1, _WORLD)
         else:
             rnea_batch(threads, nominal_pool, io_t[0], io_t[1], io_t[2], io_t[3])
             plant_input(t, io[3], ws, io, members, params, groups, table, row >= 0)
-            aba_batch(threads, plant_pool, io_t[0], io_t[1], io_t[2], io_t[3])
+            aba_batch(threads, plant_pool, io_t[4], io_t[5], io_t[2], io_t[3])
             acc = io[3]
         stage_derivative(stage, acc, ws, derivs, members, law, params, log, row, t)
 
@@ -425,7 +450,7 @@ def run_lockstep(
             if k - first == chunk:
                 flush(k)
                 first = k
-            evaluate(0, t, k - first)
+            evaluate(0, t, k - first, k)
             if k == next_end:  # some runs wrote their last sample
                 ending = n_steps[members] == k
                 flush(k + 1)
@@ -436,7 +461,7 @@ def run_lockstep(
                 if members.size == 0:
                     break
             for i in range(1, stages):
-                evaluate(i, t + c_tab[i] * h, -1)
+                evaluate(i, t + c_tab[i] * h, -1, k)
             if kernels[3](h, x, derivs, b_tab, members, params):
                 flush(k + 1)
                 first = k + 1
@@ -460,19 +485,29 @@ def run_lockstep(
         kept = buffer[: counts[b]]
         if counts[b] < buffer.shape[0]:  # ended early: do not keep the unused rows alive
             kept = kept.copy()
-        outcomes.append(Outcome(counts[b], failures[b], log_fields(kept, n, nz, internal_names)))
+        fields = log_fields(kept, n, nz, internal_names, measured=measured)
+        if not sensed[b]:  # no sensor fault: the Result reads q, q̇ as measured
+            fields.pop("q_measured", None)
+            fields.pop("v_measured", None)
+        outcomes.append(Outcome(counts[b], failures[b], fields))
         buffers[b] = None  # the Result's arrays (views) now own the log
     return outcomes
 
 
-def log_fields(log: Array, n: int, nz: int, internal_names: tuple[str, ...]) -> dict[str, Any]:
+def log_fields(
+    log: Array, n: int, nz: int, internal_names: tuple[str, ...], *, measured: bool = False
+) -> dict[str, Any]:
     """Split a run's log matrix (samples, width) into the Result's arrays.
 
     The arrays are views of ``log`` (column blocks: each row of one is contiguous), so the
-    log is not copied again; ``t`` and ``saturated`` are new arrays.
+    log is not copied again; ``t`` and ``saturated`` are new arrays. ``measured``: the rows
+    end with q_m, q̇_m (S24).
     """
-    names = (*ARRAY_FIELDS, *internal_names)
-    widths = (1, *(n,) * len(_kernels.LOG_BLOCKS), nz, *(n,) * len(internal_names))
+    names = (*ARRAY_FIELDS, *internal_names, *(MEASURED_FIELDS if measured else ()))
+    widths = (
+        1, *(n,) * len(_kernels.LOG_BLOCKS), nz, *(n,) * len(internal_names),
+        *(n,) * (2 * measured),
+    )  # fmt: skip
     fields: dict[str, Any] = {}
     start = 0
     for name, width in zip(names, widths, strict=True):

@@ -499,6 +499,12 @@ class SensorBias(SensorFault):
         as_joint_vector("bias", self.bias, nv)
         as_joint_vector("velocity_bias", self.velocity_bias, nv)
 
+    def lower(self, mask: Array, limits: Array) -> Array | str:
+        """q_m = q + b_q, q̇_m = q̇ + b_v (:data:`pinftc._kernels.FAULT_SENSOR_BIAS`)."""
+        return self._rows(
+            SensorBias, _kernels.FAULT_SENSOR_BIAS, mask, self.bias, self.velocity_bias
+        )
+
     def to_dict(self) -> dict[str, Any]:
         """See :meth:`Fault.to_dict`."""
         return {
@@ -518,6 +524,10 @@ class FrozenSensor(SensorFault):
     """
 
     kind: ClassVar[str] = "frozen"
+
+    def lower(self, mask: Array, limits: Array) -> Array | str:
+        """Readings held from the first logged sample (:data:`pinftc._kernels.FAULT_FROZEN`)."""
+        return self._rows(FrozenSensor, _kernels.FAULT_FROZEN, mask)
 
     def to_dict(self) -> dict[str, Any]:
         """See :meth:`Fault.to_dict`."""
@@ -549,6 +559,20 @@ class SensorNoise(SensorFault):
                 raise ParameterError(name, value, "a finite number >= 0")
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
             raise ParameterError("seed", self.seed, "an integer >= 0")
+
+    def lower(self, mask: Array, limits: Array) -> Array | str:
+        """σ_q, σ_v (:data:`pinftc._kernels.FAULT_NOISE`); the engine draws the noise table."""
+        return self._rows(SensorNoise, _kernels.FAULT_NOISE, mask, self.std, self.velocity_std)
+
+    def draws(self, samples: int, n: int) -> Array:
+        """The draws n_q, n_v of every logged sample, (samples, 2, n) (S24).
+
+        As the generic path makes them: one generator per fault, q then q̇ at each sample.
+        """
+        table = np.random.default_rng(self.seed).normal(0.0, 1.0, (samples, 2, n))
+        table[:, 0] *= self.std
+        table[:, 1] *= self.velocity_std
+        return table
 
     def to_dict(self) -> dict[str, Any]:
         """See :meth:`Fault.to_dict`."""

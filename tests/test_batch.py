@@ -101,7 +101,8 @@ class StageFixture:
             self.x[:, -1] = np.abs(self.x[:, -1])
         self.derivs = rng.uniform(-3, 3, (self.tableau.stages, batch, self.nx))
         self.ws = np.zeros((batch, self.nx + len(_kernels.WS_BLOCKS) * n))
-        self.io = np.full((4, batch, n), np.nan)
+        self.io = np.full((6, batch, n), np.nan)
+        self.noise = np.zeros((runs, 1, 2, n))  # no sensor noise (S24)
         n_int = 2 if law == _kernels.LAW_AFTSMC else 0
         self.log = np.full(
             (2, batch, 1 + len(_kernels.LOG_BLOCKS) * n + self.nz + n_int * n), np.nan
@@ -156,7 +157,21 @@ def test_stage_command_rows(rng, law):
     groups, table = f.shared()
     assert groups[0, runs - 1] == runs - 2 and list(groups[0, : runs - 1]) == list(range(runs - 1))
     _kernels.stage_command(
-        stage, t, f.h, f.x, f.derivs, a_row, f.ws, f.io, f.members, law, f.params, groups, table
+        stage,
+        t,
+        f.h,
+        f.x,
+        f.derivs,
+        a_row,
+        f.ws,
+        f.io,
+        f.members,
+        law,
+        f.params,
+        groups,
+        table,
+        f.noise,
+        0,
     )
     xs = f.x + f.h * np.einsum("j,jbc->bc", a_row[:stage], f.derivs[:stage])
     np.testing.assert_allclose(f.ws[:, : f.nx], xs, rtol=1e-14, atol=1e-14)
@@ -196,7 +211,7 @@ def test_phased_law_equals_the_array_kernel_bit_for_bit(rng):
     groups, table = f.shared()
     _kernels.stage_command(
         0, 0.3, f.h, f.x, f.derivs, np.zeros(3), f.ws, f.io, f.members, f.law, f.params,
-        groups, table,
+        groups, table, f.noise, 0,
     )  # fmt: skip
     n = f.n
     for p, b in enumerate(f.members):
@@ -233,7 +248,7 @@ def test_stage_zero_copies_the_state(rng):
     f.set_row(slice(None), "ref1", 1.0)
     _kernels.stage_command(
         0, 0.0, f.h, f.x, f.derivs, np.zeros(3), f.ws, f.io, f.members, f.law, f.params,
-        *f.shared(),
+        *f.shared(), f.noise, 0,
     )  # fmt: skip
     np.testing.assert_array_equal(f.ws[:, : f.nx], f.x)
 

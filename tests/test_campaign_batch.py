@@ -27,6 +27,7 @@ TWO_LINK = REPO / "urdf" / "two_link.urdf"
 
 LOE = {"kind": "loss_of_effectiveness", "joints": ["joint1"], "onset": 0.1, "kappa": 0.6}
 BIAS = {"kind": "bias", "joints": "all", "onset": 0.15, "bias": [2.0, -1.0], "rate": 20.0}
+NOISE = {"kind": "sensor_noise", "joints": "all", "onset": 0.1, "std": 1e-6, "seed": 1}
 
 
 def _doc(urdf: Path = TWO_LINK, **extra: Any) -> dict[str, Any]:
@@ -39,10 +40,11 @@ def _doc(urdf: Path = TWO_LINK, **extra: Any) -> dict[str, Any]:
             "robot": {"urdf": str(urdf)},
             "initial": {"q": [0.05, 0.0]},
             "reference": {"kind": "sinusoid", "amplitude": [0.1, 0.1], "frequency": [2.0, 3.0]},
-            "faults": [LOE, BIAS],
+            "faults": [LOE, BIAS, NOISE],
         },
         "axes": {
-            "fault.kind": ["loss_of_effectiveness", "frozen"],  # a sensor: no compiled form
+            # a second sensor-noise fault has no compiled form
+            "fault.kind": ["loss_of_effectiveness", "sensor_noise"],
             "fault.onset": [0.1, 0.2],
             "velocity_bound": [1e4, 0.2],  # 0.2 rad/s < the reference speed: diverge
             "nominal.scale": [1.0, 0.95],  # two nominal models: two groups per law
@@ -105,7 +107,7 @@ def test_grouped_campaign_stores_the_rows_of_the_single_run_path(
     for task in tasks:
         if len(task) > 1:
             assert len({(r.controller, r.levels["nominal.scale"]) for r in task}) == 1
-            assert all(r.scenario["faults"][0]["kind"] != "frozen" for r in task)
+            assert all(r.scenario["faults"][0]["kind"] != "sensor_noise" for r in task)
 
 
 def test_a_group_with_incompatible_and_failing_members(
@@ -117,11 +119,11 @@ def test_a_group_with_incompatible_and_failing_members(
     bad = Campaign.from_dict(_doc(doomed)).runs()
     doomed.write_text("<robot name='broken'><link name=")  # its runs raise when built
     by = {(r.controller, r.levels["fault.kind"], r.levels["velocity_bound"]): r for r in good}
-    frozen, loe = "frozen", "loss_of_effectiveness"
+    noise, loe = "sensor_noise", "loss_of_effectiveness"
     task = [
         by["aftsmc", loe, 1e4],
         by["smc", loe, 1e4],  # another law: a lockstep group of its own
-        by["aftsmc", frozen, 1e4],  # incompatible fault
+        by["aftsmc", noise, 1e4],  # incompatible faults
         bad[0],  # raises inside the group
         by["aftsmc", loe, 0.2],  # diverges
         by["ctc", loe, 1e4],  # another law: another lockstep group

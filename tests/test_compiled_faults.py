@@ -28,6 +28,7 @@ from pinftc.faults import (
     Intermittent,
     LockInPlace,
     LossOfEffectiveness,
+    SensorNoise,
 )
 
 DATA = Path(__file__).parent / "data"
@@ -36,11 +37,51 @@ import make_generic_path_results as stored  # noqa: E402
 
 STORED = np.load(DATA / "generic_fault_results.npz")
 CASES = stored.fault_cases()
+SENSED = np.load(DATA / "generic_sensor_results.npz")
+SENSOR_CASES = stored.sensor_cases()
 FIELDS = ("t", "q", "v", "tau", "tau_applied", "controller_state")
 
 
 def test_every_stored_case_is_tested() -> None:
     assert sorted({k.split("/")[0] for k in STORED.files if "/" in k}) == sorted(CASES)
+    assert sorted({k.split("/")[0] for k in SENSED.files if "/" in k}) == sorted(SENSOR_CASES)
+
+
+@pytest.mark.parametrize("key", sorted(SENSOR_CASES))
+def test_compiled_sensor_faults_equal_the_stored_generic_path(key: str, monkeypatch) -> None:
+    """(S24) on the compiled engine: what the controller reads, and all that follows."""
+    scenario, controller = SENSOR_CASES[key]
+    used = []
+    original = simulator.run_lockstep
+    monkeypatch.setattr(
+        simulator, "run_lockstep", lambda *a, **k: used.append(1) or original(*a, **k)
+    )
+    result = pinftc.simulate(scenario, controller)
+    assert used, f"{key} did not take the compiled engine"
+    n = result.t.size
+    keep = np.unique(np.r_[np.arange(0, n, stored.EVERY), n - 1])
+    for field in (*FIELDS, "q_measured", "v_measured"):
+        np.testing.assert_array_equal(
+            np.asarray(getattr(result, field))[keep], SENSED[f"{key}/{field}"], err_msg=field
+        )
+
+
+def test_a_batch_mixing_sensed_and_unsensed_runs_equals_single_runs() -> None:
+    base = pinftc.paper_scenario(duration=0.3)
+    sets = [
+        (SensorNoise(std=1e-3, velocity_std=1e-2, seed=4, onset=0.1),),
+        (),
+        (FrozenSensor(onset=0.15, joints=[0]), LossOfEffectiveness(kappa=0.3, onset=0.0)),
+        (SensorNoise(std=2e-3, velocity_std=0.0, seed=9),),
+    ]
+    scenarios = [pinftc.Scenario(**{**vars_of(base), "faults": s}) for s in sets]
+    batch = pinftc.simulate_batch(scenarios, "ref27")
+    for scenario, got in zip(scenarios, batch, strict=True):
+        want = pinftc.simulate(scenario, "ref27")
+        for field in (*FIELDS, "q_measured", "v_measured"):
+            np.testing.assert_array_equal(getattr(got, field), getattr(want, field), field)
+    assert not batch[1].q_measured.flags.writeable  # no sensor fault: a view of q
+    np.testing.assert_array_equal(batch[1].q_measured, batch[1].q)
 
 
 @pytest.mark.parametrize("key", sorted(CASES))
@@ -117,7 +158,10 @@ def test_drift_and_windows_closed_forms(two_link) -> None:
     [
         (CustomFault(function=lambda t, q, v, tau: 0 * tau), "CustomFault"),
         (Bias(bias=lambda t: np.ones(2)), "callable bias"),
-        (FrozenSensor(onset=0.1), "sensor"),
+        (
+            (SensorNoise(std=1e-3, seed=1), SensorNoise(std=1e-3, seed=2, joints=[0])),
+            "sensor-noise",
+        ),
         (
             Intermittent(
                 fault=Float(onset=0.0),
@@ -129,7 +173,8 @@ def test_drift_and_windows_closed_forms(two_link) -> None:
 )
 def test_what_has_no_compiled_form_says_why(fault, needle) -> None:
     base = pinftc.paper_scenario(duration=0.1)
-    scenario = pinftc.Scenario(**{**vars_of(base), "faults": (fault,)})
+    faults = fault if isinstance(fault, tuple) else (fault,)
+    scenario = pinftc.Scenario(**{**vars_of(base), "faults": faults})
     compatible, reason = pinftc.batch_compatible(scenario)
     assert not compatible and needle in reason, reason
 
