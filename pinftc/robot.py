@@ -1023,6 +1023,8 @@ def load_robot(
         _validate_inertias(model, name)
         _validate_dynamics(model, name)
     check_mimic_joints(name, mimics, locked)
+    if mjcf.is_mjcf(urdf_path):
+        mjcf.warn_unmodelled(urdf_path, locked)
     return RobotModel(
         model=model,
         name=name,

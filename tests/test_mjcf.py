@@ -223,7 +223,8 @@ def mujoco_only_physics_arm(tmp_path: Path) -> Path:
 def test_mujoco_only_physics_is_removed_and_listed_unless_kept(tmp_path) -> None:
     """Stiffness, gravcomp, fluid forces, a tendon and an equality: the Pinocchio plant has
     none, so by default the MuJoCo plant drops each (and says so) and the two agree."""
-    robot = pinftc.load_robot(mujoco_only_physics_arm(tmp_path))
+    with pytest.warns(pinftc.PinftcWarning, match="tendon coupling .* not modelled by pinftc"):
+        robot = pinftc.load_robot(mujoco_only_physics_arm(tmp_path))
     scenario = pinftc.Scenario(
         robot=robot, nominal=robot, reference=None, q0=np.array([0.3, -0.4, 0.2]),
         v0=np.zeros(3), duration=0.5, step=1e-3, integrator="rk4",

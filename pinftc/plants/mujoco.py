@@ -384,6 +384,98 @@ def _mujoco_only_physics(spec: Any, keep: bool, notes: list[str]) -> None:
             )
 
 
+def _qpos_layout(mj: Any, spec: Any) -> list[tuple[str, int, int]]:
+    """(name, qpos size, dof count) of the spec's joints, in MuJoCo's qpos order."""
+    sizes = {mj.mjtJoint.mjJNT_FREE: (7, 6), mj.mjtJoint.mjJNT_BALL: (4, 3)}
+    return [(j.name, *sizes.get(j.type, (1, 1))) for j in spec.joints]
+
+
+def _trim_keyframes(
+    spec: Any, layout: list[tuple[str, int, int]], removed: set[str], notes: list[str]
+) -> None:
+    """Fit the file's ``<keyframe>``s to the plant's model (MuJoCo refuses them otherwise).
+
+    ``qpos``/``qvel`` keep the values of the joints that stay (the locked joints' are
+    dropped; a short key stays short, MuJoCo fills it from ``qpos0``); ``ctrl`` and ``act``
+    are emptied (the file's actuators are replaced). A key longer than the file's joints
+    (which MuJoCo refuses) is removed. pinftc never reads the keys (the scenario sets the
+    state); they stay for whoever opens the written model.
+    """
+    nq = sum(size for _, size, _ in layout)
+    nv = sum(dofs for _, _, dofs in layout)
+    for key in list(spec.keys):
+        label = key.name or "(unnamed)"
+        qpos, qvel = list(key.qpos), list(key.qvel)
+        if len(qpos) > nq or len(qvel) > nv:
+            spec.delete(key)
+            notes.append(
+                f"keyframe {label} removed (its qpos/qvel sizes {len(qpos)}/{len(qvel)} exceed "
+                f"the file's {nq}/{nv})"
+            )
+            continue
+        changes = []
+        if removed and (qpos or qvel):
+            kept_q: list[float] = []
+            kept_v: list[float] = []
+            iq = iv = 0
+            for name, size, dofs in layout:
+                if name not in removed:
+                    kept_q += qpos[iq : iq + size]
+                    kept_v += qvel[iv : iv + dofs]
+                iq, iv = iq + size, iv + dofs
+            key.qpos, key.qvel = kept_q, kept_v
+            changes.append("the locked joints' qpos/qvel dropped")
+        if list(key.ctrl) or list(key.act):
+            key.ctrl, key.act = [], []
+            changes.append("ctrl/act dropped (the file's actuators are replaced)")
+        if changes:
+            notes.append(f"keyframe {label}: {', '.join(changes)}")
+
+
+def _drop_dangling(
+    mj: Any, spec: Any, joints: set[str], actuators: set[str], notes: list[str]
+) -> None:
+    """Remove what names a removed joint or actuator (MuJoCo refuses to compile it).
+
+    Tendons through a locked joint, then equality constraints on such joints or tendons,
+    then sensors of any of them (or of a replaced actuator); each with a note.
+    """
+    tendons: set[str] = set()
+    for tendon in list(spec.tendons):
+        gone = [w for w in tendon.path if w.type == mj.mjtWrap.mjWRAP_JOINT and w.target is None]
+        if gone:
+            tendons.add(tendon.name)
+            notes.append(
+                f"tendon {tendon.name or '(unnamed)'} removed (it passes through a locked joint)"
+            )
+            spec.delete(tendon)
+    named = {mj.mjtEq.mjEQ_JOINT: joints, mj.mjtEq.mjEQ_TENDON: tendons}
+    for equality in list(spec.equalities):
+        names = named.get(equality.type)
+        if names and (equality.name1 in names or equality.name2 in names):
+            what = ", ".join(n for n in (equality.name1, equality.name2) if n)
+            notes.append(
+                f"equality constraint {equality.name or '(unnamed)'} removed (on {what}, removed)"
+            )
+            spec.delete(equality)
+    kinds = {
+        mj.mjtObj.mjOBJ_JOINT: joints,
+        mj.mjtObj.mjOBJ_TENDON: tendons,
+        mj.mjtObj.mjOBJ_ACTUATOR: actuators,
+    }
+    for sensor in list(spec.sensors):
+        on = [
+            name
+            for kind, name in ((sensor.objtype, sensor.objname), (sensor.reftype, sensor.refname))
+            if name and name in kinds.get(kind, set())
+        ]
+        if on:
+            notes.append(
+                f"sensor {sensor.name or '(unnamed)'} removed (it reads {', '.join(on)}, removed)"
+            )
+            spec.delete(sensor)
+
+
 class MuJoCoPlant(Plant):
     """The scenario's arm simulated by MuJoCo (sampled mode; see the module docstring).
 
@@ -514,14 +606,20 @@ class MuJoCoPlant(Plant):
         mj = self._mujoco
         check_files(robot.urdf_path)  # what MuJoCo reads is what load_robot allowed
         spec = mj.MjSpec.from_file(str(robot.urdf_path))
+        original_actuators = {a.name for a in spec.actuators}
         for actuator in list(spec.actuators):
             notes.append(f"MJCF actuator {actuator.name or '(unnamed)'} replaced by a motor")
             spec.delete(actuator)
+        layout = _qpos_layout(mj, spec)
         joints = {j.name: j for j in spec.joints}
+        removed: set[str] = set()
         for name in robot.locked_joints:
             if name in joints:
                 spec.delete(joints.pop(name))
+                removed.add(name)
                 notes.append(f"locked joint {name} removed (its body welded at qpos0)")
+        _trim_keyframes(spec, layout, removed, notes)
+        _drop_dangling(mj, spec, removed, original_actuators - set(robot.joint_names), notes)
         _mujoco_only_physics(spec, self.options.keep_mujoco_physics, notes)
         for i, name in enumerate(robot.joint_names):
             joint = joints[name]
