@@ -11,8 +11,10 @@ The model:
   placements and link inertias, locked joints already merged), to ``<directory>/<robot>
   _mujoco.xml``; MuJoCo needs rotational inertias > 0, so principal moments below
   1e-12 kg m² (the paper arm's point masses) are raised to 1e-12 kg m² and reported;
-* an MJCF arm (``load_robot("arm.xml")``) is loaded by MuJoCo from its own file (its
-  actuators are replaced, locked joints removed).
+* an MJCF arm (``load_robot("arm.xml")``) is loaded by MuJoCo from its own file, its
+  includes followed (its actuators are replaced, locked joints removed; keyframes keep the
+  remaining joints' values; tendons, equality constraints and sensors naming a removed
+  joint or actuator are removed, since MuJoCo would refuse them).
 
 Nothing the Pinocchio plant lacks is switched on unless asked: joint damping, friction loss,
 joint position limits and contacts are off by default, armature is the Pinocchio model's
@@ -135,7 +137,8 @@ class MuJoCoOptions:
         keep_mujoco_physics: Keep an MJCF file's MuJoCo-only physics (joint stiffness and
             spring reference, gravity compensation, fluid density/viscosity/wind, equality
             constraints, tendons), which the Pinocchio model does not have. Default: off,
-            each removed or zeroed and listed in the plant's notes.
+            each removed or zeroed and listed in the plant's notes. Kept or not, a tendon
+            through a locked joint, and an equality on such a joint, is removed (noted).
         directory: Where the MuJoCo-ready copy of the model is written (default: a
             temporary folder, removed when the run ends).
     """
