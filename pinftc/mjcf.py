@@ -21,6 +21,7 @@ import hashlib
 import math
 import stat
 import tempfile
+import threading
 import warnings
 import xml.etree.ElementTree as ET
 from collections import OrderedDict
@@ -41,6 +42,7 @@ from pinftc.errors import (
 
 __all__ = [
     "MAX_INCLUDED_FILES",
+    "MAX_MERGED_BYTES",
     "MAX_XML_DEPTH",
     "MJCF_SUFFIXES",
     "actuator_limits",
@@ -72,10 +74,16 @@ MAX_XML_DEPTH = 256
 """Most levels of nested XML elements in a model (a real arm needs a few dozen): Pinocchio's
 MJCF parser recurses per level (10,000 nested bodies crash the process)."""
 
-_CACHE_BYTES = 64_000_000
-"""Most source bytes whose parsed trees are kept (least recently used dropped first)."""
+MAX_MERGED_BYTES = 200_000_000
+"""Most bytes of included files inlined into one model (a file included many times counts
+each time: a guard against include bombs of big files)."""
+
+_CACHE_BYTES = 16_000_000
+"""Most source bytes whose parsed trees are kept (least recently used dropped first; the
+newest is always kept, so a big model is parsed once per load)."""
 
 _PARSED: OrderedDict[tuple[Path, bytes], tuple[int, ET.Element]] = OrderedDict()
+_PARSED_LOCK = threading.Lock()
 
 
 def is_mjcf(path: Path) -> bool:
@@ -127,9 +135,10 @@ def _parse(path: Path) -> ET.Element:
     except OSError as exc:
         raise URDFParseError(str(path), f"MJCF: {exc}") from None
     key = (path.resolve(), hashlib.sha256(data).digest())
-    if key in _PARSED:
-        _PARSED.move_to_end(key)
-        return _PARSED[key][1]
+    with _PARSED_LOCK:
+        if key in _PARSED:
+            _PARSED.move_to_end(key)
+            return _PARSED[key][1]
     try:
         root = ET.fromstring(data)
     except ET.ParseError as exc:
@@ -137,9 +146,10 @@ def _parse(path: Path) -> ET.Element:
     if root.tag != "mujoco":
         raise URDFParseError(str(path), f"MJCF: the root element is <{root.tag}>, not <mujoco>")
     _check_depth(path, root)
-    _PARSED[key] = (len(data), root)
-    while len(_PARSED) > 1 and sum(size for size, _ in _PARSED.values()) > _CACHE_BYTES:
-        _PARSED.popitem(last=False)
+    with _PARSED_LOCK:
+        _PARSED[key] = (len(data), root)
+        while len(_PARSED) > 1 and sum(size for size, _ in _PARSED.values()) > _CACHE_BYTES:
+            _PARSED.popitem(last=False)
     return root
 
 
@@ -279,7 +289,7 @@ def _inlined(path: Path) -> ET.Element:
     """
     root = copy.deepcopy(_parse(path))
     origin: dict[int, Path] = {id(e): path for e in root.iter("include")}
-    followed = 0
+    followed = inlined = 0
     stack = [root]
     while stack:
         element = stack.pop()
@@ -300,6 +310,12 @@ def _inlined(path: Path) -> ET.Element:
             if followed > MAX_INCLUDED_FILES:
                 raise ModelError(f"{path}: more than {MAX_INCLUDED_FILES} <include>s followed")
             target = _include_target(path, origin.get(id(child), path), name)
+            inlined += target.stat().st_size
+            if inlined > MAX_MERGED_BYTES:
+                raise ModelError(
+                    f"{path}: its <include>s add up to more than {MAX_MERGED_BYTES:,} bytes "
+                    "(a file included many times counts each time)"
+                )
             included = copy.deepcopy(_parse(target))
             origin.update((id(e), target) for e in included.iter("include"))
             pending[0:0] = list(included)

@@ -533,3 +533,23 @@ def test_a_large_file_is_parsed_once_and_quickly(tmp_path, filler) -> None:
     robot = pinftc.load_robot(path)
     assert robot.geometry_count() == 1
     assert time.perf_counter() - start < 15.0  # measured 1.5-3 s; before: 36 s
+
+
+def test_includes_adding_up_to_too_many_bytes_are_refused(tmp_path, monkeypatch) -> None:
+    """One big file included many times would be copied each time (an include bomb)."""
+    monkeypatch.setattr(pinftc.mjcf, "MAX_MERGED_BYTES", 1_000_000)
+    write(tmp_path, "big.xml", "<mujoco><!-- " + "x" * 100_000 + " --></mujoco>")
+    includes = '<include file="big.xml"/>' * 11
+    path = write(
+        tmp_path,
+        "arm.xml",
+        bodies_mjcf(arm_body()).replace("<worldbody>", includes + "<worldbody>"),
+    )
+    with pytest.raises(ModelError, match="its <include>s add up to more than 1,000,000 bytes"):
+        pinftc.load_robot(path)
+    nine = write(
+        tmp_path,
+        "ten.xml",
+        bodies_mjcf(arm_body()).replace("<worldbody>", includes[: 9 * 25] + "<worldbody>"),
+    )
+    assert pinftc.load_robot(nine).nv == 2
