@@ -382,9 +382,10 @@ def _absolute_assets(path: Path, root: ET.Element) -> None:
 def _prepared(path: Path) -> ET.Element | None:
     """The XML Pinocchio should read instead of ``path``, or None when ``path`` will do.
 
-    Pinocchio's parser ignores ``<include>`` and reads only the first ``<worldbody>`` and
-    its first body: a model with includes, several ``<worldbody>`` sections or a body
-    without joints (a table, a welded base) before the arm gets a merged copy with the arm
+    Pinocchio's parser ignores ``<include>``, reads only the first section of each kind
+    (``<worldbody>``, ``<asset>``...) and only the first body of ``<worldbody>``: a model
+    with includes, several ``<worldbody>`` sections or a body without joints (a table, a
+    welded base) before the arm gets a merged copy, one section of each kind, the arm
     first (bodies without joints do not move, so leaving them to MuJoCo changes nothing).
 
     Raises:
@@ -398,17 +399,24 @@ def _prepared(path: Path) -> ET.Element | None:
         return None
     if not has_includes:
         root = copy.deepcopy(root)  # the cached tree is shared: never modify it
-        worlds = root.findall("worldbody")
-    for extra in worlds[1:]:
-        worlds[0].extend(list(extra))
-        root.remove(extra)
+    # Pinocchio reads the first section of each kind only (the scene's <asset> after the
+    # arm's: "Cannot find material"): one section each, in MuJoCo's order.
+    first: dict[str, ET.Element] = {}
+    for section in list(root):
+        if section.tag not in first:
+            first[section.tag] = section
+            continue
+        first[section.tag].attrib.update(section.attrib)
+        first[section.tag].extend(list(section))
+        root.remove(section)
+    worlds = root.findall("worldbody")
     if worlds:
         world = worlds[0]
         arm = next((b for b in world.findall("body") if _moves(b)), None)
-        first = world.find("body")
-        if arm is not None and first is not None and arm is not first:
+        before = world.find("body")
+        if arm is not None and before is not None and arm is not before:
             world.remove(arm)
-            world.insert(list(world).index(first), arm)
+            world.insert(list(world).index(before), arm)
     _absolute_assets(path, root)
     return root
 

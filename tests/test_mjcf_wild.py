@@ -125,9 +125,14 @@ def arm_xml(parts=tuple(HAND_PARTS), mesh: bool = False, hand: str | None = None
 SCENE = """<mujoco model="arm scene">
   <include file="{arm}"/>
   <statistic center="0.3 0 0.4" extent="1"/>
+  <asset>
+    <texture type="2d" name="ground" builtin="checker" rgb1="0.2 0.3 0.4" rgb2="0.1 0.2 0.3"
+      width="300" height="300"/>
+    <material name="ground" texture="ground" texrepeat="5 5"/>
+  </asset>
   <worldbody>
     <light pos="0 0 1.5" dir="0 0 -1" directional="true"/>
-    <geom name="floor" size="0 0 0.05" type="plane"/>
+    <geom name="floor" size="0 0 0.05" type="plane" material="ground"/>
   </worldbody>
 </mujoco>
 """
@@ -213,6 +218,9 @@ def test_a_menagerie_scene_including_the_arm_loads_and_simulates(tmp_path, rng) 
     assert locked.nv == 3
     assert locked.model.inertias[3].mass == pytest.approx(1.0 + 0.6 + 2 * 0.02)  # hand merged
     assert arm.is_file()
+    # the scene's own <asset> (the floor's material) after the arm's: one section for Pinocchio
+    collision = [o.name for o in locked.load_geometry("collision").geometryObjects]
+    assert len(collision) == 4 and "floor" in collision  # the floor, the mesh, 2 fingers
     meshes = [o.meshPath for o in locked.load_geometry("visual").geometryObjects]
     assert [Path(m) for m in meshes if m.endswith(".stl")] == [
         (tmp_path / "assets/tetra.stl").resolve()
