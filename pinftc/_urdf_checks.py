@@ -14,13 +14,14 @@ entities or DTDs, and expat >= 2.4.1 refuses entity-expansion bombs.
 from __future__ import annotations
 
 import math
+import warnings
 import xml.etree.ElementTree as ET
 from collections.abc import Iterable
 from pathlib import Path
 
-from pinftc.errors import InvalidInertiaError, ModelStructureError, URDFParseError
+from pinftc.errors import InvalidInertiaError, ModelStructureError, PinftcWarning, URDFParseError
 
-__all__ = ["check_mimic_joints", "check_urdf_xml"]
+__all__ = ["check_mimic_joints", "check_urdf_xml", "warn_zero_efforts"]
 
 _INERTIA_ATTRIBUTES = ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")
 
@@ -135,5 +136,42 @@ def check_mimic_joints(name: str, mimics: dict[str, str], locked_joints: Iterabl
             raise ModelStructureError(
                 f"{name}: joint {joint!r} mimics {leader!r}; pinftc would simulate it as an "
                 "independent actuated joint, which it is not. Lock it "
-                f"(locked_joints=[{joint!r}], scenario file robot.locked_joints)"
+                f"(locked_joints=[{joint!r}], scenario file robot.locked_joints, command line "
+                f"--lock {joint})"
+            )
+
+
+def warn_zero_efforts(path: Path, locked_joints: Iterable[str]) -> None:
+    """Warn about each moving joint, not locked, whose ``<limit>`` says ``effort="0"``.
+
+    urdfdom reads 0 as "no limit", and so does pinftc (``saturation="urdf"`` leaves the
+    joint unclipped, the default gains assume room for 10 rad/s² above gravity): a vendor
+    file that means "unknown" or forgot the number gives an arm with unlimited torque.
+
+    Warns:
+        PinftcWarning: one per such joint, naming it.
+    """
+    try:
+        root = ET.parse(path).getroot()
+    except (ET.ParseError, OSError):
+        return  # check_urdf_xml has already reported it
+    locked = set(locked_joints)
+    for joint in root.iter("joint"):
+        name = str(joint.get("name"))
+        limit = joint.find("limit")
+        if joint.get("type") not in ("revolute", "continuous", "prismatic") or name in locked:
+            continue
+        effort = None if limit is None else limit.get("effort")
+        try:
+            zero = effort is not None and float(effort) == 0.0
+        except ValueError:
+            zero = False
+        if zero:
+            warnings.warn(
+                f'{path.name}: joint {name!r} has effort="0" in its <limit>, which pinftc '
+                "(like urdfdom) reads as no torque limit: saturation='urdf' does not clip it "
+                "and the default gains assume unlimited torque; write the motor's limit "
+                "[N m or N] if it has one",
+                PinftcWarning,
+                stacklevel=3,
             )

@@ -4,7 +4,8 @@ The paper tunes its gains for one planar two-link arm (docs/method.md, section 3
 pinftc derives them from the arm itself:
 
 * **Home posture.** A known "ready" posture for the common arms (:data:`HOME_POSTURES`),
-  else the middle of each joint's limits (0 for continuous joints or ranges over 2π).
+  else an MJCF file's ``home`` keyframe, else the middle of each joint's limits (0 for
+  continuous joints or ranges over 2π).
 * **Reference.** Per-joint sinusoids about home (``amplitude`` 0.15 rad, shrunk to stay
   inside the limits with a margin and under half the velocity limit), at incommensurate
   frequencies so the joints do not move in lockstep.
@@ -51,7 +52,7 @@ from pinftc._validation import is_real
 from pinftc.controllers.aftsmc import AFTSMCGains
 from pinftc.controllers.base import Gains
 from pinftc.controllers.registry import CONTROLLERS
-from pinftc.errors import ParameterError, PinftcWarning, UnknownControllerError
+from pinftc.errors import ModelError, ParameterError, PinftcWarning, UnknownControllerError
 from pinftc.faults import LossOfEffectiveness
 from pinftc.limits import (
     angle_limits,
@@ -77,7 +78,10 @@ __all__ = [
     "gravity_load",
     "heuristic_gains",
     "home_posture",
+    "keyframes",
+    "middle_posture",
     "reference_limit_violations",
+    "require_regular_mass_matrix",
     "warn_initial_limits",
     "warn_reference_limits",
 ]
@@ -110,16 +114,68 @@ PAPER_ARM = "two_link"
 _ANGLE_MARGIN = 0.05  # [rad] kept between the reference and a joint limit
 
 
-def home_posture(robot: RobotModel) -> Array:
-    """The home posture [rad]: :data:`HOME_POSTURES` for catalog arms, else mid-limits.
+HOME_KEYFRAME = "home"
+"""The MJCF ``<key name=...>`` taken as the home posture of an arm given by path."""
 
-    The posture is looked up by ``RobotModel.catalog_name`` (the name the arm
-    was loaded by), so a URDF given by path always gets mid-limits whatever its file name.
-    Joints with no limits or a range wider than 2π (UR-style ±2π) sit at 0.
+_HOME_ROOM = 0.15 + _ANGLE_MARGIN  # [rad] a keyframe home keeps from a limit (default amplitude)
+
+
+def home_posture(robot: RobotModel) -> Array:
+    """The home posture [rad]: catalog, else the MJCF ``home`` keyframe, else mid-limits.
+
+    Catalog arms get :data:`HOME_POSTURES`, looked up by ``RobotModel.catalog_name`` (the
+    name the arm was loaded by), so a file given by path never gets a catalog posture
+    whatever its name. An MJCF file with a ``<key name="home">`` (MuJoCo Menagerie's arms
+    have one) gets that keyframe's joint angles, each moved at least 0.2 rad inside its
+    limits (with a :class:`PinftcWarning`) so the default reference has room. Otherwise
+    :func:`middle_posture`.
     """
     known = HOME_POSTURES.get(robot.catalog_name) if robot.catalog_name else None
     if known is not None and len(known) == robot.nv:
         return np.array(known, dtype=float)
+    keyed = keyframes(robot).get(HOME_KEYFRAME)
+    if keyed is not None:
+        return _inside_limits(robot, keyed, f"keyframe {HOME_KEYFRAME!r}")
+    return middle_posture(robot)
+
+
+def keyframes(robot: RobotModel) -> dict[str, Array]:
+    """The named postures of the model file: MJCF ``<keyframe>`` keys, as joint angles [rad].
+
+    Read by Pinocchio's MJCF parser (``model.referenceConfigurations``, locked joints
+    removed; ``qpos0`` is MuJoCo's default configuration). Empty for a URDF.
+    """
+    out = {}
+    for entry in robot.model.referenceConfigurations:
+        q = np.array(entry.data(), dtype=float)
+        if q.shape == (robot.nq,):
+            out[str(entry.key())] = robot.angles(q)
+    return out
+
+
+def _inside_limits(robot: RobotModel, angles: Array, label: str) -> Array:
+    """``angles`` moved at least :data:`_HOME_ROOM` inside each joint's limits (warns)."""
+    lower, upper = angle_limits(robot)
+    lo, hi = lower + _HOME_ROOM, upper - _HOME_ROOM
+    middle = middle_posture(robot)
+    target = np.where(hi >= lo, np.clip(angles, lo, hi), middle)
+    target = np.where(np.isfinite(target), target, angles)
+    moved = np.flatnonzero(np.abs(target - angles) > 1e-12)
+    if moved.size:
+        what = ", ".join(
+            f"{robot.joint_names[i]} {angles[i]:.4g} -> {target[i]:.4g}" for i in moved
+        )
+        warnings.warn(
+            f"{robot.name}: {label} is within {_HOME_ROOM:g} rad of a joint limit; the home "
+            f"posture moves it inside ({what} rad)",
+            PinftcWarning,
+            stacklevel=3,
+        )
+    return target
+
+
+def middle_posture(robot: RobotModel) -> Array:
+    """The middle of each joint's limits [rad]; 0 without limits or for ranges over 2π."""
     lower, upper = angle_limits(robot)
     home = np.zeros(robot.nv)
     bounded = np.isfinite(lower) & np.isfinite(upper) & (upper - lower <= 2 * math.pi)
@@ -191,8 +247,12 @@ def available_acceleration(
         [rad/s²], ``a_gravity = |M⁻¹ G|`` [rad/s²] and the effort limit used [N m]. Joints
         without a URDF effort limit get ``10 (|G_i| + Σ_j |M_ij|)``: room for 10 rad/s² on
         top of gravity.
+
+    Raises:
+        ModelError: M is singular at ``posture`` (:func:`require_regular_mass_matrix`).
     """
     angles = home_posture(robot) if posture is None else np.asarray(posture, dtype=float)
+    require_regular_mass_matrix(robot, angles)
     q = robot.configuration(angles)
     data = robot.model.createData()
     mass = pin.crba(robot.model, data, q)
@@ -444,6 +504,7 @@ def default_scenario(
     fault_rate: float = 1.0,
     nominal_scale: float = 0.95,
     saturation: bool = True,
+    home: str | Sequence[float] | Array | None = None,
 ) -> Scenario:
     """A scenario for any arm: sinusoids about home, a 30 % loss of effectiveness.
 
@@ -456,7 +517,7 @@ def default_scenario(
     its effort limit to hold the mid-limit posture against gravity), the reference is
     centred on :func:`feasible_home` instead; if that is still infeasible a
     :class:`PinftcWarning` says which joint falls short and by how much (a run will then
-    fail whatever the controller).
+    fail whatever the controller). A ``home`` you give is never moved: it only warns.
 
     Args:
         robot: A robot name (see ``pinftc robots``) or a loaded model.
@@ -468,6 +529,15 @@ def default_scenario(
         fault_rate: ι [1/s] (inf: abrupt).
         nominal_scale: Nominal-to-true inertia ratio.
         saturation: Clip torques at the URDF effort limits.
+        home: The posture the reference is centred on: None for :func:`home_posture`,
+            ``"middle"`` for :func:`middle_posture`, the name of one of the model file's
+            :func:`keyframes` (MJCF ``<key name=...>``), or nv joint angles [rad].
+
+    Raises:
+        ParameterError: a bad ``duration``/``step``/``robot``/``home`` (an unknown keyframe
+            lists the file's keyframes), or a home outside the joint limits.
+        ModelError: the joint-space mass matrix is singular at home (massless links, which
+            ``validate=False`` let through): names the links and joints.
     """
     from pinftc.feasibility import feasibility  # it builds on scenarios
 
@@ -477,8 +547,8 @@ def default_scenario(
     arm = load_robot(robot) if isinstance(robot, str) else robot
     if not isinstance(arm, RobotModel):
         raise ParameterError("robot", robot, "a robot name or a RobotModel")
-    reference = default_reference(arm)
-    qd0, vd0, _ = reference(0.0)
+    centre = _chosen_home(arm, home)
+    require_regular_mass_matrix(arm, centre)
     onset = 0.5 * duration if fault_onset is None else fault_onset
     faults = (
         (LossOfEffectiveness(joints=fault_joints, onset=onset, rate=fault_rate, kappa=fault_kappa),)
@@ -502,7 +572,17 @@ def default_scenario(
             name=f"{arm.name}-default",
         )
 
-    scenario = build(default_reference(arm))
+    scenario = build(default_reference(arm, home=centre))
+    if home is not None and faults:
+        check = feasibility(scenario)
+        if not check.feasible:
+            warnings.warn(
+                f"{arm.name}: the default fault ({fault_kappa:g} loss of effectiveness) is "
+                f"infeasible about the home posture you chose: {check.summary()} (S26)",
+                PinftcWarning,
+                stacklevel=2,
+            )
+        return scenario
     if not faults or feasibility(scenario).feasible:
         return scenario
     kappa = float(np.max(np.asarray(fault_kappa, dtype=float)))
@@ -517,3 +597,66 @@ def default_scenario(
         stacklevel=2,
     )
     return moved
+
+
+def _chosen_home(arm: RobotModel, home: str | Sequence[float] | Array | None) -> Array:
+    """The posture ``default_scenario(..., home=...)`` centres the reference on [rad]."""
+    if home is None:
+        return home_posture(arm)
+    if isinstance(home, str):
+        if home == "middle":
+            return middle_posture(arm)
+        named = keyframes(arm)
+        if home in named:
+            return named[home]
+        choices = ", ".join(repr(k) for k in sorted(named)) or "none in this model file"
+        raise ParameterError(
+            "home",
+            home,
+            f"'middle', a keyframe of {arm.name}'s model file ({choices}) or "
+            f"{arm.nv} joint angles [rad]",
+        )
+    try:
+        angles = np.asarray(home, dtype=float)
+    except (TypeError, ValueError):
+        angles = np.empty(0)
+    if angles.shape != (arm.nv,) or not np.all(np.isfinite(angles)):
+        raise ParameterError(
+            "home", home, f"'middle', a keyframe name or {arm.nv} finite joint angles [rad]"
+        )
+    return angles
+
+
+def require_regular_mass_matrix(robot: RobotModel, posture: Sequence[float] | Array) -> None:
+    """Refuse an arm whose joint-space mass matrix M(q) (S1) is singular at ``posture``.
+
+    Forward dynamics solve M(q) q̈ = τ − C q̇ − G; a joint whose subtree carries no mass or
+    inertia (massless links, let through by ``load_robot(..., validate=False)``) makes M
+    singular and every solve fail.
+
+    Raises:
+        ModelError: names the joints that move no inertia and the massless links.
+    """
+    q = robot.configuration(np.asarray(posture, dtype=float))
+    mass = pin.crba(robot.model, robot.model.createData(), q)
+    mass = np.triu(mass) + np.triu(mass, 1).T
+    if not np.all(np.isfinite(mass)):
+        raise ModelError(f"{robot.name}: the joint-space mass matrix (S1) is not finite at home")
+    eig, vectors = np.linalg.eigh(mass)
+    tol = 1e-12 * max(1.0, float(eig[-1]))
+    if eig[0] > tol:
+        return
+    null = np.abs(vectors[:, eig <= tol])  # the motions that move no inertia
+    joints = [robot.joint_names[i] for i in np.flatnonzero(np.max(null, axis=1) > 0.1)]
+    massless = [
+        link
+        for j, link in enumerate(robot.link_names, start=1)
+        if not float(robot.model.inertias[j].mass) > 0
+    ]
+    raise ModelError(
+        f"{robot.name}: the joint-space mass matrix M(q) (S1) is singular at home "
+        f"(smallest eigenvalue {eig[0]:.3g}): joints {', '.join(joints)} move no mass or "
+        f"inertia, so the dynamics cannot be solved; massless links: "
+        f"{', '.join(massless) or 'none'}. Give them a mass and inertia in the model file "
+        "(the physical checks that --no-validate / validate=False skipped refuse them)"
+    )

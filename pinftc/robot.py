@@ -28,7 +28,7 @@ import numpy as np
 import pinocchio as pin
 
 from pinftc import mjcf
-from pinftc._urdf_checks import check_mimic_joints, check_urdf_xml
+from pinftc._urdf_checks import check_mimic_joints, check_urdf_xml, warn_zero_efforts
 from pinftc._validation import is_real
 from pinftc.errors import (
     InvalidInertiaError,
@@ -49,6 +49,7 @@ __all__ = [
     "RobotSpec",
     "example_robot_data_share",
     "load_robot",
+    "off_chain_joints",
     "package_dirs_for",
     "resolve_mesh",
     "robot_names",
@@ -252,9 +253,18 @@ def _locate_mesh(
     """
     if uri.startswith("package://"):
         rel = uri[len("package://") :]
-        package = rel.split("/", 1)[0]
+        package, _, inside = rel.partition("/")
         automatic = _automatic_dir(urdf_dir)
-        for d in package_dirs:
+        own = _own_package(urdf_dir, package)
+        for d in [*package_dirs, None]:
+            if (d is None or Path(d).resolve() == automatic) and own is not None:
+                # The URDF's own ROS package (package.xml), before the grandparent guess.
+                found = own / inside
+                if found.is_file():
+                    return found, own, None if urdf_dir_granted else _UNGRANTED_URDF_DIR
+                own = None
+            if d is None:
+                break
             candidate = Path(d) / rel
             if not candidate.is_file():
                 continue
@@ -273,6 +283,43 @@ def _locate_mesh(
     if not path.is_absolute():
         path = urdf_dir / path
     return (path, None, None) if path.is_file() else None
+
+
+_PACKAGE_XML_LIMIT = 1 << 20  # [bytes] a package.xml is a few kB; larger is not one
+
+
+def _package_xml_name(folder: Path) -> str | None:
+    """The ``<name>`` in ``folder/package.xml``, or None (no file, unreadable, not one).
+
+    Parsed with :mod:`xml.etree.ElementTree` (expat: no external entities or DTDs fetched,
+    entity-expansion bombs refused), at most 1 MiB read.
+    """
+    try:
+        with open(folder / "package.xml", "rb") as handle:
+            data = handle.read(_PACKAGE_XML_LIMIT + 1)
+        if len(data) > _PACKAGE_XML_LIMIT:
+            return None
+        root = ET.fromstring(data)
+    except (OSError, ET.ParseError):
+        return None
+    name = root.find("name") if root.tag == "package" else None
+    return name.text.strip() if name is not None and name.text else None
+
+
+def _own_package(urdf_dir: Path, package: str) -> Path | None:
+    """The nearest folder holding ``urdf_dir`` whose ``package.xml`` names ``package``.
+
+    A ROS checkout keeps the URDF inside its package (``src/<pkg>/urdf/arm.urdf`` next to
+    ``src/<pkg>/package.xml``), so ``package://<pkg>/`` means that folder whatever its
+    name. Only folders containing the URDF count (never a sibling package).
+    """
+    if not package:
+        return None
+    folder = urdf_dir.resolve()
+    for candidate in (folder, *folder.parents):
+        if _package_xml_name(candidate) == package:
+            return candidate
+    return None
 
 
 _UNGRANTED_URDF_DIR = (
@@ -447,6 +494,44 @@ def _rename_clashing_joints(model: pin.Model, joint_ids: Sequence[int]) -> None:
                 model.frames[fid] = frame
 
 
+def off_chain_joints(model: pin.Model, locked: Sequence[str] = ()) -> list[str]:
+    """The joints off the arm's main chain, in the model's order (``--lock-branches``).
+
+    The main chain starts at the base and, wherever the joint tree forks, follows the child
+    subtree holding the longest chain of joints. Where two subtrees tie (a gripper's two
+    fingers), the chain ends: every joint below the fork is off it. Joints in ``locked``
+    count as fixed (their subtrees hang from their parent).
+
+    Args:
+        model: The unreduced Pinocchio model.
+        locked: Joints already locked.
+
+    Returns:
+        The names of the joints to lock so that what remains is a serial arm (empty for one).
+    """
+    skip = set(locked)
+    names = [str(n) for n in model.names]
+    children: dict[int, list[int]] = {j: [] for j in range(model.njoints)}
+    for j in range(1, model.njoints):
+        if names[j] in skip:
+            continue
+        parent = int(model.parents[j])
+        while parent != 0 and names[parent] in skip:
+            parent = int(model.parents[parent])
+        children[parent].append(j)
+    depth = [0] * model.njoints  # joints on the longest chain from j down, j included
+    for j in range(model.njoints - 1, 0, -1):  # children come after their parent
+        depth[j] = 1 + max((depth[c] for c in children[j]), default=0)
+    chain, node = set(), 0
+    while children[node]:
+        ranked = sorted(children[node], key=lambda c: depth[c], reverse=True)
+        if len(ranked) > 1 and depth[ranked[0]] == depth[ranked[1]]:
+            break  # a tie: no branch is the arm
+        node = ranked[0]
+        chain.add(node)
+    return [names[j] for j in range(1, model.njoints) if names[j] not in skip and j not in chain]
+
+
 def _validate_structure(model: pin.Model, name: str) -> None:
     for j in range(1, model.njoints):
         kind = model.joints[j].shortname()
@@ -466,11 +551,16 @@ def _validate_structure(model: pin.Model, name: str) -> None:
                 for c in range(1, model.njoints)
                 if model.parents[c] == model.parents[j] and c != j
             ]
+            off = off_chain_joints(model)
             raise ModelStructureError(
                 f"{name}: the model is branched: joint {model.names[j]!r} hangs from "
                 f"{model.names[model.parents[j]]!r}, not from the previous joint "
                 f"{model.names[j - 1]!r} (siblings: {children}); pinftc needs a serial arm: "
-                "lock the branch's joints (locked_joints=...)"
+                f"lock the joint{'s' if len(off) > 1 else ''} off its main chain "
+                f"({', '.join(off)}) "
+                f"(command line: --lock-branches, or --lock {' '.join(off)}; Python: "
+                "load_robot(..., lock_branches=True) or locked_joints=[...]; scenario file: "
+                "robot.locked_joints)"
             )
     if model.nv == 0:
         raise ModelStructureError(f"{name}: the model has no actuated joint")
@@ -868,13 +958,16 @@ class RobotModel:
         a :class:`~pinftc.errors.PinftcWarning`: it is never read, so it cannot end up in a
         shared playback page (docs/scenario-format.md, "Trust model"). Pass its folder in
         ``package_dirs`` to allow it. A ``package://`` mesh missing while
-        ``withheld_package_dirs`` is not empty is skipped with a warning too.
+        ``withheld_package_dirs`` is not empty is skipped with a warning too, and so is any
+        mesh file that does not exist while others of ``kind`` do (a vendor checkout
+        missing one file). ``package://<pkg>/`` also resolves to the nearest folder holding
+        the URDF whose ``package.xml`` names ``<pkg>`` (a ROS checkout, no package dir needed).
 
         Args:
             kind: ``"visual"`` or ``"collision"``.
 
         Raises:
-            MeshNotFoundError: a mesh file does not exist.
+            MeshNotFoundError: none of the ``kind`` meshes exists (a package dir not given).
             ModelError: Pinocchio cannot build the geometry.
         """
         geom_type = {"visual": pin.GeometryType.VISUAL, "collision": pin.GeometryType.COLLISION}
@@ -888,10 +981,13 @@ class RobotModel:
         roots = _mesh_roots(urdf_dir, self.package_dirs, self.lookup_only_dirs)
         if not self.urdf_dir_granted:
             roots = roots[1:]
+        missing: list[tuple[ET.Element, ET.Element, str, str]] = []
+        meshes = 0
         for link, element, link_name in _geometry_elements(root, kind):
             mesh = element.find("geometry/mesh")
             if mesh is None:
                 continue
+            meshes += 1
             uri = str(mesh.get("filename", ""))
             located = _locate_mesh(uri, self.package_dirs, urdf_dir, self.urdf_dir_granted)
             if located is None and uri.startswith("package://") and self.withheld_package_dirs:
@@ -908,7 +1004,8 @@ class RobotModel:
                 link.remove(element)
                 continue
             if located is None:
-                raise MeshNotFoundError(link_name, uri, self.package_dirs)
+                missing.append((link, element, link_name, uri))
+                continue
             refused = _refusal(located, roots)
             in_urdf_dir = located[1] is None and _is_within(located[0], urdf_dir)
             if refused is not None and not self.urdf_dir_granted and in_urdf_dir:
@@ -924,6 +1021,19 @@ class RobotModel:
                 link.remove(element)
                 continue
             mesh.set("filename", str(located[0].resolve()))
+        if missing and len(missing) == meshes:  # none found: a package dir is not given
+            _, _, link_name, uri = missing[0]
+            raise MeshNotFoundError(link_name, uri, self.package_dirs)
+        for link, element, link_name, uri in missing:
+            # One file missing from a vendor's checkout must not cost the whole playback.
+            warnings.warn(
+                f"link {link_name!r}: mesh {uri!r} not found (searched package dirs: "
+                f"{', '.join(self.package_dirs) or '(none)'}); skipped: the arm is shown "
+                f"without it ({len(missing)} of its {meshes} {kind} meshes missing)",
+                PinftcWarning,
+                stacklevel=2,
+            )
+            link.remove(element)
         xml = ET.tostring(root, encoding="unicode")
         full = _build_model(self.urdf_path)
         geom, reason = _call_urdfdom(
@@ -952,6 +1062,7 @@ def load_robot(
     locked_joints: Sequence[str] | None = None,
     gravity: float | None = None,
     validate: bool = True,
+    lock_branches: bool = False,
 ) -> RobotModel:
     """Load a fixed-base serial arm.
 
@@ -971,9 +1082,16 @@ def load_robot(
             model is checked either way: numbers in ``<inertial>`` that do not parse, a zero
             joint axis, a link with two parents, an unlocked ``<mimic>`` joint, position
             limits with lower > upper.
+        lock_branches: Also lock every joint off the main chain (:func:`off_chain_joints`:
+            a gripper's fingers, a camera mount), at its neutral position; the
+            resulting list is ``RobotModel.locked_joints``.
 
     Returns:
         The robot model.
+
+    Warns:
+        PinftcWarning: a URDF given by path has ``effort="0"`` in the ``<limit>`` of a joint
+            left unlocked (read as no torque limit).
 
     Raises:
         UnknownRobotError: ``source`` is neither a path nor a known name.
@@ -993,6 +1111,8 @@ def load_robot(
         )
     if not isinstance(validate, bool):
         raise ParameterError("validate", validate, "True or False")
+    if not isinstance(lock_branches, bool):
+        raise ParameterError("lock_branches", lock_branches, "True or False")
     urdf_path, spec, name = _resolve_source(source)
     if locked_joints is None:
         locked_joints = spec.locked_joints if spec is not None else ()
@@ -1009,6 +1129,13 @@ def load_robot(
     for joint in locked:
         if joint not in all_joints:
             raise UnknownJointError(joint, all_joints)
+    if lock_branches:
+        locked = (*locked, *off_chain_joints(full, locked))
+        if len(locked) == len(all_joints):
+            raise ModelStructureError(
+                f"{name}: no main chain to keep: the joint tree forks at the base into "
+                "branches of equal length; lock joints by name (locked_joints=[...], --lock)"
+            )
     q_ref = pin.neutral(full)
     locked_ids = [full.getJointId(j) for j in locked]
     _rename_clashing_joints(full, locked_ids)
@@ -1023,6 +1150,8 @@ def load_robot(
         _validate_inertias(model, name)
         _validate_dynamics(model, name)
     check_mimic_joints(name, mimics, locked)
+    if spec is None and not mjcf.is_mjcf(urdf_path):  # catalog arms are known (double_pendulum)
+        warn_zero_efforts(urdf_path, locked)
     return RobotModel(
         model=model,
         name=name,

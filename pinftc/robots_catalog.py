@@ -1,24 +1,25 @@
-"""The arms pinftc can load by name, each checked by actually loading it.
+"""The arms pinftc can load by name (or any model file), each checked by actually loading it.
 
 :func:`robot_catalog` loads every registered robot (shipped URDFs and the fixed-base arms
 of example-robot-data, :data:`pinftc.robot.EXAMPLE_ROBOTS`) and reports its joints,
 dimensions (nq, nv: they differ for continuous joints) and effort limits. A robot whose
 files are missing or broken in the installed data package is reported with the reason,
-never raised.
+never raised. :func:`file_entry` reports a URDF/MJCF file given by path the same way.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
 from pinftc.errors import PinftcError
-from pinftc.robot import EXAMPLE_ROBOTS, SHIPPED_ROBOTS, load_robot, robot_names
+from pinftc.robot import EXAMPLE_ROBOTS, SHIPPED_ROBOTS, RobotModel, load_robot, robot_names
 
-__all__ = ["RobotEntry", "format_catalog", "robot_catalog"]
+__all__ = ["RobotEntry", "file_entry", "format_catalog", "robot_catalog"]
 
 
 @dataclass(frozen=True)
@@ -27,7 +28,7 @@ class RobotEntry:
 
     Attributes:
         name: Registry name.
-        source: ``"pinftc"`` (shipped URDF) or ``"example-robot-data"``.
+        source: ``"pinftc"`` (shipped URDF), ``"example-robot-data"`` or ``"file"`` (a path).
         ok: True when the robot loaded and passed validation.
         nq: Configuration dimension (0 if broken).
         nv: Number of actuated joints, the dof (0 if broken).
@@ -68,14 +69,39 @@ class RobotEntry:
         }
 
 
-def _entry(name: str) -> RobotEntry:
+def _entry(name: str, **load: Any) -> RobotEntry:
     source = "pinftc" if name in SHIPPED_ROBOTS else "example-robot-data"
     try:
-        robot = load_robot(name)
+        robot = load_robot(name, **load)
     except PinftcError as exc:
         return RobotEntry(name, source, ok=False, error=str(exc))
     except Exception as exc:  # a broken data package must not crash the listing
         return RobotEntry(name, source, ok=False, error=f"{type(exc).__name__}: {exc}")
+    return _loaded_entry(name, source, robot)
+
+
+def file_entry(
+    path: str,
+    *,
+    locked_joints: Sequence[str] | None = None,
+    lock_branches: bool = False,
+    validate: bool = True,
+) -> RobotEntry:
+    """Load a URDF/MJCF file given by path and report it (``pinftc robots PATH``).
+
+    Unlike a catalog arm, a file that does not load is the caller's input: its error is
+    raised, not listed.
+
+    Raises:
+        PinftcError: whatever :func:`pinftc.load_robot` raises for it.
+    """
+    robot = load_robot(
+        path, locked_joints=locked_joints, lock_branches=lock_branches, validate=validate
+    )
+    return _loaded_entry(path, "file", robot)
+
+
+def _loaded_entry(name: str, source: str, robot: RobotModel) -> RobotEntry:
     limits = robot.effort_limit
     limits = np.where(np.isfinite(limits) & (limits > 0), limits, np.inf)
     return RobotEntry(
@@ -92,17 +118,27 @@ def _entry(name: str) -> RobotEntry:
     )
 
 
-def robot_catalog(names: list[str] | None = None) -> list[RobotEntry]:
+def robot_catalog(
+    names: list[str] | None = None,
+    *,
+    locked_joints: Sequence[str] | None = None,
+    lock_branches: bool = False,
+) -> list[RobotEntry]:
     """Load each robot and report it.
 
     Args:
         names: Robots to check; default every registered name (:func:`robot_names`),
             shipped ones first, then example-robot-data's.
+        locked_joints: Joints to lock instead of each arm's defaults (None: its defaults).
+        lock_branches: Also lock every joint off each arm's main chain.
     """
     if names is None:
         names = [n for n in robot_names() if n in SHIPPED_ROBOTS]
         names += [n for n in robot_names() if n in EXAMPLE_ROBOTS and n not in SHIPPED_ROBOTS]
-    return [_entry(n) for n in names]
+    load: dict[str, Any] = {"lock_branches": lock_branches}
+    if locked_joints is not None:
+        load["locked_joints"] = locked_joints
+    return [_entry(n, **load) for n in names]
 
 
 def _limits_text(limits: tuple[float, ...]) -> str:

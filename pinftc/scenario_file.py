@@ -45,6 +45,7 @@ from pinftc.controller_choice import default_controller_choice as default_contro
 from pinftc.controllers import Gains
 from pinftc.defaults import heuristic_gains
 from pinftc.errors import ScenarioError
+from pinftc.mjcf import MJCF_SUFFIXES
 from pinftc.robot import RobotModel, load_robot
 from pinftc.scenario import Scenario
 
@@ -165,6 +166,7 @@ def load_scenario_file(
     duration: float | None = None,
     allow_python: bool = False,
     validate: bool | None = None,
+    locked_joints: Sequence[str] | None = None,
 ) -> ScenarioFile:
     """Read, validate and build a scenario file.
 
@@ -183,6 +185,8 @@ def load_scenario_file(
             model" in docs/scenario-format.md). Only set it for files you trust.
         validate: Override the file's ``robot.validate`` (the physical checks of
             :func:`pinftc.load_robot`); None keeps the file's (default true).
+        locked_joints: With ``robot``: the joints to lock on it (``pinftc run --lock``);
+            None locks the robot's defaults (a catalog arm's gripper).
 
     Raises:
         ScenarioError: every problem found, each with its path in the file (an entry point
@@ -199,10 +203,13 @@ def load_scenario_file(
         raise ScenarioError([f"not valid TOML: {exc}"], source=str(file)) from None
     if robot is not None:
         # Paths given on the command line are relative to the current folder.
-        is_path = robot.lower().endswith(".urdf") or "/" in robot or os.sep in robot
+        suffixes = (".urdf", *MJCF_SUFFIXES)
+        is_path = robot.lower().endswith(suffixes) or "/" in robot or os.sep in robot
         data["robot"] = (
             {"urdf": str(Path(robot).expanduser().resolve())} if is_path else {"name": robot}
         )
+        if locked_joints is not None:
+            data["robot"]["locked_joints"] = list(locked_joints)
     # The caller's folders are a grant (any folder); the file's own must stay in its tree.
     granted = tuple(str(Path(d).expanduser().resolve()) for d in package_dirs or ())
     if duration is not None:
@@ -211,7 +218,7 @@ def load_scenario_file(
         raise ScenarioError([f"validate must be True, False or None, got {validate!r}"])
     if robot is not None:
         # The file's name and description are about its own arm: say which arm runs now.
-        arm = Path(robot).stem if robot.lower().endswith(".urdf") else robot
+        arm = Path(robot).stem if robot.lower().endswith(suffixes) else robot
         name = data.get("name", file.stem)
         if isinstance(name, str):
             data["name"] = f"{name}-{arm}"

@@ -26,6 +26,7 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any, TextIO
 
+from pinftc.commands._robot_options import add_lock_arguments, locked_joints
 from pinftc.errors import (
     DivergenceError,
     OutputError,
@@ -53,6 +54,13 @@ EPILOG = """examples:
   pinftc run ur5-sampled --robot ur10            # same file, another arm (same joint names)
   pinftc run --robot examples/my_arm_description/urdf/my_arm.urdf --package-dir examples
                                                  # your own URDF (from a source checkout)
+  pinftc run --robot xarm7.xml --lock-branches   # an arm with a gripper: lock its fingers
+  pinftc run --robot arm.urdf --lock finger_l finger_r --home 0,0.5,-1.2
+  pinftc run --robot panda.xml --home middle     # not the file's "home" keyframe
+A URDF inside a ROS checkout (a package.xml above it) finds its package:// meshes itself.
+--home (default scenario only): a keyframe name of the MJCF file, "middle" (the middle of
+the joint limits) or one angle per joint [rad], comma-separated; default: a listed arm's
+own posture, else the MJCF file's "home" keyframe, else the middle of the limits.
 A scenario file of your own: pinftc run my-scenario.toml (format: docs/scenario-format.md).
 With --robot, a file's [robot] is replaced; joints the file names (faults) must exist on the
 new arm and per-joint lists must have its length, else the problems are listed (exit 2).
@@ -96,6 +104,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default=[],
         metavar="DIR",
         help="folder for package:// URIs of a --robot URDF (repeatable)",
+    )
+    add_lock_arguments(parser)
+    parser.add_argument(
+        "--home",
+        metavar="POSTURE",
+        help="centre of the default scenario's reference: a keyframe name, 'middle' or "
+        "comma-separated joint angles [rad] (default: the arm's home, see below)",
     )
     parser.add_argument(
         "--no-validate",
@@ -245,6 +260,33 @@ def _load(args: argparse.Namespace) -> Any:
     for folder in args.package_dir:
         if not Path(folder).expanduser().is_dir():
             raise ParameterError("--package-dir", folder, "an existing folder")
+    from pinftc.robot import load_robot
+
+    locking = bool(getattr(args, "lock", None)) or getattr(args, "lock_branches", False)
+    if locking and args.robot is None:
+        raise ParameterError(
+            "--lock/--lock-branches",
+            " ".join(args.lock) or "--lock-branches",
+            "given with --robot (a scenario file's own arm locks joints with "
+            "robot.locked_joints in its [robot] table)",
+        )
+    home = getattr(args, "home", None)
+    if home is not None and (args.scenario is not None or args.robot is None):
+        raise ParameterError(
+            "--home",
+            home,
+            "given with --robot and no scenario file (a scenario file sets its own reference)",
+        )
+    validate = getattr(args, "validate", True)
+    robot = None
+    if args.robot is not None and (locking or args.scenario is None):
+        robot = load_robot(
+            args.robot,
+            package_dirs=args.package_dir,
+            validate=validate,
+            locked_joints=locked_joints(args.robot, args),
+            lock_branches=getattr(args, "lock_branches", False),
+        )
     if args.scenario is not None:
         return load_scenario_file(
             args.scenario,
@@ -252,20 +294,24 @@ def _load(args: argparse.Namespace) -> Any:
             package_dirs=args.package_dir or None,
             duration=args.duration,
             allow_python=args.allow_python,
-            validate=None if getattr(args, "validate", True) else False,
+            validate=None if validate else False,
+            locked_joints=robot.locked_joints if robot is not None else None,
         )
-    if args.robot is None:
+    if robot is None:
         raise ParameterError(
             "SCENARIO", None, "a scenario file, or --robot NAME for the default scenario"
         )
     from pinftc.defaults import default_scenario
-    from pinftc.robot import load_robot
 
-    kwargs = {} if args.duration is None else {"duration": args.duration}
-    robot = load_robot(
-        args.robot, package_dirs=args.package_dir, validate=getattr(args, "validate", True)
-    )
-    scenario = default_scenario(robot, **kwargs)
+    kwargs: dict[str, Any] = {} if args.duration is None else {"duration": args.duration}
+    if home is not None:
+        kwargs["home"] = _home_option(home)
+    try:
+        scenario = default_scenario(robot, **kwargs)
+    except ParameterError as exc:
+        if exc.name != "home":
+            raise
+        raise ParameterError("--home", home, exc.expected) from None
     return ScenarioFile(
         scenario,
         (default_controller_choice("aftsmc", scenario),),
@@ -273,6 +319,17 @@ def _load(args: argparse.Namespace) -> Any:
         f"default scenario for {scenario.robot.name}: sinusoids about home, 30 % loss of "
         "effectiveness on every joint at half time",
     )
+
+
+def _home_option(text: str) -> str | list[float]:
+    """``--home``: ``"middle"``, comma-separated angles [rad], or a keyframe name."""
+    if text == "middle":
+        return text
+    parts = [x for x in re.split(r"[,\s]+", text.strip()) if x]
+    try:
+        return [float(x) for x in parts] if parts else text
+    except ValueError:
+        return text  # a keyframe name (default_scenario lists the file's keyframes)
 
 
 def run(args: argparse.Namespace, *, stream: TextIO | None = None) -> tuple[Path, list[RunOutcome]]:
