@@ -195,6 +195,21 @@ def test_the_mjcf_home_keyframe_is_the_home_posture(keyframe_arm: Path) -> None:
     np.testing.assert_array_equal(scenario.reference(0.0)[0], [0.4, -0.9])  # q_d(0) = home
 
 
+def test_a_keyframe_of_an_arm_with_locked_fingers_keeps_the_arm_joints(tmp_path: Path) -> None:
+    fingers = "".join(
+        f'<body name="{n}"><joint name="{n}" type="slide" axis="0 1 0" range="0 0.04"/>'
+        '<inertial pos="0 0 0" mass="0.1" diaginertia="0.001 0.001 0.001"/></body>'
+        for n in ("finger_l", "finger_r")
+    )
+    xml = MJCF.replace('diaginertia="0.01 0.01 0.01"/>', f'diaginertia="0.01 0.01 0.01"/>{fingers}')
+    xml = xml.replace('qpos="0.4 -0.9"', 'qpos="0.4 -0.9 0.02 0.03"')
+    path = tmp_path / "hand.xml"
+    path.write_text(xml.replace('qpos="0.1 0.2"', 'qpos="0.1 0.2 0 0"'))
+    robot = pinftc.load_robot(path, lock_branches=True)
+    assert robot.locked_joints == ("finger_l", "finger_r")
+    np.testing.assert_array_equal(defaults.home_posture(robot), [0.4, -0.9])
+
+
 def test_default_scenario_home_forms(keyframe_arm: Path) -> None:
     robot = pinftc.load_robot(keyframe_arm)
 
@@ -367,3 +382,12 @@ def test_massless_links_without_validation_are_a_typed_error(tmp_path: Path, cap
     err = capsys.readouterr().err
     assert rc == 2 and err.count("\n") == 1 and "forearm, hand" in err and "Traceback" not in err
     assert not (tmp_path / "o").exists()
+
+
+def test_a_scenario_files_robot_replaced_by_an_mjcf_file_in_this_folder(
+    keyframe_arm: Path, monkeypatch
+) -> None:
+    monkeypatch.chdir(keyframe_arm.parent)  # "kf_arm.xml": a file name, not a robot name
+    sf = pinftc.load_scenario_file("paper-two-link", robot="kf_arm.xml")
+    assert sf.scenario.robot.joint_names == ("a1", "a2")
+    assert sf.scenario.name == "paper-two-link-kf_arm"

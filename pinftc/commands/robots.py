@@ -22,8 +22,8 @@ EPILOG = """examples:
   pinftc robots                    # the table
   pinftc robots --joints           # ... with joint names
   pinftc robots panda kinova       # only these
-  pinftc robots my_arm.urdf --joints            # your own file: dof, format, limits
-  pinftc robots xarm7.xml --lock-branches       # ... with its gripper's joints locked
+  pinftc robots examples/my_arm_description/urdf/my_arm.urdf   # your own file
+  pinftc robots examples/gripper_arm.xml --lock-branches --joints   # its fingers locked
   pinftc robots --json > robots.json
   pinftc run --robot panda         # run the default scenario on one of them
 

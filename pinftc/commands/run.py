@@ -54,9 +54,10 @@ EPILOG = """examples:
   pinftc run ur5-sampled --robot ur10            # same file, another arm (same joint names)
   pinftc run --robot examples/my_arm_description/urdf/my_arm.urdf --package-dir examples
                                                  # your own URDF (from a source checkout)
-  pinftc run --robot xarm7.xml --lock-branches   # an arm with a gripper: lock its fingers
-  pinftc run --robot arm.urdf --lock finger_l finger_r --home 0,0.5,-1.2
-  pinftc run --robot panda.xml --home middle     # not the file's "home" keyframe
+  pinftc run --robot examples/gripper_arm.xml --lock-branches   # an arm with a gripper:
+                                                 # lock its fingers; home: its keyframe
+  pinftc run --robot examples/gripper_arm.xml --lock finger_left finger_right --home middle
+  pinftc run --robot examples/gripper_arm.xml --lock-branches --home 0,0.5,-1.2
 A URDF inside a ROS checkout (a package.xml above it) finds its package:// meshes itself.
 --home (default scenario only): a keyframe name of the MJCF file, "middle" (the middle of
 the joint limits) or one angle per joint [rad], comma-separated; default: a listed arm's
