@@ -153,6 +153,9 @@ def keyframes(robot: RobotModel) -> dict[str, Array]:
     return out
 
 
+_WARNED_HOMES: set[tuple[str, tuple[str, ...], str]] = set()
+
+
 def _inside_limits(robot: RobotModel, angles: Array, label: str) -> Array:
     """``angles`` moved at least :data:`_HOME_ROOM` inside each joint's limits (warns)."""
     lower, upper = angle_limits(robot)
@@ -161,7 +164,9 @@ def _inside_limits(robot: RobotModel, angles: Array, label: str) -> Array:
     target = np.where(hi >= lo, np.clip(angles, lo, hi), middle)
     target = np.where(np.isfinite(target), target, angles)
     moved = np.flatnonzero(np.abs(target - angles) > 1e-12)
-    if moved.size:
+    key = (str(robot.urdf_path), robot.locked_joints, label)
+    if moved.size and key not in _WARNED_HOMES:  # once per file: home is looked up often
+        _WARNED_HOMES.add(key)
         what = ", ".join(
             f"{robot.joint_names[i]} {angles[i]:.4g} -> {target[i]:.4g}" for i in moved
         )

@@ -503,8 +503,8 @@ def off_chain_joints(model: pin.Model, locked: Sequence[str] = ()) -> list[str]:
     count as fixed (their subtrees hang from their parent).
 
     Args:
-        model: The unreduced Pinocchio model.
-        locked: Joints already locked.
+        model: A Pinocchio model (before or after locking joints).
+        locked: Joints to treat as locked already.
 
     Returns:
         The names of the joints to lock so that what remains is a serial arm (empty for one).
