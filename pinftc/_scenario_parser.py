@@ -507,7 +507,9 @@ class _Parser:
                 # only inside the file's tree or a folder you granted.
                 grants = [self.base_dir, *map(Path, self.granted_package_dirs)]
                 granted = _urdf_folder_is_granted(arm.urdf_path, grants)
-                arm = dataclasses.replace(arm, urdf_dir_granted=granted)
+                arm = dataclasses.replace(
+                    arm, urdf_dir_granted=granted, package_xml_within=tuple(grants)
+                )
             return arm
         except UnknownJointError as exc:  # only locked joints are looked up while loading
             self.problems.append(f"robot.locked_joints: {exc}")

@@ -93,4 +93,5 @@ def apply_stored_grants(robot: RobotModel, grants: StoredGrants) -> RobotModel:
         lookup_only_dirs=lookup_only,
         withheld_package_dirs=grants.withheld,
         urdf_dir_granted=_urdf_folder_is_granted(robot.urdf_path, grants.trusted),
+        package_xml_within=grants.trusted,
     )

@@ -240,14 +240,20 @@ def _automatic_dir(urdf_dir: Path) -> Path:
 
 
 def _locate_mesh(
-    uri: str, package_dirs: Sequence[str], urdf_dir: Path, urdf_dir_granted: bool = True
+    uri: str,
+    package_dirs: Sequence[str],
+    urdf_dir: Path,
+    urdf_dir_granted: bool = True,
+    package_xml_within: Sequence[Path] | None = None,
 ) -> tuple[Path, Path | None, str | None] | None:
     """Where a URDF mesh filename points, the package folder it must stay inside, and why not.
 
     ``package://pkg/rel`` is looked up as ``<dir>/pkg/rel`` in each package dir (the same
     rule Pinocchio applies) and must stay inside ``<dir>/pkg``. Through the automatic entry
     (the URDF's grandparent) only a package that contains the URDF counts: otherwise the
-    third item says why the file is refused. ``file://`` and absolute paths are taken as
+    third item says why the file is refused. Before that entry, the URDF's own ROS package
+    (:func:`_own_package`, inside one of ``package_xml_within`` unless None) serves
+    ``package://<its name>/``. ``file://`` and absolute paths are taken as
     they are, anything else relative to the URDF's folder (second item None). None when no
     such file exists.
     """
@@ -255,7 +261,7 @@ def _locate_mesh(
         rel = uri[len("package://") :]
         package, _, inside = rel.partition("/")
         automatic = _automatic_dir(urdf_dir)
-        own = _own_package(urdf_dir, package)
+        own = _own_package(urdf_dir, package, package_xml_within)
         for d in [*package_dirs, None]:
             if (d is None or Path(d).resolve() == automatic) and own is not None:
                 # The URDF's own ROS package (package.xml), before the grandparent guess.
@@ -306,17 +312,21 @@ def _package_xml_name(folder: Path) -> str | None:
     return name.text.strip() if name is not None and name.text else None
 
 
-def _own_package(urdf_dir: Path, package: str) -> Path | None:
+def _own_package(urdf_dir: Path, package: str, within: Sequence[Path] | None = None) -> Path | None:
     """The nearest folder holding ``urdf_dir`` whose ``package.xml`` names ``package``.
 
     A ROS checkout keeps the URDF inside its package (``src/<pkg>/urdf/arm.urdf`` next to
     ``src/<pkg>/package.xml``), so ``package://<pkg>/`` means that folder whatever its
-    name. Only folders containing the URDF count (never a sibling package).
+    name. Only folders containing the URDF count (never a sibling package), and, unless
+    ``within`` is None (a URDF you named), only those inside one of ``within`` (a URDF a
+    scenario file or a result named: the folders trusted for it).
     """
     if not package:
         return None
     folder = urdf_dir.resolve()
     for candidate in (folder, *folder.parents):
+        if within is not None and not any(_is_within(candidate, w) for w in within):
+            return None  # above every trusted folder: the ones higher up are too
         if _package_xml_name(candidate) == package:
             return candidate
     return None
@@ -677,6 +687,10 @@ class RobotModel:
             except for a URDF named by a result or a scenario file that lies outside that
             file's folder and every folder you granted, see
             :func:`pinftc.viewer.scene.robot_for` and docs/scenario-format.md).
+        package_xml_within: Where the URDF's own ROS package (the nearest ``package.xml``
+            above it naming a ``package://`` package) may lie: None for a URDF you named
+            (anywhere above it), else these folders (a URDF named by a scenario file or a
+            result: that file's folder and the folders you granted).
     """
 
     model: pin.Model
@@ -689,6 +703,7 @@ class RobotModel:
     withheld_package_dirs: tuple[str, ...] = ()
     urdf_dir_granted: bool = True
     _reference_q: np.ndarray | None = field(default=None, repr=False)
+    package_xml_within: tuple[Path, ...] | None = None
     catalog_name: str | None = None
     validated: bool = True
 
@@ -989,7 +1004,9 @@ class RobotModel:
                 continue
             meshes += 1
             uri = str(mesh.get("filename", ""))
-            located = _locate_mesh(uri, self.package_dirs, urdf_dir, self.urdf_dir_granted)
+            located = _locate_mesh(
+                uri, self.package_dirs, urdf_dir, self.urdf_dir_granted, self.package_xml_within
+            )
             if located is None and uri.startswith("package://") and self.withheld_package_dirs:
                 withheld = ", ".join(self.withheld_package_dirs)
                 warnings.warn(

@@ -320,6 +320,28 @@ def test_package_xml_is_parsed_without_entities(tmp_path: Path, monkeypatch) -> 
     assert pinftc.load_robot(urdf).load_geometry("visual").ngeoms == 1
 
 
+def test_a_scenario_files_urdf_does_not_reach_the_package_above_its_folder(
+    tmp_path: Path, monkeypatch
+) -> None:
+    # Someone's folder unpacked inside your ROS package: its URDF names your package.
+    monkeypatch.delenv("ROS_PACKAGE_PATH", raising=False)
+    own = _ros_checkout(tmp_path)
+    evil = own.parents[1] / "downloads" / "evil"
+    evil.mkdir(parents=True)
+    urdf = evil / "arm.urdf"
+    urdf.write_text(own.read_text())  # package://my_description/meshes/link.stl
+    (evil / "scenario.toml").write_text('duration = 0.1\n[robot]\nurdf = "arm.urdf"\n')
+    # Named by you, the package above it is yours to use...
+    assert pinftc.load_robot(urdf).load_geometry("visual").ngeoms == 1
+    # ...named by the scenario file, it is outside that file's folder: not read.
+    robot = pinftc.load_scenario_file(evil / "scenario.toml").scenario.robot
+    with pytest.raises(pinftc.MeshNotFoundError):
+        robot.load_geometry("visual")
+    # Granting the package's folder yourself makes it usable again.
+    sf = pinftc.load_scenario_file(evil / "scenario.toml", package_dirs=[own.parents[1]])
+    assert sf.scenario.robot.load_geometry("visual").ngeoms == 1
+
+
 # ----------------------------------------------------------------- 7. a missing mesh
 def test_one_missing_mesh_is_skipped_with_a_warning(tmp_path: Path) -> None:
     (tmp_path / "meshes").mkdir()
