@@ -152,6 +152,8 @@ def test_robots_shows_a_file_given_by_path(tmp_path: Path, capsys) -> None:
     assert "--lock-branches" in capsys.readouterr().err
     assert main(["robots", str(tmp_path / "missing.urdf")]) == 2
     assert "does not exist" in capsys.readouterr().err
+    assert main(["robots", "--lock-branches"]) == 2  # locks need the arms they apply to
+    assert "must be given with a NAME or PATH" in capsys.readouterr().err
 
 
 # ----------------------------------------------------------------- 5. home postures

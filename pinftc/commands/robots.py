@@ -63,7 +63,11 @@ def main(args: argparse.Namespace) -> int:
                 raise UnknownRobotError(name, valid)
             files.append(name)
     if (args.lock or args.lock_branches) and not args.names:
-        raise ParameterError("--lock/--lock-branches", args.lock, "given with a NAME or PATH")
+        raise ParameterError(
+            "--lock/--lock-branches",
+            " ".join(args.lock) or "--lock-branches",
+            "given with a NAME or PATH (the arms to lock joints on)",
+        )
     entries = []
     for name in args.names or [None]:
         if name in files:
