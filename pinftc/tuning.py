@@ -72,6 +72,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from pinftc._toml import toml_comment, toml_key, toml_string
 from pinftc.controllers import CONTROLLERS, AFTSMCGains, Gains
 from pinftc.errors import GainError, OutputError, ParameterError, PinftcWarning
 from pinftc.outcome import Criteria
@@ -583,7 +584,7 @@ def _preset_base(controller: str) -> tuple[str, Gains]:
 
 def _toml_value(value: Any) -> str:
     if isinstance(value, str):  # e.g. AFTSMC's anti_windup
-        return json.dumps(value)
+        return toml_string(value)
     if isinstance(value, bool):
         return "true" if value else "false"
     if isinstance(value, list):
@@ -596,17 +597,19 @@ def gains_snippet(controller: str, gains: Gains, comments: Sequence[str] = ()) -
 
     The preset is ``paper`` (AFTSMC) or ``default``; ``gains`` lists every value that
     differs from it, written exactly (``repr``), so the file loads back the same gains.
+    Every name and string is escaped (:mod:`pinftc._toml`) and each comment is one
+    ``#`` line whatever it holds: the snippet has exactly this one table.
     """
     preset, base = _preset_base(controller)
     ref = base.to_dict()
     searched = set(type(gains).search_space)
     items = [
-        f"{k} = {_toml_value(v)}"
+        f"{toml_key(k)} = {_toml_value(v)}"
         for k, v in gains.to_dict().items()
         if k in searched or v != ref.get(k)
     ]
-    lines = [f"# {c}" for c in comments]
-    lines += [f"[controllers.{controller}]", f'preset = "{preset}"']
+    lines = [toml_comment(c) for c in comments]
+    lines += [f"[controllers.{toml_key(controller)}]", f"preset = {toml_string(preset)}"]
     lines.append("gains = { " + ", ".join(items) + " }")
     return "\n".join(lines) + "\n"
 

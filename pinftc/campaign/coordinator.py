@@ -235,9 +235,21 @@ class CampaignResult:
             keys = meta.get("keys")
             if not isinstance(keys, list):
                 raise OutputError(f"{folder} has no finished campaign")
+            axes = meta.get("axes", [])
+            for name, names in (("keys", keys), ("axes", axes)):
+                if not isinstance(names, list) or not all(isinstance(k, str) for k in names):
+                    raise OutputError(
+                        f"{store.folder / 'campaign.sqlite'}: meta value {name!r} must be a "
+                        f"list of names, got {str(names)[:80]!r}"
+                    )
             rows = {r["key"]: r for r in store.rows(keys)}
         runs = [RunSpec.from_dict(rows[k]["spec"]) for k in keys if k in rows]
-        table = build_table(runs, rows, meta.get("axes", []))
+        for run, key in zip(runs, [k for k in keys if k in rows], strict=True):
+            if run.key != key:  # a row holding another run's spec
+                raise OutputError(
+                    f"{folder / 'campaign.sqlite'}: run {key!r} holds the spec of run {run.key!r}"
+                )
+        table = build_table(runs, rows, axes)
         return cls(folder, runs, table, rows)
 
     @property

@@ -106,8 +106,14 @@ class RunSpec:
         """Inverse of :meth:`to_dict`; the key is recomputed and must match.
 
         Raises:
-            ScenarioError: malformed, or the key does not match the contents.
+            ScenarioError: malformed (a field of the wrong type, faults that are not
+                tables with a kind...; each named with the run's key), or the key does
+                not match the contents.
         """
+        problems = _shape_problems(data)
+        if problems:
+            key = data.get("key") if isinstance(data, Mapping) else None
+            raise ScenarioError([f"run spec {key!r}: {p}" for p in problems])
         try:
             spec = cls.make(
                 data["scenario"],
@@ -139,6 +145,47 @@ class RunSpec:
 
         scenario, controller = self.build(load)
         return simulate(scenario, controller, raise_on_divergence=False)
+
+
+def _shape_problems(data: Any) -> list[str]:
+    """What is malformed in a stored run spec, before anything reads its fields.
+
+    A run spec from a store may be crafted: the fields the table and report read directly
+    (controller, gains, levels, the faults' kinds, the criteria) must have their types,
+    so a bad one is a typed error here rather than a ``KeyError`` or ``TypeError`` there.
+    """
+    if not isinstance(data, Mapping):
+        return [f"must be a table, got {type(data).__name__}"]
+    problems = []
+    for name, kind in (("scenario", Mapping), ("controller", str), ("gains", Mapping)):
+        if not isinstance(data.get(name), kind):
+            problems.append(f"{name} must be a {'name' if kind is str else 'table'}, "
+                            f"got {str(data.get(name))[:80]!r}")  # fmt: skip
+    for name, kind in (("key", str), ("preset", str), ("levels", Mapping)):
+        if name in data and not isinstance(data[name], kind):
+            problems.append(f"{name} must be a {'text' if kind is str else 'table'}")
+    if isinstance(data.get("gains"), Mapping) and not all(
+        isinstance(k, str) for k in data["gains"]
+    ):
+        problems.append("gains must be named by text")
+    scenario = data.get("scenario")
+    if isinstance(scenario, Mapping):
+        faults = scenario.get("faults", [])
+        if not isinstance(faults, list) or not all(
+            isinstance(f, Mapping) and isinstance(f.get("kind"), str) for f in faults
+        ):
+            problems.append(
+                f"scenario.faults must be tables with a kind name, got {str(faults)[:80]!r}"
+            )
+        criteria = scenario.get("criteria") or {}
+        if not isinstance(criteria, Mapping) or not all(
+            isinstance(criteria.get(n, 1.0), (int, float))
+            and not isinstance(criteria.get(n), bool)
+            and math.isfinite(criteria.get(n, 1.0))
+            for n in ("band", "hold")
+        ):
+            problems.append(f"scenario.criteria must hold numbers, got {str(criteria)[:80]!r}")
+    return problems
 
 
 @dataclass(frozen=True)

@@ -12,6 +12,11 @@ A second coordinator on the same folder is refused while the first holds its loc
 Trust: a campaign folder may come from someone else. Reading it decodes only JSON text and
 numbers (never pickle); a store with the wrong schema, a non-JSON or non-text cell, or a
 cell over :data:`MAX_CELL_CHARS` raises :class:`~pinftc.errors.OutputError` naming the row.
+pinftc writes only into a store it made: a new store is created whole, marked with
+:data:`APPLICATION_ID` (:mod:`pinftc._owned_db`); any other file named ``campaign.sqlite``
+(empty, not SQLite, another program's database) is refused before anything is written,
+checked without opening it for writing. A write that fails (a full disk) is an
+``OutputError`` saying the runs recorded so far are kept.
 """
 
 from __future__ import annotations
@@ -26,10 +31,15 @@ from collections.abc import Iterable, Iterator, Mapping
 from pathlib import Path
 from typing import Any
 
+from pinftc import _owned_db
 from pinftc.campaign.runs import RunRecord, RunSpec
 from pinftc.errors import OutputError
+from pinftc.outcome import OUTCOMES
 
-__all__ = ["MAX_CELL_CHARS", "STORE_NAME", "Store"]
+__all__ = ["APPLICATION_ID", "MAX_CELL_CHARS", "STORE_NAME", "Store"]
+
+APPLICATION_ID = 0x50494E43
+"""``PRAGMA application_id`` of every campaign store pinftc makes (ASCII ``PINC``)."""
 
 MAX_CELL_CHARS = 16 * 1024 * 1024
 """Largest JSON cell read from a store [characters]; a run's spec is a few kB."""
@@ -63,6 +73,15 @@ CREATE TABLE IF NOT EXISTS runs (
 );
 CREATE TABLE IF NOT EXISTS meta (name TEXT PRIMARY KEY, value TEXT NOT NULL);
 """
+
+_COLUMNS = {
+    "runs": [
+        "key", "controller", "spec", "outcome", "message", "metrics", "final_error",
+        "t_recover", "wall_s", "finished_at", *_FEASIBILITY_COLUMNS,
+    ],
+    "meta": ["name", "value"],
+}  # fmt: skip
+"""The tables of a store, by column: a store an earlier pinftc made before marking them."""
 
 
 def _num(x: float) -> float | None:
@@ -107,11 +126,17 @@ class Store:
                 self._take_lock()
             elif not (self.folder / STORE_NAME).is_file():
                 raise OutputError(f"{self.folder} is not a campaign folder (no {STORE_NAME})")
-            self.db = sqlite3.connect(self.folder / STORE_NAME, isolation_level=None)
-            self.db.execute("PRAGMA journal_mode=WAL")
-            self.db.execute("PRAGMA synchronous=FULL")
+            path = self.folder / STORE_NAME
+            script = "PRAGMA journal_mode=WAL;" + _SCHEMA
+            marked = lock and not path.exists() and _owned_db.create(path, APPLICATION_ID, script)
+            marked = marked or self._check_ours(path)  # checked before any write
+            self.db = sqlite3.connect(path, isolation_level=None)
             self.db.execute("PRAGMA busy_timeout=10000")
-            self.db.executescript(_SCHEMA)
+            if lock:  # the writer: a store checked above to be pinftc's
+                self.db.execute("PRAGMA journal_mode=WAL")
+                self.db.execute("PRAGMA synchronous=FULL")
+                if not marked:  # made by an earlier pinftc, before stores were marked
+                    self.db.execute(f"PRAGMA application_id = {APPLICATION_ID}")
             self._check_columns()
         except OutputError:
             self.close()
@@ -124,6 +149,43 @@ class Store:
             raise OutputError(
                 f"cannot write the campaign folder {self.folder}: {exc.strerror or exc}"
             ) from None
+
+    def _check_ours(self, path: Path) -> bool:
+        """Whether ``path`` is marked as pinftc's; False: an unmarked store of an earlier pinftc.
+
+        Raises:
+            OutputError: any other file (empty, not SQLite, another program's database, a
+                store too old to resume), found without writing to it.
+        """
+        foreign = (
+            f"{path} is not a campaign store pinftc wrote ({{}}); pinftc does not write into "
+            "it or read it as one: choose another folder, or move that file away"
+        )
+        try:
+            mark = _owned_db.application_id(path)
+        except OSError as exc:
+            raise OutputError(f"cannot read {path}: {exc.strerror or exc}") from None
+        if mark == APPLICATION_ID:
+            return True
+        if mark is None:
+            empty = path.stat().st_size == 0
+            raise OutputError(foreign.format("an empty file" if empty else "not SQLite"))
+        if mark != 0:
+            raise OutputError(foreign.format(f"another application's database, id {mark}"))
+        try:
+            found = _owned_db.tables(path)
+        except sqlite3.Error as exc:
+            raise OutputError(foreign.format(f"unreadable: {exc}")) from None
+        if found == _COLUMNS:
+            return False
+        runs = found.get("runs", [])
+        if runs[:10] == _COLUMNS["runs"][:10] and set(found) <= set(_COLUMNS):
+            missing = [c for c in _FEASIBILITY_COLUMNS if c not in runs]
+            raise OutputError(
+                f"{path} was written by an older pinftc (its runs table has no column "
+                f"{', '.join(missing) or 'set it has now'}); rerun the campaign into a new folder"
+            )
+        raise OutputError(foreign.format(f"tables {', '.join(sorted(found)) or '(none)'}"))
 
     def _check_columns(self) -> None:
         """A store from before the feasibility columns: OutputError, not a SQLite error later."""
@@ -165,10 +227,26 @@ class Store:
         self.close()
 
     # ------------------------------------------------------------------ writing
+    @contextlib.contextmanager
+    def _writing(self, what: str) -> Iterator[None]:
+        """A failed write (disk full, read-only folder) as one OutputError; nothing is lost."""
+        try:
+            yield
+        except sqlite3.Error as exc:
+            raise OutputError(
+                f"cannot record {what} in {self.folder / STORE_NAME} ({exc}); the runs "
+                "recorded so far are kept: free space or fix the folder, then rerun the same "
+                "command to resume"
+            ) from None
+
     def add(self, spec: RunSpec, record: RunRecord) -> bool:
-        """Commit one finished run in its own transaction; False if its key was present."""
+        """Commit one finished run in its own transaction; False if its key was present.
+
+        Raises:
+            OutputError: the write failed (e.g. the disk is full); earlier runs are kept.
+        """
         metrics = {k: _num(v) for k, v in record.metrics.items()}
-        with self._transaction():
+        with self._writing(f"run {spec.key}"), self._transaction():
             cursor = self.db.execute(
                 "INSERT OR IGNORE INTO runs VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
                 (
@@ -191,8 +269,12 @@ class Store:
         return cursor.rowcount == 1
 
     def set_meta(self, values: Mapping[str, Any]) -> None:
-        """Store campaign-level facts (spec text, versions...) as JSON, in one transaction."""
-        with self._transaction():
+        """Store campaign-level facts (spec text, versions...) as JSON, in one transaction.
+
+        Raises:
+            OutputError: the write failed (e.g. the disk is full).
+        """
+        with self._writing("the campaign's facts"), self._transaction():
             for name, value in values.items():
                 self.db.execute(
                     "INSERT OR REPLACE INTO meta VALUES (?, ?)", (name, json.dumps(value))
@@ -206,7 +288,12 @@ class Store:
             self.db.execute("BEGIN IMMEDIATE")
 
         def __exit__(self, kind: object, *rest: object) -> None:
-            self.db.execute("ROLLBACK" if kind is not None else "COMMIT")
+            if kind is None:
+                self.db.execute("COMMIT")
+                return
+            if self.db.in_transaction:  # SQLite may have rolled back already (disk full)
+                with contextlib.suppress(sqlite3.Error):  # the original error is the one to see
+                    self.db.execute("ROLLBACK")
 
     def _transaction(self) -> Store._Tx:
         return Store._Tx(self.db)
@@ -283,6 +370,12 @@ class Store:
         for row in found:
             if wanted is not None and row[0] not in wanted:
                 continue
+            if row[3] not in OUTCOMES or not isinstance(row[1], str):
+                raise OutputError(
+                    f"{self.folder / STORE_NAME}: run {row[0]!r} must have a controller name "
+                    f"and an outcome in {', '.join(OUTCOMES)}, got {row[1]!r:.80} and "
+                    f"{row[3]!r:.80}"
+                )
             raw = self._json(row[5], row[10], f"run {row[0]!r} metrics")
             if not isinstance(raw, dict) or not all(
                 v is None or (isinstance(v, (int, float)) and not isinstance(v, bool))

@@ -247,7 +247,6 @@ def replay(args: argparse.Namespace) -> Path:
     """``pinftc campaign replay DIR KEY``: the run's full folder (as ``pinftc run`` writes)."""
     from pinftc.campaign.store import Store
     from pinftc.commands.run import write_run_folder
-    from pinftc.controllers import CONTROLLERS
     from pinftc.scenario_dict import scenario_from_dict
     from pinftc.scenario_file import ControllerChoice, ScenarioFile
 
@@ -259,9 +258,7 @@ def replay(args: argparse.Namespace) -> Path:
     # The store is data (maybe someone else's): its stored package dirs serve meshes only
     # inside DIR or a --package-dir you give (docs/campaign-format.md, "Trust").
     scenario = scenario_from_dict(spec.scenario, package_dirs=args.package_dir, result_dir=folder)
-    with warnings.catch_warnings():  # a preset's own range notes were given when it ran
-        warnings.simplefilter("ignore", PinftcWarning)
-        gains = CONTROLLERS[spec.controller].gains_type(**spec.gains)
+    gains = _stored_gains(spec, folder)
     levels = ", ".join(f"{k} = {v}" for k, v in spec.levels.items())
     sf = ScenarioFile(
         scenario,
@@ -276,6 +273,33 @@ def replay(args: argparse.Namespace) -> Path:
     print(f"run {spec.key} ({spec.controller}; {levels}): {outcomes[0].result.outcome().kind}")
     print(f"run folder: {out}")
     return out
+
+
+def _stored_gains(spec: Any, folder: Path) -> Any:
+    """The gains object of a stored run; a typed error naming the run if they do not fit.
+
+    Raises:
+        UnknownControllerError: the run names a controller that is not registered.
+        GainError: its gains are not those of its controller's gains class.
+    """
+    from pinftc.controllers import CONTROLLERS
+    from pinftc.errors import GainError, UnknownControllerError
+
+    if spec.controller not in CONTROLLERS:
+        raise UnknownControllerError(spec.controller, CONTROLLERS)
+    gains_type = CONTROLLERS[spec.controller].gains_type
+    with warnings.catch_warnings():  # a preset's own range notes were given when it ran
+        warnings.simplefilter("ignore", PinftcWarning)
+        try:
+            return gains_type(**spec.gains)
+        except (TypeError, ValueError) as exc:
+            if isinstance(exc, GainError):
+                raise
+            raise GainError(
+                f"run {spec.key} in {folder} gains",
+                dict(spec.gains),
+                f"the gains of {spec.controller} ({gains_type.__name__}: {exc})",
+            ) from None
 
 
 def main(args: argparse.Namespace) -> int:
