@@ -63,10 +63,11 @@ import io
 import json
 import math
 import os
+import sqlite3
 import sys
 import warnings
 from collections.abc import Callable, Iterator, Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -719,16 +720,202 @@ def _sampler(optuna_mod: Any, seed: int, number: int) -> Any:
         )
 
 
+STUDY_APPLICATION_ID = 0x50494E54
+"""``PRAGMA application_id`` of every ``study.db`` pinftc tune makes (ASCII ``PINT``)."""
+
+
+def _study_exists(out: Path) -> bool:
+    """Whether ``out`` holds a study of pinftc tune; refuse what pinftc did not write.
+
+    Checked before anything is written and without opening a database for writing: a
+    ``study.db`` that does not carry :data:`STUDY_APPLICATION_ID` (another program's, an
+    empty file, a study of a pinftc from before studies were marked) and a non-empty folder
+    without a study (someone's ``summary.json``...) are refused.
+
+    Raises:
+        OutputError: ``out`` is a file, holds a foreign ``study.db``, or is not empty and
+            holds no study.
+    """
+    from pinftc import _owned_db
+
+    if not out.exists() and not out.is_symlink():
+        return False
+    if not out.is_dir():
+        raise OutputError(f"output path {out} exists and is not a folder")
+    study = out / "study.db"
+    if study.exists() or study.is_symlink():
+        try:
+            mark = _owned_db.application_id(study) if study.is_file() else None
+        except OSError as exc:
+            raise OutputError(f"cannot read {study}: {exc.strerror or exc}") from None
+        if mark != STUDY_APPLICATION_ID:
+            raise OutputError(
+                f"{study} is not a study pinftc tune wrote (it has no pinftc mark); pinftc "
+                "does not write into it: choose another --out (a study made by a pinftc "
+                "older than the mark cannot be resumed either)"
+            )
+        return True
+    # (a kill while the study was being made leaves its temporary sibling)
+    if any(not p.name.startswith(".study.db.new-") for p in out.iterdir()):
+        raise OutputError(
+            f"output folder {out} is not empty and holds no pinftc study (study.db); pinftc "
+            "tune writes only into a new or empty folder or one of its own: choose another --out"
+        )
+    return False
+
+
+def _make_study_file(out: Path) -> None:
+    """Create ``out/study.db``, marked as pinftc's, unless it exists (then check it)."""
+    from pinftc import _owned_db
+
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        made = _owned_db.create(out / "study.db", STUDY_APPLICATION_ID)
+    except (OSError, sqlite3.Error) as exc:
+        reason = getattr(exc, "strerror", None) or exc
+        raise OutputError(f"cannot use output folder {out}: {reason}") from None
+    if not made:  # another search made it meanwhile
+        _study_exists(out)
+
+
+def _storage_errors() -> tuple[type[Exception], ...]:
+    try:
+        import sqlalchemy.exc
+    except ImportError:  # pragma: no cover - Optuna's RDB storage needs it
+        return (sqlite3.Error,)
+    return (sqlalchemy.exc.SQLAlchemyError, sqlite3.Error)
+
+
+_STORAGE_ERRORS = _storage_errors()
+
+
+@contextlib.contextmanager
+def _study_errors(path: Path | None) -> Iterator[None]:
+    """Storage errors (a corrupt or crafted ``study.db``, a full disk) as one OutputError."""
+    try:
+        yield
+    except _STORAGE_ERRORS as exc:
+        if path is None:
+            raise
+        reason = str(getattr(exc, "orig", None) or exc).splitlines()[0]
+        raise OutputError(
+            f"{path} is not a readable pinftc study, or cannot be written ({reason}); the "
+            "trials already stored in it are kept"
+        ) from None
+
+
+def _check_study(study: Any, path: Path | None, space: Mapping[str, Any], n_scenarios: int) -> None:
+    """Refuse a stored study whose contents are not what :func:`tune` writes.
+
+    A marked ``study.db`` may still have been edited: every field the search and the
+    outputs read (direction, config, baseline, each trial's value, parameters, constraints
+    and metrics) is checked, so a bad one is an OutputError naming the trial, not a
+    ``KeyError`` or ``TypeError`` later.
+    """
+    import optuna
+
+    where = f"{path}" if path is not None else "the study"
+
+    def bad(what: str, value: Any) -> OutputError:
+        return OutputError(
+            f"{where}: {what} is not what pinftc tune stores, got {str(value)[:80]!r}"
+        )
+
+    def number(x: Any) -> bool:
+        return isinstance(x, (int, float)) and not isinstance(x, bool)
+
+    def rows_ok(rows: Any) -> bool:
+        return (
+            isinstance(rows, list)
+            and len(rows) == n_scenarios
+            and all(
+                isinstance(r, dict)
+                and all(
+                    isinstance(v, str) if k in ("status", "outcome") else v is None or number(v)
+                    for k, v in r.items()
+                )
+                and isinstance(r.get("status"), str)
+                for r in rows
+            )
+        )
+
+    if len(study.directions) != 1 or study.direction != optuna.study.StudyDirection.MINIMIZE:
+        raise bad("the study's direction", study.directions)
+    attrs = study.user_attrs
+    if "config" in attrs and not isinstance(attrs["config"], dict):
+        raise bad("the stored config", attrs["config"])
+    if "config" in attrs and not rows_ok(attrs.get("baseline")):
+        raise bad("the stored baseline", attrs.get("baseline"))
+    state = optuna.trial.TrialState
+    for t in study.get_trials(deepcopy=False):
+        name = f"trial {t.number}"
+        params = t.params
+        if not set(params) <= set(space) or not all(
+            number(v) and space[k].low <= v <= space[k].high for k, v in params.items()
+        ):
+            raise bad(f"{name}'s parameters", params)
+        if t.state != state.COMPLETE:
+            continue
+        if set(params) != set(space):
+            raise bad(f"{name}'s parameters", params)
+        if not number(t.value) or not math.isfinite(t.value):
+            raise bad(f"{name}'s value", t.value)
+        try:
+            cons = t.constraints
+        except Exception:  # noqa: BLE001 - whatever a crafted system attribute makes
+            cons = None
+        if (
+            not isinstance(cons, dict)
+            or set(cons) != set(CONSTRAINTS)
+            or not all(number(v) and not math.isnan(v) for v in cons.values())
+        ):
+            raise bad(f"{name}'s constraints", cons)
+        if not rows_ok(t.user_attrs.get("metrics")):
+            raise bad(f"{name}'s metrics", t.user_attrs.get("metrics"))
+
+
+def _open_study(optuna: Any, path: Path | None, space: Mapping[str, Any], n_scenarios: int) -> Any:
+    """The study in ``path`` (None: in memory), created or loaded, its contents checked.
+
+    Raises:
+        OutputError: ``path`` is not a study pinftc tune writes: any error while Optuna
+            opens or decodes it (a crafted file makes ``AssertionError``, ``ValueError``,
+            SQL errors...) names the file.
+    """
+    if path is None:
+        storage: Any = optuna.storages.InMemoryStorage()
+        return optuna.create_study(
+            storage=storage, study_name=_STUDY, direction="minimize", load_if_exists=True
+        )
+    try:
+        # a reader (optuna-dashboard, a test) may hold the file briefly: wait, not fail
+        storage = optuna.storages.RDBStorage(
+            f"sqlite:///{path.resolve()}", engine_kwargs={"connect_args": {"timeout": 60}}
+        )
+        study = optuna.create_study(
+            storage=storage, study_name=_STUDY, direction="minimize", load_if_exists=True
+        )
+        _check_study(study, path, space, n_scenarios)
+    except OutputError:
+        raise
+    except Exception as exc:  # only stored data is read here: the file is what is wrong
+        reason = str(getattr(exc, "orig", None) or exc).splitlines()
+        raise OutputError(
+            f"{path} is not a readable pinftc study ({type(exc).__name__}: "
+            f"{reason[0][:200] if reason else 'no message'})"
+        ) from None
+    return study
+
+
 @contextlib.contextmanager
 def _locked(out: Path) -> Iterator[None]:
     """Hold a lock on ``DIR/study.db`` so two searches never share a study.
 
     ``flock`` is released on any exit, ``kill -9`` included, and is independent of the
-    POSIX record locks SQLite itself takes on the file (an empty new file is a new
-    database to SQLite).
+    POSIX record locks SQLite itself takes on the file. The file exists already: made
+    marked by :func:`_make_study_file`, or checked to be pinftc's by :func:`_study_exists`.
     """
     try:
-        out.mkdir(parents=True, exist_ok=True)
         fh = open(out / "study.db", "ab")  # noqa: SIM115 - held for the whole search
     except OSError as exc:
         raise OutputError(f"cannot use output folder {out}: {exc.strerror or exc}") from None
@@ -847,16 +1034,23 @@ def tune(
     }
     evaluate = functools.partial(evaluate_gains, scs, controller)
     target = Path(out) if out is not None else None
+    # Everything that can refuse is checked before a file is written: the folder, the
+    # budget's efforts, and (for a new study) the budget's chattering cap, which needs the
+    # starting gains' run; a refused budget leaves no study.db behind.
+    resumed = target is not None and _study_exists(target)
+    _resolve_budget(replace(budget, chattering=1.0), scs, [{} for _ in scs])
+    fresh_baseline = None
+    if not resumed:
+        fresh_baseline = evaluate(base.to_dict())
+        _resolve_budget(budget, scs, fresh_baseline)
+    study_path = target / "study.db" if target is not None else None
     with contextlib.ExitStack() as stack:
+        stack.enter_context(_study_errors(study_path))
         if target is not None:
+            if not resumed:
+                _make_study_file(target)
             stack.enter_context(_locked(target))
-            # a reader (optuna-dashboard, a test) may hold the file briefly: wait, not fail
-            storage: Any = optuna.storages.RDBStorage(
-                f"sqlite:///{target.resolve() / 'study.db'}",
-                engine_kwargs={"connect_args": {"timeout": 60}},
-            )
-        else:
-            storage = optuna.storages.InMemoryStorage()
+        study = _open_study(optuna, study_path, space, len(scs))
         config = {
             "controller": controller,
             "scenarios": _digest(scs),
@@ -873,13 +1067,11 @@ def tune(
                 }
             ),
         }
-        study = optuna.create_study(
-            storage=storage, study_name=_STUDY, direction="minimize", load_if_exists=True
-        )
         stored = study.user_attrs.get("config")
         if stored is None:
             # "config" is written last: a search killed before it starts over cleanly.
-            baseline = evaluate(base.to_dict())
+            baseline = fresh_baseline if fresh_baseline is not None else evaluate(base.to_dict())
+            _resolve_budget(budget, scs, baseline)  # refused before the config is stored
             first = {k: base.to_dict()[k] for k in space}
             inside = all(
                 np.ndim(v) == 0 and space[k].low <= float(v) <= space[k].high

@@ -21,6 +21,7 @@ import io
 import json
 import math
 import os
+import re
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -83,6 +84,30 @@ def _label(value: Any) -> str:
     if isinstance(value, list):
         return ",".join(str(v) for v in value)
     return str(value)
+
+
+def _md(text: Any) -> str:
+    """Text from a campaign (its name, a level, a run's message) as one line of Markdown.
+
+    Line breaks and other control characters become spaces, ``|`` is escaped and ``<``
+    written as an entity, so the text can neither end its table row or heading and start
+    a section of its own, nor be raw HTML.
+    """
+    flat = re.sub(r"[\x00-\x1f\x7f-\x9f\u2028\u2029]+", " ", str(text))
+    return flat.replace("|", "\\|").replace("<", "&lt;")
+
+
+def _code(text: Any) -> str:
+    """``text`` as one Markdown code span, whatever backticks it holds (CommonMark)."""
+    flat = re.sub(r"[\x00-\x1f\x7f-\x9f\u2028\u2029]+", " ", str(text)).replace("|", "\\|")
+    ticks = "`" * (max((len(m) for m in re.findall(r"`+", flat)), default=0) + 1)
+    pad = " " if flat.startswith("`") or flat.endswith("`") else ""
+    return f"{ticks}{pad}{flat}{pad}{ticks}"
+
+
+def _fence(text: str) -> str:
+    """A code fence longer than any backtick run of ``text``, so the text cannot close it."""
+    return "`" * max(3, max((len(m) for m in re.findall(r"`+", text)), default=0) + 1)
 
 
 def _sort_levels(values: list[Any]) -> list[Any]:
@@ -227,7 +252,7 @@ def write_report(
     controllers = list(dict.fromkeys(r.controller for r in runs))
     band = float((runs[0].scenario.get("criteria") or {}).get("band", 0.01)) if runs else 0.01
     hold = float((runs[0].scenario.get("criteria") or {}).get("hold", 1.0)) if runs else 1.0
-    lines = [f"# Campaign {meta.get('name', '')}", ""]
+    lines = [f"# Campaign {_md(meta.get('name', ''))}", ""]
     finished = sum(1 for r in runs if r.key in rows)
     lines += [
         f"{finished} of {len(runs)} runs finished. Outcome criteria: band {band:g} rad over "
@@ -241,13 +266,13 @@ def write_report(
     ]
     for c in controllers:
         mine = [rows[r.key]["outcome"] for r in runs if r.controller == c and r.key in rows]
-        lines.append(f"| {c} | " + " | ".join(str(mine.count(k)) for k in OUTCOMES) + " |")
+        lines.append(f"| {_md(c)} | " + " | ".join(str(mine.count(k)) for k in OUTCOMES) + " |")
     kinds = list(dict.fromkeys(fault_kind(r) for r in runs))
     lines += [
         "",
         "## Recovery rate per controller and fault kind",
         "",
-        "| controller | " + " | ".join(kinds) + " |",
+        "| controller | " + " | ".join(_md(k) for k in kinds) + " |",
         "|---|" + "---|" * len(kinds),
     ]
     for c in controllers:
@@ -272,7 +297,7 @@ def write_report(
             cells.append(
                 f"{rec}/{len(mine)} ({100 * rec / len(mine):.0f} %{note})" if mine else "-"
             )
-        lines.append(f"| {c} | " + " | ".join(cells) + " |")
+        lines.append(f"| {_md(c)} | " + " | ".join(cells) + " |")
     failed = [rows[r.key] for r in runs if r.key in rows and rows[r.key]["outcome"] in _FAILURES]
     if not failed:
         note = "No run failed (degraded or diverged)."
@@ -317,15 +342,17 @@ def write_report(
     ]
     for r in worst:
         row = rows[r.key]
-        levels = "; ".join(f"{k} = {_label(v)}" for k, v in r.levels.items())
+        levels = _md("; ".join(f"{k} = {_label(v)}" for k, v in r.levels.items()))
         err = row["final_error"]
-        note = f" ({row['message']})" if row["message"] else ""
+        note = f" ({_md(row['message'])})" if row["message"] else ""
         if row.get("feasible") is False:
-            note += f" — {INFEASIBLE_NOTE} ({_margin(row)})"
+            note += f" — {INFEASIBLE_NOTE} ({_md(_margin(row))})"
         lines.append(
-            f"| `{r.key}` | {r.controller} | {levels} | {row['outcome']}{note} | "
-            f"{err:.3g} | `pinftc campaign replay {folder} {r.key}` |"
+            f"| `{r.key}` | {_md(r.controller)} | {levels} | {row['outcome']}{note} | "
+            f"{err:.3g} | {_code(f'pinftc campaign replay {folder} {r.key}')} |"
         )
+    campaign_text = str(meta.get("campaign", "")).rstrip()
+    fence = _fence(campaign_text)
     if html:
         lines += ["", "## Playback of the worst run per controller", ""]
         for c in controllers:
@@ -342,13 +369,13 @@ def write_report(
         "",
         "## Campaign file",
         "",
-        "```toml",
-        str(meta.get("campaign", "")).rstrip(),
-        "```",
+        fence + "toml",
+        campaign_text,
+        fence,
         "",
         "## Versions",
         "",
-        *(f"- {k}: {v}" for k, v in (meta.get("versions") or {}).items()),
+        *(f"- {_md(k)}: {_md(v)}" for k, v in (meta.get("versions") or {}).items()),
         "",
     ]
     path = folder / "report.md"
