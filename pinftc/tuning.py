@@ -49,7 +49,9 @@ The procedure, stated once (the report and the shipped ``fair()`` presets cite i
 Output folder: ``best.toml`` (a ``[controllers.<name>]`` snippet for scenario files,
 docs/scenario-format.md, marked infeasible when no trial met the budget), ``pareto.png``
 (convergence time vs chattering vs peak torque), ``trials.csv``, ``summary.json`` and
-``study.db``.
+``study.db``. ``DIR`` must be new, empty, or the folder of an earlier search (its
+``study.db`` marked with :data:`STUDY_APPLICATION_ID`): pinftc never writes into a file it
+did not create, and checks the budget before it creates ``study.db``.
 """
 
 from __future__ import annotations
@@ -91,6 +93,7 @@ __all__ = [
     "DEFAULT_TRIALS",
     "E1_FLOOR",
     "FAIR",
+    "STUDY_APPLICATION_ID",
     "Budget",
     "FairProcedure",
     "ResolvedBudget",
@@ -983,7 +986,9 @@ def tune(
             gains; or Optuna is not installed (with the install hint).
         ScenarioError: a scenario file is invalid.
         OutputError: ``out`` holds a study of a different search, is in use by another
-            search, or cannot be written.
+            search, or cannot be written; holds files pinftc did not write (a foreign or
+            empty ``study.db``, or no study at all in a non-empty folder); or its study's
+            contents are not what pinftc stores (named, with the trial).
     """
     from pinftc.errors import UnknownControllerError
 

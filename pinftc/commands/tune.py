@@ -20,7 +20,8 @@ feasible trials the score, the geometric mean over scenarios of
 t_conv_e1 * max(post-fault peak |e1|, 1e-4 rad) / 1e-4 rad, is minimised. Writes
 DIR/best.toml (a [controllers.NAME] snippet for scenario files), DIR/pareto.png,
 DIR/trials.csv, DIR/summary.json and the study DIR/study.db: rerunning the same command
-resumes a search that was interrupted, and a larger --trials extends it. Exits 0 even when
+resumes a search that was interrupted, and a larger --trials extends it. DIR must be new,
+empty or an earlier pinftc tune's folder: other files are never overwritten. Exits 0 even when
 no trial meets the budget (best.toml then says INFEASIBLE); 1 when the Dask cluster is lost
 (no worker for too long, or no scheduler: the finished trials are kept, rerun to resume)."""
 EPILOG = """\
