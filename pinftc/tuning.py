@@ -782,14 +782,26 @@ def _make_study_file(out: Path) -> None:
 
 
 def _storage_errors() -> tuple[type[Exception], ...]:
+    """What Optuna's SQLite storage raises when the file is bad or cannot be written."""
+    import optuna
+
+    errors: tuple[type[Exception], ...] = (sqlite3.Error, optuna.exceptions.StorageInternalError)
     try:
         import sqlalchemy.exc
     except ImportError:  # pragma: no cover - Optuna's RDB storage needs it
-        return (sqlite3.Error,)
-    return (sqlalchemy.exc.SQLAlchemyError, sqlite3.Error)
+        return errors
+    return (*errors, sqlalchemy.exc.SQLAlchemyError)
 
 
-_STORAGE_ERRORS = _storage_errors()
+def _first_cause(exc: BaseException) -> str:
+    """The innermost message of an error chain (SQLite's, under Optuna's and SQLAlchemy's)."""
+    while exc.__cause__ is not None or getattr(exc, "orig", None) is not None:
+        inner = getattr(exc, "orig", None) or exc.__cause__
+        if not isinstance(inner, BaseException):
+            break
+        exc = inner
+    lines = str(exc).splitlines()
+    return lines[0] if lines else type(exc).__name__
 
 
 @contextlib.contextmanager
@@ -797,13 +809,13 @@ def _study_errors(path: Path | None) -> Iterator[None]:
     """Storage errors (a corrupt or crafted ``study.db``, a full disk) as one OutputError."""
     try:
         yield
-    except _STORAGE_ERRORS as exc:
-        if path is None:
+    except Exception as exc:
+        if path is None or not isinstance(exc, _storage_errors()):
             raise
-        reason = str(getattr(exc, "orig", None) or exc).splitlines()[0]
         raise OutputError(
-            f"{path} is not a readable pinftc study, or cannot be written ({reason}); the "
-            "trials already stored in it are kept"
+            f"{path} is not a readable pinftc study, or cannot be written ({_first_cause(exc)})"
+            "; the trials already stored in it are kept: fix it or free space, then rerun the "
+            "same command to resume"
         ) from None
 
 
@@ -1160,8 +1172,12 @@ def _search(
             # Optuna's Trial handle on a stored trial (also for trials a dead run left RUNNING)
             handle = optuna.trial.Trial(study, t._trial_id)
             handle.set_user_attr("metrics", _clean(rows))
-            for name, c in cons.items():
-                handle.set_constraint(name, c)  # read by TPE: feasible when all <= 0
+            with warnings.catch_warnings():
+                # a trial re-run after a stop may hold them already: the same values (the
+                # same gains give the same runs), which Optuna keeps with a warning
+                warnings.filterwarnings("ignore", "The constraint value is ignored", UserWarning)
+                for name, c in cons.items():
+                    handle.set_constraint(name, c)  # read by TPE: feasible when all <= 0
             study.sampler = _sampler(optuna, seed, t.number)
             study.tell(t.number, value)
             if progress:

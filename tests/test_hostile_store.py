@@ -426,3 +426,37 @@ def test_a_garbage_study_db_is_refused_untouched(
         with pytest.raises(OutputError, match="study.db is not a study pinftc tune wrote"):
             tuning.tune(tiny, "ctc", trials=1, out=out, figure=False)
         assert (out / "study.db").read_bytes() == content
+
+
+def test_a_full_disk_during_a_search_is_one_line_exit_2_and_keeps_the_trials(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    import optuna
+
+    real = optuna.study.Study.tell
+    told: list[int] = []
+
+    def full(self: Any, trial: Any, *args: Any, **kwargs: Any) -> Any:
+        if told:  # the second commit: SQLite's error, as Optuna's storage raises it
+            try:
+                raise sqlite3.OperationalError("database or disk is full")
+            except sqlite3.OperationalError as exc:
+                raise optuna.exceptions.StorageInternalError("error during the commit") from exc
+        told.append(trial)
+        return real(self, trial, *args, **kwargs)
+
+    monkeypatch.setattr(optuna.study.Study, "tell", full)
+    out = tmp_path / "o"
+    argv = ["tune", str(_tiny(tmp_path)), "--controller", "ctc", "--trials", "3"]
+    argv += ["--out", str(out), "--no-figure"]
+    assert main(argv) == 2
+    errors = [line for line in capsys.readouterr().err.splitlines() if "error" in line]
+    assert len(errors) == 1 and "database or disk is full" in errors[0], errors
+    assert "trials already stored in it are kept" in errors[0]
+    kept = optuna.load_study(study_name="pinftc-tune", storage=f"sqlite:///{out / 'study.db'}")
+    (first,) = [t for t in kept.get_trials() if t.state.name == "COMPLETE"]
+    monkeypatch.undo()  # space again: the rerun resumes
+    assert main(argv) == 0
+    again = optuna.load_study(study_name="pinftc-tune", storage=f"sqlite:///{out / 'study.db'}")
+    done = [t for t in again.get_trials() if t.state.name == "COMPLETE"]
+    assert len(done) == 3 and done[0].params == first.params and done[0].value == first.value
