@@ -224,6 +224,33 @@ def test_a_store_pinftc_made_is_marked_and_resumed(tmp_path: Path) -> None:
         assert store.keys() == {spec.key}
 
 
+def test_an_unmarked_store_of_an_earlier_pinftc_resumes_and_a_lookalike_does_not(
+    tmp_path: Path,
+) -> None:
+    from pinftc.campaign.runs import RunRecord, RunSpec
+    from pinftc.campaign.store import _SCHEMA, STORE_NAME, Store
+
+    spec = RunSpec.make({"name": "x"}, "ctc", {"kp": 1.0}, {})
+    for name, extra in (("earlier", ""), ("lookalike", "CREATE TABLE accounts (id INTEGER);")):
+        folder = tmp_path / name
+        folder.mkdir()
+        db = sqlite3.connect(folder / STORE_NAME)  # as pinftc made stores before marks
+        db.executescript("PRAGMA journal_mode=WAL;" + _SCHEMA + extra)
+        db.close()
+        if extra:
+            before = _snapshot(folder)
+            with pytest.raises(OutputError, match="tables accounts, meta, runs"):
+                Store(folder)
+            assert _snapshot(folder) == before
+            continue
+        with Store(folder) as store:
+            store.add(spec, RunRecord(spec.key, "recovered"))
+        head = (folder / STORE_NAME).read_bytes()[:100]
+        assert int.from_bytes(head[68:72], "big") == 0x50494E43  # marked from now on
+        with Store(folder, lock=False) as store:
+            assert store.keys() == {spec.key}
+
+
 @pytest.mark.parametrize("kind", ["empty", "other-app", "other-wal", "text"])
 def test_tune_never_writes_into_a_foreign_study_db(tmp_path: Path, kind: str) -> None:
     folder = _foreign_dbs(tmp_path)[kind]

@@ -112,24 +112,23 @@ class Store:
         self.folder = Path(folder)
         self._lock_fd: int | None = None
         try:
+            path = self.folder / STORE_NAME
+            if lock and self.folder.is_dir() and not path.is_file() and any(self.folder.iterdir()):
+                raise OutputError(
+                    f"{self.folder} is not empty and holds no campaign ({STORE_NAME}); "
+                    "choose another --out"
+                )
+            if not lock and not path.is_file():
+                raise OutputError(f"{self.folder} is not a campaign folder (no {STORE_NAME})")
+            # checked before any write, the lock file's included: a stranger's file stays as is
+            marked = self._check_ours(path) if path.exists() else None
             if lock:
-                if (
-                    self.folder.is_dir()
-                    and not (self.folder / STORE_NAME).is_file()
-                    and any(self.folder.iterdir())
-                ):
-                    raise OutputError(
-                        f"{self.folder} is not empty and holds no campaign ({STORE_NAME}); "
-                        "choose another --out"
-                    )
                 self.folder.mkdir(parents=True, exist_ok=True)
                 self._take_lock()
-            elif not (self.folder / STORE_NAME).is_file():
-                raise OutputError(f"{self.folder} is not a campaign folder (no {STORE_NAME})")
-            path = self.folder / STORE_NAME
-            script = "PRAGMA journal_mode=WAL;" + _SCHEMA
-            marked = lock and not path.exists() and _owned_db.create(path, APPLICATION_ID, script)
-            marked = marked or self._check_ours(path)  # checked before any write
+                if marked is None:
+                    script = "PRAGMA journal_mode=WAL;" + _SCHEMA
+                    made = _owned_db.create(path, APPLICATION_ID, script)
+                    marked = made or self._check_ours(path)  # made meanwhile by another
             self.db = sqlite3.connect(path, isolation_level=None)
             self.db.execute("PRAGMA busy_timeout=10000")
             if lock:  # the writer: a store checked above to be pinftc's
@@ -179,11 +178,11 @@ class Store:
         if found == _COLUMNS:
             return False
         runs = found.get("runs", [])
-        if runs[:10] == _COLUMNS["runs"][:10] and set(found) <= set(_COLUMNS):
-            missing = [c for c in _FEASIBILITY_COLUMNS if c not in runs]
+        missing = [c for c in _FEASIBILITY_COLUMNS if c not in runs]
+        if runs[:10] == _COLUMNS["runs"][:10] and missing and set(found) <= set(_COLUMNS):
             raise OutputError(
                 f"{path} was written by an older pinftc (its runs table has no column "
-                f"{', '.join(missing) or 'set it has now'}); rerun the campaign into a new folder"
+                f"{', '.join(missing)}); rerun the campaign into a new folder"
             )
         raise OutputError(foreign.format(f"tables {', '.join(sorted(found)) or '(none)'}"))
 
