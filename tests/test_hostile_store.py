@@ -118,7 +118,7 @@ def test_a_hostile_path_on_the_command_line_writes_no_table_into_best_toml(
 
 
 def test_gains_snippet_keeps_each_comment_on_its_own_comment_line() -> None:
-    gains = pinftc.ComputedTorqueGains(kp=100.0, kd=20.0)
+    gains = pinftc.controllers.ComputedTorqueGains(kp=100.0, kd=20.0)
     snippet = tuning.gains_snippet("ctc", gains, ["one\n[controllers.smc]\nx = 1", "two\r"])
     assert _tables(snippet) == {"ctc": {"preset": "default", "gains": gains.to_dict()}}
     assert [line[:5] for line in snippet.splitlines()[:2]] == ["# one", "# two"]
@@ -290,8 +290,8 @@ def test_tune_never_overwrites_someone_elses_files(
             "1 or 2 values",
         ),
         (  # the starting gains cannot run: no chattering cap can be derived from them
-            {"start": pinftc.ComputedTorqueGains(kp=[100.0, 100.0, 100.0], kd=20.0)},
-            {"start": pinftc.ComputedTorqueGains(kp=100.0, kd=20.0)},
+            {"start": pinftc.controllers.ComputedTorqueGains(kp=[100.0, 100.0, 100.0], kd=20.0)},
+            {"start": pinftc.controllers.ComputedTorqueGains(kp=100.0, kd=20.0)},
             "budget chattering",
         ),
     ],
