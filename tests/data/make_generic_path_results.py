@@ -6,6 +6,7 @@ matrix tests compare the compiled path against results it did not produce:
     python tests/data/make_generic_path_results.py tests/data/generic_path_results.npz
     python tests/data/make_generic_path_results.py tests/data/generic_fault_results.npz faults
     python tests/data/make_generic_path_results.py tests/data/generic_sensor_results.npz sensors
+    python tests/data/make_generic_path_results.py tests/data/generic_windup_results.npz windup
 """
 
 from __future__ import annotations
@@ -136,12 +137,36 @@ def sensor_cases() -> dict[str, tuple[pinftc.Scenario, str]]:
     return out
 
 
+def windup_cases() -> dict[str, tuple[pinftc.Scenario, pinftc.Controller]]:
+    """Name -> (scenario, controller): the AFTSMC with conditional anti-windup (S27), clipped."""
+    import warnings
+
+    from pinftc.controllers import AFTSMC, AFTSMCGains
+
+    out = {}
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # λ = 0.9, as in the paper
+        gains = dataclasses.replace(AFTSMCGains.tuned(), anti_windup="conditional")
+    for limits in ([300.0, 100.0], [900.0, 40.0]):
+        scenario = dataclasses.replace(pinftc.paper_scenario(duration=2.0), saturation=limits)
+        out[f"two_link-{int(limits[0])}"] = (scenario, AFTSMC(scenario.nominal, gains))
+    panda = pinftc.default_scenario("panda", duration=0.5, fault_onset=0.25, step=5e-4)
+    panda = dataclasses.replace(panda, saturation=[20.0, 30.0, 10.0, 20.0, 5.0, 5.0, 2.0])
+    panda_gains = dataclasses.replace(
+        pinftc.heuristic_gains(panda.nominal), anti_windup="conditional"
+    )
+    out["panda"] = (panda, AFTSMC(panda.nominal, panda_gains))
+    return out
+
+
 def main(path: str, which: str = "laws") -> None:
     commit = subprocess.run(
         ["git", "rev-parse", "HEAD"], capture_output=True, text=True, check=True
     ).stdout.strip()
     arrays: dict[str, np.ndarray] = {"commit": np.array(commit)}
-    chosen = {"laws": cases, "faults": fault_cases, "sensors": sensor_cases}[which]()
+    chosen = {
+        "laws": cases, "faults": fault_cases, "sensors": sensor_cases, "windup": windup_cases
+    }[which]()  # fmt: skip
     for key, (scenario, controller) in chosen.items():
         result = pinftc.simulate(scenario, controller, compiled=False)
         keep = np.unique(np.r_[np.arange(0, result.t.size, EVERY), result.t.size - 1])
