@@ -66,6 +66,7 @@ __all__ = [
     "REF_MINIMUM_JERK",
     "REF_SINUSOID",
     "WS_BLOCKS",
+    "aftsmc_anti_windup",
     "aftsmc_command",
     "aftsmc_law_rows",
     "aftsmc_state_derivative",
@@ -377,6 +378,45 @@ def _static_law_joint(
         a_cmd, s = _ref25_joint(e1, e2, a_d, rows, j)
         return a_cmd, 0.0, s
     return _ref27_joint(e1, e2, a_d, w, rows, j)
+
+
+@_jit
+def _windup_joint(u_sw_dot: float, tau: float, clipped: bool) -> float:
+    """u̇_sw of a joint under conditional integration (S27).
+
+    0 where the joint is clipped and sign(u̇_sw) sign(τ) > 0 (the integrator would push
+    further into the limit).
+    """
+    if clipped and _sign(u_sw_dot) * _sign(tau) > 0.0:
+        return 0.0
+    return u_sw_dot
+
+
+@_jit
+def aftsmc_anti_windup(
+    zdot: np.ndarray, s: np.ndarray, tau: np.ndarray, clipped: np.ndarray, z: np.ndarray,
+    inv_iota_a: float, leakage: float,
+) -> None:  # fmt: skip
+    """ż of the AFTSMC corrected by conditional integration (S27), in place, for one sample.
+
+    u̇_sw as :func:`_windup_joint`; ρ̂̇ = ‖s over the unclipped joints‖/ι_a − l ρ̂.
+
+    Args:
+        zdot: ż = [u̇_sw (n), ρ̂̇], written.
+        s: s = ė2 + w (S9), (n,).
+        tau: The raw (unclipped) command [N m], (n,).
+        clipped: Per joint, whether the command was clipped, (n,) booleans.
+        z: [u_sw, ρ̂].
+        inv_iota_a: 1/ι_a.
+        leakage: l.
+    """
+    n = s.shape[0]
+    norm2 = 0.0
+    for j in range(n):
+        zdot[j] = _windup_joint(zdot[j], tau[j], clipped[j])
+        if not clipped[j]:
+            norm2 += s[j] * s[j]
+    zdot[n] = math.sqrt(norm2) * inv_iota_a - leakage * z[n]
 
 
 @_jit
@@ -1026,6 +1066,20 @@ def stage_derivative(
                 log[row, p, 1 + 11 * n + nz + j] = ws[p, nx + _SIGMA * n + j]
         if law == LAW_AFTSMC:
             rho = ws[p, 3 * n]
+            if rows[10, 0] != 0.0:  # conditional anti-windup (S27), where some joint clips
+                clipping = False
+                for j in range(n):
+                    clipping = clipping or ws[p, nx + _SAT * n + j] != 0.0
+                if clipping:
+                    norm2 = 0.0
+                    for j in range(n):
+                        s = derivs[stage, p, 2 * n + j]  # u̇_sw,j
+                        tau = ws[p, nx + _TAU * n + j]
+                        clipped = ws[p, nx + _SAT * n + j] != 0.0
+                        derivs[stage, p, 2 * n + j] = _windup_joint(s, tau, clipped)
+                        if not clipped:
+                            s = (acc2[p, j] - ws[p, nx + _AD * n + j]) + ws[p, nx + _W * n + j]
+                            norm2 += s * s
             derivs[stage, p, 3 * n] = math.sqrt(norm2) * rows[8, 0] - rows[9, 0] * rho
         if row >= 0:
             out = log[row, p]

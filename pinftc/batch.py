@@ -81,11 +81,12 @@ def batch_compatible(
     """Whether :func:`simulate_batch` runs this scenario in a lockstep group.
 
     Incompatible: sampled mode; joints with nq != nv; a controller other than the five
-    built-in laws (AFTSMC, computed torque, boundary-layer SMC, Ref. [25], Ref. [27]), a
-    subclass of them or the AFTSMC with anti-windup (S27); a reference other than sinusoidal,
-    minimum-jerk or hold (``reference=None``), e.g. a user callable; a fault other than
-    loss of effectiveness or a constant bias; a disturbance other than none or sinusoidal;
-    numba off. Runs on different models are compatible but go to different groups.
+    built-in laws (AFTSMC, computed torque, boundary-layer SMC, Ref. [25], Ref. [27]) or a
+    subclass of them; a reference other than sinusoidal,
+    minimum-jerk or hold (``reference=None``), e.g. a user callable; a user fault
+    (:class:`~pinftc.faults.CustomFault`, a callable bias), an intermittent one of more than
+    four windows or more than one sensor noise; a disturbance other than none or
+    sinusoidal; numba off. Runs on different models are compatible but go to different groups.
 
     Args:
         scenario: The experiment.

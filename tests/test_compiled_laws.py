@@ -196,3 +196,25 @@ def test_internals_of_the_compiled_laws_equal_the_generic_path() -> None:
         assert sorted(fast.internals) == sorted(slow.internals)
         for name in slow.internals:
             np.testing.assert_array_equal(fast.internals[name], slow.internals[name])
+
+
+WINDUP = np.load(DATA / "generic_windup_results.npz")
+
+
+@pytest.mark.parametrize("key", sorted(stored.windup_cases()))
+def test_anti_windup_compiled_equals_the_stored_generic_path(key: str, monkeypatch) -> None:
+    """Conditional integration (S27) on the compiled engine, under heavy clipping."""
+    scenario, controller = stored.windup_cases()[key]
+    used = []
+    original = simulator.run_lockstep
+    monkeypatch.setattr(
+        simulator, "run_lockstep", lambda *a, **k: used.append(1) or original(*a, **k)
+    )
+    result = pinftc.simulate(scenario, controller)
+    assert used and result.saturated.any()
+    n = result.t.size
+    keep = np.unique(np.r_[np.arange(0, n, stored.EVERY), n - 1])
+    for field in FIELDS:
+        np.testing.assert_array_equal(
+            np.asarray(getattr(result, field))[keep], WINDUP[f"{key}/{field}"], err_msg=field
+        )

@@ -184,10 +184,6 @@ def test_incompatible_runs_fall_back_to_simulate_with_a_reason(two_link):
         "reference": (generic(base), "aftsmc"),
         "sampled": (sampled, "aftsmc"),
         "callable bias": (custom_fault, "aftsmc"),
-        "anti-windup": (
-            base,
-            pinftc.AFTSMC(base.nominal, AFTSMCGains(lam=1.5, anti_windup="conditional")),
-        ),
     }
     for needle, (scenario, controller) in cases.items():
         compatible, reason = batch_compatible(scenario, controller)

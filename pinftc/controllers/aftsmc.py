@@ -5,7 +5,6 @@
 
 from __future__ import annotations
 
-import math
 import warnings
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, ClassVar
@@ -258,13 +257,11 @@ class AFTSMC(Controller):
         """
         if not self.saturation_aware:
             return zdot
-        n = self.n
         out = np.array(zdot, dtype=float)
-        windup = clipped & (np.sign(out[:n]) * np.sign(tau) > 0)
-        out[:n] = np.where(windup, 0.0, out[:n])
-        s = de2 + aux[0]
-        free = np.where(clipped, 0.0, s)
-        out[n] = math.sqrt(float(free @ free)) * self._inv_iota_a - self._leakage * z[n]
+        s = np.asarray(de2 + aux[0], dtype=float)
+        flags = np.asarray(clipped, dtype=bool)
+        tau = np.asarray(tau, dtype=float)
+        _kernels.aftsmc_anti_windup(out, s, tau, flags, z, self._inv_iota_a, self._leakage)
         return out
 
     def internals(self, aux: Any, de2: Array, z: Array) -> dict[str, Array]:
@@ -273,16 +270,17 @@ class AFTSMC(Controller):
         return {"sigma": sigma, "s": de2 + w}
 
     def lower(self) -> tuple[int, Array] | str:
-        """(:data:`pinftc._kernels.LAW_AFTSMC`, :meth:`law_rows`); see :meth:`Controller.lower`.
+        """(:data:`pinftc._kernels.LAW_AFTSMC`, :meth:`law_rows` and the anti-windup flag).
 
-        Conditional anti-windup (S27) has no compiled form yet.
+        See :meth:`Controller.lower`; row 10 is 1 with conditional anti-windup (S27).
         """
         reason = self._not_exactly(AFTSMC)
         if reason is not None:
             return reason
-        if self.saturation_aware:
-            return "the controller's anti-windup runs on the generic path"
-        return _kernels.LAW_AFTSMC, np.ascontiguousarray(self.law_rows(), dtype=float)
+        rows = np.zeros((11, self.n))
+        rows[:10] = self.law_rows()
+        rows[10] = 1.0 if self.saturation_aware else 0.0  # conditional anti-windup (S27)
+        return _kernels.LAW_AFTSMC, rows
 
     def law_rows(self) -> Array:
         """The gains as the parameter rows of the simulator's compiled stage kernels.
