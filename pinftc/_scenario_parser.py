@@ -179,6 +179,11 @@ def _fmt(value: Any) -> str:
     return text if len(text) <= 60 else text[:57] + "..."
 
 
+def _not_a_file(path: Path) -> str:
+    """Why ``path`` is not a readable file: a folder given for a file is not "missing"."""
+    return "is a folder, not a file" if path.is_dir() else "does not exist"
+
+
 def _is_number(value: Any) -> bool:
     return isinstance(value, (int, float)) and not isinstance(value, bool)
 
@@ -336,7 +341,7 @@ class _Parser:
                 file = Path(module_name).expanduser()
                 file = file if file.is_absolute() else self.base_dir / file
                 if not file.is_file():
-                    self.error(path, f"file {str(file)!r} does not exist")
+                    self.error(path, f"file {str(file)!r} {_not_a_file(file)}")
                     return None
                 spec = importlib.util.spec_from_file_location(f"_pinftc_user_{file.stem}", file)
                 if spec is None or spec.loader is None:
@@ -477,7 +482,7 @@ class _Parser:
         else:
             source = self.path_value("robot.urdf", t["urdf"])
             if source is not None and not source.is_file():
-                self.error("robot.urdf", f"file {str(source)!r} does not exist")
+                self.error("robot.urdf", f"file {str(source)!r} {_not_a_file(source)}")
                 source = None
         package_dirs = self.path_list("robot.package_dirs", t.get("package_dirs", []))
         locked = t.get("locked_joints")
@@ -527,7 +532,8 @@ class _Parser:
             if p is None:
                 return None
             if not p.is_dir():
-                self.error(f"{path}[{i}]", f"folder {str(p)!r} does not exist")
+                what = "is a file, not a folder" if p.exists() else "does not exist"
+                self.error(f"{path}[{i}]", f"folder {str(p)!r} {what}")
                 return None
             # A folder named by the file is the sender's choice, not a grant to read yours.
             inside = p.resolve().is_relative_to(self.base_dir.resolve())
@@ -558,7 +564,7 @@ class _Parser:
             if path is None or dirs is None or robot is None:
                 return None
             if not path.is_file():
-                self.error("nominal.urdf", f"file {str(path)!r} does not exist")
+                self.error("nominal.urdf", f"file {str(path)!r} {_not_a_file(path)}")
                 return None
             other = self.build(
                 "nominal.urdf",

@@ -318,8 +318,9 @@ class DaskExecutor(Executor):
             nanny's restart, a scaled cluster) resume the work.
 
     Raises:
-        PinftcError: dask.distributed is not installed (with the install command), or the
-            scheduler cannot be reached.
+        PinftcError: dask.distributed is not installed (with the install command).
+        ClusterLostError: the scheduler cannot be reached: at once when nothing listens at
+            a ``tcp://`` address (connection refused), else after ``timeout`` seconds.
         ParameterError: ``worker_timeout`` is not a finite number > 0, or ``address`` is
             not one Dask can parse.
     """
@@ -362,6 +363,7 @@ class DaskExecutor(Executor):
                 )
                 self.client = distributed.Client(self._cluster, timeout=timeout)
             else:
+                _probe_scheduler(address, min(float(timeout), _PROBE_TIMEOUT))
                 # Dask logs at INFO, some with tracebacks ("Batched Comm Closed" when the
                 # scheduler goes away), over the progress output; pinftc reports the loss.
                 _hold_dask_logs()
@@ -379,7 +381,7 @@ class DaskExecutor(Executor):
             self.client.register_worker_callbacks(limit_threads)
         except (OSError, TimeoutError) as exc:
             self.close()
-            raise PinftcError(f"cannot reach the Dask scheduler at {address!r}: {exc}") from None
+            raise _unreachable(address, exc) from None
         except BaseException:
             self.close()  # the client, the cluster and distributed's log level
             raise
@@ -510,6 +512,47 @@ class DaskExecutor(Executor):
             if self._holds_logs:
                 self._holds_logs = False
                 _release_dask_logs()
+
+
+_PROBE_TIMEOUT = 5.0
+"""Seconds the TCP probe of a scheduler address waits before leaving it to Dask's timeout."""
+
+
+def _probe_scheduler(address: str, timeout: float) -> None:
+    """Fail at once when nothing listens at a ``tcp://host:port`` scheduler address.
+
+    ``distributed.Client`` retries a refused connection until its timeout (30 s) runs
+    out; a refused or unroutable TCP connection here is final. Other schemes, a probe that
+    times out (a slow network) and addresses Dask must judge are left to the client.
+
+    Raises:
+        ClusterLostError: the connection is refused or the host unreachable.
+    """
+    import socket
+    from urllib.parse import urlsplit
+
+    try:
+        parts = urlsplit(address)
+        host, port = parts.hostname, parts.port
+    except ValueError:  # malformed: Dask's own parser says why
+        return
+    if parts.scheme != "tcp" or not host or port is None:
+        return
+    try:
+        with socket.create_connection((host, port), timeout=timeout):
+            return
+    except (TimeoutError, socket.gaierror):  # slow, or a name for Dask to resolve
+        return
+    except OSError as exc:
+        raise _unreachable(address, exc) from None
+
+
+def _unreachable(address: str, exc: BaseException) -> ClusterLostError:
+    why = getattr(exc, "strerror", None) or str(exc) or type(exc).__name__
+    return ClusterLostError(
+        f"cannot reach the Dask scheduler at {address!r}: {why}; start it (dask scheduler) "
+        "or check the address, then rerun"
+    )
 
 
 _DASK_LOGS = {"holders": 0, "former": logging.NOTSET}  # remote clients alive; level before

@@ -137,8 +137,9 @@ def resolve_campaign_path(name_or_path: str | os.PathLike[str]) -> Path:
     if path.is_file():
         return path
     names = ", ".join(shipped) or "(none)"
+    what = "is a folder, not a campaign file" if path.is_dir() else "does not exist"
     raise ScenarioError(
-        [f"campaign file {text!r} does not exist (shipped campaigns: {names})"], source=text
+        [f"campaign file {text!r} {what} (shipped campaigns: {names})"], source=text
     )
 
 
@@ -472,6 +473,10 @@ def _base(
     path = _resolve_base_path(value, base_dir)
     if path is None:
         names = ", ".join(shipped_scenarios()) or "(none)"
+        given = Path(value).expanduser()
+        if (given if given.is_absolute() else base_dir / given).is_dir():
+            error("base", f"{value!r} is a folder, not a scenario file (shipped: {names})")
+            return None, None
         error("base", f"{value!r} is neither a shipped scenario ({names}) nor an existing file")
         return None, None
     try:

@@ -78,6 +78,19 @@ def _stored_number(value: Any, what: str, folder: Path) -> float:
     return float(value)
 
 
+def _existing_ancestor(folder: Path) -> Path:
+    """``folder`` if it exists, else its nearest existing parent."""
+    path = folder.absolute()
+    while not path.exists() and path != path.parent:
+        path = path.parent
+    return path if path != folder.absolute() else folder
+
+
+def _writable(folder: Path) -> bool:
+    """Whether files can be made in ``folder`` (write and search permission)."""
+    return os.access(folder, os.W_OK | os.X_OK)
+
+
 class Store:
     """An open campaign store.
 
@@ -94,6 +107,7 @@ class Store:
         self._lock_fd: int | None = None
         try:
             if lock:
+                self._check_writable()
                 if (
                     self.folder.is_dir()
                     and not (self.folder / STORE_NAME).is_file()
@@ -118,12 +132,35 @@ class Store:
             raise
         except sqlite3.Error as exc:
             self.close()
+            if self.folder.is_dir() and not _writable(self.folder):
+                # SQLite says "unable to open database file" (even to read: WAL's -shm file)
+                raise self._not_writable(self.folder) from None
             raise OutputError(f"cannot open the campaign store in {self.folder}: {exc}") from None
+        except PermissionError:
+            self.close()
+            raise self._not_writable(_existing_ancestor(self.folder)) from None
         except OSError as exc:
             self.close()
             raise OutputError(
                 f"cannot write the campaign folder {self.folder}: {exc.strerror or exc}"
             ) from None
+
+    def _check_writable(self) -> None:
+        """OutputError naming the folder when it (or the folder it would be made in) is read-only.
+
+        SQLite's own message for that is "unable to open database file" or "attempt to write a
+        readonly database", which names neither the folder nor the cause.
+        """
+        ancestor = _existing_ancestor(self.folder)
+        if ancestor.is_dir() and not _writable(ancestor):
+            raise self._not_writable(ancestor)
+
+    def _not_writable(self, where: Path) -> OutputError:
+        inside = "" if where == self.folder else f" (it would be made in {where}, which is not)"
+        return OutputError(
+            f"the campaign folder {self.folder} is not writable{inside}: choose another --out "
+            "or give yourself write permission on it"
+        )
 
     def _check_columns(self) -> None:
         """A store from before the feasibility columns: OutputError, not a SQLite error later."""

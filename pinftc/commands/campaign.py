@@ -39,8 +39,8 @@ A shipped campaign name always means the shipped file; write ./NAME for a file o
 
 exit codes: 0 every run recorded (whatever the outcomes: they are data), 1 stopped before
 that because the Dask cluster was lost (no worker for --worker-timeout seconds, or no
-scheduler), 2 bad campaign file or options, 130/143 interrupted (finished runs are kept in
-every case: rerun to resume)
+scheduler) or cannot be reached, 2 bad campaign file, options or output folder, 130/143
+interrupted (finished runs are kept in every case: rerun to resume)
 """
 
 
