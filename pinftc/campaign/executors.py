@@ -20,7 +20,8 @@ list) when ``fn`` takes one, as :func:`pinftc.campaign.runs.execute` does.
 
 - :class:`SerialExecutor`: in this process, one task at a time (tests, debugging).
 - :class:`ProcessExecutor`: local worker processes (``concurrent.futures`` with the
-  forkserver start method, spawn where it is missing), one BLAS/OpenMP thread each. A
+  forkserver start method, spawn where it is missing), one BLAS/OpenMP thread each, that
+  end with the coordinator even when it is killed (:func:`die_with`). A
   killed worker breaks the pool: the pool is rebuilt and every task lost with it runs again
   once, alone; a task whose worker dies again then is a ``TaskFailure``.
 - :class:`DaskExecutor`: a ``dask.distributed`` scheduler at an address, or a
@@ -44,6 +45,8 @@ import logging
 import multiprocessing
 import os
 import signal
+import sys
+import threading
 import time
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Iterable, Iterator
@@ -116,10 +119,91 @@ def limit_threads() -> None:
     threadpool_limits(1)
 
 
-def _init_local_worker() -> None:
+def _init_local_worker(coordinator: int | None = None, parent_death: bool = False) -> None:
     limit_threads()
     # Ctrl-C goes to the whole process group: the coordinator decides what to stop.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if coordinator is not None:
+        die_with(coordinator, parent_death=parent_death)
+
+
+_PR_SET_PDEATHSIG = 1  # <linux/prctl.h>
+
+
+def _set_parent_death_signal() -> None:
+    """Linux: SIGKILL this process when its parent (forkserver or coordinator) ends."""
+    if not sys.platform.startswith("linux"):
+        return
+    import ctypes
+
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(_PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0)
+    except (OSError, AttributeError):  # no prctl: the watchdog alone
+        return
+
+
+def wait_for_exit(pid: int) -> None:
+    """Return once process ``pid`` has ended (a zombie counts as ended)."""
+    try:
+        fd = os.pidfd_open(pid)  # Linux >= 5.3: readable once the process ends
+    except ProcessLookupError:
+        return
+    except (AttributeError, OSError):
+        fd = None
+    if fd is not None:
+        import select
+
+        try:
+            select.select([fd], [], [])
+        finally:
+            os.close(fd)
+        return
+    while _alive(pid):
+        time.sleep(0.5)
+
+
+def _alive(pid: int) -> bool:
+    try:
+        with open(f"/proc/{pid}/stat", encoding="ascii") as f:
+            return f.read().rsplit(")", 1)[1].split()[0] not in ("Z", "X")
+    except FileNotFoundError:
+        return False
+    except OSError:  # no /proc: a signal 0 probe (a zombie still counts as alive there)
+        try:
+            os.kill(pid, 0)
+        except ProcessLookupError:
+            return False
+        except PermissionError:
+            return True
+        return True
+
+
+def die_with(coordinator: int, *, parent_death: bool = True) -> None:
+    """Make this worker process end when the coordinator ``coordinator`` (a pid) ends.
+
+    ``kill -9`` of a coordinator runs none of its cleanup: its workers would wait forever
+    for tasks, reparented to PID 1, and keep the forkserver and the resource tracker alive
+    with them. So each worker (1) asks Linux for SIGKILL when its parent ends
+    (``prctl(PR_SET_PDEATHSIG)``; with ``parent_death``: the forkserver, which itself ends
+    with the coordinator (:mod:`pinftc.campaign._forkserver`), or a coordinator that
+    started it from its main thread: the signal follows the parent *thread*) and (2) runs a
+    daemon thread that waits for the coordinator to end (a pidfd; a 0.5 s poll where there
+    is none) and then exits; that thread cannot run while a task holds the GIL (a compiled
+    simulation), the signal can. The resource tracker ends by itself once no process holds
+    its pipe.
+    """
+    parent = os.getppid()
+    if parent_death:
+        _set_parent_death_signal()
+    if os.getppid() != parent or not _alive(coordinator):  # it ended before the signal was set
+        os._exit(1)
+
+    def watch() -> None:
+        wait_for_exit(coordinator)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="pinftc-die-with-coordinator", daemon=True).start()
 
 
 class Executor(ABC):
@@ -208,8 +292,16 @@ class ProcessExecutor(Executor):
             os.environ.update({k: "1" for k in THREAD_VARIABLES})
             try:
                 context = multiprocessing.get_context(self.start_method)
+                if self.start_method == "forkserver":
+                    _preload_forkserver_watch(context)
+                # Workers end with this process (die_with); under spawn their parent-death
+                # signal follows the thread that starts them, so only the main thread's.
+                main = threading.current_thread() is threading.main_thread()
                 self._pool = cf.ProcessPoolExecutor(
-                    self.workers, mp_context=context, initializer=_init_local_worker
+                    self.workers,
+                    mp_context=context,
+                    initializer=_init_local_worker,
+                    initargs=(os.getpid(), self.start_method == "forkserver" or main),
                 )
                 # Start every worker now, while the variables are set.
                 for f in [self._pool.submit(os.getpid) for _ in range(self.workers)]:
@@ -301,6 +393,18 @@ class ProcessExecutor(Executor):
                 process.terminate()
             for process in processes:
                 process.join(timeout=10)
+
+
+def _preload_forkserver_watch(context: Any) -> None:
+    """Have the forkserver (when this process starts it) end with this process."""
+    from multiprocessing import forkserver
+
+    modules = list(getattr(forkserver._forkserver, "_preload_modules", ["__main__"]))
+    if _FORKSERVER_WATCH not in modules:
+        context.set_forkserver_preload([*modules, _FORKSERVER_WATCH])
+
+
+_FORKSERVER_WATCH = "pinftc.campaign._forkserver"
 
 
 class DaskExecutor(Executor):

@@ -10,11 +10,14 @@ The campaign folder::
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import re
 import sys
 import time
 import warnings
+from collections import Counter
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any, TextIO
 
@@ -101,22 +104,94 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
 
 
+def cost_group(spec: Any) -> tuple[str, str, str, str]:
+    """(controller, arm, mode, plant) of a run spec: runs of one group cost alike.
+
+    A run's cost depends mostly on its law (Refs. [25], [27] take the generic path), its
+    arm (dof, links), sampled or continuous mode, and its plant (MuJoCo), far less on fault
+    levels; the ETA weighs the remaining runs by their group's measured cost.
+    """
+    scenario = spec.scenario
+    robot = scenario.get("robot")
+    arm = str(robot.get("urdf") or robot.get("name") or "") if isinstance(robot, dict) else ""
+    mode = scenario.get("mode")
+    kind = str(mode.get("kind", "continuous")) if isinstance(mode, dict) else "continuous"
+    plant = scenario.get("plant")
+    plant_kind = str(plant.get("kind", "pinocchio")) if isinstance(plant, dict) else "pinocchio"
+    return str(spec.controller), arm, kind, plant_kind
+
+
+class CostEta:
+    """Time left from the measured cost of finished runs, per :func:`cost_group`.
+
+    Each remaining run is weighed by the mean wall time of this session's finished runs of
+    its group (the overall mean for a group with none yet); the sum is divided by the
+    measured throughput (summed wall times of finished runs per second of elapsed time,
+    about the number of busy workers). With runs of equal cost this is remaining runs over
+    the run rate; with runs that differ (a 10x costlier controller, another arm) it does not
+    depend on which finished first.
+
+    Args:
+        remaining: The run specs not yet finished.
+    """
+
+    def __init__(self, remaining: Sequence[Any]) -> None:
+        self.left: Counter[tuple[str, str, str, str]] = Counter(map(cost_group, remaining))
+        self.cost: dict[tuple[str, str, str, str], list[float]] = {}  # group -> [sum, count]
+        self.busy = 0.0  # summed wall time of measured finished runs [s]
+        self.measured = 0
+
+    def finished(self, spec: Any, wall_s: float) -> None:
+        """Count a finished run and its wall time [s] (NaN: not measured)."""
+        group = cost_group(spec)
+        if self.left[group] > 0:
+            self.left[group] -= 1
+        if isinstance(wall_s, (int, float)) and math.isfinite(wall_s) and wall_s >= 0:
+            entry = self.cost.setdefault(group, [0.0, 0])
+            entry[0] += wall_s
+            entry[1] += 1
+            self.busy += wall_s
+            self.measured += 1
+
+    def eta(self, elapsed: float) -> float:
+        """Seconds left after ``elapsed`` seconds of this session (NaN before any measure)."""
+        if not self.measured or elapsed <= 0 or self.busy <= 0:
+            return math.nan if any(self.left.values()) else 0.0
+        overall = self.busy / self.measured
+        work = 0.0
+        for group, count in self.left.items():
+            if count > 0:
+                total, n = self.cost.get(group, (0.0, 0))
+                work += count * (total / n if n else overall)
+        return work / (self.busy / elapsed)
+
+
 class _ProgressPrinter:
     """Runs done / failed / ETA: a tqdm bar on a terminal, plain lines otherwise.
 
     Both count the runs already in the store (a resumed campaign starts at them, its
-    failures included); the ETA is from this session's rate.
+    failures included); the ETA is :class:`CostEta`'s (given ``remaining``: the runs to
+    do), else from this session's run rate.
     """
 
     def __init__(
-        self, total: int, already: int, stream: TextIO, quiet: bool, failed: int = 0
+        self,
+        total: int,
+        already: int,
+        stream: TextIO,
+        quiet: bool,
+        failed: int = 0,
+        remaining: Sequence[Any] | None = None,
+        clock: Callable[[], float] = time.monotonic,
     ) -> None:
         self.stream = stream
         self.quiet = quiet
         self.failed = failed
-        self.start = time.monotonic()
+        self.clock = clock
+        self.start = clock()
         self.already = already
         self.last_line = 0.0
+        self.costs = CostEta(remaining) if remaining is not None else None
         self.bar: Any = None
         if not quiet and stream.isatty():
             try:
@@ -124,6 +199,7 @@ class _ProgressPrinter:
             except ImportError:
                 tqdm = None
             if tqdm is not None:
+                tqdm = _bar_class(tqdm)
                 # A terminal that reports no size (a bare pty, some CI runners) makes
                 # tqdm hide the bar (it counts -1 rows): give it 80 x 24 there.
                 columns, lines = _terminal_size(stream)
@@ -140,6 +216,8 @@ class _ProgressPrinter:
                 )
 
     def __call__(self, done: int, total: int, spec: Any, record: Any) -> None:
+        if self.costs is not None:
+            self.costs.finished(spec, record.wall_s)
         if record.outcome == "error":
             self.failed += 1
             if not self.quiet:
@@ -155,23 +233,49 @@ class _ProgressPrinter:
         if self.bar is not None:
             # the count first, so the redraw that update() may do shows this run's failure
             self.bar.set_postfix(failed=self.failed, refresh=False)
+            left = total - done
+            eta = self._eta(done, total, self.clock())
+            self.bar.eta_rate = left / eta if left and eta > 0 and math.isfinite(eta) else None
             self.bar.update(1)
             return
-        now = time.monotonic()
+        now = self.clock()
         if now - self.last_line < 5.0 and done != total:
             return
         self.last_line = now
-        fresh = done - self.already
-        rate = fresh / max(now - self.start, 1e-9)
-        eta = (total - done) / rate if rate > 0 else float("nan")
+        eta = self._eta(done, total, now)
         self.stream.write(
             f"pinftc campaign: {done}/{total} runs done, {self.failed} failed, ETA {eta:.0f} s\n"
         )
         self.stream.flush()
 
+    def _eta(self, done: int, total: int, now: float) -> float:
+        elapsed = max(now - self.start, 1e-9)
+        if self.costs is not None:
+            eta = self.costs.eta(elapsed)
+            if math.isfinite(eta):
+                return eta  # else no run measured yet (only lost tasks): the run rate
+        rate = (done - self.already) / elapsed
+        return (total - done) / rate if rate > 0 else float("nan")
+
     def close(self) -> None:
         if self.bar is not None:
             self.bar.close()
+
+
+def _bar_class(tqdm: Any) -> Any:
+    """A tqdm bar whose remaining time is :class:`CostEta`'s (its rate: left / ETA)."""
+
+    class Bar(tqdm):
+        eta_rate: float | None = None
+
+        @property
+        def format_dict(self) -> dict[str, Any]:
+            d: dict[str, Any] = super().format_dict
+            if self.eta_rate is not None:
+                d["rate"] = self.eta_rate
+            return d
+
+    return Bar
 
 
 def _terminal_size(stream: TextIO) -> tuple[int, int]:
@@ -207,6 +311,7 @@ def run_campaign(args: argparse.Namespace, *, stream: TextIO | None = None) -> A
     folder = Path(args.out or f"pinftc-campaign-{_slug(campaign.name)}")
     runs = campaign.runs()
     already = failed = 0
+    present: dict[str, str] = {}
     if (folder / "campaign.sqlite").is_file():
         with Store(folder, lock=False) as store:
             present = store.outcomes()
@@ -220,7 +325,8 @@ def run_campaign(args: argparse.Namespace, *, stream: TextIO | None = None) -> A
             f"pinftc campaign: {campaign.name}: {len(runs)} runs, {already} already in "
             f"{folder}; {executor.describe()}\n"
         )
-    progress = _ProgressPrinter(len(runs), already, err, args.quiet, failed)
+    todo = [r for r in runs if r.key not in present] if already else runs
+    progress = _ProgressPrinter(len(runs), already, err, args.quiet, failed, todo)
     try:
         result = campaign.run(
             folder,
