@@ -63,8 +63,10 @@ __all__ = [
     "ProcessExecutor",
     "SerialExecutor",
     "TaskFailure",
+    "die_with",
     "limit_threads",
     "make_executor",
+    "wait_for_exit",
 ]
 
 THREAD_VARIABLES = (
