@@ -48,6 +48,7 @@ from pinftc.fdi import MomentumObserver
 from pinftc.integrators import INTEGRATORS
 from pinftc.metrics import MetricsConfig
 from pinftc.outcome import Criteria
+from pinftc.plants import PLANT_NAMES, PLANT_OPTIONS, PlantChoice
 from pinftc.reference import (
     CallableReference,
     MinimumJerkReference,
@@ -81,6 +82,7 @@ TOP_LEVEL_KEYS = (
     "metrics",
     "detector",
     "criteria",
+    "plant",
 )
 """Keys allowed at the top of a scenario file."""
 
@@ -200,6 +202,7 @@ class _Parser:
     heuristic: Callable[..., Gains] = heuristic_gains
     granted_package_dirs: tuple[str, ...] = ()
     problems: list[str] = field(default_factory=list)
+    plant_choice: PlantChoice = field(default_factory=PlantChoice)  # the [plant] table
 
     # -- primitive checks ---------------------------------------------------------
     def error(self, path: str, message: str) -> None:
@@ -408,6 +411,7 @@ class _Parser:
         metrics = self.metrics(top.get("metrics", {}))
         detector = self.detector(top.get("detector", _MISSING))
         criteria = self.criteria(top.get("criteria", {}))
+        self.plant_choice = self.plant(top.get("plant", _MISSING), mode, integrator, n)
         if self.problems:
             # No scenario to run, but the controllers can still be checked (against the
             # nominal arm if it loaded), so that every problem is reported in one go.
@@ -971,6 +975,65 @@ class _Parser:
                 self.error(f"detector.{key}", f"must be a number or a list of numbers, got {item}")
                 return None
         return cast(MomentumObserver | None, self.build("detector", lambda: MomentumObserver(**t)))
+
+    def plant(self, value: Any, mode: Any, integrator: str | None, n: int | None) -> PlantChoice:
+        """The ``[plant]`` table: ``kind`` (pinocchio, mujoco) and MuJoCo's options."""
+        if value is _MISSING:
+            return PlantChoice()
+        t = self.table("plant", value, ("kind", *PLANT_OPTIONS))
+        if t is None:
+            return PlantChoice()
+        kind = self.string("plant.kind", t.pop("kind", "pinocchio"), PLANT_NAMES)
+        options = {k: v for k, v in t.items() if k in PLANT_OPTIONS}
+        if kind is None or len(options) != len(t):  # unknown keys already reported
+            return PlantChoice()
+        if kind != "mujoco":
+            for key in options:
+                self.error(f"plant.{key}", 'is a MuJoCo option: it needs kind = "mujoco"')
+            return PlantChoice()
+        ok = True
+        for key in ("damping", "armature", "frictionloss"):
+            if key in options and not self._joint_option(f"plant.{key}", options[key], n):
+                ok = False
+        for key in ("joint_limits", "keep_mujoco_physics"):
+            if key in options and not isinstance(options[key], bool):
+                self.error(f"plant.{key}", f"must be true or false, got {_fmt(options[key])}")
+                ok = False
+        if not isinstance(mode, SampledMode):
+            self.error(
+                "plant.kind",
+                '= "mujoco" runs sampled mode only (the controller every period T_c): add '
+                '[mode] kind = "sampled"',
+            )
+            ok = False
+        if integrator is not None and integrator not in ("euler", "rk4"):
+            self.error(
+                "integrator",
+                f'must be "euler" or "rk4" for the MuJoCo plant (MuJoCo has no '
+                f"{integrator}), got {integrator!r}",
+            )
+            ok = False
+        if importlib.util.find_spec("mujoco") is None:
+            self.error(
+                "plant.kind", "= \"mujoco\" needs the mujoco package: pip install 'pinftc[mujoco]'"
+            )
+            ok = False
+        if not ok:
+            return PlantChoice()
+        return cast(PlantChoice, self.build("plant", lambda: PlantChoice("mujoco", options)))
+
+    def _joint_option(self, path: str, value: Any, n: int | None) -> bool:
+        """``"model"``, a number >= 0, or one per joint (a MuJoCo per-joint option)."""
+        if isinstance(value, str) and value == "model":
+            return True
+        items = value if isinstance(value, list) else [value]
+        if not items or not all(_is_number(x) and math.isfinite(x) and x >= 0 for x in items):
+            self.error(path, f'must be "model", a number >= 0 or a list of them, got {_fmt(value)}')
+            return False
+        if isinstance(value, list) and n is not None and len(value) not in (1, n):
+            self.error(path, f"must have 1 or {n} values (one per joint), got {len(value)}")
+            return False
+        return True
 
     def joints(self, path: str, value: Any, robot: RobotModel | None) -> list[Any] | bool:
         """True for all joints, a list of names/indices, or False on error."""

@@ -76,7 +76,11 @@ class BatchCompatibility:
 
 
 def batch_compatible(
-    scenario: Scenario, controller: ControllerSpec = "aftsmc", *, gains: GainsSpec = None
+    scenario: Scenario,
+    controller: ControllerSpec = "aftsmc",
+    *,
+    gains: GainsSpec = None,
+    plant: Any = "pinocchio",
 ) -> BatchCompatibility:
     """Whether :func:`simulate_batch` runs this scenario in a lockstep group.
 
@@ -84,12 +88,16 @@ def batch_compatible(
     or computed torque (or a subclass of them); a reference other than sinusoidal,
     minimum-jerk or hold (``reference=None``), e.g. a user callable; a fault other than
     loss of effectiveness or a constant bias; a disturbance other than none or sinusoidal;
-    numba off. Runs on different models are compatible but go to different groups.
+    numba off; a plant other than pinftc's own (``plant="mujoco"``, a
+    :class:`~pinftc.plants.PlantChoice` or :class:`~pinftc.plants.Plant` other than the
+    Pinocchio one): it steps with its own integrator. Runs on different models are
+    compatible but go to different groups.
 
     Args:
         scenario: The experiment.
         controller: A registered name or a controller built on ``scenario.nominal``.
         gains: Gains for a controller given by name.
+        plant: The plant it would run on (as ``simulate``'s ``plant``).
 
     Raises:
         ParameterError: ``controller``/``gains`` do not fit the scenario (as ``simulate``).
@@ -97,6 +105,11 @@ def batch_compatible(
     if not isinstance(scenario, Scenario):
         raise ParameterError("scenario", scenario, "a Scenario")
     run = _PreparedRun.build(scenario, _resolve_controller(scenario, controller, gains))
+    kind = getattr(plant, "kind", None) or getattr(plant, "name", None) or plant
+    if not (isinstance(kind, str) and kind == "pinocchio"):
+        return BatchCompatibility(
+            False, f"the {kind} plant steps with its own integrator, not the compiled engine"
+        )
     if isinstance(run.compiled, StageKernels):
         return BatchCompatibility(True)
     return BatchCompatibility(False, run.compiled)

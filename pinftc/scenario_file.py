@@ -27,7 +27,7 @@ import os
 import sys
 import warnings
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -45,6 +45,7 @@ from pinftc.controller_choice import default_controller_choice as default_contro
 from pinftc.controllers import Gains
 from pinftc.defaults import heuristic_gains
 from pinftc.errors import ScenarioError
+from pinftc.plants import PlantChoice
 from pinftc.robot import RobotModel, load_robot
 from pinftc.scenario import Scenario
 
@@ -76,12 +77,14 @@ class ScenarioFile:
         controllers: The controllers to run, in file order (the first is the default).
         source: The file, or None for a scenario built from a dict.
         description: Free text from the file.
+        plant: The file's ``[plant]``: which plant simulates the arm (default pinftc's own).
     """
 
     scenario: Scenario
     controllers: tuple[ControllerChoice, ...]
     source: Path | None = None
     description: str = ""
+    plant: PlantChoice = field(default_factory=PlantChoice)
 
     def __repr__(self) -> str:
         # The dataclass repr would nest the scenario's full repr (models, arrays).
@@ -107,6 +110,7 @@ class ScenarioFile:
             "description": self.description,
             "source": None if self.source is None else str(self.source),
             "controllers": [c.to_dict() for c in self.controllers],
+            **({} if self.plant.is_default else {"plant": self.plant.to_dict()}),
         }
 
 
@@ -282,4 +286,4 @@ def _parse(
     if parser.problems or result is None:
         raise ScenarioError(parser.problems, source=None if src is None else str(src))
     scenario, controllers, description = result
-    return ScenarioFile(scenario, controllers, src, description)
+    return ScenarioFile(scenario, controllers, src, description, parser.plant_choice)

@@ -56,7 +56,7 @@ from pinftc.fdi import THRESHOLD_FLOOR, MomentumObserver, detect
 from pinftc.feasibility import ReferenceTorques, feasibility
 from pinftc.integrators import ButcherTableau, get_integrator, stage_sum
 from pinftc.loop import Tracking
-from pinftc.plants import PinocchioPlant, Plant
+from pinftc.plants import PinocchioPlant, Plant, PlantChoice
 from pinftc.plants.sampled import SampleLog as _Log
 from pinftc.plants.sampled import sampled_fields
 from pinftc.result import Result
@@ -178,7 +178,7 @@ def simulate(
     progress: ProgressCallback | None = None,
     raise_on_divergence: bool = True,
     compiled: bool = True,
-    plant: str | Plant = "pinocchio",
+    plant: str | Plant | PlantChoice = "pinocchio",
 ) -> Result:
     """Simulate a scenario in closed loop.
 
@@ -207,7 +207,9 @@ def simulate(
         plant: The simulated arm: ``"pinocchio"`` (pinftc's own, the default),
             ``"mujoco"`` (:class:`pinftc.plants.mujoco.MuJoCoPlant` with its defaults; extra
             ``pinftc[mujoco]``), or a :class:`pinftc.plants.Plant` instance. Plants other
-            than the default run sampled mode only (:mod:`pinftc.plants.sampled`).
+            than the default run sampled mode only (:mod:`pinftc.plants.sampled`). A
+            :class:`pinftc.plants.PlantChoice` (a scenario file's ``[plant]``) gives its
+            plant with its options.
 
     Returns:
         The result, one sample per integration step plus the initial one.
@@ -217,6 +219,8 @@ def simulate(
     if not isinstance(compiled, bool):
         raise ParameterError("compiled", compiled, "True or False")
     ctrl = _resolve_controller(scenario, controller, gains)
+    if isinstance(plant, PlantChoice) and plant.is_default:
+        plant = "pinocchio"
     if not (isinstance(plant, str) and plant == "pinocchio"):
         from pinftc.plants import make_plant
         from pinftc.plants.sampled import run_sampled

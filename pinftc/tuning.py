@@ -385,7 +385,10 @@ def recovery_time(t: np.ndarray, e1: np.ndarray, onset: float, band: float) -> f
 
 
 def evaluate_gains(
-    scenarios: Sequence[Scenario], controller: str, gains: Mapping[str, Any]
+    scenarios: Sequence[Scenario],
+    controller: str,
+    gains: Mapping[str, Any],
+    plants: Sequence[Any] | None = None,
 ) -> list[dict[str, Any]]:
     """Simulate one gain set on every scenario; the metrics a trial is judged on.
 
@@ -396,6 +399,8 @@ def evaluate_gains(
         scenarios: The scenarios.
         controller: A registered controller name.
         gains: A complete gain set (every field of the controller's gains class).
+        plants: The plant of each scenario (:class:`~pinftc.plants.PlantChoice`, as
+            ``simulate``'s ``plant``); None: pinftc's own for all.
 
     Returns:
         Per scenario: ``status`` (``"completed"``, ``"diverged"`` or ``"invalid gains: ..."``),
@@ -407,10 +412,11 @@ def evaluate_gains(
     rows: list[dict[str, Any]] = []
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", PinftcWarning)  # e.g. the paper's own λ = 0.9
-        for scenario in scenarios:
+        for i, scenario in enumerate(scenarios):
+            plant = "pinocchio" if plants is None else plants[i]
             try:
                 result = simulate(
-                    scenario, controller, gains=dict(gains), raise_on_divergence=False
+                    scenario, controller, gains=dict(gains), raise_on_divergence=False, plant=plant
                 )
             except GainError as exc:
                 rows.append({"status": f"invalid gains: {exc}"})
@@ -667,9 +673,16 @@ def campaign_scenarios(campaign: Any, controller: str) -> tuple[list[Scenario], 
     Raises:
         ScenarioError: the campaign file is invalid (every problem listed).
     """
+    scenarios, _, gains = _campaign_runs(campaign, controller)
+    return scenarios, gains
+
+
+def _campaign_runs(campaign: Any, controller: str) -> tuple[list[Scenario], list[Any], Any]:
+    """:func:`campaign_scenarios` with the plant of each scenario (a run's ``plant``)."""
     from pinftc.campaign.runs import RobotCache, canonical_json, resolve_runs
     from pinftc.campaign.spec import CampaignSpec, load_campaign_spec
     from pinftc.controllers import make_controller
+    from pinftc.plants import PlantChoice
     from pinftc.scenario_dict import scenario_from_dict
 
     spec = campaign if isinstance(campaign, CampaignSpec) else load_campaign_spec(campaign)
@@ -677,15 +690,16 @@ def campaign_scenarios(campaign: Any, controller: str) -> tuple[list[Scenario], 
     runs = resolve_runs(spec, load=cache)
     own = [r for r in runs if r.controller == controller]
     documents: dict[str, Mapping[str, Any]] = {}
-    for run in own or runs:
+    for run in own or runs:  # the plant is in the document: one entry per scenario and plant
         documents.setdefault(canonical_json(run.scenario), run.scenario)
     scenarios = [scenario_from_dict(d, load=cache) for d in documents.values()]
+    plants = [PlantChoice.from_dict(d.get("plant")) for d in documents.values()]
     gains = None
     if own:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", PinftcWarning)  # a preset's own range notes
             gains = make_controller(controller, scenarios[0].nominal, dict(own[0].gains)).gains
-    return scenarios, gains
+    return scenarios, plants, gains
 
 
 def _start_gains(controller: str, file: ScenarioFile | None) -> Gains:
@@ -695,11 +709,16 @@ def _start_gains(controller: str, file: ScenarioFile | None) -> Gains:
     return _preset_base(controller)[1]
 
 
-def _digest(scenarios: Sequence[Scenario]) -> list[str]:
-    return [
-        hashlib.sha256(json.dumps(sc.to_dict(), sort_keys=True).encode()).hexdigest()[:16]
-        for sc in scenarios
-    ]
+def _digest(scenarios: Sequence[Scenario], plants: Sequence[Any] | None = None) -> list[str]:
+    """Per scenario, a hash of it and of its plant (only another plant than pinftc's own)."""
+    out = []
+    for i, sc in enumerate(scenarios):
+        doc = sc.to_dict()
+        plant = None if plants is None else plants[i]
+        if plant is not None and not plant.is_default:
+            doc["plant"] = plant.to_dict()
+        out.append(hashlib.sha256(json.dumps(doc, sort_keys=True).encode()).hexdigest()[:16])
+    return out
 
 
 # --------------------------------------------------------------------------- the search
@@ -755,6 +774,7 @@ def tune(
     figure: bool = True,
     command: str = "",
     progress: Callable[[str], None] | None = None,
+    plant: str | None = None,
 ) -> TuneResult:
     """Search a controller's gains under a budget (the procedure of the module docstring).
 
@@ -783,6 +803,9 @@ def tune(
         figure: Draw ``pareto.png`` (matplotlib).
         command: The command line to record in ``best.toml`` and ``summary.json``.
         progress: Called with one line per finished trial.
+        plant: ``"pinocchio"`` or ``"mujoco"``: every trial on that plant (a scenario
+            file's MuJoCo options are kept for ``"mujoco"``); None: each scenario on its
+            own plant (a scenario file's ``[plant]``, a campaign run's ``plant``).
 
     Returns:
         The best trial (feasible if any trial is).
@@ -811,17 +834,29 @@ def tune(
     )
     if not items:
         raise ParameterError("scenarios", scenarios, "at least one scenario")
+    from pinftc.plants import PLANT_NAMES, PlantChoice
+
+    if plant is not None and plant not in PLANT_NAMES:
+        raise ParameterError("plant", plant, f"one of {', '.join(PLANT_NAMES)} or None")
     loaded: list[tuple[Scenario, ScenarioFile | None]] = []
+    plants: list[PlantChoice] = []
     campaign_start: Gains | None = None
     for item in items:
         if is_campaign(item):
-            found, gains = campaign_scenarios(item, controller)
+            found, found_plants, gains = _campaign_runs(item, controller)
             if not loaded:
                 campaign_start = gains  # a campaign given first: its gains start
             loaded += [(sc, None) for sc in found]
+            plants += found_plants
         else:
             loaded.append(_load(item))
+            file = loaded[-1][1]
+            plants.append(file.plant if file is not None else PlantChoice())
+    if plant is not None:  # --plant: every scenario on it, a file's MuJoCo options kept
+        plants = [p if p.kind == plant else PlantChoice(plant) for p in plants]
     scs = [sc for sc, _ in loaded]
+    for sc, p in zip(scs, plants, strict=True):
+        p.check(sc)
     gains_type = CONTROLLERS[controller].gains_type
     space = dict(gains_type.search_space)
     if not space:
@@ -842,7 +877,7 @@ def tune(
         k: optuna.distributions.FloatDistribution(r.low, r.high, log=r.log)
         for k, r in space.items()
     }
-    evaluate = functools.partial(evaluate_gains, scs, controller)
+    evaluate = functools.partial(evaluate_gains, scs, controller, plants=plants)
     target = Path(out) if out is not None else None
     with contextlib.ExitStack() as stack:
         if target is not None:
@@ -856,7 +891,7 @@ def tune(
             storage = optuna.storages.InMemoryStorage()
         config = {
             "controller": controller,
-            "scenarios": _digest(scs),
+            "scenarios": _digest(scs, plants),
             "seed": seed,
             "batch": batch,
             "space": {k: [r.low, r.high, r.log] for k, r in space.items()},
@@ -896,7 +931,7 @@ def tune(
         resolved = _resolve_budget(budget, scs, baseline)
         if executor is None:
             executor = stack.enter_context(_make_executor(workers, dask))
-        task = functools.partial(_evaluate_task, scs, controller)
+        task = functools.partial(_evaluate_task, scs, controller, plants=plants)
         _search(
             optuna, study, trials, distributions, base, task, resolved,
             seed, batch, executor, progress,
@@ -918,10 +953,14 @@ def _make_executor(workers: int, dask: str | None) -> Executor:
 
 
 def _evaluate_task(
-    scenarios: Sequence[Scenario], controller: str, task: tuple[int, Mapping[str, Any]]
+    scenarios: Sequence[Scenario],
+    controller: str,
+    task: tuple[int, Mapping[str, Any]],
+    *,
+    plants: Sequence[Any] | None = None,
 ) -> list[dict[str, Any]]:
     """:func:`evaluate_gains` of a ``(position in batch, gains)`` task (executor ``fn``)."""
-    return evaluate_gains(scenarios, controller, task[1])
+    return evaluate_gains(scenarios, controller, task[1], plants)
 
 
 def _unclean(row: Mapping[str, Any]) -> dict[str, Any]:

@@ -180,6 +180,9 @@ def group_tasks(
 
     def built() -> Generator[Any, None, None]:
         for run in runs:
+            if "plant" in run.scenario:  # another plant than pinftc's: never a batch
+                yield None
+                continue
             try:
                 with warnings.catch_warnings():
                     warnings.simplefilter("ignore", PinftcWarning)

@@ -57,7 +57,8 @@ class RunSpec:
 
     Attributes:
         key: :func:`run_key` of the three fields below.
-        scenario: ``Scenario.to_dict()`` of the resolved scenario.
+        scenario: ``Scenario.to_dict()`` of the resolved scenario, plus ``plant`` (a
+            :class:`~pinftc.plants.PlantChoice` as a dict) for a run on another plant.
         controller: Controller registry name.
         gains: ``Gains.to_dict()``.
         levels: Axis name -> level of this run (JSON values; not part of the key).
@@ -122,6 +123,17 @@ class RunSpec:
             raise ScenarioError([f"run spec {data.get('key')!r}: key does not match its contents"])
         return spec
 
+    @property
+    def plant(self) -> Any:
+        """The run's :class:`~pinftc.plants.PlantChoice`: the scenario's ``plant`` entry.
+
+        Only a run on another plant than pinftc's own has one (so the keys of every other
+        run are what they were before plants were an axis).
+        """
+        from pinftc.plants import PlantChoice
+
+        return PlantChoice.from_dict(self.scenario.get("plant"))
+
     def build(self, load: Callable[..., RobotModel] | None = None) -> tuple[Any, Any]:
         """The scenario and controller (robots loaded through ``load``)."""
         from pinftc.controllers import make_controller
@@ -134,11 +146,11 @@ class RunSpec:
         return scenario, controller
 
     def simulate(self, load: Callable[..., RobotModel] | None = None) -> Any:
-        """Rebuild and simulate this run (``raise_on_divergence=False``)."""
+        """Rebuild and simulate this run on its plant (``raise_on_divergence=False``)."""
         from pinftc.simulator import simulate
 
         scenario, controller = self.build(load)
-        return simulate(scenario, controller, raise_on_divergence=False)
+        return simulate(scenario, controller, raise_on_divergence=False, plant=self.plant)
 
 
 @dataclass(frozen=True)
@@ -271,6 +283,8 @@ def execute(task: RunSpec | Sequence[RunSpec]) -> list[RunRecord]:
     specs = [task] if isinstance(task, RunSpec) else list(task)
     if len(specs) == 1:
         return [_one(specs[0])]
+    if any("plant" in s.scenario for s in specs):  # another plant: no compiled engine
+        return [_one(s) for s in specs]
     return _group(specs)
 
 
@@ -309,13 +323,21 @@ def resolve_runs(spec: Any, *, load: Callable[..., RobotModel] | None = None) ->
             sf = parse(doc)
             scenario = sf.scenario if offset is None else offset_q0(sf.scenario, offset)
             scenario_dict = scenario.to_dict()
+            if not sf.plant.is_default:  # the plant is part of the run (and its key)
+                scenario_dict["plant"] = sf.plant.to_dict()
+            # MuJoCo options at a pinocchio level were not applied (apply_point): no column
+            levels = {
+                k: v
+                for k, v in point.items()
+                if not (k.startswith("plant.") and point.get("plant") == "pinocchio")
+            }
             for controller in controllers:
                 own = [c for c in sf.controllers if c.name == controller]
                 choice = (
                     own[0] if own else default_controller_choice(controller, scenario, heuristic)
                 )
                 run = RunSpec.make(
-                    scenario_dict, controller, choice.gains.to_dict(), point, choice.preset
+                    scenario_dict, controller, choice.gains.to_dict(), levels, choice.preset
                 )
                 runs.setdefault(run.key, run)
         except (PinftcError, KeyError, IndexError) as exc:

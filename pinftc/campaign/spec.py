@@ -95,6 +95,8 @@ AXIS_SHORTHANDS: dict[str, str] = {
     "fault.<field>": "a field of the base's first fault (faults[0]; made if there is none)",
     "q0_offset": "added to the base's initial angles q0 [rad] (one number or one per joint)",
     "seed": "mode.seed, the sensor-noise seed (sampled mode)",
+    "plant": "plant.kind: the plant's name (pinocchio, mujoco); pinocchio runs drop plant.<option>",
+    "plant.<option>": "a MuJoCo plant option (damping, ...); implies kind = mujoco",
 }
 """Axis names that are not plain scenario-file paths."""
 
@@ -298,6 +300,16 @@ def apply_level(
         return out, value
     if axis == "seed":
         axis = "mode.seed"
+    if axis == "plant" or axis.startswith("plant."):
+        current = out.get("plant")
+        table = dict(current) if isinstance(current, dict) else {}
+        if axis == "plant":
+            # pinftc's own plant takes no MuJoCo option: a level drops the base's
+            table = {"kind": value} if value == "pinocchio" else {**table, "kind": value}
+        else:
+            table = {**table, "kind": "mujoco", axis[len("plant.") :]: copy.deepcopy(value)}
+        out["plant"] = table
+        return out, None
     if axis.startswith("fault."):
         faults = out.get("faults")
         if not isinstance(faults, list) or not faults:
@@ -331,15 +343,18 @@ def apply_point(
 ) -> tuple[dict[str, Any], Any]:
     """``doc`` with every level of ``point`` applied (``controller`` skipped); q0 offset.
 
-    ``robot`` and ``fault.kind`` go first: they replace whole parts that other axes then
-    fill in (a new fault kind keeps only joints/onset/rate of the base's fault).
+    ``robot``, ``fault.kind`` and ``plant`` go first: they replace whole parts that other
+    axes then fill in (a new fault kind keeps only joints/onset/rate of the base's fault);
+    ``plant.<option>`` levels are skipped at a ``plant = "pinocchio"`` level.
     """
-    first = ("robot", "fault.kind")
+    first = ("robot", "fault.kind", "plant")
     order = sorted(point, key=lambda a: first.index(a) if a in first else len(first))
     offset = None
     for name in order:
         if name == "controller":
             continue
+        if name.startswith("plant.") and point.get("plant") == "pinocchio":
+            continue  # MuJoCo options do not apply to pinftc's own plant (one run, not many)
         doc, off = apply_level(doc, name, point[name], base_dir)
         offset = off if off is not None else offset
     return doc, offset

@@ -374,6 +374,7 @@ def replay(args: argparse.Namespace) -> Path:
         (ControllerChoice(spec.controller, gains, spec.preset),),
         None,
         f"campaign run {spec.key}: {levels}",
+        spec.plant,
     )
     target = Path(args.out) if args.out else folder / "replays" / spec.key
     out, outcomes = write_run_folder(

@@ -104,6 +104,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="skip the robot's physical checks (inertia triangle inequality, ...); "
         "same as validate = false in the file's [robot]",
     )
+    parser.add_argument(
+        "--plant",
+        choices=("pinocchio", "mujoco"),
+        help="the simulated arm: pinftc's own (default) or MuJoCo (sampled mode, rk4/euler); "
+        "replaces the file's [plant] kind, keeping its MuJoCo options for mujoco",
+    )
     parser.add_argument("--out", "-o", metavar="DIR", help="run folder (default ./pinftc-run-*)")
     parser.add_argument("--force", action="store_true", help="replace a non-empty run folder")
     parser.add_argument("--duration", type=float, metavar="S", help="override the duration [s]")
@@ -275,12 +281,33 @@ def _load(args: argparse.Namespace) -> Any:
     )
 
 
+def with_plant(sf: Any, kind: str | None) -> Any:
+    """``sf`` on the plant ``kind`` (``--plant``; None keeps the file's ``[plant]``).
+
+    The file's MuJoCo options stay with ``mujoco`` and are dropped with ``pinocchio``.
+
+    Raises:
+        ParameterError: the MuJoCo plant on a scenario in continuous mode or with an
+            integrator MuJoCo does not have.
+    """
+    from pinftc.plants import PlantChoice
+
+    if kind is None or kind == sf.plant.kind:
+        return sf
+    if kind == "pinocchio":
+        return replace(sf, plant=PlantChoice())
+    plant = PlantChoice(kind, sf.plant.options)
+    plant.check(sf.scenario)
+    return replace(sf, plant=plant)
+
+
 def run(args: argparse.Namespace, *, stream: TextIO | None = None) -> tuple[Path, list[RunOutcome]]:
     """Do the work of ``pinftc run``; return the run folder and the outcomes."""
     from pinftc.output import default_output_dir
 
     err = stream if stream is not None else sys.stderr
     sf = _load(args)
+    sf = with_plant(sf, getattr(args, "plant", None))
     scenario = sf.scenario
     names = list(dict.fromkeys(args.controller or [c.name for c in sf.controllers]))
     choices = [sf.controller(n) for n in names]  # unknown names raise, listing valid ones
@@ -336,7 +363,7 @@ def write_run_folder(
             progress = None if quiet else _progress_printer(choice.name, err)
             start = time.perf_counter()
             try:
-                result = simulate(scenario, controller, progress=progress)
+                result = simulate(scenario, controller, progress=progress, plant=sf.plant)
             except DivergenceError as exc:
                 result = exc.result
                 if err.isatty() and not quiet:

@@ -74,6 +74,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--duration", type=float, metavar="S", help="replace the scenarios' run length [s]"
     )
+    parser.add_argument(
+        "--plant",
+        choices=("pinocchio", "mujoco"),
+        help="run every trial on this plant (default: each scenario's [plant]; MuJoCo needs "
+        "sampled mode and rk4/euler)",
+    )
     parser.add_argument("--no-figure", action="store_true", help="do not draw pareto.png")
 
 
@@ -110,6 +116,7 @@ def main(args: argparse.Namespace) -> int:
             figure=not args.no_figure,
             command=command,
             progress=lambda line: print(line, file=sys.stderr, flush=True),
+            plant=args.plant,
         )
     except ClusterLostError as exc:  # not bad input (2): the cluster went away
         print(f"pinftc tune: error: {exc}", file=sys.stderr)

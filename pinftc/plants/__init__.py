@@ -20,6 +20,8 @@ Two plants ship:
 
 from __future__ import annotations
 
+from collections.abc import Mapping
+from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
@@ -32,12 +34,131 @@ from pinftc.plants.base import Plant, PlantInputs
 if TYPE_CHECKING:
     from pinftc.scenario import Scenario
 
-__all__ = ["PLANT_NAMES", "PinocchioPlant", "Plant", "PlantInputs", "make_plant"]
+__all__ = [
+    "PLANT_NAMES",
+    "PLANT_OPTIONS",
+    "PinocchioPlant",
+    "Plant",
+    "PlantChoice",
+    "PlantInputs",
+    "make_plant",
+]
 
 Array = np.ndarray
 
 PLANT_NAMES: tuple[str, ...] = ("mujoco", "pinocchio")
 """Names :func:`make_plant` (and ``simulate(..., plant=...)``) accept."""
+
+PLANT_OPTIONS: tuple[str, ...] = (
+    "armature",
+    "damping",
+    "frictionloss",
+    "joint_limits",
+    "keep_mujoco_physics",
+)
+"""The :class:`~pinftc.plants.mujoco.MuJoCoOptions` a scenario file's ``[plant]`` (and a
+campaign's ``plant.<option>`` axis) may set: data only. ``contacts`` (meshes read from the
+arm's package dirs) and ``directory`` (a folder written) are for code to choose."""
+
+
+@dataclass(frozen=True)
+class PlantChoice:
+    """Which plant simulates the arm, as data: a scenario file's ``[plant]`` table.
+
+    Attributes:
+        kind: ``"pinocchio"`` (pinftc's own plant, the default) or ``"mujoco"``.
+        options: :class:`~pinftc.plants.mujoco.MuJoCoOptions` keywords of
+            :data:`PLANT_OPTIONS` (MuJoCo only): ``damping`` [N m s/rad], ``armature``
+            [kg m²], ``frictionloss`` [N m] (each ``"model"``, one value or one per joint),
+            ``joint_limits`` and ``keep_mujoco_physics`` (booleans).
+
+    Raises:
+        ParameterError: an unknown kind or option, options for the Pinocchio plant, or
+            an option value :class:`~pinftc.plants.mujoco.MuJoCoOptions` refuses.
+    """
+
+    kind: str = "pinocchio"
+    options: Mapping[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.kind, str) or self.kind not in PLANT_NAMES:
+            raise ParameterError("plant.kind", self.kind, f"one of {', '.join(PLANT_NAMES)}")
+        if not isinstance(self.options, Mapping):
+            raise ParameterError("plant options", self.options, "a table of MuJoCo options")
+        options = dict(self.options)
+        for key in options:
+            if key not in PLANT_OPTIONS:
+                raise ParameterError(
+                    f"plant.{key}", options[key], f"one of the options {', '.join(PLANT_OPTIONS)}"
+                )
+        if options and self.kind != "mujoco":
+            raise ParameterError(
+                "plant options", options, f"empty for the {self.kind} plant (MuJoCo options)"
+            )
+        if options:
+            from pinftc.plants.mujoco import MuJoCoOptions  # no mujoco import: checks only
+
+            MuJoCoOptions(**options)
+        object.__setattr__(self, "options", options)
+
+    @property
+    def is_default(self) -> bool:
+        """True for pinftc's own plant."""
+        return self.kind == "pinocchio"
+
+    def check(self, scenario: Scenario) -> None:
+        """Raise ParameterError when this plant cannot run ``scenario``.
+
+        The MuJoCo plant runs sampled mode only, with MuJoCo's ``euler`` or ``rk4``.
+        """
+        if self.is_default:
+            return
+        from pinftc.scenario import SampledMode
+
+        if not isinstance(scenario.mode, SampledMode):
+            raise ParameterError(
+                "plant",
+                self.kind,
+                "pinocchio for a scenario in continuous mode (MuJoCo runs sampled mode only: "
+                '[mode] kind = "sampled")',
+            )
+        if scenario.integrator not in ("euler", "rk4"):
+            raise ParameterError(
+                "plant",
+                self.kind,
+                f"pinocchio for a scenario with integrator {scenario.integrator!r} (MuJoCo has "
+                '"euler" and "rk4" only)',
+            )
+
+    def make(self) -> Plant:
+        """A new plant of this choice (:func:`make_plant`)."""
+        return make_plant(self.kind, **self.options)
+
+    def to_dict(self) -> dict[str, Any]:
+        """``{"kind": ..., <option>: value, ...}``, as the ``[plant]`` table writes it."""
+        return {"kind": self.kind, **{k: _plain(v) for k, v in sorted(self.options.items())}}
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any] | None) -> PlantChoice:
+        """Inverse of :meth:`to_dict`; None is the default plant.
+
+        Raises:
+            ParameterError: not a table, or what the constructor refuses.
+        """
+        if data is None:
+            return cls()
+        if not isinstance(data, Mapping):
+            raise ParameterError("plant", data, "a table with kind and MuJoCo options")
+        return cls(data.get("kind", "pinocchio"), {k: v for k, v in data.items() if k != "kind"})
+
+
+def _plain(value: Any) -> Any:
+    """JSON form of an option value (arrays as lists)."""
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, tuple):
+        return list(value)
+    return value
 
 
 class PinocchioPlant(Plant):
@@ -119,13 +240,17 @@ class PinocchioPlant(Plant):
         self._first = None
 
 
-def make_plant(plant: str | Plant, **options: Any) -> Plant:
-    """A plant by name (options go to its constructor), or ``plant`` itself.
+def make_plant(plant: str | Plant | PlantChoice, **options: Any) -> Plant:
+    """A plant by name (options go to its constructor), by choice, or ``plant`` itself.
 
     Raises:
-        ParameterError: unknown name, or options given with an instance.
+        ParameterError: unknown name, or options given with an instance or a choice.
         ModelError: ``"mujoco"`` without the ``mujoco`` package (with the install hint).
     """
+    if isinstance(plant, PlantChoice):
+        if options:
+            raise ParameterError("plant_options", options, "empty when a PlantChoice is given")
+        return plant.make()
     if isinstance(plant, Plant):
         if options:
             raise ParameterError("plant_options", options, "empty when a Plant instance is given")
