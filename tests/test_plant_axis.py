@@ -210,6 +210,14 @@ def test_a_campaigns_mujoco_rows_equal_simulate_on_mujoco(tmp_path: Path) -> Non
         assert _same(row["t_recover"], outcome.t_recover)
         rows[key] = row["metrics"]
     assert rows[runs[1].key] != rows[runs[2].key] != rows[runs[0].key]  # the plants differ
+    # replay rebuilds the run on its plant: the folder's arrays are MuJoCo's
+    replayed = tmp_path / "replay"
+    argv = ["campaign", "replay", str(tmp_path / "out"), runs[2].key, "--out", str(replayed)]
+    assert main([*argv, "--no-html", "-q"]) == 0
+    spec = result.run_spec(runs[2].key)
+    truth = pinftc.simulate(result.scenario(runs[2].key), spec.controller,
+                            gains=dict(spec.gains), plant=MuJoCoPlant(damping=0.5))  # fmt: skip
+    np.testing.assert_array_equal(pinftc.Result.load(replayed / "runs" / "aftsmc").q, truth.q)
     table = result.table.set_index("key")
     assert table.loc[runs[0].key, "plant"] == "pinocchio"
     assert math.isnan(table.loc[runs[0].key, "plant.damping"])
