@@ -49,6 +49,7 @@ from pinftc.integrators import INTEGRATORS
 from pinftc.limits import angle_limits
 from pinftc.metrics import MetricsConfig
 from pinftc.outcome import Criteria
+from pinftc.plants import PLANT_NAMES, PLANT_OPTIONS, PlantChoice
 from pinftc.reference import (
     CallableReference,
     MinimumJerkReference,
@@ -83,6 +84,7 @@ TOP_LEVEL_KEYS = (
     "metrics",
     "detector",
     "criteria",
+    "plant",
 )
 """Keys allowed at the top of a scenario file."""
 
@@ -181,6 +183,11 @@ def _fmt(value: Any) -> str:
     return text if len(text) <= 60 else text[:57] + "..."
 
 
+def _not_a_file(path: Path) -> str:
+    """Why ``path`` is not a readable file: a folder given for a file is not "missing"."""
+    return "is a folder, not a file" if path.is_dir() else "does not exist"
+
+
 def _is_number(value: Any) -> bool:
     return isinstance(value, (int, float)) and not isinstance(value, bool)
 
@@ -197,6 +204,7 @@ class _Parser:
     heuristic: Callable[..., Gains] = heuristic_gains
     granted_package_dirs: tuple[str, ...] = ()
     problems: list[str] = field(default_factory=list)
+    plant_choice: PlantChoice = field(default_factory=PlantChoice)  # the [plant] table
 
     # -- primitive checks ---------------------------------------------------------
     def error(self, path: str, message: str) -> None:
@@ -338,7 +346,7 @@ class _Parser:
                 file = Path(module_name).expanduser()
                 file = file if file.is_absolute() else self.base_dir / file
                 if not file.is_file():
-                    self.error(path, f"file {str(file)!r} does not exist")
+                    self.error(path, f"file {str(file)!r} {_not_a_file(file)}")
                     return None
                 spec = importlib.util.spec_from_file_location(f"_pinftc_user_{file.stem}", file)
                 if spec is None or spec.loader is None:
@@ -405,6 +413,7 @@ class _Parser:
         metrics = self.metrics(top.get("metrics", {}))
         detector = self.detector(top.get("detector", _MISSING))
         criteria = self.criteria(top.get("criteria", {}))
+        self.plant_choice = self.plant(top.get("plant", _MISSING), mode, integrator, n)
         if self.problems:
             # No scenario to run, but the controllers can still be checked (against the
             # nominal arm if it loaded), so that every problem is reported in one go.
@@ -479,7 +488,7 @@ class _Parser:
         else:
             source = self.path_value("robot.urdf", t["urdf"])
             if source is not None and not source.is_file():
-                self.error("robot.urdf", f"file {str(source)!r} does not exist")
+                self.error("robot.urdf", f"file {str(source)!r} {_not_a_file(source)}")
                 source = None
         package_dirs = self.path_list("robot.package_dirs", t.get("package_dirs", []))
         locked = t.get("locked_joints")
@@ -531,7 +540,8 @@ class _Parser:
             if p is None:
                 return None
             if not p.is_dir():
-                self.error(f"{path}[{i}]", f"folder {str(p)!r} does not exist")
+                what = "is a file, not a folder" if p.exists() else "does not exist"
+                self.error(f"{path}[{i}]", f"folder {str(p)!r} {what}")
                 return None
             # A folder named by the file is the sender's choice, not a grant to read yours.
             inside = p.resolve().is_relative_to(self.base_dir.resolve())
@@ -562,7 +572,7 @@ class _Parser:
             if path is None or dirs is None or robot is None:
                 return None
             if not path.is_file():
-                self.error("nominal.urdf", f"file {str(path)!r} does not exist")
+                self.error("nominal.urdf", f"file {str(path)!r} {_not_a_file(path)}")
                 return None
             other = self.build(
                 "nominal.urdf",
@@ -1037,6 +1047,65 @@ class _Parser:
                 self.error(f"detector.{key}", f"must be a number or a list of numbers, got {item}")
                 return None
         return cast(MomentumObserver | None, self.build("detector", lambda: MomentumObserver(**t)))
+
+    def plant(self, value: Any, mode: Any, integrator: str | None, n: int | None) -> PlantChoice:
+        """The ``[plant]`` table: ``kind`` (pinocchio, mujoco) and MuJoCo's options."""
+        if value is _MISSING:
+            return PlantChoice()
+        t = self.table("plant", value, ("kind", *PLANT_OPTIONS))
+        if t is None:
+            return PlantChoice()
+        kind = self.string("plant.kind", t.pop("kind", "pinocchio"), PLANT_NAMES)
+        options = {k: v for k, v in t.items() if k in PLANT_OPTIONS}
+        if kind is None or len(options) != len(t):  # unknown keys already reported
+            return PlantChoice()
+        if kind != "mujoco":
+            for key in options:
+                self.error(f"plant.{key}", 'is a MuJoCo option: it needs kind = "mujoco"')
+            return PlantChoice()
+        ok = True
+        for key in ("damping", "armature", "frictionloss"):
+            if key in options and not self._joint_option(f"plant.{key}", options[key], n):
+                ok = False
+        for key in ("joint_limits", "keep_mujoco_physics"):
+            if key in options and not isinstance(options[key], bool):
+                self.error(f"plant.{key}", f"must be true or false, got {_fmt(options[key])}")
+                ok = False
+        if not isinstance(mode, SampledMode):
+            self.error(
+                "plant.kind",
+                '= "mujoco" runs sampled mode only (the controller every period T_c): add '
+                '[mode] kind = "sampled"',
+            )
+            ok = False
+        if integrator is not None and integrator not in ("euler", "rk4"):
+            self.error(
+                "integrator",
+                f'must be "euler" or "rk4" for the MuJoCo plant (MuJoCo has no '
+                f"{integrator}), got {integrator!r}",
+            )
+            ok = False
+        if importlib.util.find_spec("mujoco") is None:
+            self.error(
+                "plant.kind", "= \"mujoco\" needs the mujoco package: pip install 'pinftc[mujoco]'"
+            )
+            ok = False
+        if not ok:
+            return PlantChoice()
+        return cast(PlantChoice, self.build("plant", lambda: PlantChoice("mujoco", options)))
+
+    def _joint_option(self, path: str, value: Any, n: int | None) -> bool:
+        """``"model"``, a number >= 0, or one per joint (a MuJoCo per-joint option)."""
+        if isinstance(value, str) and value == "model":
+            return True
+        items = value if isinstance(value, list) else [value]
+        if not items or not all(_is_number(x) and math.isfinite(x) and x >= 0 for x in items):
+            self.error(path, f'must be "model", a number >= 0 or a list of them, got {_fmt(value)}')
+            return False
+        if isinstance(value, list) and n is not None and len(value) not in (1, n):
+            self.error(path, f"must have 1 or {n} values (one per joint), got {len(value)}")
+            return False
+        return True
 
     def joints(self, path: str, value: Any, robot: RobotModel | None) -> list[Any] | bool:
         """True for all joints, a list of names/indices, or False on error."""

@@ -27,7 +27,7 @@ import os
 import sys
 import warnings
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -46,6 +46,7 @@ from pinftc.controllers import Gains
 from pinftc.defaults import heuristic_gains
 from pinftc.errors import ScenarioError
 from pinftc.mjcf import MJCF_SUFFIXES
+from pinftc.plants import PlantChoice
 from pinftc.robot import RobotModel, load_robot
 from pinftc.scenario import Scenario
 
@@ -77,12 +78,14 @@ class ScenarioFile:
         controllers: The controllers to run, in file order (the first is the default).
         source: The file, or None for a scenario built from a dict.
         description: Free text from the file.
+        plant: The file's ``[plant]``: which plant simulates the arm (default pinftc's own).
     """
 
     scenario: Scenario
     controllers: tuple[ControllerChoice, ...]
     source: Path | None = None
     description: str = ""
+    plant: PlantChoice = field(default_factory=PlantChoice)
 
     def __repr__(self) -> str:
         # The dataclass repr would nest the scenario's full repr (models, arrays).
@@ -108,6 +111,7 @@ class ScenarioFile:
             "description": self.description,
             "source": None if self.source is None else str(self.source),
             "controllers": [c.to_dict() for c in self.controllers],
+            **({} if self.plant.is_default else {"plant": self.plant.to_dict()}),
         }
 
 
@@ -289,4 +293,4 @@ def _parse(
     if parser.problems or result is None:
         raise ScenarioError(parser.problems, source=None if src is None else str(src))
     scenario, controllers, description = result
-    return ScenarioFile(scenario, controllers, src, description)
+    return ScenarioFile(scenario, controllers, src, description, parser.plant_choice)
