@@ -1060,11 +1060,11 @@ class _Parser:
         return dataclasses.replace(base, **kwargs)
 
     def criteria(self, value: Any) -> Criteria:
-        t = self.table("criteria", value, ("band", "hold"))
+        t = self.table("criteria", value, ("band", "hold", "velocity_factor"))
         if t is None:
             return Criteria()
         kwargs = {}
-        for key, unit in (("band", " [rad]"), ("hold", " [s]")):
+        for key, unit in (("band", " [rad]"), ("hold", " [s]"), ("velocity_factor", "")):
             if key in t:
                 x = self.number(f"criteria.{key}", t[key], low=0, low_open=True, unit=unit)
                 if x is not None:

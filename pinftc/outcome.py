@@ -1,6 +1,7 @@
 """Run outcomes: did the controller ride through the fault? Judged from stated criteria.
 
-A run ends in one of four outcomes (:data:`OUTCOMES`, best first):
+A run ends in one of five outcomes (:data:`OUTCOMES`, best first; the rule is (S28),
+docs/method.md):
 
 ``recovered``
     The position error is inside the band at the end and has stayed there for the whole
@@ -12,9 +13,15 @@ A run ends in one of four outcomes (:data:`OUTCOMES`, best first):
     starts before the fault): campaigns should end at least ``hold`` after the last onset.
 ``degraded``
     The run completed with finite errors, but left the band inside the window.
+``not_converged``
+    As degraded, but the error was already outside the band when the first fault struck
+    (at the last logged sample before the first onset, which must lie after the start):
+    the controller had not converged, so the failure is not the fault's.
 ``diverged``
-    The state left its bounds (``Scenario.velocity_bound``, or a non-finite value): the
-    simulator stopped the run early.
+    The state left its bounds: ``Scenario.velocity_bound`` or a non-finite value (the
+    simulator stopped the run early), or a joint speed ``|q̇_i|`` above
+    ``Criteria.velocity_factor`` times the model's velocity limit of that joint (joints
+    whose URDF/MJCF states a finite limit > 0; judged from the logged speeds).
 ``error``
     The run raised an exception (its message is kept); only campaigns produce it.
 
@@ -34,12 +41,16 @@ import numpy as np
 from pinftc._validation import is_real
 from pinftc.errors import ParameterError
 
-__all__ = ["OUTCOMES", "Criteria", "Outcome", "judge"]
+__all__ = ["DEFAULT_VELOCITY_FACTOR", "OUTCOMES", "Criteria", "Outcome", "judge"]
 
-OUTCOMES: tuple[str, ...] = ("recovered", "degraded", "diverged", "error")
+OUTCOMES: tuple[str, ...] = ("recovered", "degraded", "not_converged", "diverged", "error")
 """Every outcome, best first."""
 
 Array = np.ndarray
+
+DEFAULT_VELOCITY_FACTOR = 10.0
+"""Default :attr:`Criteria.velocity_factor`: 10 times the arm's own speed limit is no motion
+the arm can make (the default references stay within half of it, pinftc.defaults)."""
 
 
 @dataclass(frozen=True)
@@ -49,20 +60,30 @@ class Criteria:
     Attributes:
         band: Largest position error ``max_i |e1_i|`` still counted as tracking [rad].
         hold: Length of the final window in which the error must stay inside the band [s].
+        velocity_factor: A joint speed above this multiple of the model's velocity limit
+            (URDF/MJCF; joints with a finite limit > 0) counts as diverged (S28) [-].
     """
 
     band: float = 0.01
     hold: float = 1.0
+    velocity_factor: float = DEFAULT_VELOCITY_FACTOR
 
     def __post_init__(self) -> None:
-        for name, unit in (("band", "rad"), ("hold", "s")):
+        for name, unit in (("band", "rad"), ("hold", "s"), ("velocity_factor", "-")):
             value = getattr(self, name)
             if not (is_real(value) and math.isfinite(value) and value > 0):
                 raise ParameterError(f"criteria.{name}", value, f"a finite number > 0 [{unit}]")
 
     def to_dict(self) -> dict[str, float]:
-        """JSON-serialisable form."""
-        return {k: float(v) for k, v in asdict(self).items()}
+        """JSON-serialisable form; ``velocity_factor`` only when not the default.
+
+        Left out at its default, a scenario's dict (and so a campaign run's key) is the one
+        written before the factor existed.
+        """
+        out = {k: float(v) for k, v in asdict(self).items()}
+        if self.velocity_factor == DEFAULT_VELOCITY_FACTOR:
+            del out["velocity_factor"]
+        return out
 
 
 @dataclass(frozen=True)
@@ -110,8 +131,11 @@ def judge(
     status: str = "completed",
     message: str = "",
     criteria: Criteria | None = None,
+    v: Array | None = None,
+    velocity_limit: Array | None = None,
+    joint_names: tuple[str, ...] = (),
 ) -> Outcome:
-    """The outcome of a run from its logged position errors.
+    """The outcome of a run from its logged errors and speeds, by rule (S28).
 
     Args:
         t: Sample times [s], shape (N,).
@@ -119,7 +143,11 @@ def judge(
         fault_onset: First fault onset [s] (inf without a fault).
         status: The simulator's status (``"completed"`` or ``"diverged"``).
         message: The simulator's message for a diverged run.
-        criteria: Band and window; default :class:`Criteria`.
+        criteria: Band, window and speed factor; default :class:`Criteria`.
+        v: Joint speeds q̇ [rad/s], shape (N, n); None skips the speed bound.
+        velocity_limit: The model's velocity limits [rad/s], shape (n,); entries that are
+            not finite and > 0 mean "no limit". None skips the speed bound.
+        joint_names: Names for the message (indices when empty).
     """
     criteria = criteria or Criteria()
     if status != "completed" or t.size == 0:
@@ -139,5 +167,50 @@ def judge(
         t_recover = float(t[np.flatnonzero(after)[0]]) if np.any(after) else math.nan
     else:
         t_recover = float(t[int(outside[-1]) + 1])
-    kind = "recovered" if final_error <= criteria.band else "degraded"
+    too_fast = _over_speed(t, v, velocity_limit, criteria.velocity_factor, joint_names)
+    if too_fast:
+        return Outcome(
+            "diverged",
+            final_error=final_error,
+            t_recover=t_recover,
+            criteria=criteria,
+            message=too_fast,
+        )
+    if final_error <= criteria.band:
+        kind = "recovered"
+    else:
+        # the error when the first fault struck: the last sample before the onset
+        struck = fault_onset <= t_final
+        before = np.flatnonzero(t < fault_onset) if struck else np.empty(0, dtype=int)
+        unsettled = before.size > 0 and err[before[-1]] > criteria.band
+        kind = "not_converged" if unsettled else "degraded"
     return Outcome(kind, final_error=final_error, t_recover=t_recover, criteria=criteria)
+
+
+def _over_speed(
+    t: Array,
+    v: Array | None,
+    limit: Array | None,
+    factor: float,
+    names: tuple[str, ...],
+) -> str:
+    """Why a joint's speed broke ``factor`` × its velocity limit (S28); "" if none did."""
+    if v is None or limit is None or v.size == 0:
+        return ""
+    lim = np.asarray(limit, dtype=float).reshape(-1)
+    speeds = np.abs(v.reshape(v.shape[0], -1))
+    if speeds.shape[1] != lim.size:
+        return ""
+    bounded = np.isfinite(lim) & (lim > 0)
+    if not np.any(bounded):
+        return ""
+    bound = np.where(bounded, factor * np.where(bounded, lim, 1.0), np.inf)
+    over = speeds > bound
+    if not np.any(over):
+        return ""
+    k, j = (int(x[0]) for x in np.nonzero(over))  # the first sample, then the first joint
+    name = names[j] if j < len(names) else f"joint {j}"
+    return (
+        f"|q̇| of {name!r} reached {speeds[k, j]:.4g} rad/s at t = {float(t[k]):.6g} s, over "
+        f"{factor:g} × its velocity limit {lim[j]:.4g} rad/s"
+    )

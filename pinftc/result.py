@@ -65,6 +65,9 @@ class Result:
             ``isolated_joints``, ...); empty without a detector.
         feasibility: The torque-feasibility check of the scenario ((S26),
             :meth:`pinftc.feasibility.Feasibility.to_dict`); empty if not computed.
+        velocity_limit: The simulated arm's velocity limits (URDF/MJCF) [rad/s or m/s],
+            (nv,), for the outcome's speed bound (S28); NaN, inf or 0 = none; None when
+            unknown (a result saved before they were kept).
     """
 
     t: Array
@@ -94,6 +97,7 @@ class Result:
     residual: Array | None = field(default=None, repr=False)
     kappa_hat: Array | None = field(default=None, repr=False)
     detection: dict[str, Any] = field(default_factory=dict, repr=False)
+    velocity_limit: Array | None = field(default=None, repr=False)
 
     def __post_init__(self) -> None:
         # Without sensor faults the controller read the state itself: views, as copies
@@ -168,7 +172,7 @@ class Result:
         return dataclasses.replace(metrics, values=values)
 
     def outcome(self, criteria: Criteria | None = None) -> Outcome:
-        """Recovered, degraded or diverged (rule in :mod:`pinftc.outcome`).
+        """Recovered, degraded, not converged or diverged (rule (S28), :mod:`pinftc.outcome`).
 
         Args:
             criteria: Band and window; default the scenario's (``[criteria]`` of a scenario
@@ -184,6 +188,9 @@ class Result:
             status=self.status,
             message=self.message,
             criteria=criteria,
+            v=self.v,
+            velocity_limit=self.velocity_limit,
+            joint_names=self.joint_names,
         )
 
     # ------------------------------------------------------------------ persistence
@@ -208,6 +215,7 @@ class Result:
             "state_layout": {k: list(v) for k, v in self.state_layout.items()},
             "feasibility": self.feasibility,
             "detection": self.detection,
+            "velocity_limit": _limits_json(self.velocity_limit),
             "metrics": self.metrics().to_dict(),
             "outcome": self.outcome().to_dict(),
         }
@@ -266,6 +274,7 @@ class Result:
                 message=str(meta.get("message", "")),
                 feasibility=dict(meta.get("feasibility") or {}),
                 detection=dict(meta.get("detection") or {}),
+                velocity_limit=_limits_from_json(meta.get("velocity_limit")),
                 residual=arrays.get("residual"),
                 kappa_hat=arrays.get("kappa_hat"),
                 q_measured=arrays.get("q_measured"),
@@ -273,6 +282,24 @@ class Result:
             )
         except (TypeError, ValueError, IndexError, AttributeError) as exc:
             raise _not_a_result(meta_path, f"its metadata is malformed ({exc})") from None
+
+
+def _limits_json(limits: Array | None) -> list[float | None] | None:
+    """Velocity limits as JSON: None for "no limit" entries (NaN, inf)."""
+    if limits is None:
+        return None
+    return [float(x) if math.isfinite(x) else None for x in np.asarray(limits, dtype=float)]
+
+
+def _limits_from_json(value: Any) -> Array | None:
+    """Inverse of :func:`_limits_json`; ValueError for anything but a list of numbers."""
+    if value is None:
+        return None
+    if not isinstance(value, list) or not all(
+        x is None or (isinstance(x, (int, float)) and not isinstance(x, bool)) for x in value
+    ):
+        raise ValueError(f"velocity_limit must be a list of numbers, got {str(value)[:80]!r}")
+    return np.array([math.nan if x is None else float(x) for x in value], dtype=float)
 
 
 def _not_a_result(path: Path, what: str) -> ResultFileError:

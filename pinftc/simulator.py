@@ -344,6 +344,7 @@ class _PreparedRun:
             controller=ctrl.describe(),
             scenario=scenario.to_dict(),
             fault_onset=self.loop.fault_model.first_onset,
+            velocity_limit=scenario.robot.velocity_limit,
         )
         check = feasibility(scenario, reference_torques)
         result.feasibility = check.to_dict()

@@ -32,7 +32,8 @@ def test_exponential_decay_recovers_at_the_closed_form_crossing() -> None:
 def test_entering_the_band_inside_the_hold_window_is_degraded() -> None:
     t = _grid()
     # crosses the band at 9.5 s: inside the band at the end, but not for the last 1 s
-    e1 = (0.01 * np.exp(-(t - 9.5)))[:, None]
+    # (tracking before the fault at 1 s: a run outside the band then is not_converged)
+    e1 = np.where(t < 1.0, 0.0, 0.01 * np.exp(-(t - 9.5)))[:, None]
     out = judge(t, e1, fault_onset=1.0, criteria=Criteria(band=0.01, hold=1.0))
     assert out.kind == "degraded"
     assert 9.5 <= out.t_recover < 9.5 + 1e-3 + 1e-12  # it did come back, too late
@@ -105,7 +106,8 @@ def test_pinftc_run_exit_codes(tmp_path: Path, capsys, band, no_fail, rc) -> Non
     f.write_text(textwrap.dedent(SCENARIO.format(band=band)))
     argv = ["run", str(f), "--out", str(tmp_path / "o"), "--no-html", "-q"]
     assert main(argv + (["--no-fail"] if no_fail else [])) == rc
-    kind = "degraded" if band < 1 else "recovered"
+    # a 1e-9 rad band is out of reach before the fault too: not converged (S28)
+    kind = "not_converged" if band < 1 else "recovered"
     assert kind in capsys.readouterr().out
 
 

@@ -147,7 +147,7 @@ class RunRecord:
 
     Attributes:
         key: The run's key.
-        outcome: ``recovered``, ``degraded``, ``diverged`` or ``error``.
+        outcome: One of :data:`pinftc.outcome.OUTCOMES`.
         metrics: ``Result.metrics().values`` (empty for an error).
         wall_s: Wall time of rebuild + simulation in the worker [s] (a group's, shared
             equally among its runs).

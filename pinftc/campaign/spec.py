@@ -597,8 +597,11 @@ def _criteria(value: Any, error: Any) -> dict[str, float]:
         return {}
     out = {}
     for key, item in value.items():
-        if key not in ("band", "hold"):
-            error(f"criteria.{key}", "is not a known key (allowed here: band, hold)")
+        if key not in ("band", "hold", "velocity_factor"):
+            error(
+                f"criteria.{key}",
+                "is not a known key (allowed here: band, hold, velocity_factor)",
+            )
         elif not (_is_number(item) and math.isfinite(item) and item > 0):
             error(f"criteria.{key}", f"must be a finite number > 0, got {item!r}")
         else:

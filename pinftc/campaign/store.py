@@ -28,6 +28,7 @@ from typing import Any
 
 from pinftc.campaign.runs import RunRecord, RunSpec
 from pinftc.errors import OutputError
+from pinftc.outcome import OUTCOMES
 
 __all__ = ["MAX_CELL_CHARS", "STORE_NAME", "Store"]
 
@@ -306,7 +307,7 @@ class Store:
                 "key": row[0],
                 "controller": row[1],
                 "spec": self._json(row[2], row[9], f"run {row[0]!r} spec"),
-                "outcome": row[3],
+                "outcome": self._outcome(row[3], row[0]),
                 "message": row[4],
                 "metrics": {k: math.nan if v is None else v for k, v in raw.items()},
                 "final_error": numbers[0],
@@ -328,6 +329,15 @@ class Store:
                 f"got {cell!r:.80}"
             )
         return bool(cell)
+
+    def _outcome(self, cell: Any, key: str) -> str:
+        """The ``outcome`` cell: one of OUTCOMES (older stores' rows, all valid, too)."""
+        if cell not in OUTCOMES or not isinstance(cell, str):
+            raise OutputError(
+                f"{self.folder / STORE_NAME}: run {key!r} outcome must be one of "
+                f"{', '.join(OUTCOMES)}, got {cell!r:.80}"
+            )
+        return cell
 
     def _text(self, cell: Any, what: str) -> str:
         if not isinstance(cell, str) or len(cell) > 1000:

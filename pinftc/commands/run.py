@@ -402,9 +402,12 @@ def main(args: argparse.Namespace) -> int:
 
 
 def exit_code(kinds: Sequence[str], *, no_fail: bool = False) -> int:
-    """1 if a run diverged, else 3 if one ended degraded, else 0 (always 0 with ``no_fail``)."""
+    """1 if a run diverged, else 3 if one ended degraded or not converged, else 0.
+
+    Always 0 with ``no_fail``.
+    """
     if no_fail:
         return 0
     if "diverged" in kinds:
         return 1
-    return 3 if "degraded" in kinds else 0
+    return 3 if "degraded" in kinds or "not_converged" in kinds else 0

@@ -171,6 +171,7 @@ def run_sampled(
         controller=controller.describe(),
         scenario={**scenario.to_dict(), "plant": plant.describe()},
         fault_onset=scenario.fault_model().first_onset,
+        velocity_limit=robot.velocity_limit,
     )
     if failure is not None:
         time, joint, reason = failure
