@@ -6,8 +6,10 @@ single-joint loss of effectiveness whose ``kappa`` and ``onset`` are drawn unifo
 ``{ low, high }`` ranges of a random/Sobol campaign, so every run has its own level on both
 axes), two controllers, outcomes drawn from the error, some runs infeasible. Then, in a fresh
 interpreter, loads it (``CampaignResult.load``) and writes the report (``write_report``,
-no playback pages) and prints wall time, the tracemalloc peak of Python allocations and the
-process's peak RSS (``ru_maxrss``), with the RSS after the imports alone for comparison.
+no playback pages) and prints wall times and the process's peak RSS (``ru_maxrss``), with
+the RSS after the imports alone for comparison; then, in a second fresh interpreter, the
+tracemalloc peak of Python allocations over the same load and report (apart: tracing
+inflates the RSS and the times).
 Before the binning of issue 21 this store's heatmaps had one labelled cell per distinct
 level: 5,000 × 5,000 per controller. Usage::
 
@@ -109,8 +111,8 @@ def fill(folder: Path, rows: int, seed: int = 0) -> None:
         )
 
 
-def measure(folder: Path) -> dict[str, float]:
-    """Load the store and write its report in this process: times and peaks."""
+def measure(folder: Path, trace: bool = False) -> dict[str, float]:
+    """Load the store and write its report here: times and peak RSS, or the tracemalloc peak."""
     import matplotlib  # noqa: F401  (imports counted apart from the report)
     import pandas  # noqa: F401
 
@@ -118,20 +120,22 @@ def measure(folder: Path) -> dict[str, float]:
     from pinftc.campaign.report import write_report
 
     rss_imports = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-    tracemalloc.start()
+    if trace:
+        tracemalloc.start()
     t0 = time.perf_counter()
     result = CampaignResult.load(folder)
     t1 = time.perf_counter()
     path = write_report(result, html=False)
     t2 = time.perf_counter()
-    _, peak = tracemalloc.get_traced_memory()
-    tracemalloc.stop()
+    if trace:
+        _, peak = tracemalloc.get_traced_memory()
+        tracemalloc.stop()
+        return {"tracemalloc_peak_mb": peak / 2**20}
     figures = sorted((folder / "figures").glob("*.png"))
     return {
         "rows": float(len(result.rows)),
         "load_s": t1 - t0,
         "report_s": t2 - t1,
-        "tracemalloc_peak_mb": peak / 2**20,
         "rss_after_imports_mb": rss_imports,
         "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
         "report_kb": path.stat().st_size / 1024,
@@ -144,22 +148,25 @@ def main() -> None:
     parser.add_argument("--rows", type=int, default=10000)
     parser.add_argument("--keep", type=Path, default=None, help="fill this folder, keep it")
     parser.add_argument("--measure", type=Path, default=None, help=argparse.SUPPRESS)
+    parser.add_argument("--trace", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args()
-    if args.measure is not None:  # the child: one measurement, as JSON
-        print(json.dumps(measure(args.measure)))
+    if args.measure is not None:  # a child: one measurement, as JSON
+        print(json.dumps(measure(args.measure, args.trace)))
         return
     folder = args.keep or Path(tempfile.mkdtemp(prefix="bench-report-")) / "c"
     try:
         t0 = time.perf_counter()
         fill(folder, args.rows)
         fill_s = time.perf_counter() - t0
-        child = subprocess.run(
-            [sys.executable, __file__, "--measure", str(folder)],
-            check=True,
-            capture_output=True,
-            text=True,
-        )
-        out = json.loads(child.stdout.strip().splitlines()[-1])
+        out: dict[str, float] = {}
+        for extra in ([], ["--trace"]):
+            child = subprocess.run(
+                [sys.executable, __file__, "--measure", str(folder), *extra],
+                check=True,
+                capture_output=True,
+                text=True,
+            )
+            out.update(json.loads(child.stdout.strip().splitlines()[-1]))
     finally:
         if args.keep is None:
             shutil.rmtree(folder.parent, ignore_errors=True)

@@ -454,13 +454,17 @@ def trial_terms(
         chattering max_s chattering_s / cap_s − 1, recovered max_s ē_s / band_s − 1 with ē
         the outcome's ``final_error`` (max_i |e1_i| over the last window; ≤ 0 exactly when
         :func:`pinftc.outcome.judge` says recovered under that band), converged the
-        number of scenarios whose e1 never converged before the fault.
+        number of scenarios whose e1 never converged before the fault. A run that
+        stopped early or whose outcome is diverged (also by the speed bound of (S28))
+        violates every constraint.
     """
     cons = dict.fromkeys(CONSTRAINTS, -math.inf)
     cons["converged"] = 0.0
     logs: list[float] = []
     for s, row in enumerate(rows):
-        if row.get("status") != "completed" or math.isnan(row["chattering_index"]):
+        # the simulator's stop, or the outcome's speed bound (S28): a diverged run
+        diverged = row.get("status") != "completed" or row.get("outcome") == "diverged"
+        if diverged or math.isnan(row["chattering_index"]):
             return _FAILED_OBJECTIVE, dict.fromkeys(CONSTRAINTS, _VIOLATION)
         limits = budget.effort[s]
         peaks = [row[f"peak_u{i}"] for i in range(1, len(limits) + 1)]

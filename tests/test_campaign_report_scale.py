@@ -166,7 +166,7 @@ def test_counts_from_a_hand_filled_store(tmp_path: Path) -> None:
         h = Z95 / (1 + z2 / n) * math.sqrt(p * (1 - p) / n + z2 / (4 * n * n))
         return round(100 * max(0.0, c - h)), round(100 * min(1.0, c + h))
 
-    field = "loss_of_effectiveness.kappa"
+    field = "kappa"
     expected = {  # severity: (runs counted, recovered, not converged, infeasible, error)
         "0.1": (2, 2, 0, 0, 1),
         "0.2": (1, 1, 0, 0, 0),
@@ -205,3 +205,31 @@ def test_infeasible_cells_are_hatched_in_the_heatmap(tmp_path: Path) -> None:
 
     # viridis has no red: only the band line on the colour bar, then the hatching + legend
     assert red_pixels(False) > red_pixels(True) + 200
+
+
+# ----------------------------------------------------------------------------- memory
+def test_store_rows_stream_one_row_at_a_time(tmp_path: Path) -> None:
+    import tracemalloc
+
+    rows = 80
+    padding = "x" * 250_000  # a 250 kB field per spec: 20 MB of specs in the store
+    with Store(tmp_path / "c") as store:
+        store.db.execute("PRAGMA synchronous=OFF")  # speed only: not what is tested
+        for i in range(rows):
+            spec = RunSpec.make({"name": f"r{i}", "note": padding}, "ctc", {"k": 1.0}, {})
+            store.add(spec, RunRecord(spec.key, "recovered", {}, 0.1, final_error=0.001))
+        tracemalloc.start()
+        stream = store.rows()
+        first = next(stream)
+        _, peak = tracemalloc.get_traced_memory()
+        tracemalloc.stop()
+        assert first["spec"]["scenario"]["note"] == padding
+        assert peak < 5 * 250_000  # a few rows' worth, never the 20 MB of all of them
+        assert 1 + sum(1 for _ in stream) == rows
+
+
+def test_campaign_result_keeps_each_spec_once(tmp_path: Path) -> None:
+    result = _store(tmp_path / "c", _hand_rows())
+    assert len(result.runs) == len(result.rows) == 8
+    assert all("spec" not in row for row in result.rows.values())
+    assert {r.key for r in result.runs} == set(result.rows)

@@ -226,3 +226,28 @@ def test_store_keeps_not_converged_and_refuses_an_unknown_outcome(tmp_path: Path
     db.close()
     with Store(tmp_path / "c", lock=False) as store:
         assert [r["outcome"] for r in store.rows()] == ["degraded"]
+
+
+def test_tuning_counts_a_run_beyond_the_speed_bound_as_diverged() -> None:
+    from pinftc import tuning
+
+    budget = tuning.ResolvedBudget(
+        effort=((1500.0, 500.0),), chattering=(600.0,), band=(0.01,), window=(1,)
+    )
+    row = {
+        "status": "completed",  # the simulator did not stop it: only (S28)'s speed bound did
+        "outcome": "diverged",
+        "peak_u1": 750.0,
+        "peak_u2": 100.0,
+        "chattering_index": 300.0,
+        "final_error": 0.002,  # inside the band at the end
+        "post_fault_peak_e1": 4e-4,
+        "convergence_time_e1": 0.2,
+        "fault_onset": 5.0,
+        "step": 5e-4,
+        "duration": 10.0,
+    }
+    _, cons = tuning.trial_terms([row], budget)
+    assert min(cons.values()) > 0  # violates every constraint, as a stopped run does
+    _, ok = tuning.trial_terms([{**row, "outcome": "recovered"}], budget)
+    assert ok["recovered"] < 0

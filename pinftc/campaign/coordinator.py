@@ -151,7 +151,8 @@ class Campaign:
             stream.close()
             if own:
                 executor.close()
-            rows = {r["key"]: r for r in store.rows(r.key for r in runs)}
+            # the specs are self.runs already: rows keep outcome, metrics and checks only
+            rows = {r["key"]: _without_spec(r) for r in store.rows(r.key for r in runs)}
         table = build_table(runs, rows, self.spec.axis_names())
         export_table(table, folder)
         return CampaignResult(folder, runs, table, rows, self.spec)
@@ -195,6 +196,11 @@ def group_tasks(
     return [[runs[i] for i in chunk] for chunk in chunks]
 
 
+def _without_spec(row: dict[str, Any]) -> dict[str, Any]:
+    """A stored row without its decoded run spec (the result's ``runs`` hold them)."""
+    return {k: v for k, v in row.items() if k != "spec"}
+
+
 def _records(task: Sequence[RunSpec], value: Any) -> list[RunRecord]:
     """The records of a task: its own, or ``error`` for each run when the task failed."""
     if isinstance(value, TaskFailure):
@@ -212,7 +218,8 @@ class CampaignResult:
         directory: The campaign folder.
         runs: Every run of the campaign (finished or not).
         table: One row per finished run (:mod:`pinftc.campaign.table`), a pandas DataFrame.
-        rows: Stored rows by key (outcome, message, metrics, wall time).
+        rows: Stored rows by key (outcome, message, metrics, wall time, feasibility; the
+            run specs are in ``runs``, not repeated here).
         spec: The campaign spec when it ran here (None when loaded from a folder).
     """
 
@@ -235,8 +242,12 @@ class CampaignResult:
             keys = meta.get("keys")
             if not isinstance(keys, list):
                 raise OutputError(f"{folder} has no finished campaign")
-            rows = {r["key"]: r for r in store.rows(keys)}
-        runs = [RunSpec.from_dict(rows[k]["spec"]) for k in keys if k in rows]
+            specs: dict[str, RunSpec] = {}
+            rows = {}
+            for row in store.rows(keys):  # streamed: each spec decoded once, kept once
+                specs[row["key"]] = RunSpec.from_dict(row["spec"])
+                rows[row["key"]] = _without_spec(row)
+        runs = [specs[k] for k in keys if k in specs]
         table = build_table(runs, rows, meta.get("axes", []))
         return cls(folder, runs, table, rows)
 

@@ -53,6 +53,7 @@ __all__ = [
     "INFEASIBLE_NOTE",
     "MAX_LEVELS",
     "MAX_POINTS",
+    "MAX_TABLE_ROWS",
     "QUANTILE_BINS",
     "SEVERITY_FIELDS",
     "Z95",
@@ -80,6 +81,9 @@ QUANTILE_BINS = 8
 
 MAX_POINTS = 20000
 """Most runs drawn in one scatter plot (an even stride over the runs beyond that)."""
+
+MAX_TABLE_ROWS = 100
+"""Most rows of the where-recovery-stops table (the rest are counted, runs.csv has all)."""
 
 Z95 = 1.959963984540054
 """The 0.975 quantile of the standard normal: two-sided 95 % intervals (S29)."""
@@ -166,7 +170,7 @@ def fault_severity(run: RunSpec) -> tuple[str, float] | None:
         return None
     if values.size == 0 or not np.all(np.isfinite(values)):
         return None
-    return f"{inner['kind']}.{field}", float(np.max(values))
+    return field, float(np.max(values))
 
 
 def _fault_joints(run: RunSpec) -> str:
@@ -381,10 +385,9 @@ def _heatmap(
     else:
         ax.set_xticks([])
     if hatched.any():
-        ax.legend(
+        fig.legend(  # below everything: constrained layout makes room for it
             handles=[Patch(facecolor="none", edgecolor="red", hatch="///", label=INFEASIBLE_NOTE)],
-            loc="upper center",
-            bbox_to_anchor=(0.5, -0.12 if x_axis else -0.02),
+            loc="outside lower center",
             fontsize=7,
             frameon=False,
         )
@@ -552,6 +555,9 @@ def _severity_lines(entries: Sequence[_Entry], controllers: Sequence[str]) -> li
         "| severity |",
         "|---|---|---|---|---|---|---|",
     ]
+    if len(stops) > MAX_TABLE_ROWS:  # one row per joint set: bounded, like every table
+        more = len(stops) - MAX_TABLE_ROWS
+        stops = [*stops[:MAX_TABLE_ROWS], f"| ({more} more rows: see runs.csv) | | | | | | |"]
     return lines + stops
 
 
@@ -732,7 +738,7 @@ def write_report(
 def _recovery_notes(entries: Iterable[_Entry]) -> list[str]:
     """What the recovery table's notes mean, for the runs it has."""
     failed = [e for e in entries if e.outcome in _FAILURES]
-    unsettled = [e for e in entries if e.outcome == "not_converged"]
+    unsettled = [e for e in entries if e.outcome == "not_converged" and not e.infeasible]
     if not failed:
         notes = ["No run failed (degraded or diverged)."]
     elif any(e.feasible is False for e in failed):

@@ -79,6 +79,16 @@ def _stored_number(value: Any, what: str, folder: Path) -> float:
     return float(value)
 
 
+def _streamed(cursor: sqlite3.Cursor, reading: Any) -> Iterator[Any]:
+    """The cursor's rows one at a time, SQLite errors while fetching as ``reading`` makes them."""
+    while True:
+        with reading():
+            row = cursor.fetchone()
+        if row is None:
+            return
+        yield row
+
+
 class Store:
     """An open campaign store.
 
@@ -280,8 +290,9 @@ class Store:
         )
         wanted = None if keys is None else set(keys)
         with self._reading():
-            found = self.db.execute(query, (cap, cap)).fetchall()
-        for row in found:
+            # streamed, one row decoded at a time: a large store is never all in memory
+            found = self.db.execute(query, (cap, cap))
+        for row in _streamed(found, self._reading):
             if wanted is not None and row[0] not in wanted:
                 continue
             raw = self._json(row[5], row[10], f"run {row[0]!r} metrics")
