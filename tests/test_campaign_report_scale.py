@@ -233,3 +233,19 @@ def test_campaign_result_keeps_each_spec_once(tmp_path: Path) -> None:
     assert len(result.runs) == len(result.rows) == 8
     assert all("spec" not in row for row in result.rows.values())
     assert {r.key for r in result.runs} == set(result.rows)
+
+
+def test_report_bench_pieces_run(tmp_path: Path) -> None:
+    import importlib.util
+    import sys
+
+    path = Path(__file__).resolve().parents[1] / "benchmarks" / "bench_report.py"
+    spec = importlib.util.spec_from_file_location("_bench_report", path)
+    assert spec is not None and spec.loader is not None
+    bench = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = bench
+    spec.loader.exec_module(bench)
+    bench.fill(tmp_path / "c", 16)
+    out = bench.measure(tmp_path / "c")
+    assert out["rows"] == 16 and out["peak_rss_mb"] >= out["rss_after_imports_mb"] > 0
+    assert bench.measure(tmp_path / "c", trace=True)["tracemalloc_peak_mb"] > 0

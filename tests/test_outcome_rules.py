@@ -251,3 +251,14 @@ def test_tuning_counts_a_run_beyond_the_speed_bound_as_diverged() -> None:
     assert min(cons.values()) > 0  # violates every constraint, as a stopped run does
     _, ok = tuning.trial_terms([{**row, "outcome": "recovered"}], budget)
     assert ok["recovered"] < 0
+
+
+def test_campaign_run_records_not_converged(tmp_path: Path) -> None:
+    from pinftc.campaign.runs import RunSpec, execute
+
+    f = tmp_path / "s.toml"
+    f.write_text(textwrap.dedent(SCENARIO.format(q0="[0.6, 0.5]", extra="")))
+    scenario = pinftc.load_scenario_file(f).scenario
+    spec = RunSpec.make(scenario.to_dict(), "aftsmc", pinftc.AFTSMCGains.paper().to_dict())
+    (record,) = execute(spec)
+    assert record.outcome == "not_converged" and record.final_error > 0.01
