@@ -59,7 +59,8 @@ new arm and per-joint lists must have its length, else the problems are listed (
 
 exit codes: 0 done, 1 a run diverged (its partial result is saved), 2 bad input (also a
 user Python function that fails or returns NaN/inf during the run), 3 a run ended degraded
-(outside the [criteria] band at the end, docs/scenario-format.md); --no-fail: 0 for 1 and 3
+or not_converged (outside the [criteria] band at the end, docs/scenario-format.md);
+--no-fail: 0 for 1 and 3
 """
 
 _TABLE_METRICS = (
@@ -124,7 +125,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--no-fail",
         action="store_true",
-        help="exit 0 even when a run diverged or ended degraded (the outcome is still printed)",
+        help="exit 0 even when a run diverged or ended degraded or not_converged (the outcome is "
+        "still printed)",
     )
 
 
