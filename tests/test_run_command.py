@@ -159,7 +159,9 @@ def test_reference_limit_warning_is_printed(tmp_path: Path, capsys) -> None:
         'duration = 0.3\n[robot]\nname = "panda"\n[reference]\nkind = "sinusoid"\n'
         "amplitude = [0, 0, 0, 3.0, 0, 0, 0]\nfrequency = 10.0\n"
     )
-    assert run_cli(str(f), "--out", str(tmp_path / "o"), "--no-html", "-q") == 0
+    # q_d moves joint 4 at ~30 rad/s, 14 x its URDF limit: the run is diverged by the speed
+    # bound (S28, exit 1); this test is about the warning
+    assert run_cli(str(f), "--out", str(tmp_path / "o"), "--no-html", "-q", "--no-fail") == 0
     err = capsys.readouterr().err
     assert "pinftc run: warning: reference leaves the limits of joint 'panda_joint4' at t = " in err
 
