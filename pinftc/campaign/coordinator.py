@@ -151,7 +151,8 @@ class Campaign:
             stream.close()
             if own:
                 executor.close()
-            rows = {r["key"]: r for r in store.rows(r.key for r in runs)}
+            # the specs are self.runs already: rows keep outcome, metrics and checks only
+            rows = {r["key"]: _without_spec(r) for r in store.rows(r.key for r in runs)}
         table = build_table(runs, rows, self.spec.axis_names())
         export_table(table, folder)
         return CampaignResult(folder, runs, table, rows, self.spec)
@@ -198,6 +199,11 @@ def group_tasks(
     return [[runs[i] for i in chunk] for chunk in chunks]
 
 
+def _without_spec(row: dict[str, Any]) -> dict[str, Any]:
+    """A stored row without its decoded run spec (the result's ``runs`` hold them)."""
+    return {k: v for k, v in row.items() if k != "spec"}
+
+
 def _records(task: Sequence[RunSpec], value: Any) -> list[RunRecord]:
     """The records of a task: its own, or ``error`` for each run when the task failed."""
     if isinstance(value, TaskFailure):
@@ -215,7 +221,8 @@ class CampaignResult:
         directory: The campaign folder.
         runs: Every run of the campaign (finished or not).
         table: One row per finished run (:mod:`pinftc.campaign.table`), a pandas DataFrame.
-        rows: Stored rows by key (outcome, message, metrics, wall time).
+        rows: Stored rows by key (outcome, message, metrics, wall time, feasibility; the
+            run specs are in ``runs``, not repeated here).
         spec: The campaign spec when it ran here (None when loaded from a folder).
     """
 
@@ -245,13 +252,17 @@ class CampaignResult:
                         f"{store.folder / 'campaign.sqlite'}: meta value {name!r} must be a "
                         f"list of names, got {str(names)[:80]!r}"
                     )
-            rows = {r["key"]: r for r in store.rows(keys)}
-        runs = [RunSpec.from_dict(rows[k]["spec"]) for k in keys if k in rows]
-        for run, key in zip(runs, [k for k in keys if k in rows], strict=True):
+            specs: dict[str, RunSpec] = {}
+            rows = {}
+            for row in store.rows(keys):  # streamed: each spec decoded once, kept once
+                specs[row["key"]] = RunSpec.from_dict(row["spec"])
+                rows[row["key"]] = _without_spec(row)
+        for key, run in specs.items():
             if run.key != key:  # a row holding another run's spec
                 raise OutputError(
                     f"{folder / 'campaign.sqlite'}: run {key!r} holds the spec of run {run.key!r}"
                 )
+        runs = [specs[k] for k in keys if k in specs]
         table = build_table(runs, rows, axes)
         return cls(folder, runs, table, rows)
 

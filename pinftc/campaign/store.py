@@ -110,6 +110,16 @@ def _writable(folder: Path) -> bool:
     return os.access(folder, os.W_OK | os.X_OK)
 
 
+def _streamed(cursor: sqlite3.Cursor, reading: Any) -> Iterator[Any]:
+    """The cursor's rows one at a time, SQLite errors while fetching as ``reading`` makes them."""
+    while True:
+        with reading():
+            row = cursor.fetchone()
+        if row is None:
+            return
+        yield row
+
+
 class Store:
     """An open campaign store.
 
@@ -402,8 +412,9 @@ class Store:
         )
         wanted = None if keys is None else set(keys)
         with self._reading():
-            found = self.db.execute(query, (cap, cap)).fetchall()
-        for row in found:
+            # streamed, one row decoded at a time: a large store is never all in memory
+            found = self.db.execute(query, (cap, cap))
+        for row in _streamed(found, self._reading):
             if wanted is not None and row[0] not in wanted:
                 continue
             if row[3] not in OUTCOMES or not isinstance(row[1], str):
@@ -435,7 +446,7 @@ class Store:
                 "key": row[0],
                 "controller": row[1],
                 "spec": self._json(row[2], row[9], f"run {row[0]!r} spec"),
-                "outcome": row[3],
+                "outcome": self._outcome(row[3], row[0]),
                 "message": row[4],
                 "metrics": {k: math.nan if v is None else v for k, v in raw.items()},
                 "final_error": numbers[0],
@@ -457,6 +468,15 @@ class Store:
                 f"got {cell!r:.80}"
             )
         return bool(cell)
+
+    def _outcome(self, cell: Any, key: str) -> str:
+        """The ``outcome`` cell: one of OUTCOMES (older stores' rows, all valid, too)."""
+        if cell not in OUTCOMES or not isinstance(cell, str):
+            raise OutputError(
+                f"{self.folder / STORE_NAME}: run {key!r} outcome must be one of "
+                f"{', '.join(OUTCOMES)}, got {cell!r:.80}"
+            )
+        return cell
 
     def _text(self, cell: Any, what: str) -> str:
         if not isinstance(cell, str) or len(cell) > 1000:

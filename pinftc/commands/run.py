@@ -68,7 +68,8 @@ new arm and per-joint lists must have its length, else the problems are listed (
 
 exit codes: 0 done, 1 a run diverged (its partial result is saved), 2 bad input (also a
 user Python function that fails or returns NaN/inf during the run), 3 a run ended degraded
-(outside the [criteria] band at the end, docs/scenario-format.md); --no-fail: 0 for 1 and 3
+or not_converged (outside the [criteria] band at the end, docs/scenario-format.md);
+--no-fail: 0 for 1 and 3
 """
 
 _TABLE_METRICS = (
@@ -148,7 +149,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--no-fail",
         action="store_true",
-        help="exit 0 even when a run diverged or ended degraded (the outcome is still printed)",
+        help="exit 0 even when a run diverged or ended degraded or not_converged (the outcome is "
+        "still printed)",
     )
 
 
@@ -547,9 +549,12 @@ def main(args: argparse.Namespace) -> int:
 
 
 def exit_code(kinds: Sequence[str], *, no_fail: bool = False) -> int:
-    """1 if a run diverged, else 3 if one ended degraded, else 0 (always 0 with ``no_fail``)."""
+    """1 if a run diverged, else 3 if one ended degraded or not converged, else 0.
+
+    Always 0 with ``no_fail``.
+    """
     if no_fail:
         return 0
     if "diverged" in kinds:
         return 1
-    return 3 if "degraded" in kinds else 0
+    return 3 if "degraded" in kinds or "not_converged" in kinds else 0
