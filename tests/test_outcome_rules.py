@@ -87,7 +87,9 @@ def test_real_run_beyond_its_urdf_velocity_limits_is_diverged(tmp_path: Path) ->
     assert pinftc.Result.load(tmp_path / "run").outcome(tight).kind != "diverged"
     meta["velocity_limit"] = ["fast", 1.0]
     (tmp_path / "run.json").write_text(json.dumps(meta))
-    with pytest.raises(pinftc.errors.ResultFileError, match="velocity_limit must be a list of numbers"):
+    with pytest.raises(
+        pinftc.errors.ResultFileError, match="velocity_limit must be a list of numbers"
+    ):
         pinftc.Result.load(tmp_path / "run")
 
 
@@ -202,7 +204,9 @@ def test_campaign_criteria_take_velocity_factor() -> None:
     }
     spec = parse_campaign(doc)
     assert spec.criteria == {"velocity_factor": 4.0}
-    with pytest.raises(pinftc.errors.ScenarioError, match="allowed here: band, hold, velocity_factor"):
+    with pytest.raises(
+        pinftc.errors.ScenarioError, match="allowed here: band, hold, velocity_factor"
+    ):
         parse_campaign({**doc, "criteria": {"speed": 4.0}})
 
 
@@ -217,7 +221,9 @@ def test_store_keeps_not_converged_and_refuses_an_unknown_outcome(tmp_path: Path
         (row,) = store.rows()
         assert row["outcome"] == "not_converged"
         store.db.execute("UPDATE runs SET outcome = 'exploded'")
-        with pytest.raises(pinftc.errors.OutputError, match="outcome must be one of .*'exploded'"):
+        with pytest.raises(
+            pinftc.errors.OutputError, match="outcome in .*not_converged.*'exploded'"
+        ):
             list(store.rows())
     # a store written before not_converged existed: its rows read as they are
     db = sqlite3.connect(tmp_path / "c" / "campaign.sqlite")
