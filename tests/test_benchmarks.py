@@ -8,6 +8,7 @@ Pinocchio + NumPy BS3 loop (an independent implementation) agree to round-off.
 
 from __future__ import annotations
 
+import dataclasses
 import importlib.util
 import math
 import sys
@@ -91,3 +92,21 @@ def test_plants_bench_scenarios_build() -> None:
     bench = _load("bench_plants")
     for scenario, controller in bench.scenarios().values():
         assert scenario.mode is not None and controller.n == scenario.robot.nv
+
+
+def test_compiled_bench_pieces_run() -> None:
+    """bench_compiled's pieces at toy sizes: every law and fault kind, the campaign's runs."""
+    bench = _load("bench_compiled")
+    base = bench.panda_scenario(0.02)
+    assert set(bench.best_of({c: (base, c) for c in bench.CONTROLLERS}, 1)) == set(
+        bench.CONTROLLERS
+    )
+    variants = bench.fault_variants(base)
+    assert len(variants) == 5
+    for scenario in variants.values():  # every variant is on the compiled engine
+        assert pinftc.batch_compatible(scenario, "aftsmc").compatible
+    runs = bench.campaign_runs(45)
+    assert len(runs) == 2
+    short = [dataclasses.replace(r, scenario={**r.scenario, "duration": 0.02}) for r in runs]
+    compiled, generic = bench.campaign_side_by_side(short)
+    assert compiled > 0 and generic > 0
