@@ -166,7 +166,7 @@ class Fault(ABC):
 
         Args:
             mask: Its joint mask (length nv, :meth:`mask`).
-            limits: τ̄ per joint [N m] (:attr:`FaultModel.limits`).
+            limits: τ̄ per joint [N m] (``FaultModel.limits``).
 
         Returns:
             Its rows of the stage kernels' parameter matrix, shape
