@@ -48,6 +48,9 @@ __all__ = [
     "CHI_ALWAYS",
     "CHI_PERIODIC",
     "CHI_WINDOWS",
+    "DIGITAL_BLOCKS",
+    "DIGITAL_PARAM_ROWS",
+    "DIGITAL_ROWS",
     "FAULT_BIAS",
     "FAULT_DRIFT",
     "FAULT_FLOAT",
@@ -66,6 +69,8 @@ __all__ = [
     "aftsmc_command",
     "aftsmc_law_rows",
     "aftsmc_state_derivative",
+    "digital_advance",
+    "digital_command",
     "out_of_bounds",
     "plant_input",
     "plant_torques",
@@ -671,6 +676,140 @@ def plant_torques(
     """
     for j in range(tau.shape[0]):
         out[0, j], out[1, j] = _plant_joint(t, j, tau[j], v[j], rows)
+
+
+# ------------------------------------------------- the digital controller's period (loop)
+#
+# One period of :class:`pinftc.loop.DigitalController` in two calls around the nominal RNEA
+# (which numba cannot call), on the controller's preallocated arrays: ``buf`` (DIGITAL_ROWS,
+# n) holds the rows of :data:`DIGITAL_BLOCKS`, ``law_out`` (3, n) the law's a_cmd and terms
+# (as :func:`aftsmc_command` and :func:`static_law_command` write them), ``params``
+# (LAW_ROWS + 5, n) the law's rows, then the reference's 4 rows and the torque limits.
+
+DIGITAL_BLOCKS = ("v_prev", "a_filtered", "qd", "vd", "ad", "e1", "e2", "de2", "tau_unclipped")
+"""Rows of a digital controller's work array ``buf`` (n columns each)."""
+_DV, _DAF, _DQD, _DVD, _DAD, _DE1, _DE2, _DDE2, _DTAU = range(9)
+DIGITAL_ROWS = len(DIGITAL_BLOCKS)
+DIGITAL_PARAM_ROWS = LAW_ROWS + 5
+"""Rows of a digital controller's ``params``: the law's, the reference's 4, the limits."""
+
+
+@_jit
+def digital_command(
+    t: float,
+    interval: float,
+    blend: float,
+    have_prev: bool,
+    q: np.ndarray,
+    v: np.ndarray,
+    buf: np.ndarray,
+    law_out: np.ndarray,
+    z: np.ndarray,
+    law: int,
+    ref_kind: int,
+    params: np.ndarray,
+) -> bool:
+    """The period's work before the nominal RNEA; False (nothing written) if q or q̇ is not finite.
+
+    The backward-difference q̈ estimate (v − v_prev)/T (0 at the first call) and its
+    low-pass filter a_f += blend (a_est − a_f), blend = T/(T + τ_f); the reference (S4) at
+    ``t``, e1 = q − q_d, e2 = q̇ − q̇_d (Euclidean joints); the law's acceleration command
+    and terms into ``law_out`` by the same kernels as the controller classes.
+
+    Args:
+        t: Time of the measurement [s].
+        interval: T, the time this period stands for [s].
+        blend: T / (T + τ_f).
+        have_prev: Whether ``buf``'s v_prev row holds the previous call's q̇.
+        q: Measured joint angles (n,).
+        v: Measured joint velocities (n,) [rad/s].
+        buf: Work rows (:data:`DIGITAL_BLOCKS`), updated.
+        law_out: (3, n), written: a_cmd and the law's two terms.
+        z: The controller's state (read).
+        law: Law code (:data:`LAWS`).
+        ref_kind: :data:`REF_SINUSOID` or :data:`REF_MINIMUM_JERK`.
+        params: (:data:`DIGITAL_PARAM_ROWS`, n): law rows, reference rows, limits.
+    """
+    n = v.shape[0]
+    for j in range(n):
+        if not (math.isfinite(q[j]) and math.isfinite(v[j])):
+            return False
+    ref = params[LAW_ROWS : LAW_ROWS + 4]
+    for j in range(n):
+        a_est = (v[j] - buf[_DV, j]) / interval if have_prev else 0.0
+        buf[_DAF, j] = buf[_DAF, j] + blend * (a_est - buf[_DAF, j])
+        buf[_DV, j] = v[j]
+        buf[_DQD, j], buf[_DVD, j], buf[_DAD, j] = _reference_joint(ref_kind, ref, j, t)
+        buf[_DE1, j] = q[j] - buf[_DQD, j]
+        buf[_DE2, j] = v[j] - buf[_DVD, j]
+        buf[_DDE2, j] = buf[_DAF, j] - buf[_DAD, j]  # ė2 estimate, for ż (S9)
+    if law == LAW_AFTSMC:
+        aftsmc_command(buf[_DE1], buf[_DE2], buf[_DAD], z, params, law_out)
+    else:
+        static_law_command(law, buf[_DE1], buf[_DE2], buf[_DAD], z, params, law_out)
+    return True
+
+
+@_jit
+def digital_advance(
+    law: int,
+    interval: float,
+    limited: bool,
+    tau: np.ndarray,
+    buf: np.ndarray,
+    law_out: np.ndarray,
+    z: np.ndarray,
+    zdot: np.ndarray,
+    params: np.ndarray,
+    out: np.ndarray,
+) -> None:
+    """The period's work after the nominal RNEA: torque, clipping, z advanced in place.
+
+    τ = RNEA(q, q̇, a_cmd), minus (k5 + k6) sign(s) for Ref. [25] (S16), into ``buf``'s
+    tau_unclipped row; the command clipped at ±limit into ``out`` (``out`` may be ``tau``);
+    ż by the controller classes' kernels (AFTSMC S9, S11, S12; Ref. [27] S18) and
+    z ← z + T ż (forward Euler, no anti-windup).
+
+    Args:
+        law: Law code.
+        interval: T [s].
+        limited: Whether the last params row holds torque limits.
+        tau: The nominal RNEA's torque (n,) [N m].
+        buf: Work rows (see :func:`digital_command`); tau_unclipped written.
+        law_out: The law's terms from :func:`digital_command`.
+        z: The controller's state, advanced in place.
+        zdot: (z.size,) scratch for ż.
+        params: See :func:`digital_command`.
+        out: (n,), written: the command sent [N m].
+    """
+    n = tau.shape[0]
+    raw = buf[_DTAU]
+    if law == LAW_REF25:  # τ = RNEA(...) − (k5 + k6) sign(s) (S16)
+        sign_gain(params[10], law_out[2], raw)
+        for j in range(n):
+            raw[j] = tau[j] - raw[j]
+    else:
+        for j in range(n):
+            raw[j] = tau[j]
+    limits = params[DIGITAL_PARAM_ROWS - 1]
+    for j in range(n):
+        sent = raw[j]
+        if limited:
+            if sent > limits[j]:
+                sent = limits[j]
+            elif sent < -limits[j]:
+                sent = -limits[j]
+        out[j] = sent
+    if law == LAW_AFTSMC:
+        aftsmc_state_derivative(
+            buf[_DDE2], law_out[1], z, params[7], params[8, 0], params[9, 0], zdot
+        )
+    elif law == LAW_REF27:
+        sign_gain(params[14], law_out[2], zdot)
+    else:
+        return
+    for c in range(z.shape[0]):
+        z[c] = z[c] + interval * zdot[c]
 
 
 # ---------------------------------------------------------- closed-loop stage kernels

@@ -40,12 +40,30 @@ from pinftc.controllers.base import Controller
 from pinftc.errors import ParameterError, PinftcWarning
 from pinftc.reference import Reference
 
-__all__ = ["PERIOD_TOLERANCE", "DigitalController", "DigitalUpdate", "Tracking"]
+__all__ = [
+    "OVERRUN_TOLERANCE",
+    "PERIOD_TOLERANCE",
+    "STATISTICS_WINDOW",
+    "DigitalController",
+    "DigitalUpdate",
+    "LoopStatistics",
+    "TimingStatistics",
+    "Tracking",
+]
 
 Array = np.ndarray
 
 PERIOD_TOLERANCE = 1e-6
 """Relative deviation of the time between calls from the expected interval that warns."""
+
+OVERRUN_TOLERANCE = 0.1
+"""Relative lateness of the wall-clock time between step calls that counts as an overrun:
+a periodicity above (1 + OVERRUN_TOLERANCE) T_c (:meth:`DigitalController.statistics`)."""
+
+STATISTICS_WINDOW = 100_000
+"""Steps kept in the timing ring buffers: min, mean, max and p99 cover the last ones."""
+
+_clock = time.perf_counter_ns  # the timing statistics' clock [ns] (a module name: tests fake it)
 
 
 def _measurement(name: str, value: object, expected: str) -> Array:
@@ -122,6 +140,80 @@ class DigitalUpdate:
     e2: Array
 
 
+@dataclass(frozen=True)
+class TimingStatistics:
+    """Summary of one timing series over the window, named as ros2_control's statistics.
+
+    Attributes:
+        min: Smallest value [s] (NaN with no sample).
+        mean: Mean [s].
+        max: Largest value [s].
+        p99: 99th percentile [s], nearest rank: the smallest sample that at least 99 % of
+            the samples do not exceed.
+        count: Samples in the window (at most :data:`STATISTICS_WINDOW`).
+    """
+
+    min: float
+    mean: float
+    max: float
+    p99: float
+    count: int
+
+    def __post_init__(self) -> None:
+        if isinstance(self.count, bool) or not isinstance(self.count, int) or self.count < 0:
+            raise ParameterError("count", self.count, "an integer >= 0")
+
+    @classmethod
+    def of(cls, samples_ns: Array) -> TimingStatistics:
+        """The summary of integer nanosecond samples."""
+        count = int(samples_ns.shape[0])
+        if count == 0:
+            return cls(math.nan, math.nan, math.nan, math.nan, 0)
+        ordered = np.sort(samples_ns)
+        rank = math.ceil(0.99 * count) - 1
+        return cls(
+            int(ordered[0]) / 1e9,
+            int(ordered.sum()) / count / 1e9,
+            int(ordered[-1]) / 1e9,
+            int(ordered[rank]) / 1e9,
+            count,
+        )
+
+
+@dataclass(frozen=True)
+class LoopStatistics:
+    """Timing of :meth:`DigitalController.step` calls (:meth:`DigitalController.statistics`).
+
+    Attributes:
+        execution_time: Wall-clock time spent inside each step call [s].
+        periodicity: Wall-clock time between the starts of successive step calls [s].
+        overruns: Steps since :meth:`DigitalController.reset` whose execution time
+            exceeded the period T_c, or whose periodicity exceeded
+            (1 + :data:`OVERRUN_TOLERANCE`) T_c (a step counts once).
+    """
+
+    execution_time: TimingStatistics
+    periodicity: TimingStatistics
+    overruns: int
+
+    def __post_init__(self) -> None:
+        if isinstance(self.overruns, bool) or not isinstance(self.overruns, int):
+            raise ParameterError("overruns", self.overruns, "an integer >= 0")
+        if self.overruns < 0:
+            raise ParameterError("overruns", self.overruns, "an integer >= 0")
+
+
+# The law's aux (Controller.torque's second value) from the compiled law's terms (a_cmd,
+# term 1, term 2), for Controller.internals in diagnostics.
+_AUX = {
+    _kernels.LAW_CTC: lambda terms: None,
+    _kernels.LAW_AFTSMC: lambda terms: (terms[1].copy(), terms[2].copy()),  # (w, σ)
+    _kernels.LAW_SMC: lambda terms: terms[2].copy(),  # s
+    _kernels.LAW_REF25: lambda terms: terms[2].copy(),  # s
+    _kernels.LAW_REF27: lambda terms: (terms[1].copy(), terms[2].copy()),  # (T, s)
+}
+
+
 class DigitalController:
     """A :class:`~pinftc.controllers.base.Controller` run at a fixed period, state carried.
 
@@ -134,12 +226,22 @@ class DigitalController:
             ``a_f += T_c / (T_c + τ_f) (a_est − a_f)``.
         torque_limit: Per-joint |τ| limits [N m] applied to the output (None: none).
         compiled: Evaluate the reference with its numba kernel where it has one (same
-            numbers to round-off; False: the reference object).
+            numbers to round-off; False: the reference object), and run :meth:`step` on
+            the compiled law where it can (below).
+
+    :meth:`step` runs the law compiled when numba is on, the controller and the reference
+    lower themselves (the five built-in laws without anti-windup (S27); sinusoidal,
+    minimum-jerk and hold references) and the joints are Euclidean: one kernel before the
+    nominal RNEA, one after, on work arrays allocated here, with the same numbers bit for
+    bit as the generic path (:attr:`generic_reason` says why not otherwise). With
+    ``out=`` it allocates nothing per call. Every call is timed (:meth:`statistics`).
 
     Attributes:
-        z: The controller's internal state, advanced once per :meth:`step`.
+        z: The controller's internal state, advanced once per :meth:`step` (in place on
+            the compiled path).
         tracking: The reference and tracking errors at (t, q, q̇) (:class:`Tracking`).
         steps: Number of calls since construction or :meth:`reset`.
+        generic_reason: Why :meth:`step` runs on the generic path, None when compiled.
 
     Raises:
         ParameterError: bad period, filter or limits.
@@ -183,7 +285,42 @@ class DigitalController:
         self.torque_limit = limit
         self.acceleration_filter = float(acceleration_filter)
         self.tracking = Tracking(reference, controller.nominal, compiled=compiled)
+        self.generic_reason: str | None = None
+        self._law = -1  # the compiled law's code; -1: the generic path
+        self._params = np.zeros((_kernels.DIGITAL_PARAM_ROWS, n))
+        lowered = self._lower(compiled)
+        if isinstance(lowered, str):
+            self.generic_reason = lowered
+        else:
+            self._law = lowered
+            if limit is not None:
+                self._params[-1] = limit
+        self._exec_ns = np.zeros(STATISTICS_WINDOW, dtype=np.int64)
+        self._period_ns = np.zeros(STATISTICS_WINDOW, dtype=np.int64)
         self.reset()
+
+    def _lower(self, compiled: bool) -> int | str:
+        """The law code for the compiled step (its rows put in ``_params``), or why not."""
+        controller, nominal = self.controller, self.controller.nominal
+        if not compiled:
+            return "compiled=False"
+        if not _kernels.NUMBA_ENABLED:
+            return "numba is disabled (PINFTC_DISABLE_NUMBA) or missing"
+        if not nominal.is_euclidean:
+            return "the arm has non-Euclidean joints (q ⊖ q_d is pin.difference)"
+        if controller.saturation_aware:
+            return "the controller's anti-windup (S27) runs on the generic path"
+        lowered = controller.lower()
+        if isinstance(lowered, str):
+            return lowered
+        if self.tracking._compiled is None:
+            return f"the reference ({type(self.reference).__name__}) has no compiled form"
+        law, rows = lowered
+        ref_kind, ref_rows = self.tracking._compiled
+        self._ref_kind = int(ref_kind)
+        self._params[: rows.shape[0]] = rows
+        self._params[_kernels.LAW_ROWS : _kernels.LAW_ROWS + 4] = ref_rows
+        return int(law)
 
     def reset(self) -> None:
         """Back to the initial state (z(0), no previous velocity)."""
@@ -192,6 +329,19 @@ class DigitalController:
         self._v_prev: Array | None = None
         self._t_prev: float | None = None
         self._a_filtered = np.zeros(self.controller.n)
+        # The compiled step's work arrays; _v_prev and _a_filtered are views of _buf while
+        # only step runs (update rebinds them: step copies them back in).
+        n = self.controller.n
+        self._buf = np.zeros((_kernels.DIGITAL_ROWS, n))
+        self._buf_v = self._buf[0]  # DIGITAL_BLOCKS: v_prev, a_filtered, ...
+        self._buf_af = self._buf[1]
+        self._law_out = np.zeros((3, n))
+        self._zdot = np.zeros(self.z.shape[0])
+        # Timing ring buffers (statistics): counts since reset, the last start [ns].
+        self._exec_count = 0
+        self._period_count = 0
+        self._overruns = 0
+        self._last_start: int | None = None
 
     def warmup(self) -> float:
         """Evaluate the law once, off the record, so its compiled kernels are ready.
@@ -211,6 +361,17 @@ class DigitalController:
         tau, aux = self.controller.torque(0.0, q, np.asarray(vd, dtype=float), e1, e2, ad, z)
         self.controller.state_derivative(aux, np.zeros(self.controller.n), z)
         self.controller.internals(aux, np.zeros(self.controller.n), z)
+        if self._law >= 0:  # the compiled step's kernels, on scratch copies
+            buf, terms = self._buf.copy(), self._law_out.copy()
+            v = np.asarray(vd, dtype=float)
+            _kernels.digital_command(
+                0.0, self.period, 1.0, False, q, v, buf, terms, z, self._law, self._ref_kind,
+                self._params,
+            )  # fmt: skip
+            _kernels.digital_advance(
+                self._law, self.period, False, v.copy(), buf, terms, z, self._zdot.copy(),
+                self._params, np.empty(self.controller.n),
+            )  # fmt: skip
         return time.perf_counter() - start
 
     def errors(self, t: float, q: Array, v: Array) -> tuple[Array, Array, Array]:
@@ -227,6 +388,7 @@ class DigitalController:
         *,
         dt: float | None = None,
         diagnostics: Literal[False] = False,
+        out: Array | None = None,
     ) -> Array: ...
 
     @overload
@@ -238,6 +400,7 @@ class DigitalController:
         *,
         dt: float | None = None,
         diagnostics: Literal[True],
+        out: Array | None = None,
     ) -> tuple[Array, dict[str, Array]]: ...
 
     def step(
@@ -248,6 +411,7 @@ class DigitalController:
         *,
         dt: float | None = None,
         diagnostics: bool = False,
+        out: Array | None = None,
     ) -> Array | tuple[Array, dict[str, Array]]:
         """One control period: measurements in, torque out, internal state advanced.
 
@@ -263,26 +427,44 @@ class DigitalController:
                 ``sigma``, ``s``), the blocks of z used for this torque (``u_sw``,
                 ``rho_hat``), ``e1``, ``e2``, ``acceleration`` (the q̈ estimate) and
                 ``tau_unclipped``. Nothing extra is computed when False.
+            out: A writable C-contiguous float64 array of shape (nv,) that receives the
+                torque and is returned (then the compiled step allocates nothing).
 
         Returns:
             The torque to hold until the next call [N m] (clipped at ``torque_limit``), or
-            (torque, diagnostics) when ``diagnostics`` is True.
+            (torque, diagnostics) when ``diagnostics`` is True; the torque is ``out``
+            when given, else a new array.
 
         Raises:
-            ParameterError: q or v has the wrong length or is not finite; dt is not > 0;
-                t does not exceed the previous call's.
+            ParameterError: q or v has the wrong length or is not finite; dt is not > 0
+                (or a bool); t does not exceed the previous call's; ``out`` is not a
+                writable float64 array of shape (nv,).
 
         Warns:
             PinftcWarning: t advanced by more or less than one period (or than ``dt``)
                 since the previous call, by more than :data:`PERIOD_TOLERANCE` relative.
         """
+        start = _clock()
         nominal = self.controller.nominal
         nq, nv = nominal.nq, self.controller.n
+        if out is not None:
+            self._check_out(out)
+        if isinstance(dt, bool):  # bools are not numbers
+            raise ParameterError("dt", dt, "a finite number > 0 [s] (the measured interval)")
         if not is_real(t):
             raise ParameterError("t", t, "a finite time [s]")
         expected_q = f"{nq} finite numbers" + (f" (or {nv} joint angles)" if nq != nv else "")
         q = _measurement("q", q, expected_q)
         v = _measurement("v", v, f"{nv} finite numbers [rad/s]")
+        if self._law >= 0:
+            if q.shape != (nq,):
+                raise ParameterError("q", q.tolist(), expected_q)
+            if v.shape != (nv,):
+                raise ParameterError("v", v.tolist(), f"{nv} finite numbers [rad/s]")
+            interval = self._interval(float(t), dt)
+            result = self._compiled_period(float(t), q, v, interval, diagnostics, out)
+            self._record(start)
+            return result
         if q.shape == (nv,) and nq != nv and np.all(np.isfinite(q)):
             q = nominal.configuration(q)
         if q.shape != (nq,) or not np.all(np.isfinite(q)):
@@ -291,15 +473,125 @@ class DigitalController:
             raise ParameterError("v", v.tolist(), f"{nv} finite numbers [rad/s]")
         interval = self._interval(float(t), dt)
         up = self.update(float(t), q, v, interval)
+        tau = up.tau
+        if out is not None:
+            out[...] = tau
+            tau = out
         if not diagnostics:
-            return up.tau
+            self._record(start)
+            return tau
         info = dict(self.controller.internals(up.aux, up.de2, up.z))
         for name, block in self.controller.state_layout.items():
             info[name] = up.z[block].copy()
         info.update(
             e1=up.e1, e2=up.e2, acceleration=self._a_filtered.copy(), tau_unclipped=up.tau_unclipped
         )
-        return up.tau, info
+        self._record(start)
+        return tau, info
+
+    def _check_out(self, out: object) -> None:
+        """ParameterError unless ``out`` can receive the torque."""
+        n = self.controller.n
+        if not (
+            isinstance(out, np.ndarray)
+            and out.shape == (n,)
+            and out.dtype == np.float64
+            and out.flags.c_contiguous
+            and out.flags.writeable
+        ):
+            got = (
+                f"array of shape {out.shape}, dtype {out.dtype}"
+                + ("" if out.flags.writeable else ", read-only")
+                if isinstance(out, np.ndarray)
+                else type(out).__name__
+            )
+            raise ParameterError(
+                "out", got, f"a writable C-contiguous float64 array of shape ({n},)"
+            )
+
+    def _compiled_period(
+        self, t: float, q: Array, v: Array, interval: float, diagnostics: bool, out: Array | None
+    ) -> Array | tuple[Array, dict[str, Array]]:
+        """The period of :meth:`update` by the compiled law (same numbers), on checked shapes."""
+        buf = self._buf
+        if self._v_prev is not None and self._v_prev is not self._buf_v:
+            buf[0] = self._v_prev  # update() ran since: take its state
+        if self._a_filtered is not self._buf_af:
+            buf[1] = self._a_filtered
+        z = self.z
+        law, params, terms = self._law, self._params, self._law_out
+        blend = interval / (interval + self.acceleration_filter)
+        if not _kernels.digital_command(
+            t, interval, blend, self._v_prev is not None, q, v, buf, terms, z, law,
+            self._ref_kind, params,
+        ):  # fmt: skip
+            bad, value = ("q", q) if not np.all(np.isfinite(q)) else ("v", v)
+            raise ParameterError(
+                bad,
+                value.tolist(),
+                f"{value.shape[0]} finite numbers" + (" [rad/s]" if bad == "v" else ""),
+            )
+        self._v_prev, self._a_filtered, self._t_prev = self._buf_v, self._buf_af, t
+        nominal = self.controller.nominal
+        tau = pin.rnea(nominal.model, self.controller._data, q, v, terms[0])
+        z_before = z.copy() if diagnostics else z
+        sent = tau if out is None else out  # rnea's array is new: the one returned
+        _kernels.digital_advance(
+            law, interval, self.torque_limit is not None, tau, buf, terms, z, self._zdot,
+            params, sent,
+        )  # fmt: skip
+        self.steps += 1
+        if not diagnostics:
+            return sent
+        de2 = buf[7].copy()
+        info = dict(self.controller.internals(_AUX[law](terms), de2, z_before))
+        for name, block in self.controller.state_layout.items():
+            info[name] = z_before[block].copy()
+        info.update(
+            e1=buf[5].copy(),
+            e2=buf[6].copy(),
+            acceleration=buf[1].copy(),
+            tau_unclipped=buf[8].copy(),
+        )
+        return sent, info
+
+    def _record(self, start: int) -> None:
+        """Record the step's execution time and periodicity from its start [ns]."""
+        end = _clock()
+        period_ns = self.period * 1e9
+        overrun = False
+        i = self._exec_count % STATISTICS_WINDOW
+        self._exec_ns[i] = end - start
+        self._exec_count += 1
+        if end - start > period_ns:
+            overrun = True
+        if self._last_start is not None:
+            gap = start - self._last_start
+            self._period_ns[self._period_count % STATISTICS_WINDOW] = gap
+            self._period_count += 1
+            if gap > (1.0 + OVERRUN_TOLERANCE) * period_ns:
+                overrun = True
+        self._last_start = start
+        if overrun:
+            self._overruns += 1
+
+    def statistics(self) -> LoopStatistics:
+        """Timing of the step calls since :meth:`reset`, as ros2_control reports it.
+
+        ``execution_time`` is the wall-clock time inside each :meth:`step` call (checks
+        included; ``time.perf_counter_ns``), ``periodicity`` the time between the starts of
+        successive calls; both summarised (min, mean, max, p99 [s], count) over the last
+        :data:`STATISTICS_WINDOW` steps. ``overruns`` counts the steps since reset whose
+        execution time exceeded T_c or whose periodicity exceeded
+        (1 + :data:`OVERRUN_TOLERANCE`) T_c. Calls that raised are not counted.
+        """
+        exec_n = min(self._exec_count, STATISTICS_WINDOW)
+        period_n = min(self._period_count, STATISTICS_WINDOW)
+        return LoopStatistics(
+            TimingStatistics.of(self._exec_ns[:exec_n]),
+            TimingStatistics.of(self._period_ns[:period_n]),
+            self._overruns,
+        )
 
     def update(self, t: float, q: Array, v: Array, interval: float) -> DigitalUpdate:
         """The control period of :meth:`step` on checked measurements, without the checks.
