@@ -91,3 +91,16 @@ def test_plants_bench_scenarios_build() -> None:
     bench = _load("bench_plants")
     for scenario, controller in bench.scenarios().values():
         assert scenario.mode is not None and controller.n == scenario.robot.nv
+
+
+def test_digital_bench_pieces_run() -> None:
+    bench = _load("bench_digital")
+    ctrls = bench.controllers("two_link", "aftsmc")
+    times = bench.side_by_side(ctrls, bench.CHUNK)
+    assert {name: t.shape for name, t in times.items()} == {
+        "generic": (bench.CHUNK,),
+        "compiled": (bench.CHUNK,),
+    }
+    assert all(np.all(t > 0) for t in times.values())
+    assert ctrls["generic"].steps == ctrls["compiled"].steps == bench.CHUNK
+    assert 0 <= bench.peak_memory(ctrls["compiled"], 50) < 2**20
