@@ -90,11 +90,12 @@ def main() -> None:
     steps = int(round(args.duration / PERIOD))
     worst = np.zeros(2)  # max |e1| before / after the fault
     compute, error = [], []
+    tau = np.empty(arm.nv)  # out=tau: step writes the torque here, no allocation per period
     for k in range(steps):
         t = k * PERIOD
         q, v = robot.read()
         start = time.perf_counter()
-        tau = controller.step(t, q, v)
+        controller.step(t, q, v, out=tau)
         compute.append(time.perf_counter() - start)
         robot.send(tau)
         e1 = np.abs(pin.difference(arm.model, arm.configuration(reference(robot.t)[0]), robot.q))
@@ -114,6 +115,15 @@ def main() -> None:
     print(
         f"DigitalController.step: median {1e6 * np.median(compute):.1f} us per call, "
         f"first {1e6 * compute[0]:.1f} us (after warmup() took {warmup:.2f} s)"
+    )
+    # The controller's own timing, named as ros2_control's; here the simulated robot, not a
+    # real-time clock, sets the periodicity (so most periods are "overruns").
+    stats = controller.statistics()
+    run, period = stats.execution_time, stats.periodicity
+    print(
+        f"statistics(): execution time mean {1e6 * run.mean:.1f} us, p99 {1e6 * run.p99:.1f} "
+        f"us, max {1e6 * run.max:.1f} us; periodicity mean {1e3 * period.mean:.3f} ms; "
+        f"{stats.overruns} overruns of {run.count} steps"
     )
 
     if args.plot:

@@ -49,7 +49,7 @@ __all__ = [
     "CHI_PERIODIC",
     "CHI_WINDOWS",
     "DIGITAL_BLOCKS",
-    "DIGITAL_PARAM_ROWS",
+    "DIGITAL_PARAMS",
     "DIGITAL_ROWS",
     "FAULT_BIAS",
     "FAULT_DRIFT",
@@ -681,17 +681,23 @@ def plant_torques(
 # ------------------------------------------------- the digital controller's period (loop)
 #
 # One period of :class:`pinftc.loop.DigitalController` in two calls around the nominal RNEA
-# (which numba cannot call), on the controller's preallocated arrays: ``buf`` (DIGITAL_ROWS,
-# n) holds the rows of :data:`DIGITAL_BLOCKS`, ``law_out`` (3, n) the law's a_cmd and terms
-# (as :func:`aftsmc_command` and :func:`static_law_command` write them), ``params``
-# (LAW_ROWS + 5, n) the law's rows, then the reference's 4 rows and the torque limits.
+# (which numba cannot call), on one preallocated array ``work`` (DIGITAL_ROWS, n): the rows
+# of :data:`DIGITAL_BLOCKS`, then the law's a_cmd and two terms (as
+# :func:`aftsmc_command` and :func:`static_law_command` write them), then the parameters:
+# the law's rows (LAW_ROWS), the reference's 4 and the torque limits. One array because
+# numba unboxes each array argument on every call.
 
-DIGITAL_BLOCKS = ("v_prev", "a_filtered", "qd", "vd", "ad", "e1", "e2", "de2", "tau_unclipped")
-"""Rows of a digital controller's work array ``buf`` (n columns each)."""
-_DV, _DAF, _DQD, _DVD, _DAD, _DE1, _DE2, _DDE2, _DTAU = range(9)
-DIGITAL_ROWS = len(DIGITAL_BLOCKS)
-DIGITAL_PARAM_ROWS = LAW_ROWS + 5
-"""Rows of a digital controller's ``params``: the law's, the reference's 4, the limits."""
+DIGITAL_BLOCKS = (
+    "v_prev", "a_filtered", "qd", "vd", "ad", "e1", "e2", "de2", "tau_unclipped",
+    "a_cmd", "term1", "term2",
+)  # fmt: skip
+"""The first rows of a digital controller's ``work`` array (n columns each); the law's
+parameter rows start at row :data:`DIGITAL_PARAMS`."""
+_DV, _DAF, _DQD, _DVD, _DAD, _DE1, _DE2, _DDE2, _DTAU, _DCMD = range(10)
+DIGITAL_PARAMS = len(DIGITAL_BLOCKS)
+DIGITAL_ROWS = DIGITAL_PARAMS + LAW_ROWS + 5
+"""Rows of a digital controller's ``work``: the blocks, the law's rows, the reference's 4,
+the torque limits."""
 
 
 @_jit
@@ -702,51 +708,49 @@ def digital_command(
     have_prev: bool,
     q: np.ndarray,
     v: np.ndarray,
-    buf: np.ndarray,
-    law_out: np.ndarray,
+    work: np.ndarray,
     z: np.ndarray,
     law: int,
     ref_kind: int,
-    params: np.ndarray,
 ) -> bool:
     """The period's work before the nominal RNEA; False (nothing written) if q or q̇ is not finite.
 
     The backward-difference q̈ estimate (v − v_prev)/T (0 at the first call) and its
     low-pass filter a_f += blend (a_est − a_f), blend = T/(T + τ_f); the reference (S4) at
-    ``t``, e1 = q − q_d, e2 = q̇ − q̇_d (Euclidean joints); the law's acceleration command
-    and terms into ``law_out`` by the same kernels as the controller classes.
+    ``t``, e1 = q − q_d, e2 = q̇ − q̇_d (Euclidean joints), ė2 ≈ a_f − q̈_d; the law's
+    acceleration command and terms by the same kernels as the controller classes.
 
     Args:
         t: Time of the measurement [s].
         interval: T, the time this period stands for [s].
         blend: T / (T + τ_f).
-        have_prev: Whether ``buf``'s v_prev row holds the previous call's q̇.
+        have_prev: Whether ``work``'s v_prev row holds the previous call's q̇.
         q: Measured joint angles (n,).
         v: Measured joint velocities (n,) [rad/s].
-        buf: Work rows (:data:`DIGITAL_BLOCKS`), updated.
-        law_out: (3, n), written: a_cmd and the law's two terms.
+        work: (:data:`DIGITAL_ROWS`, n), updated (see :data:`DIGITAL_BLOCKS`).
         z: The controller's state (read).
         law: Law code (:data:`LAWS`).
         ref_kind: :data:`REF_SINUSOID` or :data:`REF_MINIMUM_JERK`.
-        params: (:data:`DIGITAL_PARAM_ROWS`, n): law rows, reference rows, limits.
     """
     n = v.shape[0]
     for j in range(n):
         if not (math.isfinite(q[j]) and math.isfinite(v[j])):
             return False
-    ref = params[LAW_ROWS : LAW_ROWS + 4]
+    rows = work[DIGITAL_PARAMS : DIGITAL_PARAMS + LAW_ROWS]
+    ref = work[DIGITAL_PARAMS + LAW_ROWS : DIGITAL_PARAMS + LAW_ROWS + 4]
     for j in range(n):
-        a_est = (v[j] - buf[_DV, j]) / interval if have_prev else 0.0
-        buf[_DAF, j] = buf[_DAF, j] + blend * (a_est - buf[_DAF, j])
-        buf[_DV, j] = v[j]
-        buf[_DQD, j], buf[_DVD, j], buf[_DAD, j] = _reference_joint(ref_kind, ref, j, t)
-        buf[_DE1, j] = q[j] - buf[_DQD, j]
-        buf[_DE2, j] = v[j] - buf[_DVD, j]
-        buf[_DDE2, j] = buf[_DAF, j] - buf[_DAD, j]  # ė2 estimate, for ż (S9)
+        a_est = (v[j] - work[_DV, j]) / interval if have_prev else 0.0
+        work[_DAF, j] = work[_DAF, j] + blend * (a_est - work[_DAF, j])
+        work[_DV, j] = v[j]
+        work[_DQD, j], work[_DVD, j], work[_DAD, j] = _reference_joint(ref_kind, ref, j, t)
+        work[_DE1, j] = q[j] - work[_DQD, j]
+        work[_DE2, j] = v[j] - work[_DVD, j]
+        work[_DDE2, j] = work[_DAF, j] - work[_DAD, j]  # ė2 estimate, for ż (S9)
+    terms = work[_DCMD : _DCMD + 3]
     if law == LAW_AFTSMC:
-        aftsmc_command(buf[_DE1], buf[_DE2], buf[_DAD], z, params, law_out)
+        aftsmc_command(work[_DE1], work[_DE2], work[_DAD], z, rows, terms)
     else:
-        static_law_command(law, buf[_DE1], buf[_DE2], buf[_DAD], z, params, law_out)
+        static_law_command(law, work[_DE1], work[_DE2], work[_DAD], z, rows, terms)
     return True
 
 
@@ -756,16 +760,14 @@ def digital_advance(
     interval: float,
     limited: bool,
     tau: np.ndarray,
-    buf: np.ndarray,
-    law_out: np.ndarray,
+    work: np.ndarray,
     z: np.ndarray,
     zdot: np.ndarray,
-    params: np.ndarray,
     out: np.ndarray,
 ) -> None:
     """The period's work after the nominal RNEA: torque, clipping, z advanced in place.
 
-    τ = RNEA(q, q̇, a_cmd), minus (k5 + k6) sign(s) for Ref. [25] (S16), into ``buf``'s
+    τ = RNEA(q, q̇, a_cmd), minus (k5 + k6) sign(s) for Ref. [25] (S16), into ``work``'s
     tau_unclipped row; the command clipped at ±limit into ``out`` (``out`` may be ``tau``);
     ż by the controller classes' kernels (AFTSMC S9, S11, S12; Ref. [27] S18) and
     z ← z + T ż (forward Euler, no anti-windup).
@@ -773,25 +775,24 @@ def digital_advance(
     Args:
         law: Law code.
         interval: T [s].
-        limited: Whether the last params row holds torque limits.
+        limited: Whether ``work``'s last row holds torque limits.
         tau: The nominal RNEA's torque (n,) [N m].
-        buf: Work rows (see :func:`digital_command`); tau_unclipped written.
-        law_out: The law's terms from :func:`digital_command`.
+        work: See :func:`digital_command`; tau_unclipped written.
         z: The controller's state, advanced in place.
         zdot: (z.size,) scratch for ż.
-        params: See :func:`digital_command`.
         out: (n,), written: the command sent [N m].
     """
     n = tau.shape[0]
-    raw = buf[_DTAU]
+    rows = work[DIGITAL_PARAMS : DIGITAL_PARAMS + LAW_ROWS]
+    raw = work[_DTAU]
     if law == LAW_REF25:  # τ = RNEA(...) − (k5 + k6) sign(s) (S16)
-        sign_gain(params[10], law_out[2], raw)
+        sign_gain(rows[10], work[_DCMD + 2], raw)
         for j in range(n):
             raw[j] = tau[j] - raw[j]
     else:
         for j in range(n):
             raw[j] = tau[j]
-    limits = params[DIGITAL_PARAM_ROWS - 1]
+    limits = work[DIGITAL_ROWS - 1]
     for j in range(n):
         sent = raw[j]
         if limited:
@@ -802,10 +803,10 @@ def digital_advance(
         out[j] = sent
     if law == LAW_AFTSMC:
         aftsmc_state_derivative(
-            buf[_DDE2], law_out[1], z, params[7], params[8, 0], params[9, 0], zdot
+            work[_DDE2], work[_DCMD + 1], z, rows[7], rows[8, 0], rows[9, 0], zdot
         )
     elif law == LAW_REF27:
-        sign_gain(params[14], law_out[2], zdot)
+        sign_gain(rows[14], work[_DCMD + 2], zdot)
     else:
         return
     for c in range(z.shape[0]):

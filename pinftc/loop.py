@@ -204,7 +204,7 @@ class LoopStatistics:
 
 
 # The law's aux (Controller.torque's second value) from the compiled law's terms (a_cmd,
-# term 1, term 2), for Controller.internals in diagnostics.
+# term 1, term 2: rows of the work array), for Controller.internals in diagnostics.
 _AUX = {
     _kernels.LAW_CTC: lambda terms: None,
     _kernels.LAW_AFTSMC: lambda terms: (terms[1].copy(), terms[2].copy()),  # (w, σ)
@@ -233,7 +233,7 @@ class DigitalController:
     lower themselves (the five built-in laws without anti-windup (S27); sinusoidal,
     minimum-jerk and hold references) and the joints are Euclidean: one kernel before the
     nominal RNEA, one after, on work arrays allocated here, with the same numbers bit for
-    bit as the generic path (:attr:`generic_reason` says why not otherwise). With
+    bit as the generic path (``generic_reason`` says why not otherwise). With
     ``out=`` it allocates nothing per call. Every call is timed (:meth:`statistics`).
 
     Attributes:
@@ -285,9 +285,10 @@ class DigitalController:
         self.torque_limit = limit
         self.acceleration_filter = float(acceleration_filter)
         self.tracking = Tracking(reference, controller.nominal, compiled=compiled)
+        self._model, self._data = controller.nominal.model, controller._data  # its RNEA's
         self.generic_reason: str | None = None
         self._law = -1  # the compiled law's code; -1: the generic path
-        self._params = np.zeros((_kernels.DIGITAL_PARAM_ROWS, n))
+        self._params = np.zeros((_kernels.DIGITAL_ROWS - _kernels.DIGITAL_PARAMS, n))
         lowered = self._lower(compiled)
         if isinstance(lowered, str):
             self.generic_reason = lowered
@@ -329,13 +330,14 @@ class DigitalController:
         self._v_prev: Array | None = None
         self._t_prev: float | None = None
         self._a_filtered = np.zeros(self.controller.n)
-        # The compiled step's work arrays; _v_prev and _a_filtered are views of _buf while
-        # only step runs (update rebinds them: step copies them back in).
-        n = self.controller.n
-        self._buf = np.zeros((_kernels.DIGITAL_ROWS, n))
-        self._buf_v = self._buf[0]  # DIGITAL_BLOCKS: v_prev, a_filtered, ...
-        self._buf_af = self._buf[1]
-        self._law_out = np.zeros((3, n))
+        # The compiled step's work array (_kernels.DIGITAL_BLOCKS, then the parameters);
+        # _v_prev and _a_filtered are views of its rows while only step runs (update
+        # rebinds them: step copies them back in).
+        work = np.zeros((_kernels.DIGITAL_ROWS, self.controller.n))
+        work[_kernels.DIGITAL_PARAMS :] = self._params
+        self._work = work
+        self._buf_v, self._buf_af = work[0], work[1]  # v_prev, a_filtered
+        self._terms = work[_kernels.DIGITAL_PARAMS - 3 : _kernels.DIGITAL_PARAMS]
         self._zdot = np.zeros(self.z.shape[0])
         # Timing ring buffers (statistics): counts since reset, the last start [ns].
         self._exec_count = 0
@@ -362,15 +364,14 @@ class DigitalController:
         self.controller.state_derivative(aux, np.zeros(self.controller.n), z)
         self.controller.internals(aux, np.zeros(self.controller.n), z)
         if self._law >= 0:  # the compiled step's kernels, on scratch copies
-            buf, terms = self._buf.copy(), self._law_out.copy()
+            work = self._work.copy()
             v = np.asarray(vd, dtype=float)
             _kernels.digital_command(
-                0.0, self.period, 1.0, False, q, v, buf, terms, z, self._law, self._ref_kind,
-                self._params,
-            )  # fmt: skip
+                0.0, self.period, 1.0, False, q, v, work, z, self._law, self._ref_kind
+            )
             _kernels.digital_advance(
-                self._law, self.period, False, v.copy(), buf, terms, z, self._zdot.copy(),
-                self._params, np.empty(self.controller.n),
+                self._law, self.period, False, v.copy(), work, z, self._zdot.copy(),
+                np.empty(self.controller.n),
             )  # fmt: skip
         return time.perf_counter() - start
 
@@ -445,26 +446,29 @@ class DigitalController:
                 since the previous call, by more than :data:`PERIOD_TOLERANCE` relative.
         """
         start = _clock()
-        nominal = self.controller.nominal
-        nq, nv = nominal.nq, self.controller.n
         if out is not None:
             self._check_out(out)
         if isinstance(dt, bool):  # bools are not numbers
             raise ParameterError("dt", dt, "a finite number > 0 [s] (the measured interval)")
         if not is_real(t):
             raise ParameterError("t", t, "a finite time [s]")
-        expected_q = f"{nq} finite numbers" + (f" (or {nv} joint angles)" if nq != nv else "")
-        q = _measurement("q", q, expected_q)
-        v = _measurement("v", v, f"{nv} finite numbers [rad/s]")
-        if self._law >= 0:
-            if q.shape != (nq,):
-                raise ParameterError("q", q.tolist(), expected_q)
-            if v.shape != (nv,):
-                raise ParameterError("v", v.tolist(), f"{nv} finite numbers [rad/s]")
+        if self._law >= 0:  # Euclidean joints: nq = nv
+            shape = self._work.shape[1:]
+            q = _measurement("q", q, f"{shape[0]} finite numbers")
+            if q.shape != shape:
+                raise ParameterError("q", q.tolist(), f"{shape[0]} finite numbers")
+            v = _measurement("v", v, f"{shape[0]} finite numbers [rad/s]")
+            if v.shape != shape:
+                raise ParameterError("v", v.tolist(), f"{shape[0]} finite numbers [rad/s]")
             interval = self._interval(float(t), dt)
             result = self._compiled_period(float(t), q, v, interval, diagnostics, out)
             self._record(start)
             return result
+        nominal = self.controller.nominal
+        nq, nv = nominal.nq, self.controller.n
+        expected_q = f"{nq} finite numbers" + (f" (or {nv} joint angles)" if nq != nv else "")
+        q = _measurement("q", q, expected_q)
+        v = _measurement("v", v, f"{nv} finite numbers [rad/s]")
         if q.shape == (nv,) and nq != nv and np.all(np.isfinite(q)):
             q = nominal.configuration(q)
         if q.shape != (nq,) or not np.all(np.isfinite(q)):
@@ -513,18 +517,17 @@ class DigitalController:
         self, t: float, q: Array, v: Array, interval: float, diagnostics: bool, out: Array | None
     ) -> Array | tuple[Array, dict[str, Array]]:
         """The period of :meth:`update` by the compiled law (same numbers), on checked shapes."""
-        buf = self._buf
+        work = self._work
         if self._v_prev is not None and self._v_prev is not self._buf_v:
-            buf[0] = self._v_prev  # update() ran since: take its state
+            work[0] = self._v_prev  # update() ran since: take its state
         if self._a_filtered is not self._buf_af:
-            buf[1] = self._a_filtered
+            work[1] = self._a_filtered
         z = self.z
-        law, params, terms = self._law, self._params, self._law_out
+        law, terms = self._law, self._terms
         blend = interval / (interval + self.acceleration_filter)
         if not _kernels.digital_command(
-            t, interval, blend, self._v_prev is not None, q, v, buf, terms, z, law,
-            self._ref_kind, params,
-        ):  # fmt: skip
+            t, interval, blend, self._v_prev is not None, q, v, work, z, law, self._ref_kind
+        ):
             bad, value = ("q", q) if not np.all(np.isfinite(q)) else ("v", v)
             raise ParameterError(
                 bad,
@@ -532,26 +535,24 @@ class DigitalController:
                 f"{value.shape[0]} finite numbers" + (" [rad/s]" if bad == "v" else ""),
             )
         self._v_prev, self._a_filtered, self._t_prev = self._buf_v, self._buf_af, t
-        nominal = self.controller.nominal
-        tau = pin.rnea(nominal.model, self.controller._data, q, v, terms[0])
+        tau = pin.rnea(self._model, self._data, q, v, terms[0])
         z_before = z.copy() if diagnostics else z
         sent = tau if out is None else out  # rnea's array is new: the one returned
         _kernels.digital_advance(
-            law, interval, self.torque_limit is not None, tau, buf, terms, z, self._zdot,
-            params, sent,
-        )  # fmt: skip
+            law, interval, self.torque_limit is not None, tau, work, z, self._zdot, sent
+        )
         self.steps += 1
         if not diagnostics:
             return sent
-        de2 = buf[7].copy()
+        de2 = work[7].copy()
         info = dict(self.controller.internals(_AUX[law](terms), de2, z_before))
         for name, block in self.controller.state_layout.items():
             info[name] = z_before[block].copy()
         info.update(
-            e1=buf[5].copy(),
-            e2=buf[6].copy(),
-            acceleration=buf[1].copy(),
-            tau_unclipped=buf[8].copy(),
+            e1=work[5].copy(),
+            e2=work[6].copy(),
+            acceleration=work[1].copy(),
+            tau_unclipped=work[8].copy(),
         )
         return sent, info
 
