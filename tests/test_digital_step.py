@@ -104,6 +104,7 @@ def test_closed_loop_equals_the_generic_path_bit_for_bit(robot_name: str, law: s
 def test_update_and_step_share_the_state(two_link) -> None:
     """update() (sampled mode) between compiled steps: the same numbers as generic steps."""
     _, ctrl, generic = pair("two_link", "aftsmc")
+    assert ctrl.generic_reason is None  # the compiled step is the one under test
     q, v = before.start(two_link, ctrl)
     for k in range(6):
         t = k * ctrl.period
