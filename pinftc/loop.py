@@ -13,9 +13,11 @@ Example::
 
     ctrl = DigitalController(AFTSMC(nominal, gains), reference, period=1e-3)
     ctrl.warmup()  # compile the law's kernels now, not in the first period (~0.5 s)
+    tau = np.empty(nominal.nv)
     while running:
         t, q, v = robot.read()
-        robot.send(ctrl.step(t, q, v))
+        robot.send(ctrl.step(t, q, v, out=tau))  # out=: no allocation per period
+    stats = ctrl.statistics()  # execution time, periodicity: min, mean, max, p99; overruns
 
 Time must advance by one period between calls; a late or skipped period gives a
 :class:`~pinftc.errors.PinftcWarning` unless the measured interval is passed as ``dt``,
