@@ -110,3 +110,16 @@ def test_compiled_bench_pieces_run() -> None:
     short = [dataclasses.replace(r, scenario={**r.scenario, "duration": 0.02}) for r in runs]
     compiled, generic = bench.campaign_side_by_side(short)
     assert compiled > 0 and generic > 0
+
+
+def test_digital_bench_pieces_run() -> None:
+    bench = _load("bench_digital")
+    ctrls = bench.controllers("two_link", "aftsmc")
+    times = bench.side_by_side(ctrls, bench.CHUNK)
+    assert {name: t.shape for name, t in times.items()} == {
+        "generic": (bench.CHUNK,),
+        "compiled": (bench.CHUNK,),
+    }
+    assert all(np.all(t > 0) for t in times.values())
+    assert ctrls["generic"].steps == ctrls["compiled"].steps == bench.CHUNK
+    assert 0 <= bench.peak_memory(ctrls["compiled"], 50) < 2**20
