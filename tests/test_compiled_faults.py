@@ -205,3 +205,20 @@ def test_batches_mix_every_kind_and_equal_single_runs() -> None:
         want = pinftc.simulate(scenario, "aftsmc")
         for field in FIELDS:
             np.testing.assert_array_equal(getattr(got, field), getattr(want, field), field)
+
+
+def test_two_threads_give_the_one_thread_numbers_with_latches_and_sensors() -> None:
+    """Latched τ(T_k⁻), frozen readings and noise tables are per run: threads change nothing."""
+    base = pinftc.paper_scenario(duration=0.3)
+    sets = [
+        (LockInPlace(onset=0.1), SensorNoise(std=1e-3, velocity_std=1e-2, seed=2)),
+        (Intermittent(fault=FrozenSensor(onset=0.0), period=0.05, duty=0.5),),
+        (HardOver(onset=0.2, joints=[1]), Drift(slope=3.0, onset=0.1)),
+        (),
+    ]
+    scenarios = [pinftc.Scenario(**{**vars_of(base), "faults": s}) for s in sets]
+    one = pinftc.simulate_batch(scenarios, "aftsmc", threads=1)
+    two = pinftc.simulate_batch(scenarios, "aftsmc", threads=2)
+    for a, b in zip(one, two, strict=True):
+        for field in (*FIELDS, "q_measured", "v_measured"):
+            np.testing.assert_array_equal(getattr(a, field), getattr(b, field), field)
