@@ -49,7 +49,7 @@ OUTCOMES: tuple[str, ...] = ("recovered", "degraded", "not_converged", "diverged
 Array = np.ndarray
 
 DEFAULT_VELOCITY_FACTOR = 10.0
-"""Default :attr:`Criteria.velocity_factor`: 10 times the arm's own speed limit is no motion
+"""Default ``Criteria.velocity_factor``: 10 times the arm's own speed limit is no motion
 the arm can make (the default references stay within half of it, pinftc.defaults)."""
 
 
