@@ -17,6 +17,7 @@ from typing import Any, TypeVar, cast
 
 import numpy as np
 
+from pinftc._validation import nesting_problem
 from pinftc.disturbance import Disturbance, Friction, NoDisturbance, SinusoidalDisturbance
 from pinftc.errors import PinftcError, ScenarioError
 from pinftc.faults import FAULT_KINDS, Fault, fault_from_dict
@@ -301,6 +302,9 @@ def build_scenario(
     """
     if not isinstance(data, Mapping):
         raise ScenarioError([f"a scenario dict must be a mapping, got {type(data).__name__}"])
+    too_deep = nesting_problem(data)  # iteratively, before anything recurses into it
+    if too_deep is not None:
+        raise ScenarioError([f"the scenario dict {too_deep}"])
     problems = _Problems()
     unknown = sorted(set(data) - set(_SCENARIO_KEYS))
     if unknown:

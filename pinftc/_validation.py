@@ -1,8 +1,13 @@
-"""Small validation helpers shared by the typed containers."""
+"""Small validation helpers shared by the typed containers.
+
+Booleans are not numbers here: ``True`` where a number is expected (``dt=True``) is a
+typed error, never 1.0.
+"""
 
 from __future__ import annotations
 
 import numbers
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
@@ -13,13 +18,25 @@ from pinftc.errors import ParameterError
 def as_float_array(
     name: str, value: Any, error: type[ParameterError] = ParameterError
 ) -> np.ndarray:
-    """``value`` as a float array; raises ``error`` (not a bare ValueError) if it is not numeric."""
-    if isinstance(value, str):
-        raise error(name, value, "a number or a sequence of numbers")
+    """``value`` as a float array; raises ``error`` (not a bare ValueError) if it is not numeric.
+
+    Strings and booleans (also inside sequences or as a boolean array) are refused.
+    """
+    if isinstance(value, (str, bool, np.bool_)) or _holds_bool(value):
+        raise error(name, value, "a number or a sequence of numbers (not a bool or a string)")
     try:
         return np.asarray(value, dtype=float)
     except (TypeError, ValueError):
         raise error(name, value, "a number or a sequence of numbers") from None
+
+
+def _holds_bool(value: Any) -> bool:
+    """True for a boolean array or a (nested) list/tuple with a bool in it."""
+    if isinstance(value, np.ndarray):
+        return value.dtype == np.bool_
+    if isinstance(value, (list, tuple)):
+        return any(isinstance(x, (bool, np.bool_)) or _holds_bool(x) for x in value)
+    return False
 
 
 def as_finite_array(
@@ -85,7 +102,9 @@ def check_range(
 
 
 def check_finite(name: str, value: Any) -> float:
-    """Return ``value`` as a float, raising if it is not a finite number."""
+    """Return ``value`` as a float, raising if it is not a finite number (a bool is not)."""
+    if isinstance(value, (bool, np.bool_)):
+        raise ParameterError(name, value, "a finite number (not a bool)")
     try:
         x = float(value)
     except (TypeError, ValueError):
@@ -107,3 +126,39 @@ def common_length(**values: Any) -> int:
         names = ", ".join(sizes)
         raise ParameterError(names, sizes, "scalars or sequences of one common length")
     return lengths.pop() if lengths else 1
+
+
+MAX_NESTING = 32
+"""Deepest nesting of tables and lists accepted in a document (scenario, campaign, stored
+run, fault dict); a valid scenario nests about 6 deep (``faults[0].fault.windows[0]``)."""
+
+
+def nesting_depth(value: Any, limit: int = MAX_NESTING) -> int:
+    """How deep ``value`` nests mappings and lists/tuples (a scalar is 0), counted iteratively.
+
+    Stops as soon as the depth passes ``limit`` (returns ``limit + 1``), so a hostile
+    document thousands deep costs no recursion and little time.
+    """
+    deepest = 0
+    stack: list[tuple[Any, int]] = [(value, 0)]
+    while stack:
+        node, depth = stack.pop()
+        if isinstance(node, Mapping):
+            children: Any = node.values()
+        elif isinstance(node, (list, tuple)):
+            children = node
+        else:
+            continue
+        depth += 1
+        if depth > limit:
+            return limit + 1
+        deepest = max(deepest, depth)
+        stack.extend((child, depth) for child in children)
+    return deepest
+
+
+def nesting_problem(value: Any, limit: int = MAX_NESTING) -> str | None:
+    """None when ``value`` nests at most ``limit`` deep, else a message stating the limit."""
+    if nesting_depth(value, limit) <= limit:
+        return None
+    return f"nests tables/lists more than {limit} deep (the limit; a scenario needs about 6)"

@@ -36,7 +36,15 @@ from typing import TYPE_CHECKING, Any, ClassVar, cast
 
 import numpy as np
 
-from pinftc._validation import as_float_array, as_joint_vector, check_finite, check_range, is_real
+from pinftc._validation import (
+    MAX_NESTING,
+    as_float_array,
+    as_joint_vector,
+    check_finite,
+    check_range,
+    is_real,
+    nesting_depth,
+)
 from pinftc.errors import ParameterError
 
 if TYPE_CHECKING:
@@ -280,6 +288,11 @@ class Drift(AdditiveFault):
         cap = np.atleast_1d(as_float_array("cap", self.cap))
         if np.any(np.isnan(cap)) or np.any(cap < 0):
             raise ParameterError("cap", self.cap, ">= 0 [N m] (inf for no cap)")
+        if np.ndim(self.cap) > 0 and np.any(np.isinf(cap)):
+            # to_dict (every result's record) cannot write it: refuse it now, not after a run
+            raise ParameterError(
+                "cap", self.cap, "finite per joint [N m], or one number inf for no cap at all"
+            )
 
     def check_joints(self, nv: int) -> None:
         """Slope and cap have one entry or nv."""
@@ -534,6 +547,10 @@ class Intermittent(Fault):
             )
         inner = self.fault
         if isinstance(inner, Mapping):
+            if inner.get("kind") == self.kind:  # refused before rebuilding it: no recursion
+                raise ParameterError(
+                    "fault", "an intermittent fault", "a fault (not itself intermittent)"
+                )
             inner = fault_from_dict(inner)
         if not isinstance(inner, Fault) or isinstance(inner, Intermittent):
             raise ParameterError("fault", self.fault, "a fault (not itself intermittent)")
@@ -635,6 +652,12 @@ def fault_from_dict(data: Mapping[str, Any]) -> Fault:
     """
     if not isinstance(data, Mapping) or "kind" not in data:
         raise ParameterError("fault", data, "a mapping with a 'kind' key")
+    if nesting_depth(data) > MAX_NESTING:  # counted iteratively, before anything recurses
+        raise ParameterError(
+            "fault",
+            f"a dict nested over {MAX_NESTING} deep",
+            f"tables/lists nested at most {MAX_NESTING} deep (a fault needs 4)",
+        )
     kind = data["kind"]
     cls = FAULT_KINDS.get(kind) if isinstance(kind, str) else None
     if cls is None:

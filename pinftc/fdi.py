@@ -46,7 +46,7 @@ from typing import TYPE_CHECKING, Any, ClassVar
 import numpy as np
 import pinocchio as pin
 
-from pinftc._validation import is_real
+from pinftc._validation import as_float_array, is_real
 from pinftc.errors import ParameterError
 
 if TYPE_CHECKING:
@@ -145,8 +145,8 @@ class ResidualObserver:
 
 
 def _gain_vector(gain: Any, nv: int) -> Array:
-    arr = np.asarray(gain, dtype=float) if not isinstance(gain, str) else np.array(np.nan)
-    arr = np.broadcast_to(arr, (nv,)) if arr.size in (1, nv) else arr
+    arr = np.array(np.nan) if not _numeric(gain) else np.asarray(gain, dtype=float)
+    arr = np.broadcast_to(arr, (nv,)) if arr.ndim <= 1 and arr.size in (1, nv) else arr
     if arr.shape != (nv,) or not np.all(np.isfinite(arr) & (arr > 0)):
         raise ParameterError("gain", gain, f"k_O > 0 [1/s], one number or {nv}")
     return np.array(arr, dtype=float)
@@ -186,8 +186,10 @@ class MomentumObserver:
 
     def __post_init__(self) -> None:
         gains = np.atleast_1d(np.asarray(self.gain, dtype=float)) if _numeric(self.gain) else None
-        if gains is None or not np.all(np.isfinite(gains) & (gains > 0)):
-            raise ParameterError("detector.gain", self.gain, "k_O > 0 [1/s]")
+        if gains is None or gains.ndim != 1 or not np.all(np.isfinite(gains) & (gains > 0)):
+            raise ParameterError(
+                "detector.gain", self.gain, "k_O > 0 [1/s], one number or a flat list"
+            )
         if isinstance(self.threshold, str):
             if self.threshold != "auto":
                 raise ParameterError("detector.threshold", self.threshold, "'auto' or N m > 0")
@@ -197,7 +199,7 @@ class MomentumObserver:
                 if _numeric(self.threshold)
                 else None
             )
-            if th is None or not np.all(np.isfinite(th) & (th > 0)):
+            if th is None or th.ndim != 1 or not np.all(np.isfinite(th) & (th > 0)):
                 raise ParameterError("detector.threshold", self.threshold, "'auto' or N m > 0")
         if not (is_real(self.multiple) and math.isfinite(self.multiple) and self.multiple > 0):
             raise ParameterError("detector.multiple", self.multiple, "a finite number > 0")
@@ -250,11 +252,12 @@ class MomentumObserver:
 
 
 def _numeric(value: Any) -> bool:
+    """Numbers or a list of them; bools (alone, in a list or as an array) are not numbers."""
     try:
-        np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
+        as_float_array("value", value)
+    except ParameterError:
         return False
-    return not isinstance(value, (str, bool))
+    return True
 
 
 @dataclass(frozen=True)

@@ -343,7 +343,7 @@ class DigitalController:
 
     def _interval(self, t: float, dt: float | None) -> float:
         """The interval this step stands for; checks that time advanced as expected."""
-        if dt is not None and not (isinstance(dt, (int, float)) and math.isfinite(dt) and dt > 0):
+        if dt is not None and not (is_real(dt) and math.isfinite(dt) and dt > 0):  # a bool is not
             raise ParameterError("dt", dt, "a finite number > 0 [s] (the measured interval)")
         expected = self.period if dt is None else float(dt)
         if not math.isfinite(t):

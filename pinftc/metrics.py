@@ -8,6 +8,7 @@ from typing import Any
 
 import numpy as np
 
+from pinftc._validation import is_real
 from pinftc.errors import ParameterError
 
 __all__ = ["METRIC_DEFINITIONS", "Metrics", "MetricsConfig", "compute_metrics", "convergence_time"]
@@ -77,7 +78,7 @@ class MetricsConfig:
     def __post_init__(self) -> None:
         for name in ("band_e1", "band_e2", "window"):
             value = getattr(self, name)
-            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+            if not (is_real(value) and math.isfinite(value) and value > 0):
                 raise ParameterError(f"metrics.{name}", value, "a finite number > 0")
 
 

@@ -29,6 +29,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
+from pinftc._validation import is_real
 from pinftc.controllers import CONTROLLERS, AFTSMCGains, Gains
 from pinftc.errors import ParameterError, UnknownControllerError, UnknownNameError
 from pinftc.faults import LossOfEffectiveness
@@ -117,7 +118,7 @@ def _select(
 def _check_positive(name: str, value: float | None, *, allow_zero: bool = False) -> None:
     if value is None:
         return
-    ok = isinstance(value, (int, float)) and math.isfinite(value)
+    ok = is_real(value) and math.isfinite(value)
     ok = ok and (value >= 0 if allow_zero else value > 0)
     if not ok:
         raise ParameterError(

@@ -702,7 +702,7 @@ class RobotModel:
         Raises:
             UnknownJointError: the name is not an actuated joint; lists the joints.
         """
-        if isinstance(joint, (int, np.integer)):
+        if isinstance(joint, (int, np.integer)) and not isinstance(joint, bool):
             if not 0 <= int(joint) < self.nv:
                 raise UnknownJointError(joint, self.joint_names)
             return int(joint)

@@ -48,6 +48,10 @@ class SampledMode:
             value = getattr(self, name)
             if not (is_real(value) and math.isfinite(value) and value >= 0):
                 out.append(f"mode.{name} must be >= 0, got {value!r}")
-        if not (isinstance(self.seed, numbers.Integral) and self.seed >= 0):
+        if not (
+            isinstance(self.seed, numbers.Integral)
+            and not isinstance(self.seed, bool)
+            and self.seed >= 0
+        ):
             out.append(f"mode.seed must be an integer >= 0, got {self.seed!r}")
         return out

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 import os
+import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Literal, cast
@@ -18,7 +19,7 @@ import numpy as np
 from pinftc._scenario_decode import build_scenario
 from pinftc._validation import is_real
 from pinftc.disturbance import Disturbance, Friction, NoDisturbance
-from pinftc.errors import PinftcError, ScenarioError
+from pinftc.errors import PinftcError, PinftcWarning, ScenarioError
 from pinftc.faults import Fault, FaultModel
 from pinftc.fdi import MomentumObserver
 from pinftc.integrators import INTEGRATORS
@@ -41,6 +42,52 @@ samples of about ``8 (13 nv + nq + 2)`` bytes each (time, state, reference, torq
 errors, the controller state and its internals); a scenario whose log would be larger is
 refused before anything is allocated (a 1e6 s run at h = 1e-6 s would need petabytes).
 """
+
+
+def warn_never_active(
+    faults: Sequence[Fault], detector: MomentumObserver | None, duration: float
+) -> None:
+    """A :class:`PinftcWarning` per fault or detector that cannot act within ``[0, T)``.
+
+    A run integrates over ``[0, T)`` (T = ``duration`` [s]): a fault whose onset T_k is at
+    or after T, or whose intermittent windows ``[t_a, t_b)`` (S23) all lie outside
+    ``[T_k, T)``, never changes a torque or a reading; a window starting at or after T is
+    never used; a detector armed at or after T ((S25), ``calibration_start``) never detects.
+    Such a scenario is valid (a campaign axis may reach past the end), so this warns only.
+    """
+    for i, fault in enumerate(faults):
+        where = f"faults[{i}] ({fault.kind})"
+        if fault.onset >= duration:
+            _never(
+                f"{where} starts at onset = {fault.onset:g} s, at or after the end "
+                f"(duration = {duration:g} s): it never acts"
+            )
+            continue
+        windows = getattr(fault, "windows", None)
+        if not windows:
+            continue
+        used = [(a, b) for a, b in windows if max(a, fault.onset) < min(b, duration)]
+        late = [[a, b] for a, b in windows if a >= duration]
+        if not used:
+            _never(
+                f"{where}: none of its windows {[list(w) for w in windows]} [s] overlaps "
+                f"[onset, duration) = [{fault.onset:g}, {duration:g}) s: it never acts"
+            )
+        elif late:
+            _never(
+                f"{where}: windows {late} [s] start at or after the end "
+                f"(duration = {duration:g} s) and are never used"
+            )
+    start = None if detector is None else detector.calibration_start
+    if start is not None and start >= duration:
+        _never(
+            f"detector arms at calibration_start = {start:g} s, at or after the end "
+            f"(duration = {duration:g} s): it never detects"
+        )
+
+
+def _never(message: str) -> None:
+    warnings.warn(message, PinftcWarning, stacklevel=4)
 
 
 @dataclass(frozen=True)
@@ -110,6 +157,7 @@ class Scenario:
             raise ScenarioError(problems)
         warn_reference_limits(self.robot, self.reference, self.duration)
         warn_initial_limits(self.robot, self.q0)
+        warn_never_active(self.faults, self.detector, float(self.duration))
 
     def problems(self) -> list[str]:
         """Every invalid field, as ``field: message`` strings (empty when valid)."""

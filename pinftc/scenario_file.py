@@ -39,6 +39,7 @@ from pinftc._scenario_parser import _OTHER_FAULT_KEYS as _OTHER_FAULT_KEYS
 from pinftc._scenario_parser import TOP_LEVEL_KEYS as TOP_LEVEL_KEYS
 from pinftc._scenario_parser import UserFunction as UserFunction
 from pinftc._scenario_parser import _Parser
+from pinftc._validation import MAX_NESTING, nesting_problem
 from pinftc.controller_choice import HEURISTIC_PRESET as HEURISTIC_PRESET
 from pinftc.controller_choice import ControllerChoice
 from pinftc.controller_choice import default_controller_choice as default_controller_choice
@@ -197,6 +198,11 @@ def load_scenario_file(
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError([f"not valid TOML: {exc}"], source=str(file)) from None
+    except RecursionError:  # tomllib recurses per nested array/table
+        raise ScenarioError(
+            [f"not readable: tables/lists nest more than Python can parse (limit {MAX_NESTING})"],
+            source=str(file),
+        ) from None
     if robot is not None:
         # Paths given on the command line are relative to the current folder.
         is_path = robot.lower().endswith(".urdf") or "/" in robot or os.sep in robot
@@ -265,6 +271,9 @@ def _parse(
     granted_package_dirs: tuple[str, ...] = (),
 ) -> ScenarioFile:
     src = None if source is None else Path(source)
+    too_deep = nesting_problem(data)  # iteratively, before anything recurses into it
+    if too_deep is not None:
+        raise ScenarioError([f"the scenario {too_deep}"], source=None if src is None else str(src))
     parser = _Parser(
         base_dir=src.parent if src is not None else Path.cwd(),
         replaced_robot=replaced_robot,

@@ -644,7 +644,7 @@ def is_campaign(item: Any) -> bool:
 
     try:
         data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError):
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError, RecursionError):
         return False  # the scenario loader reports what is wrong with it
     return "base" in data or "axes" in data
 

@@ -152,7 +152,7 @@ class Executor(ABC):
 
     def _bound(self, max_in_flight: int | None) -> int:
         bound = 2 * self.workers if max_in_flight is None else max_in_flight
-        if not (isinstance(bound, int) and bound >= 1):
+        if not (isinstance(bound, int) and not isinstance(bound, bool) and bound >= 1):
             raise ParameterError("max_in_flight", max_in_flight, "an integer >= 1")
         return bound
 

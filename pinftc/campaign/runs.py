@@ -24,6 +24,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from pinftc._validation import nesting_problem
 from pinftc.campaign.caches import HeuristicCache, RobotCache, canonical_json
 from pinftc.campaign.spec import apply_point, level_problems, offset_q0, scenario_parser
 from pinftc.errors import PinftcError, PinftcWarning, ScenarioError
@@ -106,8 +107,13 @@ class RunSpec:
         """Inverse of :meth:`to_dict`; the key is recomputed and must match.
 
         Raises:
-            ScenarioError: malformed, or the key does not match the contents.
+            ScenarioError: malformed (also: nested over ``MAX_NESTING`` deep), or the key
+                does not match the contents.
         """
+        too_deep = nesting_problem(data)  # iteratively, before json.dumps recurses into it
+        if too_deep is not None:
+            key = data.get("key") if isinstance(data, Mapping) else None
+            raise ScenarioError([f"run spec {str(key)[:40]!r}: {too_deep}"])
         try:
             spec = cls.make(
                 data["scenario"],

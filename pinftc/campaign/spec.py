@@ -42,6 +42,7 @@ from typing import Any
 
 import numpy as np
 
+from pinftc._validation import MAX_NESTING, nesting_problem
 from pinftc.campaign.caches import HeuristicCache, RobotCache
 from pinftc.controllers import CONTROLLERS
 from pinftc.errors import PinftcError, ScenarioError
@@ -55,6 +56,7 @@ else:  # pragma: no cover - exercised on Python 3.10 only
 
 __all__ = [
     "AXIS_SHORTHANDS",
+    "MAX_RUNS",
     "SAMPLING_METHODS",
     "Axis",
     "CampaignSpec",
@@ -98,8 +100,20 @@ AXIS_SHORTHANDS: dict[str, str] = {
 }
 """Axis names that are not plain scenario-file paths."""
 
+MAX_RUNS = 100_000
+"""Most runs a campaign may have (points × controllers, counted before any is built).
+
+The project targets campaigns of about 10,000 runs; a file asking for more than this is
+refused up front (a 10⁹-point grid would not fit in memory, a 10⁶-point one takes most of
+an hour just to resolve): split it into several campaigns.
+"""
+
 SAMPLING_METHODS = ("grid", "random", "sobol")
 """``[sampling] method``: full product, seeded uniform draws, or a scrambled Sobol sequence."""
+
+_TOO_DEEP = (
+    f"not readable: tables/lists nest more than Python can parse (the limit is {MAX_NESTING})"
+)
 
 _PATH_PART = re.compile(r"^([A-Za-z_][A-Za-z0-9_]*)(?:\[(\d+)\])?$")
 
@@ -216,8 +230,25 @@ class CampaignSpec:
     source: Path | None = None
     text: str = ""
 
+    def run_count(self) -> int:
+        """Runs before duplicates are dropped: points × controllers, computed, not listed."""
+        if self.method == "grid":
+            points = math.prod(len(a.levels) for a in self.axes)
+        else:
+            points = int(self.n or 0) if self.axes else 1
+        has_axis = any(a.name == "controller" for a in self.axes)
+        return points * (1 if has_axis else max(1, len(self.controllers)))
+
     def points(self) -> list[dict[str, Any]]:
-        """Every point: axis name -> level, in a reproducible order."""
+        """Every point: axis name -> level, in a reproducible order.
+
+        Raises:
+            ScenarioError: more than :data:`MAX_RUNS` runs (checked before listing any).
+        """
+        problem = _count_problem(self.run_count())
+        if problem is not None:
+            where = None if self.source is None else str(self.source)
+            raise ScenarioError([f"the campaign {problem}"], source=where)
         if not self.axes:
             return [{}]
         if self.method == "grid":
@@ -313,7 +344,9 @@ def apply_level(
         if not isinstance(current, dict) or current.get("kind") == "none":
             out["disturbance"] = {"kind": "sinusoid"}
     if axis.startswith("nominal.") and isinstance(out.get("nominal"), dict):
-        out["nominal"] = {}  # scale and urdf exclude each other: the axis decides
+        # scale and urdf exclude each other: the axis decides (its other fields stay)
+        drop = ("urdf", "package_dirs") if axis == "nominal.scale" else ("scale",)
+        out["nominal"] = {k: v for k, v in out["nominal"].items() if k not in drop}
     head = _PATH_PART.match(axis.split(".")[0])
     if head is None or head.group(1) not in TOP_LEVEL_KEYS or head.group(1) == "controllers":
         raise KeyError(
@@ -372,6 +405,8 @@ def load_campaign_spec(path: str | os.PathLike[str]) -> CampaignSpec:
         raise ScenarioError([f"cannot read the file: {exc}"], source=str(file)) from None
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError([f"not valid TOML: {exc}"], source=str(file)) from None
+    except RecursionError:  # tomllib recurses per nested array/table
+        raise ScenarioError([_TOO_DEEP], source=str(file)) from None
     return parse_campaign(data, source=file, text=text)
 
 
@@ -395,6 +430,9 @@ def parse_campaign(
 
     if not isinstance(data, Mapping):
         raise ScenarioError(["a campaign must be a TOML table"], source=str(src))
+    too_deep = nesting_problem(data)  # iteratively, before anything recurses into it
+    if too_deep is not None:
+        raise ScenarioError([f"the campaign {too_deep}"], source=None if src is None else str(src))
     for key in data:
         if key not in CAMPAIGN_KEYS and key not in OVERRIDE_KEYS:
             error(key, f"is not a known key (campaign keys: {', '.join(CAMPAIGN_KEYS)}; "
@@ -422,6 +460,7 @@ def parse_campaign(
 
     controllers = _controllers(data.get("controllers"), base, error)
     axes = _axes(data.get("axes", {}), error)
+    _aliased_axes(axes, error)
     if any(a.name == "controller" for a in axes) and "controllers" in data:
         error("controllers", "and the 'controller' axis exclude each other: give one")
     method, n, seed = _sampling(data.get("sampling", {}), error)
@@ -429,6 +468,10 @@ def parse_campaign(
         for a in axes:
             if a.is_range:
                 error(f"axes.{a.name}", "is a range; ranges need [sampling] random or sobol")
+    counted = CampaignSpec(name, {}, None, controllers, axes, method=method, n=n)
+    too_many = _count_problem(counted.run_count())
+    if too_many is not None:
+        error("sampling.n" if method != "grid" else "axes", too_many)
     criteria = _criteria(data.get("criteria", {}), error)
     group_size = _execution(data.get("execution", {}), error)
     if base is not None and criteria:
@@ -478,6 +521,13 @@ def _base(
         doc = tomllib.loads(path.read_text(encoding="utf-8"))
     except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
         error("base", f"cannot read {str(path)!r}: {exc}")
+        return None, None
+    except RecursionError:  # tomllib recurses per nested array/table
+        error("base", f"cannot read {str(path)!r}: {_TOO_DEEP}")
+        return None, None
+    too_deep = nesting_problem(doc)
+    if too_deep is not None:
+        error("base", f"{str(path)!r} {too_deep}")
         return None, None
     return doc, path
 
@@ -589,6 +639,65 @@ def _sampling(value: Any, error: Any) -> tuple[str, int | None, int]:
         error("sampling.seed", f"must be an integer >= 0, got {seed!r}")
         seed = 0
     return method, n, seed
+
+
+def _count_problem(count: int) -> str | None:
+    """None for at most :data:`MAX_RUNS` runs, else what is wrong ("gives ... runs")."""
+    if count <= MAX_RUNS:
+        return None
+    return (
+        f"gives {count:,} runs (points × controllers), over the limit of {MAX_RUNS:,}: "
+        "split it into several campaigns"
+    )
+
+
+def _axis_fields(name: str) -> list[tuple[Any, ...]] | None:
+    """The scenario fields an axis writes, as path tuples (``("faults", 0, "kappa")``).
+
+    Every spelling of one field gives one tuple: ``fault.kappa``, ``faults[0].kappa`` and
+    ``faults[00].kappa``; ``seed`` and ``mode.seed``; ``robot`` and ``robot.name`` /
+    ``robot.urdf``. None for a name that is no field (reported with its levels).
+    """
+    if name in ("controller", "q0_offset"):
+        return [(name,)]
+    if name == "robot":  # replaces [robot] first: fields it does not write may follow
+        return [("robot", "name"), ("robot", "urdf")]
+    if name == "seed":
+        name = "mode.seed"
+    if name.startswith("fault."):
+        name = "faults[0]." + name[len("fault.") :]
+    out: list[Any] = []
+    for part in name.split("."):
+        m = _PATH_PART.match(part)
+        if m is None:
+            return None
+        out.append(m.group(1))
+        if m.group(2) is not None:
+            out.append(int(m.group(2)))
+    return [tuple(out)]
+
+
+def _aliased_axes(axes: tuple[Axis, ...], error: Any) -> None:
+    """Refuse two axes writing one field, or one writing a part of the other's field."""
+    seen: list[tuple[str, tuple[Any, ...]]] = []
+    for axis in axes:
+        clash = None
+        for written in _axis_fields(axis.name) or []:
+            for other, earlier in seen:
+                short = min(len(written), len(earlier))
+                if clash is None and written[:short] == earlier[:short]:
+                    clash = other, written[:short]
+            seen.append((axis.name, written))
+        if clash is not None:
+            error(
+                f"axes.{axis.name}",
+                f"and axes.{clash[0]} both set {_path_text(clash[1])}: one would silently "
+                "override the other while the table records both levels; keep one",
+            )
+
+
+def _path_text(path: tuple[Any, ...]) -> str:
+    return "".join(f"[{p}]" if isinstance(p, int) else f".{p}" for p in path).lstrip(".")
 
 
 def _criteria(value: Any, error: Any) -> dict[str, float]:

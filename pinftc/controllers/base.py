@@ -22,7 +22,7 @@ from typing import Any, ClassVar
 import numpy as np
 import pinocchio as pin
 
-from pinftc._validation import as_finite_array, as_joint_vector, check_range
+from pinftc._validation import as_finite_array, as_joint_vector, check_range, is_real
 from pinftc.errors import GainError, ParameterError
 from pinftc.robot import RobotModel
 
@@ -72,7 +72,7 @@ class SearchRange:
     log: bool = True
 
     def __post_init__(self) -> None:
-        ok = all(isinstance(x, (int, float)) and np.isfinite(x) for x in (self.low, self.high))
+        ok = all(is_real(x) and np.isfinite(x) for x in (self.low, self.high))
         if not ok or not self.low < self.high or (self.log and self.low <= 0.0):
             expected = "0 < low < high" if self.log else "low < high, both finite"
             raise GainError("search range", (self.low, self.high), expected)

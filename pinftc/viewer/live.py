@@ -153,7 +153,7 @@ class LiveViewer:
         startup_timeout: float = 30.0,
     ) -> None:
         for name, value in (("port", port), ("zmq_port", zmq_port)):
-            if not (isinstance(value, int) and 1 <= value <= 65535):
+            if not (isinstance(value, int) and not isinstance(value, bool) and 1 <= value <= 65535):
                 raise ParameterError(name, value, "a TCP port in [1, 65535]")
         self.port = port
         self.zmq_port = zmq_port

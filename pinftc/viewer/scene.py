@@ -37,6 +37,7 @@ import numpy as np
 import pinocchio as pin
 from meshcat.animation import Animation
 
+from pinftc._validation import is_real
 from pinftc.errors import ModelError, ParameterError, PinftcWarning, UnknownJointError
 from pinftc.grants import apply_stored_grants, stored_grants
 from pinftc.result import Result
@@ -141,7 +142,7 @@ def frame_schedule(t: np.ndarray, fps: float) -> FrameSchedule:
     Raises:
         ParameterError: ``fps`` is not in [1, 240], or ``t`` is empty or not increasing.
     """
-    if not (isinstance(fps, (int, float)) and math.isfinite(fps) and 1.0 <= fps <= 240.0):
+    if not (is_real(fps) and math.isfinite(fps) and 1.0 <= fps <= 240.0):
         raise ParameterError("fps", fps, "a number of frames per second in [1, 240]")
     t = np.asarray(t, dtype=float)
     if t.ndim != 1 or t.size == 0:
