@@ -7,12 +7,14 @@ typed error, never 1.0.
 from __future__ import annotations
 
 import numbers
+import os
+import warnings
 from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
 
-from pinftc.errors import ParameterError
+from pinftc.errors import ParameterError, PinftcWarning
 
 
 def as_float_array(
@@ -162,3 +164,28 @@ def nesting_problem(value: Any, limit: int = MAX_NESTING) -> str | None:
     if nesting_depth(value, limit) <= limit:
         return None
     return f"nests tables/lists more than {limit} deep (the limit; a scenario needs about 6)"
+
+
+def cores() -> int:
+    """The cores this process may run on (its CPU affinity where known, else os.cpu_count())."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):  # not on every platform
+        return max(1, os.cpu_count() or 1)
+
+
+def clamp_to_cores(name: str, value: int) -> int:
+    """``value`` (already checked >= 1), at most :func:`cores`; a PinftcWarning if clamped.
+
+    More CPU-bound processes or threads than cores only compete for them, and thousands
+    exhaust the machine (process table, OpenMP's thread stacks) before any work is done.
+    """
+    limit = cores()
+    if value <= limit:
+        return int(value)
+    warnings.warn(
+        f"{name} = {value} is more than the {limit} cores of this machine; using {limit}",
+        PinftcWarning,
+        stacklevel=3,
+    )
+    return limit

@@ -28,6 +28,7 @@ from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass
 from typing import Any
 
+from pinftc._validation import clamp_to_cores
 from pinftc.controllers import Controller, Gains
 from pinftc.defaults import controller_defaults
 from pinftc.engine import StageKernels, run_lockstep
@@ -35,7 +36,7 @@ from pinftc.errors import ParameterError, PinftcError
 from pinftc.feasibility import ReferenceTorques
 from pinftc.reference import SharedPerReference
 from pinftc.result import Result
-from pinftc.scenario import Scenario
+from pinftc.scenario import Scenario, warn_never_active
 from pinftc.simulator import _PreparedRun, _resolve_controller, simulate
 
 __all__ = [
@@ -153,7 +154,9 @@ def simulate_batch(
             threads, at most its pool size) in each group; the numbers do not depend on
             it. The default 1 suits one process per core (campaign workers); more use
             OpenMP threads in-process (on a busy machine set ``OMP_WAIT_POLICY=PASSIVE``
-            before starting Python, or spinning threads slow everything down).
+            before starting Python, or spinning threads slow everything down). At most the
+            cores this process may use: more are clamped to them with a PinftcWarning
+            (thousands would abort OpenMP).
         group_size: Most runs advanced together.
         progress: Called with the completed fraction of runs.
 
@@ -168,6 +171,7 @@ def simulate_batch(
     for name, value in (("threads", threads), ("group_size", group_size)):
         if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < 1:
             raise ParameterError(name, value, "an integer >= 1")
+    threads = clamp_to_cores("threads", int(threads))  # OpenMP dies at thousands
     if isinstance(scenarios, (Scenario, str, bytes)) or not isinstance(scenarios, Iterable):
         raise ParameterError("scenarios", scenarios, "a sequence of Scenarios")
     scenarios = list(scenarios)
@@ -176,6 +180,8 @@ def simulate_batch(
             raise ParameterError(f"scenarios[{i}]", scenario, "a Scenario")
     ctrls = _per_scenario("controllers", controllers, len(scenarios), (str, Controller))
     gain_list = _per_scenario("gains", gains, len(scenarios), (Gains, dict, type(None)))
+    for scenario in scenarios:  # once each here (a fallback run's simulate repeats it)
+        warn_never_active(scenario.faults, scenario.detector, float(scenario.duration))
     defaults = _DefaultGains()
     runs = [
         _PreparedRun.build(s, _resolve_controller(s, c, g, defaults))

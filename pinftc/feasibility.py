@@ -39,6 +39,7 @@ from typing import TYPE_CHECKING, Any, cast
 import numpy as np
 
 from pinftc.disturbance import Disturbance, Friction, NoDisturbance, SinusoidalDisturbance
+from pinftc.errors import ParameterError
 from pinftc.faults import (
     AdditiveFault,
     Bias,
@@ -291,7 +292,17 @@ def feasibility(
 
     Returns:
         A :class:`Feasibility`.
+
+    Raises:
+        ParameterError: ``scenario`` is not a Scenario, or ``reference_torques`` is neither
+            None nor a :class:`ReferenceTorques`.
     """
+    from pinftc.scenario import Scenario  # lazy: the scenario module imports this one's users
+
+    if not isinstance(scenario, Scenario):
+        raise ParameterError("scenario", scenario, "a pinftc.Scenario")
+    if reference_torques is not None and not isinstance(reference_torques, ReferenceTorques):
+        raise ParameterError("reference_torques", reference_torques, "None or a ReferenceTorques")
     robot = scenario.robot
     nv = robot.nv
     duration = float(scenario.duration)

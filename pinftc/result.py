@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 
 from pinftc._kernels import LOG_BLOCKS
+from pinftc._validation import nesting_problem
 from pinftc.errors import OutputError, ResultFileError, UnknownNameError
 from pinftc.fdi import detection_metrics
 from pinftc.metrics import Metrics, MetricsConfig, compute_metrics
@@ -307,10 +308,13 @@ def _read_arrays(npz_path: Path) -> dict[str, Array]:
 def _read_metadata(meta_path: Path) -> dict[str, Any]:
     try:
         meta = json.loads(meta_path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, ValueError) as exc:
+    except (OSError, UnicodeDecodeError, ValueError, RecursionError) as exc:
         raise _not_a_result(meta_path, f"it is not readable JSON ({exc})") from None
     if not isinstance(meta, dict):
         raise _not_a_result(meta_path, f"it holds a {type(meta).__name__}, not a JSON object")
+    too_deep = nesting_problem(meta)  # before anything rebuilds (recurses into) it
+    if too_deep is not None:
+        raise _not_a_result(meta_path, f"it {too_deep}")
     return meta
 
 

@@ -53,7 +53,9 @@ def warn_never_active(
     or after T, or whose intermittent windows ``[t_a, t_b)`` (S23) all lie outside
     ``[T_k, T)``, never changes a torque or a reading; a window starting at or after T is
     never used; a detector armed at or after T ((S25), ``calibration_start``) never detects.
-    Such a scenario is valid (a campaign axis may reach past the end), so this warns only.
+    Such a scenario is valid (a campaign axis may reach past the end), so this warns only,
+    when a run starts (:func:`pinftc.simulate`, :func:`pinftc.simulate_batch`) and when a
+    campaign is resolved, not each time a scenario is built or rebuilt from a result.
     """
     for i, fault in enumerate(faults):
         where = f"faults[{i}] ({fault.kind})"
@@ -87,7 +89,7 @@ def warn_never_active(
 
 
 def _never(message: str) -> None:
-    warnings.warn(message, PinftcWarning, stacklevel=4)
+    warnings.warn(message, PinftcWarning, stacklevel=4)  # the caller of simulate(...)
 
 
 @dataclass(frozen=True)
@@ -157,7 +159,6 @@ class Scenario:
             raise ScenarioError(problems)
         warn_reference_limits(self.robot, self.reference, self.duration)
         warn_initial_limits(self.robot, self.q0)
-        warn_never_active(self.faults, self.detector, float(self.duration))
 
     def problems(self) -> list[str]:
         """Every invalid field, as ``field: message`` strings (empty when valid)."""

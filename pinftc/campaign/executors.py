@@ -50,6 +50,7 @@ from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
 from typing import Any
 
+from pinftc._validation import clamp_to_cores
 from pinftc.errors import ClusterLostError, ParameterError, PinftcError
 
 __all__ = [
@@ -185,9 +186,12 @@ class ProcessExecutor(Executor):
     """
 
     def __init__(self, workers: int | None = None, start_method: str | None = None) -> None:
+        given = workers
         workers = (os.cpu_count() or 1) if workers is None else workers
         if not (isinstance(workers, int) and not isinstance(workers, bool) and workers >= 1):
             raise ParameterError("workers", workers, "an integer >= 1")
+        if given is not None:  # never thousands of processes
+            workers = clamp_to_cores("workers", workers)
         methods = multiprocessing.get_all_start_methods()
         method = start_method or ("forkserver" if "forkserver" in methods else "spawn")
         if method not in ("forkserver", "spawn") or method not in methods:
@@ -343,6 +347,10 @@ class DaskExecutor(Executor):
             raise PinftcError(
                 f"--dask needs dask.distributed, which is not installed: {_INSTALL_HINT}"
             ) from None
+        if address == "local" and workers is not None:  # never thousands of processes
+            if not (isinstance(workers, int) and not isinstance(workers, bool) and workers >= 1):
+                raise ParameterError("workers", workers, "an integer >= 1")
+            workers = clamp_to_cores("workers", workers)
         self.address = address
         self.worker_timeout = float(worker_timeout)
         self._poll = min(1.0, self.worker_timeout / 4)  # liveness checks while nothing ends [s]

@@ -296,6 +296,7 @@ def resolve_runs(spec: Any, *, load: Callable[..., RobotModel] | None = None) ->
     Raises:
         ScenarioError: every problem, each with the axis and level (or ``base``) it is in.
     """
+    from pinftc.scenario import warn_never_active
     from pinftc.scenario_file import default_controller_choice
 
     load = load if load is not None else RobotCache()
@@ -314,6 +315,11 @@ def resolve_runs(spec: Any, *, load: Callable[..., RobotModel] | None = None) ->
             doc, offset = apply_point(spec.base, point, base_dir)
             sf = parse(doc)
             scenario = sf.scenario if offset is None else offset_q0(sf.scenario, offset)
+            with warnings.catch_warnings(record=True) as caught:  # a level past the end
+                warnings.simplefilter("always")
+                warn_never_active(scenario.faults, scenario.detector, float(scenario.duration))
+            for w in caught:
+                notes.setdefault(str(w.message), w)
             scenario_dict = scenario.to_dict()
             for controller in controllers:
                 own = [c for c in sf.controllers if c.name == controller]

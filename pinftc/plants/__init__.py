@@ -130,6 +130,8 @@ def make_plant(plant: str | Plant, **options: Any) -> Plant:
         if options:
             raise ParameterError("plant_options", options, "empty when a Plant instance is given")
         return plant
+    if not isinstance(plant, str):  # (an array == "pinocchio" would not be a bool)
+        raise ParameterError("plant", plant, f"one of {', '.join(PLANT_NAMES)} or a Plant instance")
     if plant == "pinocchio":
         if options:
             raise ParameterError("plant_options", options, "empty for the Pinocchio plant")

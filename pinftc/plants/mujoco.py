@@ -36,6 +36,7 @@ not be stepped in the same process while one runs.
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import math
 import tempfile
@@ -49,6 +50,7 @@ from xml.sax.saxutils import quoteattr
 import numpy as np
 import pinocchio as pin
 
+from pinftc._validation import as_float_array
 from pinftc.errors import ModelError, ParameterError, PinftcError
 from pinftc.mjcf import check_files
 from pinftc.plants.base import Plant, PlantInputs
@@ -104,16 +106,15 @@ def _import_mujoco() -> Any:
 
 
 def _joint_vector(name: str, value: Any, n: int, unit: str) -> Array:
-    try:
-        arr = np.asarray(value, dtype=float).reshape(-1)
-    except (TypeError, ValueError):
-        raise ParameterError(
-            name, value, f"None, 'model', or one or {n} finite values >= 0 {unit}"
-        ) from None
+    expected = f"None, 'model', or one or {n} finite values >= 0" + (f" {unit}" if unit else "")
+    try:  # bools and ragged lists are refused too
+        arr = as_float_array(name, value).reshape(-1)
+    except ParameterError:
+        raise ParameterError(name, value, expected) from None
     if arr.size == 1:
         arr = np.full(n, float(arr[0]))
     if arr.shape != (n,) or not np.all(np.isfinite(arr)) or np.any(arr < 0):
-        raise ParameterError(name, value, f"None, 'model', or one or {n} finite values >= 0 {unit}")
+        raise ParameterError(name, value, expected)
     return arr
 
 
@@ -155,15 +156,23 @@ class MuJoCoOptions:
                 continue
             if isinstance(value, str):
                 raise ParameterError(name, value, "None, 'model', or values >= 0")
-            _joint_vector(name, value, np.asarray(value).size or 1, "")
+            try:  # a ragged list cannot even be counted
+                count = as_float_array(name, value).size or 1
+            except ParameterError:
+                raise ParameterError(name, value, "None, 'model', or values >= 0") from None
+            _joint_vector(name, value, count, "")
         for name in ("contacts", "joint_limits", "keep_mujoco_physics"):
             if not isinstance(getattr(self, name), bool):
                 raise ParameterError(name, getattr(self, name), "True or False")
         if self.directory is not None:
-            if not isinstance(self.directory, (str, Path)):
+            if not isinstance(self.directory, (str, Path)) or "\0" in str(self.directory):
                 raise ParameterError("directory", self.directory, "None or a folder path")
             path = Path(self.directory)
-            if path.exists() and not path.is_dir():
+            try:
+                is_file = path.exists() and not path.is_dir()
+            except OSError as exc:  # a name too long, a folder we may not read...
+                raise ParameterError("directory", str(path), f"a usable folder ({exc})") from None
+            if is_file:
                 raise ParameterError("directory", str(path), "a folder (this is a file)")
 
     def resolve(self, name: str, robot: RobotModel, model_values: Array, unit: str) -> Array:
@@ -403,6 +412,12 @@ class MuJoCoPlant(Plant):
     def __init__(self, options: MuJoCoOptions | None = None, **kwargs: Any) -> None:
         if options is not None and kwargs:
             raise ParameterError("options", kwargs, "either a MuJoCoOptions or keywords")
+        if options is not None and not isinstance(options, MuJoCoOptions):
+            raise ParameterError("options", options, "None or a MuJoCoOptions")
+        fields = [f.name for f in dataclasses.fields(MuJoCoOptions)]
+        unknown = sorted(k for k in kwargs if k not in fields)
+        if unknown:
+            raise ParameterError("MuJoCoPlant option", unknown[0], f"one of {', '.join(fields)}")
         self.options = options if options is not None else MuJoCoOptions(**kwargs)
         self._mujoco = _import_mujoco()
         self.model: Any = None
