@@ -159,7 +159,7 @@ class MuJoCoOptions:
             try:  # a ragged list cannot even be counted
                 count = as_float_array(name, value).size or 1
             except ParameterError:
-                raise ParameterError(name, value, "None, 'model', or values >= 0") from None
+                raise ParameterError(name, value, "None, 'model', or finite values >= 0") from None
             _joint_vector(name, value, count, "")
         for name in ("contacts", "joint_limits", "keep_mujoco_physics"):
             if not isinstance(getattr(self, name), bool):
