@@ -15,7 +15,7 @@ import pinftc
 from pinftc._validation import MAX_NESTING, check_finite, cores
 from pinftc.campaign import Campaign
 from pinftc.campaign.executors import ProcessExecutor, make_executor
-from pinftc.campaign.runs import RunSpec, run_key
+from pinftc.campaign.runs import RunSpec, resolve_runs, run_key
 from pinftc.campaign.spec import MAX_RUNS, Axis, apply_point, load_campaign_spec, parse_campaign
 from pinftc.defaults import heuristic_gains
 from pinftc.errors import ParameterError, PinftcError, PinftcWarning, ScenarioError
@@ -51,7 +51,7 @@ def test_a_campaign_over_max_runs_is_refused_before_any_point_is_listed() -> Non
     start = time.perf_counter()
     with pytest.raises(ScenarioError) as exc:
         parse_campaign(data)
-    assert time.perf_counter() - start < 60  # the level checks only, no product
+    assert time.perf_counter() - start < 5  # counted: no point made, no level checked
     assert "axes gives 2,000,000 runs" in _problems(exc) and f"{MAX_RUNS:,}" in _problems(exc)
 
 
@@ -74,6 +74,8 @@ def test_a_directly_built_spec_over_max_runs_refuses_to_list_its_points() -> Non
     assert huge.run_count() == 2 * MAX_RUNS
     with pytest.raises(ScenarioError, match="200,000 runs"):
         huge.points()
+    with pytest.raises(ScenarioError, match="200,000 runs"):
+        resolve_runs(huge)  # refused before any of its 100,002 levels is checked
 
 
 def test_toml_nested_thousands_deep_is_a_scenario_error(tmp_path) -> None:
@@ -165,6 +167,7 @@ def test_thousands_of_batch_threads_are_clamped_to_the_cores_with_a_warning(two_
         ("fault.onset", "faults[0]", "faults[0]"),  # the whole fault and one of its fields
         ("faults", "fault.kappa", "faults"),
         ("mode", "seed", "mode"),
+        ("nominal.urdf", "nominal.scale", "nominal.scale"),  # one drops the other
     ],
 )
 def test_axes_naming_one_field_twice_are_refused(first, second, field) -> None:

@@ -294,7 +294,8 @@ def resolve_runs(spec: Any, *, load: Callable[..., RobotModel] | None = None) ->
         load: Robot loader (default: a fresh :class:`RobotCache`).
 
     Raises:
-        ScenarioError: every problem, each with the axis and level (or ``base``) it is in.
+        ScenarioError: every problem, each with the axis and level (or ``base``) it is in;
+            more than :data:`~pinftc.campaign.spec.MAX_RUNS` runs (before any is checked).
     """
     from pinftc.scenario import warn_never_active
     from pinftc.scenario_file import default_controller_choice
@@ -304,12 +305,13 @@ def resolve_runs(spec: Any, *, load: Callable[..., RobotModel] | None = None) ->
     base_dir = spec.base_source.parent if spec.base_source is not None else Path.cwd()
     notes: dict[str, warnings.WarningMessage] = {}
     parse = scenario_parser(spec, load, heuristic, notes)
+    points = spec.points()  # refuses more than MAX_RUNS before any level is checked
     problems = level_problems(spec, load=load, parse=parse)
     if problems:
         raise ScenarioError(problems, source=None if spec.source is None else str(spec.source))
 
     runs: dict[str, RunSpec] = {}
-    for point in spec.points():
+    for point in points:
         controllers = (point["controller"],) if "controller" in point else spec.controllers
         try:
             doc, offset = apply_point(spec.base, point, base_dir)

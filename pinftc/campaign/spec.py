@@ -478,7 +478,12 @@ def parse_campaign(
         merged = dict(base.get("criteria") or {})
         merged.update(criteria)
         base["criteria"] = merged
-    if problems and base is not None and not any(p.startswith("base ") for p in problems):
+    if (
+        problems
+        and base is not None
+        and too_many is None  # refused up front, without checking a level
+        and not any(p.startswith("base ") for p in problems)
+    ):
         # Report bad axis levels together with the file's other problems.
         partial = CampaignSpec(name, base, base_source, controllers, axes, source=src)
         problems += level_problems(partial)
@@ -656,12 +661,17 @@ def _axis_fields(name: str) -> list[tuple[Any, ...]] | None:
 
     Every spelling of one field gives one tuple: ``fault.kappa``, ``faults[0].kappa`` and
     ``faults[00].kappa``; ``seed`` and ``mode.seed``; ``robot`` and ``robot.name`` /
-    ``robot.urdf``. None for a name that is no field (reported with its levels).
+    ``robot.urdf``. An axis also "writes" a field it drops (``nominal.scale`` drops
+    ``nominal.urdf``). None for a name that is no field (reported with its levels).
     """
     if name in ("controller", "q0_offset"):
         return [(name,)]
     if name == "robot":  # replaces [robot] first: fields it does not write may follow
         return [("robot", "name"), ("robot", "urdf")]
+    if name == "nominal.scale":  # drops the base's nominal.urdf (they exclude each other)
+        return [("nominal", "scale"), ("nominal", "urdf"), ("nominal", "package_dirs")]
+    if name in ("nominal.urdf", "nominal.package_dirs"):  # drops nominal.scale
+        return [("nominal", name.split(".")[1]), ("nominal", "scale")]
     if name == "seed":
         name = "mode.seed"
     if name.startswith("fault."):
