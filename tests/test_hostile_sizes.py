@@ -78,6 +78,24 @@ def test_a_directly_built_spec_over_max_runs_refuses_to_list_its_points() -> Non
         resolve_runs(huge)  # refused before any of its 100,002 levels is checked
 
 
+def test_the_cli_refuses_oversized_and_too_deep_files_with_exit_2(tmp_path, capsys) -> None:
+    from pinftc.cli import main
+
+    deep = tmp_path / "deep.toml"
+    deep.write_text('robot = "two_link"\nmetrics = ' + "[" * DEEP + "]" * DEEP + "\n")
+    assert main(["run", str(deep), "--out", str(tmp_path / "r")]) == 2
+    err = capsys.readouterr().err
+    assert "Traceback" not in err and f"limit {MAX_NESTING}" in err
+    huge = tmp_path / "huge.toml"
+    levels = ", ".join(str(0.01 * k) for k in range(10))
+    axes = "\n".join(f'"faults[{i}].onset" = [{levels}]' for i in range(6))
+    faults = "\n".join('[[base.faults]]\nkind = "bias"\nbias = 0.1' for _ in range(6))
+    huge.write_text(f'name = "h"\n[base]\nrobot = "two_link"\n{faults}\n[axes]\n{axes}\n')
+    assert main(["campaign", str(huge), "--out", str(tmp_path / "o")]) == 2
+    assert "axes gives 1,000,000 runs" in capsys.readouterr().err
+    assert not (tmp_path / "o").exists()
+
+
 def test_toml_nested_thousands_deep_is_a_scenario_error(tmp_path) -> None:
     deep = "[" * DEEP + "]" * DEEP
     scenario = tmp_path / "deep.toml"
