@@ -36,7 +36,7 @@ from pinftc.errors import ParameterError, PinftcError
 from pinftc.feasibility import ReferenceTorques
 from pinftc.reference import SharedPerReference
 from pinftc.result import Result
-from pinftc.scenario import Scenario, warn_never_active
+from pinftc.scenario import Scenario
 from pinftc.simulator import _PreparedRun, _resolve_controller, simulate
 
 __all__ = [
@@ -180,8 +180,6 @@ def simulate_batch(
             raise ParameterError(f"scenarios[{i}]", scenario, "a Scenario")
     ctrls = _per_scenario("controllers", controllers, len(scenarios), (str, Controller))
     gain_list = _per_scenario("gains", gains, len(scenarios), (Gains, dict, type(None)))
-    for scenario in scenarios:  # once each here (a fallback run's simulate repeats it)
-        warn_never_active(scenario.faults, scenario.detector, float(scenario.duration))
     defaults = _DefaultGains()
     runs = [
         _PreparedRun.build(s, _resolve_controller(s, c, g, defaults))

@@ -54,8 +54,9 @@ def warn_never_active(
     ``[T_k, T)``, never changes a torque or a reading; a window starting at or after T is
     never used; a detector armed at or after T ((S25), ``calibration_start``) never detects.
     Such a scenario is valid (a campaign axis may reach past the end), so this warns only,
-    when a run starts (:func:`pinftc.simulate`, :func:`pinftc.simulate_batch`) and when a
-    campaign is resolved, not each time a scenario is built or rebuilt from a result.
+    where a user chose the parts: ``pinftc run FILE`` (``--duration`` may cut a fault off)
+    and campaign resolution (once per level), not each time a scenario is built, loaded
+    or rebuilt from a result.
     """
     for i, fault in enumerate(faults):
         where = f"faults[{i}] ({fault.kind})"
@@ -89,7 +90,7 @@ def warn_never_active(
 
 
 def _never(message: str) -> None:
-    warnings.warn(message, PinftcWarning, stacklevel=4)  # the caller of simulate(...)
+    warnings.warn(message, PinftcWarning, stacklevel=3)
 
 
 @dataclass(frozen=True)

@@ -60,7 +60,7 @@ from pinftc.plants import PinocchioPlant, Plant
 from pinftc.plants.sampled import SampleLog as _Log
 from pinftc.plants.sampled import sampled_fields
 from pinftc.result import Result
-from pinftc.scenario import SampledMode, Scenario, warn_never_active
+from pinftc.scenario import SampledMode, Scenario
 
 __all__ = ["ProgressCallback", "simulate"]
 
@@ -217,7 +217,6 @@ def simulate(
     if not isinstance(compiled, bool):
         raise ParameterError("compiled", compiled, "True or False")
     ctrl = _resolve_controller(scenario, controller, gains)
-    warn_never_active(scenario.faults, scenario.detector, float(scenario.duration))
     if not (isinstance(plant, str) and plant == "pinocchio"):
         from pinftc.plants import make_plant
         from pinftc.plants.sampled import run_sampled

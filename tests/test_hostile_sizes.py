@@ -46,8 +46,13 @@ def test_a_campaign_over_max_runs_is_refused_before_any_point_is_listed() -> Non
     # 6 axes of 10 levels x 2 controllers: 2e6 runs; today's code listed and resolved them
     axes = {f"faults[{i}].onset": [0.01 * k for k in range(10)] for i in range(6)}
     base = {"robot": "two_link", "faults": [{"kind": "bias", "bias": 0.1}] * 6}
-    data = {"name": "huge", "base": base, "duration": 0.2, "controllers": ["aftsmc", "ctc"],
-            "axes": axes}  # fmt: skip
+    data = {
+        "name": "huge",
+        "base": base,
+        "duration": 0.2,
+        "controllers": ["aftsmc", "ctc"],
+        "axes": axes,
+    }
     start = time.perf_counter()
     with pytest.raises(ScenarioError) as exc:
         parse_campaign(data)
@@ -57,13 +62,15 @@ def test_a_campaign_over_max_runs_is_refused_before_any_point_is_listed() -> Non
 
 def test_sampled_campaigns_over_max_runs_are_refused_at_the_limit_exactly() -> None:
     for n in (10**9, 10**6, MAX_RUNS + 1):  # today: MemoryError, ~40 min, accepted
-        data = _campaign({"fault.kappa": {"low": 0.1, "high": 0.9}},
-                         sampling={"method": "random", "n": n})  # fmt: skip
+        data = _campaign(
+            {"fault.kappa": {"low": 0.1, "high": 0.9}}, sampling={"method": "random", "n": n}
+        )
         with pytest.raises(ScenarioError) as exc:
             parse_campaign(data)
         assert f"sampling.n gives {n:,} runs" in _problems(exc)
-    ok = _campaign({"fault.kappa": {"low": 0.1, "high": 0.9}},
-                   sampling={"method": "sobol", "n": MAX_RUNS})  # fmt: skip
+    ok = _campaign(
+        {"fault.kappa": {"low": 0.1, "high": 0.9}}, sampling={"method": "sobol", "n": MAX_RUNS}
+    )
     assert parse_campaign(ok).run_count() == MAX_RUNS  # 1e5 runs: allowed
 
 
@@ -207,7 +214,7 @@ def test_axes_on_distinct_fields_still_combine(tmp_path) -> None:
                 "robot": ["two_link"],
                 "robot.package_dirs": [["."]],
             }
-        )  # fmt: skip
+        )
     )
     assert spec.run_count() == 2
     # nominal.urdf and nominal.package_dirs: today the second axis erased the first's urdf
@@ -227,36 +234,41 @@ def _caught(build) -> list[str]:
     return [str(w.message) for w in caught if issubclass(w.category, PinftcWarning)]
 
 
-def test_faults_and_detectors_that_can_never_act_warn_when_a_run_starts() -> None:
-    base = dataclasses.replace(pinftc.paper_scenario(duration=0.05), faults=())
+def test_faults_and_detectors_that_can_never_act_warn(tmp_path, capsys) -> None:
+    def resolve(*faults, **extra):
+        data = _campaign({"fault.onset": [0.1, 0.2, 0.3]}, faults=list(faults), **extra)
+        return _caught(lambda: Campaign.from_dict(data))
 
-    def run(faults=(), **kw):
-        return lambda: pinftc.simulate(dataclasses.replace(base, faults=tuple(faults), **kw))
-
-    late = _caught(run([LossOfEffectiveness(onset=0.05)]))
-    assert any("faults[0] (loss_of_effectiveness) starts at onset = 0.05 s" in m for m in late)
-    windows = Intermittent(fault=Bias(bias=1.0, onset=0.03), windows=[[0.01, 0.02], [0.1, 0.2]])
-    never = _caught(run([windows]))
-    assert any("faults[0] (intermittent): none of its windows" in m for m in never)
-    some = Intermittent(fault=Bias(bias=1.0), windows=[[0.01, 0.02], [0.06, 0.1]])
-    assert any("windows [[0.06, 0.1]] [s] start at" in m for m in _caught(run([some])))
-    detector = MomentumObserver(threshold=1.0, calibration_start=0.1)
-    assert any("calibration_start = 0.1 s" in m for m in _caught(run(detector=detector)))
-    # simulate_batch warns as simulate does; a campaign when it resolves a level past the end
-    twice = [dataclasses.replace(base, faults=(Bias(bias=0.1, onset=t),)) for t in (0.01, 0.2)]
-    batch = _caught(lambda: pinftc.simulate_batch(twice))
-    assert [m for m in batch if "never" in m] == [
-        "faults[0] (bias) starts at onset = 0.2 s, at or after the end (duration = 0.05 s): "
-        "it never acts"
-    ]
-    campaign = _caught(lambda: Campaign.from_dict(_campaign({"fault.onset": [0.1, 0.2, 0.3]})))
-    assert [m for m in campaign if "never" in m] == [
+    # a campaign: once per level past the end (duration 0.2 s)
+    assert [m for m in resolve() if "never" in m] == [
         f"faults[0] (loss_of_effectiveness) starts at onset = {t} s, at or after the end "
         "(duration = 0.2 s): it never acts"
         for t in (0.2, 0.3)
     ]
-    acting = Intermittent(fault=Bias(bias=1.0), windows=[[0.01, 0.04]])
-    assert not [m for m in _caught(run([acting])) if "never" in m]
+    bias = {"kind": "bias", "bias": 1.0}
+    late_bias = {**bias, "onset": 0.05}  # (distinct dicts: a TOML file never shares one)
+    windows = {"kind": "intermittent", "fault": late_bias, "windows": [[0.01, 0.02], [0.3, 0.4]]}
+    caught = resolve(dict(bias), windows)  # faults[1]: a window before its onset, one after
+    assert any("faults[1] (intermittent): none of its windows" in m for m in caught)
+    some = {**windows, "fault": {**bias, "onset": 0.0}}
+    found = resolve(dict(bias), some)
+    assert any("faults[1] (intermittent): windows [[0.3, 0.4]]" in m for m in found)
+    detector = {"threshold": 1.0, "calibration_start": 0.2}
+    assert any("calibration_start = 0.2 s" in m for m in resolve(detector=detector))
+    # pinftc run FILE --duration: one warning line, no path
+    from pinftc.cli import main
+
+    path = tmp_path / "late.toml"
+    path.write_text('robot = "two_link"\n[[faults]]\nkind = "bias"\nbias = 0.1\nonset = 0.2\n')
+    assert main(["run", str(path), "--duration", "0.05", "--out", str(tmp_path / "o")]) == 0
+    err = capsys.readouterr().err
+    assert (
+        "pinftc run: warning: faults[0] (bias) starts at onset = 0.2 s, at or after the end "
+        "(duration = 0.05 s): it never acts" in err
+    )
+    # a scenario rebuilt from a result (or built in Python) does not warn
+    rebuilt = pinftc.paper_scenario(duration=1.0).to_dict()
+    assert not [m for m in _caught(lambda: pinftc.Scenario.from_dict(rebuilt)) if "never" in m]
 
 
 def test_drift_with_an_infinite_cap_per_joint_is_refused_in_the_constructor() -> None:
@@ -286,12 +298,15 @@ def test_mujoco_plant_and_make_plant_options_are_typed_errors() -> None:
         "options a dict": (lambda: MuJoCoPlant({"damping": 1}), "{'damping': 1}", "MuJoCoOptions"),
         "damping True": (lambda: MuJoCoPlant(damping=True), "True", "values >= 0"),
         "armature [True]": (lambda: MuJoCoPlant(armature=[True, 1.0]), "True", "values >= 0"),
-        "frictionloss ragged": (lambda: MuJoCoPlant(frictionloss=[[1], [1, 2]]), "[[1], [1, 2]]",
-                                "values >= 0"),
+        "frictionloss ragged": (
+            lambda: MuJoCoPlant(frictionloss=[[1], [1, 2]]),
+            "[[1], [1, 2]]",
+            "values >= 0",
+        ),
         "directory NUL": (lambda: MuJoCoPlant(directory="a\0b"), "'a\\x00b'", "a folder path"),
         "directory too long": (lambda: MuJoCoPlant(directory="x" * 5000), "xxx", "usable folder"),
         "make_plant array": (lambda: make_plant(np.array(["a", "b"])), "array", "one of mujoco"),
-    }  # fmt: skip
+    }
     for name, (call, shown, expected) in cases.items():
         with pytest.raises(ParameterError) as exc:
             call()

@@ -246,7 +246,9 @@ def _load(args: argparse.Namespace) -> Any:
         if not Path(folder).expanduser().is_dir():
             raise ParameterError("--package-dir", folder, "an existing folder")
     if args.scenario is not None:
-        return load_scenario_file(
+        from pinftc.scenario import warn_never_active
+
+        sf = load_scenario_file(
             args.scenario,
             robot=args.robot,
             package_dirs=args.package_dir or None,
@@ -254,6 +256,9 @@ def _load(args: argparse.Namespace) -> Any:
             allow_python=args.allow_python,
             validate=None if getattr(args, "validate", True) else False,
         )
+        scenario = sf.scenario  # a fault past --duration, say: one warning line each
+        warn_never_active(scenario.faults, scenario.detector, float(scenario.duration))
+        return sf
     if args.robot is None:
         raise ParameterError(
             "SCENARIO", None, "a scenario file, or --robot NAME for the default scenario"
