@@ -28,6 +28,7 @@ from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass
 from typing import Any
 
+from pinftc._validation import clamp_to_cores
 from pinftc.controllers import Controller, Gains
 from pinftc.defaults import controller_defaults
 from pinftc.engine import StageKernels, run_lockstep
@@ -168,7 +169,9 @@ def simulate_batch(
             threads, at most its pool size) in each group; the numbers do not depend on
             it. The default 1 suits one process per core (campaign workers); more use
             OpenMP threads in-process (on a busy machine set ``OMP_WAIT_POLICY=PASSIVE``
-            before starting Python, or spinning threads slow everything down).
+            before starting Python, or spinning threads slow everything down). At most the
+            cores this process may use: more are clamped to them with a PinftcWarning
+            (thousands would abort OpenMP).
         group_size: Most runs advanced together.
         progress: Called with the completed fraction of runs.
 
@@ -183,6 +186,7 @@ def simulate_batch(
     for name, value in (("threads", threads), ("group_size", group_size)):
         if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < 1:
             raise ParameterError(name, value, "an integer >= 1")
+    threads = clamp_to_cores("threads", int(threads))  # OpenMP dies at thousands
     if isinstance(scenarios, (Scenario, str, bytes)) or not isinstance(scenarios, Iterable):
         raise ParameterError("scenarios", scenarios, "a sequence of Scenarios")
     scenarios = list(scenarios)

@@ -53,6 +53,7 @@ from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
 from typing import Any
 
+from pinftc._validation import clamp_to_cores
 from pinftc.errors import ClusterLostError, ParameterError, PinftcError
 
 __all__ = [
@@ -238,7 +239,7 @@ class Executor(ABC):
 
     def _bound(self, max_in_flight: int | None) -> int:
         bound = 2 * self.workers if max_in_flight is None else max_in_flight
-        if not (isinstance(bound, int) and bound >= 1):
+        if not (isinstance(bound, int) and not isinstance(bound, bool) and bound >= 1):
             raise ParameterError("max_in_flight", max_in_flight, "an integer >= 1")
         return bound
 
@@ -271,9 +272,12 @@ class ProcessExecutor(Executor):
     """
 
     def __init__(self, workers: int | None = None, start_method: str | None = None) -> None:
+        given = workers
         workers = (os.cpu_count() or 1) if workers is None else workers
         if not (isinstance(workers, int) and not isinstance(workers, bool) and workers >= 1):
             raise ParameterError("workers", workers, "an integer >= 1")
+        if given is not None:  # never thousands of processes
+            workers = clamp_to_cores("workers", workers)
         methods = multiprocessing.get_all_start_methods()
         method = start_method or ("forkserver" if "forkserver" in methods else "spawn")
         if method not in ("forkserver", "spawn") or method not in methods:
@@ -450,6 +454,10 @@ class DaskExecutor(Executor):
             raise PinftcError(
                 f"--dask needs dask.distributed, which is not installed: {_INSTALL_HINT}"
             ) from None
+        if address == "local" and workers is not None:  # never thousands of processes
+            if not (isinstance(workers, int) and not isinstance(workers, bool) and workers >= 1):
+                raise ParameterError("workers", workers, "an integer >= 1")
+            workers = clamp_to_cores("workers", workers)
         self.address = address
         self.worker_timeout = float(worker_timeout)
         self._poll = min(1.0, self.worker_timeout / 4)  # liveness checks while nothing ends [s]

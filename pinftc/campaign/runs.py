@@ -24,6 +24,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from pinftc._validation import nesting_problem
 from pinftc.campaign.caches import HeuristicCache, RobotCache, canonical_json
 from pinftc.campaign.spec import apply_point, level_problems, offset_q0, scenario_parser
 from pinftc.errors import PinftcError, PinftcWarning, ScenarioError
@@ -108,9 +109,13 @@ class RunSpec:
 
         Raises:
             ScenarioError: malformed (a field of the wrong type, faults that are not
-                tables with a kind...; each named with the run's key), or the key does
-                not match the contents.
+                tables with a kind...; each named with the run's key; also: nested over
+                ``MAX_NESTING`` deep), or the key does not match the contents.
         """
+        too_deep = nesting_problem(data)  # iteratively, before json.dumps recurses into it
+        if too_deep is not None:
+            key = data.get("key") if isinstance(data, Mapping) else None
+            raise ScenarioError([f"run spec {str(key)[:40]!r}: {too_deep}"])
         problems = _shape_problems(data)
         if problems:
             key = data.get("key") if isinstance(data, Mapping) else None
@@ -349,8 +354,10 @@ def resolve_runs(spec: Any, *, load: Callable[..., RobotModel] | None = None) ->
         load: Robot loader (default: a fresh :class:`RobotCache`).
 
     Raises:
-        ScenarioError: every problem, each with the axis and level (or ``base``) it is in.
+        ScenarioError: every problem, each with the axis and level (or ``base``) it is in;
+            more than :data:`~pinftc.campaign.spec.MAX_RUNS` runs (before any is checked).
     """
+    from pinftc.scenario import warn_never_active
     from pinftc.scenario_file import default_controller_choice
 
     load = load if load is not None else RobotCache()
@@ -358,17 +365,23 @@ def resolve_runs(spec: Any, *, load: Callable[..., RobotModel] | None = None) ->
     base_dir = spec.base_source.parent if spec.base_source is not None else Path.cwd()
     notes: dict[str, warnings.WarningMessage] = {}
     parse = scenario_parser(spec, load, heuristic, notes)
+    points = spec.points()  # refuses more than MAX_RUNS before any level is checked
     problems = level_problems(spec, load=load, parse=parse)
     if problems:
         raise ScenarioError(problems, source=None if spec.source is None else str(spec.source))
 
     runs: dict[str, RunSpec] = {}
-    for point in spec.points():
+    for point in points:
         controllers = (point["controller"],) if "controller" in point else spec.controllers
         try:
             doc, offset = apply_point(spec.base, point, base_dir)
             sf = parse(doc)
             scenario = sf.scenario if offset is None else offset_q0(sf.scenario, offset)
+            with warnings.catch_warnings(record=True) as caught:  # a level past the end
+                warnings.simplefilter("always")
+                warn_never_active(scenario.faults, scenario.detector, float(scenario.duration))
+            for w in caught:
+                notes.setdefault(str(w.message), w)
             scenario_dict = scenario.to_dict()
             if not sf.plant.is_default:  # the plant is part of the run (and its key)
                 scenario_dict["plant"] = sf.plant.to_dict()

@@ -321,7 +321,9 @@ def _load(args: argparse.Namespace) -> Any:
             lock_branches=getattr(args, "lock_branches", False),
         )
     if args.scenario is not None:
-        return load_scenario_file(
+        from pinftc.scenario import warn_never_active
+
+        sf = load_scenario_file(
             args.scenario,
             robot=args.robot,
             package_dirs=args.package_dir or None,
@@ -330,6 +332,9 @@ def _load(args: argparse.Namespace) -> Any:
             validate=None if validate else False,
             locked_joints=robot.locked_joints if robot is not None else None,
         )
+        scenario = sf.scenario  # a fault past --duration, say: one warning line each
+        warn_never_active(scenario.faults, scenario.detector, float(scenario.duration))
+        return sf
     if robot is None:
         raise ParameterError(
             "SCENARIO", None, "a scenario file, or --robot NAME for the default scenario"
