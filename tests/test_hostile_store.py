@@ -340,7 +340,7 @@ CRAFTED = {
     "unknown-gain": ({"gains": {"zeta": 1.0}}, "replay", "zeta"),
     "controller-not-a-name": ({"controller": 5}, "replay", "controller must be a name"),
     "bad-outcome": ({"outcome": "great"}, "load", "outcome in recovered"),
-    "deep-faults": ({"scenario": {"faults": [_deep(60)]}}, "load", "faults must be tables"),
+    "deep-faults": ({"scenario": {"faults": [_deep(60)]}}, "load", "more than 32 deep"),
     "faults-not-tables": ({"scenario": {"faults": [1, "x"]}}, "load", "faults must be tables"),
     "keys-not-names": ({"keys": [["a"]]}, "load", "'keys' must be a list of names"),
 }
