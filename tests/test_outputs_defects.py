@@ -170,14 +170,14 @@ def test_campaign_heatmap_of_one_long_joint_list_lays_out(tmp_path: Path) -> Non
     import warnings
     from types import SimpleNamespace
 
-    from pinftc.campaign.report import _heatmap
+    from pinftc.campaign.report import _Entry, _heatmap
 
     level = ["panda_joint1", "panda_joint2", "panda_joint3"]
-    runs = [SimpleNamespace(controller="aftsmc", key="k", levels={"fault.joints": level})]
-    rows = {"k": {"final_error": 1e-3, "outcome": "recovered"}}
+    run = SimpleNamespace(controller="aftsmc", key="k", levels={"fault.joints": level})
+    entry = _Entry(run, "loss_of_effectiveness", None, "all", "recovered", 1e-3, True, "")  # type: ignore[arg-type]
     with warnings.catch_warnings():
         warnings.simplefilter("error")  # "constrained_layout not applied" was a UserWarning
-        path = _heatmap(runs, rows, ["fault.joints"], "aftsmc", 0.01, tmp_path / "h.png")  # type: ignore[arg-type]
+        path, _ = _heatmap([entry], ["fault.joints"], "aftsmc", 0.01, tmp_path / "h.png")
     assert path is not None and path.read_bytes()[:4] == b"\x89PNG"
 
 
