@@ -7,6 +7,8 @@ matrix tests compare the compiled path against results it did not produce:
     python tests/data/make_generic_path_results.py tests/data/generic_fault_results.npz faults
     python tests/data/make_generic_path_results.py tests/data/generic_sensor_results.npz sensors
     python tests/data/make_generic_path_results.py tests/data/generic_windup_results.npz windup
+    python tests/data/make_generic_path_results.py tests/data/generic_continuous_results.npz \
+        continuous
 """
 
 from __future__ import annotations
@@ -159,19 +161,34 @@ def windup_cases() -> dict[str, tuple[pinftc.Scenario, pinftc.Controller]]:
     return out
 
 
+def continuous_cases() -> dict[str, tuple[pinftc.Scenario, str]]:
+    """Name -> (scenario, controller name): kinova (continuous joints, nq = 9 != nv = 6)."""
+    kinova = pinftc.default_scenario("kinova", duration=0.6, fault_onset=0.3, step=5e-4)
+    out = {f"kinova-loe-{name}": (kinova, name) for name in ("aftsmc", "ctc", "ref27")}
+    out["kinova-lock-aftsmc"] = (
+        dataclasses.replace(kinova, faults=(LockInPlace(onset=0.2, joints=[0, 3]),)),
+        "aftsmc",
+    )
+    bias = SensorBias(bias=[0.02, -0.01, 0.03, 0.0, 0.01, -0.02], velocity_bias=0.05,
+                      onset=0.25)  # fmt: skip
+    out["kinova-sensor-bias-aftsmc"] = (dataclasses.replace(kinova, faults=(bias,)), "aftsmc")
+    return out
+
+
 def main(path: str, which: str = "laws") -> None:
     commit = subprocess.run(
         ["git", "rev-parse", "HEAD"], capture_output=True, text=True, check=True
     ).stdout.strip()
     arrays: dict[str, np.ndarray] = {"commit": np.array(commit)}
     chosen = {
-        "laws": cases, "faults": fault_cases, "sensors": sensor_cases, "windup": windup_cases
+        "laws": cases, "faults": fault_cases, "sensors": sensor_cases, "windup": windup_cases,
+        "continuous": continuous_cases,
     }[which]()  # fmt: skip
     for key, (scenario, controller) in chosen.items():
         result = pinftc.simulate(scenario, controller, compiled=False)
         keep = np.unique(np.r_[np.arange(0, result.t.size, EVERY), result.t.size - 1])
         fields = ("t", "q", "v", "tau", "tau_applied", "controller_state")
-        if which == "sensors":
+        if which in ("sensors", "continuous"):
             fields = (*fields, "q_measured", "v_measured")
         for field in fields:
             arrays[f"{key}/{field}"] = np.asarray(getattr(result, field))[keep]
