@@ -200,7 +200,7 @@ PARAM_ROWS = (
     *(f"law{i}" for i in range(LAW_ROWS)),
     "ref0", "ref1", "ref2", "ref3", "ref_kind", "bound", "saturated", "limit",
     "disturbed", "dist_amplitude", "dist_frequency", "dist_phase",
-    "rubbing", "viscous", "coulomb", "smoothing", "sensed",
+    "rubbing", "viscous", "coulomb", "smoothing", "sensed", "unbounded",
 )  # fmt: skip
 """One run's parameter matrix of the stage kernels, (P, n): these rows (flags and scalars
 broadcast over the joints), then :data:`FAULT_ROWS` rows per fault."""
@@ -214,6 +214,9 @@ _P_DISTURBANCE = PARAM_ROWS.index("dist_amplitude")
 _P_RUBBING = PARAM_ROWS.index("rubbing")
 _P_FRICTION = PARAM_ROWS.index("viscous")
 _P_SENSED = PARAM_ROWS.index("sensed")  # 1: the run has sensor faults (S24)
+# 1 on a revolute unbounded joint: its q is the pair (cos θ, sin θ) (nq = 2, nv = 1); joint
+# j's q starts at j + (unbounded joints before j), as Pinocchio orders idx_q and idx_v.
+_P_UNBOUNDED = PARAM_ROWS.index("unbounded")
 _P_OFFSET = LAW_ROWS - 1  # law row: 1 where the law adds a torque-level term (Ref. [25])
 _P_FAULTS = len(PARAM_ROWS)
 
@@ -545,6 +548,48 @@ def _friction_joint(j: int, v: float, rows: np.ndarray) -> float:
 
 
 # ------------------------------------------------------- array kernels (Controller API)
+
+
+@_jit
+def _integrate_unbounded(c: float, s: float, omega: float) -> tuple[float, float]:
+    """(cos, sin) of a revolute unbounded joint moved by ω [rad]: Pinocchio's SO(2) integrate.
+
+    The same arithmetic as ``SpecialOrthogonalOperationTpl<2>::integrate_impl`` (a rotation,
+    then the first-order renormalisation ×(3 − ‖out‖²)/2), so the bits agree.
+    """
+    sin_o, cos_o = math.sin(omega), math.cos(omega)
+    a = cos_o * c - sin_o * s
+    b = sin_o * c + cos_o * s
+    scale = (3.0 - (a * a + b * b)) / 2.0
+    return a * scale, b * scale
+
+
+@_jit
+def _difference_unbounded(c0: float, s0: float, c1: float, s1: float) -> float:
+    """Angle [rad] from (c0, s0) to (c1, s1): Pinocchio's SO(2) ``difference_impl`` (its log)."""
+    r00 = c0 * c1 + s0 * s1
+    r10 = c0 * s1 - s0 * c1
+    tr = r00 + r00
+    if tr > 2.0:
+        return 0.0
+    if tr < -2.0:
+        return math.pi if r10 >= 0.0 else -math.pi
+    if tr > 2.0 - 1e-2:  # near 0 asin keeps the precision acos loses
+        return math.asin((r10 - (-r10)) / 2.0)
+    return math.acos(tr / 2.0) if r10 >= 0.0 else -math.acos(tr / 2.0)
+
+
+@_jit
+def _error_joint(ws: np.ndarray, p: int, qi: int, unbounded: bool, qd: float) -> float:
+    """e1 = q ⊖ q_d of joint j, whose q starts at ws column ``qi`` (S4).
+
+    q − q_d; on a continuous joint Pinocchio's difference from q_d's configuration
+    ``integrate((1, 0), q_d)`` (as :meth:`pinftc.robot.RobotModel.configuration`) to q.
+    """
+    if not unbounded:
+        return ws[p, qi] - qd
+    c0, s0 = _integrate_unbounded(1.0, 0.0, qd)
+    return _difference_unbounded(c0, s0, ws[p, qi], ws[p, qi + 1])
 
 
 @_jit
@@ -984,7 +1029,9 @@ def stage_command(
         sample: The step index k whose noise draws the stage uses (held over its stages).
     """
     batch, nx = x.shape
-    n = io.shape[2]
+    n = params.shape[2]
+    extra = nx - derivs.shape[2]  # nq − nv: one more q entry per continuous joint
+    nq = n + extra
     for b in range(groups.shape[1]):
         if groups[0, b] == b:
             rows = params[b]
@@ -997,34 +1044,51 @@ def stage_command(
     for p in prange(batch):
         rows = params[members[p]]
         values = table[groups[0, members[p]]]
-        for c in range(nx):
+        qi = 0  # q column of tangent column c < n
+        for c in range(nx - extra):
             inc = 0.0
             for j in range(stage):
                 if a_row[j] != 0.0:
                     inc += a_row[j] * derivs[j, p, c]
-            ws[p, c] = x[p, c] + h * inc if stage > 0 else x[p, c]
+            if c >= n:
+                ws[p, c + extra] = x[p, c + extra] + h * inc if stage > 0 else x[p, c + extra]
+            elif rows[_P_UNBOUNDED, c] != 0.0:  # q ⊕ h Σ a_j q̇_j on the circle (stage 0: q)
+                if stage > 0:
+                    ws[p, qi], ws[p, qi + 1] = _integrate_unbounded(x[p, qi], x[p, qi + 1], h * inc)
+                else:
+                    ws[p, qi], ws[p, qi + 1] = x[p, qi], x[p, qi + 1]
+                qi += 2
+            else:
+                ws[p, qi] = x[p, qi] + h * inc if stage > 0 else x[p, qi]
+                qi += 1
         e1, e2, ad = nx + _E1 * n, nx + _E2 * n, nx + _AD * n  # ws columns of the blocks
         a_cmd, w, sigma = nx + _ACMD * n, nx + _W * n, nx + _SIGMA * n
+        qi = 0
         for j in range(n):
+            unbounded = rows[_P_UNBOUNDED, j] != 0.0
             ws[p, nx + _QD * n + j] = values[0, j]
             ws[p, nx + _VD * n + j] = values[1, j]
             ws[p, ad + j] = values[2, j]
-            ws[p, e1 + j] = ws[p, j] - values[0, j]
-            ws[p, e2 + j] = ws[p, n + j] - values[1, j]
-            io[4, p, j] = ws[p, j]
-            io[5, p, j] = ws[p, n + j]
-            ws[p, nx + _QM * n + j] = ws[p, j]
-            ws[p, nx + _VM * n + j] = ws[p, n + j]
+            ws[p, e1 + j] = _error_joint(ws, p, qi, unbounded, values[0, j])
+            ws[p, e2 + j] = ws[p, nq + j] - values[1, j]
+            io[5, p, j] = ws[p, nq + j]
+            ws[p, nx + _QM * n + j] = ws[p, qi]  # (continuous joints: no sensor faults)
+            ws[p, nx + _VM * n + j] = ws[p, nq + j]
+            qi += 2 if unbounded else 1
+        for c in range(nq):
+            io[4, p, c] = ws[p, c]
+            io[0, p, c] = ws[p, c]
         if rows[_P_SENSED, 0] != 0.0:  # the controller reads q_m, q̇_m (S24)
             _measure(t, stage == 0, p, members[p], n, nx, rows, ws, noise, sample)
             e1, e2 = nx + _E1M * n, nx + _E2M * n
+            for j in range(n):  # Euclidean arms only: q_m has n entries
+                io[0, p, j] = ws[p, nx + _QM * n + j]
         for j in range(n):
-            io[0, p, j] = ws[p, nx + _QM * n + j]
             io[1, p, j] = ws[p, nx + _VM * n + j]
             if law != LAW_AFTSMC:  # a law whose command needs no ż; w keeps T, sigma s
                 ws[p, a_cmd + j], ws[p, w + j], ws[p, sigma + j] = _static_law_joint(
                     law, rows, j, ws[p, e1 + j], ws[p, e2 + j], values[2, j],
-                    ws[p, 2 * n + j] if law == LAW_REF27 else 0.0,
+                    ws[p, nq + n + j] if law == LAW_REF27 else 0.0,
                 )  # fmt: skip
                 io[2, p, j] = ws[p, a_cmd + j]
         if law == LAW_AFTSMC:
@@ -1045,7 +1109,7 @@ def stage_command(
                     ws[p, e2 + j], ws[p, sigma + j], ws[p, w + j], ws[p, a_cmd + j],
                     rows[4, j], rows[5, j], rows[6, j],
                 )  # fmt: skip
-                ws[p, a_cmd + j] = ws[p, ad + j] - ws[p, w + j] + ws[p, 2 * n + j]  # u_sw = z_j
+                ws[p, a_cmd + j] = ws[p, ad + j] - ws[p, w + j] + ws[p, nq + n + j]  # u_sw = z_j
                 io[2, p, j] = ws[p, a_cmd + j]
 
 
@@ -1075,8 +1139,8 @@ def plant_input(
         sample: Whether ``t`` is a logged sample (the start of a step, stage 0).
     """
     batch = ws.shape[0]
-    n = io.shape[2]
-    tau2 = tau.reshape((batch, n))
+    n = params.shape[2]
+    tau2 = tau.reshape((batch, tau.size // batch))  # (m, nq) io[3] or one run's (n,)
     nx = ws.shape[1] - _WS * n
     for b in range(groups.shape[1]):
         if groups[1, b] == b:
@@ -1086,6 +1150,9 @@ def plant_input(
     for p in prange(batch):
         rows = params[members[p]]
         disturbance = table[groups[1, members[p]], 3]
+        nq = n  # q̇ of the stage state starts at nq: one more column per continuous joint
+        for j in range(n):
+            nq += int(rows[_P_UNBOUNDED, j])
         for j in range(n):
             command = tau2[p, j]
             if rows[_P_OFFSET, j] != 0.0:  # Ref. [25]: τ = RNEA(...) − (k5 + k6) sign(s)
@@ -1139,7 +1206,7 @@ def plant_input(
             if rows[_P_DISTURBED, j] != 0.0:
                 total = total + disturbance[j]
             if rows[_P_RUBBING, j] != 0.0:
-                total = total - _friction_joint(j, ws[p, n + j], rows)
+                total = total - _friction_joint(j, ws[p, nq + j], rows)
             ws[p, nx + _TOTAL * n + j] = total
             io[2, p, j] = total
 
@@ -1175,37 +1242,41 @@ def stage_derivative(
         row: Log row to write, or −1.
         t: Time of the sample [s].
     """
-    _, batch, nx = derivs.shape
+    _, batch, nd = derivs.shape
     n = params.shape[2]
-    nz = nx - 2 * n
-    acc2 = acc.reshape((batch, n))
+    nz = nd - 2 * n
+    nx = ws.shape[1] - _WS * n  # the stage state is [q (nq) | q̇, z]
+    nq = nx - n - nz
+    extra = nq - n
+    acc2 = acc.reshape((batch, acc.size // batch))  # (m, nq) io[3] or one run's (n,)
     internals = 2 if law in (LAW_AFTSMC, LAW_REF27) else (0 if law == LAW_CTC else 1)
-    measured = 1 + 11 * n + nz + internals * n  # column of q_m in a log row that has it
+    logged = 1 + 11 * n + extra + nz  # column of the first internal (q takes nq columns)
+    measured = logged + internals * n  # column of q_m in a log row that has it
     for p in prange(batch):
         rows = params[members[p]]
         norm2 = 0.0
         for j in range(n):
             a = acc2[p, j]
-            derivs[stage, p, j] = ws[p, n + j]
+            derivs[stage, p, j] = ws[p, nq + j]
             derivs[stage, p, n + j] = a
             if law == LAW_AFTSMC:
                 s = (a - ws[p, nx + _AD * n + j]) + ws[p, nx + _W * n + j]
                 norm2 += s * s
-                rho = ws[p, 3 * n]
+                rho = ws[p, nq + 2 * n]
                 derivs[stage, p, 2 * n + j] = -(rows[7, j] + rho) * _sign(s)
                 if row >= 0:
-                    log[row, p, 1 + 11 * n + nz + j] = ws[p, nx + _SIGMA * n + j]
-                    log[row, p, 1 + 11 * n + nz + n + j] = s
+                    log[row, p, logged + j] = ws[p, nx + _SIGMA * n + j]
+                    log[row, p, logged + n + j] = s
             elif law == LAW_REF27:  # ẇ = k_i sign(s) (S18); internals T, s
                 s = ws[p, nx + _SIGMA * n + j]
                 derivs[stage, p, 2 * n + j] = rows[14, j] * _sign(s)
                 if row >= 0:
-                    log[row, p, 1 + 11 * n + nz + j] = ws[p, nx + _W * n + j]
-                    log[row, p, 1 + 11 * n + nz + n + j] = s
+                    log[row, p, logged + j] = ws[p, nx + _W * n + j]
+                    log[row, p, logged + n + j] = s
             elif law != LAW_CTC and row >= 0:  # SMC, Ref. [25]: internal s
-                log[row, p, 1 + 11 * n + nz + j] = ws[p, nx + _SIGMA * n + j]
+                log[row, p, logged + j] = ws[p, nx + _SIGMA * n + j]
         if law == LAW_AFTSMC:
-            rho = ws[p, 3 * n]
+            rho = ws[p, nq + 2 * n]
             if rows[10, 0] != 0.0:  # conditional anti-windup (S27), where some joint clips
                 clipping = False
                 for j in range(n):
@@ -1224,20 +1295,22 @@ def stage_derivative(
         if row >= 0:
             out = log[row, p]
             out[0] = t
+            for c in range(nq):
+                out[1 + c] = ws[p, c]
+            blocks = out[1 + extra :]  # the n-wide blocks after q (nq columns)
             for j in range(n):
-                out[1 + j] = ws[p, j]
-                out[1 + n + j] = ws[p, n + j]
-                out[1 + 2 * n + j] = acc2[p, j]
-                out[1 + 3 * n + j] = ws[p, nx + _QD * n + j]
-                out[1 + 4 * n + j] = ws[p, nx + _VD * n + j]
-                out[1 + 5 * n + j] = ws[p, nx + _AD * n + j]
-                out[1 + 6 * n + j] = ws[p, nx + _TAU * n + j]
-                out[1 + 7 * n + j] = ws[p, nx + _TAUA * n + j]
-                out[1 + 8 * n + j] = ws[p, nx + _SAT * n + j]
-                out[1 + 9 * n + j] = ws[p, nx + _E1 * n + j]
-                out[1 + 10 * n + j] = ws[p, nx + _E2 * n + j]
+                blocks[n + j] = ws[p, nq + j]
+                blocks[2 * n + j] = acc2[p, j]
+                blocks[3 * n + j] = ws[p, nx + _QD * n + j]
+                blocks[4 * n + j] = ws[p, nx + _VD * n + j]
+                blocks[5 * n + j] = ws[p, nx + _AD * n + j]
+                blocks[6 * n + j] = ws[p, nx + _TAU * n + j]
+                blocks[7 * n + j] = ws[p, nx + _TAUA * n + j]
+                blocks[8 * n + j] = ws[p, nx + _SAT * n + j]
+                blocks[9 * n + j] = ws[p, nx + _E1 * n + j]
+                blocks[10 * n + j] = ws[p, nx + _E2 * n + j]
             for c in range(nz):
-                out[1 + 11 * n + c] = ws[p, 2 * n + c]
+                blocks[11 * n + c] = ws[p, nq + n + c]
             if out.shape[0] > measured:  # a batch with sensor faults logs q_m, q̇_m (S24)
                 for j in range(n):
                     out[measured + j] = ws[p, nx + _QM * n + j]
@@ -1264,18 +1337,29 @@ def step_update(
     """
     batch, nx = x.shape
     n = params.shape[2]
+    extra = nx - derivs.shape[2]  # nq − nv
     count = 0
     for p in prange(batch):
-        bound = params[members[p], _P_BOUND, 0]
+        rows = params[members[p]]
+        bound = rows[_P_BOUND, 0]
         ok = True
-        for c in range(nx):
+        qi = 0
+        for c in range(nx - extra):
             inc = 0.0
             for j in range(b_row.shape[0]):
                 if b_row[j] != 0.0:
                     inc += b_row[j] * derivs[j, p, c]
-            value = x[p, c] + h * inc
-            x[p, c] = value
-            if c >= n and not (math.isfinite(value) and (c >= 2 * n or abs(value) <= bound)):
+            if c < n:  # q ⊕ h Σ b_j q̇_j, as pin.integrate (q itself is not checked)
+                if rows[_P_UNBOUNDED, c] != 0.0:
+                    x[p, qi], x[p, qi + 1] = _integrate_unbounded(x[p, qi], x[p, qi + 1], h * inc)
+                    qi += 2
+                else:
+                    x[p, qi] = x[p, qi] + h * inc
+                    qi += 1
+                continue
+            value = x[p, c + extra] + h * inc
+            x[p, c + extra] = value
+            if not (math.isfinite(value) and (c >= 2 * n or abs(value) <= bound)):
                 ok = False
         if not ok:
             count += 1

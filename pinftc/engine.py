@@ -16,8 +16,12 @@ friction, velocity bound) is a row of the run's parameter matrix
 reaches its own duration or diverges is dropped from the batch at that step (its log stops
 there, exactly as if it had run alone); the others go on.
 
-State of run b: ``x = [q (n) | q̇ (n), z (nz)]`` (Euclidean joints, nq = nv = n). Its stage
-derivative is ``D = [q̇, q̈, ż]``, so an explicit Runge–Kutta stage is ``x + h Σ a_ij D_j``.
+State of run b: ``x = [q (nq) | q̇ (n), z (nz)]``, n = nv. Its stage derivative is
+``D = [q̇, q̈, ż]`` (2 n + nz), so an explicit Runge–Kutta stage is ``[q ⊕ h Σ a_ij q̇_j |
+y + h Σ a_ij D_j]``: ⊕ is ``q + dq`` on revolute and prismatic joints and Pinocchio's SO(2)
+integrate on the (cos θ, sin θ) pair of a continuous (revolute unbounded) joint
+(:func:`lower_joints`), with Pinocchio's arithmetic, so the numbers are those of the generic
+path's ``pinocchio.integrate`` and ``pinocchio.difference``.
 """
 
 from __future__ import annotations
@@ -33,7 +37,7 @@ import pinocchio as pin
 from pinftc import _kernels
 from pinftc.disturbance import Disturbance, Friction
 from pinftc.errors import ParameterError
-from pinftc.faults import FaultModel, Intermittent, SensorNoise
+from pinftc.faults import FaultModel, FrozenSensor, Intermittent, SensorBias, SensorNoise
 from pinftc.integrators import ButcherTableau
 from pinftc.result import ARRAY_FIELDS, MEASURED_FIELDS
 
@@ -44,6 +48,7 @@ __all__ = [
     "StageKernels",
     "check_state",
     "log_fields",
+    "lower_joints",
     "lower_plant",
     "lower_reference",
     "run_lockstep",
@@ -93,8 +98,13 @@ class StageKernels:
         (here and in the ``lower_*`` helpers): a subclass may override the behaviour the
         kernels reimplement, so it goes through the generic path.
         """
-        if not loop.euclidean:
-            return "the arm has joints with nq != nv (continuous joints)"
+        joints = lower_joints(loop.model)
+        if isinstance(joints, str):
+            return joints
+        if not loop.euclidean and any(
+            isinstance(_inner(f), _SENSOR_FAULTS) for f in loop.fault_model.faults
+        ):
+            return "sensor faults on an arm with continuous joints (nq != nv) have no compiled form"
         reference = loop.reference.lower()
         if isinstance(reference, str):
             return reference
@@ -116,6 +126,42 @@ class StageKernels:
         if len(noisy) > 1:
             return "more than one sensor-noise fault has no compiled form"
         return cls(code, params, _inner(noisy[0]) if noisy else None)
+
+
+_SENSOR_FAULTS = (SensorBias, FrozenSensor, SensorNoise)
+
+_ONE_DOF = ("RX", "RY", "RZ", "PX", "PY", "PZ", "RevoluteUnaligned", "PrismaticUnaligned")
+_UNBOUNDED = ("RUBX", "RUBY", "RUBZ", "RevoluteUnboundedUnaligned")
+
+
+def lower_joints(model: pin.Model) -> Array | str:
+    """The ``unbounded`` parameter row of an arm, (n,): 1 on continuous joints, else 0.
+
+    Revolute and prismatic joints (nq = nv = 1) and revolute unbounded ones (nq = 2:
+    (cos θ, sin θ), nv = 1) have compiled forms; joint j's q then starts at j + (continuous
+    joints before j), which is checked against the model's ``idx_q``.
+
+    Returns:
+        The row, or why the arm has no compiled form (naming the joint and its kind).
+    """
+    row = np.zeros(model.nv)
+    qi = 0
+    for j in range(1, model.njoints):
+        joint = model.joints[j]
+        kind = joint.shortname().removeprefix("JointModel")
+        if kind in _UNBOUNDED:
+            width = 2
+        elif kind in _ONE_DOF:
+            width = 1
+        else:
+            return f"joint kind {kind} (joint {model.names[j]!r}) has no compiled form"
+        if joint.nv != 1 or joint.nq != width or joint.idx_q != qi or joint.idx_v != j - 1:
+            return f"joint {model.names[j]!r} ({kind}) is not ordered as the kernels expect"
+        row[joint.idx_v] = float(width == 2)
+        qi += width
+    if qi != model.nq:
+        return f"the model's nq = {model.nq} is not its joints' {qi}"
+    return row
 
 
 def lower_reference(ref: Any, n: int) -> tuple[int, Array] | None:
@@ -326,14 +372,19 @@ def run_lockstep(
     """
     if not runs:
         return []
-    n = int(plant.nv)
+    n, nq = int(plant.nv), int(plant.nq)
+    extra = nq - n  # one more q entry per continuous joint
     nx = runs[0].x0.size
-    nz = nx - 2 * n
+    nz = nx - nq - n
     for run in runs:
         if run.kernels.law != runs[0].kernels.law or run.x0.size != nx:
             raise ParameterError("runs", run.kernels.law, "one law and state size for a batch")
+    joints = lower_joints(plant)
+    if isinstance(joints, str):
+        raise ParameterError("plant", plant.name, f"an arm with a compiled form ({joints})")
     law = runs[0].kernels.law
     params = _stack(runs, n)
+    params[:, _ROW["unbounded"]] = joints
     groups = _time_function_groups(params)
     table = np.zeros((len(runs), 4, n))
     bounds = params[:, _ROW["bound"], 0]
@@ -341,7 +392,9 @@ def run_lockstep(
     stages = tableau.stages
     sensed = params[:, _ROW["sensed"], 0] != 0.0
     measured = bool(sensed.any())  # the log keeps q_m, q̇_m too (S24)
-    width = 1 + len(_kernels.LOG_BLOCKS) * n + nz + len(internal_names) * n + 2 * n * measured
+    width = (
+        1 + len(_kernels.LOG_BLOCKS) * n + extra + nz + len(internal_names) * n + 2 * n * measured
+    )
     noise = _noise_table(runs, n)
     n_steps = np.array([r.n_steps for r in runs], dtype=np.int64)
     max_steps = int(n_steps.max())
@@ -365,11 +418,11 @@ def run_lockstep(
 
     def allocate(m: int) -> None:
         nonlocal derivs, ws, io, io_t, io_1
-        derivs = np.zeros((stages, m, nx))
+        derivs = np.zeros((stages, m, nx - extra))
         ws = np.zeros((m, nx + len(_kernels.WS_BLOCKS) * n))
-        io = np.zeros((6, m, n))
-        io_t = tuple(io[i].T for i in range(6))
-        io_1 = tuple(io[i, 0] for i in (0, 1, 2, 4, 5)) if m else ()
+        io = np.zeros((6, m, nq))  # q in io[0], io[4] (nq); q̇, torques in the first n
+        io_t = tuple(io[i].T if i in (0, 4) else io[i, :, :n].T for i in range(6))
+        io_1 = (io[0, 0], io[1, 0, :n], io[2, 0, :n], io[4, 0], io[5, 0, :n]) if m else ()
 
     allocate(count)
     single = count == 1  # one position left: Pinocchio's plain calls (same numbers)
@@ -465,10 +518,10 @@ def run_lockstep(
             if kernels[3](h, x, derivs, b_tab, members, params):
                 flush(k + 1)
                 first = k + 1
-                diverged = _kernels.out_of_bounds(x, n, bounds[members])
+                diverged = _kernels.out_of_bounds(x[:, extra:], n, bounds[members])
                 for p in np.flatnonzero(diverged):
                     b = int(members[p])
-                    found = check_state(x[p, n : 2 * n], x[p, n:], float(bounds[b]))
+                    found = check_state(x[p, nq : nq + n], x[p, nq:], float(bounds[b]))
                     joint, reason = found if found is not None else (0, "non-finite state")
                     counts[b], failures[b] = k + 1, ((k + 1) * h, joint, reason)
                 next_end = keep(~diverged)
@@ -485,7 +538,7 @@ def run_lockstep(
         kept = buffer[: counts[b]]
         if counts[b] < buffer.shape[0]:  # ended early: do not keep the unused rows alive
             kept = kept.copy()
-        fields = log_fields(kept, n, nz, internal_names, measured=measured)
+        fields = log_fields(kept, n, nz, internal_names, measured=measured, nq=nq)
         if not sensed[b]:  # no sensor fault: the Result reads q, q̇ as measured
             fields.pop("q_measured", None)
             fields.pop("v_measured", None)
@@ -495,18 +548,24 @@ def run_lockstep(
 
 
 def log_fields(
-    log: Array, n: int, nz: int, internal_names: tuple[str, ...], *, measured: bool = False
+    log: Array,
+    n: int,
+    nz: int,
+    internal_names: tuple[str, ...],
+    *,
+    measured: bool = False,
+    nq: int | None = None,
 ) -> dict[str, Any]:
     """Split a run's log matrix (samples, width) into the Result's arrays.
 
     The arrays are views of ``log`` (column blocks: each row of one is contiguous), so the
     log is not copied again; ``t`` and ``saturated`` are new arrays. ``measured``: the rows
-    end with q_m, q̇_m (S24).
+    end with q_m, q̇_m (S24). ``nq``: the width of q (default n; more with continuous joints).
     """
     names = (*ARRAY_FIELDS, *internal_names, *(MEASURED_FIELDS if measured else ()))
     widths = (
-        1, *(n,) * len(_kernels.LOG_BLOCKS), nz, *(n,) * len(internal_names),
-        *(n,) * (2 * measured),
+        1, n if nq is None else nq, *(n,) * (len(_kernels.LOG_BLOCKS) - 1), nz,
+        *(n,) * len(internal_names), *(n,) * (2 * measured),
     )  # fmt: skip
     fields: dict[str, Any] = {}
     start = 0
