@@ -19,10 +19,13 @@ joint, which the stage kernel runs in phases over the joints) so both give the s
   ``(4, m, n)``, whose ``io[i].T`` are the ``(n, m)`` column-major arrays
   ``rneaInParallel``/``abaInParallel`` take, without copies.
 
-The closed-loop state is ``x = [q (n) | q̇ (n), z (nz)]`` (Euclidean joints, nq = nv = n)
-and a stage derivative is ``D = [q̇, q̈, ż]``, so an explicit Runge–Kutta stage is
-``x + h Σ a_ij D_j`` over the whole row. ``ws`` holds the stage: its first ``nx = 2n + nz``
+The closed-loop state is ``x = [q (nq) | q̇ (n), z (nz)]``, n = nv (nq = n + one per
+continuous joint, whose q is (cos θ, sin θ): the ``unbounded`` parameter row), and a stage
+derivative is ``D = [q̇, q̈, ż]`` (2 n + nz), so an explicit Runge–Kutta stage is
+``q ⊕ h Σ a_ij q̇_j`` (Pinocchio's integrate: ``q + dq``, or SO(2) on a continuous joint) and
+``y + h Σ a_ij D_j`` for y = [q̇, z]. ``ws`` holds the stage: its first ``nx = nq + n + nz``
 columns are the stage state, then the blocks of :data:`WS_BLOCKS`, ``n`` columns each.
+``io[0]`` and ``io[4]`` carry q (nq); the other ``io`` rows use their first n columns.
 
 Set ``PINFTC_DISABLE_NUMBA=1`` to run everything as plain Python/NumPy (the simulator then
 uses its generic path; the kernels stay correct, only slow).

@@ -84,7 +84,9 @@ def batch_compatible(
 ) -> BatchCompatibility:
     """Whether :func:`simulate_batch` runs this scenario in a lockstep group.
 
-    Incompatible: sampled mode; joints with nq != nv; a controller other than the five
+    Incompatible: sampled mode; a joint other than revolute, prismatic or continuous
+    (continuous joints, nq != nv, are compatible, but not with sensor faults); a
+    controller other than the five
     built-in laws (AFTSMC, computed torque, boundary-layer SMC, Ref. [25], Ref. [27]) or a
     subclass of them; a reference other than sinusoidal,
     minimum-jerk or hold (``reference=None``), e.g. a user callable; a user fault

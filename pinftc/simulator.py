@@ -11,15 +11,15 @@ added without changing the layout.
 
 Two implementations of continuous mode give the same numbers (to round-off):
 
-* the *compiled path*, used whenever every part of the run has a compiled form (Euclidean
+* the *compiled path*, used whenever every part of the run has a compiled form (1-dof
   joints; AFTSMC or computed torque; sinusoidal, minimum-jerk or hold reference; loss of
   effectiveness and constant bias faults; no or sinusoidal disturbance; friction;
   saturation): the lockstep engine of :mod:`pinftc.engine`, given a batch of one (the
   same code :func:`pinftc.simulate_batch` runs many scenarios through). Per integrator stage
   it makes two Pinocchio calls (nominal RNEA, plant ABA) and three numba kernels
   (:mod:`pinftc._kernels`) that do everything else, including the log.
-* the *generic path* for everything else (user callables, other controllers, joints with
-  nq != nv), which calls the controller through its interface, and the reference
+* the *generic path* for everything else (user callables, other controllers, sensor faults
+  on joints with nq != nv), which calls the controller through its interface, and the reference
   (:class:`pinftc.loop.Tracking`) and the plant inputs
   (:meth:`pinftc.plants.PlantInputs.torques`) by their kernels where they have one
   (:func:`pinftc._kernels.reference_values`, :func:`pinftc._kernels.plant_torques`).
