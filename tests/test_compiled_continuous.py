@@ -66,11 +66,13 @@ def test_a_batch_of_kinova_runs_equals_its_runs_alone(stored) -> None:
     scenarios = [scenario, lock, shorter]
     assert all(pinftc.batch_compatible(s, "aftsmc").compatible for s in scenarios)
     batch = pinftc.simulate_batch(scenarios, "aftsmc")
-    for run, alone in zip(batch, scenarios, strict=True):
+    threaded = pinftc.simulate_batch(scenarios, "aftsmc", threads=2)  # the prange kernels
+    for run, other, alone in zip(batch, threaded, scenarios, strict=True):
         single = pinftc.simulate(alone, "aftsmc")
-        assert run.t.size == single.t.size
+        assert run.t.size == single.t.size == other.t.size
         for field in (*FIELDS, "a", "e1", "e2", "q_ref", "saturated"):
             np.testing.assert_array_equal(getattr(run, field), getattr(single, field), field)
+            np.testing.assert_array_equal(getattr(other, field), getattr(single, field), field)
     for key, run in (("kinova-loe-aftsmc", batch[0]), ("kinova-lock-aftsmc", batch[1])):
         for field, values in _kept(run).items():
             np.testing.assert_array_equal(values, stored[f"{key}/{field}"], err_msg=field)
