@@ -212,7 +212,7 @@ def through_generic_path(scenario: pinftc.Scenario) -> pinftc.Scenario:
     """The same run with the reference behind a callable, which has no compiled form.
 
     ``simulate`` then takes its generic path (every object called through its Python
-    interface), as it does for user callables, other controllers and sensor faults on nq != nv.
+    interface), as it does for user callables, other controllers and frozen sensors on nq != nv.
     """
     ref = scenario.reference
     wrapped = pinftc.references.CallableReference(ref.__call__, ref.n)

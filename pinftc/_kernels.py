@@ -25,7 +25,9 @@ derivative is ``D = [q̇, q̈, ż]`` (2 n + nz), so an explicit Runge–Kutta st
 ``q ⊕ h Σ a_ij q̇_j`` (Pinocchio's integrate: ``q + dq``, or SO(2) on a continuous joint) and
 ``y + h Σ a_ij D_j`` for y = [q̇, z]. ``ws`` holds the stage: its first ``nx = nq + n + nz``
 columns are the stage state, then the blocks of :data:`WS_BLOCKS`, ``n`` columns each.
-``io[0]`` and ``io[4]`` carry q (nq); the other ``io`` rows use their first n columns.
+``io[0]`` and ``io[4]`` carry q (nq); the other ``io`` rows use their first n columns. With
+continuous joints the q_m block keeps the sensor offsets dq (S24) and q_m = q ⊕ dq goes
+straight into ``io[0]`` (and into the log).
 
 Set ``PINFTC_DISABLE_NUMBA=1`` to run everything as plain Python/NumPy (the simulator then
 uses its generic path; the kernels stay correct, only slow).
@@ -583,16 +585,42 @@ def _difference_unbounded(c0: float, s0: float, c1: float, s1: float) -> float:
 
 
 @_jit
-def _error_joint(ws: np.ndarray, p: int, qi: int, unbounded: bool, qd: float) -> float:
-    """e1 = q ⊖ q_d of joint j, whose q starts at ws column ``qi`` (S4).
+def _error_joint(q: np.ndarray, qi: int, unbounded: bool, qd: float) -> float:
+    """e1 = q ⊖ q_d of joint j, whose q starts at column ``qi`` of the row ``q`` (S4).
 
     q − q_d; on a continuous joint Pinocchio's difference from q_d's configuration
     ``integrate((1, 0), q_d)`` (as :meth:`pinftc.robot.RobotModel.configuration`) to q.
     """
     if not unbounded:
-        return ws[p, qi] - qd
+        return q[qi] - qd
     c0, s0 = _integrate_unbounded(1.0, 0.0, qd)
-    return _difference_unbounded(c0, s0, ws[p, qi], ws[p, qi + 1])
+    return _difference_unbounded(c0, s0, q[qi], q[qi + 1])
+
+
+@_jit
+def _measured_configuration(
+    ws: np.ndarray, p: int, n: int, nx: int, rows: np.ndarray, out: np.ndarray
+) -> None:
+    """q_m = q ⊕ dq (nq) into ``out`` on an arm with continuous joints (S24).
+
+    There the q_m block of ``ws`` holds the sensor offsets dq (n); as the generic path,
+    q_m is q itself when every dq is 0, else Pinocchio's integrate on every joint.
+    """
+    moved = False
+    for j in range(n):
+        moved = moved or ws[p, nx + _QM * n + j] != 0.0
+    qi = 0
+    for j in range(n):
+        dq = ws[p, nx + _QM * n + j]
+        if rows[_P_UNBOUNDED, j] != 0.0:
+            if moved:
+                out[qi], out[qi + 1] = _integrate_unbounded(ws[p, qi], ws[p, qi + 1], dq)
+            else:
+                out[qi], out[qi + 1] = ws[p, qi], ws[p, qi + 1]
+            qi += 2
+        else:
+            out[qi] = ws[p, qi] + dq if moved else ws[p, qi]
+            qi += 1
 
 
 @_jit
@@ -926,14 +954,16 @@ def digital_advance(
 @_jit
 def _measure(
     t: float, at_sample: bool, p: int, b: int, n: int, nx: int, rows: np.ndarray,
-    ws: np.ndarray, noise: np.ndarray, sample: int,
+    ws: np.ndarray, noise: np.ndarray, sample: int, extra: int,
 ) -> None:  # fmt: skip
     """q_m, q̇_m and their errors into ws (S24), as :meth:`pinftc.faults.FaultModel.measure`.
 
     Biases and noise draws add, in fault order, to dq and q̇ (q_m = q + dq when some dq is
     not 0); then each active frozen sensor holds its joints at the values it latched at its
     first logged sample (``at_sample``), q_m through q_m + (q_held − q_m) as the plant's
-    difference and integrate do; an inactive one forgets them.
+    difference and integrate do; an inactive one forgets them. With continuous joints
+    (``extra`` = nq − nv > 0; no frozen sensors there) the q_m block keeps dq and e1_m is
+    left to the caller (:func:`_measured_configuration`).
     """
     qm, vm = nx + _QM * n, nx + _VM * n
     dq = ws[p, nx + _E1M * n : nx + _E1M * n + n]  # scratch until the errors are written
@@ -956,6 +986,11 @@ def _measure(
     moved = False
     for j in range(n):
         moved = moved or dq[j] != 0.0
+    if extra > 0:  # q_m = q ⊕ dq has nq entries: the caller integrates, e1_m with it
+        for j in range(n):
+            ws[p, qm + j] = dq[j]
+            ws[p, nx + _E2M * n + j] = ws[p, vm + j] - ws[p, nx + _VD * n + j]
+        return
     if moved:
         for j in range(n):
             ws[p, qm + j] = ws[p, j] + dq[j]
@@ -1072,20 +1107,28 @@ def stage_command(
             ws[p, nx + _QD * n + j] = values[0, j]
             ws[p, nx + _VD * n + j] = values[1, j]
             ws[p, ad + j] = values[2, j]
-            ws[p, e1 + j] = _error_joint(ws, p, qi, unbounded, values[0, j])
+            ws[p, e1 + j] = _error_joint(ws[p], qi, unbounded, values[0, j])
             ws[p, e2 + j] = ws[p, nq + j] - values[1, j]
             io[5, p, j] = ws[p, nq + j]
-            ws[p, nx + _QM * n + j] = ws[p, qi]  # (continuous joints: no sensor faults)
+            ws[p, nx + _QM * n + j] = 0.0 if extra > 0 else ws[p, qi]  # dq = 0, or q_m = q
             ws[p, nx + _VM * n + j] = ws[p, nq + j]
             qi += 2 if unbounded else 1
         for c in range(nq):
             io[4, p, c] = ws[p, c]
             io[0, p, c] = ws[p, c]
         if rows[_P_SENSED, 0] != 0.0:  # the controller reads q_m, q̇_m (S24)
-            _measure(t, stage == 0, p, members[p], n, nx, rows, ws, noise, sample)
+            _measure(t, stage == 0, p, members[p], n, nx, rows, ws, noise, sample, extra)
             e1, e2 = nx + _E1M * n, nx + _E2M * n
-            for j in range(n):  # Euclidean arms only: q_m has n entries
-                io[0, p, j] = ws[p, nx + _QM * n + j]
+            if extra > 0:  # q_m = q ⊕ dq (nq) straight into the RNEA's input
+                _measured_configuration(ws, p, n, nx, rows, io[0, p])
+                qi = 0
+                for j in range(n):
+                    unbounded = rows[_P_UNBOUNDED, j] != 0.0
+                    ws[p, e1 + j] = _error_joint(io[0, p], qi, unbounded, values[0, j])
+                    qi += 2 if unbounded else 1
+            else:
+                for j in range(n):
+                    io[0, p, j] = ws[p, nx + _QM * n + j]
         for j in range(n):
             io[1, p, j] = ws[p, nx + _VM * n + j]
             if law != LAW_AFTSMC:  # a law whose command needs no ż; w keeps T, sigma s
@@ -1315,9 +1358,13 @@ def stage_derivative(
             for c in range(nz):
                 blocks[11 * n + c] = ws[p, nq + n + c]
             if out.shape[0] > measured:  # a batch with sensor faults logs q_m, q̇_m (S24)
+                if extra > 0:
+                    _measured_configuration(ws, p, n, nx, rows, out[measured : measured + nq])
+                else:
+                    for j in range(n):
+                        out[measured + j] = ws[p, nx + _QM * n + j]
                 for j in range(n):
-                    out[measured + j] = ws[p, nx + _QM * n + j]
-                    out[measured + n + j] = ws[p, nx + _VM * n + j]
+                    out[measured + nq + j] = ws[p, nx + _VM * n + j]
 
 
 @_jit

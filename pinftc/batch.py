@@ -85,7 +85,7 @@ def batch_compatible(
     """Whether :func:`simulate_batch` runs this scenario in a lockstep group.
 
     Incompatible: sampled mode; a joint other than revolute, prismatic or continuous
-    (continuous joints, nq != nv, are compatible, but not with sensor faults); a
+    (continuous joints, nq != nv, are compatible, but not with a frozen sensor); a
     controller other than the five
     built-in laws (AFTSMC, computed torque, boundary-layer SMC, Ref. [25], Ref. [27]) or a
     subclass of them; a reference other than sinusoidal,

@@ -37,7 +37,7 @@ import pinocchio as pin
 from pinftc import _kernels
 from pinftc.disturbance import Disturbance, Friction
 from pinftc.errors import ParameterError
-from pinftc.faults import FaultModel, FrozenSensor, Intermittent, SensorBias, SensorNoise
+from pinftc.faults import FaultModel, FrozenSensor, Intermittent, SensorNoise
 from pinftc.integrators import ButcherTableau
 from pinftc.result import ARRAY_FIELDS, MEASURED_FIELDS
 
@@ -102,9 +102,12 @@ class StageKernels:
         if isinstance(joints, str):
             return joints
         if not loop.euclidean and any(
-            isinstance(_inner(f), _SENSOR_FAULTS) for f in loop.fault_model.faults
+            isinstance(_inner(f), FrozenSensor) for f in loop.fault_model.faults
         ):
-            return "sensor faults on an arm with continuous joints (nq != nv) have no compiled form"
+            # its held q would need nq entries in the fault's (P, n) rows
+            return (
+                "a frozen sensor on an arm with continuous joints (nq != nv) has no compiled form"
+            )
         reference = loop.reference.lower()
         if isinstance(reference, str):
             return reference
@@ -127,8 +130,6 @@ class StageKernels:
             return "more than one sensor-noise fault has no compiled form"
         return cls(code, params, _inner(noisy[0]) if noisy else None)
 
-
-_SENSOR_FAULTS = (SensorBias, FrozenSensor, SensorNoise)
 
 _ONE_DOF = ("RX", "RY", "RZ", "PX", "PY", "PZ", "RevoluteUnaligned", "PrismaticUnaligned")
 _UNBOUNDED = ("RUBX", "RUBY", "RUBZ", "RevoluteUnboundedUnaligned")
@@ -392,9 +393,8 @@ def run_lockstep(
     stages = tableau.stages
     sensed = params[:, _ROW["sensed"], 0] != 0.0
     measured = bool(sensed.any())  # the log keeps q_m, q̇_m too (S24)
-    width = (
-        1 + len(_kernels.LOG_BLOCKS) * n + extra + nz + len(internal_names) * n + 2 * n * measured
-    )
+    blocks = len(_kernels.LOG_BLOCKS) * n + extra  # q takes nq columns
+    width = 1 + blocks + nz + len(internal_names) * n + (nq + n) * measured
     noise = _noise_table(runs, n)
     n_steps = np.array([r.n_steps for r in runs], dtype=np.int64)
     max_steps = int(n_steps.max())
@@ -565,7 +565,7 @@ def log_fields(
     names = (*ARRAY_FIELDS, *internal_names, *(MEASURED_FIELDS if measured else ()))
     widths = (
         1, n if nq is None else nq, *(n,) * (len(_kernels.LOG_BLOCKS) - 1), nz,
-        *(n,) * len(internal_names), *(n,) * (2 * measured),
+        *(n,) * len(internal_names), *((n if nq is None else nq, n) if measured else ()),
     )  # fmt: skip
     fields: dict[str, Any] = {}
     start = 0

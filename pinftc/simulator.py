@@ -18,7 +18,7 @@ Two implementations of continuous mode give the same numbers (to round-off):
   same code :func:`pinftc.simulate_batch` runs many scenarios through). Per integrator stage
   it makes two Pinocchio calls (nominal RNEA, plant ABA) and three numba kernels
   (:mod:`pinftc._kernels`) that do everything else, including the log.
-* the *generic path* for everything else (user callables, other controllers, sensor faults
+* the *generic path* for everything else (user callables, other controllers, frozen sensors
   on joints with nq != nv), which calls the controller through its interface, and the reference
   (:class:`pinftc.loop.Tracking`) and the plant inputs
   (:meth:`pinftc.plants.PlantInputs.torques`) by their kernels where they have one

@@ -18,7 +18,7 @@ import pytest
 
 import pinftc
 from pinftc.engine import lower_joints
-from pinftc.faults import Float, SensorBias
+from pinftc.faults import Float, FrozenSensor, SensorBias, SensorNoise
 
 DATA = Path(__file__).parent / "data"
 FIELDS = ("t", "q", "v", "tau", "tau_applied", "controller_state")
@@ -32,7 +32,6 @@ def _stored_cases():
 
 
 CASES, EVERY = _stored_cases()
-COMPILED = [key for key in CASES if "sensor" not in key]
 
 
 @pytest.fixture(scope="module")
@@ -40,12 +39,12 @@ def stored():
     return np.load(DATA / "generic_continuous_results.npz")
 
 
-def _kept(result) -> dict[str, np.ndarray]:
+def _kept(result, fields=FIELDS) -> dict[str, np.ndarray]:
     keep = np.unique(np.r_[np.arange(0, result.t.size, EVERY), result.t.size - 1])
-    return {field: np.asarray(getattr(result, field))[keep] for field in FIELDS}
+    return {field: np.asarray(getattr(result, field))[keep] for field in fields}
 
 
-@pytest.mark.parametrize("key", COMPILED)
+@pytest.mark.parametrize("key", list(CASES))
 def test_compiled_kinova_equals_the_stored_generic_path_bit_for_bit(stored, key) -> None:
     """The kernels reproduce pin.integrate/pin.difference's SO(2) arithmetic: equal bits."""
     scenario, controller = CASES[key]
@@ -53,8 +52,8 @@ def test_compiled_kinova_equals_the_stored_generic_path_bit_for_bit(stored, key)
     compatibility = pinftc.batch_compatible(scenario, controller)
     assert compatibility.compatible, compatibility.reason
     result = pinftc.simulate(scenario, controller)
-    assert result.q.shape == (result.t.size, 9)
-    for field, values in _kept(result).items():
+    assert result.q.shape == result.q_measured.shape == (result.t.size, 9)
+    for field, values in _kept(result, (*FIELDS, "q_measured", "v_measured")).items():
         np.testing.assert_array_equal(values, stored[f"{key}/{field}"], err_msg=field)
 
 
@@ -126,16 +125,34 @@ def test_lower_joints_names_the_kernels_layout_and_refuses_other_kinds(kinova, p
     assert lower_joints(free) == "joint kind FreeFlyer (joint 'base') has no compiled form"
 
 
-def test_sensor_faults_on_continuous_joints_keep_the_generic_path(stored) -> None:
-    """Not lowered yet: the reason is named, and the run is the generic path's, bit for bit."""
-    key = "kinova-sensor-bias-aftsmc"
-    scenario, controller = CASES[key]
-    assert any(isinstance(f, SensorBias) for f in scenario.faults)
-    compatibility = pinftc.batch_compatible(scenario, controller)
+def test_sensor_bias_and_noise_on_continuous_joints_equal_the_generic_path(kinova) -> None:
+    """A bias on a continuous joint rotates its (cos θ, sin θ) (q_m = q ⊕ dq, S24).
+
+    Checked against ``compiled=False`` run now (Pinocchio's integrate and difference):
+    bias and seeded noise together, in a batch with a run without sensor faults.
+    """
+    base = pinftc.default_scenario(kinova, duration=0.2, fault_onset=0.1, step=5e-4)
+    faults = (
+        SensorBias(bias=[0.5, -0.01, 0.03, 3.0, 0.01, -0.02], velocity_bias=0.05, onset=0.05),
+        SensorNoise(std=1e-3, velocity_std=1e-2, seed=4, onset=0.0, joints=[0, 3, 4]),
+    )
+    noisy = dataclasses.replace(base, faults=faults)
+    assert pinftc.batch_compatible(noisy, "ctc").compatible
+    batch = pinftc.simulate_batch([noisy, base], "ctc")
+    for run, scenario in zip(batch, (noisy, base), strict=True):
+        generic = pinftc.simulate(scenario, "ctc", compiled=False)
+        for field in (*FIELDS, "q_measured", "v_measured", "e1", "e2"):
+            np.testing.assert_array_equal(getattr(run, field), getattr(generic, field), field)
+    assert not np.array_equal(batch[0].q_measured, batch[0].q)
+
+
+def test_frozen_sensors_on_continuous_joints_keep_the_generic_path(kinova) -> None:
+    """Not lowered yet (the held q would need nq entries): the reason is named."""
+    scenario = dataclasses.replace(
+        pinftc.default_scenario(kinova, duration=0.2), faults=(FrozenSensor(onset=0.1),)
+    )
+    compatibility = pinftc.batch_compatible(scenario, "aftsmc")
     assert not compatibility.compatible
     assert compatibility.reason == (
-        "sensor faults on an arm with continuous joints (nq != nv) have no compiled form"
+        "a frozen sensor on an arm with continuous joints (nq != nv) has no compiled form"
     )
-    result = pinftc.simulate(scenario, controller)
-    for field, values in _kept(result).items():
-        np.testing.assert_array_equal(values, stored[f"{key}/{field}"], err_msg=field)
