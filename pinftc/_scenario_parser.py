@@ -20,8 +20,9 @@ from typing import Any, cast
 import numpy as np
 
 from pinftc.controller_choice import HEURISTIC_PRESET, ControllerChoice, default_controller_choice
-from pinftc.controllers import CONTROLLERS, AFTSMCGains, Gains, make_controller
+from pinftc.controllers import AFTSMCGains, Controller, Gains, make_controller
 from pinftc.controllers.aftsmc import ANTI_WINDUP
+from pinftc.controllers.registry import controller_class, controller_names, is_controller_name
 from pinftc.defaults import (
     PAPER_ARM,
     GainHeuristic,
@@ -39,6 +40,7 @@ from pinftc.disturbance import (
 from pinftc.errors import (
     PinftcError,
     PinftcWarning,
+    PluginError,
     ScenarioError,
     UnknownJointError,
     UserFunctionError,
@@ -1240,15 +1242,24 @@ class _Parser:
         out = []
         for name, spec in value.items():
             path = f"controllers.{name}"
-            if name not in CONTROLLERS:
+            if not is_controller_name(name):
                 self.error(
-                    path, f"is not a known controller (valid: {', '.join(sorted(CONTROLLERS))})"
+                    path, f"is not a known controller (valid: {', '.join(controller_names())})"
+                )
+                continue
+            try:  # an installed plugin's package is imported here: the file names it
+                cls = controller_class(name)
+            except PluginError as exc:
+                self.error(
+                    path,
+                    f"is the controller plugin {exc.value} (from {exc.package}), which "
+                    f"cannot be used: {exc.reason}",
                 )
                 continue
             t = self.table(path, spec, ("preset", "gains", "heuristic"))
             if t is None:
                 continue
-            choice = self.controller(path, name, t, scenario, nominal, reference)
+            choice = self.controller(path, cls, t, scenario, nominal, reference)
             if choice is not None:
                 out.append(choice)
         return tuple(out)
@@ -1256,13 +1267,13 @@ class _Parser:
     def controller(
         self,
         path: str,
-        name: str,
+        cls: type[Controller],
         t: dict[str, Any],
         scenario: Scenario | None,
         nominal: RobotModel | None,
         reference: Reference | None,
     ) -> ControllerChoice | None:
-        cls = CONTROLLERS[name]
+        name = cls.name
         gains_type = cls.gains_type
         is_aftsmc = gains_type is AFTSMCGains
         presets = [

@@ -51,8 +51,8 @@ import pinocchio as pin
 from pinftc._validation import is_real
 from pinftc.controllers.aftsmc import AFTSMCGains
 from pinftc.controllers.base import Gains
-from pinftc.controllers.registry import CONTROLLERS
-from pinftc.errors import ModelError, ParameterError, PinftcWarning, UnknownControllerError
+from pinftc.controllers.registry import controller_class
+from pinftc.errors import ModelError, ParameterError, PinftcWarning
 from pinftc.faults import LossOfEffectiveness
 from pinftc.limits import (
     angle_limits,
@@ -431,22 +431,20 @@ def controller_defaults(
       (:meth:`AFTSMCGains.paper`), preset ``"paper"``;
     * AFTSMC on any other arm: :func:`heuristic_gains` of ``nominal`` for ``reference``,
       preset ``"heuristic"``;
-    * other controllers: their ``default()`` gains, else their dataclass defaults,
-      preset ``"default"``.
+    * other controllers, an installed plugin's included: their ``default()`` gains, else
+      their dataclass defaults, preset ``"default"``.
 
     Args:
-        name: Registered controller name.
+        name: Registered controller name (built in or an installed plugin's).
         nominal: The controller's model.
         reference: The trajectory to track; default :func:`default_reference`.
         heuristic: Replaces :func:`heuristic_gains` (campaigns pass a cached one).
 
     Raises:
         UnknownControllerError: ``name`` is not registered (lists the names).
+        PluginError: the plugin named failed to import or is not a Controller subclass.
     """
-    try:
-        cls = CONTROLLERS[name]
-    except (KeyError, TypeError):
-        raise UnknownControllerError(name, CONTROLLERS) from None
+    cls = controller_class(name)
     if cls.gains_type is AFTSMCGains:
         if nominal.catalog_name == PAPER_ARM:
             return AFTSMCGains.paper(), "paper"

@@ -22,6 +22,7 @@ __all__ = [
     "ParameterError",
     "PinftcError",
     "PinftcWarning",
+    "PluginError",
     "ResultFileError",
     "ScenarioError",
     "URDFParseError",
@@ -134,6 +135,26 @@ class UnknownControllerError(UnknownNameError):
 
     def __init__(self, name: object, choices: Iterable[str]) -> None:
         super().__init__("controller", name, choices)
+
+
+class PluginError(PinftcError):
+    """A controller plugin (entry-point group ``pinftc.controllers``) cannot be used.
+
+    Attributes:
+        name: The entry point's name (the controller name asked for).
+        value: What it points to (``"module:Class"``).
+        package: The distribution declaring it (``"name version"``).
+        reason: Why: the import's exception (class and message), or what the object is.
+    """
+
+    def __init__(self, name: str, value: str, package: str, reason: str) -> None:
+        self.name = name
+        self.value = value
+        self.package = package
+        self.reason = reason
+        super().__init__(
+            f"controller plugin {name!r} ({value}, from {package}) cannot be used: {reason}"
+        )
 
 
 class ParameterError(PinftcError, ValueError):

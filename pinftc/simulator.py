@@ -46,7 +46,8 @@ import numpy as np
 import pinocchio as pin
 
 from pinftc import _kernels
-from pinftc.controllers import CONTROLLERS, Controller, Gains, make_controller
+from pinftc.controllers import Controller, Gains, make_controller
+from pinftc.controllers.registry import is_controller_name
 from pinftc.disturbance import Disturbance
 from pinftc.engine import CompiledRun, StageKernels, run_lockstep
 from pinftc.engine import check_state as _check
@@ -164,7 +165,7 @@ def _resolve_controller(
         raise ParameterError(
             "controller", controller, "a registered name ('aftsmc', ...) or a Controller"
         )
-    if gains is None and defaults is not None and controller in CONTROLLERS:
+    if gains is None and defaults is not None and is_controller_name(controller):
         gains = defaults(controller, scenario)
     # Same per-arm defaults as pinftc run and scenario files (defaults.controller_defaults).
     return make_controller(controller, scenario.nominal, gains, reference=scenario.reference)

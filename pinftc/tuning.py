@@ -76,7 +76,8 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from pinftc._toml import toml_comment, toml_key, toml_string
-from pinftc.controllers import CONTROLLERS, AFTSMCGains, Gains
+from pinftc.controllers import AFTSMCGains, Gains
+from pinftc.controllers.registry import controller_class
 from pinftc.errors import GainError, OutputError, ParameterError, PinftcWarning
 from pinftc.outcome import Criteria
 from pinftc.result import atomic_write_text
@@ -590,7 +591,7 @@ def _clean(x: Any) -> Any:
 
 def _preset_base(controller: str) -> tuple[str, Gains]:
     """The preset a ``best.toml`` snippet starts from, and its gains."""
-    gains_type = CONTROLLERS[controller].gains_type
+    gains_type = controller_class(controller).gains_type
     if gains_type is AFTSMCGains:
         return "paper", AFTSMCGains.paper()
     factory = getattr(gains_type, "default", None)
@@ -1022,6 +1023,7 @@ def tune(
 
     Raises:
         UnknownControllerError: ``controller`` is not registered.
+        PluginError: ``controller`` names a plugin that fails to import.
         ParameterError: bad ``trials``, ``workers``, ``batch``, budget, or no searchable
             gains; or Optuna is not installed (with the install hint).
         ScenarioError: a scenario file is invalid.
@@ -1030,10 +1032,7 @@ def tune(
             empty ``study.db``, or no study at all in a non-empty folder); or its study's
             contents are not what pinftc stores (named, with the trial).
     """
-    from pinftc.errors import UnknownControllerError
-
-    if controller not in CONTROLLERS:
-        raise UnknownControllerError(controller, CONTROLLERS)
+    controller_class(controller)  # unknown: the names; a plugin: imported (or why not)
     for name, value in (("trials", trials), ("workers", workers), ("batch", batch)):
         if not isinstance(value, int) or isinstance(value, bool) or value < 1:
             raise ParameterError(name, value, "an integer >= 1")
@@ -1069,7 +1068,7 @@ def tune(
     scs = [sc for sc, _ in loaded]
     for sc, p in zip(scs, plants, strict=True):
         p.check(sc)
-    gains_type = CONTROLLERS[controller].gains_type
+    gains_type = controller_class(controller).gains_type
     space = dict(gains_type.search_space)
     if not space:
         raise ParameterError(

@@ -43,7 +43,7 @@ from typing import Any
 import numpy as np
 
 from pinftc.campaign.caches import HeuristicCache, RobotCache
-from pinftc.controllers import CONTROLLERS
+from pinftc.controllers.registry import controller_names, is_controller_name
 from pinftc.errors import PinftcError, ScenarioError
 from pinftc.robot import RobotModel, robot_names
 from pinftc.scenario_file import TOP_LEVEL_KEYS, parse_scenario, shipped_scenarios
@@ -528,8 +528,9 @@ def _controllers(value: Any, base: Mapping[str, Any] | None, error: Any) -> tupl
         error("controllers", f"must be a non-empty list of controller names, got {value!r}")
         return ()
     for i, c in enumerate(value):
-        if c not in CONTROLLERS:
-            error(f"controllers[{i}]", f"{c!r} is not a controller ({', '.join(CONTROLLERS)})")
+        if not is_controller_name(c):  # metadata only: a plugin is imported when a run needs it
+            known = ", ".join(controller_names())
+            error(f"controllers[{i}]", f"{c!r} is not a controller ({known})")
     if len(set(value)) != len(value):
         error("controllers", f"lists a controller twice: {value!r}")
     return tuple(value)
@@ -569,8 +570,8 @@ def _axes(value: Any, error: Any) -> tuple[Axis, ...]:
             continue
         if name == "controller":
             for lv in levels:
-                if lv not in CONTROLLERS:
-                    error(path, f"{lv!r} is not a controller ({', '.join(CONTROLLERS)})")
+                if not is_controller_name(lv):
+                    error(path, f"{lv!r} is not a controller ({', '.join(controller_names())})")
         out.append(Axis(str(name), tuple(levels)))
     return tuple(out)
 

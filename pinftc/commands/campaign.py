@@ -387,14 +387,13 @@ def _stored_gains(spec: Any, folder: Path) -> Any:
 
     Raises:
         UnknownControllerError: the run names a controller that is not registered.
+        PluginError: it names a plugin that fails to import.
         GainError: its gains are not those of its controller's gains class.
     """
-    from pinftc.controllers import CONTROLLERS
-    from pinftc.errors import GainError, UnknownControllerError
+    from pinftc.controllers.registry import controller_class
+    from pinftc.errors import GainError
 
-    if spec.controller not in CONTROLLERS:
-        raise UnknownControllerError(spec.controller, CONTROLLERS)
-    gains_type = CONTROLLERS[spec.controller].gains_type
+    gains_type = controller_class(spec.controller).gains_type
     with warnings.catch_warnings():  # a preset's own range notes were given when it ran
         warnings.simplefilter("ignore", PinftcWarning)
         try:

@@ -10,10 +10,10 @@ from pinftc.controllers.ctc import ComputedTorque, ComputedTorqueGains
 from pinftc.controllers.open_loop import OpenLoop, ZeroTorque
 from pinftc.controllers.ref25 import NFTSMFixedTime, NFTSMFixedTimeGains
 from pinftc.controllers.ref27 import FixedTimeSuperTwisting, FixedTimeSuperTwistingGains
-from pinftc.controllers.registry import CONTROLLERS
+from pinftc.controllers.registry import CONTROLLERS, controller_class
 from pinftc.controllers.smc import BoundaryLayerSMC, BoundaryLayerSMCGains
 from pinftc.defaults import controller_defaults
-from pinftc.errors import GainError, ParameterError, UnknownControllerError
+from pinftc.errors import GainError, ParameterError
 from pinftc.robot import RobotModel
 
 if TYPE_CHECKING:
@@ -50,7 +50,8 @@ def make_controller(
     """Build a registered controller by name.
 
     Args:
-        name: A key of :data:`CONTROLLERS`.
+        name: A key of :data:`CONTROLLERS`, or the name of an installed plugin (entry-point
+            group ``pinftc.controllers``, see :mod:`pinftc.controllers.registry`).
         nominal: The controller's model.
         gains: A gains object, a dict of gain values, or None for the per-arm defaults of
             :func:`pinftc.defaults.controller_defaults` (AFTSMC: the paper's gains on the
@@ -60,13 +61,11 @@ def make_controller(
             default :func:`pinftc.defaults.default_reference`.
 
     Raises:
-        UnknownControllerError: ``name`` is not registered (lists the names).
+        UnknownControllerError: ``name`` is not registered (lists the names, plugins' too).
+        PluginError: the plugin named failed to import or is not a Controller subclass.
         GainError: a gain is unknown or out of range.
     """
-    try:
-        cls = CONTROLLERS[name]
-    except (KeyError, TypeError):
-        raise UnknownControllerError(name, CONTROLLERS) from None
+    cls = controller_class(name)  # a plugin's package is imported here, once named
     _check_nominal(nominal)
     if gains is None:
         gains = controller_defaults(name, nominal, reference)[0]
