@@ -16,6 +16,14 @@ CASES = {
     "paper_two_link.py": ("0.3", [r"AFTSMC, paper gains: status completed", r"tuned gains"]),
     "panda_fault_tolerance.py": ("0.6", [r"^aftsmc\s+\S+\s+\S+\s+0\.0%$", r"^ctc\s"]),
     "custom_urdf.py": ("0.4", [r"nq = 4, nv = 3", r"visual meshes: \['box\.stl'\]", "completed"]),
+    "controller_plugin.py": (
+        "0.3",
+        [
+            r"^my_pd imported before it is named: False$",
+            r"^my_pd\s+\S+\s+\S+\s+\{'kp': 400\.0, 'kd': 40\.0\}$",
+            r"^ctc\s",
+        ],
+    ),
     "control_loop.py": ("0.3", [r"300 control periods at 1000 Hz", r"rho_hat = "]),
     "fault_campaign.py": (
         "0.4",
