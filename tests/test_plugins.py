@@ -348,3 +348,25 @@ def test_a_plugin_shadowing_a_built_in_name_warns(monkeypatch) -> None:
     shadowed = r"'ctc' is built in; the plugin .* \(nowhere:Nothing\) is not used"
     with pytest.warns(PinftcWarning, match=shadowed):
         assert registry.controller_class("ctc") is pinftc.controllers.ComputedTorque
+
+
+def test_tune_and_campaign_naming_a_broken_plugin_stop_with_its_name(
+    venv: Path, tmp_path: Path
+) -> None:
+    (tmp_path / "c.toml").write_text(
+        'name = "c"\nduration = 0.1\ncontrollers = ["my_broken"]\n[base]\nrobot = "two_link"\n'
+    )
+    tune = ["tune", "paper-two-link", "--controller", "my_broken", "--out", "t", "--trials", "1"]
+    proc = cli(venv, tune, tmp_path)
+    assert proc.returncode == 2, proc.stderr
+    (line,) = proc.stderr.strip().splitlines()
+    assert line.startswith("pinftc tune: error: controller plugin 'my_broken' ")
+    assert "ImportError: needs the frobnicator library" in line
+    # a campaign file lists it among its problems, as it lists any other
+    proc = cli(venv, ["campaign", "c.toml", "--out", "camp", "--workers", "1"], tmp_path)
+    assert proc.returncode == 2, proc.stderr
+    assert proc.stderr.strip().splitlines() == [
+        "pinftc campaign: error: 1 problem(s) in c.toml:",
+        "  - point (): controller plugin 'my_broken' (pinftc_broken:Broken, from "
+        "pinftc-test-plugins 0.1.0) cannot be used: ImportError: needs the frobnicator library",
+    ]
