@@ -95,7 +95,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "-c",
         action="append",
         metavar="NAME",
-        help="controller to run (repeat to compare); default: those in the file, else aftsmc",
+        help="controller to run (repeat to compare): built in or an installed plugin's "
+        "(entry-point group pinftc.controllers); default: those in the file, else aftsmc",
     )
     parser.add_argument(
         "--robot",

@@ -43,7 +43,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="scenario file(s) or shipped name(s), or a campaign file (every scenario of its "
         "runs for the controller); several: the gains must hold on all",
     )
-    parser.add_argument("--controller", required=True, metavar="NAME", help="controller to tune")
+    parser.add_argument(
+        "--controller",
+        required=True,
+        metavar="NAME",
+        help="controller to tune: built in or an installed plugin's (its gains' search_space)",
+    )
     parser.add_argument("--out", required=True, metavar="DIR", help="output folder (resumed)")
     parser.add_argument(
         "--trials", type=int, default=100, metavar="N", help="completed trials (default: 100)"
