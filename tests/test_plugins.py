@@ -280,6 +280,8 @@ def points(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> dict[str, metadat
     )
     (tmp_path / "my_pd_twin.py").write_text((EXAMPLE / "my_pd.py").read_text())
     monkeypatch.syspath_prepend(str(tmp_path))
+    for module in ("plug_good", "plug_bad", "plug_wrong", "my_pd_twin"):
+        monkeypatch.delitem(sys.modules, module, raising=False)  # fresh for each test
     found = {
         name: metadata.EntryPoint(name, value, registry.ENTRY_POINT_GROUP)
         for name, value in {
