@@ -74,22 +74,31 @@ def main() -> None:
 
     with tempfile.TemporaryDirectory() as site:
         points = install_metadata(Path(site))
+        saved = list(sys.path)
         sys.path[:0] = [site, str(PACKAGE)]  # the metadata and the module, as once installed
-        for name, value in points.items():
-            print(f"entry point {name} = {value}")
-        # Listing reads the metadata only: the plugin's module is not imported yet.
-        print(f"controller names: {', '.join(registry.controller_names())}")
-        print(f"my_pd imported before it is named: {'my_pd' in sys.modules}")
+        try:
+            run(points, args.duration)
+        finally:
+            sys.path[:] = saved
 
-        scenario = pinftc.default_scenario("two_link", duration=args.duration)
-        print(f"{'controller':<8}  {'rms e1 [rad]':>12}  {'peak |tau| [N m]':>16}  gains")
-        for name in ("my_pd", "ctc"):
-            result = pinftc.simulate(scenario, name)  # by name: a plugin like a built-in
-            rms = result.metrics()["rms_e1"]
-            peak = float(np.abs(result.tau).max())
-            gains = result.controller["gains"]
-            print(f"{name:<8}  {rms:>12.3e}  {peak:>16.1f}  {gains}")
-        print(f"label of my_pd: {registry.controller_class('my_pd').label}")
+
+def run(points: dict[str, str], duration: float) -> None:
+    """List the names, then run the plugin and computed torque by name."""
+    for name, value in points.items():
+        print(f"entry point {name} = {value}")
+    # Listing reads the metadata only: the plugin's module is not imported yet.
+    print(f"controller names: {', '.join(registry.controller_names())}")
+    print(f"my_pd imported before it is named: {'my_pd' in sys.modules}")
+
+    scenario = pinftc.default_scenario("two_link", duration=duration)
+    print(f"{'controller':<8}  {'rms e1 [rad]':>12}  {'peak |tau| [N m]':>16}  gains")
+    for name in ("my_pd", "ctc"):
+        result = pinftc.simulate(scenario, name)  # by name: a plugin like a built-in
+        rms = result.metrics()["rms_e1"]
+        peak = float(np.abs(result.tau).max())
+        gains = result.controller["gains"]
+        print(f"{name:<8}  {rms:>12.3e}  {peak:>16.1f}  {gains}")
+    print(f"label of my_pd: {registry.controller_class('my_pd').label}")
 
 
 if __name__ == "__main__":

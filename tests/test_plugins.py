@@ -372,3 +372,21 @@ def test_tune_and_campaign_naming_a_broken_plugin_stop_with_its_name(
         "  - point (): controller plugin 'my_broken' (pinftc_broken:Broken, from "
         "pinftc-test-plugins 0.1.0) cannot be used: ImportError: needs the frobnicator library",
     ]
+
+
+def test_a_package_put_on_sys_path_later_is_found(tmp_path: Path, monkeypatch) -> None:
+    """The metadata is read again when sys.path changes (a long process, the docs build)."""
+    assert "late_pd" not in registry.controller_names()  # read (and cached) before
+    (tmp_path / "late_pd.py").write_text(
+        (EXAMPLE / "my_pd.py").read_text().replace('"my_pd"  #', '"late_pd"  #')
+    )
+    info = tmp_path / "late_pd-0.1.0.dist-info"
+    info.mkdir()
+    (info / "METADATA").write_text("Metadata-Version: 2.1\nName: late-pd\nVersion: 0.1.0\n")
+    (info / "entry_points.txt").write_text("[pinftc.controllers]\nlate_pd = late_pd:PDGravity\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    arm = pinftc.load_robot("two_link")
+    assert pinftc.make_controller("late_pd", arm).gains.to_dict() == {"kp": 400.0, "kd": 40.0}
+    monkeypatch.undo()
+    with pytest.raises(UnknownControllerError):
+        pinftc.make_controller("late_pd", arm)

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import functools
 import inspect
+import sys
 import warnings
 from importlib import metadata
 
@@ -47,18 +48,24 @@ CONTROLLERS: dict[str, type[Controller]] = {
 ENTRY_POINT_GROUP = "pinftc.controllers"
 """The entry-point group of controller plugins: ``name = "module:ControllerSubclass"``."""
 
-_loaded: dict[str, type[Controller]] = {}
-"""Plugin classes already imported, by name (a campaign asks for one name per run)."""
+_loaded: dict[tuple[str, str, str], type[Controller]] = {}
+"""Plugin classes already imported, by (name, entry point, package): a campaign asks for one
+name per run."""
 
 
-@functools.cache
 def _entry_points() -> dict[str, metadata.EntryPoint]:
     """The group's entry points by name, read from the installed packages' metadata.
 
-    Read once per process: scanning every installed distribution costs milliseconds, and a
-    campaign looks a name up for each run. The first of two same-named ones wins, as on
-    ``sys.path``.
+    Read once per process for each ``sys.path``: scanning every installed distribution costs
+    milliseconds, and a campaign looks a name up for each run. The first of two same-named
+    ones wins, as on ``sys.path``.
     """
+    return _scan(tuple(sys.path))
+
+
+@functools.lru_cache(maxsize=8)
+def _scan(path: tuple[str, ...]) -> dict[str, metadata.EntryPoint]:
+    """:func:`_entry_points` for the folders ``path`` (the cache key: ``sys.path``)."""
     found: dict[str, metadata.EntryPoint] = {}
     for point in metadata.entry_points(group=ENTRY_POINT_GROUP):
         found.setdefault(point.name, point)
@@ -120,11 +127,12 @@ def controller_class(name: object) -> type[Controller]:
                 stacklevel=2,
             )
         return CONTROLLERS[name]
-    if name in _loaded:
-        return _loaded[name]
     if name not in points:
         raise UnknownControllerError(name, controller_names())
     point = points[name]
+    key = (name, point.value, _package(point))
+    if key in _loaded:
+        return _loaded[key]
     try:
         cls = point.load()
     except (Exception, SystemExit) as exc:  # the plugin's own code: anything can go wrong
@@ -132,7 +140,7 @@ def controller_class(name: object) -> type[Controller]:
     problem = _class_problem(name, cls)
     if problem is not None:
         raise PluginError(name, point.value, _package(point), problem)
-    _loaded[name] = cls
+    _loaded[key] = cls
     return cls
 
 
