@@ -43,7 +43,8 @@ CONTROLLERS: dict[str, type[Controller]] = {
     FixedTimeSuperTwisting.name: FixedTimeSuperTwisting,
     BoundaryLayerSMC.name: BoundaryLayerSMC,
 }
-"""Controller classes by registry name (the built-in ones; plugins: :func:`controller_class`)."""
+"""Controller classes by registry name: the built-in ones (plugins:
+:func:`pinftc.controllers.registry.controller_class`)."""
 
 ENTRY_POINT_GROUP = "pinftc.controllers"
 """The entry-point group of controller plugins: ``name = "module:ControllerSubclass"``."""
