@@ -689,6 +689,8 @@ def _axis_fields(name: str) -> list[tuple[Any, ...]] | None:
         return [(name,)]
     if name == "robot":  # replaces [robot] first: fields it does not write may follow
         return [("robot", "name"), ("robot", "urdf")]
+    if name == "plant":  # the plant's name; its options are axes of their own (plant.damping)
+        return [("plant", "kind")]
     if name == "nominal.scale":  # drops the base's nominal.urdf (they exclude each other)
         return [("nominal", "scale"), ("nominal", "urdf"), ("nominal", "package_dirs")]
     if name in ("nominal.urdf", "nominal.package_dirs"):  # drops nominal.scale
